@@ -1,0 +1,70 @@
+"""Sample-data contribution: the bundled simulated movie with its ground-truth stress.
+
+The files are ``sample_data/movie.tif`` (a ``(T, H, W)`` label movie rendered from the
+tissuestress Voronoi shear simulator) and ``sample_data/stress.csv`` (one row per frame, the
+simulator's stress), at the root of the tissuestress repository. They are found, in order, in
+the folder named by the environment variable ``TISSUESTRESS_SAMPLE_DATA``, next to the
+``plugins/`` folder holding this package (a source checkout or editable install), or next to
+the installed ``tissuestress`` package.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+MOVIE = "movie.tif"
+STRESS = "stress.csv"
+
+
+def sample_folder() -> Path | None:
+    """The folder holding ``movie.tif``, or None when no candidate folder has it."""
+    candidates = []
+    env = os.environ.get("TISSUESTRESS_SAMPLE_DATA")
+    if env:
+        candidates.append(Path(env))
+    candidates.append(Path(__file__).resolve().parents[2] / "sample_data")
+    try:
+        import tissuestress
+
+        candidates.append(Path(tissuestress.__file__).resolve().parents[1] / "sample_data")
+    except ImportError:  # pragma: no cover - the plugin ships with tissuestress
+        pass
+    for folder in candidates:
+        if (folder / MOVIE).is_file():
+            return folder
+    return None
+
+
+def simulated_movie() -> list[tuple]:
+    """Layer data of the bundled simulated movie.
+
+    Returns
+    -------
+    list of (data, kwargs, "labels")
+        One Labels layer, ``data`` of shape ``(T, H, W)`` (int32 labels). When
+        ``stress.csv`` is present its table (one row per frame) is in
+        ``metadata["ground_truth"]`` (a pandas DataFrame) and its path in
+        ``metadata["ground_truth_path"]``; the Stress widget overlays it on C*(t).
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``sample_data/movie.tif`` is found nowhere (see the module docstring).
+    """
+    from tissuestress.io import read_frames
+
+    folder = sample_folder()
+    if folder is None:
+        raise FileNotFoundError(
+            f"tissuestress sample data not found: no {MOVIE} in sample_data/ of the "
+            "tissuestress checkout; set TISSUESTRESS_SAMPLE_DATA to the folder holding it"
+        )
+    movie = read_frames(folder / MOVIE, kind="labels")
+    meta = {"source": str(folder / MOVIE)}
+    if (folder / STRESS).is_file():
+        import pandas as pd
+
+        meta["ground_truth"] = pd.read_csv(folder / STRESS)
+        meta["ground_truth_path"] = str(folder / STRESS)
+    return [(movie, {"name": "simulated tissue", "metadata": meta}, "labels")]
