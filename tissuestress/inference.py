@@ -1,0 +1,877 @@
+"""Image-only stress inference: the R_{C,F} map, l*, ω*, C*(t), stress checks, calibrations.
+
+The method of the paper's stress-inference section:
+
+1. per frame t, the edge-length c.d.f. ``C(l, t)`` and the orientation fraction ``F(ω, t)``
+   (:mod:`tissuestress.edges`);
+2. the map ``R_{C(l),F(ω)}``: Pearson correlation **over the frames of a movie** between the
+   series ``C(l, ·)`` and ``F(ω, ·)``, on a grid l ∈ (0, 1), ω ∈ [0°, 180°);
+3. its maximiser ``(l*, ω*)`` and value ``R_max``; the stress proxy ``C*(t) = C(l*, t)``.
+
+With a known stress series σ(t) (simulator, or a measurement), :func:`stress_correlations`
+gives the curves ``R_{σ,C(l)}`` and ``R_{σ,F(ω)}`` and their maximisers, so that the image-only
+l* can be checked against the stress-based one (paper: l* ≈ 0.61, ω* ≈ 120°, R > 0.9).
+
+Uncertainty (all seeded, reproducible):
+
+* ``l*``, ``ω*``, ``R_max``: percentile bootstrap over **frames** (frames resampled with
+  replacement, the whole map recomputed for each resample as a weighted correlation);
+* ``C*(t)``: percentile bootstrap over the **edges within each frame** at fixed l* (edges
+  resampled with replacement and l re-normalised by the resample's mean length).
+
+Calibrations (SI, "Modeling tissue stress as a function of edge length critical cumulative
+distribution"): ``σ = m_exp e^{α C*}`` and ``σ = m_pow C*^β``, see :func:`fit_exponential`.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from . import edges as _edges
+
+__all__ = [
+    "InferenceWarning",
+    "InferenceResult",
+    "StressCorrelation",
+    "Calibration",
+    "infer",
+    "correlation_map",
+    "stress_correlations",
+    "fit_exponential",
+    "fit_power_law",
+    "load_calibration",
+]
+
+MIN_FRAMES = 3
+
+
+class InferenceWarning(UserWarning):
+    """The inference could run, but something is degenerate (short movie, constant series…)."""
+
+
+def _warn(msgs: list, msg: str) -> None:
+    msgs.append(msg)
+    warnings.warn(msg, InferenceWarning, stacklevel=3)
+
+
+# ----------------------------------------------------------------------------- correlation
+
+
+def correlation_map(C, F) -> np.ndarray:
+    """Pearson correlation over frames between every column of C and every column of F.
+
+    ``R[i, j] = corr_t(C[t, i], F[t, j])``, the paper's ``R_{C(l_i), F(ω_j)}``.
+
+    Parameters
+    ----------
+    C : array_like, shape (T, n_l)
+        E.g. ``C(l, t)`` from :func:`tissuestress.edges.cumulative_length`.
+    F : array_like, shape (T, n_ω)
+        E.g. ``F(ω, t)`` from :func:`tissuestress.edges.orientation_fraction`, or a stress
+        series ``σ(t)[:, None]``.
+
+    Returns
+    -------
+    R : ndarray, shape (n_l, n_ω), float64 in [-1, 1]
+        NaN where either series is constant over frames (zero variance) or holds NaN.
+
+    Raises
+    ------
+    ValueError
+        Not 2-D, different numbers of frames, or fewer than 3 frames (a correlation over fewer
+        than 3 points is ±1 or undefined and carries no information).
+    """
+    C = np.asarray(C, dtype=np.float64)
+    F = np.asarray(F, dtype=np.float64)
+    if C.ndim == 1:
+        C = C[:, None]
+    if F.ndim == 1:
+        F = F[:, None]
+    if C.ndim != 2 or F.ndim != 2:
+        raise ValueError(f"correlation_map needs 2-D (T, n) arrays, got shapes {C.shape}, {F.shape}")
+    if C.shape[0] != F.shape[0]:
+        raise ValueError(f"C has {C.shape[0]} frames but F has {F.shape[0]}")
+    T = C.shape[0]
+    if T < MIN_FRAMES:
+        raise ValueError(
+            f"the movie is too short for a correlation over frames: {T} frame(s), need at "
+            f"least {MIN_FRAMES}"
+        )
+    Cc = C - C.mean(axis=0)
+    Fc = F - F.mean(axis=0)
+    sc = np.sqrt((Cc * Cc).sum(axis=0))
+    sf = np.sqrt((Fc * Fc).sum(axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        R = (Cc.T @ Fc) / np.outer(sc, sf)
+    # zero variance (up to round-off of the centring) -> undefined
+    tol_c = 1e-12 * np.maximum(np.abs(C).max(axis=0, initial=0.0), 1e-300) * np.sqrt(T)
+    tol_f = 1e-12 * np.maximum(np.abs(F).max(axis=0, initial=0.0), 1e-300) * np.sqrt(T)
+    R[~(sc > tol_c), :] = np.nan
+    R[:, ~(sf > tol_f)] = np.nan
+    return np.clip(R, -1.0, 1.0)
+
+
+def _argmax_finite(R: np.ndarray):
+    """Index of the largest finite value of R (flat), or None if none is finite."""
+    flat = np.where(np.isfinite(R), R, -np.inf).ravel()
+    k = int(np.argmax(flat))
+    return None if not np.isfinite(flat[k]) else np.unravel_index(k, R.shape)
+
+
+def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng, chunk: int = 16):
+    """Argmax of the weighted correlation map for ``n_boot`` frame resamples.
+
+    Resampling frames with replacement is a weighted Pearson correlation with multinomial
+    weights w (Σw = T); ``Cᵀ diag(w) F`` for all resamples is one matrix product.
+
+    Returns
+    -------
+    i_l, i_w : (n_boot,) int (-1 where the whole map is undefined)
+    r : (n_boot,) float
+    """
+    T, n_l = C.shape
+    n_w = F.shape[1]
+    Cc = C - C.mean(0)
+    Fc = F - F.mean(0)
+    picks = rng.integers(0, T, size=(n_boot, T))
+    rows = np.repeat(np.arange(n_boot), T) * T
+    W = np.bincount(rows + picks.ravel(), minlength=n_boot * T).reshape(n_boot, T) / T
+    i_l = np.full(n_boot, -1, np.int64)
+    i_w = np.full(n_boot, -1, np.int64)
+    r = np.full(n_boot, np.nan)
+    C2, F2 = Cc * Cc, Fc * Fc
+    tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
+    tol_f = 1e-20 * (np.abs(F).max(0, initial=0.0) ** 2 + 1e-300)
+    CcT = np.ascontiguousarray(Cc.T)                          # (n_l, T), rows contiguous
+    FcT = np.ascontiguousarray(Fc)
+    for s in range(0, n_boot, chunk):
+        w = W[s:s + chunk]                                   # (b, T)
+        b = w.shape[0]
+        mc, mf = w @ Cc, w @ Fc                               # (b, n_l), (b, n_w)
+        vc = w @ C2 - mc * mc
+        vf = w @ F2 - mf * mf
+        with np.errstate(invalid="ignore", divide="ignore"):
+            inv_c = np.where(vc > tol_c, 1.0 / np.sqrt(vc), np.nan)
+            inv_f = np.where(vf > tol_f, 1.0 / np.sqrt(vf), np.nan)
+        X = (w[:, None, :] * CcT[None, :, :]).reshape(b * n_l, T)
+        R = (X @ FcT).reshape(b, n_l, n_w)
+        R -= mc[:, :, None] * mf[:, None, :]                  # weighted covariance
+        R *= inv_c[:, :, None]
+        R *= inv_f[:, None, :]
+        flat = R.reshape(b, -1)
+        np.nan_to_num(flat, copy=False, nan=-np.inf)
+        k = np.argmax(flat, axis=1)
+        best = flat[np.arange(b), k]
+        ok = np.isfinite(best)
+        i_l[s:s + b] = np.where(ok, k // n_w, -1)
+        i_w[s:s + b] = np.where(ok, k % n_w, -1)
+        r[s:s + b] = np.where(ok, np.minimum(best, 1.0), np.nan)
+    return i_l, i_w, r
+
+
+# ----------------------------------------------------------------------------- C* bootstrap
+
+
+@njit(cache=True, inline="always")
+def _splitmix64(state):
+    state = state + np.uint64(0x9E3779B97F4A7C15)
+    z = state
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return state, z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def _boot_cstar_kernel(sorted_len, offsets, l_star, n_boot, seed):
+    """C(l*) of ``n_boot`` within-frame resamples of the edges of every frame.
+
+    sorted_len : (E,) float64, lengths sorted within each frame segment
+    offsets : (T + 1,) int64, frame t is sorted_len[offsets[t]:offsets[t + 1]]
+    Returns (T, n_boot) float64. Each frame has its own random stream (seed, t), so a frame's
+    interval does not depend on the other frames.
+    """
+    T = offsets.size - 1
+    out = np.empty((T, n_boot))
+    m32 = np.uint64(0xFFFFFFFF)
+    s32 = np.uint64(32)
+    for t in range(T):
+        s = offsets[t]
+        n = offsets[t + 1] - s
+        un = np.uint64(n)
+        state = np.uint64(seed) * np.uint64(0x2545F4914F6CDD1D) + np.uint64(t + 1)
+        state, _ = _splitmix64(state)
+        buf = np.empty(n + 1, np.int64)
+        for b in range(n_boot):
+            tot = 0.0
+            for k in range(0, n, 2):
+                # two indices in [0, n) from one 64-bit draw (multiply-shift, n < 2**32)
+                state, z = _splitmix64(state)
+                j0 = np.int64(((z & m32) * un) >> s32)
+                j1 = np.int64(((z >> s32) * un) >> s32)
+                buf[k] = j0
+                buf[k + 1] = j1
+                tot += sorted_len[s + j0]
+                if k + 1 < n:
+                    tot += sorted_len[s + j1]
+            mean = tot / n
+            if not mean > 0.0:
+                out[t, b] = np.nan
+                continue
+            # number of sorted lengths with L / mean <= l_star (monotone: binary search)
+            lo = 0
+            hi = n
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if sorted_len[s + mid] / mean <= l_star:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            cnt = 0
+            for k in range(n):
+                if buf[k] < lo:
+                    cnt += 1
+            out[t, b] = cnt / n
+    return out
+
+
+def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = 200, seed: int = 0):
+    """Within-frame edge bootstrap of C(l*, t).
+
+    Parameters
+    ----------
+    ea : EdgeArrays
+        Used edges (from :func:`tissuestress.edges.edge_arrays`).
+    l_star : float
+        Normalised length l* (dimensionless).
+    n_boot : int
+        Resamples per frame (>= 1).
+    seed : int
+        Non-negative seed.
+
+    Returns
+    -------
+    samples : ndarray, shape (T, n_boot)
+        C(l*) of each resample (fraction in [0, 1]).
+    """
+    if not np.isfinite(l_star):
+        raise ValueError(f"l_star must be finite, got {l_star!r}")
+    if int(n_boot) < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot!r}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed!r}")
+    order = np.lexsort((ea.length, ea.index))
+    sorted_len = np.ascontiguousarray(ea.length[order], dtype=np.float64)
+    offsets = np.zeros(ea.n_frames + 1, np.int64)
+    np.cumsum(ea.n_edges, out=offsets[1:])
+    return _boot_cstar_kernel(sorted_len, offsets, float(l_star), int(n_boot), int(seed))
+
+
+# ----------------------------------------------------------------------------- results
+
+
+def _f(x) -> float | None:
+    """JSON-friendly float (None for NaN)."""
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+@dataclass(frozen=True, eq=False)
+class StressCorrelation:
+    """Correlations of a known stress series σ(t) with C(l, t) and F(ω, t).
+
+    Attributes
+    ----------
+    name : str
+        Name of the stress series (e.g. ``"sigma_xy"``).
+    l_grid, omega_grid : ndarray
+        The grids (l dimensionless, ω in degrees).
+    r_sigma_c : ndarray, shape (n_l,)
+        ``R_{σ,C(l)}`` (NaN where C(l, ·) is constant).
+    r_sigma_f : ndarray, shape (n_ω,)
+        ``R_{σ,F(ω)}``.
+    l_star, r_c_max : float
+        Maximiser of ``R_{σ,C(l)}`` and its value (paper: l* ≈ 0.61, R > 0.9).
+    omega_star, r_f_max : float
+        Maximiser of ``R_{σ,F(ω)}`` (degrees) and its value (paper: ω* ≈ 120°).
+    r_sigma_c_star : float
+        Correlation of σ with the image-only C*(t) (NaN when not given).
+    n_frames : int
+    """
+
+    name: str
+    l_grid: np.ndarray
+    omega_grid: np.ndarray
+    r_sigma_c: np.ndarray
+    r_sigma_f: np.ndarray
+    l_star: float
+    r_c_max: float
+    omega_star: float
+    r_f_max: float
+    r_sigma_c_star: float = np.nan
+    n_frames: int = 0
+
+    def to_dict(self, include_curves: bool = True) -> dict:
+        """JSON-friendly dictionary (NaN as None)."""
+        d = {"name": self.name, "l_star": _f(self.l_star), "r_c_max": _f(self.r_c_max),
+             "omega_star": _f(self.omega_star), "r_f_max": _f(self.r_f_max),
+             "r_sigma_c_star": _f(self.r_sigma_c_star), "n_frames": int(self.n_frames)}
+        if include_curves:
+            d["l_grid"] = self.l_grid.tolist()
+            d["r_sigma_c"] = [_f(v) for v in self.r_sigma_c]
+            d["omega_grid"] = self.omega_grid.tolist()
+            d["r_sigma_f"] = [_f(v) for v in self.r_sigma_f]
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class InferenceResult:
+    """Result of :func:`infer`.
+
+    Attributes
+    ----------
+    l_star : float
+        Normalised length maximising ``R_{C(l),F(ω)}`` (NaN if undefined).
+    omega_star : float
+        Orientation (degrees) at the maximum.
+    r_max : float
+        ``R_{C(l*),F(ω*)}``.
+    l_star_interval, omega_star_interval, r_max_interval : (float, float)
+        Percentile intervals from the bootstrap over frames. The ω* interval is given as
+        ``(ω* - a, ω* + b)`` around ω* on the circle and may leave [0, 180).
+    c_star : ndarray, shape (T,)
+        ``C*(t) = C(l*, t)`` for the used frames.
+    c_star_interval : ndarray, shape (T, 2)
+        Percentile interval of C*(t) from the within-frame edge bootstrap.
+    r_map : ndarray, shape (n_l, n_ω)
+        ``R_{C(l),F(ω)}`` (all NaN when the movie is too short).
+    l_grid, omega_grid : ndarray
+    cumulative : ndarray, shape (T, n_l)
+        ``C(l, t)`` of the used frames.
+    orientation : ndarray, shape (T, n_ω)
+        ``F(ω, t)`` of the used frames.
+    frames : DataFrame
+        One row per frame with edges: ``frame, n_edges, mean_length, used, c_star, c_star_low,
+        c_star_high`` and one column per given stress series.
+    warnings : tuple of str
+    params : dict
+        The parameters of the call.
+    stress : dict of str -> StressCorrelation
+        Present when a stress series was given.
+    """
+
+    l_star: float
+    omega_star: float
+    r_max: float
+    l_star_interval: tuple
+    omega_star_interval: tuple
+    r_max_interval: tuple
+    c_star: np.ndarray
+    c_star_interval: np.ndarray
+    r_map: np.ndarray
+    l_grid: np.ndarray
+    omega_grid: np.ndarray
+    cumulative: np.ndarray
+    orientation: np.ndarray
+    frames: pd.DataFrame
+    warnings: tuple = ()
+    params: dict = field(default_factory=dict)
+    stress: dict = field(default_factory=dict)
+
+    @property
+    def used_frames(self) -> np.ndarray:
+        """Frame ids that entered the correlation (rows of ``cumulative``)."""
+        return self.frames.loc[self.frames["used"], "frame"].to_numpy()
+
+    def to_dict(self, include_maps: bool = False) -> dict:
+        """JSON-friendly summary (NaN as None); ``include_maps`` adds the R map and grids."""
+        d = {
+            "l_star": _f(self.l_star), "l_star_interval": [_f(v) for v in self.l_star_interval],
+            "omega_star": _f(self.omega_star),
+            "omega_star_interval": [_f(v) for v in self.omega_star_interval],
+            "r_max": _f(self.r_max), "r_max_interval": [_f(v) for v in self.r_max_interval],
+            "n_frames": int(len(self.frames)), "n_frames_used": int(self.frames["used"].sum()),
+            "params": self.params, "warnings": list(self.warnings),
+            "stress": {k: v.to_dict(include_curves=include_maps) for k, v in self.stress.items()},
+        }
+        if include_maps:
+            d["l_grid"] = self.l_grid.tolist()
+            d["omega_grid"] = self.omega_grid.tolist()
+            d["r_map"] = [[_f(v) for v in row] for row in self.r_map]
+        return d
+
+
+# ----------------------------------------------------------------------------- infer
+
+
+def _stress_columns(stress, frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Align a stress input to ``frames``; returns name -> (T,) float array (NaN if absent)."""
+    if stress is None:
+        return {}
+    if isinstance(stress, pd.DataFrame):
+        if "frame" in stress.columns:
+            df = stress.set_index("frame")
+        else:
+            df = stress
+        cols = [c for c in df.columns if pd.api.types.is_numeric_dtype(df[c])]
+        if not cols:
+            raise ValueError("the stress table has no numeric column besides 'frame'")
+        if df.index.has_duplicates:
+            raise ValueError("the stress table has duplicate frames")
+        return {str(c): df[c].reindex(frames).to_numpy(np.float64) for c in cols}
+    if isinstance(stress, pd.Series):
+        if stress.index.has_duplicates:
+            raise ValueError("the stress series has duplicate frames in its index")
+        return {str(stress.name or "sigma"): stress.reindex(frames).to_numpy(np.float64)}
+    if isinstance(stress, dict):
+        out = {}
+        for k, v in stress.items():
+            out.update(_stress_columns(pd.Series(np.asarray(v, np.float64), name=k)
+                                       if not isinstance(v, pd.Series) else v.rename(k), frames))
+        return out
+    arr = np.asarray(stress, dtype=np.float64).ravel()
+    if arr.size != frames.size:
+        raise ValueError(
+            f"the stress series has {arr.size} values but the table has {frames.size} frames "
+            "with edges; pass a Series indexed by frame to align a partial series"
+        )
+    return {"sigma": arr}
+
+
+def _curve_max(r: np.ndarray, grid: np.ndarray):
+    k = _argmax_finite(r)
+    if k is None:
+        return np.nan, np.nan
+    return float(grid[k[0]]), float(r[k[0]])
+
+
+def _stress_corr(name, sigma, C, F, l_grid, omega_grid, c_star, msgs) -> StressCorrelation:
+    ok = np.isfinite(sigma)
+    nan_c = np.full(l_grid.size, np.nan)
+    nan_f = np.full(omega_grid.size, np.nan)
+    if ok.sum() < MIN_FRAMES:
+        _warn(msgs, f"stress '{name}': {int(ok.sum())} frame(s) with a finite value, need "
+              f"{MIN_FRAMES} for a correlation")
+        return StressCorrelation(name, l_grid, omega_grid, nan_c, nan_f, np.nan, np.nan,
+                                 np.nan, np.nan, np.nan, int(ok.sum()))
+    s = sigma[ok]
+    rc = correlation_map(s, C[ok])[0]
+    rf = correlation_map(s, F[ok])[0]
+    if not np.isfinite(rc).any() and not np.isfinite(rf).any():
+        _warn(msgs, f"stress '{name}': no finite correlation (the stress or every C(l), F(ω) "
+              "series is constant over frames)")
+    l_s, r_c = _curve_max(rc, l_grid)
+    w_s, r_f = _curve_max(rf, omega_grid)
+    rcs = np.nan
+    if c_star is not None and np.isfinite(c_star[ok]).sum() >= MIN_FRAMES:
+        good = np.isfinite(c_star[ok])
+        rcs = float(correlation_map(s[good], c_star[ok][good])[0, 0])
+    return StressCorrelation(name, l_grid, omega_grid, rc, rf, l_s, r_c, w_s, r_f, rcs,
+                             int(ok.sum()))
+
+
+def stress_correlations(table: pd.DataFrame, stress, *, l_grid=None, omega_grid=None,
+                        delta_omega: float = 18.0, min_edges: int = 10,
+                        interior_only: bool = True, c_star=None) -> dict:
+    """Correlate a known stress series with C(l, t) and F(ω, t) (paper Fig. 4e and inset).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Edge table.
+    stress : array_like (T,), Series indexed by frame, dict of those, or DataFrame
+        σ(t) in any unit. An array must have one value per frame with edges (sorted frame
+        ids); a Series/DataFrame is aligned on the ``frame`` column or index. Every numeric
+        column of a DataFrame (e.g. ``sigma_xy``, ``sigma_e_xy``) is a separate series.
+    l_grid, omega_grid, delta_omega, min_edges, interior_only
+        As in :func:`infer`.
+    c_star : array_like (T,), optional
+        An image-only C*(t) on the same frames, to report ``R_{σ,C*}``.
+
+    Returns
+    -------
+    dict of str -> StressCorrelation
+        One entry per stress series.
+    """
+    ea = _edges.edge_arrays(table, interior_only=interior_only)
+    l_grid = _edges._grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    omega_grid = np.mod(_edges._grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
+                                     else omega_grid, "omega_grid"), 180.0)
+    msgs: list[str] = []
+    cols = _stress_columns(stress, ea.frames)
+    used = (ea.n_edges >= int(min_edges)) & (ea.mean_length > 0)
+    C = _edges._cumulative(ea, l_grid)[used]
+    F = _edges._orientation(ea, omega_grid, float(delta_omega))[used]
+    cs = None if c_star is None else np.asarray(c_star, np.float64).ravel()
+    if cs is not None and cs.size == ea.n_frames:
+        cs = cs[used]
+    elif cs is not None and cs.size != int(used.sum()):
+        raise ValueError(f"c_star has {cs.size} values, expected {int(used.sum())} (used frames)")
+    return {name: _stress_corr(name, sig[used], C, F, l_grid, omega_grid, cs, msgs)
+            for name, sig in cols.items()}
+
+
+def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_grid=None,
+          n_boot: int = 200, seed: int = 0, min_edges: int = 10, stress=None,
+          l_star: float | None = None, interior_only: bool = True,
+          ci: float = 0.95) -> InferenceResult:
+    """Infer l*, ω*, R_max and the stress proxy C*(t) from an edge table (a movie).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Edge table (docs/data_model.md) of a movie; one ``frame`` value per time point.
+    delta_omega : float
+        Cone half-width Δω of F(ω) in degrees (paper: 18°).
+    l_grid : array_like, optional
+        Normalised lengths for C(l); default 0.01, 0.02, …, 0.99 (the paper's l < 1).
+    omega_grid : array_like, optional
+        Orientations in degrees for F(ω); default 0°, 1°, …, 179°.
+    n_boot : int
+        Bootstrap resamples (frames for l*, ω*, R_max; edges within frames for C*). 0 skips
+        the intervals (NaN).
+    seed : int
+        Seed; the same seed gives the same intervals.
+    min_edges : int
+        Frames with fewer used edges are excluded from the correlation (warned).
+    stress : optional
+        A known stress series (see :func:`stress_correlations`); adds ``R_{σ,C(l)}``,
+        ``R_{σ,F(ω)}``, their maximisers and ``R_{σ,C*}`` to ``result.stress``.
+    l_star : float, optional
+        Use this l* (e.g. from a saved :class:`Calibration`) for C*(t) instead of the maximiser
+        of the map; this also works for movies too short for a map (even one frame).
+    interior_only : bool
+        Use interior edges only (default).
+    ci : float
+        Coverage of the percentile intervals.
+
+    Returns
+    -------
+    InferenceResult
+
+    Notes
+    -----
+    Degenerate inputs do not raise: NaN rows are dropped, frames with too few edges are
+    excluded, constant series give NaN correlations (the maximiser is taken over finite values
+    only) and a movie with fewer than 3 usable frames gets per-frame statistics and an all-NaN
+    map. Every such case is listed in ``result.warnings`` and emitted as
+    :class:`InferenceWarning`.
+    """
+    if not 0 < ci < 1:
+        raise ValueError(f"ci must be in (0, 1), got {ci!r}")
+    n_boot = int(n_boot)
+    if n_boot < 0:
+        raise ValueError(f"n_boot must be >= 0, got {n_boot}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    d = float(delta_omega)
+    if not np.isfinite(d) or d <= 0 or d > 90:
+        raise ValueError(f"delta_omega must be an angle in (0, 90] degrees, got {delta_omega!r}")
+    ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
+    msgs: list[str] = []
+    for m in ea.warnings:
+        _warn(msgs, m)
+    l_grid = _edges._grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    omega_grid = np.mod(_edges._grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
+                                     else omega_grid, "omega_grid"), 180.0)
+    if ea.n_frames == 0:
+        raise ValueError("the edge table has no usable edges (after dropping NaN rows and "
+                         "non-interior edges)")
+    params = {"delta_omega": d, "n_boot": n_boot, "seed": int(seed), "min_edges": int(min_edges),
+              "interior_only": bool(interior_only), "ci": float(ci),
+              "l_grid": [float(l_grid.min()), float(l_grid.max()), int(l_grid.size)],
+              "omega_grid": [float(omega_grid.min()), float(omega_grid.max()),
+                             int(omega_grid.size)],
+              "l_star_given": None if l_star is None else float(l_star)}
+
+    # per-frame statistics, every frame with edges
+    few = ea.n_edges < int(min_edges)
+    if few.any():
+        _warn(msgs, f"{int(few.sum())} frame(s) with fewer than {min_edges} edges excluded: "
+              f"{ea.frames[few][:20].tolist()}")
+    used = ~few & (ea.mean_length > 0)
+    frames = pd.DataFrame({"frame": ea.frames, "n_edges": ea.n_edges,
+                           "mean_length": ea.mean_length, "used": used})
+    sub = ea if used.all() else _subset(ea, used)
+    C = _edges._cumulative(sub, l_grid)
+    F = _edges._orientation(sub, omega_grid, d)
+    T = C.shape[0]
+    a = (1 - ci) / 2
+
+    # the map and its maximiser
+    nan2 = (np.nan, np.nan)
+    r_map = np.full((l_grid.size, omega_grid.size), np.nan)
+    ls, ws, rmax = np.nan, np.nan, np.nan
+    ls_i, ws_i, r_i = nan2, nan2, nan2
+    if T < MIN_FRAMES:
+        _warn(msgs, f"the movie is too short for a correlation over frames ({T} usable "
+              f"frame(s), need {MIN_FRAMES}): no R map, l* or ω*"
+              + ("" if l_star is None else "; C* uses the given l*"))
+    else:
+        r_map = correlation_map(C, F)
+        n_nan = int((~np.isfinite(r_map)).sum())
+        k = _argmax_finite(r_map)
+        if k is None:
+            _warn(msgs, "R_{C,F} is undefined everywhere: every C(l, t) or F(ω, t) series is "
+                  "constant over frames (no change to correlate)")
+        else:
+            if n_nan:
+                _warn(msgs, f"R_{{C,F}} undefined (a constant series) at {n_nan} of "
+                      f"{r_map.size} grid points; the maximum is taken over the rest")
+            ls, ws, rmax = float(l_grid[k[0]]), float(omega_grid[k[1]]), float(r_map[k])
+            if n_boot:
+                rng = np.random.default_rng(int(seed))
+                il, iw, rb = _boot_frame_maps(C, F, n_boot, rng)
+                ok = il >= 0
+                if ok.sum() < n_boot:
+                    _warn(msgs, f"{int(n_boot - ok.sum())} of {n_boot} frame resamples had no "
+                          "defined correlation")
+                if ok.any():
+                    lb = l_grid[il[ok]]
+                    dev = (omega_grid[iw[ok]] - ws + 90.0) % 180.0 - 90.0
+                    ls_i = (float(np.quantile(lb, a)), float(np.quantile(lb, 1 - a)))
+                    ws_i = (ws + float(np.quantile(dev, a)), ws + float(np.quantile(dev, 1 - a)))
+                    r_i = (float(np.quantile(rb[ok], a)), float(np.quantile(rb[ok], 1 - a)))
+
+    # C*(t) and its edge-bootstrap band
+    l_use = ls if l_star is None else float(l_star)
+    c_star = np.full(T, np.nan)
+    c_int = np.full((T, 2), np.nan)
+    if np.isfinite(l_use):
+        c_star = _edges._cumulative(sub, np.array([l_use]))[:, 0]
+        if n_boot:
+            samples = bootstrap_c_star(sub, l_use, n_boot, int(seed))
+            c_int = np.column_stack([np.nanquantile(samples, a, axis=1),
+                                     np.nanquantile(samples, 1 - a, axis=1)])
+    for name, vals in (("c_star", c_star), ("c_star_low", c_int[:, 0]),
+                       ("c_star_high", c_int[:, 1])):
+        col = np.full(len(frames), np.nan)
+        col[used] = vals
+        frames[name] = col
+
+    # known stress
+    stress_out = {}
+    if stress is not None:
+        cols = _stress_columns(stress, ea.frames)
+        for name, sig in cols.items():
+            frames[name] = sig
+            if T >= MIN_FRAMES:
+                stress_out[name] = _stress_corr(name, sig[used], C, F, l_grid, omega_grid,
+                                                c_star, msgs)
+            else:
+                _warn(msgs, f"stress '{name}': the movie is too short for a correlation")
+
+    return InferenceResult(
+        l_star=ls if l_star is None else float(l_star), omega_star=ws, r_max=rmax,
+        l_star_interval=ls_i if l_star is None else nan2, omega_star_interval=ws_i,
+        r_max_interval=r_i, c_star=c_star, c_star_interval=c_int, r_map=r_map,
+        l_grid=l_grid, omega_grid=omega_grid, cumulative=C, orientation=F, frames=frames,
+        warnings=tuple(msgs), params=params, stress=stress_out)
+
+
+def _subset(ea: _edges.EdgeArrays, keep_frames: np.ndarray) -> _edges.EdgeArrays:
+    """EdgeArrays restricted to the frames where ``keep_frames`` (T,) is True."""
+    new_pos = np.cumsum(keep_frames) - 1
+    sel = keep_frames[ea.index]
+    return _edges.EdgeArrays(
+        frames=ea.frames[keep_frames], index=new_pos[ea.index[sel]].astype(np.int64),
+        length=ea.length[sel], angle=ea.angle[sel], n_edges=ea.n_edges[keep_frames],
+        mean_length=ea.mean_length[keep_frames], row=ea.row[sel], warnings=ea.warnings)
+
+
+# ----------------------------------------------------------------------------- calibrations
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A fitted stress calibration σ = m e^{α C*} (``"exponential"``) or σ = m C*^β (``"power"``).
+
+    Attributes
+    ----------
+    model : {"exponential", "power"}
+    exponent : float
+        α (exponential) or β (power law), dimensionless.
+    m : float
+        Unit conversion factor, in the unit of σ (SI: ``m = <mean_t σ / mean_t g(C*)>``).
+    mse : float
+        Mean squared error of the fit, in σ units squared, over all fitted points.
+    n_points, n_samples : int
+        Points and samples (movies / simulations) used.
+    l_star : float or None
+        The l* at which C* was measured, so the calibration can be applied to a new movie with
+        ``infer(..., l_star=cal.l_star)``.
+    stress_name : str or None
+        Which stress was fitted (e.g. ``"sigma_xy"``).
+    """
+
+    model: str
+    exponent: float
+    m: float
+    mse: float
+    n_points: int
+    n_samples: int = 1
+    l_star: float | None = None
+    stress_name: str | None = None
+
+    def predict(self, c_star) -> np.ndarray:
+        """Stress predicted from C* (array_like of fractions) in the unit of the fitted σ."""
+        c = np.asarray(c_star, dtype=np.float64)
+        return self.m * _basis(self.model, c, self.exponent)
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "exponent": float(self.exponent), "m": float(self.m),
+                "mse": float(self.mse), "n_points": int(self.n_points),
+                "n_samples": int(self.n_samples),
+                "l_star": None if self.l_star is None else float(self.l_star),
+                "stress_name": self.stress_name}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Calibration:
+        """Rebuild from :meth:`to_dict` output (e.g. read from JSON)."""
+        try:
+            model = str(d["model"])
+            if model not in ("exponential", "power"):
+                raise ValueError(f"unknown calibration model {model!r}")
+            return cls(model=model, exponent=float(d["exponent"]), m=float(d["m"]),
+                       mse=float(d.get("mse", np.nan)), n_points=int(d.get("n_points", 0)),
+                       n_samples=int(d.get("n_samples", 1)),
+                       l_star=None if d.get("l_star") is None else float(d["l_star"]),
+                       stress_name=d.get("stress_name"))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"not a calibration record: {exc}") from exc
+
+    def save(self, path) -> Path:
+        """Write as JSON (atomically)."""
+        from .io import write_json
+
+        return write_json(self.to_dict(), path)
+
+
+def load_calibration(path) -> Calibration:
+    """Read a calibration written by :meth:`Calibration.save`."""
+    return Calibration.from_dict(json.loads(Path(path).read_text()))
+
+
+def _basis(model: str, c: np.ndarray, k: float) -> np.ndarray:
+    if model == "exponential":
+        return np.exp(k * c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.power(c, k)
+
+
+def _samples(c_star, sigma):
+    """Normalise inputs to lists of (c, σ) float arrays, one per sample."""
+    if isinstance(c_star, (list, tuple)) and len(c_star) and np.ndim(c_star[0]) == 1 and (
+        isinstance(sigma, (list, tuple))
+    ):
+        cs = [np.asarray(c, np.float64).ravel() for c in c_star]
+        ss = [np.asarray(s, np.float64).ravel() for s in sigma]
+        if len(cs) != len(ss):
+            raise ValueError(f"{len(cs)} C* samples but {len(ss)} stress samples")
+    else:
+        cs = [np.asarray(c_star, np.float64).ravel()]
+        ss = [np.asarray(sigma, np.float64).ravel()]
+    for i, (c, s) in enumerate(zip(cs, ss, strict=True)):
+        if c.size != s.size:
+            raise ValueError(f"sample {i}: C* has {c.size} values but σ has {s.size}")
+    return cs, ss
+
+
+def _fit(model: str, c_star, sigma, bounds, l_star, stress_name) -> Calibration:
+    cs, ss = _samples(c_star, sigma)
+    clean_c, clean_s = [], []
+    for c, s in zip(cs, ss, strict=True):
+        ok = np.isfinite(c) & np.isfinite(s)
+        if model == "power":
+            bad = ok & (c <= 0)
+            if bad.any():
+                warnings.warn(f"power-law calibration: {int(bad.sum())} point(s) with C* <= 0 "
+                              "dropped (C*^β is undefined there)", InferenceWarning, stacklevel=3)
+            ok &= c > 0
+        if ok.sum():
+            clean_c.append(c[ok])
+            clean_s.append(s[ok])
+    n = sum(c.size for c in clean_c)
+    if n < 2:
+        raise ValueError(f"{model} calibration needs at least 2 finite points, got {n}")
+    allc = np.concatenate(clean_c)
+    alls = np.concatenate(clean_s)
+    if np.ptp(allc) == 0:
+        raise ValueError("C* is constant: the calibration exponent is not identifiable")
+
+    def m_of(k):
+        # SI: m = < mean_t σ / mean_t g(C) >, ensemble average over samples
+        return float(np.mean([s.mean() / _basis(model, c, k).mean()
+                              for c, s in zip(clean_c, clean_s, strict=True)]))
+
+    def mse_of(k):
+        m = m_of(k)
+        r = alls - m * _basis(model, allc, k)
+        v = float(np.mean(r * r))
+        return v if np.isfinite(v) else np.inf
+
+    lo, hi = bounds
+    grid = np.linspace(lo, hi, 801)
+    vals = np.array([mse_of(k) for k in grid])
+    if not np.isfinite(vals).any():
+        raise ValueError(f"{model} calibration: the model overflows for every exponent in "
+                         f"{bounds}")
+    j = int(np.argmin(vals))
+    from scipy.optimize import minimize_scalar
+
+    a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    if b > a:
+        res = minimize_scalar(mse_of, bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-10 * max(1.0, abs(grid[j]))})
+        k = float(res.x) if res.fun <= vals[j] else float(grid[j])
+    else:
+        k = float(grid[j])
+    if j in (0, grid.size - 1):
+        warnings.warn(f"{model} calibration: the best exponent {k:g} is at the bound of "
+                      f"{bounds}; widen the bounds", InferenceWarning, stacklevel=3)
+    return Calibration(model=model, exponent=k, m=m_of(k), mse=mse_of(k), n_points=int(n),
+                       n_samples=len(clean_c), l_star=l_star, stress_name=stress_name)
+
+
+def fit_exponential(c_star, sigma, *, bounds=(-100.0, 100.0), l_star: float | None = None,
+                    stress_name: str | None = None) -> Calibration:
+    """Fit σ = m_exp e^{α C*} (SI, "Modeling tissue stress as a function of … C*").
+
+    As in the SI, α is the only free parameter: for a given α the conversion factor is
+    ``m_exp = < mean_t σ / mean_t e^{α C*} >`` (mean over the frames of each sample, then over
+    samples), and α minimises the mean squared error over all points.
+
+    Parameters
+    ----------
+    c_star : array_like (T,) or list of arrays (one per sample)
+        C*(t) values (fractions).
+    sigma : array_like (T,) or list of arrays
+        Stress at the same frames, any unit (sign allowed).
+    bounds : (float, float)
+        Search interval of α.
+    l_star : float, optional
+        Stored with the calibration (the l* of C*).
+    stress_name : str, optional
+        Stored with the calibration.
+
+    Returns
+    -------
+    Calibration
+    """
+    return _fit("exponential", c_star, sigma, bounds, l_star, stress_name)
+
+
+def fit_power_law(c_star, sigma, *, bounds=(-20.0, 20.0), l_star: float | None = None,
+                  stress_name: str | None = None) -> Calibration:
+    """Fit σ = m_pow C*^β (SI), with ``m_pow = < mean_t σ / mean_t C*^β >``.
+
+    Points with C* <= 0 are dropped (warned). Parameters and return as in
+    :func:`fit_exponential`; ``bounds`` is the search interval of β.
+    """
+    return _fit("power", c_star, sigma, bounds, l_star, stress_name)
