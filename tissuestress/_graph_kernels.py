@@ -1,0 +1,525 @@
+"""numba kernels for :mod:`tissuestress.graph` (private; call them through ``graph``).
+
+Conventions shared by every kernel
+----------------------------------
+* ``lab`` is a C-contiguous ``(H, W)`` int64 label image; ``0`` is background, ``> 0`` a cell.
+  Outside the image the kernels read the pseudo-label ``-1`` (the image border).
+* A *grid point* ``(i, j)``, ``0 <= i <= H``, ``0 <= j <= W``, is the pixel corner at the top-left
+  of pixel ``(i, j)``; in graph coordinates it sits at ``x = j - 0.5``, ``y = 0.5 - i`` (pixel
+  ``(r, c)`` is centred at ``x = c``, ``y = -r``). Its 2x2 *window* is the pixels
+  ``TL = (i-1, j-1)``, ``TR = (i-1, j)``, ``BL = (i, j-1)``, ``BR = (i, j)``.
+* A *crack* is the unit pixel side leaving a grid point in direction ``d``
+  (0 up, 1 right, 2 down, 3 left); it separates the two window pixels on either side of it.
+
+The kernels are small and typed by their inputs; the wrappers in :mod:`tissuestress.graph`
+validate everything before calling them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# direction d: grid-point step (di, dj)
+_DI = np.array([-1, 0, 1, 0], dtype=np.int64)
+_DJ = np.array([0, 1, 0, -1], dtype=np.int64)
+
+
+@njit(cache=True, inline="always")
+def _px(lab, r, c):
+    """Label of pixel (r, c), or -1 outside the image."""
+    if r < 0 or c < 0 or r >= lab.shape[0] or c >= lab.shape[1]:
+        return -1
+    return lab[r, c]
+
+
+@njit(cache=True, inline="always")
+def _window(lab, i, j):
+    return _px(lab, i - 1, j - 1), _px(lab, i - 1, j), _px(lab, i, j - 1), _px(lab, i, j)
+
+
+@njit(cache=True, inline="always")
+def _n_distinct(a, b, c, d):
+    n = 1
+    if b != a:
+        n += 1
+    if c != a and c != b:
+        n += 1
+    if d != a and d != b and d != c:
+        n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _crack(tl, tr, bl, br, d):
+    """The two labels separated by the crack leaving the grid point in direction d."""
+    if d == 0:
+        return tl, tr
+    if d == 1:
+        return tr, br
+    if d == 2:
+        return bl, br
+    return tl, bl
+
+
+@njit(cache=True, inline="always")
+def _tie_hash(r, c):
+    """Deterministic pseudo-random non-negative integer of a pixel (tie-breaking)."""
+    h = (r * 73856093) ^ (c * 19349663)
+    h = (h ^ (h >> 13)) * 1274126177
+    return (h ^ (h >> 16)) & 0x7FFFFFFF
+
+
+# ----------------------------------------------------------------------------- labels
+
+
+@njit(cache=True)
+def label_range(lab):
+    """Return (min, max) of a label image."""
+    lo = lab[0, 0]
+    hi = lab[0, 0]
+    for r in range(lab.shape[0]):
+        for c in range(lab.shape[1]):
+            v = lab[r, c]
+            if v < lo:
+                lo = v
+            elif v > hi:
+                hi = v
+    return lo, hi
+
+
+@njit(cache=True)
+def count_present(lab, vmax):
+    """Number of distinct positive labels of ``lab`` whose ids are all <= vmax."""
+    seen = np.zeros(vmax + 1, dtype=np.bool_)
+    n = 0
+    for r in range(lab.shape[0]):
+        for c in range(lab.shape[1]):
+            v = lab[r, c]
+            if v > 0 and not seen[v]:
+                seen[v] = True
+                n += 1
+    return n
+
+
+# ----------------------------------------------------------------------------- lines
+
+
+@njit(cache=True)
+def fill_lines(lab, max_width):
+    """Assign the pixels of thin 0-valued boundary lines to neighbouring cells.
+
+    Parameters
+    ----------
+    lab : (H, W) int64
+    max_width : int
+        Widest boundary line, in pixels. A 0-pixel is *background* if it lies within
+        chessboard distance ``max_width`` of a *core* 0-pixel, one whose chessboard distance to
+        every labelled pixel exceeds ``max_width`` (a morphological opening of the 0-set by a
+        ``(2 max_width + 1)``-square). Every other 0-pixel is a *line* pixel.
+
+    Returns
+    -------
+    filled : (H, W) int64
+        ``lab`` with every line pixel given the label of a neighbouring cell (rounds of
+        propagation from the cells; candidates are the labels of 4-neighbours assigned in
+        earlier rounds, else of diagonal neighbours; the most frequent wins, ties broken by a
+        pixel hash so that a symmetric line is split without a systematic shift).
+    n_line : int
+        Number of line pixels that were filled.
+    n_background : int
+        Number of 0-pixels kept as background.
+    """
+    H, W = lab.shape
+    big = np.int64(1 << 30)
+    dist = np.empty((H, W), dtype=np.int64)
+    nz = 0
+    for r in range(H):
+        for c in range(W):
+            if lab[r, c] == 0:
+                dist[r, c] = big
+                nz += 1
+            else:
+                dist[r, c] = 0
+    filled = lab.copy()
+    if nz == 0:
+        return filled, 0, 0
+    zr = np.empty(nz, dtype=np.int64)
+    zc = np.empty(nz, dtype=np.int64)
+    k = 0
+    for r in range(H):
+        for c in range(W):
+            if lab[r, c] == 0:
+                zr[k] = r
+                zc[k] = c
+                k += 1
+    # chessboard distance to the nearest labelled pixel, up to max_width + 1 (rounds)
+    pending = np.arange(nz)
+    reached = np.empty(nz, dtype=np.int64)
+    npend = nz
+    for rnd in range(1, max_width + 2):
+        newp = 0
+        nr = 0
+        for t in range(npend):
+            q = pending[t]
+            r = zr[q]
+            c = zc[q]
+            hit = False
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    rr = r + dr
+                    cc = c + dc
+                    if 0 <= rr < H and 0 <= cc < W and dist[rr, cc] == rnd - 1:
+                        hit = True
+            if hit:
+                reached[nr] = q
+                nr += 1
+            else:
+                pending[newp] = q
+                newp += 1
+        for t in range(nr):  # set after the sweep, so a round advances one pixel only
+            dist[zr[reached[t]], zc[reached[t]]] = rnd
+        npend = newp
+        if npend == 0:
+            break
+    # background: within max_width (chessboard) of a core pixel (dist > max_width)
+    bg = np.zeros((H, W), dtype=np.bool_)
+    n_bg = 0
+    for q in range(nz):
+        r = zr[q]
+        c = zc[q]
+        if dist[r, c] > max_width:
+            for dr in range(-max_width, max_width + 1):
+                for dc in range(-max_width, max_width + 1):
+                    rr = r + dr
+                    cc = c + dc
+                    if 0 <= rr < H and 0 <= cc < W and lab[rr, cc] == 0 and not bg[rr, cc]:
+                        bg[rr, cc] = True
+                        n_bg += 1
+    # propagation rounds into line pixels
+    done = np.zeros((H, W), dtype=np.int64)  # round in which a pixel got its label; 0 = cell
+    for q in range(nz):
+        done[zr[q], zc[q]] = -1
+    npend = 0
+    for q in range(nz):
+        if not bg[zr[q], zc[q]]:
+            pending[npend] = q
+            npend += 1
+    n_line = npend
+    cand = np.empty(8, dtype=np.int64)
+    cnt = np.empty(8, dtype=np.int64)
+    rnd = 0
+    while npend > 0:
+        rnd += 1
+        newp = 0
+        for t in range(npend):
+            q = pending[t]
+            r = zr[q]
+            c = zc[q]
+            nc = 0
+            for pas in range(2):  # pass 0: 4-neighbours, pass 1: diagonal neighbours
+                if nc > 0:
+                    break
+                for m in range(4):
+                    if pas == 0:
+                        rr = r + (-1, 0, 1, 0)[m]
+                        cc = c + (0, 1, 0, -1)[m]
+                    else:
+                        rr = r + (-1, -1, 1, 1)[m]
+                        cc = c + (-1, 1, -1, 1)[m]
+                    if rr < 0 or cc < 0 or rr >= H or cc >= W:
+                        continue
+                    dn = done[rr, cc]
+                    if dn < 0 or dn >= rnd or filled[rr, cc] <= 0:
+                        continue
+                    v = filled[rr, cc]
+                    found = False
+                    for u in range(nc):
+                        if cand[u] == v:
+                            cnt[u] += 1
+                            found = True
+                    if not found:
+                        cand[nc] = v
+                        cnt[nc] = 1
+                        nc += 1
+            if nc == 0:
+                pending[newp] = q
+                newp += 1
+                continue
+            best = 0
+            for u in range(nc):
+                if cnt[u] > best:
+                    best = cnt[u]
+            nties = 0
+            for u in range(nc):
+                if cnt[u] == best:
+                    nties += 1
+            pick = _tie_hash(r, c) % nties
+            for u in range(nc):
+                if cnt[u] == best:
+                    if pick == 0:
+                        filled[r, c] = cand[u]
+                        break
+                    pick -= 1
+            done[r, c] = rnd
+        if newp == npend:  # isolated line pixels that no cell reaches (cannot happen)
+            break
+        npend = newp
+    return filled, n_line - npend, n_bg
+
+
+# ----------------------------------------------------------------------------- corners
+
+
+@njit(cache=True)
+def find_corners(lab):
+    """Grid points where three or more labels (cells, background 0, outside -1) meet.
+
+    Parameters
+    ----------
+    lab : (H, W) int64, filled label image
+
+    Returns
+    -------
+    gi, gj : (V,) int64
+        Grid-point indices in raster order (so ``gi * (W + 1) + gj`` is sorted).
+    nlab : (V,) int64
+        Number of distinct labels in the window (3 or 4).
+    flags : (V,) int64
+        Bit 0: the window reaches outside the image; bit 1: it holds background (0).
+    """
+    H, W = lab.shape
+    cap = 1024
+    gi = np.empty(cap, dtype=np.int64)
+    gj = np.empty(cap, dtype=np.int64)
+    nlab = np.empty(cap, dtype=np.int64)
+    flags = np.empty(cap, dtype=np.int64)
+    n = 0
+    for i in range(H + 1):
+        inner_row = 0 < i < H
+        for j in range(W + 1):
+            if inner_row and 0 < j < W:
+                a = lab[i - 1, j - 1]
+                b = lab[i - 1, j]
+                c = lab[i, j - 1]
+                d = lab[i, j]
+                if a == b and c == d:
+                    continue  # at most two labels (fast path)
+            else:
+                a, b, c, d = _window(lab, i, j)
+            k = _n_distinct(a, b, c, d)
+            if k < 3:
+                continue
+            if n == cap:
+                cap *= 2
+                gi2 = np.empty(cap, dtype=np.int64)
+                gj2 = np.empty(cap, dtype=np.int64)
+                nl2 = np.empty(cap, dtype=np.int64)
+                fl2 = np.empty(cap, dtype=np.int64)
+                gi2[:n] = gi[:n]
+                gj2[:n] = gj[:n]
+                nl2[:n] = nlab[:n]
+                fl2[:n] = flags[:n]
+                gi, gj, nlab, flags = gi2, gj2, nl2, fl2
+            f = 0
+            if a < 0 or b < 0 or c < 0 or d < 0:
+                f |= 1
+            if a == 0 or b == 0 or c == 0 or d == 0:
+                f |= 2
+            gi[n] = i
+            gj[n] = j
+            nlab[n] = k
+            flags[n] = f
+            n += 1
+    return gi[:n].copy(), gj[:n].copy(), nlab[:n].copy(), flags[:n].copy()
+
+
+# ----------------------------------------------------------------------------- tracing
+
+
+@njit(cache=True)
+def _lookup(keys, key):
+    """Index of ``key`` in the sorted array ``keys``, or -1."""
+    lo = 0
+    hi = keys.shape[0] - 1
+    while lo <= hi:
+        mid = (lo + hi) >> 1
+        v = keys[mid]
+        if v == key:
+            return mid
+        if v < key:
+            lo = mid + 1
+        else:
+            hi = mid - 1
+    return -1
+
+
+@njit(cache=True)
+def _checker_partner(tl, tr, d_in):
+    """Outgoing crack paired with incoming crack ``d_in`` at a checkerboard grid point.
+
+    The window is ``TL = BR = tl`` and ``TR = BL = tr``. The diagonal holding the smaller label
+    is kept connected, so the cracks pair around the two pixels of the other label: around TR
+    (up-right) and BL (down-left) if ``tl < tr``, else around TL (up-left) and BR (down-right).
+    The rule does not depend on the direction of travel, so a path traced from either end is
+    the same.
+    """
+    if tl < tr:
+        return (1, 0, 3, 2)[d_in]
+    return (3, 2, 1, 0)[d_in]
+
+
+@njit(cache=True)
+def trace_edges(lab, gi, gj):
+    """Follow every cell-cell crack path from one vertex grid point to the next.
+
+    Parameters
+    ----------
+    lab : (H, W) int64, filled label image
+    gi, gj : (V,) int64, vertex grid points from :func:`find_corners` (raster order)
+
+    Returns
+    -------
+    ev : (E, 2) int64
+        Start and end vertex index of each path (every path is reported once).
+    ecell : (E, 2) int64
+        The two cells on either side, smaller id first.
+    nsteps : (E,) int64
+        Number of cracks (unit pixel sides) of the path.
+    nturns : (E,) int64
+        Number of direction changes along the path.
+    sums : (E, 5) float64
+        ``sum dx, sum dy, sum dx^2, sum dx dy, sum dy^2`` of the crack midpoints relative to
+        the start vertex (for a least-squares line through the boundary).
+    """
+    H, W = lab.shape
+    nv = gi.shape[0]
+    keys = gi * (W + 1) + gj
+    cap = 2 * nv + 16
+    ev = np.empty((cap, 2), dtype=np.int64)
+    ecell = np.empty((cap, 2), dtype=np.int64)
+    nsteps = np.empty(cap, dtype=np.int64)
+    nturns = np.empty(cap, dtype=np.int64)
+    sums = np.empty((cap, 5), dtype=np.float64)
+    max_steps = 2 * (H + 1) * (W + 1) + 8
+    ne = 0
+    for v in range(nv):
+        i0 = gi[v]
+        j0 = gj[v]
+        tl, tr, bl, br = _window(lab, i0, j0)
+        for d0 in range(4):
+            p, q = _crack(tl, tr, bl, br, d0)
+            if p <= 0 or q <= 0 or p == q:
+                continue
+            i = i0
+            j = j0
+            d = d0
+            steps = 0
+            turns = 0
+            sx = 0.0
+            sy = 0.0
+            sxx = 0.0
+            sxy = 0.0
+            syy = 0.0
+            end = -1
+            while steps < max_steps:
+                # midpoint of the crack from (i, j) in direction d, relative to the start
+                mx = (j - j0) + 0.5 * _DJ[d]
+                my = -((i - i0) + 0.5 * _DI[d])
+                sx += mx
+                sy += my
+                sxx += mx * mx
+                sxy += mx * my
+                syy += my * my
+                steps += 1
+                i += _DI[d]
+                j += _DJ[d]
+                a, b, c, e = _window(lab, i, j)
+                if _n_distinct(a, b, c, e) >= 3:
+                    end = _lookup(keys, i * (W + 1) + j)
+                    break
+                d_in = (d + 2) % 4  # the crack we arrived along, seen from here
+                nd = -1
+                ncr = 0
+                for dd in range(4):
+                    if dd == d_in:
+                        continue
+                    x, y = _crack(a, b, c, e, dd)
+                    if x != y:
+                        ncr += 1
+                        nd = dd
+                if ncr == 3:
+                    nd = _checker_partner(a, b, d_in)
+                if nd < 0:  # cannot happen in a valid window; stop safely
+                    break
+                if nd != d:
+                    turns += 1
+                d = nd
+            if end < 0:
+                continue
+            d_back = (d + 2) % 4
+            if v * 4 + d0 > end * 4 + d_back:
+                continue  # the same path is reported from its other end
+            ev[ne, 0] = v
+            ev[ne, 1] = end
+            if p < q:
+                ecell[ne, 0] = p
+                ecell[ne, 1] = q
+            else:
+                ecell[ne, 0] = q
+                ecell[ne, 1] = p
+            nsteps[ne] = steps
+            nturns[ne] = turns
+            sums[ne, 0] = sx
+            sums[ne, 1] = sy
+            sums[ne, 2] = sxx
+            sums[ne, 3] = sxy
+            sums[ne, 4] = syy
+            ne += 1
+            if ne == cap:  # cannot happen (each vertex has at most 4 cracks)
+                return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), \
+                    nturns[:ne].copy(), sums[:ne].copy()
+    return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), nturns[:ne].copy(), \
+        sums[:ne].copy()
+
+
+# ----------------------------------------------------------------------------- merging
+
+
+@njit(cache=True)
+def union_find(n, a, b):
+    """Connected components of ``n`` nodes joined by the pairs ``(a[k], b[k])``.
+
+    Returns
+    -------
+    root : (n,) int64
+        Component id of each node, ``0 .. n_components - 1``, numbered in order of the
+        smallest node of each component.
+    """
+    parent = np.arange(n)
+    for k in range(a.shape[0]):
+        x = a[k]
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        y = b[k]
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        if x != y:
+            if x < y:
+                parent[y] = x
+            else:
+                parent[x] = y
+    comp = np.empty(n, dtype=np.int64)
+    nc = 0
+    for x in range(n):
+        y = x
+        while parent[y] != y:
+            y = parent[y]
+        if y == x:
+            comp[x] = nc
+            nc += 1
+        else:
+            comp[x] = comp[y]
+    return comp

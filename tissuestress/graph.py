@@ -1,0 +1,500 @@
+"""Label images to junction graphs: vertices, cell-cell edges and the edge table.
+
+The front end of tissuestress. :func:`extract` turns ONE 2-D label frame into a
+:class:`JunctionGraph`; :func:`edge_table` runs it over a movie and returns the edge table of
+``docs/data_model.md``.
+
+Coordinates
+-----------
+Pixel ``(r, c)`` is centred at ``x = c``, ``y = -r`` (x = column, y points up, PHYSICS.md
+"Image-side definitions"), so pixel corners sit at half-integers. Angles are degrees in
+``[0, 180)``, counter-clockwise from +x.
+
+Method
+------
+1. **Boundary lines.** 0-valued pixels are either *background* or *boundary line*. A 0-pixel
+   is background when it lies in the morphological opening of the 0-set by a
+   ``(2 w + 1)``-pixel square, ``w = max_line_width`` (default 3): it belongs to a 0-region
+   that is at least ``2 w + 1`` pixels wide somewhere. Every other 0-pixel is a line pixel
+   (lines 1 to ``w`` pixels wide, 4- or 8-connected, including skeleton-derived lines) and is
+   given to a neighbouring cell by rounds of propagation from the cells (most frequent label
+   among the already-assigned 4-neighbours, else diagonal neighbours; ties between the two
+   sides of a symmetric line are broken by a pixel hash, so the filled boundary runs along the
+   middle of the line on average, without a systematic half-pixel shift). The corner test
+   below then "looks through" the lines. Touching-label images (no 0-pixels) skip this step.
+2. **Vertices (corner test).** A pixel corner (grid point) is a vertex when its 2x2 window
+   holds three or more distinct labels, counting background (0) and the outside of the image
+   as labels. This puts vertices on half-integer positions without skeletonising.
+3. **Edges.** From every vertex, each crack (pixel side) that separates two different cells is
+   followed through grid points holding only those two labels until the next vertex: that
+   path is one edge, shared by exactly two cells; two cells sharing several junctions give
+   several edges. Diagonal (checkerboard) grid points are resolved by keeping the smaller
+   label's diagonal connected. Closed boundaries without a vertex (a cell enclosed by one
+   other cell) are not edges.
+4. **Refinement (optional, default on).** A total-least-squares line is fitted to the crack
+   midpoints of every edge (the boundary samples between its two cells); each vertex moves to
+   the point minimising the sample-weighted squared distances to the lines of its incident
+   edges (at least two lines with at least three samples each; a weak pull to the corner
+   position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected).
+   The sums for the fits are gathered while tracing, so refinement costs almost nothing.
+5. **Merging.** Edges whose chord (after refinement) is at most ``merge_distance`` are
+   contracted: their end vertices become one vertex (refined again from all its remaining
+   edges, or at the mean corner position without refinement), counted in ``n_merged``. A
+   pixelated 4-fold vertex is usually two 3-label corners one crack apart; refinement puts
+   both on nearly the same point, so the default 0.5 px merges it while a true 1-px edge
+   survives. Without refinement the default is 1 px (every one-crack edge). A 2x2 window
+   with four labels is a 4-fold vertex directly.
+
+Flags: an edge touches the *border* when an end vertex's window reaches outside the image, the
+*background* when it holds a background pixel; ``interior`` is neither. A path has only its
+two cells along its interior, so end vertices decide.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["JunctionGraph", "extract", "edge_table", "to_table", "TABLE_COLUMNS"]
+
+TABLE_COLUMNS = (
+    "frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle", "interior",
+    "border", "background", "v0", "v1", "contour_length",
+)
+
+#: Mean over uniformly distributed orientations of (crack-midpoint polyline length / true
+#: length) for a digital straight line, 4/pi * (sin 45deg + (sqrt 2 - 1)(1 - cos 45deg)).
+_CONTOUR_BIAS = 4.0 / np.pi * (np.sqrt(0.5) + (np.sqrt(2.0) - 1.0) * (1.0 - np.sqrt(0.5)))
+
+
+@dataclass(frozen=True, eq=False)
+class JunctionGraph:
+    """The junction graph of one label frame (see the module docstring for the method).
+
+    Attributes
+    ----------
+    vertices : (V, 2) float64
+        Vertex positions ``(x, y)`` in pixels, x = column, y = -row.
+    vertex_degree : (V,) int64
+        Number of incident edges (3 at an ordinary interior vertex, 4 at a four-fold one;
+        1 or 2 where cells meet the background or the image border).
+    vertex_border, vertex_background : (V,) bool
+        The vertex touches the image border / a background region.
+    edges : (E, 2) int64
+        End-vertex indices of each edge, ``v0 < v1``.
+    edge_cells : (E, 2) int64
+        Label ids of the two cells sharing the edge, ``cell_i < cell_j``.
+    border, background, interior : (E,) bool
+        Edge touches the image border / a background region / neither.
+    contour_length : (E,) float64
+        Length of the pixel boundary path in pixels, staircase-corrected (the crack-midpoint
+        polyline divided by its orientation-averaged bias 1.0548; the residual error of a
+        straight edge is between -5.2 % and +2.6 % depending on its angle).
+    n_cells : int
+        Distinct positive labels in the frame (cells cut by the border included).
+    n_merged : int
+        Vertices made by merging two or more pixel-corner vertices (4-fold vertices and
+        vertex clusters joined by edges no longer than ``merge_distance``).
+    n_line_pixels, n_background_pixels : int
+        0-valued pixels assigned to cells as boundary lines / kept as background.
+    refined : bool
+        Whether sub-pixel refinement was applied.
+    message : str
+        Why the graph is empty ('' when it is not).
+    """
+
+    vertices: np.ndarray
+    vertex_degree: np.ndarray
+    vertex_border: np.ndarray
+    vertex_background: np.ndarray
+    edges: np.ndarray
+    edge_cells: np.ndarray
+    border: np.ndarray
+    background: np.ndarray
+    interior: np.ndarray
+    contour_length: np.ndarray
+    n_cells: int
+    n_merged: int
+    n_line_pixels: int = 0
+    n_background_pixels: int = 0
+    refined: bool = False
+    message: str = ""
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices V."""
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        """Number of edges E."""
+        return int(self.edges.shape[0])
+
+    @property
+    def length(self) -> np.ndarray:
+        """(E,) float64 chord length ``|v1 - v0|`` in pixels."""
+        d = self.vertices[self.edges[:, 1]] - self.vertices[self.edges[:, 0]]
+        return np.hypot(d[:, 0], d[:, 1])
+
+    @property
+    def angle(self) -> np.ndarray:
+        """(E,) float64 edge orientation in degrees, ``[0, 180)``, CCW from +x, y up."""
+        d = self.vertices[self.edges[:, 1]] - self.vertices[self.edges[:, 0]]
+        return _angle_deg(d[:, 0], d[:, 1])
+
+    def table(self, frame: int = 0, pixel_size: float = 1.0):
+        """This graph's rows of the edge table; see :func:`to_table`."""
+        return to_table(self, frame=frame, pixel_size=pixel_size)
+
+
+def _angle_deg(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    a = np.degrees(np.arctan2(dy, dx)) % 180.0
+    return np.where(a >= 180.0, a - 180.0, a)
+
+
+def _empty_graph(n_cells: int, message: str, n_line: int = 0, n_bg: int = 0) -> JunctionGraph:
+    z = np.zeros(0, dtype=bool)
+    return JunctionGraph(
+        vertices=np.zeros((0, 2)), vertex_degree=np.zeros(0, np.int64), vertex_border=z,
+        vertex_background=z, edges=np.zeros((0, 2), np.int64),
+        edge_cells=np.zeros((0, 2), np.int64), border=z, background=z, interior=z,
+        contour_length=np.zeros(0), n_cells=n_cells, n_merged=0, n_line_pixels=n_line,
+        n_background_pixels=n_bg, refined=False, message=message,
+    )
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _as_label_frame(frame) -> np.ndarray:
+    """Validate one label frame and return it as C-contiguous int64."""
+    arr = np.asarray(frame)
+    if arr.dtype == object:
+        raise ValueError("extract: an object array is not a label image")
+    if arr.ndim == 3:
+        raise ValueError(
+            f"extract takes one 2-D label frame, got shape {arr.shape}; use edge_table for movies"
+        )
+    if arr.ndim != 2:
+        raise ValueError(f"extract takes one 2-D label frame, got shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"extract: the frame holds no pixels (shape {arr.shape})")
+    if arr.dtype == bool:
+        return np.ascontiguousarray(arr, dtype=np.int64)
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.isfinite(arr).all():
+            raise ValueError("extract: the frame contains NaN or infinite values")
+        if not np.all(arr == np.round(arr)):
+            raise ValueError("extract: float frame with non-integer values is not a label image")
+    elif not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"extract: unsupported dtype {arr.dtype}; expected integer labels")
+    if arr.dtype == np.uint64 and arr.max() > np.iinfo(np.int64).max:
+        raise ValueError("extract: label ids above 2**63 - 1 are not supported")
+    out = np.ascontiguousarray(arr, dtype=np.int64)
+    return out
+
+
+def _count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
+    from . import _graph_kernels as K
+
+    if hi <= 0:
+        return 0
+    if hi <= 8 * lab.size + 1024:
+        return int(K.count_present(lab, hi))
+    u = np.unique(lab)
+    return int((u > 0).sum())
+
+
+# ----------------------------------------------------------------------------- extract
+
+
+def extract(
+    frame,
+    *,
+    refine: bool = True,
+    merge_distance: float | None = None,
+    min_cells: int = 3,
+    max_line_width: int = 3,
+    max_shift: float = 2.0,
+) -> JunctionGraph:
+    """Junction graph of one 2-D label frame.
+
+    Parameters
+    ----------
+    frame : (H, W) array of int (or bool, or integer-valued float)
+        Cell labels ``> 0``; ``0`` is background or a boundary line between cells. Label ids
+        need not be consecutive (uint32 and int64 ids are fine).
+    refine : bool
+        Move vertices to the least-squares intersection of lines fitted to the boundary
+        pixels of their edges (sub-pixel accuracy; see module docstring, step 5).
+    merge_distance : float or None
+        Edges whose chord is no longer than this, in pixels, are contracted and their end
+        vertices merged (4-fold vertices, vertex clusters). The chord is measured after
+        refinement when ``refine`` is on. ``None``: 0.5 px with refinement (a pixelated 4-fold
+        vertex, two 3-label corners one crack apart, refines to nearly one point, while a true
+        1-px edge keeps its length), 1 px without (every one-crack edge is contracted).
+        ``0`` merges only coincident vertices.
+    min_cells : int
+        Frames with fewer distinct cells give an empty graph and a ``message``.
+    max_line_width : int
+        Widest 0-valued boundary line, in pixels; wider 0-regions are background.
+    max_shift : float
+        Largest accepted refinement move of a vertex, in pixels.
+
+    Returns
+    -------
+    JunctionGraph
+
+    Raises
+    ------
+    ValueError
+        A 3-D array ("use edge_table for movies"), negative labels, NaN, non-integer floats,
+        or invalid parameters.
+    """
+    from . import _graph_kernels as K
+
+    lab = _as_label_frame(frame)
+    if merge_distance is not None and not (np.isfinite(merge_distance) and merge_distance >= 0):
+        raise ValueError(f"merge_distance must be a finite number >= 0, got {merge_distance}")
+    if int(max_line_width) != max_line_width or max_line_width < 0:
+        raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
+    if not max_shift > 0:
+        raise ValueError(f"max_shift must be > 0, got {max_shift}")
+    lo, hi = (int(v) for v in K.label_range(lab))
+    if lo < 0:
+        raise ValueError(f"extract: negative labels (min {lo}); labels must be >= 0")
+    n_cells = _count_cells(lab, lo, hi)
+    if n_cells == 0:
+        return _empty_graph(0, "no cells: every pixel is 0")
+    if n_cells < min_cells:
+        return _empty_graph(n_cells, f"{n_cells} cell(s), fewer than min_cells={min_cells}")
+
+    n_line = n_bg = 0
+    if lo == 0:
+        lab, n_line, n_bg = K.fill_lines(lab, int(max_line_width))
+        n_line, n_bg = int(n_line), int(n_bg)
+    gi, gj, _nlab, flags = K.find_corners(lab)
+    if gi.size == 0:
+        return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
+                            n_line, n_bg)
+    ev, ecell, nsteps, nturns, sums = K.trace_edges(lab, gi, gj)
+    raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
+
+    keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
+    ev, ecell, nsteps, nturns, sums = ev[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep]
+    ref = raw[ev[:, 0]]  # origin of the sums of each edge
+
+    # --- refine, then merge vertices joined by very short edges, then refine the merged ones
+    if merge_distance is None:
+        merge_distance = 0.5 if refine else 1.0
+    pos1 = _refine(raw, ev, nsteps, sums, ref, max_shift) if refine else raw
+    d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
+    short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
+    nv_raw = raw.shape[0]
+    comp = K.union_find(nv_raw, ev[short, 0].copy(), ev[short, 1].copy())
+    nc = int(comp.max()) + 1
+    size = np.bincount(comp, minlength=nc)
+    if nc == nv_raw:
+        pos = pos1.copy()
+    else:
+        pos = np.column_stack([
+            np.bincount(comp, raw[:, 0], nc), np.bincount(comp, raw[:, 1], nc)
+        ]) / size[:, None]
+    vb = np.bincount(comp, (flags & 1).astype(float), nc) > 0
+    vg = np.bincount(comp, (flags & 2).astype(float), nc) > 0
+    e = comp[ev]
+    keep = e[:, 0] != e[:, 1]
+    e, ecell, nsteps, nturns, sums, ref = (
+        e[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep], ref[keep]
+    )
+    if refine and nc < nv_raw:
+        pos = _refine(pos, e, nsteps, sums, ref, max_shift)
+    # drop vertices without any cell-cell edge and renumber
+    used = np.zeros(nc, dtype=bool)
+    used[e.ravel()] = True
+    n_merged = int(((size >= 2) & used).sum())
+    new_id = np.cumsum(used) - 1
+    e = new_id[e]
+    pos, vb, vg = pos[used], vb[used], vg[used]
+    if e.shape[0] == 0:
+        return _empty_graph(n_cells, "no cell-cell edge between two vertices", n_line, n_bg)
+    swap = e[:, 0] > e[:, 1]
+    e[swap] = e[swap][:, ::-1]
+    degree = np.bincount(e.ravel(), minlength=pos.shape[0]).astype(np.int64)
+    refined = bool(refine)
+
+    border = vb[e[:, 0]] | vb[e[:, 1]]
+    background = vg[e[:, 0]] | vg[e[:, 1]]
+    contour = (nsteps - nturns * (1.0 - np.sqrt(0.5))) / _CONTOUR_BIAS
+    return JunctionGraph(
+        vertices=pos, vertex_degree=degree, vertex_border=vb, vertex_background=vg,
+        edges=np.ascontiguousarray(e, dtype=np.int64), edge_cells=ecell, border=border,
+        background=background, interior=~(border | background), contour_length=contour,
+        n_cells=n_cells, n_merged=n_merged, n_line_pixels=n_line, n_background_pixels=n_bg,
+        refined=refined, message="",
+    )
+
+
+def _edge_lines(nsteps, sums, ref, min_samples=3):
+    """Total-least-squares line of each edge's crack midpoints.
+
+    Returns unit normals (E, 2), offsets c (E,) with ``n . p = c`` on the line, and a validity
+    mask (at least ``min_samples`` samples).
+    """
+    n = nsteps.astype(np.float64)
+    mx = sums[:, 0] / n
+    my = sums[:, 1] / n
+    cxx = sums[:, 2] / n - mx * mx
+    cxy = sums[:, 3] / n - mx * my
+    cyy = sums[:, 4] / n - my * my
+    theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the major axis
+    normal = np.column_stack([-np.sin(theta), np.cos(theta)])
+    cx = ref[:, 0] + mx
+    cy = ref[:, 1] + my
+    offset = normal[:, 0] * cx + normal[:, 1] * cy
+    ok = nsteps >= min_samples
+    return normal, offset, ok
+
+
+def _refine(pos, e, nsteps, sums, ref, max_shift, reg=0.1):
+    """Least-squares intersection of the incident edge lines at every vertex.
+
+    Minimises ``sum_k w_k (n_k . p - c_k)^2 + reg |p - p_corner|^2`` with ``w_k`` the number of
+    boundary samples of edge k (the variance of a fitted line's position at its end falls like
+    1 / samples).
+    """
+    normal, offset, ok = _edge_lines(nsteps, sums, ref)
+    w = nsteps.astype(np.float64) * ok
+    nv = pos.shape[0]
+    a = np.concatenate([e[:, 0], e[:, 1]])
+    ww = np.concatenate([w, w])
+    nx = np.concatenate([normal[:, 0], normal[:, 0]])
+    ny = np.concatenate([normal[:, 1], normal[:, 1]])
+    c = np.concatenate([offset, offset])
+    axx = np.bincount(a, ww * nx * nx, nv) + reg
+    axy = np.bincount(a, ww * nx * ny, nv)
+    ayy = np.bincount(a, ww * ny * ny, nv) + reg
+    bx = np.bincount(a, ww * nx * c, nv) + reg * pos[:, 0]
+    by = np.bincount(a, ww * ny * c, nv) + reg * pos[:, 1]
+    nlines = np.bincount(a, (ww > 0).astype(float), nv)
+    det = axx * ayy - axy * axy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = (ayy * bx - axy * by) / det
+        py = (axx * by - axy * bx) / det
+    shift = np.hypot(px - pos[:, 0], py - pos[:, 1])
+    good = (nlines >= 2) & np.isfinite(px) & np.isfinite(py) & (shift <= max_shift)
+    out = pos.copy()
+    out[good, 0] = px[good]
+    out[good, 1] = py[good]
+    return out
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def to_table(graph: JunctionGraph, frame: int = 0, pixel_size: float = 1.0):
+    """Edge-table rows (docs/data_model.md) of one graph.
+
+    Parameters
+    ----------
+    graph : JunctionGraph
+    frame : int
+        Value of the ``frame`` column.
+    pixel_size : float
+        Physical size of a pixel; coordinates, ``length`` and ``contour_length`` are
+        multiplied by it.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`TABLE_COLUMNS`: ``frame, cell_i, cell_j, x0, y0, x1, y1, length,
+        angle, interior, border, background, v0, v1, contour_length``.
+    """
+    import pandas as pd
+
+    v = graph.vertices * pixel_size
+    e = graph.edges
+    p0 = v[e[:, 0]]
+    p1 = v[e[:, 1]]
+    dx = p1[:, 0] - p0[:, 0]
+    dy = p1[:, 1] - p0[:, 1]
+    n = e.shape[0]
+    return pd.DataFrame({
+        "frame": np.full(n, frame, dtype=np.int64),
+        "cell_i": graph.edge_cells[:, 0].astype(np.int64),
+        "cell_j": graph.edge_cells[:, 1].astype(np.int64),
+        "x0": p0[:, 0], "y0": p0[:, 1], "x1": p1[:, 0], "y1": p1[:, 1],
+        "length": np.hypot(dx, dy),
+        "angle": _angle_deg(dx, dy),
+        "interior": graph.interior.astype(bool),
+        "border": graph.border.astype(bool),
+        "background": graph.background.astype(bool),
+        "v0": e[:, 0].astype(np.int64), "v1": e[:, 1].astype(np.int64),
+        "contour_length": graph.contour_length * pixel_size,
+    }, columns=list(TABLE_COLUMNS))
+
+
+def edge_table(
+    frames,
+    *,
+    pixel_size: float = 1.0,
+    refine: bool = True,
+    progress: bool = False,
+    **extract_kwargs,
+):
+    """Edge table of a label movie: one row per edge per frame.
+
+    Parameters
+    ----------
+    frames : (T, H, W) or (H, W) array, or a sequence of 2-D frames
+        Label frames (a 2-D array is one frame, T = 1).
+    pixel_size : float
+        Physical size of a pixel (e.g. micrometres); coordinates and lengths are multiplied by
+        it. Default 1: pixels.
+    refine : bool
+        Sub-pixel vertex refinement (see :func:`extract`).
+    progress : bool
+        Show a tqdm progress bar over frames.
+    **extract_kwargs
+        Passed to :func:`extract` (``merge_distance``, ``min_cells``, ``max_line_width``,
+        ``max_shift``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``frame, cell_i, cell_j, x0, y0, x1, y1, length, angle, interior, border,
+        background, v0, v1, contour_length`` (docs/data_model.md). Frames whose graph is empty
+        contribute no rows and a ``UserWarning`` saying why.
+    """
+    import pandas as pd
+
+    if not (np.isfinite(pixel_size) and pixel_size > 0):
+        raise ValueError(f"pixel_size must be a finite number > 0, got {pixel_size}")
+    if isinstance(frames, (list, tuple)):
+        seq = frames
+    else:
+        arr = np.asarray(frames)
+        if arr.ndim == 2:
+            arr = arr[None]
+        if arr.ndim != 3:
+            raise ValueError(
+                f"edge_table expects a (T, H, W) movie or one (H, W) frame, got shape {arr.shape}"
+            )
+        seq = arr
+    it = range(len(seq))
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc="junction graph", unit="frame")
+    parts = []
+    for t in it:
+        g = extract(seq[t], refine=refine, **extract_kwargs)
+        if g.n_edges == 0:
+            warnings.warn(f"frame {t}: no edges ({g.message})", UserWarning, stacklevel=2)
+            continue
+        parts.append(to_table(g, frame=t, pixel_size=pixel_size))
+    if not parts:
+        return to_table(_empty_graph(0, ""), frame=0, pixel_size=pixel_size)
+    return pd.concat(parts, ignore_index=True)
