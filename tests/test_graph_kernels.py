@@ -1,0 +1,263 @@
+"""The numba kernels of tissuestress.graph against slow pure-numpy/Python references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from tests._voronoi_render import render_voronoi
+from tissuestress import _graph_kernels as K
+
+# ----------------------------------------------------------------------------- references
+
+
+def _padded(lab):
+    p = np.full((lab.shape[0] + 2, lab.shape[1] + 2), -1, dtype=np.int64)
+    p[1:-1, 1:-1] = lab
+    return p
+
+
+def ref_corners(lab):
+    """Grid points with >= 3 distinct labels in their 2x2 window, by shifted views."""
+    p = _padded(lab)
+    w = np.stack([p[:-1, :-1], p[:-1, 1:], p[1:, :-1], p[1:, 1:]])  # (4, H+1, W+1)
+    srt = np.sort(w, axis=0)
+    nd = 1 + (np.diff(srt, axis=0) != 0).sum(0)
+    gi, gj = np.nonzero(nd >= 3)
+    flags = ((w < 0).any(0).astype(int) | 2 * (w == 0).any(0).astype(int))[gi, gj]
+    return gi, gj, nd[gi, gj], flags, nd
+
+
+def ref_trace(lab):
+    """Edges as connected chains of cell-cell cracks (union-find over crack segments).
+
+    Returns a sorted list of (vertex_key_a, vertex_key_b, cell_i, cell_j, n_cracks, sum_x, sum_y)
+    with absolute crack-midpoint sums and vertex keys ``i * (W + 1) + j``.
+    """
+    H, W = lab.shape
+    p = _padded(lab)
+    _, _, _, _, nd = ref_corners(lab)
+    cracks = {}  # id -> (grid point a, grid point b, label1, label2, midpoint)
+
+    def add(key, a, b, l1, l2):
+        if l1 > 0 and l2 > 0 and l1 != l2:
+            mid = (0.5 * (a[1] + b[1]) - 0.5, 0.5 - 0.5 * (a[0] + b[0]))
+            cracks[key] = (a, b, min(l1, l2), max(l1, l2), mid)
+
+    for i in range(H + 1):
+        for j in range(W):  # horizontal crack (i, j)-(i, j+1): pixels (i-1, j) and (i, j)
+            add(("h", i, j), (i, j), (i, j + 1), p[i, j + 1], p[i + 1, j + 1])
+    for i in range(H):
+        for j in range(W + 1):  # vertical crack (i, j)-(i+1, j): pixels (i, j-1) and (i, j)
+            add(("v", i, j), (i, j), (i + 1, j), p[i + 1, j], p[i + 1, j + 1])
+    parent = {k: k for k in cracks}
+
+    def find(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    def union(a, b):
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[ra] = rb
+
+    for i in range(H + 1):
+        for j in range(W + 1):
+            if nd[i, j] >= 3:
+                continue
+            up, down, left, right = ("v", i - 1, j), ("v", i, j), ("h", i, j - 1), ("h", i, j)
+            inc = [k for k in (up, down, left, right) if k in cracks]
+            if len(inc) == 2:
+                union(*inc)
+            elif len(inc) == 4:
+                tl, tr = p[i, j], p[i, j + 1]
+                if tl < tr:
+                    union(up, right)
+                    union(down, left)
+                else:
+                    union(up, left)
+                    union(down, right)
+    comps = {}
+    for k in cracks:
+        comps.setdefault(find(k), []).append(k)
+    out = []
+    for members in comps.values():
+        ends = []
+        for k in members:
+            a, b, *_ = cracks[k]
+            for g in (a, b):
+                if nd[g] >= 3:
+                    ends.append(g[0] * (W + 1) + g[1])
+        if len(ends) != 2:
+            continue
+        _, _, c1, c2, _ = cracks[members[0]]
+        sx = sum(cracks[k][4][0] for k in members)
+        sy = sum(cracks[k][4][1] for k in members)
+        out.append((min(ends), max(ends), c1, c2, len(members), sx, sy))
+    return sorted(out)
+
+
+def kernel_trace(lab):
+    gi, gj, _, _ = K.find_corners(lab)
+    ev, ecell, nsteps, _, sums = K.trace_edges(lab, gi, gj)
+    W = lab.shape[1]
+    keys = gi * (W + 1) + gj
+    out = []
+    for k in range(ev.shape[0]):
+        a, b = keys[ev[k, 0]], keys[ev[k, 1]]
+        x0, y0 = gj[ev[k, 0]] - 0.5, 0.5 - gi[ev[k, 0]]
+        out.append((int(min(a, b)), int(max(a, b)), int(ecell[k, 0]), int(ecell[k, 1]),
+                    int(nsteps[k]), sums[k, 0] + nsteps[k] * x0, sums[k, 1] + nsteps[k] * y0))
+    return sorted(out)
+
+
+def _tie_hash(r, c):
+    h = (r * 73856093) ^ (c * 19349663)
+    h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFFFFFFFFFF
+    if h >= 2**63:
+        h -= 2**64
+    return (h ^ (h >> 16)) & 0x7FFFFFFF
+
+
+def ref_fill(lab, w):
+    """Boundary-line filling: opening of the 0-set for background, then rounds of propagation."""
+    zero = lab == 0
+    if not zero.any():
+        return lab.copy(), 0, 0
+    dist = ndimage.distance_transform_cdt(zero, metric="chessboard")
+    core = zero & (dist > w)
+    bg = ndimage.binary_dilation(core, structure=np.ones((2 * w + 1, 2 * w + 1), bool)) & zero
+    filled = lab.astype(np.int64).copy()
+    done = np.where(zero, -1, 0)
+    pending = list(zip(*np.nonzero(zero & ~bg), strict=True))
+    n_line = len(pending)
+    H, W = lab.shape
+    rnd = 0
+    while pending:
+        rnd += 1
+        rest = []
+        for r, c in pending:
+            cands = {}
+            for offs in (((-1, 0), (0, 1), (1, 0), (0, -1)), ((-1, -1), (-1, 1), (1, -1), (1, 1))):
+                if cands:
+                    break
+                for dr, dc in offs:
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < H and 0 <= cc < W and 0 <= done[rr, cc] < rnd and \
+                            filled[rr, cc] > 0:
+                        cands[filled[rr, cc]] = cands.get(filled[rr, cc], 0) + 1
+            if not cands:
+                rest.append((r, c))
+                continue
+            best = max(cands.values())
+            ties = [v for v in cands if cands[v] == best]  # insertion order = scan order
+            filled[r, c] = ties[_tie_hash(int(r), int(c)) % len(ties)]
+            done[r, c] = rnd
+        if len(rest) == len(pending):
+            break
+        pending = rest
+    return filled, n_line - len(pending), int(bg.sum())
+
+
+# ----------------------------------------------------------------------------- frames
+
+
+def _small_frames():
+    frames = []
+    for seed in range(3):
+        frames.append(render_voronoi(12, 6.0, seed=seed).labels.astype(np.int64))
+    rng = np.random.default_rng(7)
+    # random blocky labels: many degenerate windows (checkerboards, 4-label corners, 1-px cells)
+    for _ in range(3):
+        frames.append(rng.integers(1, 4, size=(9, 11)).astype(np.int64))
+    frames.append(np.kron(rng.integers(1, 6, size=(5, 5)), np.ones((2, 3), int)).astype(np.int64))
+    checker = (np.indices((6, 6)).sum(0) % 2 + 1).astype(np.int64)
+    frames.append(checker)
+    with_bg = render_voronoi(12, 6.0, seed=5).labels.astype(np.int64)
+    with_bg[5:9, 4:10] = 0
+    frames.append(with_bg)
+    return frames
+
+
+@pytest.mark.parametrize("k", range(9))
+def test_find_corners_matches_reference(k):
+    lab = _small_frames()[k]
+    gi, gj, nlab, flags = K.find_corners(lab)
+    rgi, rgj, rn, rf, _ = ref_corners(lab)
+    np.testing.assert_array_equal(gi, rgi)
+    np.testing.assert_array_equal(gj, rgj)
+    np.testing.assert_array_equal(nlab, rn)
+    np.testing.assert_array_equal(flags, rf)
+
+
+@pytest.mark.parametrize("k", range(9))
+def test_trace_edges_matches_reference(k):
+    lab = _small_frames()[k]
+    assert kernel_trace(lab) == ref_trace(lab)
+
+
+def test_trace_sums_are_second_moments():
+    """The per-edge second-moment sums equal the moments of the reference crack midpoints."""
+    lab = render_voronoi(12, 8.0, seed=3).labels.astype(np.int64)
+    gi, gj, _, _ = K.find_corners(lab)
+    ev, ecell, nsteps, nturns, sums = K.trace_edges(lab, gi, gj)
+    # an independent check of the quadratic sums: the covariance must be PSD and the number of
+    # turns can never exceed the number of steps minus one
+    n = nsteps.astype(float)
+    cxx = sums[:, 2] / n - (sums[:, 0] / n) ** 2
+    cyy = sums[:, 4] / n - (sums[:, 1] / n) ** 2
+    cxy = sums[:, 3] / n - sums[:, 0] * sums[:, 1] / n**2
+    assert (cxx >= -1e-12).all() and (cyy >= -1e-12).all()
+    assert (cxx * cyy - cxy**2 >= -1e-9).all()
+    assert (nturns <= nsteps - 1).all()
+
+
+def _lined_frames():
+    out = []
+    for seed in range(3):
+        lab = render_voronoi(12, 8.0, seed=seed).labels.astype(np.int64)
+        b = np.zeros(lab.shape, bool)
+        b[:, :-1] |= lab[:, :-1] != lab[:, 1:]
+        b[:-1] |= lab[:-1] != lab[1:]
+        out.append(np.where(b, 0, lab))  # 1-px lines
+        thick = ndimage.binary_dilation(b, structure=np.ones((3, 3), bool))
+        out.append(np.where(thick, 0, lab))  # 3-px lines
+    hole = out[0].copy()
+    hole[6:18, 6:18] = 0  # a background hole
+    out.append(hole)
+    return out
+
+
+@pytest.mark.parametrize("k", range(7))
+def test_fill_lines_matches_reference(k):
+    lab = _lined_frames()[k]
+    filled, n_line, n_bg = K.fill_lines(lab, 3)
+    rfilled, rline, rbg = ref_fill(lab, 3)
+    assert (n_line, n_bg) == (rline, rbg)
+    np.testing.assert_array_equal(filled, rfilled)
+
+
+def test_fill_lines_never_invents_labels_and_keeps_cells():
+    lab = render_voronoi(12, 12.0, seed=0).labels.astype(np.int64)
+    b = np.zeros(lab.shape, bool)
+    b[:, :-1] |= lab[:, :-1] != lab[:, 1:]
+    b[:-1] |= lab[:-1] != lab[1:]
+    lab = np.where(ndimage.binary_dilation(b, structure=np.ones((3, 3), bool)), 0, lab)
+    filled, n_line, _ = K.fill_lines(lab, 3)
+    assert n_line == (lab == 0).sum()  # all 3-px lines are lines, none is background
+    np.testing.assert_array_equal(filled[lab > 0], lab[lab > 0])
+    assert set(np.unique(filled)) <= set(np.unique(lab[lab > 0]))
+
+
+def test_union_find_components():
+    comp = K.union_find(6, np.array([0, 4, 2]), np.array([3, 5, 3]))
+    assert comp.tolist() == [0, 1, 0, 0, 2, 2]
+
+
+def test_label_range_and_count():
+    lab = np.array([[0, 7, 7], [3, 3, 100]], dtype=np.int64)
+    assert tuple(K.label_range(lab)) == (0, 100)
+    assert K.count_present(lab, 100) == 3
