@@ -1,0 +1,336 @@
+"""Tests of tissuestress.inference: R map, l*, ω*, C*, bootstrap, stress checks, calibrations."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tissuestress import edges as E
+from tissuestress import inference as I
+
+
+def table(frames, lengths, angles, interior=None):
+    n = len(frames)
+    return pd.DataFrame({
+        "frame": np.asarray(frames, np.int64), "cell_i": np.zeros(n, np.int64),
+        "cell_j": np.ones(n, np.int64), "x0": 0.0, "y0": 0.0, "x1": 0.0, "y1": 0.0,
+        "length": np.asarray(lengths, float), "angle": np.asarray(angles, float),
+        "interior": np.ones(n, bool) if interior is None else np.asarray(interior, bool),
+    })
+
+
+def two_population_movie(k, N=50, a=0.3, b=1.5):
+    """Frame t: k[t] short edges (length a, at 135°) and N - k[t] long ones (b, at 45°).
+
+    Known answer: C(l, t) = F(ω, t) = k[t]/N for a/mean_t <= l < b/mean_t and ω within 18° of
+    135°, so R_{C,F} = 1 there.
+    """
+    fr, L, A = [], [], []
+    for t, kt in enumerate(k):
+        fr += [t] * N
+        L += [a] * kt + [b] * (N - kt)
+        A += [135.0] * kt + [45.0] * (N - kt)
+    return table(fr, L, A)
+
+
+def synthetic_movie(T=40, E_per=400, seed=0, noise=0.05):
+    """Random edges whose short, ~135°-oriented population grows with a known stress σ(t)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(T)
+    sigma = np.sin(2 * np.pi * t / T * 1.5) + noise * rng.standard_normal(T)
+    p = 0.1 + 0.3 * (sigma - sigma.min()) / np.ptp(sigma)
+    fr, L, A = [], [], []
+    for i in range(T):
+        short = rng.random(E_per) < p[i]
+        A.append(np.where(short, rng.normal(135, 8, E_per), rng.uniform(0, 180, E_per)) % 180)
+        L.append(np.where(short, rng.uniform(0.05, 0.5, E_per), 1.2 * rng.gamma(8, 1 / 8, E_per)))
+        fr.append(np.full(E_per, i))
+    return table(np.concatenate(fr), np.concatenate(L), np.concatenate(A)), sigma
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", I.InferenceWarning)
+        yield
+
+
+# ----------------------------------------------------------------------- correlation_map
+
+
+def test_correlation_map_matches_numpy_corrcoef(rng):
+    C = rng.random((23, 7))
+    F = rng.random((23, 5)) + C[:, :5] * 0.5
+    R = I.correlation_map(C, F)
+    ref = np.corrcoef(C.T, F.T)[:7, 7:]
+    np.testing.assert_allclose(R, ref, atol=1e-12)
+
+
+def test_correlation_map_constant_series_is_nan():
+    rng = np.random.default_rng(0)
+    C = rng.random((10, 3))
+    C[:, 1] = 0.7  # constant over frames
+    F = rng.random((10, 2))
+    F[:, 0] = 0.0
+    R = I.correlation_map(C, F)
+    assert np.isnan(R[1]).all() and np.isnan(R[:, 0]).all()
+    assert np.isfinite(R[[0, 2], 1]).all()
+
+
+def test_correlation_map_refuses_short_movies():
+    with pytest.raises(ValueError, match="too short"):
+        I.correlation_map(np.ones((2, 3)), np.ones((2, 3)))
+    with pytest.raises(ValueError, match="frames"):
+        I.correlation_map(np.ones((5, 3)), np.ones((4, 3)))
+
+
+# --------------------------------------------------------------------------- infer
+
+
+def test_infer_known_answer_two_populations():
+    k = [5, 9, 14, 20, 11, 7, 25, 16]
+    res = I.infer(two_population_movie(k), n_boot=50)
+    assert res.r_max == pytest.approx(1.0, abs=1e-12)
+    assert abs(((res.omega_star - 135 + 90) % 180) - 90) <= 18
+    N, a, b = 50, 0.3, 1.5
+    means = np.array([(kt * a + (N - kt) * b) / N for kt in k])
+    lo, hi = (a / means).max(), (b / means).min()
+    assert lo <= res.l_star < hi
+    np.testing.assert_allclose(res.c_star, np.array(k) / N)
+    # every frame resample also has R = 1 somewhere in the plateau
+    assert res.r_max_interval[0] == pytest.approx(1.0, abs=1e-9)
+    assert res.frames["n_edges"].tolist() == [N] * len(k)
+
+
+def test_infer_synthetic_recovers_stress_based_l_star():
+    tab, sigma = synthetic_movie()
+    res = I.infer(tab, stress=sigma, n_boot=100)
+    sc = res.stress["sigma"]
+    assert res.r_max > 0.9 and sc.r_c_max > 0.9 and sc.r_f_max > 0.8
+    assert abs(res.l_star - sc.l_star) <= 0.1
+    assert abs(((sc.omega_star - 135 + 90) % 180) - 90) < 15
+    assert sc.r_sigma_c_star > 0.9
+    assert res.l_star_interval[0] <= res.l_star <= res.l_star_interval[1]
+    lo, hi = res.omega_star_interval
+    assert lo <= res.omega_star <= hi
+    band = res.frames[["c_star_low", "c_star", "c_star_high"]].to_numpy()
+    assert (band[:, 0] <= band[:, 1] + 1e-12).all() and (band[:, 1] <= band[:, 2] + 1e-12).all()
+    # the stress-based curve via the public helper agrees with the one inside infer
+    sc2 = I.stress_correlations(tab, sigma)["sigma"]
+    np.testing.assert_allclose(sc2.r_sigma_c, sc.r_sigma_c, equal_nan=True)
+
+
+def test_stress_alignment_by_frame_and_two_columns():
+    tab, sigma = synthetic_movie(T=20)
+    tab["frame"] += 100
+    st = pd.DataFrame({"frame": np.arange(20)[::-1] + 100, "sigma_xy": sigma[::-1],
+                       "sigma_e_xy": 2 * sigma[::-1] + 1})
+    res = I.infer(tab, stress=st, n_boot=0)
+    a, b = res.stress["sigma_xy"], res.stress["sigma_e_xy"]
+    # an affine transform of σ leaves every correlation unchanged
+    np.testing.assert_allclose(a.r_sigma_c, b.r_sigma_c, equal_nan=True, atol=1e-12)
+    np.testing.assert_allclose(res.frames["sigma_xy"], sigma)
+    with pytest.raises(ValueError, match="values"):
+        I.infer(tab, stress=sigma[:5], n_boot=0)
+
+
+def test_bootstrap_is_reproducible_with_seed():
+    tab, _ = synthetic_movie(T=25, E_per=200)
+    r1 = I.infer(tab, n_boot=60, seed=3)
+    r2 = I.infer(tab, n_boot=60, seed=3)
+    r3 = I.infer(tab, n_boot=60, seed=4)
+    assert r1.l_star_interval == r2.l_star_interval
+    assert r1.r_max_interval == r2.r_max_interval
+    np.testing.assert_array_equal(r1.c_star_interval, r2.c_star_interval)
+    assert not np.array_equal(r1.c_star_interval, r3.c_star_interval)
+
+
+def test_frame_bootstrap_equals_explicit_resampling(rng):
+    C = rng.random((15, 6))
+    F = rng.random((15, 4)) + 0.8 * C[:, :4]
+    il, iw, r = I._boot_frame_maps(C, F, 12, np.random.default_rng(9), chunk=5)
+    picks = np.random.default_rng(9).integers(0, 15, size=(12, 15))
+    for b in range(12):
+        R = np.corrcoef(C[picks[b]].T, F[picks[b]].T)[:6, 6:]
+        k = np.unravel_index(np.nanargmax(R), R.shape)
+        assert (il[b], iw[b]) == k
+        assert r[b] == pytest.approx(R[k], abs=1e-10)
+
+
+def test_edge_bootstrap_matches_binomial_reference():
+    # one frame, n edges: half of length 1, half of length 3, l* = 0.6. A resample with k short
+    # edges has mean (k + 3(n - k))/n; short edges have l <= 0.6 iff k <= 2n/3, long ones never.
+    n = 30
+    tab = table([0] * n, [1.0] * 15 + [3.0] * 15, [0.0] * n)
+    ea = E.edge_arrays(tab)
+    s = I.bootstrap_c_star(ea, 0.6, n_boot=20000, seed=1)[0]
+    from scipy.stats import binom
+    ks = np.arange(n + 1)
+    pk = binom.pmf(ks, n, 0.5)
+    vals = np.where(ks <= 2 * n / 3, ks / n, 0.0)
+    assert s.mean() == pytest.approx((pk * vals).sum(), abs=0.004)
+    assert s.std() == pytest.approx(np.sqrt((pk * vals**2).sum() - (pk * vals).sum() ** 2),
+                                    rel=0.03)
+    assert (s == 0).mean() == pytest.approx(pk[ks > 2 * n / 3].sum(), abs=0.004)
+
+
+def test_edge_bootstrap_agrees_with_numpy_bootstrap():
+    rng = np.random.default_rng(2)
+    L = rng.gamma(3.0, 1.0, 300)
+    ea = E.edge_arrays(table([0] * 300, L, [0.0] * 300))
+    s = I.bootstrap_c_star(ea, 0.6, n_boot=4000, seed=0)[0]
+    idx = rng.integers(0, 300, size=(4000, 300))
+    R = L[idx]
+    ref = ((R / R.mean(1, keepdims=True)) <= 0.6).mean(1)
+    assert s.mean() == pytest.approx(ref.mean(), abs=0.002)
+    assert s.std() == pytest.approx(ref.std(), rel=0.08)
+    # frames get independent streams: a frame's samples do not depend on the other frames
+    ea2 = E.edge_arrays(table([0] * 300 + [1] * 10, np.r_[L, np.ones(10)], [0.0] * 310))
+    np.testing.assert_array_equal(I.bootstrap_c_star(ea2, 0.6, 4000, 0)[0], s)
+
+
+def test_bootstrap_c_star_validates():
+    ea = E.edge_arrays(table([0, 0], [1, 2], [0, 0]))
+    with pytest.raises(ValueError, match="n_boot"):
+        I.bootstrap_c_star(ea, 0.5, n_boot=0)
+    with pytest.raises(ValueError, match="l_star"):
+        I.bootstrap_c_star(ea, np.nan)
+
+
+# ------------------------------------------------------------------------ degenerate
+
+
+def test_constant_movie_is_warned_and_nan():
+    tab = two_population_movie([10] * 6)
+    with pytest.warns(I.InferenceWarning, match="undefined everywhere"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("default", I.InferenceWarning)
+            res = I.infer(tab, n_boot=20)
+    assert np.isnan(res.l_star) and np.isnan(res.r_max) and np.isnan(res.r_map).all()
+    assert np.isnan(res.c_star).all()
+    assert any("constant" in w for w in res.warnings)
+    json.dumps(res.to_dict(include_maps=True), allow_nan=False)
+
+
+def test_short_movie_gives_per_frame_stats_and_refuses_map():
+    tab = two_population_movie([5, 9])
+    res = I.infer(tab, n_boot=20)
+    assert any("too short" in w for w in res.warnings)
+    assert np.isnan(res.r_map).all() and np.isnan(res.l_star)
+    assert res.frames["n_edges"].tolist() == [50, 50]
+    np.testing.assert_allclose(res.frames["mean_length"], [(5 * .3 + 45 * 1.5) / 50,
+                                                           (9 * .3 + 41 * 1.5) / 50])
+    # a known l* (e.g. from a calibration) still gives C*, even for one frame
+    one = I.infer(two_population_movie([5]), l_star=0.5, n_boot=20)
+    assert one.c_star[0] == pytest.approx(5 / 50)
+    assert one.c_star_interval[0, 0] <= 0.1 <= one.c_star_interval[0, 1]
+
+
+def test_frames_with_few_edges_and_nan_rows_are_excluded():
+    tab = two_population_movie([5, 9, 14, 20, 11])
+    tab = pd.concat([tab, table([7, 7], [1.0, 2.0], [0.0, 10.0]),
+                     table([2], [np.nan], [3.0])], ignore_index=True)
+    res = I.infer(tab, n_boot=0, min_edges=10)
+    assert any("fewer than 10 edges" in w for w in res.warnings)
+    assert any("NaN" in w for w in res.warnings)
+    row = res.frames.set_index("frame").loc[7]
+    assert not row["used"] and np.isnan(row["c_star"])
+    assert res.r_max == pytest.approx(1.0)
+    assert len(res.c_star) == 5
+
+
+def test_isotropic_fluid_like_movie_runs():
+    # no stress signal at all: the map exists, is bounded and intervals are wide
+    rng = np.random.default_rng(5)
+    T, n = 30, 200
+    tab = table(np.repeat(np.arange(T), n), rng.gamma(5, 0.2, T * n), rng.uniform(0, 180, T * n))
+    res = I.infer(tab, n_boot=50)
+    assert np.nanmax(np.abs(res.r_map)) <= 1.0
+    assert res.l_star_interval[1] - res.l_star_interval[0] > 0.1
+
+
+def test_invalid_parameters():
+    tab = two_population_movie([5, 9, 14])
+    for kw, msg in [({"delta_omega": 0}, "delta_omega"), ({"n_boot": -1}, "n_boot"),
+                    ({"ci": 1.5}, "ci"), ({"seed": -2}, "seed")]:
+        with pytest.raises(ValueError, match=msg):
+            I.infer(tab, **kw)
+    with pytest.raises(ValueError, match="no usable edges"):
+        I.infer(tab.assign(interior=False))
+
+
+def test_to_dict_is_json_and_complete():
+    tab, sigma = synthetic_movie(T=12, E_per=100)
+    res = I.infer(tab, stress=sigma, n_boot=10)
+    d = json.loads(json.dumps(res.to_dict(include_maps=True), allow_nan=False))
+    assert d["l_star"] == pytest.approx(res.l_star)
+    assert len(d["r_map"]) == res.l_grid.size and len(d["r_map"][0]) == res.omega_grid.size
+    assert "sigma" in d["stress"]
+
+
+# ---------------------------------------------------------------------- calibrations
+
+
+def test_fit_exponential_exact_and_noisy():
+    c = np.linspace(0.1, 0.4, 30)
+    cal = I.fit_exponential(c, 2.0 * np.exp(3.0 * c))
+    assert cal.exponent == pytest.approx(3.0, abs=1e-5)
+    assert cal.m == pytest.approx(2.0, rel=1e-5)
+    assert cal.mse < 1e-12
+    rng = np.random.default_rng(0)
+    noisy = 2.0 * np.exp(3.0 * c) + 0.01 * rng.standard_normal(c.size)
+    cal = I.fit_exponential(c, noisy)
+    assert abs(cal.exponent - 3.0) < 0.3
+    assert cal.mse == pytest.approx(np.mean((noisy - cal.predict(c)) ** 2))
+
+
+def test_fit_power_law_and_negative_stress():
+    c = np.linspace(0.05, 0.5, 25)
+    cal = I.fit_power_law(c, -0.5 * c**1.7)
+    assert cal.exponent == pytest.approx(1.7, abs=1e-5)
+    assert cal.m == pytest.approx(-0.5, rel=1e-5)
+    with pytest.warns(I.InferenceWarning, match="C\\* <= 0"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("default", I.InferenceWarning)
+            I.fit_power_law(np.r_[0.0, c], np.r_[0.0, c**2])
+
+
+def test_multi_sample_m_is_the_si_ensemble_average():
+    rng = np.random.default_rng(1)
+    cs = [rng.uniform(0.1, 0.4, 20) for _ in range(3)]
+    ss = [m * np.exp(2.5 * c) for m, c in zip([1.0, 1.2, 0.8], cs, strict=True)]
+    cal = I.fit_exponential(cs, ss)
+    expect_m = np.mean([s.mean() / np.exp(cal.exponent * c).mean()
+                        for c, s in zip(cs, ss, strict=True)])
+    assert cal.m == pytest.approx(expect_m, rel=1e-12)
+    assert cal.n_samples == 3 and cal.n_points == 60
+
+
+def test_calibration_roundtrip_and_apply_to_new_movie(tmp_path):
+    tab, sigma = synthetic_movie(T=30)
+    sigma = sigma + 2.0  # e^{αC} keeps one sign: calibrate a positive stress
+    res = I.infer(tab, n_boot=0)
+    cal = I.fit_exponential(res.c_star, sigma, l_star=res.l_star, stress_name="sigma")
+    path = cal.save(tmp_path / "cal.json")
+    cal2 = I.load_calibration(path)
+    assert cal2 == cal
+    new, sigma_new = synthetic_movie(T=30, seed=1)
+    res_new = I.infer(new, l_star=cal2.l_star, n_boot=0)
+    pred = cal2.predict(res_new.c_star)
+    sigma_new = sigma_new + 2.0
+    assert np.corrcoef(pred, sigma_new)[0, 1] > 0.9
+    # the transferred calibration predicts the new movie about as well as it fits its own
+    assert np.mean((pred - sigma_new) ** 2) < 3 * cal.mse + 0.05
+    with pytest.raises(ValueError, match="calibration"):
+        I.Calibration.from_dict({"model": "cubic", "exponent": 1, "m": 1})
+
+
+def test_calibration_degenerate():
+    with pytest.raises(ValueError, match="constant"):
+        I.fit_exponential([0.2, 0.2, 0.2], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="at least 2"):
+        I.fit_exponential([0.2, np.nan], [1.0, 2.0])
