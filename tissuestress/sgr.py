@@ -135,7 +135,9 @@ def _log_series_terms(chi: float, kappa: int, n_max: int) -> np.ndarray:
     # y_m = (-1)^m d^m/dchi^m ln B(chi, n+1) > 0
     y = []
     for m in range(1, kappa):
-        y.append((-1) ** m * (special.polygamma(m - 1, chi) - special.polygamma(m - 1, chi + n + 1)))
+        y.append(
+            (-1) ** m * (special.polygamma(m - 1, chi) - special.polygamma(m - 1, chi + n + 1))
+        )
     bell = _bell(y, kappa - 1)[kappa - 1]
     return log_beta + np.log(bell)
 
@@ -267,7 +269,8 @@ def _log_integrals(gd: float, chi: float, k: float, kappa: int, x0: float, gamma
     l = np.exp(s)
     log_z = lam + _log_w(l, a)
     log_w_l = np.log(wq) + s  # dl = l ds
-    log_g_delta = -np.exp(log_z)
+    with np.errstate(over="ignore"):
+        log_g_delta = -np.exp(log_z)
     log_g_gamma = log_trap_survival(log_z, chi, kappa)
     i0d = special.logsumexp(log_w_l + log_g_delta)
     i0g = special.logsumexp(log_w_l + log_g_gamma)
