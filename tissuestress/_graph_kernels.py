@@ -106,6 +106,31 @@ def count_present(lab, vmax):
 
 
 @njit(cache=True)
+def _box_any(mask, w):
+    """``out[r, c]`` = any ``mask`` pixel within chessboard distance ``w`` (clipped window)."""
+    H, W = mask.shape
+    rows = np.zeros((H, W), dtype=np.bool_)
+    pre = np.zeros(W + 1, dtype=np.int64)
+    for r in range(H):
+        for c in range(W):
+            pre[c + 1] = pre[c] + mask[r, c]
+        for c in range(W):
+            lo = max(c - w, 0)
+            hi = min(c + w + 1, W)
+            rows[r, c] = pre[hi] - pre[lo] > 0
+    out = np.zeros((H, W), dtype=np.bool_)
+    prc = np.zeros(H + 1, dtype=np.int64)
+    for c in range(W):
+        for r in range(H):
+            prc[r + 1] = prc[r] + rows[r, c]
+        for r in range(H):
+            lo = max(r - w, 0)
+            hi = min(r + w + 1, H)
+            out[r, c] = prc[hi] - prc[lo] > 0
+    return out
+
+
+@njit(cache=True)
 def fill_lines(lab, max_width):
     """Assign the pixels of thin 0-valued boundary lines to neighbouring cells.
 
@@ -131,80 +156,38 @@ def fill_lines(lab, max_width):
         Number of 0-pixels kept as background.
     """
     H, W = lab.shape
-    big = np.int64(1 << 30)
-    dist = np.empty((H, W), dtype=np.int64)
+    filled = lab.copy()
+    zero = np.empty((H, W), dtype=np.bool_)
     nz = 0
     for r in range(H):
         for c in range(W):
-            if lab[r, c] == 0:
-                dist[r, c] = big
-                nz += 1
-            else:
-                dist[r, c] = 0
-    filled = lab.copy()
+            zero[r, c] = lab[r, c] == 0
+            nz += zero[r, c]
     if nz == 0:
         return filled, 0, 0
+    # core: 0-pixels whose (2w+1)-square holds no labelled pixel; background: the 0-pixels
+    # whose (2w+1)-square holds a core pixel (opening of the 0-set by the square)
+    near_cell = _box_any(~zero, max_width)
+    core = zero & ~near_cell
+    bg = zero & _box_any(core, max_width)
+    n_bg = 0
     zr = np.empty(nz, dtype=np.int64)
     zc = np.empty(nz, dtype=np.int64)
-    k = 0
+    npend = 0
     for r in range(H):
         for c in range(W):
-            if lab[r, c] == 0:
-                zr[k] = r
-                zc[k] = c
-                k += 1
-    # chessboard distance to the nearest labelled pixel, up to max_width + 1 (rounds)
-    pending = np.arange(nz)
-    reached = np.empty(nz, dtype=np.int64)
-    npend = nz
-    for rnd in range(1, max_width + 2):
-        newp = 0
-        nr = 0
-        for t in range(npend):
-            q = pending[t]
-            r = zr[q]
-            c = zc[q]
-            hit = False
-            for dr in range(-1, 2):
-                for dc in range(-1, 2):
-                    rr = r + dr
-                    cc = c + dc
-                    if 0 <= rr < H and 0 <= cc < W and dist[rr, cc] == rnd - 1:
-                        hit = True
-            if hit:
-                reached[nr] = q
-                nr += 1
-            else:
-                pending[newp] = q
-                newp += 1
-        for t in range(nr):  # set after the sweep, so a round advances one pixel only
-            dist[zr[reached[t]], zc[reached[t]]] = rnd
-        npend = newp
-        if npend == 0:
-            break
-    # background: within max_width (chessboard) of a core pixel (dist > max_width)
-    bg = np.zeros((H, W), dtype=np.bool_)
-    n_bg = 0
-    for q in range(nz):
-        r = zr[q]
-        c = zc[q]
-        if dist[r, c] > max_width:
-            for dr in range(-max_width, max_width + 1):
-                for dc in range(-max_width, max_width + 1):
-                    rr = r + dr
-                    cc = c + dc
-                    if 0 <= rr < H and 0 <= cc < W and lab[rr, cc] == 0 and not bg[rr, cc]:
-                        bg[rr, cc] = True
-                        n_bg += 1
+            if zero[r, c]:
+                if bg[r, c]:
+                    n_bg += 1
+                else:
+                    zr[npend] = r
+                    zc[npend] = c
+                    npend += 1
+    pending = np.arange(npend)
     # propagation rounds into line pixels
     done = np.zeros((H, W), dtype=np.int64)  # round in which a pixel got its label; 0 = cell
-    for q in range(nz):
+    for q in range(npend):
         done[zr[q], zc[q]] = -1
-    npend = 0
-    for q in range(nz):
-        if not bg[zr[q], zc[q]]:
-            pending[npend] = q
-            npend += 1
     n_line = npend
     cand = np.empty(8, dtype=np.int64)
     cnt = np.empty(8, dtype=np.int64)
