@@ -8,6 +8,7 @@ here by nearest-centre Voronoi assignment, independently of tissuestress.sim.
 from __future__ import annotations
 
 import importlib
+import os
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -280,3 +281,225 @@ def test_sample_missing_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(tissuestress, "__file__", str(tmp_path / "c" / "__init__.py"))
     with pytest.raises(FileNotFoundError, match="TISSUESTRESS_SAMPLE_DATA"):
         _sample_data.simulated_movie()
+
+
+# ----------------------------------------------------------------------------- widgets
+
+
+def _dock(viewer, widget):
+    viewer.window.add_dock_widget(widget)
+    widget.reset_choices()
+    return widget
+
+
+def _run(qtbot, widget):
+    worker = widget.run()
+    assert worker is not None, "the widget refused to run"
+    with qtbot.waitSignal(worker.finished, timeout=WAIT_MS):
+        pass
+    return worker
+
+
+def test_junctions_current_frame_matches_extract(make_napari_viewer_proxy, qtbot, errors):
+    graph = _graph()
+    from napari_tissuestress._widgets import JunctionsWidget
+
+    movie = voronoi_movie(n_frames=3)
+    viewer = make_napari_viewer_proxy()
+    layer = viewer.add_labels(movie, name="cells", scale=(1, 0.5, 0.5))
+    viewer.dims.set_current_step(0, 2)
+    widget = _dock(viewer, JunctionsWidget(viewer))
+    assert widget.layer_combo.value.name == "cells"
+    _run(qtbot, widget)
+    assert [la.name for la in viewer.layers] == ["cells", "cells vertices", "cells edges"]
+    points, vectors = viewer.layers["cells vertices"], viewer.layers["cells edges"]
+
+    g = graph.extract(movie[2], refine=True)
+    expected = np.column_stack([np.full(g.n_vertices, 2.0), -g.vertices[:, 1], g.vertices[:, 0]])
+    np.testing.assert_allclose(points.data, expected)
+    assert vectors.data.shape == (g.n_edges, 2, 3)
+    # each vector runs from vertex v0 to vertex v1 of the graph, in (t, row, col)
+    np.testing.assert_allclose(vectors.data[:, 0], expected[g.edges[:, 0]])
+    np.testing.assert_allclose(vectors.data[:, 0] + vectors.data[:, 1], expected[g.edges[:, 1]])
+    # the edge table is the layer's features, and it is graph.to_table of that frame
+    pd.testing.assert_frame_equal(vectors.features, graph.to_table(g, frame=2),
+                                  check_dtype=False)
+    # the derived layers overlay the labels: same scale
+    np.testing.assert_allclose(points.scale, layer.scale)
+    np.testing.assert_allclose(vectors.scale, layer.scale)
+    # border edges are grey, interior ones coloured
+    border = ~vectors.features["interior"].to_numpy()
+    assert border.any() and (~border).any()
+    np.testing.assert_allclose(vectors.edge_color[border], [_core.BORDER_RGBA] * border.sum())
+    assert not np.allclose(vectors.edge_color[~border], _core.BORDER_RGBA)
+    # recolouring by orientation changes the interior colours only
+    before = vectors.edge_color.copy()
+    widget.color_combo.value = "orientation"
+    np.testing.assert_allclose(vectors.edge_color[border], before[border])
+    assert not np.allclose(vectors.edge_color[~border], before[~border])
+    assert errors["error"] == []
+
+
+def test_junctions_all_frames_and_2d(make_napari_viewer_proxy, qtbot, errors):
+    graph = _graph()
+    from napari_tissuestress._widgets import JunctionsWidget
+
+    movie = voronoi_movie(n_frames=3)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(movie, name="movie")
+    widget = _dock(viewer, JunctionsWidget(viewer))
+    widget.frames_combo.value = "all frames"
+    _run(qtbot, widget)
+    points = viewer.layers["movie vertices"]
+    graphs = [graph.extract(f) for f in movie]
+    counts = np.bincount(points.data[:, 0].astype(int), minlength=3)
+    np.testing.assert_array_equal(counts, [g.n_vertices for g in graphs])
+    np.testing.assert_array_equal(points.features["frame"], points.data[:, 0])
+    table = viewer.layers["movie edges"].features
+    np.testing.assert_array_equal(np.bincount(table["frame"]), [g.n_edges for g in graphs])
+
+    # a 2-D layer (one frame) gives 2-D layers; running again replaces, not duplicates
+    viewer.add_labels(movie[1], name="single")
+    widget.reset_choices()
+    widget.layer_combo.value = viewer.layers["single"]
+    _run(qtbot, widget)
+    _run(qtbot, widget)
+    assert [la.name for la in viewer.layers].count("single vertices") == 1
+    assert viewer.layers["single vertices"].data.shape == (graphs[1].n_vertices, 2)
+    assert viewer.layers["single edges"].data.shape == (graphs[1].n_edges, 2, 2)
+    assert errors["error"] == []
+
+
+def test_junctions_degenerate_single_cell(make_napari_viewer_proxy, qtbot, errors):
+    """One cell on background: no junctions. Empty layers and a warning, not a crash."""
+    _graph()
+    from napari_tissuestress._widgets import JunctionsWidget
+
+    frame = np.zeros((40, 40), np.int32)
+    frame[10:30, 10:30] = 7
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(frame, name="one")
+    widget = _dock(viewer, JunctionsWidget(viewer))
+    _run(qtbot, widget)
+    assert len(viewer.layers["one edges"].data) == 0
+    assert errors["warning"], "an empty graph must say why"
+    assert errors["error"] == []
+
+
+def test_message_for_image_and_other_layers():
+    from napari_tissuestress._widgets import _labels_movie
+
+    raw = (np.random.default_rng(0).random((3, 30, 30)) * 4000).astype(np.uint16)
+    msg = _labels_movie(napari.layers.Image(raw, name="raw"))
+    assert isinstance(msg, str) and "'raw' is a Image layer" in msg
+    assert "Convert to Labels" in msg
+    msg = _labels_movie(napari.layers.Points(np.zeros((2, 2)), name="pts"))
+    assert "'pts' is a Points layer" in msg and "Labels layer" in msg
+    assert "No layer" in _labels_movie(None)
+    movie, is_2d = _labels_movie(napari.layers.Labels(np.ones((4, 5), np.int32)))
+    assert movie.shape == (1, 4, 5) and is_2d
+
+
+def test_widgets_reject_non_labels_layer(make_napari_viewer_proxy, errors):
+    """The widget path: a Points layer chosen instead of labels; nothing runs, one message."""
+    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_points(np.array([[1.0, 2.0], [3.0, 4.0]]), name="spots")
+    for cls in (JunctionsWidget, StressWidget):
+        widget = _dock(viewer, cls(viewer))
+        widget.layer_combo.value = viewer.layers["spots"]
+        assert widget.run() is None
+        assert "'spots' is a Points layer" in widget.status.text()
+    assert len(viewer.layers) == 1
+    assert len(errors["error"]) == 2
+
+
+@pytest.mark.gl
+@pytest.mark.skipif(os.environ.get("QT_QPA_PLATFORM") == "offscreen",
+                    reason="Image layers need a GL context (run under xvfb-run)")
+def test_widgets_reject_image_layer(make_napari_viewer_proxy, errors):
+    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_image(np.random.default_rng(0).random((3, 30, 30)), name="raw")
+    for cls in (JunctionsWidget, StressWidget):
+        widget = _dock(viewer, cls(viewer))
+        widget.layer_combo.value = viewer.layers["raw"]
+        assert widget.run() is None
+    assert len(viewer.layers) == 1
+    assert len(errors["error"]) == 2
+    assert all("'raw' is a Image layer" in m and "Labels" in m for m in errors["error"])
+
+
+def test_stress_rejects_too_few_frames(make_napari_viewer_proxy, errors):
+    from napari_tissuestress._widgets import StressWidget
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(voronoi_movie(n_frames=2), name="short")
+    widget = _dock(viewer, StressWidget(viewer))
+    assert widget.run() is None
+    assert len(errors["error"]) == 1 and "2 frame(s)" in errors["error"][0]
+    assert "at least 3 frames" in errors["error"][0]
+
+
+def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_path):
+    graph = _graph()
+    inference = pytest.importorskip("tissuestress.inference")
+    edges = pytest.importorskip("tissuestress.edges")
+    from napari_tissuestress._widgets import StressWidget
+
+    movie = voronoi_movie(n_frames=5, shear=0.1)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(movie, name="tissue")
+    widget = _dock(viewer, StressWidget(viewer))
+    widget.n_boot.value = 20
+    _run(qtbot, widget)
+    assert errors["error"] == []
+    assert widget.progress.value() == widget.progress.maximum() == len(movie) + 1
+
+    # the same numbers as the library called directly
+    table = graph.edge_table(movie)
+    pd.testing.assert_frame_equal(widget.table, table)
+    direct = inference.infer(table, delta_omega=18.0, n_boot=20, seed=0)
+    assert widget.result.l_star == direct.l_star
+    assert widget.result.omega_star == direct.omega_star
+    np.testing.assert_allclose(widget.result.c_star, direct.c_star)
+
+    # the frames table of the dock lists C*(t)
+    assert widget.frames_table.rowCount() == len(movie)
+    shown = [float(widget.frames_table.item(i, 1).text()) for i in range(len(movie))]
+    np.testing.assert_allclose(shown, direct.c_star, atol=5e-5)
+
+    # the result layer: interior edges with l <= l*, its features carry l
+    short = viewer.layers["tissue short edges (l ≤ l*)"]
+    feats = short.features
+    assert len(feats) > 0 and feats["interior"].all()
+    assert (feats["l"] <= direct.l_star).all()
+    ltab = edges.normalised_lengths(table)
+    n_short = int((ltab <= direct.l_star).sum())
+    assert len(short.data) == n_short
+    # per frame the count of short edges / interior edges is C*(t)
+    per_frame = feats.groupby("frame").size().reindex(range(len(movie)), fill_value=0)
+    n_int = table[table["interior"]].groupby("frame").size()
+    np.testing.assert_allclose(per_frame / n_int, direct.c_star)
+
+    # the C(l) panel follows the time slider
+    for t in (3, 1):
+        viewer.dims.set_current_step(0, t)
+        curve = widget.axes[2].lines[-2] if len(widget.axes[2].lines) > 1 else None
+        ydata = [ln.get_ydata() for ln in widget.axes[2].lines if len(ln.get_ydata()) > 2]
+        assert curve is not None and len(ydata) == 1
+        expected = edges.cumulative_length(table[table["frame"] == t], direct.l_grid)[0]
+        np.testing.assert_allclose(ydata[0], expected)
+        assert f"frame {t}" in widget.axes[2].get_title()
+
+    # export: tables read back equal, figures written
+    files = widget.export(tmp_path / "out")
+    names = {p.name for p in files}
+    assert {"edges.parquet", "edges.csv", "frames.csv", "inference.json",
+            "stress_plots.png"} <= names
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "out" / "edges.parquet"), table)
+    frames = pd.read_csv(tmp_path / "out" / "frames.csv")
+    np.testing.assert_allclose(frames["c_star"], direct.c_star)
+    assert (tmp_path / "out" / "stress_plots.png").stat().st_size > 10_000

@@ -18,12 +18,11 @@ import numpy as np
 
 #: colour of edges that are not ``interior`` (touching the image border or background)
 BORDER_RGBA = (0.55, 0.55, 0.55, 1.0)
-#: colour of the vertices
-VERTEX_RGBA = (1.0, 1.0, 1.0, 1.0)
+
+
 #: colour of the highlighted short edges (normalised length <= l*)
 SHORT_RGBA = (1.0, 0.15, 0.1, 1.0)
 COLOR_BY = ("length", "orientation")
-MIN_FRAMES = 3
 
 
 def layer_movie(data, name: str = "layer") -> tuple[np.ndarray, bool]:
@@ -212,7 +211,7 @@ def vertices_layer(graphs, is_2d: bool, name: str, placement: dict | None = None
         "name": name,
         "features": pd.DataFrame({"frame": frames, "vertex": ids}),
         "size": 3,
-        "face_color": [VERTEX_RGBA],
+        "face_color": "white",
         "border_width": 0,
         "out_of_slice_display": False,
         **(placement or {}),
@@ -233,13 +232,14 @@ def edges_layer(
     kwargs = {
         "name": name,
         "features": table.reset_index(drop=True),
-        "edge_color": edge_colors(table, color_by),
         "edge_width": width,
         "length": 1.0,
         "vector_style": "line",
         "out_of_slice_display": False,
         **(placement or {}),
     }
+    if len(table):  # napari cannot take an empty colour array
+        kwargs["edge_color"] = edge_colors(table, color_by)
     return data, kwargs, "vectors"
 
 
@@ -260,3 +260,58 @@ def frame_index(layer, world_point: Sequence[float], n_frames: int) -> int:
     if layer.ndim < 3:
         return 0
     return int(np.clip(np.round(data_point[0]), 0, n_frames - 1))
+
+
+def ground_truth_stress(truth):
+    """The stress columns of a ground-truth table (``sample_data/stress.csv``), or None.
+
+    Parameters
+    ----------
+    truth : pandas.DataFrame or None
+        One row per frame: an optional ``frame`` column (else the row order is the frame) and
+        columns whose name contains ``sigma`` or ``stress`` (other columns, such as the strain,
+        are left out).
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Columns ``frame`` and the stress columns (float64); None when there are none.
+    """
+    import pandas as pd
+
+    if not isinstance(truth, pd.DataFrame) or len(truth) == 0:
+        return None
+    cols = [
+        c for c in truth.columns
+        if ("sigma" in str(c).lower() or "stress" in str(c).lower())
+        and pd.api.types.is_numeric_dtype(truth[c])
+    ]
+    if not cols:
+        return None
+    out = truth[cols].astype(np.float64).reset_index(drop=True)
+    frames = truth["frame"].to_numpy() if "frame" in truth.columns else np.arange(len(truth))
+    out.insert(0, "frame", np.asarray(frames, dtype=np.int64))
+    return out
+
+
+def concat_tables(tables: list):
+    """Concatenate per-frame edge tables (empty ones skipped; all empty gives the first).
+
+    Parameters
+    ----------
+    tables : list of pandas.DataFrame
+        Outputs of :func:`tissuestress.graph.to_table`, at least one.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One edge table with a fresh ``RangeIndex``.
+    """
+    import pandas as pd
+
+    if not tables:
+        raise ValueError("concat_tables needs at least one table")
+    full = [t for t in tables if len(t)]
+    if not full:
+        return tables[0].reset_index(drop=True)
+    return pd.concat(full, ignore_index=True)

@@ -9,35 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 
-TRUTH_COLUMNS = ("sigma_xy", "stress", "sigma", "sigma_tension", "sigma_energy")
-
 
 def truth_series(truth, n_frames: int):
-    """``(frames, values, name)`` of a ground-truth stress table, or None.
+    """``(frames, values, name)`` of the first stress column of a ground-truth table, or None.
 
-    Parameters
-    ----------
-    truth : pandas.DataFrame or None
-        One row per frame (``sample_data/stress.csv``): a ``frame`` column (else row order)
-        and a stress column, the first of :data:`TRUTH_COLUMNS` present (else the first numeric
-        column that is not a frame/strain index).
-    n_frames : int
-        Frames in the movie; rows beyond it are ignored.
+    ``truth`` is the output of :func:`._core.ground_truth_stress` (columns ``frame`` and the
+    stress columns); rows with ``frame >= n_frames`` are left out.
     """
-    if truth is None or len(truth) == 0:
+    if truth is None or len(truth) == 0 or truth.shape[1] < 2:
         return None
-    cols = [c for c in TRUTH_COLUMNS if c in truth.columns]
-    if not cols:
-        skip = {"frame", "t", "time", "gamma", "strain", "step"}
-        cols = [
-            c for c in truth.columns
-            if c not in skip and np.issubdtype(truth[c].dtype, np.number)
-        ]
-    if not cols:
-        return None
-    frames = truth["frame"].to_numpy() if "frame" in truth.columns else np.arange(len(truth))
+    frames = truth["frame"].to_numpy()
+    name = truth.columns[1]
     keep = frames < n_frames
-    return frames[keep], truth[cols[0]].to_numpy(dtype=float)[keep], cols[0]
+    return frames[keep], truth[name].to_numpy(dtype=float)[keep], name
 
 
 def cstar_panel(ax, result, frame: int, truth=None) -> None:

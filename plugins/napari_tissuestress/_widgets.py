@@ -1,0 +1,443 @@
+"""The "Junctions" and "Stress" dock widgets.
+
+Both act on a Labels layer, a single ``(H, W)`` segmentation or a ``(T, H, W)`` movie whose
+first axis is time (from this plugin's reader, the sample, Cellpose, any source). The science is
+in :mod:`tissuestress`; these classes run it in a worker thread, turn the results into layers
+with :mod:`._core`, dock matplotlib plots and export files.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from magicgui.widgets import ComboBox, Container, FloatSpinBox, PushButton, SpinBox, create_widget
+from napari.layers import Labels, Layer
+from napari.qt.threading import create_worker
+from napari.utils.notifications import show_error, show_info, show_warning
+from qtpy.QtCore import QTimer
+from qtpy.QtWidgets import (
+    QFileDialog,
+    QLabel,
+    QProgressBar,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from . import _core
+
+
+class _Failed:
+    """Returned by a worker instead of raising: a message for the user (bad input)."""
+
+    def __init__(self, message: str):
+        self.message = message
+
+
+def _labels_movie(layer) -> tuple[np.ndarray, bool] | str:
+    """(movie, is_2d) of a layer, or a message saying why it cannot be used."""
+    if layer is None:
+        return "No layer chosen: open a segmentation (a Labels layer) first."
+    if not isinstance(layer, Labels):
+        kind = type(layer).__name__
+        hint = (
+            " If it holds integer cell labels, right-click it and choose 'Convert to Labels'."
+            if kind == "Image" else ""
+        )
+        return (
+            f"Layer {layer.name!r} is a {kind} layer; tissuestress needs a Labels layer "
+            f"(a segmentation with one integer id per cell).{hint}"
+        )
+    try:
+        return _core.layer_movie(layer.data, layer.name)
+    except ValueError as exc:
+        return str(exc)
+
+
+class _LayerWidget(QWidget):
+    """Common parts: the layer chooser, a status line, a progress bar, the running worker."""
+
+    def __init__(self, napari_viewer):
+        super().__init__()
+        self.viewer = napari_viewer
+        self.worker = None
+        self._worker_done = True
+        self.layer_combo = create_widget(annotation=Layer, label="labels layer")
+        self.controls = Container(widgets=[self.layer_combo])
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1)
+        self.progress.setValue(0)
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+        self.setLayout(QVBoxLayout())
+        self.layout().addWidget(self.controls.native)
+        self.layout().addWidget(self.progress)
+        self.layout().addWidget(self.status)
+
+    def _mark_done(self):
+        self._worker_done = True
+
+    def reset_choices(self, *_):
+        """Refresh the layer list (napari calls this when layers change)."""
+        self.controls.reset_choices()
+        layers = list(self.viewer.layers)
+        if self.layer_combo.value is None or self.layer_combo.value not in layers:
+            labels = [la for la in layers if isinstance(la, Labels)]
+            if labels:
+                self.layer_combo.value = labels[-1]
+
+    def _fail(self, message: str) -> None:
+        self.status.setText(message)
+        show_error(message)
+
+    def _start(self, gen_func, total: int, desc: str, on_done, *args):
+        if self.worker is not None and (self.worker.is_running or not self._worker_done):
+            show_warning("tissuestress is still working on the previous request; wait for it")
+            return None
+        self.progress.setRange(0, max(total, 1))
+        self.progress.setValue(0)
+        worker = create_worker(
+            gen_func, *args, _progress={"total": total, "desc": desc}, _start_thread=False
+        )
+        worker.yielded.connect(lambda _: self.progress.setValue(self.progress.value() + 1))
+        worker.returned.connect(on_done)
+        self._worker_done = False
+        worker.finished.connect(self._mark_done)
+        self.worker = worker
+        # start on the next turn of the event loop: the caller can connect to the worker's
+        # signals first (a one-frame job may otherwise finish before anyone listens)
+        QTimer.singleShot(0, worker.start)
+        return worker
+
+
+# ----------------------------------------------------------------------------- Junctions
+
+
+def _extract_frames(movie: np.ndarray, frames: list[int], refine: bool):
+    """Worker body: graph.extract and its edge table for each frame (yields once per frame)."""
+    from tissuestress import graph
+
+    graphs, tables = [], []
+    try:
+        for t in frames:
+            g = graph.extract(movie[t], refine=refine)
+            graphs.append((t, g))
+            tables.append(graph.to_table(g, frame=t))
+            yield t
+    except ValueError as exc:
+        return _Failed(f"frame {t}: {exc}")
+    return graphs, _core.concat_tables(tables)
+
+
+class JunctionsWidget(_LayerWidget):
+    """Extract the junction graph of a Labels layer and draw it.
+
+    Adds a Points layer ``"<name> vertices"`` and a Vectors layer ``"<name> edges"`` (one line
+    per cell-cell junction; interior edges coloured by length or orientation, border/background
+    edges grey) over the Labels layer; the edge table is the Vectors layer's ``features``.
+    """
+
+    def __init__(self, napari_viewer):
+        super().__init__(napari_viewer)
+        self.frames_combo = ComboBox(
+            choices=["current frame", "all frames"], value="current frame", label="frames"
+        )
+        self.color_combo = ComboBox(choices=list(_core.COLOR_BY), value="length", label="colour by")
+        self.refine = create_widget(value=True, annotation=bool, label="refine vertices")
+        self.run_button = PushButton(text="Extract junctions")
+        self.run_button.changed.connect(self.run)
+        self.controls.extend([self.frames_combo, self.color_combo, self.refine, self.run_button])
+        self.color_combo.changed.connect(self._recolor)
+        self.graphs: list = []
+        self.table = None
+        self._source = None
+        self.reset_choices()
+
+    def run(self, *_):
+        """Extract the graph of the chosen frames in a worker thread; returns the worker."""
+        layer = self.layer_combo.value
+        got = _labels_movie(layer)
+        if isinstance(got, str):
+            self._fail(got)
+            return None
+        movie, is_2d = got
+        if is_2d or self.frames_combo.value == "current frame":
+            t = 0 if is_2d else _core.frame_index(layer, self.viewer.dims.point, len(movie))
+            frames = [t]
+        else:
+            frames = list(range(len(movie)))
+        self._source = (layer, is_2d)
+        self.status.setText(f"extracting {len(frames)} frame(s) of {layer.name!r} ...")
+        return self._start(
+            _extract_frames, len(frames), "junction graph", self._done, movie, frames,
+            bool(self.refine.value),
+        )
+
+    def _done(self, out):
+        if isinstance(out, _Failed):
+            self._fail(out.message)
+            return
+        layer, is_2d = self._source
+        self.graphs, self.table = out
+        messages = [f"frame {t}: {g.message}" for t, g in self.graphs if g.message]
+        if messages:
+            show_warning("; ".join(messages[:3]) + (" ..." if len(messages) > 3 else ""))
+        placement = _core.layer_placement(layer, is_2d)
+        points = _core.vertices_layer(
+            self.graphs, is_2d, f"{layer.name} vertices", placement=placement
+        )
+        vectors = _core.edges_layer(
+            self.table, is_2d, f"{layer.name} edges", color_by=self.color_combo.value,
+            placement=placement,
+        )
+        self.points_layer = _replace_layer(self.viewer, points)
+        self.edges_layer = _replace_layer(self.viewer, vectors)
+        self.viewer.layers.selection.active = layer
+        n_int = int(self.table["interior"].sum()) if len(self.table) else 0
+        self.status.setText(
+            f"{len(self.graphs)} frame(s): {len(points[0])} vertices, {len(self.table)} edges "
+            f"({n_int} interior, {len(self.table) - n_int} border/background, grey)"
+        )
+
+    def _recolor(self, *_):
+        layer = getattr(self, "edges_layer", None)
+        if layer is None or layer not in self.viewer.layers or self.table is None or len(self.table) == 0:
+            return
+        layer.edge_color = _core.edge_colors(self.table, self.color_combo.value)
+
+
+def _replace_layer(viewer, layer_data: tuple):
+    """Add a layer from ``(data, kwargs, type)``, replacing a layer of the same name."""
+    data, kwargs, kind = layer_data
+    name = kwargs["name"]
+    if name in viewer.layers:
+        viewer.layers.remove(name)
+    return getattr(viewer, f"add_{kind}")(data, **kwargs)
+
+
+# ----------------------------------------------------------------------------- Stress
+
+
+def _infer_movie(movie: np.ndarray, pixel_size: float, refine: bool, infer_kwargs: dict):
+    """Worker body: the edge table frame by frame (one yield each), then the inference.
+
+    The table is what :func:`tissuestress.graph.edge_table` makes (``extract`` then
+    ``to_table`` per frame), built here one frame at a time so the progress bar moves.
+    """
+    from tissuestress import graph, inference
+
+    tables, empty = [], []
+    try:
+        for t in range(len(movie)):
+            g = graph.extract(movie[t], refine=refine)
+            if g.n_edges == 0:
+                empty.append(f"frame {t}: no edges ({g.message})")
+            tables.append(graph.to_table(g, frame=t, pixel_size=pixel_size))
+            yield t
+        table = _core.concat_tables(tables)
+        result = inference.infer(table, **infer_kwargs)
+        yield len(movie)
+    except ValueError as exc:
+        return _Failed(f"stress inference failed: {exc}" + (f" ({empty[0]})" if empty else ""))
+    return table, result, empty
+
+
+class StressWidget(_LayerWidget):
+    """Infer stress over the time axis of a Labels movie; dock C*(t), the R map and C(l).
+
+    The edge table is made with :func:`tissuestress.graph.edge_table` and the inference with
+    :func:`tissuestress.inference.infer`, in a worker thread with a progress bar. Results: a
+    Vectors layer ``"<name> short edges"`` of the edges with normalised length ``l <= l*``
+    (the edges counted by C*) carrying the edge table as ``features``, a table of C*(t) with
+    its interval, and three plots; the C(l) plot follows the time slider.
+    """
+
+    def __init__(self, napari_viewer):
+        super().__init__(napari_viewer)
+        self.delta_omega = FloatSpinBox(
+            value=18.0, min=1.0, max=89.0, step=1.0, label="Δω (deg)"
+        )
+        self.n_boot = SpinBox(value=200, min=0, max=10000, step=50, label="bootstrap")
+        self.pixel_size = FloatSpinBox(value=1.0, min=1e-6, max=1e6, step=0.1, label="pixel size")
+        self.run_button = PushButton(text="Infer stress")
+        self.run_button.changed.connect(self.run)
+        self.export_button = PushButton(text="Export tables and figures ...")
+        self.export_button.changed.connect(self._export_dialog)
+        self.controls.extend(
+            [self.delta_omega, self.n_boot, self.pixel_size, self.run_button, self.export_button]
+        )
+        from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+        from matplotlib.figure import Figure
+
+        self.figure = Figure(figsize=(4.2, 8.4), constrained_layout=True)
+        self.axes = self.figure.subplots(3, 1)
+        self.canvas = FigureCanvasQTAgg(self.figure)
+        self.canvas.setMinimumHeight(420)
+        self.frames_table = QTableWidget(0, 4)
+        self.frames_table.setHorizontalHeaderLabels(["frame", "C*", "C* low", "C* high"])
+        self.frames_table.setMaximumHeight(160)
+        self.layout().addWidget(self.canvas)
+        self.layout().addWidget(self.frames_table)
+        self.table = None
+        self.result = None
+        self.cl = None
+        self.cl_frames = None
+        self._n_frames = 0
+        self._source = None
+        self._frame = 0
+        self.viewer.dims.events.current_step.connect(self._on_step)
+        self.reset_choices()
+
+    def run(self, *_):
+        """Run edge table + inference over the layer's frames in a worker; returns the worker."""
+        layer = self.layer_combo.value
+        got = _labels_movie(layer)
+        if isinstance(got, str):
+            self._fail(got)
+            return None
+        movie, _ = got
+        from tissuestress.inference import MIN_FRAMES
+
+        if len(movie) < MIN_FRAMES:
+            self._fail(
+                f"Layer {layer.name!r} has {len(movie)} frame(s); the stress inference "
+                f"correlates C(l) with F(ω) over time and needs a movie of at least "
+                f"{MIN_FRAMES} frames (T, H, W)."
+            )
+            return None
+        self._source = layer
+        self._n_frames = len(movie)
+        kwargs = {
+            "delta_omega": float(self.delta_omega.value),
+            "n_boot": int(self.n_boot.value),
+            "seed": 0,
+        }
+        truth = _core.ground_truth_stress(layer.metadata.get("ground_truth"))
+        if truth is not None:
+            kwargs["stress"] = truth  # known stress (the sample): adds R(σ, C*) to the result
+        self.status.setText(f"inferring stress over {len(movie)} frames of {layer.name!r} ...")
+        return self._start(
+            _infer_movie, len(movie) + 1, "stress inference", self._done, movie,
+            float(self.pixel_size.value), True, kwargs,
+        )
+
+    def _done(self, out):
+        if isinstance(out, _Failed):
+            self._fail(out.message)
+            return
+        layer = self._source
+        self.table, self.result, empty = out
+        r = self.result
+        if empty:
+            show_warning(f"{len(empty)} frame(s) without edges, left out: " + "; ".join(empty[:3]))
+        # C(l, t) of the frames used by the correlation, as computed by the inference
+        self.cl, self.cl_frames = r.cumulative, r.used_frames
+        if r.warnings:
+            show_warning("; ".join(r.warnings))
+        self._fill_frames_table()
+        self.short_layer = _replace_layer(self.viewer, self._short_edges_layer(layer))
+        self.viewer.layers.selection.active = layer
+        self._frame = _core.frame_index(layer, self.viewer.dims.point, self._n_frames)
+        self.draw()
+        text = (
+            f"l* = {r.l_star:.3f}, ω* = {r.omega_star:.0f}°, R = {r.r_max:.3f} over "
+            f"{self._n_frames} frames, {len(self.table)} edges"
+        )
+        for name, sc in r.stress.items():
+            text += f"; ground truth {name}: R(σ, C*) = {sc.r_sigma_c_star:.3f}"
+        self.status.setText(text)
+
+    def _short_edges_layer(self, layer) -> tuple:
+        from tissuestress import edges
+
+        table = self.table.copy()
+        table["l"] = edges.normalised_lengths(table)
+        table["short"] = table["interior"].to_numpy(bool) & (
+            table["l"].to_numpy() <= self.result.l_star
+        )
+        short = table[table["short"]].reset_index(drop=True)
+        data, kwargs, kind = _core.edges_layer(
+            short, False, f"{layer.name} short edges (l ≤ l*)",
+            placement=_core.layer_placement(layer, False),
+            pixel_size=float(self.pixel_size.value), width=3.0,
+        )
+        if len(short):
+            kwargs["edge_color"] = np.tile(_core.SHORT_RGBA, (len(short), 1))
+        kwargs["metadata"] = {"frames": self.result.frames, "inference": self.result.to_dict()}
+        return data, kwargs, kind
+
+    def _fill_frames_table(self):
+        frames = self.result.frames
+        cols = ["frame", "c_star", "c_star_low", "c_star_high"]
+        self.frames_table.setRowCount(len(frames))
+        for i, row in enumerate(frames[cols].itertuples(index=False)):
+            for j, value in enumerate(row):
+                text = f"{int(value)}" if j == 0 else f"{float(value):.4f}"
+                self.frames_table.setItem(i, j, QTableWidgetItem(text))
+
+    def _on_step(self, *_):
+        if self.cl is None or self._source is None or self._source not in self.viewer.layers:
+            return
+        t = _core.frame_index(self._source, self.viewer.dims.point, self._n_frames)
+        if t != self._frame:
+            self._frame = t
+            self.draw()
+
+    def draw(self):
+        """Redraw the three plots (C*(t) with its band, R map, C(l) of the current frame)."""
+        from . import _plots
+
+        truth = None
+        if self._source is not None:
+            truth = _core.ground_truth_stress(self._source.metadata.get("ground_truth"))
+        self.figure.clear()  # also drops the R map's colour bar and the truth twin axis
+        self.axes = self.figure.subplots(3, 1)
+        _plots.cstar_panel(self.axes[0], self.result, self._frame, truth)
+        _plots.rmap_panel(self.axes[1], self.result)
+        _plots.cl_panel(self.axes[2], self.result, self.cl, self.cl_frames, self._frame)
+        self.canvas.draw_idle()
+
+    def export(self, folder) -> list[Path]:
+        """Write the results into ``folder``.
+
+        Files: ``edges.parquet`` and ``edges.csv`` (the edge table), ``frames.csv`` (C*(t) and
+        its interval), ``inference.json`` (``InferenceResult.to_dict()`` with versions),
+        ``stress_plots.png`` and ``stress_plots.svg`` (the docked figure).
+
+        Returns
+        -------
+        list of Path
+            The files written.
+        """
+        from tissuestress.io import versions, write_json, write_table
+
+        if self.result is None:
+            raise ValueError("nothing to export yet: run the stress inference first")
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        written = [
+            write_table(self.table, folder / "edges.parquet"),
+            write_table(self.table, folder / "edges.csv"),
+            write_table(self.result.frames, folder / "frames.csv"),
+            write_json(
+                {"inference": self.result.to_dict(), "versions": versions(),
+                 "source": getattr(self._source, "name", None)},
+                folder / "inference.json",
+            ),
+        ]
+        for ext in ("png", "svg"):
+            path = folder / f"stress_plots.{ext}"
+            self.figure.savefig(path, dpi=150)
+            written.append(path)
+        return written
+
+    def _export_dialog(self, *_):
+        if self.result is None:
+            self._fail("Nothing to export yet: run 'Infer stress' first.")
+            return
+        folder = QFileDialog.getExistingDirectory(self, "Export tissuestress results to")
+        if folder:
+            files = self.export(folder)
+            show_info(f"wrote {len(files)} files to {folder}")
