@@ -615,14 +615,20 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
               + ("" if l_star is None else "; C* uses the given l*"))
     else:
         r_map = correlation_map(C, F)
-        n_nan = int((~np.isfinite(r_map)).sum())
         k = _argmax_finite(r_map)
         if k is None:
             _warn(msgs, "R_{C,F} is undefined everywhere: every C(l, t) or F(ω, t) series is "
                   "constant over frames (no change to correlate)")
         else:
-            if n_nan:
-                _warn(msgs, f"R_{{C,F}} undefined (a constant series) at {n_nan} of "
+            # C(l) = 0 or 1 in every frame (no edge that short / none longer) or F(ω) = 0
+            # or 1 everywhere is outside the data, not a degenerate movie: noted, not warned
+            trivial_c = np.all((C == 0) | (C == 1), axis=0)
+            trivial_f = np.all((F == 0) | (F == 1), axis=0)
+            trivial = trivial_c[:, None] | trivial_f[None, :]
+            n_other = int((~np.isfinite(r_map) & ~trivial).sum())
+            params["n_undefined_outside_data"] = int((~np.isfinite(r_map) & trivial).sum())
+            if n_other:
+                _warn(msgs, f"R_{{C,F}} undefined (a constant series) at {n_other} of "
                       f"{r_map.size} grid points; the maximum is taken over the rest")
             ls, ws, rmax = float(l_grid[k[0]]), float(omega_grid[k[1]]), float(r_map[k])
             if n_boot:
