@@ -484,15 +484,16 @@ def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_p
     n_int = table[table["interior"]].groupby("frame").size()
     np.testing.assert_allclose(per_frame / n_int, direct.c_star)
 
-    # the C(l) panel follows the time slider
+    # the C(l) panel follows the time slider: its current-frame curve is C(l, t) of that frame
     for t in (3, 1):
         viewer.dims.set_current_step(0, t)
-        curve = widget.axes[2].lines[-2] if len(widget.axes[2].lines) > 1 else None
-        ydata = [ln.get_ydata() for ln in widget.axes[2].lines if len(ln.get_ydata()) > 2]
-        assert curve is not None and len(ydata) == 1
+        current = [ln for ln in widget.axes[2].lines if ln.get_gid() == "current_frame"]
+        assert len(current) == 1
         expected = edges.cumulative_length(table[table["frame"] == t], direct.l_grid)[0]
-        np.testing.assert_allclose(ydata[0], expected)
+        np.testing.assert_allclose(current[0].get_ydata(), expected)
         assert f"frame {t}" in widget.axes[2].get_title()
+        marker = [ln for ln in widget.axes[0].lines if ln.get_gid() == "current_frame"]
+        assert len(marker) == 1 and marker[0].get_xdata()[0] == t
 
     # export: tables read back equal, figures written
     files = widget.export(tmp_path / "out")

@@ -282,8 +282,6 @@ class StressWidget(_LayerWidget):
         self.layout().addWidget(self.frames_table)
         self.table = None
         self.result = None
-        self.cl = None
-        self.cl_frames = None
         self._n_frames = 0
         self._source = None
         self._frame = 0
@@ -332,8 +330,6 @@ class StressWidget(_LayerWidget):
         r = self.result
         if empty:
             show_warning(f"{len(empty)} frame(s) without edges, left out: " + "; ".join(empty[:3]))
-        # C(l, t) of the frames used by the correlation, as computed by the inference
-        self.cl, self.cl_frames = r.cumulative, r.used_frames
         if r.warnings:
             show_warning("; ".join(r.warnings))
         self._fill_frames_table()
@@ -378,7 +374,7 @@ class StressWidget(_LayerWidget):
                 self.frames_table.setItem(i, j, QTableWidgetItem(text))
 
     def _on_step(self, *_):
-        if self.cl is None or self._source is None or self._source not in self.viewer.layers:
+        if self.result is None or self._source is None or self._source not in self.viewer.layers:
             return
         t = _core.frame_index(self._source, self.viewer.dims.point, self._n_frames)
         if t != self._frame:
@@ -396,7 +392,7 @@ class StressWidget(_LayerWidget):
         self.axes = self.figure.subplots(3, 1)
         _plots.cstar_panel(self.axes[0], self.result, self._frame, truth)
         _plots.rmap_panel(self.axes[1], self.result)
-        _plots.cl_panel(self.axes[2], self.result, self.cl, self.cl_frames, self._frame)
+        _plots.cl_panel(self.axes[2], self.result, self._frame)
         self.canvas.draw_idle()
 
     def export(self, folder) -> list[Path]:
@@ -427,10 +423,10 @@ class StressWidget(_LayerWidget):
                 folder / "inference.json",
             ),
         ]
+        from tissuestress.plots import save
+
         for ext in ("png", "svg"):
-            path = folder / f"stress_plots.{ext}"
-            self.figure.savefig(path, dpi=150)
-            written.append(path)
+            written.append(save(self.figure, folder / f"stress_plots.{ext}", dpi=150))
         return written
 
     def _export_dialog(self, *_):
