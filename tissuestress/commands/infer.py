@@ -400,8 +400,9 @@ def _interval(iv, spec=".2f"):
     return f" [{format(iv[0], spec)}, {format(iv[1], spec)}]"
 
 
-def print_summary(results, failed, skipped, outdir, elapsed, stream=sys.stdout) -> None:
+def print_summary(results, failed, skipped, outdir, elapsed, stream=None) -> None:
     """One screen: a line per movie, stress checks, warnings counts, failures."""
+    stream = sys.stdout if stream is None else stream
     p = lambda *a: print(*a, file=stream)  # noqa: E731
     p(f"\ntissuestress infer: {len(results)} done, {len(skipped)} skipped (--resume), "
       f"{len(failed)} failed, {elapsed:.1f} s -> {outdir}")
