@@ -504,3 +504,34 @@ def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_p
     frames = pd.read_csv(tmp_path / "out" / "frames.csv")
     np.testing.assert_allclose(frames["c_star"], direct.c_star)
     assert (tmp_path / "out" / "stress_plots.png").stat().st_size > 10_000
+
+
+def test_stress_movie_with_blank_frame(make_napari_viewer_proxy, qtbot, errors):
+    """Hard case: one frame of the movie is empty (all background). It is left out with a
+    warning; the others are inferred and the C(l) panel says the blank frame is unused."""
+    _graph()
+    from napari_tissuestress._widgets import StressWidget
+
+    movie = voronoi_movie(n_frames=5)
+    movie[2] = 0
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(movie, name="gappy")
+    widget = _dock(viewer, StressWidget(viewer))
+    widget.n_boot.value = 0
+    _run(qtbot, widget)
+    assert errors["error"] == []
+    assert any("frame 2" in m for m in errors["warning"])
+    assert sorted(widget.result.frames["frame"]) == [0, 1, 3, 4]
+    assert widget.frames_table.rowCount() == 4
+    viewer.dims.set_current_step(0, 2)
+    assert "frame 2" in widget.axes[2].get_title() and "not used" in widget.axes[2].get_title()
+    assert not [ln for ln in widget.axes[2].lines if ln.get_gid() == "current_frame"]
+
+
+def test_frame_index_follows_scale_and_translate():
+    layer = napari.layers.Labels(np.zeros((6, 4, 4), np.int32), scale=(2.0, 1, 1),
+                                 translate=(10.0, 0, 0))
+    assert _core.frame_index(layer, (14.0, 0, 0), 6) == 2
+    assert _core.frame_index(layer, (100.0, 0, 0), 6) == 5  # clipped
+    flat = napari.layers.Labels(np.zeros((4, 4), np.int32))
+    assert _core.frame_index(flat, (3.0, 1.0, 1.0), 1) == 0

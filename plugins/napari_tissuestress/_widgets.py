@@ -271,13 +271,13 @@ class StressWidget(_LayerWidget):
         from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
         from matplotlib.figure import Figure
 
-        self.figure = Figure(figsize=(4.2, 8.4), constrained_layout=True)
+        self.figure = Figure(figsize=(4.6, 9.0), constrained_layout=True)
         self.axes = self.figure.subplots(3, 1)
         self.canvas = FigureCanvasQTAgg(self.figure)
-        self.canvas.setMinimumHeight(420)
+        self.canvas.setMinimumSize(440, 640)
         self.frames_table = QTableWidget(0, 4)
         self.frames_table.setHorizontalHeaderLabels(["frame", "C*", "C* low", "C* high"])
-        self.frames_table.setMaximumHeight(160)
+        self.frames_table.setMaximumHeight(110)
         self.layout().addWidget(self.canvas)
         self.layout().addWidget(self.frames_table)
         self.table = None
@@ -379,7 +379,10 @@ class StressWidget(_LayerWidget):
         t = _core.frame_index(self._source, self.viewer.dims.point, self._n_frames)
         if t != self._frame:
             self._frame = t
-            self.draw()
+            try:
+                self.draw()
+            except RuntimeError:  # the dock was closed: its Qt canvas is gone
+                self.viewer.dims.events.current_step.disconnect(self._on_step)
 
     def draw(self):
         """Redraw the three plots (C*(t) with its band, R map, C(l) of the current frame)."""
