@@ -1,0 +1,288 @@
+"""FIRE energy minimisation of the Voronoi model (Bitzek et al., PRL 97, 170201, 2006).
+
+Constants of the original paper: N_min = 5, f_inc = 1.1, f_dec = 0.5, alpha_start = 0.1,
+f_alpha = 0.99, dt_max = 10 dt0 (PHYSICS.md, "Minimisation"). ``algorithm="fire2"`` selects
+FIRE 2.0 (Guenole et al., Comput. Mater. Sci. 175, 109584, 2020): no dt decrease during the
+first N_delay = 20 steps, dt_min = 0.02 dt0, and half a step back-tracked on uphill motion.
+Both use unit masses and the semi-implicit Euler integrator (v += dt F; mix; x += dt v).
+
+The whole loop runs in one numba kernel; it returns to Python only to re-triangulate when the
+empty-circumcircle test fails (:mod:`.geometry`), so the Delaunay topology is reused between
+force evaluations.
+
+Stopping: ``criterion="max"`` stops when max_i |F_i| < f_tol (the paper's Methods);
+``"mean"`` when mean_i |F_i| < f_tol (the paper's published code). A run that hits
+``max_iter`` is reported ``converged=False`` with the residual it reached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .energy import Evaluator, _evaluate
+from .geometry import INCIRCLE_TOL, Topology, carry_topology, detect_t1, triangulate
+from .state import State
+
+__all__ = ["MinimizeInfo", "minimize", "DT0"]
+
+#: default initial FIRE time step (unit masses, model units); chosen by benchmarks/bench_sim.py
+DT0 = 0.02
+
+# status codes of the kernel
+_CONVERGED, _MAX_ITER, _RETRIANGULATE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class MinimizeInfo:
+    """What a minimisation did.
+
+    Attributes
+    ----------
+    converged : bool
+        The residual fell below ``f_tol`` (never True at the iteration cap).
+    n_iter : int
+        FIRE iterations (= force evaluations after the first).
+    residual : float
+        Final value of the stopping measure (max or mean |F_i|, K_P sqrt(A0)).
+    best_residual : float
+        Smallest residual seen during the run (the achieved floor when not converged).
+    energy : float
+        Final energy.
+    n_retriangulations : int
+        Full re-triangulations done because the Delaunay test failed.
+    reason : str
+        "converged" or "max_iter".
+    criterion : str
+    f_tol : float
+    t1 : list of DataFrame
+        Intra-minimisation neighbour changes (only if ``record_t1``), one table per
+        re-triangulation that changed the graph: columns iteration and those of
+        :func:`~tissuestress.sim.detect_t1`.
+    """
+
+    converged: bool
+    n_iter: int
+    residual: float
+    best_residual: float
+    energy: float
+    n_retriangulations: int
+    reason: str
+    criterion: str
+    f_tol: float
+    t1: list = field(default_factory=list, repr=False)
+    topology: Topology | None = field(default=None, repr=False)
+
+
+@njit(cache=True)
+def _residual(frc, use_max):
+    n = frc.shape[0]
+    acc = 0.0
+    for i in range(n):
+        f = np.sqrt(frc[i, 0] ** 2 + frc[i, 1] ** 2)
+        if use_max:
+            if f > acc:
+                acc = f
+        else:
+            acc += f
+    return acc if use_max else acc / n
+
+
+@njit(cache=True)
+def _fire_kernel(
+    pos, vel, vecs, tri_cells, tri_shift, ring_ptr, ring_tri, ring_corner, p0, kappa,
+    off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress,
+    fs, params, f_tol, use_max, max_iter, it0, fire2,
+):  # fmt: skip
+    """FIRE iterations from (pos, vel, frc); returns (status, iteration, residual, energy).
+
+    ``fs`` = [dt, alpha, n_pos, n_iter_total, best_residual, energy] is updated in place so a
+    run can resume after a re-triangulation. ``frc`` must hold the forces at ``pos``.
+    params = [dt_max, dt_min, n_min, f_inc, f_dec, alpha_start, f_alpha, n_delay, tol].
+    """
+    dt = fs[0]
+    alpha = fs[1]
+    n_pos = fs[2]
+    en = fs[5]
+    dt_max, dt_min, n_min, f_inc, f_dec = params[0], params[1], params[2], params[3], params[4]
+    alpha_start, f_alpha, n_delay, tol = params[5], params[6], params[7], params[8]
+    n = pos.shape[0]
+    it = it0
+    res = _residual(frc, use_max)
+    while True:
+        if res < fs[4]:
+            fs[4] = res
+        if res < f_tol:
+            fs[0], fs[1], fs[2], fs[5] = dt, alpha, n_pos, en
+            return 0, it, res, en
+        if it >= max_iter:
+            fs[0], fs[1], fs[2], fs[5] = dt, alpha, n_pos, en
+            return 1, it, res, en
+        pw = 0.0
+        for i in range(n):
+            pw += frc[i, 0] * vel[i, 0] + frc[i, 1] * vel[i, 1]
+        if pw > 0.0:
+            n_pos += 1
+            if n_pos > n_min:
+                dt = min(dt * f_inc, dt_max)
+                alpha *= f_alpha
+        else:
+            n_pos = 0
+            if (not fire2) or it - it0 >= n_delay:
+                dt = max(dt * f_dec, dt_min)
+                alpha = alpha_start
+            if fire2:
+                for i in range(n):
+                    pos[i, 0] -= 0.5 * dt * vel[i, 0]
+                    pos[i, 1] -= 0.5 * dt * vel[i, 1]
+            vel[:, :] = 0.0
+        # semi-implicit Euler with FIRE velocity mixing
+        vn = 0.0
+        fn = 0.0
+        for i in range(n):
+            vel[i, 0] += dt * frc[i, 0]
+            vel[i, 1] += dt * frc[i, 1]
+            vn += vel[i, 0] ** 2 + vel[i, 1] ** 2
+            fn += frc[i, 0] ** 2 + frc[i, 1] ** 2
+        vn = np.sqrt(vn)
+        fn = np.sqrt(fn)
+        mix = alpha * vn / fn if fn > 0.0 else 0.0
+        for i in range(n):
+            vel[i, 0] = (1.0 - alpha) * vel[i, 0] + mix * frc[i, 0]
+            vel[i, 1] = (1.0 - alpha) * vel[i, 1] + mix * frc[i, 1]
+            pos[i, 0] += dt * vel[i, 0]
+            pos[i, 1] += dt * vel[i, 1]
+        it += 1
+        en, ok = _evaluate(
+            pos, vecs, tri_cells, tri_shift, ring_ptr, ring_tri, ring_corner, p0, kappa,
+            off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress, True, tol,
+        )  # fmt: skip
+        if not ok:
+            fs[0], fs[1], fs[2], fs[5] = dt, alpha, n_pos, en
+            return 2, it, res, en
+        res = _residual(frc, use_max)
+
+
+def minimize(
+    state: State,
+    p0,
+    kappa_a: float = 0.0,
+    f_tol: float = 1e-12,
+    max_iter: int = 100_000,
+    criterion: str = "max",
+    algorithm: str = "fire",
+    dt0: float = DT0,
+    dt_max: float | None = None,
+    record_t1: bool = False,
+    topology: Topology | None = None,
+) -> tuple[State, MinimizeInfo]:
+    """Minimise the energy over the cell centres with FIRE at fixed box and strain.
+
+    Parameters
+    ----------
+    state : State
+        Starting centres (box and gamma are kept).
+    p0 : float or (N,) array
+        Preferred shape index.
+    kappa_a : float
+        Area stiffness kappa_A >= 0.
+    f_tol : float
+        Stop when the residual (see ``criterion``) is below this, K_P sqrt(A0). The force
+        round-off floor at N = 400 is ~1e-15 (see :func:`~tissuestress.sim.force_noise`).
+    max_iter : int
+        Iteration cap; reaching it gives ``converged=False``.
+    criterion : {"max", "mean"}
+        max_i |F_i| (paper's Methods) or mean_i |F_i| (paper's published code).
+    algorithm : {"fire", "fire2"}
+        FIRE (Bitzek 2006) or FIRE 2.0 (Guenole 2020).
+    dt0 : float
+        Initial time step (unit masses); dt_max defaults to 10 dt0.
+    record_t1 : bool
+        Record neighbour changes at every re-triangulation with their iteration index.
+    topology : Topology, optional
+        A triangulation of ``state`` to start from (checked; rebuilt if not Delaunay).
+
+    Returns
+    -------
+    state : State
+        The final state (wrapped centres).
+    info : MinimizeInfo
+    """
+    if not isinstance(state, State):
+        raise ValueError(f"expected a sim.State, got {type(state).__name__}")
+    if criterion not in ("max", "mean"):
+        raise ValueError(f"criterion must be 'max' or 'mean', got {criterion!r}")
+    if algorithm not in ("fire", "fire2"):
+        raise ValueError(f"algorithm must be 'fire' or 'fire2', got {algorithm!r}")
+    if not (f_tol > 0 and np.isfinite(f_tol)):
+        raise ValueError(f"f_tol must be positive, got {f_tol}")
+    if int(max_iter) < 0:
+        raise ValueError(f"max_iter must be >= 0, got {max_iter}")
+    if not dt0 > 0:
+        raise ValueError(f"dt0 must be positive, got {dt0}")
+    dt_max = 10.0 * dt0 if dt_max is None else float(dt_max)
+    fire2 = algorithm == "fire2"
+    params = np.array(
+        [dt_max, 0.02 * dt0 if fire2 else 0.0, 5, 1.1, 0.5, 0.1, 0.99, 20 if fire2 else 0,
+         INCIRCLE_TOL]
+    )  # fmt: skip
+    vecs = state.box_vectors
+    pos = np.array(state.positions, dtype=np.float64)
+    vel = np.zeros_like(pos)
+    topo = triangulate(state) if topology is None else topology
+    n_retri = 0
+    ev = Evaluator(topo, p0, kappa_a, state.n)
+    en, ok = ev.evaluate(pos, vecs)
+    if not ok:
+        topo = triangulate(state)
+        n_retri += 1
+        ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
+        en, ok = ev.evaluate(pos, vecs)
+    fs = np.array([dt0, 0.1, 0.0, 0.0, np.inf, en])
+    events = []
+    it = 0
+    while True:
+        w = ev.ws
+        t = ev.topo
+        status, it, res, en = _fire_kernel(
+            pos, vel, vecs, t.tri_cells, t.tri_shift, t.ring_ptr, t.ring_tri, t.ring_corner,
+            ev.p0, ev.kappa, w.off, w.u, w.mb, w.mc, w.dvert, w.g, w.gt, w.areas, w.perims,
+            ev.forces, ev.stress, fs, params, float(f_tol), criterion == "max", int(max_iter),
+            int(it), fire2,
+        )  # fmt: skip
+        if status != _RETRIANGULATE:
+            break
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("FIRE diverged (non-finite positions); try a smaller dt0")
+        cur = State(pos, state.box, state.gamma)
+        new_topo = triangulate(cur)
+        n_retri += 1
+        if record_t1:
+            df = detect_t1(cur, cur, topo, new_topo)
+            if len(df):
+                df.insert(0, "iteration", it)
+                events.append(df)
+        topo = new_topo
+        pos = np.array(cur.positions)
+        ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
+        en, _ = ev.evaluate(pos, vecs, check=False)
+        fs[5] = en
+    final = State(pos, state.box, state.gamma)
+    # wrapping changes the lattice shifts of the corners: carry the topology over
+    final_topo = carry_topology(topo, pos, vecs, final.positions, vecs)
+    info = MinimizeInfo(
+        converged=status == _CONVERGED,
+        n_iter=int(it),
+        residual=float(res),
+        best_residual=float(min(fs[4], res)),
+        energy=float(en),
+        n_retriangulations=n_retri,
+        reason="converged" if status == _CONVERGED else "max_iter",
+        criterion=criterion,
+        f_tol=float(f_tol),
+        t1=events,
+        topology=final_topo,
+    )
+    return final, info

@@ -1,0 +1,321 @@
+"""Quasi-static Lees-Edwards shear, T1 detection and simulator edge tables.
+
+Protocol (paper, Methods; PHYSICS.md "Lees-Edwards box"): each step applies the affine move
+Delta r_i = dgamma y_i x together with the box tilt (centres keep their fractional
+coordinates), wraps the tilt back into range (re-imaging the centres), and minimises with FIRE.
+T1 transitions are the changes of the Delaunay neighbour graph between consecutive minimised
+states (pairs lost and pairs gained).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .energy import Evaluator, edge_tensions
+from .fire import DT0, minimize
+from .geometry import carry_topology, detect_t1, tessellate
+from .state import State
+
+__all__ = ["ShearResult", "shear", "detect_t1", "edges", "EDGE_COLUMNS", "STEP_COLUMNS"]
+
+#: the edge-table columns of docs/data_model.md, plus the simulator's ``tension``
+EDGE_COLUMNS = [
+    "frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle", "interior", "tension",
+]  # fmt: skip
+
+#: columns of :attr:`ShearResult.steps`
+STEP_COLUMNS = [
+    "step", "gamma", "gamma_box", "energy", "sigma_xy", "sigma_e_xy", "sigma_xx", "sigma_yy",
+    "n_iter", "residual", "converged", "n_retriangulations", "n_t1", "n_gained", "G",
+]  # fmt: skip
+
+T1_COLUMNS = [
+    "step", "iteration", "lost_i", "lost_j", "gained_i", "gained_j", "x", "y",
+]  # fmt: skip
+
+
+# ------------------------------------------------------------------ edge tables
+
+
+def edges(states, p0=None, frame: int | None = None, kappa_a: float = 0.0) -> pd.DataFrame:
+    """Edge table of exact Voronoi geometry, with the columns of docs/data_model.md.
+
+    Parameters
+    ----------
+    states : State or sequence of State
+        One state (one frame) or a movie of states (frames 0, 1, ...).
+    p0 : float or (N,) array, optional
+        Preferred shape index, for the ``tension`` column (eq. def:tension, the magnitude
+        2[(p_i - p0) + (p_j - p0)]); NaN when not given.
+    frame : int, optional
+        Frame index of the first state (default 0).
+    kappa_a : float
+        Unused by the geometry; accepted for symmetry with the other functions.
+
+    Returns
+    -------
+    DataFrame
+        One row per Voronoi edge per frame: frame, cell_i < cell_j (cell indices), x0, y0, x1,
+        y1 (model units, y up; vertices placed next to cell_i's centre, so they can lie slightly
+        outside the box), length, angle (degrees in [0, 180), counter-clockwise from +x),
+        interior (all True: a periodic tissue has no border), tension.
+    """
+    if isinstance(states, State):
+        states = [states]
+    start = 0 if frame is None else int(frame)
+    parts = []
+    for k, st in enumerate(states):
+        if not isinstance(st, State):
+            raise ValueError(f"edges: item {k} is a {type(st).__name__}, not a sim.State")
+        tess = tessellate(st)
+        ci, cj = tess.edge_cells[:, 0], tess.edge_cells[:, 1]
+        keep = ci != cj
+        p = tess.edge_start[keep]
+        v = tess.edge_vector[keep]
+        ang = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 180.0
+        ang[ang >= 180.0] = 0.0
+        ten = edge_tensions(tess, p0)[keep] if p0 is not None else np.full(keep.sum(), np.nan)
+        parts.append(
+            pd.DataFrame(
+                {
+                    "frame": np.full(keep.sum(), start + k, dtype=np.int64),
+                    "cell_i": ci[keep].astype(np.int64),
+                    "cell_j": cj[keep].astype(np.int64),
+                    "x0": p[:, 0],
+                    "y0": p[:, 1],
+                    "x1": p[:, 0] + v[:, 0],
+                    "y1": p[:, 1] + v[:, 1],
+                    "length": np.hypot(v[:, 0], v[:, 1]),
+                    "angle": ang,
+                    "interior": np.ones(keep.sum(), dtype=bool),
+                    "tension": ten,
+                }
+            )
+        )
+    if not parts:
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in EDGE_COLUMNS})
+    return pd.concat(parts, ignore_index=True)[EDGE_COLUMNS]
+
+
+# ------------------------------------------------------------------ the shear protocol
+
+
+@dataclass(frozen=True, eq=False)
+class ShearResult:
+    """Result of :func:`shear`.
+
+    Attributes
+    ----------
+    steps : DataFrame
+        One row per minimised state (step 0 = the initial state), columns ``STEP_COLUMNS``:
+        step, gamma (accumulated), gamma_box, energy, sigma_xy (the paper's tension stress,
+        eq. def:stress), sigma_e_xy (energy stress (1/A) d eps/d gamma), sigma_xx, sigma_yy
+        (tension stress diagonal), n_iter, residual, converged, n_retriangulations, n_t1 (pairs
+        lost since the previous step, the paper's S), n_gained, G (Born-Huang modulus, NaN when
+        not computed).
+    t1 : DataFrame
+        T1 events, columns ``T1_COLUMNS``: step, iteration (-1 for between-step events; the
+        FIRE iteration for intra-minimisation events), lost_i, lost_j, gained_i, gained_j, x, y.
+    positions : (S, N, 2) float64 or None
+        Centres of every recorded state (``record_positions=True``).
+    final : State
+        The last state.
+    params : dict
+        The parameters of the run.
+    """
+
+    steps: pd.DataFrame
+    t1: pd.DataFrame
+    positions: np.ndarray | None
+    final: State
+    params: dict = field(default_factory=dict)
+
+    def states(self) -> list[State]:
+        """The recorded states (needs ``record_positions=True``)."""
+        if self.positions is None:
+            raise ValueError("positions were not recorded (use record_positions=True)")
+        box = self.final.box
+        return [State(p, box, g) for p, g in zip(self.positions, self.steps["gamma"], strict=True)]
+
+    def save(self, folder) -> Path:
+        """Write steps.parquet, t1.parquet, params.json (+ positions.npy) into ``folder``."""
+        from ..io import atomic_path, versions, write_json, write_table
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_table(self.steps, folder / "steps.parquet")
+        write_table(self.t1, folder / "t1.parquet")
+        write_json({"params": self.params, "versions": versions()}, folder / "params.json")
+        if self.positions is not None:
+            with atomic_path(folder / "positions.npy") as tmp:
+                with open(tmp, "wb") as fh:
+                    np.save(fh, self.positions)
+        return folder
+
+
+def _observe(state, topo, p0, kappa_a):
+    ev = Evaluator(topo, p0, kappa_a, state.n)
+    en, _ = ev.evaluate(np.ascontiguousarray(state.positions), state.box_vectors, check=False)
+    st = ev.stress[0] / state.area
+    se = (ev.stress[0] + ev.stress[1]) / state.area
+    return float(en), st, se
+
+
+def shear(
+    state: State,
+    p0,
+    gamma_max: float,
+    dgamma: float = 2e-3,
+    kappa_a: float = 0.0,
+    f_tol: float = 1e-12,
+    max_iter: int = 100_000,
+    criterion: str = "max",
+    algorithm: str = "fire",
+    dt0: float = DT0,
+    modulus_every: int | None = None,
+    record_intra_t1: bool = False,
+    record_positions: bool = False,
+    callback=None,
+    progress: bool = False,
+) -> ShearResult:
+    """Quasi-static simple shear from ``state.gamma`` to ``state.gamma + gamma_max``.
+
+    Parameters
+    ----------
+    state : State
+        Initial state; it is minimised first (step 0).
+    p0 : float or (N,) array
+    gamma_max : float
+        Strain to apply (> 0).
+    dgamma : float
+        Strain step (paper: 2e-3).
+    kappa_a, f_tol, max_iter, criterion, algorithm, dt0
+        Passed to :func:`~tissuestress.sim.minimize` at every step.
+    modulus_every : int, optional
+        Compute the Born-Huang shear modulus G every this many steps (needs
+        :mod:`tissuestress.sim.modulus`).
+    record_intra_t1 : bool
+        Record T1s inside each minimisation (at re-triangulations) with their FIRE iteration.
+    record_positions : bool
+        Keep the centres of every step, (S, N, 2).
+    callback : callable, optional
+        ``callback(step, state, row)`` after each step (``row`` a dict of the step's columns);
+        return True to stop early.
+    progress : bool
+        Show a tqdm bar with gamma, sigma_xy and iterations.
+
+    Returns
+    -------
+    ShearResult
+    """
+    if not isinstance(state, State):
+        raise ValueError(f"expected a sim.State, got {type(state).__name__}")
+    if not (np.isfinite(gamma_max) and gamma_max > 0):
+        raise ValueError(f"gamma_max must be positive, got {gamma_max}")
+    if not (np.isfinite(dgamma) and dgamma > 0):
+        raise ValueError(f"dgamma must be positive, got {dgamma}")
+    if modulus_every is not None and int(modulus_every) < 1:
+        raise ValueError(f"modulus_every must be >= 1, got {modulus_every}")
+    n_steps = int(round(gamma_max / dgamma))
+    if n_steps < 1:
+        raise ValueError(f"gamma_max = {gamma_max} is less than one step dgamma = {dgamma}")
+    gmod = None
+    if modulus_every is not None:
+        try:
+            from .modulus import shear_modulus as gmod
+        except ImportError as exc:
+            raise ValueError(f"modulus_every needs tissuestress.sim.modulus: {exc}") from None
+    mkw = dict(
+        f_tol=f_tol, max_iter=max_iter, criterion=criterion, algorithm=algorithm, dt0=dt0,
+        record_t1=record_intra_t1,
+    )  # fmt: skip
+    params = dict(
+        n_cells=state.n, box=[state.box.lx, state.box.ly], gamma0=state.gamma,
+        p0=np.asarray(p0).tolist(), kappa_a=kappa_a, gamma_max=gamma_max, dgamma=dgamma,
+        n_steps=n_steps, modulus_every=modulus_every, record_intra_t1=record_intra_t1, **mkw,
+    )  # fmt: skip
+    params.pop("record_t1")
+    gamma0 = state.gamma
+    rows, t1_parts, pos_rec = [], [], []
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_steps, desc="shear", unit="step")
+
+    cur, info = minimize(state, p0, kappa_a, **mkw)
+    topo = info.topology
+
+    def record(step, st, inf, n_lost, n_gained):
+        en, stt, se = _observe(st, inf.topology, p0, kappa_a)
+        g = np.nan
+        if gmod is not None and step % int(modulus_every) == 0:
+            g = float(gmod(st, p0, kappa_a=kappa_a))
+        row = dict(
+            step=step, gamma=st.gamma, gamma_box=st.gamma_box, energy=en, sigma_xy=stt[0, 1],
+            sigma_e_xy=se[0, 1], sigma_xx=stt[0, 0], sigma_yy=stt[1, 1], n_iter=inf.n_iter,
+            residual=inf.residual, converged=inf.converged,
+            n_retriangulations=inf.n_retriangulations, n_t1=n_lost, n_gained=n_gained, G=g,
+        )  # fmt: skip
+        rows.append(row)
+        if record_positions:
+            pos_rec.append(st.positions.copy())
+        for ev in inf.t1:
+            df = ev.copy()
+            df.insert(0, "step", step)
+            t1_parts.append(df)
+        return row
+
+    record(0, cur, info, 0, 0)
+    try:
+        for k in range(1, n_steps + 1):
+            g_new = gamma0 + k * dgamma
+            dg = g_new - cur.gamma
+            vecs_old = cur.box_vectors
+            moved = cur.positions.copy()
+            moved[:, 0] += dg * moved[:, 1]
+            nxt = State(moved, cur.box, g_new)
+            deform = np.array([[1.0, dg], [0.0, 1.0]])
+            try:
+                carried = carry_topology(
+                    topo, cur.positions, vecs_old, nxt.positions, nxt.box_vectors, deform
+                )
+            except ValueError:
+                carried = None
+            new, info = minimize(nxt, p0, kappa_a, topology=carried, **mkw)
+            t1 = detect_t1(cur, new, topo, info.topology)
+            n_lost = int((t1["lost_i"] >= 0).sum())
+            n_gained = int((t1["gained_i"] >= 0).sum())
+            if len(t1):
+                t1.insert(0, "iteration", -1)
+                t1.insert(0, "step", k)
+                t1_parts.append(t1)
+            row = record(k, new, info, n_lost, n_gained)
+            cur, topo = new, info.topology
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(
+                    gamma=f"{cur.gamma:.3f}", sigma=f"{row['sigma_xy']:+.4f}", it=info.n_iter
+                )
+            if callback is not None and callback(k, cur, row):
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    steps = pd.DataFrame(rows, columns=STEP_COLUMNS)
+    if t1_parts:
+        t1_df = pd.concat(t1_parts, ignore_index=True)[T1_COLUMNS]
+    else:
+        t1_df = pd.DataFrame({c: pd.Series(dtype=float) for c in T1_COLUMNS})
+    return ShearResult(
+        steps=steps,
+        t1=t1_df,
+        positions=np.stack(pos_rec) if record_positions else None,
+        final=cur,
+        params=params,
+    )
