@@ -152,6 +152,22 @@ def _asymptotic_poly_coeffs(chi: float, kappa: int) -> np.ndarray:
     return coeffs  # coeffs[p] multiplies L**p
 
 
+def _logsumexp_rows(terms: np.ndarray) -> np.ndarray:
+    """log sum_j exp(terms[i, j]) per row (rows have a finite entry)."""
+    m = np.max(terms, axis=1)
+    return m + np.log(np.sum(np.exp(terms - m[:, None]), axis=1))
+
+
+def _log_poisson_series(lz: np.ndarray, log_m: np.ndarray, lgam: np.ndarray) -> np.ndarray:
+    """ln( e^{-z} sum_n z^n / n! m_n ) for z = exp(lz), lz finite or -inf."""
+    n = np.arange(log_m.size, dtype=float)
+    with np.errstate(invalid="ignore"):
+        terms = n[None, :] * lz[:, None] - lgam[None, : log_m.size] + log_m[None, :]
+    terms[:, 0] = log_m[0]  # z^0 = 1, also at z = 0
+    terms[np.isnan(terms)] = -np.inf
+    return -np.exp(lz) + _logsumexp_rows(terms)
+
+
 def log_trap_survival(log_z, chi, kappa=2) -> np.ndarray:
     r"""Logarithm of the Gamma-trap survival function :math:`G_\Gamma(z)`.
 
@@ -195,16 +211,13 @@ def log_trap_survival(log_z, chi, kappa=2) -> np.ndarray:
     big = lz > np.log(z_a)
     prefactor = kappa * np.log(chi) - special.gammaln(kappa)
     if np.any(~big):
-        small = lz[~big]
         n_max = int(np.ceil(z_a + 15.0 * np.sqrt(z_a) + 50.0))
         log_m = _log_series_terms(chi, kappa, n_max)
-        n = np.arange(n_max + 1, dtype=float)
-        with np.errstate(invalid="ignore"):
-            terms = n[None, :] * small[:, None] - special.gammaln(n + 1)[None, :] + log_m[None, :]
-        terms[:, 0] = log_m[0]  # z^0 = 1 also for z = 0
-        terms = np.where(np.isnan(terms), -np.inf, terms)
-        z = np.exp(small)
-        out[~big] = prefactor - z + special.logsumexp(terms, axis=1)
+        lgam = special.gammaln(np.arange(n_max + 1, dtype=float) + 1.0)
+        # z <= 1 needs ~40 terms (z^n/n! < 1e-40 beyond), larger z all n_max
+        for group, n_terms in ((~big & (lz <= 0.0), 40), (~big & (lz > 0.0), n_max + 1)):
+            if np.any(group):
+                out[group] = prefactor + _log_poisson_series(lz[group], log_m[:n_terms], lgam)
     if np.any(big):
         L = lz[big]
         coeffs = _asymptotic_poly_coeffs(chi, kappa)
@@ -272,9 +285,10 @@ def _log_integrals(gd: float, chi: float, k: float, kappa: int, x0: float, gamma
     with np.errstate(over="ignore"):
         log_g_delta = -np.exp(log_z)
     log_g_gamma = log_trap_survival(log_z, chi, kappa)
-    i0d = special.logsumexp(log_w_l + log_g_delta)
-    i0g = special.logsumexp(log_w_l + log_g_gamma)
-    i1g = np.log(k) + special.logsumexp(log_w_l + s + log_g_gamma)
+    i0d, i0g, i1g = _logsumexp_rows(
+        np.vstack([log_w_l + log_g_delta, log_w_l + log_g_gamma, log_w_l + s + log_g_gamma])
+    )
+    i1g += np.log(k)
     return i0d, i0g, i1g
 
 
