@@ -535,3 +535,44 @@ def test_frame_index_follows_scale_and_translate():
     assert _core.frame_index(layer, (100.0, 0, 0), 6) == 5  # clipped
     flat = napari.layers.Labels(np.zeros((4, 4), np.int32))
     assert _core.frame_index(flat, (3.0, 1.0, 1.0), 1) == 0
+
+
+def test_work_runs_off_the_main_thread(make_napari_viewer_proxy, qtbot, monkeypatch, errors):
+    """The viewer stays responsive: extraction and inference run in the worker thread, and
+    run() returns before any frame is processed."""
+    import threading
+
+    graph = _graph()
+    inference = pytest.importorskip("tissuestress.inference")
+    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+
+    seen = []
+    real_extract, real_infer = graph.extract, inference.infer
+
+    def extract(*a, **k):
+        seen.append(("extract", threading.current_thread() is threading.main_thread()))
+        return real_extract(*a, **k)
+
+    def infer(*a, **k):
+        seen.append(("infer", threading.current_thread() is threading.main_thread()))
+        return real_infer(*a, **k)
+
+    monkeypatch.setattr(graph, "extract", extract)
+    monkeypatch.setattr(inference, "infer", infer)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(voronoi_movie(n_frames=3), name="m")
+    for cls in (JunctionsWidget, StressWidget):
+        widget = _dock(viewer, cls(viewer))
+        if cls is StressWidget:
+            widget.n_boot.value = 0
+        else:
+            widget.frames_combo.value = "all frames"
+        n_before = len(seen)
+        worker = widget.run()
+        assert len(seen) == n_before  # run() returned before any work was done
+        with qtbot.waitSignal(worker.finished, timeout=WAIT_MS):
+            pass
+        assert len(seen) > n_before
+    assert [name for name, _ in seen] == ["extract"] * 6 + ["infer"]
+    assert not any(on_main for _, on_main in seen)
+    assert errors["error"] == []
