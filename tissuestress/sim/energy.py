@@ -32,7 +32,6 @@ from .geometry import (
     INCIRCLE_TOL,
     Topology,
     Workspace,
-    _cell_polygons,
     _check_topo,
     _circumcentres,
     _corner_offsets,
@@ -54,39 +53,55 @@ __all__ = [
 
 
 @njit(cache=True)
-def _vertex_gradients(dvert, ring_ptr, areas, perims, p0, kappa, g):
-    """g[q] = d eps_i / d d_q for each ring vertex q of cell i; returns the energy."""
+def _cell_gradients(off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g):
+    """Per cell: vertices d_q relative to the centre, area, perimeter and g[q] = d eps_i / d d_q.
+
+    Returns the total energy. g is first used to hold the unit vector of edge q -> q+1.
+    """
     n = ring_ptr.shape[0] - 1
     en = 0.0
     for i in range(n):
         s = ring_ptr[i]
         e = ring_ptr[i + 1]
-        da = areas[i] - 1.0
-        dp = perims[i] - p0[i]
-        en += kappa * da * da + dp * dp
-        ca = kappa * da  # d eps/dA = 2 ca, dA/dd = 0.5 (...): product ca (...)
-        cp = 2.0 * dp
+        for q in range(s, e):
+            t = ring_tri[q]
+            c = ring_corner[q]
+            dvert[q, 0] = u[t, 0] - off[t, c, 0]
+            dvert[q, 1] = u[t, 1] - off[t, c, 1]
+        a = 0.0
+        p = 0.0
         for q in range(s, e):
             qn = q + 1 if q + 1 < e else s
-            qp = q - 1 if q > s else e - 1
-            # area gradient (shoelace): dA/dd_q = 0.5 (y_{q+1} - y_{q-1}, x_{q-1} - x_{q+1})
-            gx = ca * (dvert[qn, 1] - dvert[qp, 1])
-            gy = ca * (dvert[qp, 0] - dvert[qn, 0])
-            # perimeter gradient: unit vector in from q-1 minus unit vector out to q+1
-            lx = dvert[q, 0] - dvert[qp, 0]
-            ly = dvert[q, 1] - dvert[qp, 1]
-            ln = np.sqrt(lx * lx + ly * ly)
-            if ln > 0.0:
-                gx += cp * lx / ln
-                gy += cp * ly / ln
+            a += dvert[q, 0] * dvert[qn, 1] - dvert[q, 1] * dvert[qn, 0]
             lx = dvert[qn, 0] - dvert[q, 0]
             ly = dvert[qn, 1] - dvert[q, 1]
             ln = np.sqrt(lx * lx + ly * ly)
-            if ln > 0.0:
-                gx -= cp * lx / ln
-                gy -= cp * ly / ln
-            g[q, 0] = gx
-            g[q, 1] = gy
+            p += ln
+            if ln > 0.0:  # zero-length edges (cocircular centres) contribute no gradient
+                g[q, 0] = lx / ln
+                g[q, 1] = ly / ln
+            else:
+                g[q, 0] = 0.0
+                g[q, 1] = 0.0
+        a *= 0.5
+        areas[i] = a
+        perims[i] = p
+        da = a - 1.0
+        dp = p - p0[i]
+        en += kappa * da * da + dp * dp
+        ca = kappa * da  # d eps/dA = 2 ca; dA/dd_q = (y_{q+1} - y_{q-1}, x_{q-1} - x_{q+1}) / 2
+        cp = 2.0 * dp  # d eps/dP; dP/dd_q = lhat_{q-1} - lhat_q
+        px = g[e - 1, 0]
+        py = g[e - 1, 1]
+        for q in range(s, e):
+            qn = q + 1 if q + 1 < e else s
+            qp = q - 1 if q > s else e - 1
+            cx = g[q, 0]
+            cy = g[q, 1]
+            g[q, 0] = ca * (dvert[qn, 1] - dvert[qp, 1]) + cp * (px - cx)
+            g[q, 1] = ca * (dvert[qp, 0] - dvert[qn, 0]) + cp * (py - cy)
+            px = cx
+            py = cy
     return en
 
 
@@ -158,8 +173,9 @@ def _evaluate(
     ok = _circumcentres(off, u, mb, mc, True)
     if check and ok:
         ok = _incircle_ok(off, u, ring_ptr, ring_tri, ring_corner, tol)
-    _cell_polygons(off, u, ring_ptr, ring_tri, ring_corner, dvert, areas, perims)
-    en = _vertex_gradients(dvert, ring_ptr, areas, perims, p0, kappa, g)
+    en = _cell_gradients(
+        off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g
+    )
     _accumulate(tri_cells, off, u, mb, mc, ring_ptr, ring_tri, ring_corner, dvert, g, gt, frc,
                 stress)
     return en, ok

@@ -23,7 +23,14 @@ import numpy as np
 from numba import njit
 
 from .energy import Evaluator, _evaluate
-from .geometry import INCIRCLE_TOL, Topology, carry_topology, detect_t1, triangulate
+from .geometry import (
+    INCIRCLE_TOL,
+    Topology,
+    carry_topology,
+    detect_t1,
+    neighbours_changed,
+    triangulate,
+)
 from .state import State
 
 __all__ = ["MinimizeInfo", "minimize", "DT0"]
@@ -259,7 +266,7 @@ def minimize(
         cur = State(pos, state.box, state.gamma)
         new_topo = triangulate(cur)
         n_retri += 1
-        if record_t1:
+        if record_t1 and neighbours_changed(topo, new_topo):
             df = detect_t1(cur, cur, topo, new_topo)
             if len(df):
                 df.insert(0, "iteration", it)

@@ -18,6 +18,7 @@ state").
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -66,16 +67,23 @@ class Topology:
     def n_cells(self) -> int:
         return self.ring_ptr.shape[0] - 1
 
+    @cached_property
+    def pair_keys(self) -> np.ndarray:
+        """Sorted unique keys i * N + j (i < j) of the neighbour pairs; (E,) int64."""
+        tc = self.tri_cells
+        a = np.concatenate([tc[:, 0], tc[:, 1], tc[:, 2]])
+        b = np.concatenate([tc[:, 1], tc[:, 2], tc[:, 0]])
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        keys = lo[lo != hi] * self.n_cells + hi[lo != hi]
+        return np.unique(keys)
+
     def neighbour_pairs(self) -> np.ndarray:
         """Unique neighbour pairs (i, j), i < j, of the Delaunay graph; (E, 2) int64, sorted.
 
         Pairs are of cell ids (periodic images of the same pair are merged).
         """
-        tc = self.tri_cells
-        pairs = np.concatenate([tc[:, [0, 1]], tc[:, [1, 2]], tc[:, [2, 0]]])
-        pairs = np.sort(pairs, axis=1)
-        pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-        return np.unique(pairs, axis=0)
+        k = self.pair_keys
+        return np.stack([k // self.n_cells, k % self.n_cells], axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -320,19 +328,20 @@ def _circumcentres(off, u, mb, mc, with_jac):
         if not d > 0.0:
             ok = False
             d = 1e-300 if d == 0.0 else abs(d)
-        ux = (cy * b2 - by * c2) / d
-        uy = (bx * c2 - cx * b2) / d
+        inv = 1.0 / d
+        ux = (cy * b2 - by * c2) * inv
+        uy = (bx * c2 - cx * b2) * inv
         u[t, 0] = ux
         u[t, 1] = uy
         if with_jac:
-            mb[t, 0, 0] = 2.0 * cy * (bx - ux) / d
-            mb[t, 0, 1] = (2.0 * by * cy - c2 + 2.0 * cx * ux) / d
-            mb[t, 1, 0] = (c2 - 2.0 * cx * bx - 2.0 * cy * uy) / d
-            mb[t, 1, 1] = -2.0 * cx * (by - uy) / d
-            mc[t, 0, 0] = -2.0 * by * (cx - ux) / d
-            mc[t, 0, 1] = (b2 - 2.0 * by * cy - 2.0 * bx * ux) / d
-            mc[t, 1, 0] = (2.0 * bx * cx - b2 + 2.0 * by * uy) / d
-            mc[t, 1, 1] = 2.0 * bx * (cy - uy) / d
+            mb[t, 0, 0] = 2.0 * cy * (bx - ux) * inv
+            mb[t, 0, 1] = (2.0 * by * cy - c2 + 2.0 * cx * ux) * inv
+            mb[t, 1, 0] = (c2 - 2.0 * cx * bx - 2.0 * cy * uy) * inv
+            mb[t, 1, 1] = -2.0 * cx * (by - uy) * inv
+            mc[t, 0, 0] = -2.0 * by * (cx - ux) * inv
+            mc[t, 0, 1] = (b2 - 2.0 * by * cy - 2.0 * bx * ux) * inv
+            mc[t, 1, 0] = (2.0 * bx * cx - b2 + 2.0 * by * uy) * inv
+            mc[t, 1, 1] = 2.0 * bx * (cy - uy) * inv
     return ok
 
 
@@ -520,6 +529,11 @@ def _opposite(topo: Topology, i: int, j: int) -> list[int]:
     return out
 
 
+def neighbours_changed(topo_a: Topology, topo_b: Topology) -> bool:
+    """Whether two triangulations of the same cells have different neighbour graphs."""
+    return not np.array_equal(topo_a.pair_keys, topo_b.pair_keys)
+
+
 def detect_t1(
     before: State,
     after: State,
@@ -546,10 +560,11 @@ def detect_t1(
     """
     tb = triangulate(before) if topo_before is None else topo_before
     ta = triangulate(after) if topo_after is None else topo_after
-    old = set(map(tuple, tb.neighbour_pairs().tolist()))
-    new = set(map(tuple, ta.neighbour_pairs().tolist()))
-    lost = sorted(old - new)
-    gained = set(new - old)
+    n = tb.n_cells
+    kl = np.setdiff1d(tb.pair_keys, ta.pair_keys, assume_unique=True)
+    kg = np.setdiff1d(ta.pair_keys, tb.pair_keys, assume_unique=True)
+    lost = [(int(k // n), int(k % n)) for k in kl]
+    gained = {(int(k // n), int(k % n)) for k in kg}
     rows = []
     for i, j in lost:
         match = (-1, -1)

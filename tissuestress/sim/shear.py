@@ -17,7 +17,7 @@ import pandas as pd
 
 from .energy import Evaluator, edge_tensions
 from .fire import DT0, minimize
-from .geometry import carry_topology, detect_t1, tessellate
+from .geometry import carry_topology, detect_t1, neighbours_changed, tessellate
 from .state import State
 
 __all__ = ["ShearResult", "shear", "detect_t1", "edges", "EDGE_COLUMNS", "STEP_COLUMNS"]
@@ -288,10 +288,11 @@ def shear(
             except ValueError:
                 carried = None
             new, info = minimize(nxt, p0, kappa_a, topology=carried, **mkw)
-            t1 = detect_t1(cur, new, topo, info.topology)
-            n_lost = int((t1["lost_i"] >= 0).sum())
-            n_gained = int((t1["gained_i"] >= 0).sum())
-            if len(t1):
+            n_lost = n_gained = 0
+            if neighbours_changed(topo, info.topology):
+                t1 = detect_t1(cur, new, topo, info.topology)
+                n_lost = int((t1["lost_i"] >= 0).sum())
+                n_gained = int((t1["gained_i"] >= 0).sum())
                 t1.insert(0, "iteration", -1)
                 t1.insert(0, "step", k)
                 t1_parts.append(t1)
