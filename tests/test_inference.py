@@ -152,7 +152,7 @@ def test_bootstrap_is_reproducible_with_seed():
 def test_frame_bootstrap_equals_explicit_resampling(rng):
     C = rng.random((15, 6))
     F = rng.random((15, 4)) + 0.8 * C[:, :4]
-    il, iw, r = I._boot_frame_maps(C, F, 12, np.random.default_rng(9), chunk=5)
+    il, iw, r = I._boot_frame_maps(C, F, 12, np.random.default_rng(9))
     picks = np.random.default_rng(9).integers(0, 15, size=(12, 15))
     for b in range(12):
         R = np.corrcoef(C[picks[b]].T, F[picks[b]].T)[:6, 6:]

@@ -125,55 +125,93 @@ def _argmax_finite(R: np.ndarray):
     return None if not np.isfinite(flat[k]) else np.unravel_index(k, R.shape)
 
 
-def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng, chunk: int = 16):
-    """Argmax of the weighted correlation map for ``n_boot`` frame resamples.
+@njit(cache=True)
+def _boot_map_kernel(Cc, Fc, W, tol_c, tol_f):
+    """Argmax of the weighted Pearson map for every row of weights W (B, T).
 
-    Resampling frames with replacement is a weighted Pearson correlation with multinomial
-    weights w (Σw = T); ``Cᵀ diag(w) F`` for all resamples is one matrix product.
+    Cc (T, n_l), Fc (T, n_w): series centred by their full-sample means (correlation is
+    shift invariant; centring keeps the raw-moment formulas well conditioned). Frames with
+    zero weight are skipped. Returns (i_l, i_w, r), -1 / NaN where the map is undefined.
+    """
+    B, T = W.shape
+    n_l = Cc.shape[1]
+    n_w = Fc.shape[1]
+    bi = np.full(B, -1, np.int64)
+    bj = np.full(B, -1, np.int64)
+    br = np.full(B, np.nan)
+    S = np.empty((n_l, n_w))
+    mc = np.empty(n_l)
+    vc = np.empty(n_l)
+    mf = np.empty(n_w)
+    vf = np.empty(n_w)
+    for b in range(B):
+        S[:] = 0.0
+        mc[:] = 0.0
+        vc[:] = 0.0
+        mf[:] = 0.0
+        vf[:] = 0.0
+        for t in range(T):
+            w = W[b, t]
+            if w == 0.0:
+                continue
+            for i in range(n_l):
+                c = Cc[t, i]
+                mc[i] += w * c
+                vc[i] += w * c * c
+            for j in range(n_w):
+                f = Fc[t, j]
+                mf[j] += w * f
+                vf[j] += w * f * f
+            for i in range(n_l):
+                a = w * Cc[t, i]
+                for j in range(n_w):
+                    S[i, j] += a * Fc[t, j]
+        best = -np.inf
+        ki = -1
+        kj = -1
+        for i in range(n_l):
+            v1 = vc[i] - mc[i] * mc[i]
+            if not v1 > tol_c[i]:
+                continue
+            for j in range(n_w):
+                v2 = vf[j] - mf[j] * mf[j]
+                if not v2 > tol_f[j]:
+                    continue
+                r = (S[i, j] - mc[i] * mf[j]) / np.sqrt(v1 * v2)
+                if r > best:
+                    best = r
+                    ki = i
+                    kj = j
+        if ki >= 0:
+            bi[b] = ki
+            bj[b] = kj
+            br[b] = min(best, 1.0)
+    return bi, bj, br
+
+
+def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
+    """Maximiser of the R map for ``n_boot`` resamples of the frames (with replacement).
+
+    Resampling frames is a weighted Pearson correlation with multinomial weights w (Σw = T);
+    the numba kernel accumulates the weighted moments and cross-products per resample and
+    keeps only the argmax (no (B, n_l, n_ω) array). Ties go to the first (smallest l, then ω)
+    grid point, as in :func:`infer`.
 
     Returns
     -------
-    i_l, i_w : (n_boot,) int (-1 where the whole map is undefined)
-    r : (n_boot,) float
+    i_l, i_w : (n_boot,) int64
+        Grid indices of the maximum (-1 where the whole map is undefined).
+    r : (n_boot,) float64
     """
-    T, n_l = C.shape
-    n_w = F.shape[1]
-    Cc = C - C.mean(0)
-    Fc = F - F.mean(0)
+    T = C.shape[0]
     picks = rng.integers(0, T, size=(n_boot, T))
     rows = np.repeat(np.arange(n_boot), T) * T
     W = np.bincount(rows + picks.ravel(), minlength=n_boot * T).reshape(n_boot, T) / T
-    i_l = np.full(n_boot, -1, np.int64)
-    i_w = np.full(n_boot, -1, np.int64)
-    r = np.full(n_boot, np.nan)
-    C2, F2 = Cc * Cc, Fc * Fc
+    Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
+    Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
     tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
     tol_f = 1e-20 * (np.abs(F).max(0, initial=0.0) ** 2 + 1e-300)
-    CcT = np.ascontiguousarray(Cc.T)                          # (n_l, T), rows contiguous
-    FcT = np.ascontiguousarray(Fc)
-    for s in range(0, n_boot, chunk):
-        w = W[s:s + chunk]                                   # (b, T)
-        b = w.shape[0]
-        mc, mf = w @ Cc, w @ Fc                               # (b, n_l), (b, n_w)
-        vc = w @ C2 - mc * mc
-        vf = w @ F2 - mf * mf
-        with np.errstate(invalid="ignore", divide="ignore"):
-            inv_c = np.where(vc > tol_c, 1.0 / np.sqrt(vc), np.nan)
-            inv_f = np.where(vf > tol_f, 1.0 / np.sqrt(vf), np.nan)
-        X = (w[:, None, :] * CcT[None, :, :]).reshape(b * n_l, T)
-        R = (X @ FcT).reshape(b, n_l, n_w)
-        R -= mc[:, :, None] * mf[:, None, :]                  # weighted covariance
-        R *= inv_c[:, :, None]
-        R *= inv_f[:, None, :]
-        flat = R.reshape(b, -1)
-        np.nan_to_num(flat, copy=False, nan=-np.inf)
-        k = np.argmax(flat, axis=1)
-        best = flat[np.arange(b), k]
-        ok = np.isfinite(best)
-        i_l[s:s + b] = np.where(ok, k // n_w, -1)
-        i_w[s:s + b] = np.where(ok, k % n_w, -1)
-        r[s:s + b] = np.where(ok, np.minimum(best, 1.0), np.nan)
-    return i_l, i_w, r
+    return _boot_map_kernel(Cc, Fc, np.ascontiguousarray(W), tol_c, tol_f)
 
 
 # ----------------------------------------------------------------------------- C* bootstrap
@@ -208,18 +246,25 @@ def _boot_cstar_kernel(sorted_len, offsets, l_star, n_boot, seed):
         state = np.uint64(seed) * np.uint64(0x2545F4914F6CDD1D) + np.uint64(t + 1)
         state, _ = _splitmix64(state)
         buf = np.empty(n + 1, np.int64)
+        half = n // 2
         for b in range(n_boot):
-            tot = 0.0
-            for k in range(0, n, 2):
+            tot0 = 0.0
+            tot1 = 0.0
+            for k in range(half):
                 # two indices in [0, n) from one 64-bit draw (multiply-shift, n < 2**32)
                 state, z = _splitmix64(state)
                 j0 = np.int64(((z & m32) * un) >> s32)
                 j1 = np.int64(((z >> s32) * un) >> s32)
-                buf[k] = j0
-                buf[k + 1] = j1
-                tot += sorted_len[s + j0]
-                if k + 1 < n:
-                    tot += sorted_len[s + j1]
+                buf[2 * k] = j0
+                buf[2 * k + 1] = j1
+                tot0 += sorted_len[s + j0]
+                tot1 += sorted_len[s + j1]
+            if n % 2:
+                state, z = _splitmix64(state)
+                j0 = np.int64(((z & m32) * un) >> s32)
+                buf[n - 1] = j0
+                tot0 += sorted_len[s + j0]
+            tot = tot0 + tot1
             mean = tot / n
             if not mean > 0.0:
                 out[t, b] = np.nan
