@@ -121,8 +121,16 @@ def test_plugin_discovered_through_entry_point():
     pm = npe2.PluginManager.instance()
     pm.discover()
     manifest = pm.get_manifest("tissuestress")
-    assert Path(manifest.package_metadata and MANIFEST).exists()
+    from_file = npe2.PluginManifest.from_file(MANIFEST)
+    assert [c.id for c in manifest.contributions.commands] == [
+        c.id for c in from_file.contributions.commands
+    ]
     assert {w.display_name for w in manifest.contributions.widgets} == {"Junctions", "Stress"}
+    # napari finds our reader for a .tif and for a folder among its readers
+    readers = [r.command for r in pm.iter_compatible_readers(["movie.tif"])]
+    assert "tissuestress.get_reader" in readers
+    folder = [r.command for r in pm.iter_compatible_readers([str(MANIFEST.parent)])]
+    assert "tissuestress.get_reader" in folder
 
 
 def test_init_imports_no_qt():
@@ -576,3 +584,57 @@ def test_work_runs_off_the_main_thread(make_napari_viewer_proxy, qtbot, monkeypa
     assert [name for name, _ in seen] == ["extract"] * 6 + ["infer"]
     assert not any(on_main for _, on_main in seen)
     assert errors["error"] == []
+
+
+# ----------------------------------------------------------------------------- real data
+
+
+def test_real_forsys_skeletons_in_viewer(real_data, make_napari_viewer_proxy, qtbot, errors):
+    """Five in-vivo skeleton frames (white lines, RGB) opened together and graphed."""
+    graph = _graph()
+    from napari_tissuestress._widgets import JunctionsWidget
+
+    files = [str(real_data / "forsys_in_vivo" / f"t_{t}.tif") for t in range(5)]
+    [(data, kwargs, kind)] = _reader.get_reader(files)(files)
+    assert kind == "labels" and kwargs["metadata"]["kind"] == "skeleton"
+    assert data.shape == (5, 441, 1416)
+    # the data README: 48 cells per frame
+    assert [len(np.unique(f[f > 0])) for f in data] == [48] * 5
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(data, **kwargs)
+    widget = _dock(viewer, JunctionsWidget(viewer))
+    widget.frames_combo.value = "all frames"
+    _run(qtbot, widget)
+    table = viewer.layers[f"{kwargs['name']} edges"].features
+    for t in (0, 4):
+        g = graph.extract(data[t])
+        assert (table["frame"] == t).sum() == g.n_edges
+    # the tissue is an island in background: its rim edges touch background, the rest do not
+    assert table["background"].any() and table["interior"].sum() > 60
+    cells = np.union1d(table["cell_i"], table["cell_j"])
+    assert set(cells) <= set(np.unique(data[data > 0]))
+    assert errors["error"] == []
+
+
+def test_real_epitools_movie_stress(real_data, make_napari_viewer_proxy, qtbot, errors):
+    """The 8-frame wing-disc label movie through the Stress widget: one C* per frame."""
+    _graph()
+    from napari_tissuestress._widgets import StressWidget
+
+    path = str(real_data / "epitools_wingdisc" / "benchmark_CLabels_8frames.tif")
+    [(data, kwargs, _)] = _reader.read_segmentation(path)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(data, **kwargs)
+    widget = _dock(viewer, StressWidget(viewer))
+    widget.n_boot.value = 20
+    _run(qtbot, widget)
+    assert errors["error"] == []
+    frames = widget.result.frames
+    assert list(frames["frame"]) == list(range(8))
+    used = frames["used"].to_numpy()
+    c = frames.loc[used, "c_star"].to_numpy()
+    assert np.all((c >= 0) & (c <= 1))
+    assert widget.frames_table.rowCount() == 8
+    shown = np.array([float(widget.frames_table.item(i, 1).text()) for i in range(8)])
+    np.testing.assert_allclose(shown[used], c, atol=5e-5)
