@@ -638,3 +638,15 @@ def test_real_epitools_movie_stress(real_data, make_napari_viewer_proxy, qtbot, 
     assert widget.frames_table.rowCount() == 8
     shown = np.array([float(widget.frames_table.item(i, 1).text()) for i in range(8)])
     np.testing.assert_allclose(shown[used], c, atol=5e-5)
+
+
+def test_widgets_open_from_plugin_menu(make_napari_viewer_proxy, plugin_registered):
+    """napari builds both docks itself (viewer injected), as from Plugins → tissuestress."""
+    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(voronoi_movie(n_frames=3), name="m")
+    for name, cls in (("Junctions", JunctionsWidget), ("Stress", StressWidget)):
+        dock, widget = viewer.window.add_plugin_dock_widget("tissuestress", name)
+        assert isinstance(widget, cls)
+        assert widget.layer_combo.value is not None and widget.layer_combo.value.name == "m"

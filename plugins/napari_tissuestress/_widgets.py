@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import napari.viewer
 import numpy as np
 from magicgui.widgets import ComboBox, Container, FloatSpinBox, PushButton, SpinBox, create_widget
 from napari.layers import Labels, Layer
@@ -59,7 +60,7 @@ def _labels_movie(layer) -> tuple[np.ndarray, bool] | str:
 class _LayerWidget(QWidget):
     """Common parts: the layer chooser, a status line, a progress bar, the running worker."""
 
-    def __init__(self, napari_viewer):
+    def __init__(self, napari_viewer: napari.viewer.Viewer):
         super().__init__()
         self.viewer = napari_viewer
         self.worker = None
@@ -139,7 +140,7 @@ class JunctionsWidget(_LayerWidget):
     edges grey) over the Labels layer; the edge table is the Vectors layer's ``features``.
     """
 
-    def __init__(self, napari_viewer):
+    def __init__(self, napari_viewer: napari.viewer.Viewer):
         super().__init__(napari_viewer)
         self.frames_combo = ComboBox(
             choices=["current frame", "all frames"], value="current frame", label="frames"
@@ -254,7 +255,7 @@ class StressWidget(_LayerWidget):
     its interval, and three plots; the C(l) plot follows the time slider.
     """
 
-    def __init__(self, napari_viewer):
+    def __init__(self, napari_viewer: napari.viewer.Viewer):
         super().__init__(napari_viewer)
         self.delta_omega = FloatSpinBox(
             value=18.0, min=1.0, max=89.0, step=1.0, label="Δω (deg)"
