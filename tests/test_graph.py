@@ -408,3 +408,72 @@ def test_refinement_moves_vertices_towards_exact_voronoi_vertices():
         errs[refine], _ = tree.query(g.vertices[inner])
     assert np.median(errs[False]) < 0.75  # a corner of the pixel holding the vertex
     assert np.median(errs[True]) < 0.5 * np.median(errs[False])
+
+
+def test_islands_without_vertices_give_an_empty_graph():
+    lab = np.ones((30, 30), int)
+    lab[5:10, 5:10] = 2
+    lab[15:25, 12:20] = 3  # both islands are enclosed by cell 1: no three labels meet
+    g = graph.extract(lab)
+    assert g.n_edges == 0 and g.n_cells == 3 and "no vertex" in g.message
+
+
+def _exact_voronoi(centres, shape, margin=1.5):
+    """Exact (non-periodic) Voronoi edges of centres in graph coordinates, inside the image."""
+    from scipy.spatial import Voronoi
+
+    from tests._voronoi_render import Rendered
+
+    vor = Voronoi(centres)
+    rv = np.array(vor.ridge_vertices)
+    fin = (rv >= 0).all(1)
+    a, b = vor.vertices[rv[fin, 0]], vor.vertices[rv[fin, 1]]
+    cells = np.sort(vor.ridge_points[fin], axis=1) + 1
+    return Rendered(labels=nearest(centres, shape), points=centres, scale=1.0,
+                    edges=np.hstack([a, b]), cells=cells.astype(np.int64))
+
+
+def test_large_shear_strain_elongated_cells():
+    """A jittered hexagonal tissue sheared by gamma = 2: long thin cells, short edges
+    (about 15 px per cell diameter)."""
+    rng = np.random.default_rng(3)
+    ij = np.array([(i, j) for i in range(-40, 60) for j in range(-5, 40)], float)
+    hexa = np.column_stack([ij[:, 0] + 0.5 * (ij[:, 1] % 2), ij[:, 1] * np.sqrt(3) / 2]) * 16.0
+    hexa += rng.normal(0, 1.2, hexa.shape)
+    gamma = 2.0
+    pts = np.column_stack([hexa[:, 0] + gamma * hexa[:, 1], hexa[:, 1] * 0.8]) + [-150, -250]
+    pts = pts[(pts[:, 0] > -40) & (pts[:, 0] < 240) & (pts[:, 1] > -240) & (pts[:, 1] < 40)]
+    R = _exact_voronoi(pts, (200, 200))
+    t = graph.edge_table(R.labels)
+    m = match_edges(R, t, min_length=2.0)
+    f = m["found"]
+    assert f.size > 300 and f.mean() >= 0.99
+    rel = np.abs(m["length"][f] / m["true_length"][f] - 1)
+    assert np.median(rel) <= 0.03
+    l5 = f & (m["true_length"] >= 5)
+    assert np.median(angle_error(m["angle"][l5], m["true_angle"][l5])) <= 1.0
+    # the anisotropic orientation distribution of the sheared tissue is reproduced
+    sel = R.interior_mask() & (R.length > 2)
+    assert ks_distance(R.angle[sel], t.angle[t.interior & (t.length > 2)]) <= 0.05
+    assert ks_distance(R.angle[sel], np.linspace(0, 180, 500)) > 0.1  # far from isotropic
+
+
+def test_cli_graph_writes_table_and_record(tmp_path):
+    import json
+
+    from tissuestress import cli
+
+    R = render_voronoi(30, 12.0, seed=1)
+    src = tmp_path / "movie.npy"
+    np.save(src, np.stack([R.labels, R.labels]))
+    out = tmp_path / "edges.parquet"
+    assert cli.main(["graph", str(src), "-o", str(out), "--pixel-size", "0.5"]) == 0
+    t = pd.read_parquet(out)
+    ref = graph.edge_table(np.stack([R.labels, R.labels]), pixel_size=0.5)
+    pd.testing.assert_frame_equal(t, ref)
+    rec = json.loads((tmp_path / "edges.parquet.json").read_text())
+    assert [f["cells"] for f in rec["frames"]] == [30, 30] and rec["refine"] is True
+    out2 = tmp_path / "raw.csv"
+    assert cli.main(["graph", str(src), "-o", str(out2), "--no-refine"]) == 0
+    assert len(pd.read_csv(out2)) > 0
+    assert cli.main(["graph", str(tmp_path / "missing.tif"), "-o", str(out)]) == 2
