@@ -38,7 +38,13 @@ __all__ = [
 
 #: relative tolerance of the empty-circumcircle test (cocircular points, e.g. the square
 #: lattice, must pass; a point inside by more than this fraction of R^2 fails)
-INCIRCLE_TOL = 1e-10
+INCIRCLE_TOL = 1e-8
+
+#: per-cell perturbation (in mean cell spacings) applied to the points handed to qhull only, the
+#: same for every periodic image of a cell: it breaks cocircular degeneracies consistently across
+#: images (symbolic perturbation), so that degenerate sets (square lattice) still give one
+#: periodic triangulation; its in-circle effect (~1e-10 R^2) is far below INCIRCLE_TOL
+QHULL_JOGGLE = 1e-10
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +110,10 @@ class Tessellation:
         The two cells of each Voronoi edge (cell_i < cell_j; one row per edge).
     edge_start, edge_vector : (M, 2) float64
         Start vertex (absolute, placed next to cell_i's centre) and vector of each edge.
+    polygon_ptr : (N + 1,) int64
+        Cell i's polygon is ``polygon_vertices[polygon_ptr[i]:polygon_ptr[i + 1]]``.
+    polygon_vertices : (3T, 2) float64
+        Voronoi vertices of each cell, counter-clockwise, relative to the cell's centre.
     """
 
     topology: Topology
@@ -114,13 +124,19 @@ class Tessellation:
     edge_cells: np.ndarray
     edge_start: np.ndarray
     edge_vector: np.ndarray
+    polygon_ptr: np.ndarray
+    polygon_vertices: np.ndarray
 
 
 # ------------------------------------------------------------------ full triangulation (qhull)
 
 
-def _images(pos, vecs, lx, ly, margin):
-    """Centres plus the periodic images that fall in the box enlarged by ``margin``."""
+def _images(pos, vecs, lx, ly, margin, jog=None):
+    """Centres plus the periodic images that fall in the box enlarged by ``margin``.
+
+    Returns (points, cell index, lattice shift); ``jog`` (N, 2), if given, is added to every
+    image of each cell in the returned points.
+    """
     tilt_x = abs(vecs[1, 0])
     nb_max = int(np.ceil(margin / ly)) + 1
     na_max = int(np.ceil((margin + nb_max * tilt_x) / lx)) + 1
@@ -135,7 +151,10 @@ def _images(pos, vecs, lx, ly, margin):
         & (pts[..., 1] < ly + margin)
     )
     s_idx, c_idx = np.nonzero(keep)
-    return pts[s_idx, c_idx], c_idx.astype(np.int64), shifts[s_idx].astype(np.int64)
+    out = pts[s_idx, c_idx]
+    if jog is not None:
+        out = out + jog[c_idx]
+    return out, c_idx.astype(np.int64), shifts[s_idx].astype(np.int64)
 
 
 def triangulate(state: State, margin: float | None = None) -> Topology:
@@ -168,8 +187,9 @@ def triangulate(state: State, margin: float | None = None) -> Topology:
     spacing = np.sqrt(state.area / n)
     margin = 3.0 * spacing if margin is None else float(margin)
     max_margin = max(2.0 * max(lx, ly), 4.0 * margin)
+    jog = QHULL_JOGGLE * spacing * np.random.default_rng(20061).uniform(-1.0, 1.0, (n, 2))
     while True:
-        pts, cell, shift = _images(pos, vecs, lx, ly, margin)
+        pts, cell, shift = _images(pos, vecs, lx, ly, margin, jog)
         try:
             dl = Delaunay(pts)
         except QhullError as exc:  # pragma: no cover - qhull failures are rare
@@ -499,6 +519,8 @@ def tessellate(state: State, topology: Topology | None = None) -> Tessellation:
         edge_cells=np.stack([owner[keep], other[keep]], axis=1).astype(np.int64),
         edge_start=start[keep],
         edge_vector=vec[keep],
+        polygon_ptr=topo.ring_ptr,
+        polygon_vertices=ws.dvert.copy(),
     )
 
 
