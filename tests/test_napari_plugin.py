@@ -650,3 +650,44 @@ def test_widgets_open_from_plugin_menu(make_napari_viewer_proxy, plugin_register
         dock, widget = viewer.window.add_plugin_dock_widget("tissuestress", name)
         assert isinstance(widget, cls)
         assert widget.layer_combo.value is not None and widget.layer_combo.value.name == "m"
+
+
+def test_ground_truth_columns():
+    truth = pd.DataFrame({"frame": [0, 1, 2], "gamma": [0.0, 0.002, 0.004],
+                          "sigma_xy": [0.1, 0.2, 0.3], "stress_energy": [1, 2, 3],
+                          "label": ["a", "b", "c"]})
+    got = _core.ground_truth_stress(truth)
+    assert list(got.columns) == ["frame", "sigma_xy", "stress_energy"]
+    assert got["stress_energy"].dtype == np.float64
+    no_frame = _core.ground_truth_stress(truth.drop(columns="frame").iloc[::-1])
+    np.testing.assert_array_equal(no_frame["frame"], [0, 1, 2])  # row order is the frame
+    assert _core.ground_truth_stress(truth[["frame", "gamma"]]) is None
+    assert _core.ground_truth_stress(None) is None
+
+
+def test_stress_with_known_truth(make_napari_viewer_proxy, qtbot, errors):
+    """Known answer: a ground truth that is an affine function of C*(t) gives R(σ, C*) = 1;
+    the strain column of the truth table is not taken for a stress."""
+    _graph()
+    from napari_tissuestress._widgets import StressWidget
+
+    movie = voronoi_movie(n_frames=5, shear=0.1)
+    viewer = make_napari_viewer_proxy()
+    layer = viewer.add_labels(movie, name="sim")
+    widget = _dock(viewer, StressWidget(viewer))
+    widget.n_boot.value = 0
+    _run(qtbot, widget)
+    c_star = widget.result.c_star.copy()
+    assert np.ptp(c_star) > 0
+
+    layer.metadata["ground_truth"] = pd.DataFrame(
+        {"frame": np.arange(5), "gamma": np.arange(5) * 0.1, "sigma_xy": 3.0 * c_star - 0.5}
+    )
+    _run(qtbot, widget)
+    assert set(widget.result.stress) == {"sigma_xy"}
+    assert widget.result.stress["sigma_xy"].r_sigma_c_star == pytest.approx(1.0, abs=1e-9)
+    assert "R(σ, C*) = 1.000" in widget.status.text()
+    twins = [ax for ax in widget.figure.axes if ax.get_ylabel().startswith("ground truth")]
+    assert len(twins) == 1
+    np.testing.assert_allclose(twins[0].lines[0].get_ydata(), 3.0 * c_star - 0.5)
+    assert errors["error"] == []
