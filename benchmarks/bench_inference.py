@@ -256,6 +256,7 @@ def main(argv=None):
     ap.add_argument("--gamma-max", type=float, default=2.0)
     ap.add_argument("--every", type=int, default=5, help="validate: use every k-th step")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     ap.add_argument("--px-per-cell", type=float, default=20.0,
                     help="validate: render at this many px per cell (0: exact only)")
     args = ap.parse_args(argv)
@@ -264,7 +265,8 @@ def main(argv=None):
 
     out["versions"] = versions()
     out["command"] = "python benchmarks/bench_inference.py " + " ".join(argv or sys.argv[1:])
-    path = write_json(out, RESULTS / f"inference_{args.part}.json")
+    tag = f"_{args.tag}" if args.tag else ""
+    path = write_json(out, RESULTS / f"inference_{args.part}{tag}.json")
     print(f"wrote {path}")
 
 

@@ -37,6 +37,7 @@ FIGURES = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_la
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter  # keep the list above
     parser.add_argument("paths", nargs="+", metavar="PATH",
                         help="movie file, edge table, folder of frames or folder of movies")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
@@ -260,8 +261,13 @@ def _n_cells(movie):
     import numpy as np
 
     out = np.empty(len(movie), np.int64)
-    for t, f in enumerate(movie):  # one bincount per frame (not per cell)
-        out[t] = np.count_nonzero(np.bincount(f.ravel())[1:])
+    for t, f in enumerate(movie):  # one pass per frame (not per cell)
+        flat = f.ravel()
+        if flat.size and int(flat.max()) <= 4 * flat.size:
+            out[t] = np.count_nonzero(np.bincount(flat)[1:])
+        else:  # sparse, large label ids
+            u = np.unique(flat)
+            out[t] = int((u != 0).sum())
     return out
 
 
