@@ -369,3 +369,47 @@ def test_wilson_interval_known_values():
     z2 = 1.959963984540054**2
     assert tab["p"][0] == 0 and tab["p_hi"][0] == pytest.approx(z2 / (10 + z2))
     assert tab["p_lo"][0] == pytest.approx(0.0, abs=1e-15)
+
+
+# ----------------------------------------------------------------------------- hard cases
+def test_fluid_solid_threshold_on_bimodal_moduli(rng):
+    fluid = rng.normal(0, 1e-12, 700)  # numerical floor, either sign
+    solid = 10 ** rng.normal(-2, 0.5, 300)
+    g = rng.permutation(np.concatenate([fluid, solid]))
+    thr = av.fluid_solid_threshold(g)
+    assert 1e-9 < thr < 1e-4
+    assert av.measured_solid_fraction(g) == pytest.approx(0.3)
+    assert av.measured_solid_fraction(g, threshold=1.0) == pytest.approx(np.mean(solid > 1))
+    # two point masses: the threshold is the geometric middle of the gap
+    assert av.fluid_solid_threshold([1e-12] * 5 + [1e-2] * 3) == pytest.approx(1e-7)
+    with pytest.raises(ValueError, match="equal"):
+        av.fluid_solid_threshold([1e-3, 1e-3])
+
+
+def test_types_with_missing_moduli_and_zero_t1_drops():
+    gamma = np.arange(5) * 1e-3
+    sigma = np.array([0.0, 0.2, 0.1, 0.3, 0.1])
+    G = np.array([1.0, np.nan, 1.0, 1e-13, 1.0])
+    ev = av.find_avalanches(gamma, sigma, n_t1=[0, 0, 0, 0, 0], G=G)
+    assert ev["step_before"].tolist() == [1, 3]
+    assert pd.isna(ev["type"][0]) and ev["type"][1] == "I"
+    assert ev["size"].tolist() == [0, 0]  # a drop without T1s is kept, with S = 0
+
+
+def test_propagation_empty_and_singleton_avalanches():
+    empty = pd.DataFrame({"avalanche": [], "iteration": [], "x": [], "y": []})
+    f = av.propagation_field(empty, [-1, 0, 1], [0, 5])
+    assert f.n_events == 0 and f.counts.sum() == 0
+    single = pd.DataFrame(
+        {"avalanche": [0, 1], "iteration": [3, 3], "x": [0.0, 0.1], "y": [0.0, 0]}
+    )
+    f = av.propagation_field(single, [-1, 0, 1], [0, 5])
+    assert f.counts.sum() == 0  # pairs never cross avalanches
+    prof = av.propagation_profiles(f)
+    assert np.isnan(prof.table["fwhm_y"][0]) and np.isnan(prof.table["peak_separation"][0])
+
+
+def test_p_large_handles_empty_bins():
+    tab = av.p_large_given_cstar([0.1, 0.15, 0.9], [30, 1, 30], bins=[0, 0.5, 0.6, 1.0])
+    assert tab["n"].tolist() == [2, 0, 1]
+    assert tab["p"][0] == 0.5 and np.isnan(tab["p"][1]) and tab["p"][2] == 1.0

@@ -352,3 +352,18 @@ def test_bad_inputs_raise_clear_errors():
         sgr.f0_from_solid_fraction(1.5, 2.0)
     with pytest.raises(ValueError, match="undetermined"):
         sgr.fit_elastic_constant([1.5, 2.0], [0.5, 0.4], [0.01, 0.0])
+
+
+def test_solid_stress_small_and_near_one_limits():
+    # chi -> 0: S(chi) -> sqrt(2/(pi chi)), so sigma0 -> sqrt(2 k x0 / pi), deviation ~ chi
+    k = K_PAPER
+    dev = sgr.solid_stress(np.array([1e-3, 1e-4]), k) / np.sqrt(2 * k / np.pi) - 1
+    assert abs(dev[1]) < 1e-4 and dev[0] / dev[1] == pytest.approx(10, rel=0.1)
+    # chi -> 1-: int W^-chi ~ 1/(1-chi), so sigma0 ~ sqrt(k) (1-chi) int_0^inf lam / W(lam)
+    w = lambda lam: np.sqrt(np.pi / 2) * special.erfi(lam / np.sqrt(2))  # noqa: E731
+    slope = (
+        integrate.quad(lambda lam: lam / w(lam), 0, 1)[0]
+        + integrate.quad(lambda lam: lam / w(lam), 1, 40, limit=200)[0]
+    )
+    eps = 1e-7
+    assert sgr.solid_stress(1 - eps, k) / eps == pytest.approx(np.sqrt(k) * slope, rel=1e-5)

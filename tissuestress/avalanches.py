@@ -41,6 +41,8 @@ __all__ = [
     "minimum_image",
     "trigger_edges",
     "failure_states",
+    "fluid_solid_threshold",
+    "measured_solid_fraction",
     "p_large_given_cstar",
 ]
 
@@ -193,6 +195,67 @@ def failure_states(events: pd.DataFrame, c_star) -> pd.DataFrame:
     if steps.size and steps.max() >= c.size:
         raise ValueError("c_star is shorter than the trajectory the events came from")
     return pd.DataFrame({"step": steps, "c_star": c[steps], "size": events["size"].to_numpy()})
+
+
+def fluid_solid_threshold(G) -> float:
+    r"""Threshold on the shear modulus between the fluid and solid peaks of p.d.f.(G).
+
+    Fluid states have :math:`G` at the numerical floor (:math:`\sim 10^{-12}`, either sign),
+    solid ones a finite :math:`G`: the distribution of :math:`\log_{10}|G|` is bimodal
+    (paper, Fig. SGR b). The split is Otsu's (maximum between-class variance
+    :math:`w_0 w_1(\mu_0 - \mu_1)^2`) over the sorted samples of :math:`\log_{10}|G|`, and
+    the threshold is the geometric midpoint of the gap at that split (so it sits in the middle
+    of an empty valley, not at the edge of the fluid peak).
+
+    Parameters
+    ----------
+    G : array_like, shape (n,)
+        Shear moduli of many states (NaN ignored; exact zeros treated as 1e-300).
+
+    Returns
+    -------
+    float
+        Threshold :math:`G_c`; states with :math:`G > G_c` are solid.
+    """
+    g = _vector(G, "G", allow_nan=True)
+    g = g[np.isfinite(g)]
+    if g.size < 2:
+        raise ValueError("need at least two finite moduli")
+    lg = np.sort(np.log10(np.maximum(np.abs(g), 1e-300)))
+    if lg[0] == lg[-1]:
+        raise ValueError("all moduli are equal: no fluid/solid split")
+    n = lg.size
+    k = np.arange(1, n)  # split after k samples
+    csum = np.cumsum(lg)[:-1]
+    mu0 = csum / k
+    mu1 = (lg.sum() - csum) / (n - k)
+    between = k * (n - k) * (mu0 - mu1) ** 2
+    between[lg[1:] == lg[:-1]] = -1.0  # cannot split between equal values
+    i = int(np.argmax(between))
+    return float(10.0 ** (0.5 * (lg[i] + lg[i + 1])))
+
+
+def measured_solid_fraction(G, threshold: float | None = None) -> float:
+    r"""Fraction of states with :math:`G >` threshold, the simulations' :math:`\rho_{solid}`.
+
+    Parameters
+    ----------
+    G : array_like, shape (n,)
+        Shear moduli (NaN ignored).
+    threshold : float, optional
+        Default :func:`fluid_solid_threshold` of ``G``.
+
+    Returns
+    -------
+    float
+        :math:`\rho_{solid}` in [0, 1].
+    """
+    g = _vector(G, "G", allow_nan=True)
+    g = g[np.isfinite(g)]
+    if g.size == 0:
+        raise ValueError("no finite moduli")
+    thr = fluid_solid_threshold(g) if threshold is None else float(threshold)
+    return float(np.mean(g > thr))
 
 
 # ----------------------------------------------------------------------------- power law
