@@ -107,26 +107,37 @@ def count_present(lab, vmax):
 
 @njit(cache=True)
 def _box_any(mask, w):
-    """``out[r, c]`` = any ``mask`` pixel within chessboard distance ``w`` (clipped window)."""
+    """``out[r, c]`` = any ``mask`` pixel within chessboard distance ``w`` (clipped window).
+
+    Two running-sum passes, both in row-major order: along each row, then down the rows with
+    a per-column count of the rows inside the window.
+    """
     H, W = mask.shape
-    rows = np.zeros((H, W), dtype=np.bool_)
-    pre = np.zeros(W + 1, dtype=np.int64)
+    rows = np.zeros((H, W), dtype=np.int64)
     for r in range(H):
+        run = 0
+        for c in range(min(w, W)):
+            run += mask[r, c]
         for c in range(W):
-            pre[c + 1] = pre[c] + mask[r, c]
-        for c in range(W):
-            lo = max(c - w, 0)
-            hi = min(c + w + 1, W)
-            rows[r, c] = pre[hi] - pre[lo] > 0
+            if c + w < W:
+                run += mask[r, c + w]
+            if c - w - 1 >= 0:
+                run -= mask[r, c - w - 1]
+            rows[r, c] = 1 if run > 0 else 0
     out = np.zeros((H, W), dtype=np.bool_)
-    prc = np.zeros(H + 1, dtype=np.int64)
-    for c in range(W):
-        for r in range(H):
-            prc[r + 1] = prc[r] + rows[r, c]
-        for r in range(H):
-            lo = max(r - w, 0)
-            hi = min(r + w + 1, H)
-            out[r, c] = prc[hi] - prc[lo] > 0
+    cnt = np.zeros(W, dtype=np.int64)
+    for r in range(min(w, H)):
+        for c in range(W):
+            cnt[c] += rows[r, c]
+    for r in range(H):
+        if r + w < H:
+            for c in range(W):
+                cnt[c] += rows[r + w, c]
+        if r - w - 1 >= 0:
+            for c in range(W):
+                cnt[c] -= rows[r - w - 1, c]
+        for c in range(W):
+            out[r, c] = cnt[c] > 0
     return out
 
 
@@ -169,7 +180,10 @@ def fill_lines(lab, max_width):
     # whose (2w+1)-square holds a core pixel (opening of the 0-set by the square)
     near_cell = _box_any(~zero, max_width)
     core = zero & ~near_cell
-    bg = zero & _box_any(core, max_width)
+    if core.any():
+        bg = zero & _box_any(core, max_width)
+    else:  # only thin lines: no background at all
+        bg = core
     n_bg = 0
     zr = np.empty(nz, dtype=np.int64)
     zc = np.empty(nz, dtype=np.int64)
