@@ -8,7 +8,9 @@ Rows:
   for chi = 0.5, 1.5;
 * ``yield_stress``: the analytic gamma_dot -> 0 limit on 50 values of chi in (0, 1);
 * ``fit_size_exponent``: 10^4 samples of a truncated power law (tau = 1.36, cutoff 100), x_min
-  by the KS rule with Fisher interval, and with a 200-resample bootstrap.
+  by the KS rule with Fisher interval, and with a 200-resample bootstrap;
+* ``propagation_field``: 200 avalanches of 200 T1 events each (8e6 ordered pairs) in a
+  sheared 20 x 20 box, 80 x 80 spatial bins, 10 lag bins.
 
 The machine is shared, so every time is the minimum over ``--repeats`` runs (the first call,
 which includes numba compilation / imports, is excluded). Prints a table and writes
@@ -26,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from tissuestress import avalanches, io, sgr
 
@@ -89,6 +92,23 @@ def main(argv=None) -> int:
             "x_min": fitb.x_min,
         }
     )
+
+    rng = np.random.default_rng(0)
+    n_av, per = 200, 200
+    events = pd.DataFrame(
+        {
+            "avalanche": np.repeat(np.arange(n_av), per),
+            "iteration": rng.integers(0, 2000, n_av * per),
+            "x": rng.uniform(0, 20, n_av * per),
+            "y": rng.uniform(0, 20, n_av * per),
+        }
+    )
+    r_bins, dt_bins = np.linspace(-10, 10, 81), np.linspace(0, 2000, 11)
+    t = _best(
+        lambda: avalanches.propagation_field(events, r_bins, dt_bins, box=(20, 20, 0.3)),
+        args.repeats,
+    )
+    rows.append({"case": "propagation_field 8e6 pairs", "n": n_av * per * (per - 1), "seconds": t})
 
     print(f"{'case':38s} {'n':>6s} {'seconds (min)':>14s}  per item")
     for r in rows:

@@ -231,7 +231,8 @@ def test_pair_histogram_matches_numpy_reference(rng):
             "y": rng.uniform(0, 8, n),
         }
     )
-    xe, ye, te = np.linspace(-5, 5, 11), np.linspace(-4, 4, 9), np.array([0, 1, 10, 30, 50.0])
+    xe, ye = np.linspace(-5, 5, 11), np.linspace(-4, 4, 9)
+    te = np.array([-20, -1, 0, 1, 10, 30, 50.0])  # negative lags too
     field = av.propagation_field(ev, (xe, ye), te, box=box)
     ref = _reference_counts(ev, xe, ye, te, box)
     np.testing.assert_array_equal(field.counts, ref)

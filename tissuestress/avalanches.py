@@ -580,18 +580,23 @@ def _min_image_many(dx, dy, lx, ly, bx, out_x, out_y):
 
 @njit(cache=True)
 def _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bx, periodic, counts):
-    """counts[kt, kx, ky] += 1 for ordered pairs (i, j), i != j, in the same group."""
+    """counts[kt, kx, ky] += 1 for ordered pairs (i, j), i != j, in the same group.
+
+    Groups are contiguous ranges starts[g]:starts[g+1] with t sorted inside each.
+    """
     ndt = dt_edges.size - 1
     nx = x_edges.size - 1
     ny = y_edges.size - 1
     for g in range(starts.size - 1):
         a, b = starts[g], starts[g + 1]
+        tg = t[a:b]  # sorted within the group
         for i in range(a, b):
-            for j in range(a, b):
-                if i == j:
-                    continue
+            j0 = a + np.searchsorted(tg, t[i] + dt_edges[0], side="left")
+            for j in range(j0, b):
                 dt = t[j] - t[i]
-                if dt < dt_edges[0] or dt >= dt_edges[ndt]:
+                if dt >= dt_edges[ndt]:
+                    break
+                if i == j or dt < dt_edges[0]:
                     continue
                 dx = x[j] - x[i]
                 dy = y[j] - y[i]
