@@ -334,3 +334,27 @@ def test_calibration_degenerate():
         I.fit_exponential([0.2, 0.2, 0.2], [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="at least 2"):
         I.fit_exponential([0.2, np.nan], [1.0, 2.0])
+
+
+# ------------------------------------------------------------------------------ plots
+
+
+def test_plots_draw_normal_and_degenerate_results(tmp_path):
+    from matplotlib.figure import Figure
+
+    from tissuestress import plots
+
+    tab, sigma = synthetic_movie(T=12, E_per=100)
+    good = I.infer(tab, stress=sigma, n_boot=10)
+    short = I.infer(two_population_movie([5, 9]), n_boot=5)  # no map, l* = NaN
+    for res in (good, short):
+        for fig in (plots.r_map(res), plots.c_star(res), plots.c_of_l(res)):
+            assert isinstance(fig, Figure)
+    fig = Figure()
+    ax = fig.add_subplot()
+    assert plots.c_star(good, ax, stress=sigma) is fig
+    fig = plots.polar(tab, 3)
+    assert fig.axes[0].name == "polar"
+    fig = plots.stress_correlation(good.stress["sigma"])
+    path = plots.save(fig, tmp_path / "sc.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
