@@ -316,25 +316,51 @@ def edge_tensions(tess, p0) -> np.ndarray:
     return 2.0 * ((tess.perimeters[i] - p0a[i]) + (tess.perimeters[j] - p0a[j]))
 
 
-def force_noise(state: State, p0, kappa_a: float = 0.0, n_trials: int = 8, seed: int = 0) -> float:
-    """Round-off floor of the forces: max |F(r + c) - F(r)| over random rigid translations c.
+def force_noise(
+    state: State,
+    p0,
+    kappa_a: float = 0.0,
+    n_trials: int = 8,
+    seed: int = 0,
+    mode: str = "permute",
+) -> float:
+    """Round-off floor of the forces, K_P sqrt(A0): the largest change of any force component.
 
-    The energy is translation invariant, so any difference is round-off. This is the smallest
-    max-|F| residual a minimiser can be asked to reach.
+    ``mode="permute"`` relabels the cells at random (same positions, bit for bit; different
+    triangle corner order and summation order): this is the evaluation round-off, the smallest
+    max-|F| residual a minimiser can be asked to reach. ``mode="translate"`` moves all centres
+    by a random rigid translation instead (the energy is invariant), which also re-rounds the
+    positions themselves (~1 ulp of L) and so includes stiffness x ulp(L).
+
+    Parameters
+    ----------
+    state : State
+    p0 : float or (N,) array
+    kappa_a : float
+    n_trials : int
+    seed : int
+    mode : {"permute", "translate"}
 
     Returns
     -------
     float
-        Largest difference of any force component, K_P sqrt(A0).
     """
+    if mode not in ("permute", "translate"):
+        raise ValueError(f"mode must be 'permute' or 'translate', got {mode!r}")
     rng = np.random.default_rng(seed)
-    topo = triangulate(state)
-    f0 = forces(state, p0, kappa_a, topology=topo)
+    p0a = _p0_array(p0, state.n)
+    f0 = forces(state, p0a, kappa_a)
     worst = 0.0
     span = np.array([state.box.lx, state.box.ly])
     for _ in range(n_trials):
-        c = rng.uniform(0, 1, 2) * span
-        moved = State(state.positions + c, state.box, state.gamma)
-        f1 = forces(moved, p0, kappa_a)
+        if mode == "permute":
+            perm = rng.permutation(state.n)
+            moved = State(state.positions[perm], state.box, state.gamma)
+            f1 = np.empty_like(f0)
+            f1[perm] = forces(moved, p0a[perm], kappa_a)
+        else:
+            c = rng.uniform(0, 1, 2) * span
+            moved = State(state.positions + c, state.box, state.gamma)
+            f1 = forces(moved, p0a, kappa_a)
         worst = max(worst, float(np.abs(f1 - f0).max()))
     return worst
