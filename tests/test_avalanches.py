@@ -395,6 +395,9 @@ def test_types_with_missing_moduli_and_zero_t1_drops():
     assert ev["step_before"].tolist() == [1, 3]
     assert pd.isna(ev["type"][0]) and ev["type"][1] == "I"
     assert ev["size"].tolist() == [0, 0]  # a drop without T1s is kept, with S = 0
+    # threshold from the moduli themselves (Otsu mid-gap): same types here
+    auto = av.find_avalanches(gamma, sigma, G=G, solid_threshold=None)
+    assert pd.isna(auto["type"][0]) and auto["type"][1] == "I"
 
 
 def test_propagation_empty_and_singleton_avalanches():

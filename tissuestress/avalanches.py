@@ -73,7 +73,7 @@ def find_avalanches(
     *,
     min_drop: float = 1e-9,
     G=None,
-    solid_threshold: float = 1e-6,
+    solid_threshold: float | None = 1e-6,
     merge: bool = False,
 ) -> pd.DataFrame:
     r"""Yielding events of a quasi-static shear trajectory.
@@ -103,8 +103,9 @@ def find_avalanches(
         Shear modulus of each state. The event is type ``"I"`` when the pre-yield state is
         fluid (:math:`G \le` ``solid_threshold``) and ``"II"`` (a tissue avalanche) when solid;
         NaN when ``G`` is not given.
-    solid_threshold : float, default 1e-6
-        Threshold on :math:`G` between the fluid (numerical floor) and solid peaks.
+    solid_threshold : float or None, default 1e-6
+        Threshold on :math:`G` between the fluid (numerical floor) and solid peaks; ``None``
+        computes it from ``G`` itself with :func:`fluid_solid_threshold`.
     merge : bool, default False
         Merge consecutive dropping steps into one event.
 
@@ -164,9 +165,10 @@ def find_avalanches(
         out["size"] = pd.array([pd.NA] * before.size, dtype="Int64")
     out["energy_drop"] = en[before] - en[after] if en is not None else np.nan
     if g is not None:
+        thr = fluid_solid_threshold(g) if solid_threshold is None else float(solid_threshold)
         gb = g[before]
         out["G_before"] = gb
-        kind = np.where(gb > solid_threshold, "II", "I").astype(object)
+        kind = np.where(gb > thr, "II", "I").astype(object)
         kind[np.isnan(gb)] = np.nan
         out["type"] = kind
     else:
@@ -299,11 +301,14 @@ _DIRECT_SUM_MAX = 2_000_000
 class _Support:
     """ln Z(tau) and the moments of ln S on x_min..cutoff."""
 
-    def __init__(self, x_min: int, cutoff: float):
+    def __init__(self, x_min: int, cutoff: float, log_all: np.ndarray | None = None):
         self.x_min, self.cutoff = x_min, cutoff
         self.direct = np.isfinite(cutoff) and cutoff - x_min < _DIRECT_SUM_MAX
         if self.direct:
-            self.log_s = np.log(np.arange(x_min, int(cutoff) + 1, dtype=float))
+            if log_all is not None and log_all.size >= int(cutoff):  # ln 1 .. ln cutoff
+                self.log_s = log_all[x_min - 1 : int(cutoff)]
+            else:
+                self.log_s = np.log(np.arange(x_min, int(cutoff) + 1, dtype=float))
 
     def log_z(self, tau: float) -> float:
         if self.direct:
@@ -424,8 +429,12 @@ def fit_size_exponent(
         if not (c == np.inf or (np.isfinite(c) and c == round(c) and c >= 1)):
             raise ValueError(f"cutoff must be a positive integer or inf, got {cutoff!r}")
 
+    log_all = None
+    if np.isfinite(c) and c < 2 * _DIRECT_SUM_MAX:
+        log_all = np.log(np.arange(1, int(c) + 1, dtype=float))  # shared by all x_min
+
     def fit_at(xm: int):
-        sup = _Support(xm, c)
+        sup = _Support(xm, c, log_all)
         vals = positive[(positive >= xm) & (positive <= c)]
         bounds = _tau_bounds(c, tau_bounds, sup.direct)
         tau, ll = _mle(float(np.sum(np.log(vals))), vals.size, sup, bounds)
