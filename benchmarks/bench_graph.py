@@ -42,14 +42,27 @@ from tests._voronoi_render import (  # noqa: E402
 from tissuestress import graph, io  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "data" / "real"
+METHODS = {"corner test": {"refine": False}, "refined": {"refine": True},
+           "refined + polish": {"refine": True, "polish": True}}
 
 
 def best_time(fn, repeats):
+    """Minimum wall time over repeats (s)."""
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def best_cpu(fn, repeats):
+    """Minimum process CPU time over repeats (s): less sensitive to other jobs on the machine."""
+    ts = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        ts.append(time.process_time() - t0)
     return min(ts)
 
 
@@ -90,11 +103,10 @@ def accuracy(seeds, repeats, n_cells=400):
         rows.append({"px_per_cell": s, "method": "snapped exact vertices",
                      "rel_length": float(np.mean([x["rel_length"] for x in snap])),
                      "angle_deg": float(np.mean([x["angle_deg"] for x in snap]))})
-        for refine in (False, True):
-            res = [errors(R, graph.edge_table(R.labels, refine=refine)) for R in Rs]
-            t = best_time(lambda R=Rs[0], refine=refine: graph.edge_table(R.labels, refine=refine),
-                          repeats)
-            row = {"px_per_cell": s, "method": "refined" if refine else "corner test",
+        for method, kw in METHODS.items():
+            res = [errors(R, graph.edge_table(R.labels, **kw)) for R in Rs]
+            t = best_time(lambda R=Rs[0], kw=kw: graph.edge_table(R.labels, **kw), repeats)
+            row = {"px_per_cell": s, "method": method,
                    "image": list(Rs[0].labels.shape), "ms_per_frame": 1e3 * t}
             for k in ("found", "rel_length", "angle_deg", "ks"):
                 row[k] = float(np.mean([r[k] for r in res]))
@@ -153,10 +165,12 @@ def speed(repeats):
     lab = R.labels
     assert lab.shape == (1024, 1024)
     out = {"image": list(lab.shape), "cells": n_cells}
-    for refine in (False, True):
-        graph.edge_table(lab, refine=refine)  # compile / warm
-        out[f"edge_table_{'refined' if refine else 'raw'}_ms"] = 1e3 * best_time(
-            lambda refine=refine: graph.edge_table(lab, refine=refine), repeats)
+    for key, kw in (("raw", {"refine": False}), ("refined", {}), ("polished", {"polish": True})):
+        graph.edge_table(lab, **kw)  # compile / warm
+        out[f"edge_table_{key}_ms"] = 1e3 * best_time(
+            lambda kw=kw: graph.edge_table(lab, **kw), repeats)
+        out[f"edge_table_{key}_cpu_ms"] = 1e3 * best_cpu(
+            lambda kw=kw: graph.edge_table(lab, **kw), repeats)
     t = graph.edge_table(lab)
     out["edges"] = len(t)
     out["interior_edges"] = int(t.interior.sum())
@@ -180,6 +194,7 @@ def speed(repeats):
     lined = np.where(one, 0, lab)
     graph.edge_table(lined)
     out["edge_table_1px_lines_ms"] = 1e3 * best_time(lambda: graph.edge_table(lined), repeats)
+    out["edge_table_1px_lines_cpu_ms"] = 1e3 * best_cpu(lambda: graph.edge_table(lined), repeats)
     try:
         import skan
         from skimage.segmentation import find_boundaries
@@ -195,6 +210,7 @@ def speed(repeats):
         out["skan_skeleton_summarize_ms"] = 1e3 * best_time(
             lambda: skan.summarize(skan.Skeleton(bnd), separator="_"), max(3, repeats // 3))
         out["skan_total_ms"] = out["find_boundaries_ms"] + out["skan_skeleton_summarize_ms"]
+        out["skan_total_cpu_ms"] = 1e3 * best_cpu(run_skan, max(3, repeats // 3))
     except ImportError as exc:  # pragma: no cover
         out["skan_note"] = f"skan not importable: {exc}"
     return out
@@ -285,6 +301,10 @@ def main(argv=None):
     seeds = (1, 2) if args.quick else (1, 2, 3, 4)
     repeats = 5 if args.quick else 15
     graph.extract(np.kron(np.arange(1, 10).reshape(3, 3), np.ones((4, 4), int)))  # compile
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average {load:.1f} on {os.cpu_count()} cores (timings are noisier above 1)")
 
     t0 = time.time()
     acc = accuracy(seeds, max(3, repeats // 3))
@@ -293,6 +313,7 @@ def main(argv=None):
     real, movies = real_counts(max(3, repeats // 3))
     result = {"accuracy": acc, "lined_20px": lined, "speed_1024": spd, "real": real,
               "seeds": list(seeds), "n_cells_accuracy": 400, "versions": io.versions(),
+              "load_average_at_start": load,
               "wall_seconds": time.time() - t0}
     out = ROOT / "benchmarks" / "results" / "graph.json"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -310,6 +331,20 @@ def main(argv=None):
                                   ("ks", "{:.4f}")],
                           ["20 px/cell, refined", "found", "median rel. length error",
                            "median angle error (deg)", "KS of C(l)"])
+    floors = []
+    for r in acc:
+        if r["px_per_cell"] != 20 or r["method"] == "snapped exact vertices":
+            continue
+        checks = [("found >= 0.99", r["found"] >= 0.99),
+                  ("rel. length <= 3 %", r["rel_length"] <= 0.03),
+                  ("angle <= 2 deg", r["angle_deg"] <= 2.0),
+                  ("KS <= 0.03", r["ks"] <= 0.03)]
+        if r["method"].startswith("refined"):
+            checks += [("aim: rel. length <= 1 %", r["rel_length"] <= 0.01),
+                       ("aim: angle <= 0.5 deg", r["angle_deg"] <= 0.5)]
+        floors.append(f"- 20 px/cell, {r['method']}: " + ", ".join(
+            f"{name} {'PASS' if ok else 'FAIL'}" for name, ok in checks))
+    floors = "\n".join(floors)
     real_rows = []
     for name, rec in real.items():
         for f in rec["frames"]:
@@ -322,10 +357,17 @@ def main(argv=None):
                          ["movie", "frame", "cells", "vertices", "interior vertices",
                           "mean interior degree", "edges", "interior edges", "merged", "ms"])
     spd_lines = [
+        f"- machine load average at the start of the run: {load:.1f} on {os.cpu_count()} cores "
+        "(other jobs share the cores; wall times are minima over repeats, CPU times are the "
+        "process's own).",
         f"- `graph.edge_table` on one 1024 x 1024 frame, {spd['cells']} cells "
-        f"({spd['edges']} edges): **{spd['edge_table_refined_ms']:.1f} ms refined**, "
-        f"{spd['edge_table_raw_ms']:.1f} ms corner test only; with 1-px boundary lines "
-        f"(line filling) {spd['edge_table_1px_lines_ms']:.1f} ms.",
+        f"({spd['edges']} edges): **{spd['edge_table_refined_ms']:.1f} ms refined** "
+        f"(CPU {spd['edge_table_refined_cpu_ms']:.1f} ms), {spd['edge_table_raw_ms']:.1f} ms "
+        f"corner test only (CPU {spd['edge_table_raw_cpu_ms']:.1f} ms), "
+        f"{spd['edge_table_polished_ms']:.1f} ms refined + polish "
+        f"(CPU {spd['edge_table_polished_cpu_ms']:.1f} ms); with 1-px boundary "
+        f"lines (line filling) {spd['edge_table_1px_lines_ms']:.1f} ms "
+        f"(CPU {spd['edge_table_1px_lines_cpu_ms']:.1f} ms).",
         "- stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in spd["stage_ms"].items()) + ".",
     ]
     if "skan_total_ms" in spd:
@@ -333,11 +375,13 @@ def main(argv=None):
             f"- skan {spd['skan_version']} on the same frame: find_boundaries "
             f"{spd['find_boundaries_ms']:.1f} ms + Skeleton + summarize "
             f"{spd['skan_skeleton_summarize_ms']:.1f} ms = {spd['skan_total_ms']:.1f} ms "
+            f"(CPU {spd['skan_total_cpu_ms']:.1f} ms) "
             "(skan gives pixel paths between junction pixels, not cell pairs).")
     else:
         spd_lines.append(f"- skan: {spd['skan_note']}")
     print(f"\nAccuracy against exact periodic Voronoi geometry (N = 400, seeds {seeds})")
     print(acc_tab)
+    print(floors)
     print("\nBoundary-line styles at 20 px/cell")
     print(lined_tab)
     print("\nSpeed")
@@ -347,7 +391,7 @@ def main(argv=None):
     print(f"\nwrote {out}")
     if not args.no_docs:
         fig = plot_real(movies, ROOT / "docs" / "real_graph.png")
-        write_doc(acc_tab, lined_tab, real_tab, spd_lines, seeds, fig is not None)
+        write_doc(acc_tab, lined_tab, real_tab, spd_lines, seeds, fig is not None, floors)
     return 0
 
 
@@ -370,6 +414,9 @@ not edit the tables by hand. Method: see the docstring of `tissuestress/graph.py
 - **Refinement** (default): a total-least-squares line per edge through its crack midpoints;
   each vertex moves to the sample-weighted least-squares intersection of its edges' lines.
   Costs ~1 ms per 1024 x 1024 frame because the sums come out of the tracing pass.
+- **Polish** (`polish=True`, off by default): the vertices are then fitted jointly so that
+  each edge's crack midpoints lie as close as possible to the straight chord between its two
+  vertices (3 Gauss-Seidel sweeps of Gauss-Newton steps).
 - **Merging**: vertices joined by an edge no longer than `merge_distance` (after refinement;
   default 0.5 px refined, 1 px raw) are merged (4-fold vertices, clusters).
 
@@ -390,6 +437,16 @@ machine.
 
 Issue floors at 20 px/cell: found >= 99 %, median relative length error <= 3 %, median angle
 error <= 2 deg, KS <= 0.03; the refinement aims at <= 1 % and <= 0.5 deg.
+
+{floors}
+
+Reading the table: the raw corner test is slightly worse than snapping the exact vertices to
+their nearest corner, because the corner where three labels meet is not always the nearest
+one, and its C(l) is further off (it also merges every one-crack edge). The refinement removes
+most of the pixel error; what remains (about 0.14 px median vertex error at 20 px/cell) is
+close to what a digitised straight boundary of 10-20 px can tell: a maximum-margin line fit
+(tried) did not improve on the least-squares fit. KS is dominated by the true edges shorter
+than about 1 px that a pixel grid cannot resolve (Poisson Voronoi has many of them).
 
 ## Boundary-line styles
 The same tessellations with 0-valued lines between the cells (labels of the cells kept), refined.
@@ -413,14 +470,14 @@ the repository; see its README). Interior vertices: not touching background or t
 """
 
 
-def write_doc(acc, lined, real, speed_lines, seeds, have_fig):
+def write_doc(acc, lined, real, speed_lines, seeds, have_fig, floors):
     fig = ("![extracted junction graph over real frames](real_graph.png)\n\n"
            "`docs/real_graph.png`: the graph extracted from frame 0 of each real movie "
            "(red: interior edges, blue: edges touching background or the image border; black "
            "dots: interior vertices; orange: vertices on the rim) over the label boundaries."
            if have_fig else "(real data absent: no figure)")
     text = DOC.format(seeds=list(seeds), acc=acc, lined=lined, speed="\n".join(speed_lines),
-                      real=real, figure=fig)
+                      real=real, figure=fig, floors=floors)
     dest = ROOT / "docs" / "frontend_accuracy.md"
     with io.atomic_path(dest) as tmp:
         tmp.write_text(text)

@@ -402,12 +402,13 @@ def test_refinement_moves_vertices_towards_exact_voronoi_vertices():
     exact = np.unique(np.round(np.vstack([R.edges[:, :2], R.edges[:, 2:]]), 6), axis=0)
     tree = cKDTree(exact)
     errs = {}
-    for refine in (False, True):
-        g = graph.extract(R.labels, refine=refine)
+    for key, kw in {"raw": {"refine": False}, "refined": {}, "polished": {"polish": True}}.items():
+        g = graph.extract(R.labels, **kw)
         inner = ~(g.vertex_border | g.vertex_background)
-        errs[refine], _ = tree.query(g.vertices[inner])
-    assert np.median(errs[False]) < 0.75  # a corner of the pixel holding the vertex
-    assert np.median(errs[True]) < 0.5 * np.median(errs[False])
+        errs[key], _ = tree.query(g.vertices[inner])
+    assert np.median(errs["raw"]) < 0.75  # a corner of the pixel holding the vertex
+    assert np.median(errs["refined"]) < 0.5 * np.median(errs["raw"])
+    assert np.mean(errs["polished"]) < np.mean(errs["refined"])
 
 
 def test_islands_without_vertices_give_an_empty_graph():

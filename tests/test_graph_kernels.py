@@ -102,7 +102,7 @@ def ref_trace(lab):
 
 def kernel_trace(lab):
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, _, sums = K.trace_edges(lab, gi, gj)
+    ev, ecell, nsteps, _, sums, coff, mids = K.trace_edges(lab, gi, gj)
     W = lab.shape[1]
     keys = gi * (W + 1) + gj
     out = []
@@ -199,20 +199,92 @@ def test_trace_edges_matches_reference(k):
     assert kernel_trace(lab) == ref_trace(lab)
 
 
-def test_trace_sums_are_second_moments():
-    """The per-edge second-moment sums equal the moments of the reference crack midpoints."""
+def test_trace_sums_and_midpoints_are_consistent():
+    """Per-edge moment sums equal the moments of the listed crack midpoints; each midpoint
+    list is a connected unit-step path; turns are counted as direction changes."""
     lab = render_voronoi(12, 8.0, seed=3).labels.astype(np.int64)
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, nturns, sums = K.trace_edges(lab, gi, gj)
-    # an independent check of the quadratic sums: the covariance must be PSD and the number of
-    # turns can never exceed the number of steps minus one
-    n = nsteps.astype(float)
-    cxx = sums[:, 2] / n - (sums[:, 0] / n) ** 2
-    cyy = sums[:, 4] / n - (sums[:, 1] / n) ** 2
-    cxy = sums[:, 3] / n - sums[:, 0] * sums[:, 1] / n**2
-    assert (cxx >= -1e-12).all() and (cyy >= -1e-12).all()
-    assert (cxx * cyy - cxy**2 >= -1e-9).all()
-    assert (nturns <= nsteps - 1).all()
+    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj)
+    assert coff[-1] == len(mids) and (np.diff(coff) == nsteps).all()
+    for k in range(len(ev)):
+        m = mids[coff[k]:coff[k + 1]]
+        start = np.array([gj[ev[k, 0]] - 0.5, 0.5 - gi[ev[k, 0]]])
+        d = m - start
+        np.testing.assert_allclose(
+            sums[k], [d[:, 0].sum(), d[:, 1].sum(), (d[:, 0] ** 2).sum(),
+                      (d[:, 0] * d[:, 1]).sum(), (d[:, 1] ** 2).sum()], atol=1e-9)
+        # the path: first midpoint half a pixel from the start vertex, consecutive midpoints
+        # 1 apart (straight) or sqrt(1/2) apart (turn)
+        assert np.isclose(np.hypot(*(m[0] - start)), 0.5)
+        if len(m) > 1:
+            step = np.hypot(*np.diff(m, axis=0).T)
+            assert np.all(np.isclose(step, 1.0) | np.isclose(step, np.sqrt(0.5)))
+            assert np.isclose(step, np.sqrt(0.5)).sum() == nturns[k]
+
+
+def ref_polish_objective(pos, edges, coff, mids):
+    """Sum over edges of squared distances of their midpoints to the chord (pure numpy)."""
+    total = 0.0
+    for k, (a, b) in enumerate(edges):
+        p, q = pos[a], pos[b]
+        d = p - q
+        t = mids[coff[k]:coff[k + 1]] - q
+        total += float((((t[:, 0] * d[1] - t[:, 1] * d[0]) / np.hypot(*d)) ** 2).sum())
+    return total
+
+
+def _polish_case(noise, seed=0):
+    """Exact Voronoi vertices/edges with samples exactly on the segments, perturbed start."""
+    from scipy.spatial import Voronoi
+
+    rng = np.random.default_rng(seed)
+    vor = Voronoi(rng.uniform(0, 100, size=(40, 2)))
+    rv = np.array(vor.ridge_vertices)
+    rv = rv[(rv >= 0).all(1)]
+    inside = ((vor.vertices > 5) & (vor.vertices < 95)).all(1)
+    rv = rv[inside[rv].all(1)]
+    used, edges = np.unique(rv, return_inverse=True)
+    edges = edges.reshape(-1, 2).astype(np.int64)
+    exact = vor.vertices[used]
+    mids, coff = [], [0]
+    for a, b in edges:
+        n = max(3, int(np.hypot(*(exact[b] - exact[a]))))
+        s = (np.arange(n) + 0.5) / n
+        mids.append(exact[a] + s[:, None] * (exact[b] - exact[a]))
+        coff.append(coff[-1] + n)
+    mids = np.vstack(mids)
+    coff = np.array(coff, dtype=np.int64)
+    inc = np.concatenate([edges[:, 0], edges[:, 1]])
+    order = np.argsort(inc, kind="stable")
+    vedge = (order % len(edges)).astype(np.int64)
+    deg = np.bincount(inc, minlength=len(exact))
+    voff = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
+    start = exact + rng.normal(0, noise, exact.shape)
+    return exact, start, edges, coff, mids, voff, vedge, deg
+
+
+def test_polish_vertices_recovers_exact_polygon():
+    exact, start, edges, coff, mids, voff, vedge, deg = _polish_case(0.3)
+    out = K.polish_vertices(start, edges, coff, mids, voff, vedge, 60, 0.1, 0.5)
+    inner = deg == 3
+    assert inner.sum() >= 20
+    err0 = np.hypot(*(start - exact)[inner].T)
+    err = np.hypot(*(out - exact)[inner].T)
+    assert np.median(err) < 1e-3 * np.median(err0) + 1e-6
+    assert ref_polish_objective(out, edges, coff, mids) < 1e-6 * ref_polish_objective(
+        start, edges, coff, mids)
+
+
+def test_polish_vertices_sweeps_never_increase_the_objective():
+    exact, start, edges, coff, mids, voff, vedge, _ = _polish_case(0.5, seed=1)
+    mids = mids + np.random.default_rng(2).normal(0, 0.2, mids.shape)  # noisy boundary
+    f = [ref_polish_objective(start, edges, coff, mids)]
+    pos = start
+    for _ in range(6):
+        pos = K.polish_vertices(pos, edges, coff, mids, voff, vedge, 1, 0.1, 0.5)
+        f.append(ref_polish_objective(pos, edges, coff, mids))
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(f, f[1:], strict=False))
+    assert f[-1] < 0.9 * f[0]
 
 
 def _lined_frames():

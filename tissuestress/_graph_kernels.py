@@ -388,6 +388,10 @@ def trace_edges(lab, gi, gj):
     sums : (E, 5) float64
         ``sum dx, sum dy, sum dx^2, sum dx dy, sum dy^2`` of the crack midpoints relative to
         the start vertex (for a least-squares line through the boundary).
+    coff : (E + 1,) int64
+        The crack midpoints of edge k are rows ``coff[k]:coff[k + 1]`` of ``mids``.
+    mids : (M, 2) float64
+        Crack midpoints ``(x, y)`` in graph coordinates, in path order.
     """
     H, W = lab.shape
     nv = gi.shape[0]
@@ -398,6 +402,10 @@ def trace_edges(lab, gi, gj):
     nsteps = np.empty(cap, dtype=np.int64)
     nturns = np.empty(cap, dtype=np.int64)
     sums = np.empty((cap, 5), dtype=np.float64)
+    coff = np.zeros(cap + 1, dtype=np.int64)
+    mcap = 32 * nv + 64
+    mids = np.empty((mcap, 2), dtype=np.float64)
+    nmid = 0
     max_steps = 2 * (H + 1) * (W + 1) + 8
     ne = 0
     for v in range(nv):
@@ -419,10 +427,19 @@ def trace_edges(lab, gi, gj):
             sxy = 0.0
             syy = 0.0
             end = -1
+            start_mid = nmid
             while steps < max_steps:
                 # midpoint of the crack from (i, j) in direction d, relative to the start
                 mx = (j - j0) + 0.5 * _DJ[d]
                 my = -((i - i0) + 0.5 * _DI[d])
+                if nmid == mcap:
+                    mcap *= 2
+                    grown = np.empty((mcap, 2), dtype=np.float64)
+                    grown[:nmid] = mids[:nmid]
+                    mids = grown
+                mids[nmid, 0] = mx + (j0 - 0.5)
+                mids[nmid, 1] = my + (0.5 - i0)
+                nmid += 1
                 sx += mx
                 sy += my
                 sxx += mx * mx
@@ -453,9 +470,11 @@ def trace_edges(lab, gi, gj):
                     turns += 1
                 d = nd
             if end < 0:
+                nmid = start_mid
                 continue
             d_back = (d + 2) % 4
             if v * 4 + d0 > end * 4 + d_back:
+                nmid = start_mid
                 continue  # the same path is reported from its other end
             ev[ne, 0] = v
             ev[ne, 1] = end
@@ -473,11 +492,86 @@ def trace_edges(lab, gi, gj):
             sums[ne, 3] = sxy
             sums[ne, 4] = syy
             ne += 1
+            coff[ne] = nmid
             if ne == cap:  # cannot happen (each vertex has at most 4 cracks)
-                return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), \
-                    nturns[:ne].copy(), sums[:ne].copy()
+                break
+        if ne == cap:
+            break
     return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), nturns[:ne].copy(), \
-        sums[:ne].copy()
+        sums[:ne].copy(), coff[:ne + 1].copy(), mids[:nmid].copy()
+
+
+# ----------------------------------------------------------------------------- polishing
+
+
+@njit(cache=True)
+def polish_vertices(pos, edges, coff, mids, voff, vedge, sweeps, reg, max_step):
+    """Fit straight edges to the boundary: move vertices to minimise the squared distances
+    of every edge's crack midpoints to the chord between its two vertices.
+
+    Block Gauss-Seidel: each vertex in turn takes one Gauss-Newton step for its own position
+    with its neighbours held fixed, ``sweeps`` times over all vertices.
+
+    Parameters
+    ----------
+    pos : (V, 2) float64, starting positions (modified copy returned)
+    edges : (E, 2) int64
+    coff, mids : crack midpoints of each edge (CSR, graph coordinates)
+    voff, vedge : incident edges of each vertex (CSR)
+    sweeps : int
+    reg : float
+        Tikhonov weight pulling each step towards zero (keeps directions that no sample
+        constrains, e.g. along the only edge of a border vertex, where they are).
+    max_step : float
+        Largest move of a vertex in one step, in pixels.
+    """
+    out = pos.copy()
+    nv = pos.shape[0]
+    for _s in range(sweeps):
+        for v in range(nv):
+            axx = reg
+            axy = 0.0
+            ayy = reg
+            gx = 0.0
+            gy = 0.0
+            px = out[v, 0]
+            py = out[v, 1]
+            for t in range(voff[v], voff[v + 1]):
+                e = vedge[t]
+                u = edges[e, 1] if edges[e, 0] == v else edges[e, 0]
+                qx = out[u, 0]
+                qy = out[u, 1]
+                dx = px - qx
+                dy = py - qy
+                L2 = dx * dx + dy * dy
+                if L2 < 1e-12:
+                    continue
+                L = np.sqrt(L2)
+                for k in range(coff[e], coff[e + 1]):
+                    tx = mids[k, 0] - qx
+                    ty = mids[k, 1] - qy
+                    num = tx * dy - ty * dx
+                    r = num / L
+                    # gradient of r with respect to p (= d)
+                    jx = -ty / L - num * dx / (L2 * L)
+                    jy = tx / L - num * dy / (L2 * L)
+                    axx += jx * jx
+                    axy += jx * jy
+                    ayy += jy * jy
+                    gx += jx * r
+                    gy += jy * r
+            det = axx * ayy - axy * axy
+            if det <= 0:
+                continue
+            sx = -(ayy * gx - axy * gy) / det
+            sy = -(axx * gy - axy * gx) / det
+            step = np.sqrt(sx * sx + sy * sy)
+            if step > max_step:
+                sx *= max_step / step
+                sy *= max_step / step
+            out[v, 0] = px + sx
+            out[v, 1] = py + sy
+    return out
 
 
 # ----------------------------------------------------------------------------- merging

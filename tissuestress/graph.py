@@ -37,6 +37,8 @@ Method
    edges (at least two lines with at least three samples each; a weak pull to the corner
    position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected).
    The sums for the fits are gathered while tracing, so refinement costs almost nothing.
+   Optionally (``polish=True``) the vertices are then fitted jointly, minimising the squared
+   distances of every edge's crack midpoints to the straight chord between its two vertices.
 5. **Merging.** Edges whose chord (after refinement) is at most ``merge_distance`` are
    contracted: their end vertices become one vertex (refined again from all its remaining
    edges, or at the mean corner position without refinement), counted in ``n_merged``. A
@@ -218,6 +220,7 @@ def extract(
     min_cells: int = 3,
     max_line_width: int = 3,
     max_shift: float = 2.0,
+    polish: bool = False,
 ) -> JunctionGraph:
     """Junction graph of one 2-D label frame.
 
@@ -242,6 +245,11 @@ def extract(
         Widest 0-valued boundary line, in pixels; wider 0-regions are background.
     max_shift : float
         Largest accepted refinement move of a vertex, in pixels.
+    polish : bool
+        After refinement, fit the vertices jointly so that every edge's boundary samples lie
+        as close as possible to the straight chord between its two vertices (a few
+        Gauss-Seidel sweeps of Gauss-Newton steps). About 5 % smaller length errors and a
+        closer C(l) on Voronoi tessellations for roughly 30-40 % more time; off by default.
 
     Returns
     -------
@@ -279,11 +287,12 @@ def extract(
     if gi.size == 0:
         return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
                             n_line, n_bg)
-    ev, ecell, nsteps, nturns, sums = K.trace_edges(lab, gi, gj)
+    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
 
     keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
     ev, ecell, nsteps, nturns, sums = ev[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep]
+    eidx = np.flatnonzero(keep)  # rows of the traced edges (for their crack midpoints)
     ref = raw[ev[:, 0]]  # origin of the sums of each edge
 
     # --- refine, then merge vertices joined by very short edges, then refine the merged ones
@@ -309,6 +318,7 @@ def extract(
     e, ecell, nsteps, nturns, sums, ref = (
         e[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep], ref[keep]
     )
+    eidx = eidx[keep]
     if refine and nc < nv_raw:
         pos = _refine(pos, e, nsteps, sums, ref, max_shift)
     # drop vertices without any cell-cell edge and renumber
@@ -324,6 +334,8 @@ def extract(
     e[swap] = e[swap][:, ::-1]
     degree = np.bincount(e.ravel(), minlength=pos.shape[0]).astype(np.int64)
     refined = bool(refine)
+    if refine and polish:
+        pos = _polish(pos, e, eidx, coff, mids, max_shift)
 
     border = vb[e[:, 0]] | vb[e[:, 1]]
     background = vg[e[:, 0]] | vg[e[:, 1]]
@@ -335,6 +347,28 @@ def extract(
         n_cells=n_cells, n_merged=n_merged, n_line_pixels=n_line, n_background_pixels=n_bg,
         refined=refined, message="",
     )
+
+
+def _polish(pos, e, eidx, coff, mids, max_shift, sweeps=3):
+    """Straight-edge polygon fit of the vertices (see :func:`_graph_kernels.polish_vertices`);
+    a vertex that would end further than ``max_shift`` from its start keeps its start."""
+    from . import _graph_kernels as K
+
+    n = coff[eidx + 1] - coff[eidx]
+    new_off = np.zeros(len(eidx) + 1, dtype=np.int64)
+    np.cumsum(n, out=new_off[1:])
+    take = np.repeat(coff[eidx] - new_off[:-1], n) + np.arange(new_off[-1])
+    m = np.ascontiguousarray(mids[take])
+    inc = np.concatenate([e[:, 0], e[:, 1]])
+    order = np.argsort(inc, kind="stable")
+    vedge = (order % len(e)).astype(np.int64)
+    voff = np.zeros(pos.shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(inc, minlength=pos.shape[0]), out=voff[1:])
+    out = K.polish_vertices(np.ascontiguousarray(pos), np.ascontiguousarray(e), new_off, m,
+                            voff, vedge, sweeps, 0.1, 0.5)
+    moved = np.hypot(*(out - pos).T) > max_shift
+    out[moved] = pos[moved]
+    return out
 
 
 def _edge_lines(nsteps, sums, ref, min_samples=3):
@@ -459,7 +493,7 @@ def edge_table(
         Show a tqdm progress bar over frames.
     **extract_kwargs
         Passed to :func:`extract` (``merge_distance``, ``min_cells``, ``max_line_width``,
-        ``max_shift``).
+        ``max_shift``, ``polish``).
 
     Returns
     -------

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sub-pixel vertex refinement (default)")
     parser.add_argument("--no-refine", dest="refine", action="store_false",
                         help="vertices at pixel corners only")
+    parser.add_argument("--polish", action="store_true",
+                        help="also fit the vertices jointly to straight edges (slower, a "
+                             "little more accurate)")
     parser.add_argument("--kind", choices=("auto", "labels", "skeleton"), default="auto",
                         help="how to read pixel values (default: decide per input)")
     parser.add_argument("--merge-distance", type=float, default=None,
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     parts, per_frame = [], []
     for t in frames:
         g = graph.extract(movie[t], refine=args.refine, merge_distance=args.merge_distance,
-                          max_line_width=args.max_line_width)
+                          max_line_width=args.max_line_width, polish=args.polish)
         if g.n_edges == 0:
             print(f"warning: frame {t}: no edges ({g.message})")
         else:
@@ -72,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     io.write_table(table, out)
     io.write_json({
         "command": "graph", "input": str(args.path), "kind": info.kind, "reason": info.reason,
-        "shape": list(movie.shape), "pixel_size": args.pixel_size, "refine": args.refine,
+        "shape": list(movie.shape), "pixel_size": args.pixel_size, "refine": args.refine, "polish": args.polish,
         "merge_distance": args.merge_distance, "max_line_width": args.max_line_width,
         "seconds": seconds, "frames": per_frame, "versions": io.versions(),
     }, out.with_name(out.name + ".json"))
