@@ -124,26 +124,35 @@ def part_speed(args):
 
 
 def _e2e_movie(n_frames, side):
+    """A (T, side, side) label movie: random centres, affinely sheared, rendered at 20 px/cell.
+
+    The geometry is not minimised (only the image size and the number of cells matter for
+    the timing); the simulator's renderer draws it, or a nearest-centre Voronoi fallback.
+    """
+    n = int(round((side / 20.0) ** 2))
+    rng = np.random.default_rng(0)
+    L = np.sqrt(n)
+    pos = rng.uniform(0, L, (n, 2))
     try:
         from tissuestress import sim
-
-        n = int(round((side / 20.0) ** 2))
-        st = sim.random_state(n, seed=0, p0=3.7)
-        res = sim.shear(st, p0=3.7, gamma_max=0.002 * (n_frames - 1), record_positions=True)
         from tissuestress.sim.render import render_movie
 
-        movie = render_movie(res.states(), px_per_cell=20)
-        return movie, f"simulator, N={n}, 20 px per cell"
+        states = []
+        for t in range(n_frames):
+            g = 0.02 * t
+            p = pos.copy()
+            p[:, 0] += g * p[:, 1]
+            states.append(sim.State(p, L, g))
+        movie = render_movie(states, px_per_cell=20)
+        return movie, f"sim.render, N={n} random centres, 20 px per cell"
     except Exception as exc:  # pragma: no cover - fallback
-        print(f"(simulator unavailable: {exc}; using a nearest-centre Voronoi movie)")
+        print(f"(simulator renderer unavailable: {exc}; nearest-centre Voronoi movie)")
         from scipy.spatial import cKDTree
 
-        rng = np.random.default_rng(0)
-        pts = rng.uniform(0, side, ((side // 20) ** 2, 2))
         rr, cc = np.mgrid[0:side, 0:side]
-        _, lab = cKDTree(pts).query(np.column_stack([cc.ravel(), rr.ravel()]))
+        _, lab = cKDTree(pos * side / L).query(np.column_stack([cc.ravel(), rr.ravel()]))
         return np.repeat((lab + 1).reshape(1, side, side), n_frames, 0).astype(np.int32), \
-            "nearest-centre Voronoi"
+            f"nearest-centre Voronoi, N={n}"
 
 
 def part_e2e(args):
@@ -219,11 +228,17 @@ def part_validate(args):
             t1 = time.perf_counter()
             from tissuestress.sim.render import render_movie
 
-            movie = render_movie(states, px_per_cell=args.px_per_cell)
-            imaged = graph.edge_table(movie)
-            r_img = I.infer(imaged, stress=stress, n_boot=args.n_boot)
-            row["imaged"] = _maxima(r_img)
+            try:
+                movie = render_movie(states, px_per_cell=args.px_per_cell)
+                imaged = graph.edge_table(movie)
+                r_img = I.infer(imaged, stress=stress, n_boot=args.n_boot)
+                row["imaged"] = _maxima(r_img)
+                row["imaged_edges_per_frame"] = float(imaged.groupby("frame")["interior"]
+                                                      .sum().mean())
+            except Exception as exc:  # report, keep the exact-geometry numbers
+                row["imaged_error"] = f"{type(exc).__name__}: {exc}"
             row["render_graph_s"] = time.perf_counter() - t1
+        row["exact_edges_per_frame"] = float(exact.groupby("frame").size().mean())
         rows.append(row)
         print(json.dumps(row, indent=1, default=float), flush=True)
 
