@@ -78,6 +78,25 @@ def test_failure_states_pairs_cstar_with_next_size():
     assert fs["size"].tolist() == [3, 7, 2]
 
 
+def test_t1_in_avalanches_assigns_steps_to_events():
+    gamma, sigma, n_t1, *_ = _hand_made()
+    t1 = pd.DataFrame(
+        {
+            "step": [2, 4, 4, 7, 8, 8, 11],
+            "iteration": [5, 10, -1, 3, 0, 7, 2],
+            "x": np.arange(7.0),
+            "y": np.zeros(7),
+        }
+    )
+    ev = av.find_avalanches(gamma, sigma, n_t1)  # events 3->4, 6->7, 7->8
+    got = av.t1_in_avalanches(t1, ev)
+    assert got.index.tolist() == [1, 3, 4, 5]
+    assert got["avalanche"].tolist() == [0, 1, 2, 2]
+    assert av.t1_in_avalanches(t1, ev, intra_only=False).index.tolist() == [1, 2, 3, 4, 5]
+    merged = av.find_avalanches(gamma, sigma, n_t1, merge=True)  # 3->4, 6->8
+    assert av.t1_in_avalanches(t1, merged)["avalanche"].tolist() == [0, 1, 1, 1]
+
+
 # ----------------------------------------------------------------------------- power law
 def _draw(tau, x_min, cutoff, n, seed):
     """Independent sampler: numpy choice over the explicit p.m.f."""

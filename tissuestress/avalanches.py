@@ -41,6 +41,7 @@ __all__ = [
     "minimum_image",
     "trigger_edges",
     "failure_states",
+    "t1_in_avalanches",
     "fluid_solid_threshold",
     "measured_solid_fraction",
     "p_large_given_cstar",
@@ -197,6 +198,46 @@ def failure_states(events: pd.DataFrame, c_star) -> pd.DataFrame:
     if steps.size and steps.max() >= c.size:
         raise ValueError("c_star is shorter than the trajectory the events came from")
     return pd.DataFrame({"step": steps, "c_star": c[steps], "size": events["size"].to_numpy()})
+
+
+def t1_in_avalanches(t1: pd.DataFrame, events: pd.DataFrame, *, intra_only: bool = True):
+    r"""T1 events that belong to avalanches, labelled by event: the input of :func:`propagation_field`.
+
+    A T1 recorded at strain step ``k`` (the minimisation that produced state ``k``) belongs to
+    the event with ``step_before < k <= step_after``.
+
+    Parameters
+    ----------
+    t1 : DataFrame
+        T1 events with columns ``step``, ``iteration`` (minimiser iteration, -1 when only
+        detected between states), ``x``, ``y`` — e.g. ``ShearResult.t1`` of the simulator run
+        with ``record_intra_t1=True``.
+    events : DataFrame
+        From :func:`find_avalanches` (optionally filtered, e.g. to type ``"II"``).
+    intra_only : bool, default True
+        Keep only events with a minimiser iteration (``iteration >= 0``).
+
+    Returns
+    -------
+    DataFrame
+        The selected T1 rows with an added ``avalanche`` column (the event id).
+    """
+    need = {"step", "iteration", "x", "y"}
+    if not isinstance(t1, pd.DataFrame) or not need <= set(t1.columns):
+        raise ValueError(f"t1 must be a DataFrame with columns {sorted(need)}")
+    before = events["step_before"].to_numpy(dtype=np.int64)
+    after = events["step_after"].to_numpy(dtype=np.int64)
+    order = np.argsort(after, kind="stable")
+    before, after, ids = before[order], after[order], events["event"].to_numpy()[order]
+    step = t1["step"].to_numpy(dtype=np.int64)
+    k = np.searchsorted(after, step, side="left")  # first event ending at or after step
+    ok = k < after.size
+    ok[ok] &= step[ok] > before[k[ok]]
+    if intra_only:
+        ok &= t1["iteration"].to_numpy(dtype=float) >= 0
+    out = t1.loc[ok].copy()
+    out["avalanche"] = ids[k[ok]]
+    return out
 
 
 def fluid_solid_threshold(G) -> float:
