@@ -242,13 +242,18 @@ def minimize(
     n_retri = 0
     ev = Evaluator(topo, p0, kappa_a, state.n)
     en, ok = ev.evaluate(pos, vecs)
+    events = []
     if not ok:
-        topo = triangulate(state)
+        new_topo = triangulate(state)
         n_retri += 1
+        if record_t1 and neighbours_changed(topo, new_topo):
+            df = detect_t1(state, state, topo, new_topo)
+            df.insert(0, "iteration", 0)
+            events.append(df)
+        topo = new_topo
         ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
         en, ok = ev.evaluate(pos, vecs)
     fs = np.array([dt0, 0.1, 0.0, 0.0, np.inf, en])
-    events = []
     it = 0
     while True:
         w = ev.ws
