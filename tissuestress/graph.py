@@ -242,7 +242,10 @@ def extract(
     min_cells : int
         Frames with fewer distinct cells give an empty graph and a ``message``.
     max_line_width : int
-        Widest 0-valued boundary line, in pixels; wider 0-regions are background.
+        Widest 0-valued boundary line, in pixels (w). A 0-pixel is background when it lies in
+        a (2w + 1) x (2w + 1) square of 0-pixels (the opening of the 0-set); so 0-regions
+        narrower than 2w + 1 px everywhere count as lines. The margin is needed because the
+        junction of three w-px lines is wider than w.
     max_shift : float
         Largest accepted refinement move of a vertex, in pixels.
     polish : bool
