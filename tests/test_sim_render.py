@@ -229,3 +229,45 @@ def test_bad_arguments():
         R.render_movie([st, random_state(25, 0, 0.0)], 10)
     with pytest.raises(ValueError, match="shape"):
         R.render(St(np.zeros((5, 3))), 10)
+
+
+# ----------------------------------------------------------------------------- sample data
+
+SAMPLE = __import__("pathlib").Path(__file__).resolve().parents[1] / "sample_data"
+
+
+def test_bundled_sample_data_is_consistent():
+    """sample_data/ (scripts/make_sample_data.py): the movie re-renders exactly from the stored
+    centres, the stored stresses are those of the stored centres, and read_frames(folder)
+    reads the movie and nothing else."""
+    if not (SAMPLE / "movie.tif").is_file():
+        pytest.skip("sample_data/movie.tif not generated")
+    import json
+
+    import pandas as pd
+    import tifffile
+
+    from tissuestress.io import read_frames
+
+    params = json.loads((SAMPLE / "params.json").read_text())
+    movie = tifffile.imread(SAMPLE / "movie.tif")
+    stress = pd.read_csv(SAMPLE / "stress.csv")
+    pos = pd.read_csv(SAMPLE / "positions.csv")
+    assert movie.shape == (params["n_frames"], *params["image_shape"])
+    assert len(stress) == movie.shape[0] and list(stress["frame"]) == list(range(len(stress)))
+    np.testing.assert_array_equal(read_frames(SAMPLE), movie)
+    assert sum(p.stat().st_size for p in SAMPLE.iterdir()) < 5e6
+    box = params["box"]
+    for f in (0, len(stress) // 2, len(stress) - 1):
+        xy = pos.loc[pos["frame"] == f, ["x", "y"]].to_numpy()
+        st = St(xy, box, float(stress["gamma"][f]))
+        if params["jitter"] == 0:  # jittered frames depend on the generator's history
+            im = R.render(st, params["px_per_cell"], boundary_width=params["boundary_width"])
+            np.testing.assert_array_equal(im, movie[f])
+        e, frc = ref.energy_and_forces(st, params["p0"], params["kappa_a"])
+        assert abs(e - stress["energy"][f]) < 1e-9 * max(1.0, e)
+        assert np.abs(frc).max() < 10 * params["f_tol"]  # stored states are minimised
+        s = ref.tension_stress(st, params["p0"], params["kappa_a"])
+        assert abs(s[0, 1] - stress["sigma_xy"][f]) < 1e-10
+        se = ref.energy_stress(st, params["p0"], params["kappa_a"])
+        assert abs(se[0, 1] - stress["sigma_e_xy"][f]) < 1e-10
