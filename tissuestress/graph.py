@@ -37,8 +37,6 @@ Method
    edges (at least two lines with at least three samples each; a weak pull to the corner
    position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected).
    The sums for the fits are gathered while tracing, so refinement costs almost nothing.
-   Optionally (``polish=True``) the vertices are then fitted jointly, minimising the squared
-   distances of every edge's crack midpoints to the straight chord between its two vertices.
 5. **Merging.** Edges whose chord (after refinement) is at most ``merge_distance`` are
    contracted: their end vertices become one vertex (refined again from all its remaining
    edges, or at the mean corner position without refinement), counted in ``n_merged``. A
@@ -46,6 +44,9 @@ Method
    both on nearly the same point, so the default 0.5 px merges it while a true 1-px edge
    survives. Without refinement the default is 1 px (every one-crack edge). A 2x2 window
    with four labels is a 4-fold vertex directly.
+6. **Polish (optional, off by default).** With ``polish=True`` the final vertices are fitted
+   jointly: a few Gauss-Seidel sweeps of Gauss-Newton steps minimise the squared distances of
+   every edge's crack midpoints to the straight chord between its two vertices.
 
 Flags: an edge touches the *border* when an end vertex's window reaches outside the image, the
 *background* when it holds a background pixel; ``interior`` is neither. A path has only its
