@@ -1,0 +1,167 @@
+"""Quasi-static shear protocol, T1 detection, results on disk and the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tissuestress import sim
+from tissuestress.sim.shear import STEP_COLUMNS, T1_COLUMNS
+
+
+def _common_neighbours(state, a, b):
+    nb = sim.tessellate(state).neighbours
+    of = lambda k: set(nb[nb[:, 0] == k, 1]) | set(nb[nb[:, 1] == k, 0])  # noqa: E731
+    return sorted(of(a) & of(b))
+
+
+def test_t1_detection_on_a_constructed_four_cell_swap():
+    hexa = sim.hexagonal_lattice(6, 6)
+    a = 2 * 6 + 2  # row 2, column 2
+    b = a + 1  # its right-hand neighbour in the same row
+    c, d = _common_neighbours(hexa, a, b)
+    pos = hexa.positions.copy()
+    s = np.sqrt(2 / np.sqrt(3))
+    # pull a, b apart along x and push c, d together along y: edge (a, b) -> edge (c, d)
+    pos[a, 0] -= 0.2 * s
+    pos[b, 0] += 0.2 * s
+    sign = np.sign(pos[c, 1] - pos[d, 1])
+    pos[c, 1] -= sign * 0.2 * s
+    pos[d, 1] += sign * 0.2 * s
+    after = sim.State(pos, hexa.box)
+    t1 = sim.detect_t1(hexa, after)
+    assert len(t1) == 1
+    row = t1.iloc[0]
+    assert (row.lost_i, row.lost_j) == tuple(sorted((a, b)))
+    assert (row.gained_i, row.gained_j) == tuple(sorted((c, d)))
+    mid = 0.5 * (hexa.positions[a] + hexa.positions[b])
+    assert np.allclose([row.x, row.y], mid)
+    # and back: the reverse swap
+    back = sim.detect_t1(after, hexa)
+    assert (back.iloc[0].lost_i, back.iloc[0].lost_j) == tuple(sorted((c, d)))
+    assert len(sim.detect_t1(hexa, hexa)) == 0
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    st = sim.random_state(36, seed=0, p0=3.7)
+    return sim.shear(
+        st, 3.7, gamma_max=0.6, dgamma=1e-2, record_positions=True, record_intra_t1=True
+    )
+
+
+def test_shear_table_and_protocol(short_run):
+    res = short_run
+    steps = res.steps
+    assert list(steps.columns) == STEP_COLUMNS
+    assert list(res.t1.columns) == T1_COLUMNS
+    assert len(steps) == 61 and steps.step.tolist() == list(range(61))
+    np.testing.assert_allclose(steps.gamma, np.arange(61) * 1e-2, atol=1e-12)
+    assert steps.converged.all() and (steps.residual < 1e-12).all()
+    assert res.positions.shape == (61, 36, 2)
+    assert np.isnan(steps.G).all()
+    # every recorded state reproduces its energy and stresses
+    for k in (0, 30, 60):
+        st = res.states()[k]
+        assert sim.energy(st, 3.7) == pytest.approx(steps.energy[k], rel=1e-12)
+        assert sim.tension_stress(st, 3.7)[0, 1] == pytest.approx(steps.sigma_xy[k], abs=1e-14)
+        assert sim.energy_stress(st, 3.7)[0, 1] == pytest.approx(steps.sigma_e_xy[k], abs=1e-14)
+    # n_t1 counts the between-step lost pairs
+    between = res.t1[res.t1.iteration == -1]
+    counts = between.groupby("step").apply(lambda g: (g.lost_i >= 0).sum(), include_groups=False)
+    for step, n in counts.items():
+        assert steps.n_t1[step] == n
+    assert steps.n_t1.sum() > 0
+
+
+def test_energy_stress_is_the_strain_derivative_along_the_path(short_run):
+    # quasi-static path at force balance: d eps / d gamma = A sigma^E (the relaxation does no
+    # first-order work), tested with centred differences where no T1 happened nearby
+    steps = short_run.steps
+    e, se, n_t1 = steps.energy.to_numpy(), steps.sigma_e_xy.to_numpy(), steps.n_t1.to_numpy()
+    area = short_run.final.area
+    dg = 1e-2
+    checked = 0
+    for k in range(1, len(steps) - 1):
+        if n_t1[k] or n_t1[k + 1]:
+            continue
+        fd = (e[k + 1] - e[k - 1]) / (2 * dg) / area
+        curvature = abs(se[k + 1] - 2 * se[k] + se[k - 1]) + 1e-4 * abs(se[k])
+        assert abs(fd - se[k]) < 2 * curvature + 1e-6
+        checked += 1
+    assert checked > 20
+
+
+def test_tension_stress_differs_from_energy_stress(short_run):
+    s = short_run.steps.iloc[5:]
+    assert np.abs(s.sigma_xy - s.sigma_e_xy).max() > 1e-3
+
+
+def test_intra_minimisation_t1_recorded(short_run):
+    intra = short_run.t1[short_run.t1.iteration >= 0]
+    assert len(intra) > 0
+    # every between-step neighbour change shows up during that step's minimisation
+    between = short_run.t1[short_run.t1.iteration == -1]
+    assert set(between.step) <= set(intra.step)
+
+
+def test_save_results(short_run, tmp_path):
+    from tissuestress.io import read_table
+
+    out = short_run.save(tmp_path / "run")
+    steps = read_table(out / "steps.parquet")
+    pd.testing.assert_frame_equal(steps, short_run.steps)
+    assert len(read_table(out / "t1.parquet")) == len(short_run.t1)
+    rec = json.loads((out / "params.json").read_text())
+    assert rec["params"]["dgamma"] == 1e-2 and "numba" in rec["versions"]
+    np.testing.assert_array_equal(np.load(out / "positions.npy"), short_run.positions)
+
+
+def test_callback_can_stop_early():
+    st = sim.random_state(16, seed=3, p0=3.7)
+    res = sim.shear(st, 3.7, 0.1, dgamma=1e-2, callback=lambda k, s, row: k >= 3)
+    assert len(res.steps) == 4 and res.final.gamma == pytest.approx(0.03)
+
+
+def test_shear_validation():
+    st = sim.random_state(16, seed=3)
+    with pytest.raises(ValueError, match="gamma_max"):
+        sim.shear(st, 3.7, -1.0)
+    with pytest.raises(ValueError, match="dgamma"):
+        sim.shear(st, 3.7, 0.1, dgamma=0.0)
+
+
+def test_large_strain_to_gamma_six():
+    """N = 64 to gamma = 6 with coarse steps: tilt stays in range, invariance, finite output."""
+    st = sim.random_state(64, seed=11, p0=3.75, f_tol=1e-10)
+    res = sim.shear(st, 3.75, 6.0, dgamma=0.05, f_tol=1e-10)
+    steps = res.steps
+    assert res.final.gamma == pytest.approx(6.0, abs=1e-12)
+    assert steps.gamma_box.between(-0.5, 0.5).all()
+    assert np.isfinite(steps[["energy", "sigma_xy", "sigma_e_xy"]].to_numpy()).all()
+    assert steps.converged.all()
+    assert steps.n_t1.sum() > 10  # plastic flow
+    # the state at gamma = 6 is the same tissue as at gamma = 0 tilt-wise (gamma_box = 0)
+    assert abs(res.final.gamma_box) < 1e-9
+    again = sim.State(res.final.positions, None, 0.0)
+    assert sim.energy(again, 3.75) == pytest.approx(steps.energy.iloc[-1], rel=1e-12)
+
+
+def test_cli_simulate(tmp_path):
+    from tissuestress.cli import main
+
+    out = tmp_path / "run"
+    code = main(
+        ["simulate", "--n-cells", "25", "--p0", "3.7", "--gamma-max", "0.02", "--dgamma",
+         "0.01", "--seed", "1", "--no-progress", "--save-positions", "-o", str(out)]
+    )  # fmt: skip
+    assert code == 0
+    steps = pd.read_parquet(out / "steps.parquet")
+    assert len(steps) == 3 and steps.converged.all()
+    assert np.load(out / "positions.npy").shape == (3, 25, 2)
+    rec = json.loads((out / "params.json").read_text())
+    assert rec["params"]["seed"] == 1 and rec["params"]["n_cells"] == 25
+    assert main(["simulate", "--p0", "3.7", "--n-cells", "2", "-o", str(out)]) == 2
