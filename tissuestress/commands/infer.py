@@ -33,6 +33,8 @@ HELP = "infer l*, ω*, R_max and the stress proxy C*(t) from segmented movies (b
 IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp")
 ARRAY_SUFFIXES = (".npy", ".npz")
 TABLE_SUFFIXES = (".parquet", ".csv")
+#: Stress columns read from stress.csv (tension stress, energy stress), in this order.
+STRESS_COLUMNS = ("sigma_xy", "sigma_e_xy")
 FIGURES = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_last.png")
 
 
@@ -245,15 +247,23 @@ class Options:
 
 
 def read_stress(path: str):
-    """Read a ground-truth stress table (columns frame, sigma_xy[, sigma_e_xy, ...])."""
+    """Read a ground-truth stress table: ``frame`` and the stress columns to correlate.
+
+    The columns used are ``sigma_xy`` (tension stress) and ``sigma_e_xy`` (energy stress)
+    when present; other columns (gamma, energy, ...) are ignored. Without either, every
+    numeric column whose name starts with ``sigma`` or ``stress`` is used.
+    """
     import pandas as pd
 
     df = pd.read_csv(path)
     if "frame" not in df.columns:
         raise ValueError(f"{path}: a stress table needs a 'frame' column")
-    cols = [c for c in df.columns if c != "frame" and pd.api.types.is_numeric_dtype(df[c])]
+    numeric = [c for c in df.columns if c != "frame" and pd.api.types.is_numeric_dtype(df[c])]
+    cols = [c for c in STRESS_COLUMNS if c in numeric]
+    if not cols:  # no standard column: any numeric column named sigma* / stress*
+        cols = [c for c in numeric if str(c).lower().startswith(("sigma", "stress"))]
     if not cols:
-        raise ValueError(f"{path}: no numeric stress column (expected sigma_xy)")
+        raise ValueError(f"{path}: no stress column (expected sigma_xy and/or sigma_e_xy)")
     return df[["frame"] + cols]
 
 
