@@ -148,6 +148,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
     df = pd.DataFrame({"a": [1, 2]})
     io.write_table(df, dest)
+    assert dest.stat().st_mode & 0o044  # readable by others, like a plain open()
     pd.testing.assert_frame_equal(io.read_table(dest), df)
 
 
