@@ -95,6 +95,24 @@ def test_t1_in_avalanches_assigns_steps_to_events():
     assert av.t1_in_avalanches(t1, ev, intra_only=False).index.tolist() == [1, 2, 3, 4, 5]
     merged = av.find_avalanches(gamma, sigma, n_t1, merge=True)  # 3->4, 6->8
     assert av.t1_in_avalanches(t1, merged)["avalanche"].tolist() == [0, 1, 1, 1]
+    steps = pd.DataFrame({"step": np.arange(gamma.size), "gamma_box": 0.01 * np.arange(gamma.size)})
+    with_tilt = av.t1_in_avalanches(t1, ev, steps=steps)
+    np.testing.assert_allclose(with_tilt["gamma_box"], [0.04, 0.07, 0.08, 0.08])
+
+
+def test_per_avalanche_tilt_column():
+    # the same two-event geometry in two avalanches with different box tilts: each pair must
+    # use its own avalanche's lattice
+    lx = ly = 10.0
+    rows = []
+    for a, tilt in enumerate([0.3, -0.2]):
+        rows += [(a, 0, 5.0, 9.8, tilt), (a, 5, (5.0 + 1.0 - tilt * ly) % lx, 0.4, tilt)]
+    ev = pd.DataFrame(rows, columns=["avalanche", "iteration", "x", "y", "gamma_box"])
+    f = av.propagation_field(ev, np.linspace(-2, 2, 9), [0, 10], box=(lx, ly, "gamma_box"))
+    k = np.argwhere(f.counts[0] > 0)
+    assert len(k) == 1 and f.counts[0][tuple(k[0])] == 2  # both land in the (1.25, 0.75) bin
+    one = av.propagation_field(ev, np.linspace(-2, 2, 9), [0, 10], box=(lx, ly, 0.3))
+    assert one.counts[0].max() == 1  # a single tilt puts the second pair elsewhere
 
 
 # ----------------------------------------------------------------------------- power law

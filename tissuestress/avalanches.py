@@ -200,7 +200,9 @@ def failure_states(events: pd.DataFrame, c_star) -> pd.DataFrame:
     return pd.DataFrame({"step": steps, "c_star": c[steps], "size": events["size"].to_numpy()})
 
 
-def t1_in_avalanches(t1: pd.DataFrame, events: pd.DataFrame, *, intra_only: bool = True):
+def t1_in_avalanches(
+    t1: pd.DataFrame, events: pd.DataFrame, *, steps: pd.DataFrame | None = None, intra_only=True
+):
     r"""T1 events that belong to avalanches, labelled by event: the input of :func:`propagation_field`.
 
     A T1 recorded at strain step ``k`` (the minimisation that produced state ``k``) belongs to
@@ -214,6 +216,10 @@ def t1_in_avalanches(t1: pd.DataFrame, events: pd.DataFrame, *, intra_only: bool
         with ``record_intra_t1=True``.
     events : DataFrame
         From :func:`find_avalanches` (optionally filtered, e.g. to type ``"II"``).
+    steps : DataFrame, optional
+        Per-step table with ``step`` and ``gamma_box`` (``ShearResult.steps``): adds the box
+        tilt of each T1's step as column ``gamma_box``, for ``box=(L, L, "gamma_box")`` in
+        :func:`propagation_field`.
     intra_only : bool, default True
         Keep only events with a minimiser iteration (``iteration >= 0``).
 
@@ -237,6 +243,11 @@ def t1_in_avalanches(t1: pd.DataFrame, events: pd.DataFrame, *, intra_only: bool
         ok &= t1["iteration"].to_numpy(dtype=float) >= 0
     out = t1.loc[ok].copy()
     out["avalanche"] = ids[k[ok]]
+    if steps is not None:
+        if not {"step", "gamma_box"} <= set(steps.columns):
+            raise ValueError("steps must have columns 'step' and 'gamma_box'")
+        tilt = pd.Series(steps["gamma_box"].to_numpy(float), index=steps["step"].to_numpy())
+        out["gamma_box"] = tilt.reindex(out["step"].to_numpy()).to_numpy()
     return out
 
 
@@ -629,10 +640,11 @@ def _min_image_many(dx, dy, lx, ly, bx, out_x, out_y):
 
 
 @njit(cache=True)
-def _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bx, periodic, counts):
+def _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bxs, periodic, counts):
     """counts[kt, kx, ky] += 1 for ordered pairs (i, j), i != j, in the same group.
 
-    Groups are contiguous ranges starts[g]:starts[g+1] with t sorted inside each.
+    Groups are contiguous ranges starts[g]:starts[g+1] with t sorted inside each; bxs[i] is
+    the x-offset of the (bx, ly) lattice vector for pairs originating at event i.
     """
     ndt = dt_edges.size - 1
     nx = x_edges.size - 1
@@ -651,7 +663,7 @@ def _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bx, per
                 dx = x[j] - x[i]
                 dy = y[j] - y[i]
                 if periodic:
-                    dx, dy = _min_image(dx, dy, lx, ly, bx)
+                    dx, dy = _min_image(dx, dy, lx, ly, bxs[i])
                 kx = np.searchsorted(x_edges, dx, side="right") - 1
                 ky = np.searchsorted(y_edges, dy, side="right") - 1
                 if kx < 0 or kx >= nx or ky < 0 or ky >= ny:
@@ -751,7 +763,9 @@ def propagation_field(events: pd.DataFrame, r_bins, dt_bins, box=None) -> Propag
         ``dt_bins[0] <= dt < dt_bins[-1]``.
     box : (Lx, Ly, tilt), optional
         Sheared periodic box for minimum-image separations (see :func:`minimum_image`);
-        ``None`` for open boundaries.
+        ``None`` for open boundaries. ``tilt`` may be the name of a column of ``events``
+        (e.g. ``"gamma_box"``) when the box tilt differs between avalanches; the origin
+        event's tilt is used for each pair.
 
     Returns
     -------
@@ -765,8 +779,21 @@ def propagation_field(events: pd.DataFrame, r_bins, dt_bins, box=None) -> Propag
     else:
         x_edges = y_edges = _edges(r_bins, "r_bins")
     dt_edges = _edges(dt_bins, "dt_bins")
+    tilt_col = None
+    if box is not None and len(box) == 3 and isinstance(box[2], str):
+        tilt_col = box[2]
+        if tilt_col not in events.columns:
+            raise ValueError(f"box tilt column {tilt_col!r} is not in events")
+        box = (box[0], box[1], 0.0)
     lx, ly, bx, periodic = _box(box)
     ev = events.sort_values(["avalanche", "iteration"], kind="stable")
+    if tilt_col is not None:
+        tilts = ev[tilt_col].to_numpy(dtype=float)
+        if not np.all(np.isfinite(tilts)):
+            raise ValueError(f"events[{tilt_col!r}] must be finite")
+        bxs = np.ascontiguousarray(tilts * ly)
+    else:
+        bxs = np.full(len(ev), bx)
     t = np.ascontiguousarray(ev["iteration"].to_numpy(dtype=float))
     x = np.ascontiguousarray(ev["x"].to_numpy(dtype=float))
     y = np.ascontiguousarray(ev["y"].to_numpy(dtype=float))
@@ -777,7 +804,7 @@ def propagation_field(events: pd.DataFrame, r_bins, dt_bins, box=None) -> Propag
     starts = np.concatenate([[0], change, [aval.size]]).astype(np.int64)
     counts = np.zeros((dt_edges.size - 1, x_edges.size - 1, y_edges.size - 1), dtype=np.int64)
     if aval.size:
-        _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bx, periodic, counts)
+        _pair_histogram(starts, t, x, y, dt_edges, x_edges, y_edges, lx, ly, bxs, periodic, counts)
     n = int(aval.size)
     phi = counts / n if n else counts.astype(float)
     return PropagationField(phi, counts, dt_edges, x_edges, y_edges, n)
