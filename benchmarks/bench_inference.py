@@ -203,6 +203,25 @@ def _maxima(res):
     return out
 
 
+def _shear_cached(sim, args, seed):
+    """Quasi-static shear trajectory (steps table, states), cached under ``--cache``."""
+    key = f"N{args.n_cells}_p{args.p0}_g{args.gamma_max}_s{seed}"
+    folder = Path(args.cache) / key if args.cache else None
+    if folder is not None and (folder / "positions.npy").is_file():
+        steps = pd.read_parquet(folder / "steps.parquet")
+        pos = np.load(folder / "positions.npy")
+        side = float(json.loads((folder / "box.json").read_text())["side"])
+        return steps, [sim.State(p, side, g) for p, g in zip(pos, steps["gamma"], strict=True)]
+    st = sim.random_state(args.n_cells, seed=seed, p0=args.p0)
+    sh = sim.shear(st, p0=args.p0, gamma_max=args.gamma_max, record_positions=True)
+    if folder is not None:
+        from tissuestress.io import write_json
+
+        sh.save(folder)
+        write_json({"side": float(np.sqrt(args.n_cells))}, folder / "box.json")
+    return sh.steps, sh.states()
+
+
 def part_validate(args):
     from tissuestress import graph, sim
     from tissuestress import inference as I
@@ -211,11 +230,10 @@ def part_validate(args):
     rows = []
     for seed in args.seeds:
         t0 = time.perf_counter()
-        st = sim.random_state(args.n_cells, seed=seed, p0=args.p0)
-        sh = sim.shear(st, p0=args.p0, gamma_max=args.gamma_max, record_positions=True)
+        all_steps, all_states = _shear_cached(sim, args, seed)
         t_sim = time.perf_counter() - t0
-        steps = sh.steps.iloc[::args.every]
-        states = [sh.states()[i] for i in steps.index]
+        steps = all_steps.iloc[::args.every]
+        states = [all_states[i] for i in steps.index]
         stress = pd.DataFrame({"frame": np.arange(len(steps)),
                                "sigma_xy": steps["sigma_xy"].to_numpy(),
                                "sigma_e_xy": steps["sigma_e_xy"].to_numpy()})
@@ -272,6 +290,8 @@ def main(argv=None):
     ap.add_argument("--every", type=int, default=5, help="validate: use every k-th step")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--tag", default="", help="suffix of the JSON file name")
+    ap.add_argument("--cache", default="/tmp/tissuestress_bench_cache",
+                    help="validate: folder caching shear trajectories ('' for none)")
     ap.add_argument("--px-per-cell", type=float, default=20.0,
                     help="validate: render at this many px per cell (0: exact only)")
     args = ap.parse_args(argv)
