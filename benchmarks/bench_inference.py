@@ -169,28 +169,31 @@ def part_e2e(args):
         path = Path(tmp) / "movie.tif"
         tifffile.imwrite(path, movie)
         for refine in (True, False):
-            best = np.inf
+            best = cpu = np.inf
             for r in range(args.repeats):
                 out = Path(tmp) / f"out{r}{refine}"
                 argv = ["infer", str(path), "-o", str(out), "--quiet"] + (
                     [] if refine else ["--no-refine"])
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 code = cli.main(argv)
                 best = min(best, time.perf_counter() - t)
+                cpu = min(cpu, time.process_time() - c)
                 if code != 0:
                     raise SystemExit(f"infer failed with code {code}")
             summ = json.loads((out / "movie" / "summary.json").read_text())
             rows.append({"refine": refine, "frames": int(movie.shape[0]),
-                         "shape": list(movie.shape[1:]), "total_s": best,
+                         "shape": list(movie.shape[1:]), "total_s": best, "total_cpu_s": cpu,
+                         "load_average": list(os.getloadavg()),
                          "s_per_frame": best / movie.shape[0], "stage_s": summ["timings"],
                          "edges_per_frame": summ["mean_edges_per_frame"]})
     print(f"\nend-to-end `tissuestress infer` on a {movie.shape[1]}x{movie.shape[2]} movie "
           f"({what}), min of {args.repeats} runs, noisy shared machine")
-    print(f"{'refine':>7} {'frames':>6} {'edges/fr':>8} {'total s':>8} {'s/frame':>8}  stages")
+    print(f"{'refine':>7} {'frames':>6} {'edges/fr':>8} {'total s':>8} {'cpu s':>7} "
+          f"{'s/frame':>8}  stages (wall s, last run)")
     for r in rows:
         st = ", ".join(f"{k[:-2]} {v:.2f}" for k, v in r["stage_s"].items())
         print(f"{str(r['refine']):>7} {r['frames']:>6} {r['edges_per_frame']:>8.0f} "
-              f"{r['total_s']:>8.2f} {r['s_per_frame']:>8.3f}  {st}")
+              f"{r['total_s']:>8.2f} {r['total_cpu_s']:>7.2f} {r['s_per_frame']:>8.3f}  {st}")
     return {"rows": rows, "movie": what}
 
 
