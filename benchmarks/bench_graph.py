@@ -182,7 +182,7 @@ def speed(repeats):
     out["stage_ms"] = {
         "int64 copy": 1e3 * best_time(lambda: np.ascontiguousarray(lab, dtype=np.int64), repeats),
         "corner test": 1e3 * best_time(lambda: K.find_corners(l64), repeats),
-        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l64, gi, gj), repeats),
+        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l64, gi, gj, False), repeats),
         "extract (all)": 1e3 * best_time(lambda: graph.extract(lab), repeats),
     }
     g = graph.extract(lab)

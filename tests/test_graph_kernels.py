@@ -102,7 +102,7 @@ def ref_trace(lab):
 
 def kernel_trace(lab):
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, _, sums, coff, mids = K.trace_edges(lab, gi, gj)
+    ev, ecell, nsteps, _, sums, coff, mids = K.trace_edges(lab, gi, gj, True)
     W = lab.shape[1]
     keys = gi * (W + 1) + gj
     out = []
@@ -204,7 +204,7 @@ def test_trace_sums_and_midpoints_are_consistent():
     list is a connected unit-step path; turns are counted as direction changes."""
     lab = render_voronoi(12, 8.0, seed=3).labels.astype(np.int64)
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj)
+    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj, True)
     assert coff[-1] == len(mids) and (np.diff(coff) == nsteps).all()
     for k in range(len(ev)):
         m = mids[coff[k]:coff[k + 1]]

@@ -367,18 +367,21 @@ def _checker_partner(tl, tr, d_in):
 
 
 @njit(cache=True)
-def trace_edges(lab, gi, gj):
+def trace_edges(lab, gi, gj, want_mids):
     """Follow every cell-cell crack path from one vertex grid point to the next.
 
     Parameters
     ----------
     lab : (H, W) int64, filled label image
     gi, gj : (V,) int64, vertex grid points from :func:`find_corners` (raster order)
+    want_mids : bool
+        Also list every crack midpoint (``coff``, ``mids``); otherwise they come back empty.
 
     Returns
     -------
     ev : (E, 2) int64
-        Start and end vertex index of each path (every path is reported once).
+        Start and end vertex index of each path (every path is traced and reported once,
+        from the end met first in raster order).
     ecell : (E, 2) int64
         The two cells on either side, smaller id first.
     nsteps : (E,) int64
@@ -403,16 +406,19 @@ def trace_edges(lab, gi, gj):
     nturns = np.empty(cap, dtype=np.int64)
     sums = np.empty((cap, 5), dtype=np.float64)
     coff = np.zeros(cap + 1, dtype=np.int64)
-    mcap = 32 * nv + 64
+    mcap = 32 * nv + 64 if want_mids else 1
     mids = np.empty((mcap, 2), dtype=np.float64)
     nmid = 0
     max_steps = 2 * (H + 1) * (W + 1) + 8
+    done = np.zeros(4 * nv, dtype=np.bool_)
     ne = 0
     for v in range(nv):
         i0 = gi[v]
         j0 = gj[v]
         tl, tr, bl, br = _window(lab, i0, j0)
         for d0 in range(4):
+            if done[v * 4 + d0]:
+                continue  # this path was traced from its other end
             p, q = _crack(tl, tr, bl, br, d0)
             if p <= 0 or q <= 0 or p == q:
                 continue
@@ -432,14 +438,15 @@ def trace_edges(lab, gi, gj):
                 # midpoint of the crack from (i, j) in direction d, relative to the start
                 mx = (j - j0) + 0.5 * _DJ[d]
                 my = -((i - i0) + 0.5 * _DI[d])
-                if nmid == mcap:
-                    mcap *= 2
-                    grown = np.empty((mcap, 2), dtype=np.float64)
-                    grown[:nmid] = mids[:nmid]
-                    mids = grown
-                mids[nmid, 0] = mx + (j0 - 0.5)
-                mids[nmid, 1] = my + (0.5 - i0)
-                nmid += 1
+                if want_mids:
+                    if nmid == mcap:
+                        mcap *= 2
+                        grown = np.empty((mcap, 2), dtype=np.float64)
+                        grown[:nmid] = mids[:nmid]
+                        mids = grown
+                    mids[nmid, 0] = mx + (j0 - 0.5)
+                    mids[nmid, 1] = my + (0.5 - i0)
+                    nmid += 1
                 sx += mx
                 sy += my
                 sxx += mx * mx
@@ -473,9 +480,7 @@ def trace_edges(lab, gi, gj):
                 nmid = start_mid
                 continue
             d_back = (d + 2) % 4
-            if v * 4 + d0 > end * 4 + d_back:
-                nmid = start_mid
-                continue  # the same path is reported from its other end
+            done[end * 4 + d_back] = True  # do not trace it back from the other end
             ev[ne, 0] = v
             ev[ne, 1] = end
             if p < q:

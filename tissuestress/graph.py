@@ -291,7 +291,8 @@ def extract(
     if gi.size == 0:
         return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
                             n_line, n_bg)
-    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj)
+    want_mids = bool(refine and polish)
+    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj, want_mids)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
 
     keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
