@@ -420,8 +420,13 @@ def test_fluid_solid_threshold_on_bimodal_moduli(rng):
     assert av.measured_solid_fraction(g, threshold=1.0) == pytest.approx(np.mean(solid > 1))
     # two point masses: the threshold is the geometric middle of the gap
     assert av.fluid_solid_threshold([1e-12] * 5 + [1e-2] * 3) == pytest.approx(1e-7)
-    with pytest.raises(ValueError, match="equal"):
-        av.fluid_solid_threshold([1e-3, 1e-3])
+    # unimodal (all solid, or all equal): the fallback threshold, so rho_solid = 1
+    solid_only = 10 ** rng.normal(-1, 0.3, 500)
+    assert av.fluid_solid_threshold(solid_only) == 1e-6
+    assert av.measured_solid_fraction(solid_only) == 1.0
+    assert av.fluid_solid_threshold([1e-3, 1e-3], fallback=1e-5) == 1e-5
+    with pytest.raises(ValueError, match="two"):
+        av.fluid_solid_threshold([np.nan, 1.0])
 
 
 def test_types_with_missing_moduli_and_zero_t1_drops():

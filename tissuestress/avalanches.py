@@ -251,7 +251,7 @@ def t1_in_avalanches(
     return out
 
 
-def fluid_solid_threshold(G) -> float:
+def fluid_solid_threshold(G, *, min_decades: float = 3.0, fallback: float = 1e-6) -> float:
     r"""Threshold on the shear modulus between the fluid and solid peaks of p.d.f.(G).
 
     Fluid states have :math:`G` at the numerical floor (:math:`\sim 10^{-12}`, either sign),
@@ -259,12 +259,18 @@ def fluid_solid_threshold(G) -> float:
     (paper, Fig. SGR b). The split is Otsu's (maximum between-class variance
     :math:`w_0 w_1(\mu_0 - \mu_1)^2`) over the sorted samples of :math:`\log_{10}|G|`, and
     the threshold is the geometric midpoint of the gap at that split (so it sits in the middle
-    of an empty valley, not at the edge of the fluid peak).
+    of an empty valley, not at the edge of the fluid peak). Otsu always splits; when the two
+    classes' mean :math:`\log_{10}|G|` differ by less than ``min_decades`` the distribution is
+    taken as unimodal (all solid or all fluid) and ``fallback`` is returned.
 
     Parameters
     ----------
     G : array_like, shape (n,)
         Shear moduli of many states (NaN ignored; exact zeros treated as 1e-300).
+    min_decades : float, default 3
+        Minimum separation of the class means (decades) to accept the split.
+    fallback : float, default 1e-6
+        Threshold returned for a unimodal distribution.
 
     Returns
     -------
@@ -277,7 +283,7 @@ def fluid_solid_threshold(G) -> float:
         raise ValueError("need at least two finite moduli")
     lg = np.sort(np.log10(np.maximum(np.abs(g), 1e-300)))
     if lg[0] == lg[-1]:
-        raise ValueError("all moduli are equal: no fluid/solid split")
+        return float(fallback)
     n = lg.size
     k = np.arange(1, n)  # split after k samples
     csum = np.cumsum(lg)[:-1]
@@ -286,6 +292,8 @@ def fluid_solid_threshold(G) -> float:
     between = k * (n - k) * (mu0 - mu1) ** 2
     between[lg[1:] == lg[:-1]] = -1.0  # cannot split between equal values
     i = int(np.argmax(between))
+    if mu1[i] - mu0[i] < min_decades:
+        return float(fallback)
     return float(10.0 ** (0.5 * (lg[i] + lg[i + 1])))
 
 
