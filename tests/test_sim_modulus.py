@@ -133,6 +133,16 @@ def test_fluid_state_modulus_at_floor(fluid64):
     assert det["n_dropped"] > 32
 
 
+def test_details_report_shortest_edge_and_residual(fluid64):
+    # fluid states have very short edges: the reported shortest edge is the exact one
+    from tissuestress.sim import _scipy_reference as ref
+
+    _, det = M.shear_modulus(fluid64, 3.95, return_details=True)
+    assert det["min_edge"] == pytest.approx(ref.edge_list(fluid64)["length"].min(), abs=1e-12)
+    assert det["residual"] < 1e-12
+    assert det["area"] == pytest.approx(64.0)
+
+
 def test_bad_arguments(solid64):
     with pytest.raises(ValueError, match="only finite differences"):
         M.shear_modulus(solid64, 3.7, method="analytic")

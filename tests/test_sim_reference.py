@@ -257,15 +257,37 @@ def test_core_energy_forces_match_reference(kappa_a):
         assert np.abs(f - f_ref).max() < 1e-10 * max(1.0, np.abs(f_ref).max())
 
 
-def test_core_stresses_match_reference():
+@pytest.mark.parametrize("kappa_a", [0.0, 1.0])
+def test_core_stresses_match_reference(kappa_a):
     sim = _core()
     for pos, gamma, st in _states(sim):
-        st_ref = ref.tension_stress(pos, 3.72, gamma=gamma)
-        se_ref = ref.energy_stress(pos, 3.72, gamma=gamma)
-        st_core = np.asarray(sim.tension_stress(st, 3.72))
-        se_core = np.asarray(sim.energy_stress(st, 3.72))
-        assert abs(st_core[0, 1] - st_ref[0, 1]) < 1e-10
-        assert abs(se_core[0, 1] - se_ref[0, 1]) < 1e-10
+        st_ref = ref.tension_stress(pos, 3.72, kappa_a, gamma=gamma)
+        se_ref = ref.energy_stress(pos, 3.72, kappa_a, gamma=gamma)
+        st_core = np.asarray(sim.tension_stress(st, 3.72, kappa_a))
+        se_core = np.asarray(sim.energy_stress(st, 3.72, kappa_a))
+        np.testing.assert_allclose(st_core, st_ref, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(se_core, se_ref, rtol=0, atol=1e-10)
+
+
+def test_core_minimum_is_a_reference_minimum_and_edges_agree():
+    sim = _core()
+    pos, box = jittered_hex(6, 6, 0.2, 21)
+    st, info = sim.minimize(sim.State(pos, box, 0.13), 3.7, f_tol=1e-12)
+    assert info.converged
+    f = ref.forces(st, 3.7)
+    assert np.abs(f).max() < 1e-11
+    table = sim.edges(st)
+    el = ref.edge_list(st)
+    assert len(table) == len(el["length"])
+    key_core = sorted(zip(table["cell_i"], table["cell_j"], np.round(table["length"], 9),
+                          strict=True))
+    key_ref = sorted(zip(el["cell_i"], el["cell_j"], np.round(el["length"], 9), strict=True))
+    assert key_core == key_ref
+    angle = np.degrees(np.arctan2(el["vec"][:, 1], el["vec"][:, 0])) % 180
+    order_c = np.lexsort((table["length"], table["cell_j"], table["cell_i"]))
+    order_r = np.lexsort((el["length"], el["cell_j"], el["cell_i"]))
+    d = np.abs(table["angle"].to_numpy()[order_c] - angle[order_r])
+    assert np.all(np.minimum(d, 180 - d) < 1e-7)
 
 
 def test_core_areas_match_reference():

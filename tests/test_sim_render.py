@@ -192,6 +192,21 @@ def test_jitter_perturbs_only_boundaries_and_is_seeded():
     assert touching_pairs(lined, diagonal=False) == 0
 
 
+def test_square_lattice_renders_exact_squares():
+    # cocircular centres (every Voronoi vertex 4-fold): cells are exact 10 x 10 pixel squares
+    n = 6
+    x, y = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5)
+    st = St(np.column_stack([x.ravel(), y.ravel()]), None, 0.0)
+    im = R.render(st, 10)
+    assert im.shape == (60, 60)
+    np.testing.assert_array_equal(np.bincount(im.ravel())[1:], 100)
+    # cell 0 (centre (0.5, 0.5), bottom-left of the box) fills the bottom-left 10 x 10 block
+    assert np.all(im[50:, :10] == 1)
+    # with lines: each 10-px square keeps its 8 x 8 interior (width-2 lines straddle edges)
+    lined = R.render(st, 10, boundary_width=2)
+    np.testing.assert_array_equal(np.bincount(lined.ravel(), minlength=37)[1:], 64)
+
+
 def test_supersample_and_hexagonal_lattice():
     pos, box = ref.hexagonal_positions(4, 4)
     st = St(pos, box, 0.0)

@@ -317,7 +317,6 @@ def _point_gradients(tess: Tessellation, p0: np.ndarray, kappa_a: float) -> np.n
     the circumcentre Jacobians (translation invariance: dh/dA = I - du/db - du/dc).
     """
     cell, u, nxt = tess.cell, tess.u, tess.nxt
-    n = tess.areas.size
     # previous vertex of the same cell
     prv = np.empty_like(nxt)
     prv[nxt] = np.arange(nxt.size)
@@ -340,11 +339,9 @@ def _point_gradients(tess: Tessellation, p0: np.ndarray, kappa_a: float) -> np.n
     g_b = np.einsum("ka,kab->kb", g_h, tess.du_db)
     g_c = np.einsum("ka,kab->kb", g_h, tess.du_dc)
     g_a = g_h - g_b - g_c
-    m = tess.points.shape[0]
-    grad = np.zeros((m, 2))
+    grad = np.zeros((tess.points.shape[0], 2))
     for idx, g in ((cell, g_a), (tess.b, g_b), (tess.c, g_c)):
         np.add.at(grad, idx, g)
-    assert n <= m
     return grad
 
 
@@ -449,10 +446,11 @@ def tension_stress(state, p0, kappa_a: float = 0.0, *, box=None, gamma=None) -> 
     """The paper's tension stress ``sigma_{alpha beta} = (1/A) sum_edges T^alpha l^beta``.
 
     ``T_ij = 2 [(p_i - p0) + (p_j - p0)] l_hat_ij`` on the edge (chord ``l_ij``) shared by cells
-    i and j (PHYSICS.md "Tension stress"). Only the perimeter term is included, as in the
-    paper (kappa_a = 0 there); ``kappa_a`` is accepted for a uniform signature and ignored:
-    the area term does not contribute to the shear component because a shear of the vertices
-    conserves every area. ``A = Lx Ly`` (equals N in the default box).
+    i and j (PHYSICS.md "Tension stress"), plus on the diagonal the area (pressure) term
+    ``(1/A) sum_i 2 kappa_a (a_i - 1) a_i``, so that the whole tensor is (1/A) times the
+    derivative of eps when the Voronoi *vertices* are moved affinely. The area term vanishes
+    for kappa_a = 0 (the paper) and never enters the shear component. ``A = Lx Ly`` (equals
+    N in the default box).
 
     Returns
     -------
@@ -460,7 +458,7 @@ def tension_stress(state, p0, kappa_a: float = 0.0, *, box=None, gamma=None) -> 
     """
     tess = tessellate(state, box=box, gamma=gamma)
     p0a = _p0_array(p0, tess.areas.size)
-    _check_kappa(kappa_a)
+    kappa_a = _check_kappa(kappa_a)
     l = tess.u[tess.nxt] - tess.u
     ln = np.hypot(l[:, 0], l[:, 1])
     w = 2.0 * (tess.perimeters - p0a)[tess.cell]
@@ -468,6 +466,7 @@ def tension_stress(state, p0, kappa_a: float = 0.0, *, box=None, gamma=None) -> 
         coef = np.where(ln > 0, w / ln, 0.0)
     # sum over cells of each cell's half of every edge: 2 (p_i - p0) l_hat l
     s = np.einsum("k,ka,kb->ab", coef, l, l)
+    s += np.eye(2) * np.sum(2.0 * kappa_a * (tess.areas - 1.0) * tess.areas)
     return s / (tess.box[0] * tess.box[1])
 
 
