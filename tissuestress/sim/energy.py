@@ -35,7 +35,6 @@ from .geometry import (
     _check_topo,
     _circumcentres,
     _corner_offsets,
-    _incircle_ok,
     triangulate,
 )
 from .state import State
@@ -53,13 +52,18 @@ __all__ = [
 
 
 @njit(cache=True)
-def _cell_gradients(off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g):
+def _cell_gradients(
+    off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g, check, tol
+):  # fmt: skip
     """Per cell: vertices d_q relative to the centre, area, perimeter and g[q] = d eps_i / d d_q.
 
-    Returns the total energy. g is first used to hold the unit vector of edge q -> q+1.
+    Returns (energy, ok); with ``check``, ok is the local Delaunay test of
+    :func:`~tissuestress.sim.geometry._edges_ok`, fused here. g first holds the unit vector of
+    edge q -> q+1.
     """
     n = ring_ptr.shape[0] - 1
     en = 0.0
+    ok = True
     for i in range(n):
         s = ring_ptr[i]
         e = ring_ptr[i + 1]
@@ -75,11 +79,20 @@ def _cell_gradients(off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, a
             a += dvert[q, 0] * dvert[qn, 1] - dvert[q, 1] * dvert[qn, 0]
             lx = dvert[qn, 0] - dvert[q, 0]
             ly = dvert[qn, 1] - dvert[q, 1]
+            if check:
+                t = ring_tri[q]
+                c = ring_corner[q]
+                k = c + 2 if c == 0 else c - 1
+                ex = off[t, k, 0] - off[t, c, 0]
+                ey = off[t, k, 1] - off[t, c, 1]
+                if ly * ex - lx * ey < -tol * (ex * ex + ey * ey):
+                    ok = False
             ln = np.sqrt(lx * lx + ly * ly)
             p += ln
             if ln > 0.0:  # zero-length edges (cocircular centres) contribute no gradient
-                g[q, 0] = lx / ln
-                g[q, 1] = ly / ln
+                inv = 1.0 / ln
+                g[q, 0] = lx * inv
+                g[q, 1] = ly * inv
             else:
                 g[q, 0] = 0.0
                 g[q, 1] = 0.0
@@ -102,14 +115,15 @@ def _cell_gradients(off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, a
             g[q, 1] = ca * (dvert[qp, 0] - dvert[qn, 0]) + cp * (py - cy)
             px = cx
             py = cy
-    return en
+    return en, ok
 
 
 @njit(cache=True)
 def _accumulate(
-    tri_cells, off, u, mb, mc, ring_ptr, ring_tri, ring_corner, dvert, g, gt, frc, stress
-):
-    """Forces (N, 2) and stress sums from vertex gradients.
+    tri_cells, off, u, mb, mc, ring_ptr, ring_tri, ring_corner, dvert, g, gt, frc, stress,
+    with_stress,
+):  # fmt: skip
+    """Forces (N, 2) and (if ``with_stress``) stress sums from vertex gradients.
 
     stress[0] = sum_cells sum_v g_v (x) d_v (vertices moved affinely: tension stress x A);
     stress[1] = sum_tri sum_k (d eps/d r_k) (x) (r_k - h) (non-affine vertex motion).
@@ -127,6 +141,8 @@ def _accumulate(
             gt[t, 1] += gy
             frc[i, 0] += gx  # d_v = h_v - r_i: explicit -r_i
             frc[i, 1] += gy
+            if not with_stress:
+                continue
             stress[0, 0, 0] += gx * dvert[q, 0]
             stress[0, 0, 1] += gx * dvert[q, 1]
             stress[0, 1, 0] += gy * dvert[q, 0]
@@ -150,6 +166,8 @@ def _accumulate(
         frc[k1, 1] -= b1
         frc[k2, 0] -= c0
         frc[k2, 1] -= c1
+        if not with_stress:
+            continue
         # r_k - h with h = corner0 + u
         ux = u[t, 0]
         uy = u[t, 1]
@@ -166,18 +184,21 @@ def _accumulate(
 @njit(cache=True)
 def _evaluate(
     pos, vecs, tri_cells, tri_shift, ring_ptr, ring_tri, ring_corner, p0, kappa,
-    off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress, check, tol,
+    off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress, check, tol, with_stress,
 ):  # fmt: skip
-    """One energy/force evaluation; returns (energy, topology_ok)."""
+    """One energy/force evaluation; returns (energy, topology_ok).
+
+    ``check``: make the Delaunay test (else topology_ok only reports triangle orientation);
+    ``with_stress``: fill the stress sums (the minimiser skips them).
+    """
     _corner_offsets(pos, vecs, tri_cells, tri_shift, off)
     ok = _circumcentres(off, u, mb, mc, True)
-    if check and ok:
-        ok = _incircle_ok(off, u, ring_ptr, ring_tri, ring_corner, tol)
-    en = _cell_gradients(
-        off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g
+    en, ok_edges = _cell_gradients(
+        off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g, check, tol
     )
+    ok = ok and ok_edges
     _accumulate(tri_cells, off, u, mb, mc, ring_ptr, ring_tri, ring_corner, dvert, g, gt, frc,
-                stress)
+                stress, with_stress)
     return en, ok
 
 
@@ -217,12 +238,15 @@ class Evaluator:
         self.forces = np.zeros((n, 2))
         self.stress = np.zeros((2, 2, 2))
 
-    def evaluate(self, pos, vecs, check=True, tol=INCIRCLE_TOL):
+    def evaluate(self, pos, vecs, check=True, tol=INCIRCLE_TOL, with_stress=None):
+        """Evaluate at ``pos`` (N, 2) with box vectors ``vecs``; stress sums are filled when
+        ``with_stress`` (default: when not ``check``)."""
         t, w = self.topo, self.ws
+        ws = (not check) if with_stress is None else bool(with_stress)
         return _evaluate(
             pos, vecs, t.tri_cells, t.tri_shift, t.ring_ptr, t.ring_tri, t.ring_corner,
             self.p0, self.kappa, w.off, w.u, w.mb, w.mc, w.dvert, w.g, w.gt, w.areas, w.perims,
-            self.forces, self.stress, check, tol,
+            self.forces, self.stress, bool(check), float(tol), ws,
         )  # fmt: skip
 
 

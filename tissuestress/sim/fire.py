@@ -164,7 +164,7 @@ def _fire_kernel(
         it += 1
         en, ok = _evaluate(
             pos, vecs, tri_cells, tri_shift, ring_ptr, ring_tri, ring_corner, p0, kappa,
-            off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress, True, tol,
+            off, u, mb, mc, dvert, g, gt, areas, perims, frc, stress, True, tol, False,
         )  # fmt: skip
         if not ok:
             fs[0], fs[1], fs[2], fs[5] = dt, alpha, n_pos, en

@@ -36,14 +36,14 @@ __all__ = [
     "detect_t1",
 ]
 
-#: relative tolerance of the empty-circumcircle test (cocircular points, e.g. the square
-#: lattice, must pass; a point inside by more than this fraction of R^2 fails)
+#: tolerance of the local Delaunay test, on cot(alpha) + cot(beta) >= -2 tol for the two angles
+#: opposite each edge (cocircular points, e.g. the square lattice, give 0 and pass)
 INCIRCLE_TOL = 1e-8
 
 #: per-cell perturbation (in mean cell spacings) applied to the points handed to qhull only, the
 #: same for every periodic image of a cell: it breaks cocircular degeneracies consistently across
 #: images (symbolic perturbation), so that degenerate sets (square lattice) still give one
-#: periodic triangulation; its in-circle effect (~1e-10 R^2) is far below INCIRCLE_TOL
+#: periodic triangulation; its effect on the test (~1e-10) is far below INCIRCLE_TOL
 QHULL_JOGGLE = 1e-10
 
 
@@ -366,31 +366,29 @@ def _circumcentres(off, u, mb, mc, with_jac):
 
 
 @njit(cache=True)
-def _incircle_ok(off, u, ring_ptr, ring_tri, ring_corner, tol):
-    """Empty-circumcircle test of every Delaunay edge, in coordinates relative to each cell.
+def _edges_ok(off, dvert, ring_ptr, ring_tri, ring_corner, tol):
+    """Local Delaunay test of every edge from the signed Voronoi edge lengths.
 
-    For consecutive triangles (i, j, k) and (i, k, m) around cell i, m must not lie inside the
-    circumcircle of (i, j, k) by more than ``tol`` R^2.
+    For the Delaunay edge e = (i -> k) between consecutive triangles q, q+1 around cell i, the
+    Voronoi edge d_q -> d_{q+1} lies on the bisector of e and its signed length along the
+    counter-clockwise normal of e is (cot alpha + cot beta) |e| / 2, alpha and beta the angles
+    opposite e. The edge is locally Delaunay iff alpha + beta <= pi, i.e. the signed length is
+    >= 0; with every triangle counter-clockwise that makes the triangulation Delaunay. Fails when
+    cot alpha + cot beta < -2 tol (cocircular points, signed length 0, pass).
     """
     n = ring_ptr.shape[0] - 1
     for i in range(n):
         s = ring_ptr[i]
         e = ring_ptr[i + 1]
         for q in range(s, e):
+            qn = q + 1 if q + 1 < e else s
             t = ring_tri[q]
             c = ring_corner[q]
-            dx = u[t, 0] - off[t, c, 0]
-            dy = u[t, 1] - off[t, c, 1]
-            r2 = dx * dx + dy * dy
-            q2 = q + 1 if q + 1 < e else s
-            t2 = ring_tri[q2]
-            c2 = ring_corner[q2]
-            m = (c2 + 2) % 3
-            mx = off[t2, m, 0] - off[t2, c2, 0]
-            my = off[t2, m, 1] - off[t2, c2, 1]
-            ex = mx - dx
-            ey = my - dy
-            if ex * ex + ey * ey < r2 * (1.0 - tol):
+            k = c + 2 if c == 0 else c - 1
+            ex = off[t, k, 0] - off[t, c, 0]
+            ey = off[t, k, 1] - off[t, c, 1]
+            sl = -(dvert[qn, 0] - dvert[q, 0]) * ey + (dvert[qn, 1] - dvert[q, 1]) * ex
+            if sl < -tol * (ex * ex + ey * ey):
                 return False
     return True
 
@@ -456,8 +454,11 @@ def delaunay_ok(state: State, topo: Topology, tol: float = INCIRCLE_TOL) -> bool
     _corner_offsets(pos, state.box_vectors, topo.tri_cells, topo.tri_shift, ws.off)
     if not _circumcentres(ws.off, ws.u, ws.mb, ws.mc, False):
         return False
+    _cell_polygons(
+        ws.off, ws.u, topo.ring_ptr, topo.ring_tri, topo.ring_corner, ws.dvert, ws.areas, ws.perims
+    )
     return bool(
-        _incircle_ok(ws.off, ws.u, topo.ring_ptr, topo.ring_tri, topo.ring_corner, float(tol))
+        _edges_ok(ws.off, ws.dvert, topo.ring_ptr, topo.ring_tri, topo.ring_corner, float(tol))
     )
 
 
