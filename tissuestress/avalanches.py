@@ -11,8 +11,12 @@ r"""Tissue avalanches: segmentation of a quasi-static shear run, size statistics
   t_0 + \Delta t)\rangle` of T1 events inside avalanches, :math:`\phi_x`, :math:`\phi_y`, the
   separation of the :math:`\phi_x` peaks and the FWHM of :math:`\phi_y` (paper, "Dynamics of
   tissue plasticity").
+* :func:`t1_in_avalanches` — simulator T1 events labelled by the event they belong to.
 * :func:`trigger_edges` — short edges near the most susceptible orientation :math:`3\pi/4`.
-* :func:`p_large_given_cstar` — :math:`P(S \ge 25 \mid C^*)` of failure states.
+* :func:`failure_states`, :func:`p_large_given_cstar` — :math:`C^*` of failure states and
+  :math:`P(S \ge 25 \mid C^*)`.
+* :func:`fluid_solid_threshold`, :func:`measured_solid_fraction` — the split of the bimodal
+  p.d.f. of :math:`G` and :math:`\rho_{solid}`.
 
 All functions take numpy arrays / pandas tables and return tables or small frozen dataclasses.
 """
@@ -103,7 +107,7 @@ def find_avalanches(
     G : array_like, shape (n,), optional
         Shear modulus of each state. The event is type ``"I"`` when the pre-yield state is
         fluid (:math:`G \le` ``solid_threshold``) and ``"II"`` (a tissue avalanche) when solid;
-        NaN when ``G`` is not given.
+        NaN when ``G`` is not given or is NaN at the pre-yield state.
     solid_threshold : float or None, default 1e-6
         Threshold on :math:`G` between the fluid (numerical floor) and solid peaks; ``None``
         computes it from ``G`` itself with :func:`fluid_solid_threshold`.
