@@ -329,7 +329,6 @@ def test_union_find_components():
     assert comp.tolist() == [0, 1, 0, 0, 2, 2]
 
 
-def test_label_range_and_count():
+def test_count_present():
     lab = np.array([[0, 7, 7], [3, 3, 100]], dtype=np.int64)
-    assert tuple(K.label_range(lab)) == (0, 100)
     assert K.count_present(lab, 100) == 3

@@ -74,21 +74,6 @@ def _tie_hash(r, c):
 
 
 @njit(cache=True)
-def label_range(lab):
-    """Return (min, max) of a label image."""
-    lo = lab[0, 0]
-    hi = lab[0, 0]
-    for r in range(lab.shape[0]):
-        for c in range(lab.shape[1]):
-            v = lab[r, c]
-            if v < lo:
-                lo = v
-            elif v > hi:
-                hi = v
-    return lo, hi
-
-
-@njit(cache=True)
 def count_present(lab, vmax):
     """Number of distinct positive labels of ``lab`` whose ids are all <= vmax."""
     seen = np.zeros(vmax + 1, dtype=np.bool_)

@@ -274,7 +274,7 @@ def extract(
         raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
     if not max_shift > 0:
         raise ValueError(f"max_shift must be > 0, got {max_shift}")
-    lo, hi = (int(v) for v in K.label_range(lab))
+    lo, hi = int(lab.min()), int(lab.max())
     if lo < 0:
         raise ValueError(f"extract: negative labels (min {lo}); labels must be >= 0")
     n_cells = _count_cells(lab, lo, hi)
