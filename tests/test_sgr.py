@@ -367,3 +367,20 @@ def test_solid_stress_small_and_near_one_limits():
     )
     eps = 1e-7
     assert sgr.solid_stress(1 - eps, k) / eps == pytest.approx(np.sqrt(k) * slope, rel=1e-5)
+
+
+def test_marginal_noise_levels_x1_and_x2():
+    # x = 1: I0 ~ (gd)(L + c), I1 -> k gd int l/w dl, so 1/sigma is linear in L = ln(1/gd)
+    # with slope 1 / int_0^inf lam/W(lam) dlam (k = 1)
+    w = lambda lam: np.sqrt(np.pi / 2) * special.erfi(lam / np.sqrt(2))  # noqa: E731
+    a1 = (
+        integrate.quad(lambda lam: lam / w(lam), 0, 1)[0]
+        + integrate.quad(lambda lam: lam / w(lam), 1, 40, limit=200)[0]
+    )
+    gd = np.array([1e-50, 1e-100, 1e-300])
+    lam = np.log(1 / gd)
+    s1 = sgr.flow_curve(gd, 1.0)
+    np.testing.assert_allclose(np.diff(lam) / np.diff(1 / s1), a1, rtol=1e-6)
+    # x = 2: I0 -> 2 gd, I1 ~ 2 k gd^2 L, so sigma / (gd L) -> k with O(1/L) corrections
+    r = sgr.flow_curve(gd, 2.0) / (gd * lam)
+    assert np.all(np.diff(np.abs(r - 1)) < 0) and abs(r[-1] - 1) < 1e-3
