@@ -1,0 +1,585 @@
+r"""Per-ensemble mechanics of sheared tissues, from a loaded sweep (:func:`sweep.load_sweep`).
+
+Inputs are the two tables of :func:`tissuestress.sweep.load_sweep`: ``runs`` (one row per
+run, with ``p0``, ``seed``, ``G0``, ...) and ``steps`` (one row per minimised state, with
+``run_id``, ``p0``, ``gamma``, ``energy``, ``sigma_xy`` (tension stress, the paper's
+:math:`\sigma`), ``sigma_e_xy`` (energy stress), ``n_t1``, ``G`` (NaN where not computed)).
+Outputs are DataFrames indexed by ``p0``. Definitions (paper main text and Methods;
+PHYSICS.md):
+
+* **Start-up modulus** :math:`G_0(p_0)`: the Born-Huang :math:`G` of the minimised
+  :math:`\gamma = 0` state (paper Fig. SGR a, top), averaged over seeds; also the initial
+  slope :math:`\partial\sigma/\partial\gamma` of both stress measures over the first steps
+  before the first T1 (the paper's definition :math:`G_0 = \lim_{\gamma\to0}
+  \partial\sigma/\partial\gamma`; for the energy stress it equals the Born-Huang G, for the
+  tension stress it need not).
+* **Yield stress** :math:`\sigma_{yield}(p_0)` (main text Eq. ``yield``): the mean stress over
+  the steady window :math:`\gamma \ge \gamma_{ss}` (default 1), per run, then mean and
+  standard error over runs; for both stress measures.
+* **Solid fraction** :math:`\rho_{solid}(p_0)`: fraction of states in the steady window with
+  :math:`G > G_c`. Rule for :math:`G_c`: Otsu's threshold of :math:`\log_{10}|G|` pooled over
+  *all* states of the sweep (:func:`tissuestress.avalanches.fluid_solid_threshold`), used when
+  the pooled sample has both a floor peak (some :math:`|G| < 10^{-8}`) and a solid peak (some
+  :math:`G > 10^{-4}`); otherwise the fixed :math:`G_c = 10^{-6}` (between the numerical floor
+  ~1e-11 and the smallest solid moduli ~1e-3). States with :math:`G < -10^{-8}` (not minima)
+  count as not solid and are reported.
+* :math:`\chi \propto \langle\Delta E\rangle/\langle E\rangle` (main text Eq. ``chi``): we
+  compute ``ratio`` = (mean total energy released per stress drop with at least one T1 in the
+  steady window, :math:`\Delta E = \varepsilon_{before} - \varepsilon_{after}`) / (mean energy
+  per cell :math:`\varepsilon/N` of the solid states in the steady window). The paper does not
+  give the proportionality constant; :func:`sgr_fit` fits it together with :math:`k`.
+* **Avalanches**: :func:`tissuestress.avalanches.find_avalanches` on the tension stress of each
+  run (one event per dropping step), sizes S = T1 count; exponent by
+  :func:`tissuestress.avalanches.fit_size_exponent` (truncated power law).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "FLOOR",
+    "SOLID_MIN",
+    "FIXED_THRESHOLD",
+    "steady",
+    "initial_slope",
+    "start_up_modulus",
+    "yield_stress",
+    "modulus_threshold",
+    "solid_fraction",
+    "modulus_pdf",
+    "avalanche_events",
+    "chi_ratio",
+    "size_exponent",
+    "crossing",
+    "sgr_fit",
+    "stress_inference",
+    "summarise",
+]
+
+#: |G| below this is the numerical floor (fluid); paper: ~1e-12
+FLOOR = 1e-8
+#: G above this is certainly solid
+SOLID_MIN = 1e-4
+#: threshold used when the pooled p.d.f.(G) is not bimodal
+FIXED_THRESHOLD = 1e-6
+
+_STEP_NEEDS = ("run_id", "p0", "gamma", "sigma_xy", "sigma_e_xy", "energy", "n_t1", "G")
+
+
+def _check_steps(steps: pd.DataFrame, need=_STEP_NEEDS) -> pd.DataFrame:
+    if not isinstance(steps, pd.DataFrame):
+        raise ValueError(f"steps must be a DataFrame, got {type(steps).__name__}")
+    missing = [c for c in need if c not in steps.columns]
+    if missing:
+        raise ValueError(f"steps table lacks column(s) {missing} (use sweep.load_sweep)")
+    if steps.empty:
+        raise ValueError("the steps table is empty (no finished runs?)")
+    return steps
+
+
+def _mean_sem(values) -> tuple[float, float, int]:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return np.nan, np.nan, 0
+    sem = float(np.std(v, ddof=1) / np.sqrt(v.size)) if v.size > 1 else np.nan
+    return float(np.mean(v)), sem, int(v.size)
+
+
+def steady(steps: pd.DataFrame, gamma_ss: float = 1.0) -> pd.DataFrame:
+    """The states of the steady-shear window, accumulated strain ``gamma >= gamma_ss``."""
+    _check_steps(steps, ("gamma",))
+    if not np.isfinite(gamma_ss) or gamma_ss < 0:
+        raise ValueError(f"gamma_ss must be finite and >= 0, got {gamma_ss}")
+    return steps[steps["gamma"] >= gamma_ss - 1e-12]
+
+
+def initial_slope(gamma, sigma, n_t1=None, gamma_fit: float = 0.02) -> float:
+    r"""Start-up slope :math:`\partial\sigma/\partial\gamma` by least squares over the first states.
+
+    Uses the states with :math:`\gamma - \gamma_0 \le` ``gamma_fit`` up to (not including) the
+    first step with a T1 (a plastic event ends the elastic branch).
+
+    Parameters
+    ----------
+    gamma, sigma : array_like, shape (n,)
+        Strain and stress of consecutive states (units: stress per unit strain is K_P).
+    n_t1 : array_like of int, shape (n,), optional
+        T1 count of the step that produced each state.
+    gamma_fit : float
+        Strain window of the fit.
+
+    Returns
+    -------
+    float
+        The slope (K_P), NaN when fewer than two states are usable.
+    """
+    g = np.asarray(gamma, float).ravel()
+    s = np.asarray(sigma, float).ravel()
+    if g.size != s.size:
+        raise ValueError(f"gamma and sigma differ in length ({g.size} vs {s.size})")
+    if not gamma_fit > 0:
+        raise ValueError(f"gamma_fit must be positive, got {gamma_fit}")
+    keep = (g - g[0]) <= gamma_fit + 1e-12
+    if n_t1 is not None:
+        t = np.asarray(n_t1).ravel()
+        if t.size != g.size:
+            raise ValueError("n_t1 must have the length of gamma")
+        first = np.flatnonzero(t[1:] > 0)
+        if first.size:
+            keep[first[0] + 1:] = False
+    keep &= np.isfinite(s)
+    if keep.sum() < 2:
+        return np.nan
+    return float(np.polyfit(g[keep], s[keep], 1)[0])
+
+
+def start_up_modulus(runs: pd.DataFrame, steps: pd.DataFrame | None = None, *,
+                     threshold: float | None = None, gamma_fit: float = 0.02) -> pd.DataFrame:
+    r"""Start-up shear modulus :math:`G_0(p_0)` (paper Fig. SGR a, top).
+
+    Parameters
+    ----------
+    runs : DataFrame
+        From :func:`sweep.load_sweep` (columns ``p0``, ``G0``).
+    steps : DataFrame, optional
+        With it, also the initial slopes of both stresses (:func:`initial_slope`).
+    threshold : float, optional
+        Solid if :math:`G_0 >` threshold (default :data:`FIXED_THRESHOLD`).
+    gamma_fit : float
+
+    Returns
+    -------
+    DataFrame indexed by p0
+        ``n_runs``, ``G0_mean``, ``G0_sem``, ``G0_median``, ``solid_fraction_0`` (fraction of
+        runs whose :math:`G_0 >` threshold); with ``steps``: ``slope_e_mean``, ``slope_e_sem``
+        (energy stress) and ``slope_t_mean``, ``slope_t_sem`` (tension stress).
+    """
+    if "G0" not in runs.columns or "p0" not in runs.columns:
+        raise ValueError("runs table needs columns p0 and G0 (use sweep.load_sweep)")
+    thr = FIXED_THRESHOLD if threshold is None else float(threshold)
+    rows = []
+    slopes = {}
+    if steps is not None:
+        _check_steps(steps)
+        for rid, st in steps.groupby("run_id", sort=False):
+            st = st.sort_values("gamma")
+            slopes[rid] = (
+                initial_slope(st["gamma"], st["sigma_e_xy"], st["n_t1"], gamma_fit),
+                initial_slope(st["gamma"], st["sigma_xy"], st["n_t1"], gamma_fit),
+            )
+    for p0, grp in runs.groupby("p0"):
+        g0 = grp["G0"].to_numpy(float)
+        m, se, n = _mean_sem(g0)
+        row = {"p0": p0, "n_runs": n, "G0_mean": m, "G0_sem": se,
+               "G0_median": float(np.nanmedian(g0)) if n else np.nan,
+               "solid_fraction_0": float(np.mean(g0[np.isfinite(g0)] > thr)) if n else np.nan}
+        if steps is not None:
+            se_, st_ = zip(*[slopes.get(r, (np.nan, np.nan)) for r in grp["run_id"]],
+                           strict=True)
+            row["slope_e_mean"], row["slope_e_sem"], _ = _mean_sem(se_)
+            row["slope_t_mean"], row["slope_t_sem"], _ = _mean_sem(st_)
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("p0")
+
+
+def yield_stress(steps: pd.DataFrame, gamma_ss: float = 1.0) -> pd.DataFrame:
+    r"""Steady-state yield stress :math:`\sigma_{yield}(p_0)`, both stress measures.
+
+    Each run's mean stress over :math:`\gamma \ge \gamma_{ss}`, then mean and standard error
+    over the runs of each p0 (runs are independent; states within a run are not).
+
+    Returns
+    -------
+    DataFrame indexed by p0
+        ``n_runs``, ``n_states``, ``sigma_yield`` and ``sigma_yield_sem`` (tension stress),
+        ``sigma_e_yield`` and ``sigma_e_yield_sem`` (energy stress), units K_P sqrt(A0).
+    """
+    _check_steps(steps, ("run_id", "p0", "gamma", "sigma_xy", "sigma_e_xy"))
+    st = steady(steps, gamma_ss)
+    if st.empty:
+        raise ValueError(f"no state with gamma >= gamma_ss = {gamma_ss}")
+    per_run = st.groupby(["p0", "run_id"])[["sigma_xy", "sigma_e_xy"]].mean()
+    n_states = st.groupby("p0").size()
+    rows = []
+    for p0, grp in per_run.groupby(level="p0"):
+        t, t_se, n = _mean_sem(grp["sigma_xy"])
+        e, e_se, _ = _mean_sem(grp["sigma_e_xy"])
+        rows.append({"p0": p0, "n_runs": n, "n_states": int(n_states[p0]), "sigma_yield": t,
+                     "sigma_yield_sem": t_se, "sigma_e_yield": e, "sigma_e_yield_sem": e_se})
+    return pd.DataFrame(rows).set_index("p0")
+
+
+def modulus_threshold(G) -> tuple[float, str]:
+    """Threshold :math:`G_c` between the fluid and solid peaks, by the rule of the module doc.
+
+    Parameters
+    ----------
+    G : array_like
+        Moduli of many states (NaN ignored).
+
+    Returns
+    -------
+    threshold : float
+    rule : str
+        ``"otsu"`` or ``"fixed"``.
+    """
+    from .avalanches import fluid_solid_threshold
+
+    g = np.asarray(G, float).ravel()
+    g = g[np.isfinite(g) & (g > -FLOOR)]
+    if g.size >= 2 and np.any(np.abs(g) < FLOOR) and np.any(g > SOLID_MIN):
+        return fluid_solid_threshold(g), "otsu"
+    return FIXED_THRESHOLD, "fixed"
+
+
+def solid_fraction(steps: pd.DataFrame, threshold: float | None = None,
+                   gamma_ss: float = 1.0) -> pd.DataFrame:
+    r"""Solid fraction :math:`\rho_{solid}(p_0)` of the steady-state states (paper Fig. SGR b).
+
+    Parameters
+    ----------
+    steps : DataFrame
+        Needs ``G`` on some states (``modulus_every`` in the sweep).
+    threshold : float, optional
+        :math:`G_c`; default :func:`modulus_threshold` of all moduli in ``steps`` (pooled over
+        p0, so one threshold for the whole sweep).
+    gamma_ss : float
+
+    Returns
+    -------
+    DataFrame indexed by p0
+        ``n_states`` (with G), ``rho_solid`` (pooled fraction), ``rho_solid_sem`` (standard
+        error over runs of the per-run fraction), ``n_unstable`` (G < -1e-8), ``threshold``,
+        ``rule``.
+    """
+    _check_steps(steps, ("run_id", "p0", "gamma", "G"))
+    if threshold is None:
+        thr, rule = modulus_threshold(steps["G"])
+    else:
+        thr, rule = float(threshold), "given"
+    st = steady(steps, gamma_ss)
+    st = st[np.isfinite(st["G"].to_numpy(float))]
+    if st.empty:
+        raise ValueError("no state with a shear modulus in the steady window "
+                         "(run the sweep with modulus_every)")
+    solid = st["G"].to_numpy(float) > thr
+    st = st.assign(_solid=solid, _unstable=st["G"].to_numpy(float) < -FLOOR)
+    rows = []
+    for p0, grp in st.groupby("p0"):
+        per_run = grp.groupby("run_id")["_solid"].mean()
+        _, sem, _ = _mean_sem(per_run)
+        rows.append({"p0": p0, "n_states": len(grp), "rho_solid": float(grp["_solid"].mean()),
+                     "rho_solid_sem": sem, "n_unstable": int(grp["_unstable"].sum()),
+                     "threshold": thr, "rule": rule})
+    return pd.DataFrame(rows).set_index("p0")
+
+
+def modulus_pdf(steps: pd.DataFrame, bins=None, gamma_ss: float = 1.0) -> pd.DataFrame:
+    r"""p.d.f. of :math:`\log_{10}|G|` per p0 over the steady window (paper Fig. SGR b).
+
+    Parameters
+    ----------
+    bins : array_like, optional
+        Edges in :math:`\log_{10}|G|` (default -14 .. 1 in steps of 0.25).
+
+    Returns
+    -------
+    DataFrame
+        Columns ``p0``, ``log10_G_lo``, ``log10_G_hi``, ``density`` (per unit
+        :math:`\log_{10}G`, integrating to 1 per p0), ``count``.
+    """
+    _check_steps(steps, ("p0", "gamma", "G"))
+    edges = np.arange(-14.0, 1.0001, 0.25) if bins is None else np.asarray(bins, float)
+    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
+        raise ValueError("bins must be an increasing 1-D array of at least two edges")
+    st = steady(steps, gamma_ss)
+    st = st[np.isfinite(st["G"].to_numpy(float))]
+    rows = []
+    for p0, grp in st.groupby("p0"):
+        lg = np.log10(np.maximum(np.abs(grp["G"].to_numpy(float)), 1e-300))
+        lg = np.clip(lg, edges[0], edges[-1])
+        cnt, _ = np.histogram(lg, edges)
+        dens = cnt / (cnt.sum() * np.diff(edges)) if cnt.sum() else cnt * np.nan
+        rows.append(pd.DataFrame({"p0": p0, "log10_G_lo": edges[:-1], "log10_G_hi": edges[1:],
+                                  "density": dens, "count": cnt}))
+    if not rows:
+        raise ValueError("no state with a shear modulus in the steady window")
+    return pd.concat(rows, ignore_index=True)
+
+
+def avalanche_events(steps: pd.DataFrame, gamma_ss: float = 0.0, *, stress: str = "sigma_xy",
+                     min_drop: float = 1e-9, threshold: float | None = None) -> pd.DataFrame:
+    """Stress-drop events of every run (:func:`tissuestress.avalanches.find_avalanches`).
+
+    Parameters
+    ----------
+    steps : DataFrame
+    gamma_ss : float
+        Keep events whose pre-yield state has ``gamma >= gamma_ss`` (default: all).
+    stress : {"sigma_xy", "sigma_e_xy"}
+        Stress series whose drops define events (default the paper's tension stress).
+    min_drop : float
+        Noise threshold on the drop (stress units).
+    threshold : float, optional
+        :math:`G_c` for the event type (default :func:`modulus_threshold` of the sweep).
+
+    Returns
+    -------
+    DataFrame
+        The columns of ``find_avalanches`` plus ``run_id``, ``p0``, ``n_cells``.
+    """
+    from .avalanches import find_avalanches
+
+    _check_steps(steps)
+    if stress not in ("sigma_xy", "sigma_e_xy"):
+        raise ValueError(f"stress must be 'sigma_xy' or 'sigma_e_xy', got {stress!r}")
+    thr = modulus_threshold(steps["G"])[0] if threshold is None else float(threshold)
+    parts = []
+    for rid, st in steps.groupby("run_id", sort=False):
+        st = st.sort_values("gamma")
+        if len(st) < 2:
+            continue
+        ev = find_avalanches(st["gamma"].to_numpy(), st[stress].to_numpy(),
+                             st["n_t1"].to_numpy(), st["energy"].to_numpy(), min_drop=min_drop,
+                             G=st["G"].to_numpy(float), solid_threshold=thr)
+        ev = ev[ev["gamma_before"] >= gamma_ss - 1e-12]
+        ev.insert(0, "p0", st["p0"].iloc[0])
+        ev.insert(0, "run_id", rid)
+        if "n_cells" in st.columns:
+            ev["n_cells"] = st["n_cells"].iloc[0]
+        parts.append(ev)
+    if not parts:
+        raise ValueError("no run with at least two states")
+    return pd.concat(parts, ignore_index=True)
+
+
+def chi_ratio(steps: pd.DataFrame, gamma_ss: float = 1.0, threshold: float | None = None,
+              events: pd.DataFrame | None = None) -> pd.DataFrame:
+    r"""The ratio :math:`\langle\Delta E\rangle/\langle E\rangle` behind :math:`\chi` (Eq. ``chi``).
+
+    :math:`\langle\Delta E\rangle`: mean total energy released by the stress drops with at
+    least one T1 whose pre-yield state is in the steady window. :math:`\langle E\rangle`: mean
+    energy per cell (:math:`\varepsilon/N`) of the steady-window states that are solid
+    (:math:`G > G_c`). Energies in units :math:`K_P A_0`.
+
+    Parameters
+    ----------
+    steps : DataFrame
+        Needs ``n_cells`` (as from ``load_sweep``).
+    gamma_ss, threshold
+        As in :func:`solid_fraction`.
+    events : DataFrame, optional
+        From :func:`avalanche_events` (computed if not given).
+
+    Returns
+    -------
+    DataFrame indexed by p0
+        ``n_events``, ``mean_dE``, ``n_solid_states``, ``mean_E_solid``, ``ratio`` (NaN
+        without events or without solid states).
+    """
+    _check_steps(steps, _STEP_NEEDS + ("n_cells",))
+    thr = modulus_threshold(steps["G"])[0] if threshold is None else float(threshold)
+    if events is None:
+        events = avalanche_events(steps, gamma_ss, threshold=thr)
+    ev = events[(events["gamma_before"] >= gamma_ss - 1e-12)
+                & (events["size"].fillna(0).astype(int) >= 1)]
+    st = steady(steps, gamma_ss)
+    st = st[np.isfinite(st["G"].to_numpy(float)) & (st["G"].to_numpy(float) > thr)]
+    rows = []
+    for p0 in sorted(steps["p0"].unique()):
+        e = ev[ev["p0"] == p0]["energy_drop"].to_numpy(float)
+        s = st[st["p0"] == p0]
+        e_cell = (s["energy"] / s["n_cells"]).to_numpy(float)
+        de = float(np.mean(e)) if e.size else np.nan
+        em = float(np.mean(e_cell)) if e_cell.size else np.nan
+        ratio = de / em if (e.size and e_cell.size and em > 0) else np.nan
+        rows.append({"p0": p0, "n_events": int(e.size), "mean_dE": de,
+                     "n_solid_states": int(e_cell.size), "mean_E_solid": em, "ratio": ratio})
+    return pd.DataFrame(rows).set_index("p0")
+
+
+def size_exponent(events: pd.DataFrame, **fit_kw):
+    """Avalanche-size exponent of pooled events (:func:`avalanches.fit_size_exponent`).
+
+    Sizes S >= 1 are pooled; ``fit_kw`` is passed on (default rule ``"ks"``, cutoff the
+    largest size). Returns the ``PowerLawFit`` or None when there are too few sizes.
+    """
+    from .avalanches import fit_size_exponent
+
+    s = events["size"].dropna().to_numpy(dtype=np.int64)
+    s = s[s >= 1]
+    if s.size < 2 or np.unique(s).size < 2:
+        return None
+    kw = {"min_tail": min(50, max(10, s.size // 3))}
+    kw.update(fit_kw)
+    try:
+        return fit_size_exponent(s, **kw)
+    except ValueError:
+        return None
+
+
+def crossing(x, y, level: float) -> float:
+    """First x where the piecewise-linear y(x) falls from above ``level`` to at or below it.
+
+    Used for :math:`p_0^*` (where the fraction of rigid start-up states crosses 1/2) and for
+    the p0 where the yield stress vanishes. NaN when y never crosses.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError("x and y must be 1-D arrays of equal length")
+    o = np.argsort(x)
+    x, y = x[o], y[o]
+    ok = np.isfinite(y)
+    x, y = x[ok], y[ok]
+    for i in range(x.size - 1):
+        if y[i] > level >= y[i + 1]:
+            return float(x[i] + (level - y[i]) * (x[i + 1] - x[i]) / (y[i + 1] - y[i]))
+    return np.nan
+
+
+def sgr_fit(ratio, rho_solid, sigma_yield, *, scales=None) -> dict:
+    r"""Fit the dual-state SGR prediction :math:`\sigma_{yield} = \rho_{solid}\sigma_0(\chi)`.
+
+    :math:`\chi = c\,\langle\Delta E\rangle/\langle E\rangle` with the unstated constant
+    :math:`c` scanned on a log grid; for each :math:`c` the elastic constant :math:`k` is the
+    closed-form least-squares value (:func:`tissuestress.sgr.fit_elastic_constant`); the pair
+    with the smallest squared error is returned. State points with NaN are skipped.
+
+    Parameters
+    ----------
+    ratio, rho_solid, sigma_yield : array_like, shape (n,)
+        Per p0.
+    scales : array_like, optional
+        Values of c to scan (default ``logspace(-3, 2, 251)``).
+
+    Returns
+    -------
+    dict
+        ``c``, ``k``, ``sse``, ``chi`` (per point, NaN where skipped), ``predicted`` (per
+        point), ``used`` (bool mask).
+    """
+    from . import sgr
+
+    r = np.asarray(ratio, float)
+    rho = np.asarray(rho_solid, float)
+    sig = np.asarray(sigma_yield, float)
+    if not (r.shape == rho.shape == sig.shape) or r.ndim != 1:
+        raise ValueError("ratio, rho_solid and sigma_yield must be 1-D and of equal length")
+    used = np.isfinite(r) & (r > 0) & np.isfinite(rho) & np.isfinite(sig)
+    if used.sum() < 2:
+        raise ValueError("need at least two state points with a finite ratio, rho and sigma")
+    cs = np.logspace(-3, 2, 251) if scales is None else np.asarray(scales, float)
+    best = None
+    for c in cs:
+        chi = c * r[used]
+        try:
+            k = sgr.fit_elastic_constant(chi, np.clip(rho[used], 0, 1), sig[used])
+        except ValueError:
+            continue
+        pred = sgr.predicted_yield_stress(chi, np.clip(rho[used], 0, 1), k)
+        sse = float(np.sum((pred - sig[used]) ** 2))
+        if best is None or sse < best[0]:
+            best = (sse, float(c), float(k))
+    if best is None:
+        raise ValueError("no scale c gives chi < 1 at a point with rho_solid > 0")
+    sse, c, k = best
+    chi_all = np.where(used, c * r, np.nan)
+    pred_all = np.full(r.shape, np.nan)
+    pred_all[used] = sgr.predicted_yield_stress(chi_all[used], np.clip(rho[used], 0, 1), k)
+    return {"c": c, "k": k, "sse": sse, "chi": chi_all, "predicted": pred_all, "used": used}
+
+
+def stress_inference(outdir, runs: pd.DataFrame, *, stress=("sigma_xy", "sigma_e_xy"),
+                     **corr_kw) -> tuple[pd.DataFrame, dict]:
+    r"""R_{σ,C(l)} and R_{σ,F(ω)} of each run from its recorded states (paper Fig. 4e).
+
+    For every run with stored positions the states are rebuilt, their exact edge tables made
+    by :func:`tissuestress.sim.edges`, and correlated with the run's stress series at those
+    states by :func:`tissuestress.inference.stress_correlations` (correlation over strain).
+
+    Parameters
+    ----------
+    outdir : path
+        Sweep folder.
+    runs : DataFrame
+        Rows of ``load_sweep``'s runs table to use (e.g. one p0).
+    stress : sequence of str
+        Stress columns of the steps table.
+    **corr_kw
+        Passed to ``stress_correlations`` (``l_grid``, ``omega_grid``, ``delta_omega``).
+
+    Returns
+    -------
+    per_run : DataFrame
+        ``run_id``, ``p0``, ``stress``, ``l_star``, ``r_c_max``, ``omega_star``, ``r_f_max``,
+        ``n_frames``.
+    curves : dict
+        ``(p0, stress) -> {"l_grid", "r_sigma_c" (runs x n_l), "omega_grid", "r_sigma_f"}``.
+    """
+    from pathlib import Path
+
+    from . import inference, sim
+    from .sweep import load_run
+
+    rows, curves = [], {}
+    for _, r in runs.iterrows():
+        run = load_run(Path(outdir) / r["run_id"])
+        if "positions" not in run:
+            continue
+        box = tuple(float(b) for b in run["box"])
+        states = [sim.State(p, box, g)
+                  for p, g in zip(run["positions"], run["position_gamma"], strict=True)]
+        table = sim.edges(states)
+        st = run["steps"].set_index("step").loc[run["position_steps"], list(stress)]
+        st.index = np.arange(len(states))
+        res = inference.stress_correlations(table, st.reset_index(drop=True), **corr_kw)
+        for name, sc in res.items():
+            rows.append({"run_id": r["run_id"], "p0": r["p0"], "stress": name,
+                         "l_star": sc.l_star, "r_c_max": sc.r_c_max,
+                         "omega_star": sc.omega_star, "r_f_max": sc.r_f_max,
+                         "n_frames": sc.n_frames})
+            c = curves.setdefault((r["p0"], name), {"l_grid": sc.l_grid, "r_sigma_c": [],
+                                                    "omega_grid": sc.omega_grid,
+                                                    "r_sigma_f": []})
+            c["r_sigma_c"].append(sc.r_sigma_c)
+            c["r_sigma_f"].append(sc.r_sigma_f)
+    for c in curves.values():
+        c["r_sigma_c"] = np.vstack(c["r_sigma_c"])
+        c["r_sigma_f"] = np.vstack(c["r_sigma_f"])
+    return pd.DataFrame(rows), curves
+
+
+def summarise(runs: pd.DataFrame, steps: pd.DataFrame, *, gamma_ss: float = 1.0,
+              threshold: float | None = None) -> dict:
+    """All per-p0 summaries of a loaded sweep in one call.
+
+    Returns
+    -------
+    dict
+        ``threshold``, ``rule``, ``start_up`` (:func:`start_up_modulus`), ``yield``
+        (:func:`yield_stress`), ``solid`` (:func:`solid_fraction`), ``pdf``
+        (:func:`modulus_pdf`), ``events`` (:func:`avalanche_events` over the whole strain),
+        ``chi`` (:func:`chi_ratio`), ``tau`` (:func:`size_exponent` of all events, or None).
+    """
+    if threshold is None:
+        thr, rule = modulus_threshold(steps["G"])
+    else:
+        thr, rule = float(threshold), "given"
+    events = avalanche_events(steps, 0.0, threshold=thr)
+    out = {
+        "threshold": thr,
+        "rule": rule,
+        "start_up": start_up_modulus(runs, steps),
+        "yield": yield_stress(steps, gamma_ss),
+        "events": events,
+        "chi": chi_ratio(steps, gamma_ss, thr, events),
+        "tau": size_exponent(events),
+    }
+    if np.isfinite(steps["G"].to_numpy(float)).any():
+        out["solid"] = solid_fraction(steps, thr, gamma_ss).assign(rule=rule)
+        out["pdf"] = modulus_pdf(steps, gamma_ss=gamma_ss)
+    return out
