@@ -300,3 +300,21 @@ def test_core_areas_match_reference():
         t = ref.tessellate(pos, gamma=gamma)
         np.testing.assert_allclose(np.asarray(areas), t.areas, atol=1e-10)
         np.testing.assert_allclose(np.asarray(tess.perimeters), t.perimeters, atol=1e-10)
+
+
+def test_core_shear_step_matches_reference_shear_step():
+    """One quasi-static step (affine move + FIRE) by both codes from the same minimum."""
+    sim = _core()
+    pos, box = jittered_hex(6, 6, 0.2, 22)
+    st, info = sim.minimize(sim.State(pos, box, 0.0), 3.7, f_tol=1e-12)
+    assert info.converged
+    res = sim.shear(st, 3.7, gamma_max=0.01, dgamma=0.01, f_tol=1e-12, record_positions=True)
+    new, g, rinfo = ref.shear_step(st, 3.7, 0.01, f_tol=1e-12, dt0=0.02)
+    assert rinfo["converged"] and res.steps["converged"].all()
+    assert g == pytest.approx(res.steps["gamma"].iloc[1])
+    assert abs(rinfo["energy"] - res.steps["energy"].iloc[1]) < 1e-11
+    # same minimum: positions agree modulo the periodic lattice
+    s_ref = sim.State(new, st.box, g).positions
+    d = s_ref - res.positions[1]
+    d -= np.round(d / [st.box.lx, st.box.ly]) * [st.box.lx, st.box.ly]
+    assert np.abs(d).max() < 1e-8
