@@ -182,9 +182,10 @@ def _small_frames():
     return frames
 
 
+@pytest.mark.parametrize("dtype", [np.int32, np.int64])
 @pytest.mark.parametrize("k", range(9))
-def test_find_corners_matches_reference(k):
-    lab = _small_frames()[k]
+def test_find_corners_matches_reference(k, dtype):
+    lab = _small_frames()[k].astype(dtype)
     gi, gj, nlab, flags = K.find_corners(lab)
     rgi, rgj, rn, rf, _ = ref_corners(lab)
     np.testing.assert_array_equal(gi, rgi)
@@ -193,9 +194,10 @@ def test_find_corners_matches_reference(k):
     np.testing.assert_array_equal(flags, rf)
 
 
+@pytest.mark.parametrize("dtype", [np.int32, np.int64])
 @pytest.mark.parametrize("k", range(9))
-def test_trace_edges_matches_reference(k):
-    lab = _small_frames()[k]
+def test_trace_edges_matches_reference(k, dtype):
+    lab = _small_frames()[k].astype(dtype)
     assert kernel_trace(lab) == ref_trace(lab)
 
 
@@ -303,9 +305,10 @@ def _lined_frames():
     return out
 
 
+@pytest.mark.parametrize("dtype", [np.int32, np.int64])
 @pytest.mark.parametrize("k", range(7))
-def test_fill_lines_matches_reference(k):
-    lab = _lined_frames()[k]
+def test_fill_lines_matches_reference(k, dtype):
+    lab = _lined_frames()[k].astype(dtype)
     filled, n_line, n_bg = K.fill_lines(lab, 3)
     rfilled, rline, rbg = ref_fill(lab, 3)
     assert (n_line, n_bg) == (rline, rbg)

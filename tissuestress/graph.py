@@ -171,8 +171,9 @@ def _empty_graph(n_cells: int, message: str, n_line: int = 0, n_bg: int = 0) -> 
 # ----------------------------------------------------------------------------- validation
 
 
-def _as_label_frame(frame) -> np.ndarray:
-    """Validate one label frame and return it as C-contiguous int64."""
+def _as_label_frame(frame) -> tuple[np.ndarray, int, int]:
+    """Validate one label frame; return it C-contiguous as int32 (int64 if ids need it) with
+    its smallest and largest label."""
     arr = np.asarray(frame)
     if arr.dtype == object:
         raise ValueError("extract: an object array is not a label image")
@@ -185,7 +186,7 @@ def _as_label_frame(frame) -> np.ndarray:
     if arr.size == 0:
         raise ValueError(f"extract: the frame holds no pixels (shape {arr.shape})")
     if arr.dtype == bool:
-        return np.ascontiguousarray(arr, dtype=np.int64)
+        arr = arr.view(np.uint8)
     if np.issubdtype(arr.dtype, np.floating):
         if not np.isfinite(arr).all():
             raise ValueError("extract: the frame contains NaN or infinite values")
@@ -193,10 +194,13 @@ def _as_label_frame(frame) -> np.ndarray:
             raise ValueError("extract: float frame with non-integer values is not a label image")
     elif not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"extract: unsupported dtype {arr.dtype}; expected integer labels")
-    if arr.dtype == np.uint64 and arr.max() > np.iinfo(np.int64).max:
+    lo, hi = arr.min(), arr.max()
+    if lo < 0:
+        raise ValueError(f"extract: negative labels (min {lo}); labels must be >= 0")
+    if hi > np.iinfo(np.int64).max:
         raise ValueError("extract: label ids above 2**63 - 1 are not supported")
-    out = np.ascontiguousarray(arr, dtype=np.int64)
-    return out
+    dtype = np.int32 if hi <= np.iinfo(np.int32).max else np.int64
+    return np.ascontiguousarray(arr, dtype=dtype), int(lo), int(hi)
 
 
 def _count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
@@ -267,16 +271,13 @@ def extract(
     """
     from . import _graph_kernels as K
 
-    lab = _as_label_frame(frame)
+    lab, lo, hi = _as_label_frame(frame)
     if merge_distance is not None and not (np.isfinite(merge_distance) and merge_distance >= 0):
         raise ValueError(f"merge_distance must be a finite number >= 0, got {merge_distance}")
     if int(max_line_width) != max_line_width or max_line_width < 0:
         raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
     if not max_shift > 0:
         raise ValueError(f"max_shift must be > 0, got {max_shift}")
-    lo, hi = int(lab.min()), int(lab.max())
-    if lo < 0:
-        raise ValueError(f"extract: negative labels (min {lo}); labels must be >= 0")
     n_cells = _count_cells(lab, lo, hi)
     if n_cells == 0:
         return _empty_graph(0, "no cells: every pixel is 0")
