@@ -206,3 +206,19 @@ def test_input_validation(rng):
         sim.forces(st, 3.8, -1.0)
     with pytest.raises(ValueError, match="State"):
         sim.energy(np.zeros((9, 2)), 3.8)
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.3, -0.5])
+def test_agrees_with_independent_scipy_reference(gamma, rng):
+    """Against sim._scipy_reference (written independently: qhull every call, numpy)."""
+    ref = pytest.importorskip("tissuestress.sim._scipy_reference")
+    st = sim.State(rng.uniform(0, 6, (36, 2)), None, gamma)
+    p0 = rng.uniform(3.6, 3.9, st.n)
+    e_ref, f_ref = ref.energy_and_forces(st, p0, 0.7)
+    e, f = sim.energy_and_forces(st, p0, 0.7)
+    assert e == pytest.approx(e_ref, rel=1e-13)
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.tension_stress(st, p0, 0.7), ref.tension_stress(st, p0, 0.7),
+                               rtol=0, atol=1e-13)  # fmt: skip
+    np.testing.assert_allclose(sim.energy_stress(st, p0, 0.7), ref.energy_stress(st, p0, 0.7),
+                               rtol=0, atol=1e-13)  # fmt: skip
