@@ -138,6 +138,20 @@ def test_truncated_fit_recovers_exponent_and_untruncated_is_biased_high():
     assert abs(np.median(taus) - TAU) < 0.02
 
 
+def test_quantile_cutoff_excludes_a_tail_bump():
+    # 95 % truncated power law on [1, 100] + 5 % system-spanning bump on [150, 400]
+    covered = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        s = np.concatenate([_draw(TAU, 1, CUTOFF, 1900, 50 + seed), rng.integers(150, 401, 100)])
+        fit = av.fit_size_exponent(s, cutoff="q0.95")
+        assert fit.cutoff <= CUTOFF
+        covered += fit.interval[0] <= TAU <= fit.interval[1]
+    assert covered >= 5
+    with pytest.raises(ValueError, match="quantile"):
+        av.fit_size_exponent(s, cutoff="q2")
+
+
 def test_fisher_error_matches_spread_of_estimates():
     taus, ses = [], []
     for seed in range(40):

@@ -430,7 +430,7 @@ def fit_size_exponent(
     sizes,
     *,
     x_min: int | None = None,
-    cutoff: float | None = None,
+    cutoff: float | str | None = None,
     rule: str = "ks",
     min_tail: int = 50,
     interval: str = "fisher",
@@ -449,8 +449,10 @@ def fit_size_exponent(
     Rules:
 
     * ``cutoff``: ``None`` — the largest observed size (the MLE of the upper bound of a
-      truncated power law); an integer — as given; ``numpy.inf`` — the untruncated law
-      (which is biased high when the data have a finite-size cutoff).
+      truncated power law); ``"q0.95"`` (any quantile) — that quantile of the sizes (an
+      observed value), to exclude a bump or bend of the tail beyond the power law; an integer
+      — as given; ``numpy.inf`` — the untruncated law (biased high when the data have a
+      finite-size cutoff).
     * ``x_min``: given, or chosen by ``rule``: ``"ks"`` (Clauset, Shalizi & Newman 2009) — the
       observed value :math:`\le S_c` with at least ``min_tail`` samples in
       :math:`[x_{min}, S_c]` that minimises the KS distance; ``"min"`` — the smallest observed
@@ -486,44 +488,53 @@ def fit_size_exponent(
     if not 0 < confidence < 1:
         raise ValueError("confidence must be in (0, 1)")
 
+    c_max = float(positive.max())
     if cutoff is None:
-        c = float(positive.max())
+        c = c_max
+    elif isinstance(cutoff, str):
+        try:
+            q = float(cutoff[1:]) if cutoff.startswith("q") else np.nan
+        except ValueError:
+            q = np.nan
+        if not 0 < q <= 1:
+            raise ValueError(f"cutoff quantile must look like 'q0.99', got {cutoff!r}")
+        c = float(np.floor(np.quantile(positive, q, method="inverted_cdf")))
     else:
         c = float(cutoff)
         if not (c == np.inf or (np.isfinite(c) and c == round(c) and c >= 1)):
             raise ValueError(f"cutoff must be a positive integer or inf, got {cutoff!r}")
 
-    log_all = None
-    if np.isfinite(c) and c < 2 * _DIRECT_SUM_MAX:
-        log_all = np.log(np.arange(1, int(c) + 1, dtype=float))  # shared by all x_min
+    top = max(c_max, c) if np.isfinite(c) else c_max
+    log_all = np.log(np.arange(1, int(top) + 1, dtype=float)) if top < 2 * _DIRECT_SUM_MAX else None
 
-    def fit_at(xm: int):
-        sup = _Support(xm, c, log_all)
-        vals = positive[(positive >= xm) & (positive <= c)]
-        bounds = _tau_bounds(c, tau_bounds, sup.direct)
+    def fit_at(xm: int, cut: float):
+        sup = _Support(xm, cut, log_all)
+        vals = positive[(positive >= xm) & (positive <= cut)]
+        bounds = _tau_bounds(cut, tau_bounds, sup.direct)
         tau, ll = _mle(float(np.sum(np.log(vals))), vals.size, sup, bounds)
         return tau, ll, sup, vals, bounds
 
-    if x_min is not None:
-        xm = int(x_min)
-        if xm < 1 or xm != x_min or xm > c:
-            raise ValueError(f"x_min must be an integer in [1, cutoff], got {x_min!r}")
-    elif rule == "min":
-        xm = int(positive.min())
-    else:
-        inside = np.sort(positive[positive <= c])
+    def ks_at(xm: int, cut: float) -> float:
+        tau_c, _, sup_c, vals_c, _ = fit_at(xm, cut)
+        return _ks(vals_c, tau_c, sup_c)
+
+    def choose_xmin(cut: float) -> int:
+        if x_min is not None:
+            xm = int(x_min)
+            if xm < 1 or xm != x_min or xm > cut:
+                raise ValueError(f"x_min must be an integer in [1, cutoff], got {x_min!r}")
+            return xm
+        if rule == "min":
+            return int(positive.min())
+        inside = np.sort(positive[positive <= cut])
         cands = np.unique(inside)
         n_tail = inside.size - np.searchsorted(inside, cands, side="left")
         cands = cands[n_tail >= min(min_tail, inside.size)][:200]
-        best = None
-        for cand in cands:
-            tau_c, _, sup_c, vals_c, _ = fit_at(int(cand))
-            d = _ks(vals_c, tau_c, sup_c)
-            if best is None or d < best[0]:
-                best = (d, int(cand))
-        xm = best[1]
+        return int(min(cands, key=lambda v: ks_at(int(v), cut)))
 
-    tau, ll, sup, vals, bounds = fit_at(xm)
+    xm = choose_xmin(c)
+
+    tau, ll, sup, vals, bounds = fit_at(xm, c)
     if vals.size < 2:
         raise ValueError(f"fewer than two sizes in [{xm}, {c}]")
     if min(tau - bounds[0], bounds[1] - tau) < 1e-6:
