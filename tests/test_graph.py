@@ -478,3 +478,32 @@ def test_cli_graph_writes_table_and_record(tmp_path):
     assert cli.main(["graph", str(src), "-o", str(out2), "--no-refine"]) == 0
     assert len(pd.read_csv(out2)) > 0
     assert cli.main(["graph", str(tmp_path / "missing.tif"), "-o", str(out)]) == 2
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_label_noise_keeps_graph_invariants(seed):
+    """Pathological frames (1-px cells, checkerboards, 4-label corners, background specks):
+    no crash, and the basic graph identities hold."""
+    rng = np.random.default_rng(seed)
+    lab = np.kron(rng.integers(0, 7, size=(12, 12)), np.ones((2, 2), int))
+    lab[rng.random(lab.shape) < 0.15] = rng.integers(0, 9)
+    for kw in ({}, {"refine": False}, {"polish": True}, {"merge_distance": 0}):
+        g = graph.extract(lab, **kw)
+        if g.n_edges == 0:
+            continue
+        assert (g.edge_cells[:, 0] < g.edge_cells[:, 1]).all() and (g.edge_cells > 0).all()
+        assert g.vertex_degree.sum() == 2 * g.n_edges and (g.vertex_degree >= 1).all()
+        assert (g.edges[:, 0] < g.edges[:, 1]).all()
+        assert np.isfinite(g.vertices).all() and np.isfinite(g.contour_length).all()
+        h, w = lab.shape
+        assert (g.vertices[:, 0] >= -0.5).all() and (g.vertices[:, 0] <= w - 0.5).all()
+        assert (g.vertices[:, 1] <= 0.5).all() and (g.vertices[:, 1] >= -(h - 0.5)).all()
+        # the two cells of every edge touch across a pixel side once lines are filled
+        from tissuestress import _graph_kernels as K
+
+        pairs = set()
+        f, _, _ = K.fill_lines(np.ascontiguousarray(lab, dtype=np.int64), 3)
+        for a, b in ((f[:, :-1], f[:, 1:]), (f[:-1], f[1:])):
+            pairs |= set(zip(np.minimum(a, b).ravel().tolist(), np.maximum(a, b).ravel().tolist(),
+                             strict=True))
+        assert all(tuple(p) in pairs for p in g.edge_cells.tolist())

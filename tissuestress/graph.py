@@ -35,7 +35,8 @@ Method
    midpoints of every edge (the boundary samples between its two cells); each vertex moves to
    the point minimising the sample-weighted squared distances to the lines of its incident
    edges (at least two lines with at least three samples each; a weak pull to the corner
-   position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected).
+   position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected;
+   vertices on the image border stay on it).
    The sums for the fits are gathered while tracing, so refinement costs almost nothing.
 5. **Merging.** Edges whose chord (after refinement) is at most ``merge_distance`` are
    contracted: their end vertices become one vertex (refined again from all its remaining
@@ -304,7 +305,8 @@ def extract(
     # --- refine, then merge vertices joined by very short edges, then refine the merged ones
     if merge_distance is None:
         merge_distance = 0.5 if refine else 1.0
-    pos1 = _refine(raw, ev, nsteps, sums, ref, max_shift) if refine else raw
+    on_border = (flags & 1) > 0  # corners on the image border stay there
+    pos1 = _refine(raw, ev, nsteps, sums, ref, max_shift, on_border) if refine else raw
     d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
     short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
     nv_raw = raw.shape[0]
@@ -326,7 +328,7 @@ def extract(
     )
     eidx = eidx[keep]
     if refine and nc < nv_raw:
-        pos = _refine(pos, e, nsteps, sums, ref, max_shift)
+        pos = _refine(pos, e, nsteps, sums, ref, max_shift, vb)
     # drop vertices without any cell-cell edge and renumber
     used = np.zeros(nc, dtype=bool)
     used[e.ravel()] = True
@@ -341,7 +343,11 @@ def extract(
     degree = np.bincount(e.ravel(), minlength=pos.shape[0]).astype(np.int64)
     refined = bool(refine)
     if refine and polish:
-        pos = _polish(pos, e, eidx, coff, mids, max_shift)
+        pos = _polish(pos, e, eidx, coff, mids, max_shift, vb)
+    if refine:  # a refined vertex never leaves the image rectangle
+        h, w = lab.shape
+        pos[:, 0] = np.clip(pos[:, 0], -0.5, w - 0.5)
+        pos[:, 1] = np.clip(pos[:, 1], -(h - 0.5), 0.5)
 
     border = vb[e[:, 0]] | vb[e[:, 1]]
     background = vg[e[:, 0]] | vg[e[:, 1]]
@@ -355,9 +361,10 @@ def extract(
     )
 
 
-def _polish(pos, e, eidx, coff, mids, max_shift, sweeps=3):
+def _polish(pos, e, eidx, coff, mids, max_shift, fixed, sweeps=3):
     """Straight-edge polygon fit of the vertices (see :func:`_graph_kernels.polish_vertices`);
-    a vertex that would end further than ``max_shift`` from its start keeps its start."""
+    a vertex that would end further than ``max_shift`` from its start, or is ``fixed``, keeps
+    its start."""
     from . import _graph_kernels as K
 
     n = coff[eidx + 1] - coff[eidx]
@@ -372,7 +379,7 @@ def _polish(pos, e, eidx, coff, mids, max_shift, sweeps=3):
     np.cumsum(np.bincount(inc, minlength=pos.shape[0]), out=voff[1:])
     out = K.polish_vertices(np.ascontiguousarray(pos), np.ascontiguousarray(e), new_off, m,
                             voff, vedge, sweeps, 0.1, 0.5)
-    moved = np.hypot(*(out - pos).T) > max_shift
+    moved = (np.hypot(*(out - pos).T) > max_shift) | fixed
     out[moved] = pos[moved]
     return out
 
@@ -398,7 +405,7 @@ def _edge_lines(nsteps, sums, ref, min_samples=3):
     return normal, offset, ok
 
 
-def _refine(pos, e, nsteps, sums, ref, max_shift, reg=0.1):
+def _refine(pos, e, nsteps, sums, ref, max_shift, fixed, reg=0.1):
     """Least-squares intersection of the incident edge lines at every vertex.
 
     Minimises ``sum_k w_k (n_k . p - c_k)^2 + reg |p - p_corner|^2`` with ``w_k`` the number of
@@ -424,7 +431,7 @@ def _refine(pos, e, nsteps, sums, ref, max_shift, reg=0.1):
         px = (ayy * bx - axy * by) / det
         py = (axx * by - axy * bx) / det
     shift = np.hypot(px - pos[:, 0], py - pos[:, 1])
-    good = (nlines >= 2) & np.isfinite(px) & np.isfinite(py) & (shift <= max_shift)
+    good = (nlines >= 2) & np.isfinite(px) & np.isfinite(py) & (shift <= max_shift) & ~fixed
     out = pos.copy()
     out[good, 0] = px[good]
     out[good, 1] = py[good]

@@ -75,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
     io.write_table(table, out)
     io.write_json({
         "command": "graph", "input": str(args.path), "kind": info.kind, "reason": info.reason,
-        "shape": list(movie.shape), "pixel_size": args.pixel_size, "refine": args.refine, "polish": args.polish,
+        "shape": list(movie.shape), "pixel_size": args.pixel_size, "refine": args.refine,
+        "polish": args.polish,
         "merge_distance": args.merge_distance, "max_line_width": args.max_line_width,
         "seconds": seconds, "frames": per_frame, "versions": io.versions(),
     }, out.with_name(out.name + ".json"))
