@@ -473,3 +473,42 @@ def test_p_large_handles_empty_bins():
     tab = av.p_large_given_cstar([0.1, 0.15, 0.9], [30, 1, 30], bins=[0, 0.5, 0.6, 1.0])
     assert tab["n"].tolist() == [2, 0, 1]
     assert tab["p"][0] == 0.5 and np.isnan(tab["p"][1]) and tab["p"][2] == 1.0
+
+
+# ----------------------------------------------------------------------------- normal modes
+def _rotation(k, angle, rng):
+    a = rng.normal(size=(k, k))
+    q, _ = np.linalg.qr(a)
+    gen = (q - q.T) / 2  # antisymmetric generator
+    w, v = np.linalg.eig(gen)
+    return np.real(v @ np.diag(np.exp(angle * w)) @ np.linalg.inv(v))
+
+
+def test_follow_modes_recovers_permuted_sign_flipped_modes(rng):
+    n2, k, steps = 40, 6, 8
+    basis, _ = np.linalg.qr(rng.normal(size=(n2, k)))
+    lam0 = np.sort(rng.uniform(0.1, 2.0, k))
+    vals, vecs, perms = [], [], []
+    cur = basis.copy()
+    for _ in range(steps):
+        cur = cur @ _rotation(k, 0.02, rng)  # slow rotation inside the subspace
+        perm = rng.permutation(k)
+        signs = rng.choice([-1.0, 1.0], k)
+        vecs.append(cur[:, perm] * signs)
+        vals.append(lam0[perm])
+        perms.append(perm)
+    out = av.follow_modes(vals, vecs, n_track=3)
+    for step, perm in enumerate(perms):
+        rank0 = np.argsort(vals[0])[:3]  # starting columns of the 3 lowest modes
+        got = out[out.step == step].sort_values("mode")
+        want_idx = [int(np.flatnonzero(perm == perms[0][c])[0]) for c in rank0]
+        assert got["index"].tolist() == want_idx
+        np.testing.assert_allclose(got["eigenvalue"], lam0[perms[0][rank0]])
+        assert np.all(got["overlap"] > 0.9)
+    # a 45-degree mix of the two lowest modes: overlap 1/sqrt(2) with the start
+    e = basis[:, :2]
+    mixed = np.column_stack([(e[:, 0] + e[:, 1]) / np.sqrt(2), (e[:, 0] - e[:, 1]) / np.sqrt(2)])
+    res = av.follow_modes([[0.1, 0.2], [0.15, 0.3]], [e, mixed], n_track=1)
+    assert res.loc[1, "overlap"] == pytest.approx(1 / np.sqrt(2))
+    with pytest.raises(ValueError, match="n_track"):
+        av.follow_modes([[0.1]], [e[:, :1]], n_track=2)

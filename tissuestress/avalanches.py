@@ -17,6 +17,8 @@ r"""Tissue avalanches: segmentation of a quasi-static shear run, size statistics
   :math:`P(S \ge 25 \mid C^*)`.
 * :func:`fluid_solid_threshold`, :func:`measured_solid_fraction` — the split of the bimodal
   p.d.f. of :math:`G` and :math:`\rho_{solid}`.
+* :func:`follow_modes` — low-frequency normal modes followed by overlap
+  :math:`\Omega = |\mathbf e_i\cdot\mathbf e_j|` while approaching an avalanche.
 
 All functions take numpy arrays / pandas tables and return tables or small frozen dataclasses.
 """
@@ -48,6 +50,7 @@ __all__ = [
     "t1_in_avalanches",
     "fluid_solid_threshold",
     "measured_solid_fraction",
+    "follow_modes",
     "p_large_given_cstar",
 ]
 
@@ -322,6 +325,63 @@ def measured_solid_fraction(G, threshold: float | None = None) -> float:
         raise ValueError("no finite moduli")
     thr = fluid_solid_threshold(g) if threshold is None else float(threshold)
     return float(np.mean(g > thr))
+
+
+def follow_modes(eigenvalues, eigenvectors, n_track: int = 3, *, reference: str = "start"):
+    r"""Follow the lowest normal modes through a sequence of states by eigenvector overlap.
+
+    At every step each tracked mode is matched to the mode :math:`j` of that step with the
+    largest overlap :math:`\Omega = |\mathbf e_{ref}\cdot\mathbf e_j|` (paper SI, "Normal
+    modes unable to identify the soft spots"); the reference is the starting mode
+    (``reference="start"``, as the paper) or the mode matched at the previous step
+    (``"previous"``, robust to gradual rotation). Near a vertex-model avalanche the paper
+    finds an abrupt drop of the followed eigenvalue at onset, not a gradual softening.
+
+    Parameters
+    ----------
+    eigenvalues : sequence of array_like, each shape (k_s,)
+        Eigenvalues per step (e.g. from ``sim.normal_modes``).
+    eigenvectors : sequence of array_like, each shape (2N, k_s)
+        Orthonormal eigenvectors per step, columns matching ``eigenvalues``.
+    n_track : int, default 3
+        Number of lowest starting modes to follow.
+    reference : {"start", "previous"}
+
+    Returns
+    -------
+    DataFrame
+        One row per (step, tracked mode): ``step``, ``mode`` (rank at step 0), ``index``
+        (matched column at this step), ``eigenvalue``, ``overlap`` (with the reference).
+    """
+    if reference not in ("start", "previous"):
+        raise ValueError(f"reference must be 'start' or 'previous', got {reference!r}")
+    if len(eigenvalues) != len(eigenvectors) or len(eigenvalues) == 0:
+        raise ValueError("eigenvalues and eigenvectors must be non-empty, of the same length")
+    vals = [np.asarray(v, dtype=float).ravel() for v in eigenvalues]
+    vecs = [np.asarray(v, dtype=float) for v in eigenvectors]
+    dim = vecs[0].shape[0]
+    for s_, (lam, vec) in enumerate(zip(vals, vecs, strict=True)):
+        if vec.ndim != 2 or vec.shape[0] != dim or vec.shape[1] != lam.size:
+            raise ValueError(f"step {s_}: eigenvectors must be ({dim}, {lam.size})")
+        if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(vec))):
+            raise ValueError(f"step {s_}: non-finite eigenvalues or eigenvectors")
+    order = np.argsort(vals[0])
+    n_track = int(n_track)
+    if not 1 <= n_track <= order.size:
+        raise ValueError(f"n_track must be in [1, {order.size}]")
+    ref = vecs[0][:, order[:n_track]]
+    ref = ref / np.linalg.norm(ref, axis=0)
+    rows = []
+    for step, (lam, vec) in enumerate(zip(vals, vecs, strict=True)):
+        unit = vec / np.linalg.norm(vec, axis=0)
+        omega = np.abs(ref.T @ unit)  # (n_track, k_s)
+        best = np.argmax(omega, axis=1)
+        for m in range(n_track):
+            j = int(best[m])
+            rows.append((step, m, j, lam[j], omega[m, j]))
+        if reference == "previous":
+            ref = unit[:, best]
+    return pd.DataFrame(rows, columns=["step", "mode", "index", "eigenvalue", "overlap"])
 
 
 # ----------------------------------------------------------------------------- power law
