@@ -37,7 +37,7 @@ def parse_args(argv=None):
     p.add_argument("--p0", type=float, default=3.75)
     p.add_argument("--kappa-a", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--gamma-max", type=float, default=1.2)
+    p.add_argument("--gamma-max", type=float, default=1.5)
     p.add_argument("--dgamma", type=float, default=2e-3)
     p.add_argument("--every", type=int, default=10, help="render every k-th strain step")
     p.add_argument("--px", type=float, default=20, help="pixels per cell diameter sqrt(A0)")
