@@ -279,6 +279,40 @@ def test_sample_data():
     truth = kwargs["metadata"].get("ground_truth")
     assert truth is not None, "sample_data/stress.csv missing"
     assert len(truth) == data.shape[0]
+    params = kwargs["metadata"].get("params")
+    if params and "pixel_size" in params:
+        assert kwargs["scale"] == (1.0, params["pixel_size"], params["pixel_size"])
+        # labels are cell index + 1 (params.json): ids fit the number of cells
+        assert data.max() <= params["n_cells"]
+
+
+def test_sample_through_stress_widget(make_napari_viewer_proxy, qtbot, errors):
+    """The bundled sample end to end: opened from napari's sample menu, then the Stress widget
+    correlates C*(t) with the ground-truth shear stresses of the sample."""
+    if _sample_data.sample_folder() is None:
+        pytest.skip("sample_data/movie.tif not produced yet")
+    _graph()
+    from napari_tissuestress._widgets import StressWidget
+
+    npe2.PluginManager.instance()  # make sure the plugin is known (entry point)
+    viewer = make_napari_viewer_proxy()
+    viewer.open_sample("tissuestress", "simulated_movie")
+    [layer] = viewer.layers
+    n = layer.data.shape[0]
+    widget = _dock(viewer, StressWidget(viewer))
+    assert widget.pixel_size.value == pytest.approx(layer.scale[-1], abs=1e-4)
+    widget.n_boot.value = 0
+    _run(qtbot, widget)
+    assert errors["error"] == []
+    assert widget.frames_table.rowCount() == n
+    truth = _core.ground_truth_stress(layer.metadata["ground_truth"])
+    assert set(widget.result.stress) == set(truth.columns[1:])
+    # R(σ, C*) reported for the truth equals a Pearson correlation computed here
+    used = widget.result.frames["used"].to_numpy()
+    sig = truth.set_index("frame").loc[widget.result.frames["frame"][used], "sigma_xy"]
+    r = np.corrcoef(sig.to_numpy(), widget.result.c_star)[0, 1]
+    assert widget.result.stress["sigma_xy"].r_sigma_c_star == pytest.approx(r, abs=1e-9)
+    assert "R(σ, C*)" in widget.status.text()
 
 
 def test_sample_missing_is_a_clear_error(monkeypatch, tmp_path):
@@ -654,15 +688,18 @@ def test_widgets_open_from_plugin_menu(make_napari_viewer_proxy, plugin_register
 
 def test_ground_truth_columns():
     truth = pd.DataFrame({"frame": [0, 1, 2], "gamma": [0.0, 0.002, 0.004],
-                          "sigma_xy": [0.1, 0.2, 0.3], "stress_energy": [1, 2, 3],
+                          "sigma": [0.1, 0.2, 0.3], "stress_energy": [1, 2, 3],
                           "label": ["a", "b", "c"]})
     got = _core.ground_truth_stress(truth)
-    assert list(got.columns) == ["frame", "sigma_xy", "stress_energy"]
+    assert list(got.columns) == ["frame", "sigma", "stress_energy"]
     assert got["stress_energy"].dtype == np.float64
     no_frame = _core.ground_truth_stress(truth.drop(columns="frame").iloc[::-1])
     np.testing.assert_array_equal(no_frame["frame"], [0, 1, 2])  # row order is the frame
     assert _core.ground_truth_stress(truth[["frame", "gamma"]]) is None
     assert _core.ground_truth_stress(None) is None
+    sim = pd.DataFrame({"frame": [0, 1], "sigma_xy": [1.0, 2.0], "sigma_e_xy": [3.0, 4.0],
+                        "sigma_xx": [5.0, 6.0], "energy": [0.1, 0.2]})
+    assert list(_core.ground_truth_stress(sim).columns) == ["frame", "sigma_xy", "sigma_e_xy"]
 
 
 def test_stress_with_known_truth(make_napari_viewer_proxy, qtbot, errors):
@@ -691,3 +728,45 @@ def test_stress_with_known_truth(make_napari_viewer_proxy, qtbot, errors):
     assert len(twins) == 1
     np.testing.assert_allclose(twins[0].lines[0].get_ydata(), 3.0 * c_star - 0.5)
     assert errors["error"] == []
+
+
+def test_stress_pixel_size_from_layer_scale(make_napari_viewer_proxy, qtbot, errors):
+    """A layer with 0.25 µm pixels: the table is in µm, the drawn edges still land on the
+    pixel corners of the graph (data coordinates), scaled like the labels."""
+    graph = _graph()
+    from napari_tissuestress._widgets import StressWidget
+
+    movie = voronoi_movie(n_frames=3)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(movie, name="um", scale=(1.0, 0.25, 0.25))
+    widget = _dock(viewer, StressWidget(viewer))
+    assert widget.pixel_size.value == 0.25
+    widget.n_boot.value = 0
+    _run(qtbot, widget)
+    px = graph.edge_table(movie)
+    np.testing.assert_allclose(widget.table["length"], 0.25 * px["length"])
+    short = viewer.layers["um short edges (l ≤ l*)"]
+    np.testing.assert_allclose(short.scale, (1.0, 0.25, 0.25))
+    keep = short.features[["x0", "y0"]].to_numpy() / 0.25  # back to pixels
+    np.testing.assert_allclose(short.data[:, 0, 1:], np.column_stack([-keep[:, 1], keep[:, 0]]))
+    assert errors["error"] == []
+
+
+def test_unexpected_failure_is_one_clear_message(make_napari_viewer_proxy, qtbot, monkeypatch,
+                                                 errors):
+    """A failure deep in the library (here a RuntimeError) reaches the user as one message,
+    not as a traceback from the worker thread; no layer is added."""
+    graph = _graph()
+    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+
+    def broken(*a, **k):
+        raise RuntimeError("kernel exploded")
+
+    monkeypatch.setattr(graph, "extract", broken)
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(voronoi_movie(n_frames=3), name="m")
+    for cls in (JunctionsWidget, StressWidget):
+        _run(qtbot, _dock(viewer, cls(viewer)))
+    assert len(viewer.layers) == 1
+    assert len(errors["error"]) == 2
+    assert all("unexpected RuntimeError: kernel exploded" in m for m in errors["error"])

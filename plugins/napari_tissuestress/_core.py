@@ -269,8 +269,9 @@ def ground_truth_stress(truth):
     ----------
     truth : pandas.DataFrame or None
         One row per frame: an optional ``frame`` column (else the row order is the frame) and
-        columns whose name contains ``sigma`` or ``stress`` (other columns, such as the strain,
-        are left out).
+        columns whose name contains ``sigma`` or ``stress``; when some of those are shear
+        components (name contains ``xy``, e.g. ``sigma_xy`` and ``sigma_e_xy``) only they are
+        kept. Other columns, such as the strain, are left out.
 
     Returns
     -------
@@ -288,6 +289,8 @@ def ground_truth_stress(truth):
     ]
     if not cols:
         return None
+    shear = [c for c in cols if "xy" in str(c).lower()]
+    cols = shear or cols  # the shear components (σ_xy, σ^E_xy) are what C* tracks
     out = truth[cols].astype(np.float64).reset_index(drop=True)
     frames = truth["frame"].to_numpy() if "frame" in truth.columns else np.arange(len(truth))
     out.insert(0, "frame", np.asarray(frames, dtype=np.int64))

@@ -15,6 +15,7 @@ from pathlib import Path
 
 MOVIE = "movie.tif"
 STRESS = "stress.csv"
+PARAMS = "params.json"
 
 
 def sample_folder() -> Path | None:
@@ -45,7 +46,10 @@ def simulated_movie() -> list[tuple]:
         One Labels layer, ``data`` of shape ``(T, H, W)`` (int32 labels). When
         ``stress.csv`` is present its table (one row per frame) is in
         ``metadata["ground_truth"]`` (a pandas DataFrame) and its path in
-        ``metadata["ground_truth_path"]``; the Stress widget overlays it on C*(t).
+        ``metadata["ground_truth_path"]``; the Stress widget correlates C*(t) with its shear
+        stress columns and overlays ``sigma_xy`` on the C*(t) plot. With ``params.json``
+        (the simulation's parameters, in ``metadata["params"]``) the layer's ``scale`` is
+        its ``pixel_size``, so lengths come out in model units (sqrt of the mean cell area).
 
     Raises
     ------
@@ -62,9 +66,18 @@ def simulated_movie() -> list[tuple]:
         )
     movie = read_frames(folder / MOVIE, kind="labels")
     meta = {"source": str(folder / MOVIE)}
+    kwargs = {"name": "simulated tissue", "metadata": meta}
+    if (folder / PARAMS).is_file():
+        import json
+
+        params = json.loads((folder / PARAMS).read_text())
+        meta["params"] = params
+        size = params.get("pixel_size")
+        if isinstance(size, (int, float)) and size > 0:  # model units (sqrt(A0)) per pixel
+            kwargs["scale"] = (1.0, float(size), float(size))
     if (folder / STRESS).is_file():
         import pandas as pd
 
         meta["ground_truth"] = pd.read_csv(folder / STRESS)
         meta["ground_truth_path"] = str(folder / STRESS)
-    return [(movie, {"name": "simulated tissue", "metadata": meta}, "labels")]
+    return [(movie, kwargs, "labels")]

@@ -8,6 +8,7 @@ with :mod:`._core`, dock matplotlib plots and export files.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import napari.viewer
@@ -28,6 +29,8 @@ from qtpy.QtWidgets import (
 )
 
 from . import _core
+
+log = logging.getLogger("tissuestress.napari")
 
 
 class _Failed:
@@ -65,6 +68,7 @@ class _LayerWidget(QWidget):
         self.viewer = napari_viewer
         self.worker = None
         self._worker_done = True
+        self._picked_labels = False
         self.layer_combo = create_widget(annotation=Layer, label="labels layer")
         self.controls = Container(widgets=[self.layer_combo])
         self.progress = QProgressBar()
@@ -81,13 +85,20 @@ class _LayerWidget(QWidget):
         self._worker_done = True
 
     def reset_choices(self, *_):
-        """Refresh the layer list (napari calls this when layers change)."""
+        """Refresh the layer list (napari calls this when layers change).
+
+        The first time a Labels layer exists it is chosen (the top-most one), so opening a
+        dock over a segmentation needs no extra click; later the user's choice is kept while
+        its layer exists.
+        """
         self.controls.reset_choices()
         layers = list(self.viewer.layers)
-        if self.layer_combo.value is None or self.layer_combo.value not in layers:
-            labels = [la for la in layers if isinstance(la, Labels)]
-            if labels:
+        current = self.layer_combo.value
+        labels = [la for la in layers if isinstance(la, Labels)]
+        if labels and (current is None or current not in layers or not self._picked_labels):
+            if not isinstance(current, Labels) or current not in layers:
                 self.layer_combo.value = labels[-1]
+            self._picked_labels = True
 
     def _fail(self, message: str) -> None:
         self.status.setText(message)
@@ -129,6 +140,9 @@ def _extract_frames(movie: np.ndarray, frames: list[int], refine: bool):
             yield t
     except ValueError as exc:
         return _Failed(f"frame {t}: {exc}")
+    except Exception as exc:  # a bug or a broken install: say so, keep the traceback in the log
+        log.exception("junction graph failed")
+        return _Failed(f"frame {t}: unexpected {type(exc).__name__}: {exc} (traceback in log)")
     return graphs, _core.concat_tables(tables)
 
 
@@ -242,6 +256,11 @@ def _infer_movie(movie: np.ndarray, pixel_size: float, refine: bool, infer_kwarg
         yield len(movie)
     except ValueError as exc:
         return _Failed(f"stress inference failed: {exc}" + (f" ({empty[0]})" if empty else ""))
+    except Exception as exc:  # a bug or a broken install: say so, keep the traceback in the log
+        log.exception("stress inference failed")
+        return _Failed(
+            f"stress inference failed: unexpected {type(exc).__name__}: {exc} (traceback in log)"
+        )
     return table, result, empty
 
 
@@ -261,7 +280,9 @@ class StressWidget(_LayerWidget):
             value=18.0, min=1.0, max=89.0, step=1.0, label="Δω (deg)"
         )
         self.n_boot = SpinBox(value=200, min=0, max=10000, step=50, label="bootstrap")
-        self.pixel_size = FloatSpinBox(value=1.0, min=1e-6, max=1e6, step=0.1, label="pixel size")
+        self.pixel_size = FloatSpinBox(
+            value=1.0, min=1e-6, max=1e6, step=0.0001, label="pixel size"
+        )
         self.run_button = PushButton(text="Infer stress")
         self.run_button.changed.connect(self.run)
         self.export_button = PushButton(text="Export tables and figures ...")
@@ -269,6 +290,7 @@ class StressWidget(_LayerWidget):
         self.controls.extend(
             [self.delta_omega, self.n_boot, self.pixel_size, self.run_button, self.export_button]
         )
+        self.layer_combo.changed.connect(self._pixel_size_from_layer)
         from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
         from matplotlib.figure import Figure
 
@@ -288,6 +310,15 @@ class StressWidget(_LayerWidget):
         self._frame = 0
         self.viewer.dims.events.current_step.connect(self._on_step)
         self.reset_choices()
+        self._pixel_size_from_layer()
+
+    def _pixel_size_from_layer(self, *_):
+        """Take the pixel size from the layer's (square) pixel scale, e.g. micrometres."""
+        layer = self.layer_combo.value
+        if isinstance(layer, Labels) and layer.ndim >= 2:
+            sy, sx = (float(v) for v in layer.scale[-2:])
+            if sx == sy and sx > 0:
+                self.pixel_size.value = sx
 
     def run(self, *_):
         """Run edge table + inference over the layer's frames in a worker; returns the worker."""
@@ -308,6 +339,7 @@ class StressWidget(_LayerWidget):
             return None
         self._source = layer
         self._n_frames = len(movie)
+        self._pixel_size = float(self.pixel_size.value)
         kwargs = {
             "delta_omega": float(self.delta_omega.value),
             "n_boot": int(self.n_boot.value),
@@ -319,7 +351,7 @@ class StressWidget(_LayerWidget):
         self.status.setText(f"inferring stress over {len(movie)} frames of {layer.name!r} ...")
         return self._start(
             _infer_movie, len(movie) + 1, "stress inference", self._done, movie,
-            float(self.pixel_size.value), True, kwargs,
+            self._pixel_size, True, kwargs,
         )
 
     def _done(self, out):
@@ -358,7 +390,7 @@ class StressWidget(_LayerWidget):
         data, kwargs, kind = _core.edges_layer(
             short, False, f"{layer.name} short edges (l ≤ l*)",
             placement=_core.layer_placement(layer, False),
-            pixel_size=float(self.pixel_size.value), width=3.0,
+            pixel_size=self._pixel_size, width=3.0,
         )
         if len(short):
             kwargs["edge_color"] = np.tile(_core.SHORT_RGBA, (len(short), 1))
