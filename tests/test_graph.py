@@ -507,3 +507,19 @@ def test_label_noise_keeps_graph_invariants(seed):
             pairs |= set(zip(np.minimum(a, b).ravel().tolist(), np.maximum(a, b).ravel().tolist(),
                              strict=True))
         assert all(tuple(p) in pairs for p in g.edge_cells.tolist())
+
+
+def test_vertex_cluster_around_a_tiny_cell():
+    lab = np.zeros((20, 20), int)
+    lab[:10, :10], lab[:10, 10:], lab[10:, :10], lab[10:, 10:] = 1, 2, 3, 4
+    lab[9:11, 9:11] = 5  # a 2x2 cell on the 4-fold point: four 3-label corners around it
+    g = graph.extract(lab)  # default: a real 2x2 cell keeps its four short edges
+    five = (g.edge_cells == 5).any(1)
+    assert five.sum() == 4
+    np.testing.assert_allclose(g.length[five], np.sqrt(2.0))
+    gm = graph.extract(lab, refine=False, merge_distance=1.5)  # the cluster becomes one vertex
+    assert gm.n_merged == 1 and not (gm.edge_cells == 5).any()
+    inner = ~(gm.vertex_border | gm.vertex_background)
+    assert gm.vertex_degree[inner].tolist() == [4]
+    np.testing.assert_allclose(gm.vertices[inner][0], [9.5, -9.5])
+    assert gm.n_cells == 5
