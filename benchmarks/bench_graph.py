@@ -211,6 +211,14 @@ def speed(repeats):
             lambda: skan.summarize(skan.Skeleton(bnd), separator="_"), max(3, repeats // 3))
         out["skan_total_ms"] = out["find_boundaries_ms"] + out["skan_skeleton_summarize_ms"]
         out["skan_total_cpu_ms"] = 1e3 * best_cpu(run_skan, max(3, repeats // 3))
+        # the same on 1-px lines: find_boundaries(mode="inner") of the cells is 1 px on each
+        # side; a skeletonised boundary is what skan is made for
+        from skimage.morphology import skeletonize
+
+        thin = skeletonize(bnd)
+        out["skeletonize_ms"] = 1e3 * best_time(lambda: skeletonize(bnd), max(3, repeats // 3))
+        out["skan_on_skeleton_ms"] = 1e3 * best_time(
+            lambda: skan.summarize(skan.Skeleton(thin), separator="_"), max(3, repeats // 3))
     except ImportError as exc:  # pragma: no cover
         out["skan_note"] = f"skan not importable: {exc}"
     return out
@@ -376,7 +384,9 @@ def main(argv=None):
             f"{spd['find_boundaries_ms']:.1f} ms + Skeleton + summarize "
             f"{spd['skan_skeleton_summarize_ms']:.1f} ms = {spd['skan_total_ms']:.1f} ms "
             f"(CPU {spd['skan_total_cpu_ms']:.1f} ms) "
-            "(skan gives pixel paths between junction pixels, not cell pairs).")
+            "(skan gives pixel paths between junction pixels, not cell pairs); on the "
+            f"skeletonised boundaries (skeletonize {spd['skeletonize_ms']:.1f} ms) skan takes "
+            f"{spd['skan_on_skeleton_ms']:.1f} ms.")
     else:
         spd_lines.append(f"- skan: {spd['skan_note']}")
     print(f"\nAccuracy against exact periodic Voronoi geometry (N = 400, seeds {seeds})")
