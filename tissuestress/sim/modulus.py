@@ -24,8 +24,7 @@ Measured on minimised random states (N = 64 - 100; tests/test_sim_modulus.py):
   and 5e-8 for h = 1e-6, 2e-6, 3e-6 and 1e-5: the truncation term dominates down to
   h ~ 1e-6, below which round-off takes over;
 * the fluid G floor is 1e-12 - 1e-10 at h = 2e-6 (|G| < 1e-10 in all 16 states tried,
-  N = 64 - 100), ~5e-10 at
-  h = 1e-5;
+  N = 64 - 100), ~5e-10 at h = 1e-5;
 * G of a solid state (p0 = 3.7) changes by ~1e-9 relative between h = 1e-6 and 1e-5.
 
 Hence the defaults ``h = 2e-6`` and ``threshold = 1e-7`` (above the fluid zero-mode noise, far
