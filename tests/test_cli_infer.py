@@ -211,6 +211,7 @@ def test_bad_movie_is_reported_and_others_go_on(tmp_path, capsys):
     assert (out / "good" / "summary.json").is_file()
 
 
+@pytest.mark.slow  # two spawned worker processes import the package: ~10-25 s here
 def test_jobs_in_parallel_give_the_same_result(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
