@@ -59,7 +59,10 @@ def _mp_trap_survival(z, chi, kappa):
     if z <= 1:
         f = lambda v: (-mp.log(v) / chi) ** (kappa - 1) * mp.exp(-z * v ** (1 / chi))  # noqa: E731
         return float(pre + mp.log(mp.quad(f, [0, 1])))
-    f = lambda s: (mp.log(z) - mp.log(s) / chi) ** (kappa - 1) * mp.exp(-(s ** (1 / chi)))  # noqa: E731
+
+    def f(s):
+        return (mp.log(z) - mp.log(s) / chi) ** (kappa - 1) * mp.exp(-(s ** (1 / chi)))
+
     top = z**chi
     pts = [0] + [p for p in (mp.mpf(1), mp.mpf(10) ** chi, mp.mpf(60) ** chi) if p < top] + [top]
     if top > mp.mpf(300) ** chi:
@@ -329,8 +332,11 @@ def test_fit_elastic_constant_recovers_k(rng):
     truth = sgr.predicted_yield_stress(chi, rho, K_PAPER)
     noisy = truth + rng.normal(0, 0.002, chi.size)
     k = sgr.fit_elastic_constant(chi, rho, noisy)
+
     # brute-force least squares as an independent check of the closed form
-    sse = lambda lk: np.sum((noisy - sgr.predicted_yield_stress(chi, rho, np.exp(lk))) ** 2)  # noqa: E731
+    def sse(lk):
+        return np.sum((noisy - sgr.predicted_yield_stress(chi, rho, np.exp(lk))) ** 2)
+
     res = optimize.minimize_scalar(
         sse, bounds=(np.log(1e-4), np.log(1.0)), method="bounded", options={"xatol": 1e-10}
     )

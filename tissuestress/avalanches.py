@@ -210,7 +210,7 @@ def failure_states(events: pd.DataFrame, c_star) -> pd.DataFrame:
 def t1_in_avalanches(
     t1: pd.DataFrame, events: pd.DataFrame, *, steps: pd.DataFrame | None = None, intra_only=True
 ):
-    r"""T1 events that belong to avalanches, labelled by event: the input of :func:`propagation_field`.
+    r"""T1 events inside avalanches, labelled by event (the input of :func:`propagation_field`).
 
     A T1 recorded at strain step ``k`` (the minimisation that produced state ``k``) belongs to
     the event with ``step_before < k <= step_after``.
@@ -499,7 +499,7 @@ def fit_size_exponent(
     seed: int = 0,
     tau_bounds: tuple[float, float] = (0.0, 6.0),
 ) -> PowerLawFit:
-    r"""Truncated discrete power-law fit :math:`P(S) = S^{-\tau}/Z(\tau)`, :math:`x_{min} \le S \le S_c`.
+    r"""Truncated discrete power-law MLE, :math:`P(S) = S^{-\tau}/Z(\tau)` on [x_min, S_c].
 
     :math:`Z(\tau) = \sum_{s=x_{min}}^{S_c} s^{-\tau} = \zeta(\tau, x_{min}) - \zeta(\tau, S_c+1)`
     (Hurwitz zeta; summed directly when the support has fewer than 2e6 integers). The MLE
@@ -969,7 +969,7 @@ def _fwhm(centres: np.ndarray, prof: np.ndarray) -> float:
 def propagation_profiles(
     field: PropagationField, *, strip: float | None = None, x_exclude: float = 0.0
 ) -> PropagationProfiles:
-    r"""Paper's :math:`\phi_x`, :math:`\phi_y`, :math:`\phi_x` peak separation and FWHM of :math:`\phi_y`.
+    r"""Profiles :math:`\phi_x`, :math:`\phi_y`; :math:`\phi_x` peak separation, FWHM.
 
     :math:`\phi_x = \phi(x, y=0)/\sum_x\phi(x, y=0)` uses the y bin containing 0 (or all bins
     with :math:`|y| \le` ``strip``); :math:`\phi_y` likewise. Peaks of :math:`\phi_x` are the

@@ -143,7 +143,8 @@ def _log_series_terms(chi: float, kappa: int, n_max: int) -> np.ndarray:
 
 
 def _asymptotic_poly_coeffs(chi: float, kappa: int) -> np.ndarray:
-    r"""c_j with \int_0^\infty (L - ln t)^{kappa-1} t^{chi-1} e^{-t} dt = Gamma(chi) sum_j c_j L^j."""
+    r"""c_j such that Gamma(chi) sum_j c_j L^j equals
+    \int_0^\infty (L - ln t)^{kappa-1} t^{chi-1} e^{-t} dt."""
     psis = [np.atleast_1d(special.polygamma(m, chi)) for m in range(max(kappa - 1, 1))]
     bell = _bell(psis, kappa - 1)  # Gamma^{(j)}(chi) / Gamma(chi) = B_j(psi_0, psi_1, ...)
     coeffs = np.zeros(kappa)
@@ -444,9 +445,10 @@ def standard_yield_stress(x, *, k=1.0) -> np.ndarray:
 
 
 def solid_stress(chi, k, *, x0=1.0) -> np.ndarray:
-    r"""Stress carried by solid elements, :math:`\sigma_0 = \lim_{\dot\gamma\to0} I_{1\Gamma}/I_{0\Gamma}`.
+    r"""Stress of solid elements, :math:`\sigma_0 = \lim_{\dot\gamma\to0} I_{1\Gamma}/I_{0\Gamma}`.
 
-    For :math:`\chi < 1` the large-:math:`z` form :math:`G_\Gamma \propto z^{-\chi}(\ln z)^{\kappa-1}`
+    For :math:`\chi < 1` the large-:math:`z` form
+    :math:`G_\Gamma \propto z^{-\chi}(\ln z)^{\kappa-1}`
     holds at every :math:`l > 0` and the logarithm tends to
     :math:`\ln(\Gamma_0/\dot\gamma)` uniformly, so
     :math:`\sigma_0 = \sqrt{k x}\,S(\chi)` with :math:`x = \chi x_0` (see
@@ -560,7 +562,7 @@ def f0_from_solid_fraction(rho_solid, chi, kappa=2) -> np.ndarray:
 
 
 def yield_stress(chi, f0, k, kappa=2, *, x0=1.0, gamma_dot=None, Gamma0=1.0) -> np.ndarray:
-    r"""Yield stress of the dual-state model, :math:`\sigma_y = (1 - P)\,\sigma_0` (SI Eq. ``yield_stress_sol``).
+    r"""Dual-state yield stress :math:`\sigma_y = (1 - P)\,\sigma_0` (SI Eq. ``yield_stress_sol``).
 
     With ``gamma_dot=None`` the analytic :math:`\dot\gamma \to 0` limit:
     :math:`\sigma_y = \sigma_0(\chi)` (:func:`solid_stress`) for :math:`\chi < 1` — independent
