@@ -390,3 +390,19 @@ def test_marginal_noise_levels_x1_and_x2():
     # x = 2: I0 -> 2 gd, I1 ~ 2 k gd^2 L, so sigma / (gd L) -> k with O(1/L) corrections
     r = sgr.flow_curve(gd, 2.0) / (gd * lam)
     assert np.all(np.diff(np.abs(r - 1)) < 0) and abs(r[-1] - 1) < 1e-3
+
+
+def test_random_parameters_k_scaling_identity(rng):
+    # l -> l sqrt(k) maps the model at (gd, k) onto (gd sqrt(k), k = 1):
+    # sigma(gd; k) = sqrt(k) sigma(gd sqrt(k); 1), P_solid(gd; k) = P_solid(gd sqrt(k); 1)
+    for _ in range(25):
+        chi = float(np.exp(rng.uniform(np.log(0.05), np.log(5.0))))
+        f0 = float(rng.uniform(0, 0.99))
+        k = float(np.exp(rng.uniform(np.log(1e-3), np.log(10.0))))
+        gd = float(np.exp(rng.uniform(np.log(1e-14), np.log(1.0))))
+        kappa = int(rng.integers(1, 4))
+        a = sgr.steady_state(gd, chi, f0, k, kappa)
+        b = sgr.steady_state(gd * np.sqrt(k), chi, f0, 1.0, kappa)
+        assert np.isfinite(a.sigma[0]) and a.sigma[0] > 0 and 0 <= a.solid_fraction[0] <= 1
+        assert a.sigma[0] == pytest.approx(np.sqrt(k) * b.sigma[0], rel=1e-9)
+        assert a.solid_fraction[0] == pytest.approx(b.solid_fraction[0], rel=1e-9, abs=1e-14)
