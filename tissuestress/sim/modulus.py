@@ -33,6 +33,12 @@ Voronoi edge is not much longer than ``h`` (the perimeter has a cusp at zero edg
 :func:`shear_modulus` reports the shortest edge in its details.
 
 No analytic Hessian is implemented: ``method="fd"`` is the only method.
+
+Cost: 4N + 2 force evaluations on a fixed topology plus one dense ``eigh`` of 2N x 2N. On
+this (shared, 2-core, heavily loaded) machine, with ``OPENBLAS_NUM_THREADS=1``: 0.05 s at
+N = 121 and 0.6 s at N = 400 (minimum of 3); with OpenBLAS's default threads the same calls
+took 2.3 s and 2.1 s, because its threads spin against other processes. Run sweeps with one
+BLAS thread per process.
 """
 
 from __future__ import annotations
@@ -312,10 +318,9 @@ def shear_modulus(
     hm = _dense(_hessian(m, h, sparse=False))
     xi, d2e = _strain_derivatives(m, h)
     # restrict to the complement of the two rigid translations
-    q = _translation_complement(m.n)
-    lam, vec = np.linalg.eigh(q.T @ hm @ q)
+    lam, vec = _complement_eigh(hm)
     keep = np.abs(lam) >= threshold
-    xq = vec.T @ (q.T @ xi)
+    xq = vec.T @ xi
     nonaffine = float(np.sum(xq[keep] ** 2 / lam[keep]))
     g = (d2e - nonaffine) / m.area
     if not return_details:
@@ -334,12 +339,27 @@ def shear_modulus(
     return float(g), details
 
 
-def _translation_complement(n):
-    """Orthonormal basis (2N, 2N - 2) of the vectors orthogonal to both translations."""
-    t = _translations(n)
-    # Householder-free construction: complete t to an orthonormal basis with a QR
-    full = np.linalg.qr(np.concatenate([t, np.eye(2 * n)], axis=1))[0]
-    return full[:, 2:]
+def _complement_eigh(hm):
+    """Eigenpairs of H restricted to the complement of the two rigid translations.
+
+    With T the (2N, 2) orthonormal translation basis and P = I - T T^T, the matrix
+    ``P H P + c T T^T`` has T as an eigen-subspace with eigenvalue c and every other
+    eigenvector orthogonal to T; c above the Gershgorin bound of H puts the translations at
+    the top of the spectrum, where they are dropped (no basis of the complement is built).
+
+    Returns
+    -------
+    lam : (2N - 2,) ascending; vec : (2N, 2N - 2), columns orthonormal and orthogonal to T.
+    """
+    n2 = hm.shape[0]
+    t = _translations(n2 // 2)
+    ht = hm @ t
+    tht = t.T @ ht
+    hp = hm - t @ ht.T - ht @ t.T + t @ tht @ t.T
+    c = 1.0 + 2.0 * float(np.abs(hm).sum(axis=1).max())
+    hp += c * (t @ t.T)
+    lam, vec = np.linalg.eigh(0.5 * (hp + hp.T))
+    return lam[:-2], vec[:, :-2]
 
 
 def normal_modes(
@@ -374,6 +394,5 @@ def normal_modes(
     k = int(k)
     if not 1 <= k <= n2 - 2:
         raise ValueError(f"k must be in [1, {n2 - 2}], got {k}")
-    q = _translation_complement(n2 // 2)
-    lam, vec = np.linalg.eigh(q.T @ hm @ q)
-    return lam[:k], q @ vec[:, :k]
+    lam, vec = _complement_eigh(hm)
+    return lam[:k], vec[:, :k]
