@@ -512,3 +512,16 @@ def test_follow_modes_recovers_permuted_sign_flipped_modes(rng):
     assert res.loc[1, "overlap"] == pytest.approx(1 / np.sqrt(2))
     with pytest.raises(ValueError, match="n_track"):
         av.follow_modes([[0.1]], [e[:, :1]], n_track=2)
+
+
+def test_hurwitz_path_for_huge_supports():
+    # supports beyond 2e6 integers use Hurwitz zeta differences and a numerical Fisher
+    # information; they must agree with the directly summed support where both apply
+    s = _draw(2.2, 1, 2000, 5000, 21)
+    direct = av.fit_size_exponent(s, x_min=1, cutoff=1_000_000)
+    huge = av.fit_size_exponent(s, x_min=1, cutoff=50_000_000)
+    pure = av.fit_size_exponent(s, x_min=1, cutoff=np.inf)
+    assert huge.tau == pytest.approx(direct.tau, abs=1e-5)
+    assert pure.tau == pytest.approx(direct.tau, abs=1e-5)
+    assert huge.stderr == pytest.approx(direct.stderr, rel=1e-4)
+    assert pure.stderr == pytest.approx(direct.stderr, rel=1e-4)
