@@ -96,6 +96,17 @@ def test_hexagonal_lattice_modulus(p0, kappa_a):
     assert det["n_negative"] == 0
 
 
+def test_hexagonal_lattice_tension_stress_slope_is_a_third_of_g():
+    # the lattice shears affinely (Xi = 0): d sigma^E/d gamma = G, d sigma_xy/d gamma = G / 3
+    st = sim.hexagonal_lattice(6, 6)
+    g = M.shear_modulus(st, 3.6)
+    h = 1e-5
+    s_t = [sim.tension_stress(st.sheared(d), 3.6)[0, 1] for d in (h, -h)]
+    s_e = [sim.energy_stress(st.sheared(d), 3.6)[0, 1] for d in (h, -h)]
+    assert (s_e[0] - s_e[1]) / (2 * h) == pytest.approx(g, rel=1e-7)
+    assert (s_t[0] - s_t[1]) / (2 * h) == pytest.approx(g / 3, rel=1e-7)
+
+
 def test_hexagonal_lattice_above_p_hex_is_a_saddle():
     st = sim.hexagonal_lattice(6, 6)
     _, det = M.shear_modulus(st, 3.8, return_details=True)
