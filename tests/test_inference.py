@@ -358,3 +358,19 @@ def test_plots_draw_normal_and_degenerate_results(tmp_path):
     fig = plots.stress_correlation(good.stress["sigma"])
     path = plots.save(fig, tmp_path / "sc.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_round_off_constant_series_is_nan_not_spurious_correlation():
+    T = 12
+    C = np.column_stack([np.where(np.arange(T) % 2, 0.1 + 0.2, 0.3), np.linspace(0, 1, T)])
+    F = np.linspace(0, 1, T)[:, None] ** 2
+    R = I.correlation_map(C, F)
+    assert np.isnan(R[0, 0])  # 0.1 + 0.2 != 0.3 only by round-off
+    assert R[1, 0] == pytest.approx(np.corrcoef(C[:, 1], F[:, 0])[0, 1])
+
+
+def test_edge_bootstrap_of_identical_edges_is_exact():
+    ea = E.edge_arrays(table([0] * 7 + [1] * 4, [2.5] * 7 + [1e-9] * 4, [0.0] * 11))
+    below = I.bootstrap_c_star(ea, 0.999, n_boot=50, seed=3)
+    at = I.bootstrap_c_star(ea, 1.0, n_boot=50, seed=3)
+    assert (below == 0).all() and (at == 1).all()
