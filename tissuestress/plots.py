@@ -44,13 +44,12 @@ def r_map(result, ax=None, *, cmap: str = "RdBu_r"):
                        vmax=1, shading="nearest")
     fig.colorbar(im, ax=ax, label=r"$R_{C(l),F(\omega)}$")
     if np.isfinite(result.l_star) and np.isfinite(result.omega_star):
-        ax.plot([result.omega_star], [result.l_star], marker="x", color="k", ms=10, mew=2,
-                label=rf"$l^*={result.l_star:.2f}$, $\omega^*={result.omega_star:.0f}°$, "
-                      rf"$R={result.r_max:.2f}$")
+        ax.plot([result.omega_star], [result.l_star], marker="x", color="k", ms=10, mew=2)
         lo, hi = result.l_star_interval
         if np.isfinite(lo) and np.isfinite(hi):
             ax.plot([result.omega_star] * 2, [lo, hi], color="k", lw=1)
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.8)
+        ax.set_title(rf"$l^*={result.l_star:.2f}$, $\omega^*={result.omega_star:.0f}°$, "
+                     rf"$R_{{max}}={result.r_max:.2f}$ (bar: 95% over frames)", fontsize=9)
     else:
         ax.text(0.5, 0.5, "R map undefined\n(too few frames or constant series)",
                 transform=ax.transAxes, ha="center", va="center")
