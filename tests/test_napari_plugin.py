@@ -567,7 +567,8 @@ def test_stress_movie_with_blank_frame(make_napari_viewer_proxy, qtbot, errors):
     assert widget.frames_table.rowCount() == 4
     viewer.dims.set_current_step(0, 2)
     assert "frame 2" in widget.axes[2].get_title() and "not used" in widget.axes[2].get_title()
-    assert not [ln for ln in widget.axes[2].lines if ln.get_gid() == "current_frame"]
+    assert not [ln for ln in widget.axes[2].lines
+                if ln.get_gid() == "current_frame" and ln.get_visible()]
 
 
 def test_frame_index_follows_scale_and_translate():

@@ -54,24 +54,57 @@ def rmap_panel(ax, result) -> None:
 def cl_panel(ax, result, frame: int) -> None:
     """C(l) curves of a few frames (:func:`tissuestress.plots.c_of_l`), the current one bold.
 
-    The current frame's curve is the row of ``result.cumulative`` for ``frame`` (frames that
-    did not enter the inference have none); its line has ``gid="current_frame"``.
+    The current frame's curve (``gid="current_frame"``) and its C* point
+    (``gid="current_cstar"``) are then moved by :func:`set_frame`.
     """
     from tissuestress import plots
 
     plots.c_of_l(result, ax, n_curves=6)
     lg = np.asarray(result.l_grid, dtype=float)
-    rows = np.flatnonzero(np.asarray(result.used_frames) == frame)
+    ax.plot(lg, np.full(lg.size, np.nan), color="C3", lw=2.2, gid="current_frame",
+            label="current frame")
+    ax.plot([np.nan], [np.nan], "o", color="C3", ms=5, gid="current_cstar")
     ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, loc="upper left")
+    set_frame([None, None, ax], result, frame)
+
+
+def _by_gid(ax, gid):
+    return next((ln for ln in ax.lines if ln.get_gid() == gid), None)
+
+
+def set_frame(axes, result, frame: int) -> None:
+    """Move the current-frame artists of the panels to ``frame`` (no re-plotting).
+
+    Parameters
+    ----------
+    axes : sequence of 3 Axes (or None)
+        The C*(t), R map and C(l) panels as made by :func:`cstar_panel`, :func:`rmap_panel`
+        and :func:`cl_panel`.
+    result : InferenceResult
+    frame : int
+        Frame id; a frame that did not enter the inference shows no C(l) curve.
+    """
+    if axes[0] is not None:
+        marker = _by_gid(axes[0], "current_frame")
+        if marker is not None:
+            marker.set_xdata([frame, frame])
+    ax = axes[2]
+    line, point = _by_gid(ax, "current_frame"), _by_gid(ax, "current_cstar")
+    lg = np.asarray(result.l_grid, dtype=float)
+    rows = np.flatnonzero(np.asarray(result.used_frames) == frame)
     if rows.size == 0:
+        line.set_visible(False)
+        point.set_visible(False)
         ax.set_title(f"C(l), frame {frame}: not used (too few edges)", fontsize=10)
         return
     curve = np.asarray(result.cumulative)[rows[0]]
-    ax.plot(lg, curve, color="C3", lw=2.2, gid="current_frame", label=f"frame {frame} (now)")
+    line.set_ydata(curve)
+    line.set_visible(True)
     title = f"C(l), frame {frame}"
     if np.isfinite(result.l_star):
         k = int(np.argmin(np.abs(lg - result.l_star)))
-        ax.plot([lg[k]], [curve[k]], "o", color="C3", ms=5)
+        point.set_data([lg[k]], [curve[k]])
+        point.set_visible(True)
         title += f": C* = {curve[k]:.3f}"
-    ax.legend(fontsize=7, loc="upper left")
     ax.set_title(title, fontsize=10)

@@ -413,7 +413,17 @@ class StressWidget(_LayerWidget):
         if t != self._frame:
             self._frame = t
             try:
-                self.draw()
+                from . import _plots
+
+                _plots.set_frame(self.axes, self.result, t)
+                # redraw with the layout frozen: only line data changed, and constrained layout
+                # (text extents of every tick label) is most of the cost of a draw
+                engine = self.figure.get_layout_engine()
+                self.figure.set_layout_engine("none")
+                try:
+                    self.canvas.draw()
+                finally:
+                    self.figure.set_layout_engine(engine)
             except RuntimeError:  # the dock was closed: its Qt canvas is gone
                 self.viewer.dims.events.current_step.disconnect(self._on_step)
 
