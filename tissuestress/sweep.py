@@ -404,7 +404,7 @@ def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick):
         if nw < 1:
             raise ValueError(f"n_workers must be >= 1, got {n_workers}")
         cluster = LocalCluster(n_workers=nw, threads_per_worker=int(threads_per_worker),
-                               processes=True, dashboard_address=None)
+                               processes=True, dashboard_address=":0")
         client = Client(cluster)
     try:
         out = str(Path(outdir).resolve())
