@@ -177,12 +177,12 @@ def speed(repeats):
     # a stage breakdown of the default path
     from tissuestress import _graph_kernels as K
 
-    l64 = np.ascontiguousarray(lab, dtype=np.int64)
-    gi, gj, _, _ = K.find_corners(l64)
+    l32 = np.ascontiguousarray(lab, dtype=np.int32)
+    gi, gj, _, _ = K.find_corners(l32)
     out["stage_ms"] = {
-        "int64 copy": 1e3 * best_time(lambda: np.ascontiguousarray(lab, dtype=np.int64), repeats),
-        "corner test": 1e3 * best_time(lambda: K.find_corners(l64), repeats),
-        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l64, gi, gj, False), repeats),
+        "int32 copy": 1e3 * best_time(lambda: np.array(lab, dtype=np.int32), repeats),
+        "corner test": 1e3 * best_time(lambda: K.find_corners(l32), repeats),
+        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l32, gi, gj, False), repeats),
         "extract (all)": 1e3 * best_time(lambda: graph.extract(lab), repeats),
     }
     g = graph.extract(lab)
