@@ -523,3 +523,17 @@ def test_vertex_cluster_around_a_tiny_cell():
     assert gm.vertex_degree[inner].tolist() == [4]
     np.testing.assert_allclose(gm.vertices[inner][0], [9.5, -9.5])
     assert gm.n_cells == 5
+
+
+def test_two_cells_sharing_two_edges():
+    lab = np.full((20, 40), 1)
+    lab[10:] = 2
+    lab[6:14, 16:24] = 3  # cell 3 sits on the 1|2 boundary and cuts it in two
+    lab[:, :3] = 4  # cells at the sides give the 1|2 boundary interior ends
+    lab[:, -3:] = 5
+    g = graph.extract(lab)
+    k = np.flatnonzero((g.edge_cells[:, 0] == 1) & (g.edge_cells[:, 1] == 2))
+    assert k.size == 2
+    np.testing.assert_allclose(np.sort(g.length[k]), [13.0, 13.0], atol=1e-9)
+    assert (angle_error(g.angle[k], 0.0) < 1e-9).all()
+    assert g.interior[k].all()
