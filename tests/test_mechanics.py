@@ -245,3 +245,27 @@ def test_energy_stress_start_up_slope_equals_born_huang_G(tmp_path):
     assert t.loc[3.70, "slope_e_mean"] == pytest.approx(g0, rel=0.05)
     # the tension stress is not the work-conjugate stress: its slope differs
     assert abs(t.loc[3.70, "slope_t_mean"] - g0) > 0.1 * g0
+
+
+def test_stress_inference_matches_a_direct_pearson_computation(tmp_path):
+    """R_{sigma,C(l)} of a stored run equals corrcoef(sigma, C(l)) built by hand from sim.edges."""
+    from tissuestress import sim, sweep
+
+    grid = {"p0": 3.75, "seed": 2, "n_cells": 36, "gamma_max": 0.06, "positions_every": 3}
+    sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
+    runs, _ = sweep.load_sweep(tmp_path)
+    l_grid = np.array([0.3, 0.5, 0.61, 0.8])
+    per_run, curves = mech.stress_inference(tmp_path, runs, l_grid=l_grid)
+    assert set(per_run["stress"]) == {"sigma_xy", "sigma_e_xy"}
+    run = sweep.load_run(tmp_path / runs["run_id"].iloc[0])
+    box = tuple(run["box"])
+    C = []
+    for pos, g in zip(run["positions"], run["position_gamma"], strict=True):
+        e = sim.edges(sim.State(pos, box, g))
+        ln = e["length"].to_numpy() / e["length"].mean()
+        C.append([np.mean(ln <= lv) for lv in l_grid])
+    C = np.array(C)
+    sig = run["steps"].set_index("step").loc[run["position_steps"], "sigma_xy"].to_numpy()
+    direct = [np.corrcoef(sig, C[:, j])[0, 1] for j in range(l_grid.size)]
+    np.testing.assert_allclose(curves[(3.75, "sigma_xy")]["r_sigma_c"][0], direct, atol=1e-10)
+    assert per_run["n_frames"].iloc[0] == 11
