@@ -98,7 +98,7 @@ def _box_any(mask, w):
     a per-column count of the rows inside the window.
     """
     H, W = mask.shape
-    rows = np.zeros((H, W), dtype=np.int64)
+    rows = np.zeros((H, W), dtype=np.uint8)
     for r in range(H):
         run = 0
         for c in range(min(w, W)):
@@ -184,14 +184,14 @@ def fill_lines(lab, max_width):
                     npend += 1
     pending = np.arange(npend)
     # propagation rounds into line pixels
-    done = np.zeros((H, W), dtype=np.int64)  # round in which a pixel got its label; 0 = cell
+    done = np.zeros((H, W), dtype=np.int16)  # round in which a pixel got its label; 0 = cell
     for q in range(npend):
         done[zr[q], zc[q]] = -1
     n_line = npend
     cand = np.empty(8, dtype=np.int64)
     cnt = np.empty(8, dtype=np.int64)
     rnd = 0
-    while npend > 0:
+    while npend > 0 and rnd < 32000:
         rnd += 1
         newp = 0
         for t in range(npend):
