@@ -27,8 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="FIRE stops when the residual force is below this (1e-12)")
     parser.add_argument("--criterion", choices=("max", "mean"), default="max",
                         help="residual: max |F_i| (default) or mean |F_i| (paper's code)")
-    parser.add_argument("--algorithm", choices=("fire", "fire2"), default="fire",
-                        help="FIRE (Bitzek 2006, default) or FIRE 2.0")
+    parser.add_argument("--algorithm", choices=("fire2", "fire"), default="fire2",
+                        help="FIRE 2.0 (default) or FIRE (Bitzek 2006)")
     parser.add_argument("--max-iter", type=int, default=100_000,
                         help="FIRE iteration cap per step (100000)")
     parser.add_argument("--modulus-every", type=int, default=None, metavar="K",

@@ -36,7 +36,7 @@ from .state import State
 __all__ = ["MinimizeInfo", "minimize", "DT0"]
 
 #: default initial FIRE time step (unit masses, model units); chosen by benchmarks/bench_sim.py
-DT0 = 0.02
+DT0 = 0.03
 
 # status codes of the kernel
 _CONVERGED, _MAX_ITER, _RETRIANGULATE = 0, 1, 2
@@ -115,6 +115,7 @@ def _fire_kernel(
     en = fs[5]
     dt_max, dt_min, n_min, f_inc, f_dec = params[0], params[1], params[2], params[3], params[4]
     alpha_start, f_alpha, n_delay, tol = params[5], params[6], params[7], params[8]
+    max_step = params[9]
     n = pos.shape[0]
     it = it0
     res = _residual(frc, use_max)
@@ -137,7 +138,7 @@ def _fire_kernel(
                 alpha *= f_alpha
         else:
             n_pos = 0
-            if (not fire2) or it - it0 >= n_delay:
+            if (not fire2) or it >= n_delay:
                 dt = max(dt * f_dec, dt_min)
                 alpha = alpha_start
             if fire2:
@@ -156,11 +157,20 @@ def _fire_kernel(
         vn = np.sqrt(vn)
         fn = np.sqrt(fn)
         mix = alpha * vn / fn if fn > 0.0 else 0.0
+        vmax2 = 0.0
         for i in range(n):
             vel[i, 0] = (1.0 - alpha) * vel[i, 0] + mix * frc[i, 0]
             vel[i, 1] = (1.0 - alpha) * vel[i, 1] + mix * frc[i, 1]
-            pos[i, 0] += dt * vel[i, 0]
-            pos[i, 1] += dt * vel[i, 1]
+            v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2
+            if v2 > vmax2:
+                vmax2 = v2
+        # no centre moves more than max_step in one iteration (far from a minimum only)
+        step = dt
+        if dt * np.sqrt(vmax2) > max_step:
+            step = max_step / np.sqrt(vmax2)
+        for i in range(n):
+            pos[i, 0] += step * vel[i, 0]
+            pos[i, 1] += step * vel[i, 1]
         it += 1
         en, ok = _evaluate(
             pos, vecs, tri_cells, tri_shift, ring_ptr, ring_tri, ring_corner, p0, kappa,
@@ -179,11 +189,12 @@ def minimize(
     f_tol: float = 1e-12,
     max_iter: int = 100_000,
     criterion: str = "max",
-    algorithm: str = "fire",
+    algorithm: str = "fire2",
     dt0: float = DT0,
     dt_max: float | None = None,
     record_t1: bool = False,
     topology: Topology | None = None,
+    max_step: float = 0.1,
 ) -> tuple[State, MinimizeInfo]:
     """Minimise the energy over the cell centres with FIRE at fixed box and strain.
 
@@ -202,14 +213,19 @@ def minimize(
         Iteration cap; reaching it gives ``converged=False``.
     criterion : {"max", "mean"}
         max_i |F_i| (paper's Methods) or mean_i |F_i| (paper's published code).
-    algorithm : {"fire", "fire2"}
-        FIRE (Bitzek 2006) or FIRE 2.0 (Guenole 2020).
+    algorithm : {"fire2", "fire"}
+        FIRE 2.0 (Guenole 2020; the default, ~5-15 % fewer iterations per strain step in
+        benchmarks/bench_sim.py) or FIRE (Bitzek 2006).
     dt0 : float
         Initial time step (unit masses); dt_max defaults to 10 dt0.
     record_t1 : bool
         Record neighbour changes at every re-triangulation with their iteration index.
     topology : Topology, optional
         A triangulation of ``state`` to start from (checked; rebuilt if not Delaunay).
+    max_step : float
+        Largest displacement of any centre in one iteration, in mean cell spacings
+        sqrt(A/N) (the whole move is scaled down; it only acts far from a minimum, e.g. from
+        random centres, and keeps FIRE from blowing up there).
 
     Returns
     -------
@@ -231,9 +247,12 @@ def minimize(
         raise ValueError(f"dt0 must be positive, got {dt0}")
     dt_max = 10.0 * dt0 if dt_max is None else float(dt_max)
     fire2 = algorithm == "fire2"
+    if not max_step > 0:
+        raise ValueError(f"max_step must be positive, got {max_step}")
+    spacing = np.sqrt(state.area / state.n)
     params = np.array(
         [dt_max, 0.02 * dt0 if fire2 else 0.0, 5, 1.1, 0.5, 0.1, 0.99, 20 if fire2 else 0,
-         INCIRCLE_TOL]
+         INCIRCLE_TOL, max_step * spacing]
     )  # fmt: skip
     vecs = state.box_vectors
     pos = np.array(state.positions, dtype=np.float64)

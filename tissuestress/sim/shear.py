@@ -157,6 +157,13 @@ class ShearResult:
         return folder
 
 
+def _min_image(d, state):
+    """Displacements (N, 2) folded to their nearest Lees-Edwards image."""
+    a, b = state.box_vectors
+    d = d - np.round(d[:, 1] / b[1])[:, None] * b
+    return d - np.round(d[:, 0] / a[0])[:, None] * a
+
+
 def _observe(state, topo, p0, kappa_a):
     ev = Evaluator(topo, p0, kappa_a, state.n)
     en, _ = ev.evaluate(np.ascontiguousarray(state.positions), state.box_vectors, check=False)
@@ -174,13 +181,14 @@ def shear(
     f_tol: float = 1e-12,
     max_iter: int = 100_000,
     criterion: str = "max",
-    algorithm: str = "fire",
+    algorithm: str = "fire2",
     dt0: float = DT0,
     modulus_every: int | None = None,
     record_intra_t1: bool = False,
     record_positions: bool = False,
     callback=None,
     progress: bool = False,
+    predictor: bool = False,
 ) -> ShearResult:
     """Quasi-static simple shear from ``state.gamma`` to ``state.gamma + gamma_max``.
 
@@ -207,6 +215,11 @@ def shear(
         return True to stop early.
     progress : bool
         Show a tqdm bar with gamma, sigma_xy and iterations.
+    predictor : bool
+        Start each minimisation from the affine move *plus* the previous step's non-affine
+        relaxation (linear extrapolation along the elastic branch). Off by default: it is not
+        the paper's protocol and near an instability it can start in another basin; see
+        docs/simulator_speed.md for what it saves.
 
     Returns
     -------
@@ -236,7 +249,8 @@ def shear(
     params = dict(
         n_cells=state.n, box=[state.box.lx, state.box.ly], gamma0=state.gamma,
         p0=np.asarray(p0).tolist(), kappa_a=kappa_a, gamma_max=gamma_max, dgamma=dgamma,
-        n_steps=n_steps, modulus_every=modulus_every, record_intra_t1=record_intra_t1, **mkw,
+        n_steps=n_steps, modulus_every=modulus_every, record_intra_t1=record_intra_t1,
+        predictor=predictor, **mkw,
     )  # fmt: skip
     params.pop("record_t1")
     gamma0 = state.gamma
@@ -272,6 +286,7 @@ def shear(
         return row
 
     record(0, cur, info, 0, 0)
+    u_prev, dg_prev = None, dgamma
     try:
         for k in range(1, n_steps + 1):
             g_new = gamma0 + k * dgamma
@@ -287,7 +302,20 @@ def shear(
                 )
             except ValueError:
                 carried = None
-            new, info = minimize(nxt, p0, kappa_a, topology=carried, **mkw)
+            if predictor and u_prev is not None:
+                # start from the affine move plus the previous step's non-affine displacement
+                raw = nxt.positions + u_prev * (dg / dg_prev)
+                guess = State(raw, nxt.box, g_new)
+                if carried is not None:
+                    carried = carry_topology(
+                        carried, raw, nxt.box_vectors, guess.positions, guess.box_vectors
+                    )
+                start = guess
+            else:
+                start = nxt
+            new, info = minimize(start, p0, kappa_a, topology=carried, **mkw)
+            if predictor:
+                u_prev, dg_prev = _min_image(new.positions - nxt.positions, new), dg
             n_lost = n_gained = 0
             if neighbours_changed(topo, info.topology):
                 t1 = detect_t1(cur, new, topo, info.topology)
