@@ -157,10 +157,32 @@ def bench_fire(
                 r = rows[-1]
                 print(f"  p0={p0} {alg:5s} dt0={dt0:<5} iter {r['mean_iter']:7.1f} "
                       f"cpu {r['cpu_s_per_step'] * 1e3:7.2f} ms/step  T1 {r['n_t1']}")  # fmt: skip
+    for p0 in p0s:
+        st0 = sim.random_state(n, seed=0, p0=p0)
+        runs = {}
+        for pred in (False, True):
+            t = _timer()
+            runs[pred] = sim.shear(st0, p0, n_steps * 2e-3, dgamma=2e-3, predictor=pred)
+            cpu, wall = _since(t)
+            s = runs[pred].steps.iloc[1:]
+            rows.append(
+                dict(
+                    p0=p0, algorithm="fire2 (default)", dt0="default", predictor=pred,
+                    steps=len(s), mean_iter=float(s.n_iter.mean()),
+                    median_iter=float(s.n_iter.median()), max_iter=int(s.n_iter.max()),
+                    all_converged=bool(s.converged.all()), cpu_s_per_step=cpu / len(s),
+                    wall_s_per_step=wall / len(s), n_t1=int(s.n_t1.sum()),
+                    retri_per_step=float(s.n_retriangulations.mean()),
+                )  # fmt: skip
+            )
+        d = np.abs(runs[True].steps.sigma_xy - runs[False].steps.sigma_xy).max()
+        rows[-1]["max_abs_sigma_difference_vs_no_predictor"] = float(d)
+        print(f"  p0={p0} predictor: iter {rows[-2]['mean_iter']:.1f} -> "
+              f"{rows[-1]['mean_iter']:.1f}, max |d sigma| {d:.2e}")  # fmt: skip
     return rows
 
 
-def bench_full(n, gamma, p0=3.7, dt0=None, algorithm="fire"):
+def bench_full(n, gamma, p0=3.7, dt0=None, algorithm="fire2"):
     st0 = sim.random_state(n, seed=0, p0=p0)
     kw = {} if dt0 is None else {"dt0": dt0}
     t = _timer()
