@@ -494,7 +494,7 @@ def sgr_fit(ratio, rho_solid, sigma_yield, *, scales=None) -> dict:
 
 
 def stress_inference(outdir, runs: pd.DataFrame, *, stress=("sigma_xy", "sigma_e_xy"),
-                     **corr_kw) -> tuple[pd.DataFrame, dict]:
+                     gamma_min: float = 0.0, **corr_kw) -> tuple[pd.DataFrame, dict]:
     r"""R_{σ,C(l)} and R_{σ,F(ω)} of each run from its recorded states (paper Fig. 4e).
 
     For every run with stored positions the states are rebuilt, their exact edge tables made
@@ -509,6 +509,8 @@ def stress_inference(outdir, runs: pd.DataFrame, *, stress=("sigma_xy", "sigma_e
         Rows of ``load_sweep``'s runs table to use (e.g. one p0).
     stress : sequence of str
         Stress columns of the steps table.
+    gamma_min : float
+        Use only the recorded states with ``gamma >= gamma_min`` (e.g. the steady window).
     **corr_kw
         Passed to ``stress_correlations`` (``l_grid``, ``omega_grid``, ``delta_omega``).
 
@@ -531,10 +533,13 @@ def stress_inference(outdir, runs: pd.DataFrame, *, stress=("sigma_xy", "sigma_e
         if "positions" not in run:
             continue
         box = tuple(float(b) for b in run["box"])
-        states = [sim.State(p, box, g)
-                  for p, g in zip(run["positions"], run["position_gamma"], strict=True)]
+        keep = run["position_gamma"] >= gamma_min - 1e-12
+        if keep.sum() < 3:
+            continue
+        states = [sim.State(p, box, g) for p, g in
+                  zip(run["positions"][keep], run["position_gamma"][keep], strict=True)]
         table = sim.edges(states)
-        st = run["steps"].set_index("step").loc[run["position_steps"], list(stress)]
+        st = run["steps"].set_index("step").loc[run["position_steps"][keep], list(stress)]
         st.index = np.arange(len(states))
         res = inference.stress_correlations(table, st.reset_index(drop=True), **corr_kw)
         for name, sc in res.items():

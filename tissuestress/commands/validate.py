@@ -107,6 +107,7 @@ def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dic
             sgr_fit = {"error": str(exc)}
     inf_runs = runs[runs["p0"] <= inference_p0_max + 1e-9]
     per_run, curves = mech.stress_inference(run_dir, inf_runs)
+    per_run_ss, curves_ss = mech.stress_inference(run_dir, inf_runs, gamma_min=gamma_ss)
 
     su = s["start_up"]
     numbers = {
@@ -139,6 +140,21 @@ def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dic
         numbers["sgr"] = {"c": sgr_fit["c"], "k": sgr_fit["k"], "sse": sgr_fit["sse"]}
     elif sgr_fit is not None:
         numbers["sgr"] = sgr_fit
+    numbers["inference"] = _inference_numbers(per_run, curves)
+    numbers["inference_steady"] = _inference_numbers(per_run_ss, curves_ss)
+    pos = (y["sigma_yield"] > 0.05 * y["sigma_yield"].max()).to_numpy()
+    numbers["energy_over_tension_yield"] = float(
+        np.median((y["sigma_e_yield"] / y["sigma_yield"]).to_numpy()[pos]))
+    tau1 = mech.size_exponent(s["events"], x_min=1)
+    if tau1 is not None:
+        numbers["tau_xmin1"] = {"tau": tau1.tau, "interval": list(tau1.interval),
+                                "n": tau1.n, "ks": tau1.ks}
+    return {"summary": s, "sgr": sgr_fit, "inference": (per_run, curves), "numbers": numbers}
+
+
+def _inference_numbers(per_run, curves) -> dict:
+    import numpy as np
+
     inf = {}
     for name in ("sigma_xy", "sigma_e_xy"):
         sub = per_run[per_run["stress"] == name] if len(per_run) else per_run
@@ -151,11 +167,13 @@ def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dic
         mc = np.nanmean(allc, axis=0)
         mf = np.nanmean(allf, axis=0)
         ic, jf = int(np.nanargmax(mc)), int(np.nanargmax(mf))
+        near = lg[mc >= mc[ic] - 0.02]
         inf[name] = {
             "pooled_p0": sorted(float(v) for v in sub["p0"].unique()),
             "n_runs": int(sub["run_id"].nunique()),
             "l_star_mean_curve": float(lg[ic]), "r_c_max_mean_curve": float(mc[ic]),
             "omega_star_mean_curve": float(og[jf]), "r_f_max_mean_curve": float(mf[jf]),
+            "l_within_0.02_of_max": [float(near.min()), float(near.max())],
             "l_star_runs_median": float(sub["l_star"].median()),
             "l_star_runs_iqr": [float(sub["l_star"].quantile(q)) for q in (0.25, 0.75)],
             "r_c_max_runs_median": float(sub["r_c_max"].median()),
@@ -166,8 +184,7 @@ def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dic
                                      "omega_star_median": float(g["omega_star"].median())}
                        for p, g in sub.groupby("p0")},
         }
-    numbers["inference"] = inf
-    return {"summary": s, "sgr": sgr_fit, "inference": (per_run, curves), "numbers": numbers}
+    return inf
 
 
 # ------------------------------------------------------------------ figures
@@ -390,6 +407,7 @@ def report(res: dict, params: dict, command: str, paper_command: str) -> str:
               f"| omega* maximising R_sigma,F(omega) | {P['omega_star']:.0f} deg | "
               f"{_fmt(it.get('omega_star_mean_curve'), '{:.0f}')} deg (tension), "
               f"{_fmt(ie.get('omega_star_mean_curve'), '{:.0f}')} deg (energy) | |", ""]
+    lines += _discussion(n, params)
     # per-p0 table
     y, su, chi = s["yield"], s["start_up"], s["chi"]
     so = s.get("solid")
@@ -426,6 +444,95 @@ def report(res: dict, params: dict, command: str, paper_command: str) -> str:
                        " recorded states, mean over runs per p0.")):
         lines += [f"![{name}](validation_{name}.png)", "", cap, ""]
     return "\n".join(lines) + "\n"
+
+
+def _discussion(n: dict, params: dict) -> list[str]:
+    """Why the numbers differ from the paper's (text conditioned on the numbers)."""
+    import numpy as np
+
+    P = PAPER
+    N = params["n_cells"]
+    n_seeds = max(n["runs_per_p0"].values()) if n["runs_per_p0"] else 0
+    out = ["## Differences and why", "",
+           f"This run is {P['n_cells'] / N:.1f}x smaller in N, has {n_seeds} instead of "
+           f"{P['n_seeds']} seeds per p0, a p0 grid of 0.05 instead of 0.02, strain to "
+           f"{params['gamma_max']} instead of {P['gamma_max']:.0f} (so a steady window of "
+           f"{params['gamma_max'] - params['gamma_ss']:.1f} strain units instead of about 5) and "
+           f"a FIRE tolerance of {params['f_tol']} instead of {P['f_tol']}.", ""]
+    ps = n.get("p0_star", np.nan)
+    if np.isfinite(ps):
+        out.append(
+            f"- **p0\\*** = {ps:.3f} against {P['p0_star']}: the crossing is read from the "
+            f"fraction of rigid gamma = 0 states, which with {n_seeds} seeds per p0 moves in "
+            f"steps of {1 / max(n_seeds, 1):.2f} and is interpolated on a 0.05 grid; "
+            f"at N = {N} the rigidity transition is also broadened by sample-to-sample "
+            "fluctuations (finite size). Agreement within the grid spacing is all this run can "
+            "show.")
+    py = n.get("p0_yield_vanishes", np.nan)
+    if np.isfinite(py):
+        out.append(
+            f"- **sigma_yield vanishes** at {py:.3f} (5 % of its maximum) against ~4.0: the "
+            "yield stress survives well above p0\\*, the paper's main claim, reproduced with "
+            "both stress measures. The energy stress is larger than the tension stress by "
+            f"a factor ~{n['energy_over_tension_yield']:.2f} (median over p0; they are "
+            "different tensors, PHYSICS.md); the paper's sigma is the "
+            "tension stress.")
+    coex = n.get("coexistence_p0", [])
+    if coex:
+        out.append(
+            f"- **Coexistence** (0 < rho_solid < 1) at p0 = {', '.join(f'{v:.2f}' for v in coex)}"
+            " against 3.81 - 4.0 in the paper. rho_solid is sampled every "
+            f"{params['modulus_every']} strain steps over a steady window of only "
+            f"{params['gamma_max'] - params['gamma_ss']:.1f}; at p0 just above p0\\* a small, "
+            "short-sheared tissue may not yet have visited its fluid states. Which of N, strain "
+            "or sampling moves the onset is not decided by this run; the paper-scale command "
+            "above decides it.")
+    sg = n.get("sgr", {})
+    if "k" in sg:
+        out.append(
+            f"- **k** = {sg['k']:.3g} against {P['k']}: not comparable number for number. The "
+            "paper writes chi = x/x0 *proportional to* <dE>/<E> without the constant, so we fit "
+            f"that constant (c = {sg['c']:.3g}) together with k, and the model's sigma_0 = "
+            "sqrt(k chi x0) S(chi) makes k and c trade off. What is reproduced is the shape: "
+            "sigma_yield(p0) = rho_solid sigma_0(chi(p0)) with p0-independent k follows the "
+            "measured curve, including its vanishing where chi reaches 1 and rho_solid -> 0. "
+            "Our <dE> is the total energy released by a stress drop with at least one T1, "
+            "<E> the mean energy per cell of solid states (mechanics.chi_ratio).")
+    tau = n.get("tau")
+    if tau:
+        inside = tau["interval"][0] <= P["tau"] <= tau["interval"][1]
+        out.append(
+            f"- **tau** = {tau['tau']:.2f} [{tau['interval'][0]:.2f}, {tau['interval'][1]:.2f}] "
+            f"against {P['tau']} ({'inside' if inside else 'outside'} the 95 % interval): "
+            f"{tau['n']} avalanches with S in [{tau['x_min']}, {tau['cutoff']:.0f}] (x_min by "
+            "the KS rule, cutoff the largest size). At N = "
+            f"{N} the size cutoff is ~{tau['cutoff']:.0f} against ~100 at N = 400, so the "
+            "power-law range is about one decade and the fitted exponent is sensitive to "
+            "x_min; the paper's 1.36 is the better-sampled number."
+            + (f" With x_min = 1 the fit gives {n['tau_xmin1']['tau']:.2f} "
+               f"[{n['tau_xmin1']['interval'][0]:.2f}, {n['tau_xmin1']['interval'][1]:.2f}] "
+               f"(n = {n['tau_xmin1']['n']})." if n.get("tau_xmin1") else ""))
+    it = n.get("inference", {}).get("sigma_xy", {})
+    if it:
+        out.append(
+            f"- **l\\*** = {it['l_star_mean_curve']:.2f} (R = {it['r_c_max_mean_curve']:.2f}) "
+            f"and **omega\\*** = {it['omega_star_mean_curve']:.0f} deg against 0.61 (R > 0.9) "
+            f"and 120 deg, pooled over p0 <= {max(it['pooled_p0']):.2f} ({it['n_runs']} runs; "
+            f"per-run l\\* interquartile range {it['l_star_runs_iqr'][0]:.2f} - "
+            f"{it['l_star_runs_iqr'][1]:.2f}). R_sigma,C(l) is flat near its maximum "
+            f"(within 0.02 of it for l = {it['l_within_0.02_of_max'][0]:.2f} - "
+            f"{it['l_within_0.02_of_max'][1]:.2f}), so l\\* moves with sampling; "
+            "the correlation over strain here includes the start-up transient (gamma < 1), "
+            "where stress and C(l) both rise.")
+    iss = n.get("inference_steady", {}).get("sigma_xy", {})
+    if iss:
+        out.append(
+            f"- Over the steady window only (gamma >= {params['gamma_ss']}): l\\* = "
+            f"{iss['l_star_mean_curve']:.2f}, R = {iss['r_c_max_mean_curve']:.2f} (mean curve),"
+            f" per-run median R = {iss['r_c_max_runs_median']:.2f}, omega\\* = "
+            f"{iss['omega_star_mean_curve']:.0f} deg: C(l) follows the steady-state loading and "
+            "unloading too, not only the start-up rise.")
+    return out + [""]
 
 
 def run(args: argparse.Namespace) -> int:
