@@ -202,6 +202,9 @@ def test_edge_colors_grey_border_and_periodic_orientation():
 def test_layer_movie_validation():
     movie, is_2d = _core.layer_movie(np.ones((5, 6), np.uint16))
     assert movie.shape == (1, 5, 6) and is_2d
+    data = np.ones((2, 5, 6), np.int32)  # already the library's dtype: must still be copied
+    movie, _ = _core.layer_movie(data)
+    assert not np.shares_memory(movie, data)
     movie, is_2d = _core.layer_movie([np.zeros((2, 5, 6), np.int64), np.zeros((2, 2, 3))])
     assert movie.shape == (2, 5, 6) and not is_2d
     with pytest.raises(ValueError, match="4 dimensions"):
@@ -771,3 +774,26 @@ def test_unexpected_failure_is_one_clear_message(make_napari_viewer_proxy, qtbot
     assert len(viewer.layers) == 1
     assert len(errors["error"]) == 2
     assert all("unexpected RuntimeError: kernel exploded" in m for m in errors["error"])
+
+
+def test_second_run_while_busy_is_refused(make_napari_viewer_proxy, qtbot, errors):
+    """Pressing the button again before the job finished: a warning, the first job's
+    results are drawn for the first layer, the busy press changes nothing."""
+    _graph()
+    from napari_tissuestress._widgets import JunctionsWidget
+
+    viewer = make_napari_viewer_proxy()
+    viewer.add_labels(voronoi_movie(n_frames=2), name="a")
+    viewer.add_labels(voronoi_movie(n_frames=2, seed=5), name="b")
+    widget = _dock(viewer, JunctionsWidget(viewer))
+    widget.layer_combo.value = viewer.layers["a"]
+    worker = widget.run()
+    widget.layer_combo.value = viewer.layers["b"]
+    assert widget.run() is None
+    assert any("still working" in m for m in errors["warning"])
+    with qtbot.waitSignal(worker.finished, timeout=WAIT_MS):
+        pass
+    names = [la.name for la in viewer.layers]
+    assert "a edges" in names and "b edges" not in names
+    _run(qtbot, widget)  # free again
+    assert "b edges" in [la.name for la in viewer.layers]

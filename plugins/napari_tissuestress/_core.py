@@ -39,6 +39,7 @@ def layer_movie(data, name: str = "layer") -> tuple[np.ndarray, bool]:
     Returns
     -------
     movie : ndarray, shape (T, H, W), int32 or int64
+        A copy: never a view of the layer's data (workers read it while the user may paint).
     is_2d : bool
         True when the layer is a single 2-D frame (``T == 1`` and no time axis).
 
@@ -61,6 +62,8 @@ def layer_movie(data, name: str = "layer") -> tuple[np.ndarray, bool]:
             "Stress widgets take a 2-D label image (H, W) or a label movie (T, H, W)"
         )
     movie, _ = as_label_movie(arr, kind="labels", where=f"layer {name!r}")
+    if np.shares_memory(movie, arr):  # the worker must not see later painting on the layer
+        movie = movie.copy()
     return movie, arr.ndim == 2
 
 

@@ -104,10 +104,14 @@ class _LayerWidget(QWidget):
         self.status.setText(message)
         show_error(message)
 
-    def _start(self, gen_func, total: int, desc: str, on_done, *args):
+    def _busy(self) -> bool:
+        """True (and a warning) while the previous job of this widget has not finished."""
         if self.worker is not None and (self.worker.is_running or not self._worker_done):
             show_warning("tissuestress is still working on the previous request; wait for it")
-            return None
+            return True
+        return False
+
+    def _start(self, gen_func, total: int, desc: str, on_done, *args):
         self.progress.setRange(0, max(total, 1))
         self.progress.setValue(0)
         worker = create_worker(
@@ -172,6 +176,8 @@ class JunctionsWidget(_LayerWidget):
 
     def run(self, *_):
         """Extract the graph of the chosen frames in a worker thread; returns the worker."""
+        if self._busy():
+            return None
         layer = self.layer_combo.value
         got = _labels_movie(layer)
         if isinstance(got, str):
@@ -218,7 +224,9 @@ class JunctionsWidget(_LayerWidget):
 
     def _recolor(self, *_):
         layer = getattr(self, "edges_layer", None)
-        if layer is None or layer not in self.viewer.layers or self.table is None or len(self.table) == 0:
+        if layer is None or layer not in self.viewer.layers:
+            return
+        if self.table is None or len(self.table) == 0:
             return
         layer.edge_color = _core.edge_colors(self.table, self.color_combo.value)
 
@@ -322,6 +330,8 @@ class StressWidget(_LayerWidget):
 
     def run(self, *_):
         """Run edge table + inference over the layer's frames in a worker; returns the worker."""
+        if self._busy():
+            return None
         layer = self.layer_combo.value
         got = _labels_movie(layer)
         if isinstance(got, str):
