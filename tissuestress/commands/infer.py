@@ -436,6 +436,11 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None) -> Non
                   f"{_fmt(st['omega_star'], '.0f')} (R = {_fmt(st['r_f_max'])})")
             if s["warnings"]:
                 p(f"{'':<22}   {len(s['warnings'])} warning(s), e.g.: {s['warnings'][0][:90]}")
+    singles = [s["name"] for s in results if s["n_frames"] == 1]
+    if len(singles) >= 3:
+        p(f"note: {len(singles)} movies have a single frame ({', '.join(singles[:4])}…); if "
+          "they are the frames of one movie, pass them with --one-movie or put them in a "
+          "folder of their own")
     for spec, err in failed:
         p(f"FAILED {spec.name}: {err}")
 
