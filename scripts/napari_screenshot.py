@@ -44,7 +44,8 @@ def synthetic_movie(n_frames=12, shape=(220, 260), n_cells=150, shear=0.03, seed
 
 
 def wait(worker, app, timeout=600.0):
-    """Process Qt events until ``worker`` has finished."""
+    """Process Qt events until ``worker`` has finished; returns the wall time in seconds."""
+    t0 = time.perf_counter()
     done = []
     worker.finished.connect(lambda: done.append(True))
     t0 = time.monotonic()
@@ -55,6 +56,7 @@ def wait(worker, app, timeout=600.0):
             raise TimeoutError("the widget's worker did not finish")
     for _ in range(5):
         app.processEvents()
+    return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
@@ -62,6 +64,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(REPO / "docs" / "napari_screenshot.png"))
     parser.add_argument("--size", default="1800x1150", help="window size WxH in pixels")
     parser.add_argument("--n-boot", type=int, default=200, help="bootstrap resamples")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="run each widget this many times and print its wall times")
     args = parser.parse_args(argv)
     if not os.environ.get("DISPLAY"):
         print("no DISPLAY: run this under xvfb-run -a (the GL canvas needs X)", file=sys.stderr)
@@ -87,18 +91,25 @@ def main(argv=None) -> int:
     viewer.window.add_dock_widget(junctions, name="Junctions", area="right")
     junctions.reset_choices()
     junctions.frames_combo.value = "all frames"
-    wait(junctions.run(), app)
+    times = {"Junctions, all frames": [wait(junctions.run(), app) for _ in range(args.repeat)]}
 
     stress = StressWidget(viewer)
     viewer.window.add_dock_widget(stress, name="Stress", area="right")
     stress.reset_choices()
     stress.layer_combo.value = labels
     stress.n_boot.value = args.n_boot
-    wait(stress.run(), app)
+    times[f"Stress, n_boot={args.n_boot}"] = [wait(stress.run(), app) for _ in range(args.repeat)]
     for layer in viewer.layers:
         if layer.name.endswith("short edges (l ≤ l*)"):
             layer.visible = True
 
+    slider = []
+    for t in range(data.shape[0]):
+        t0 = time.perf_counter()
+        viewer.dims.set_current_step(0, t)
+        app.processEvents()
+        slider.append(time.perf_counter() - t0)
+    times["time-slider step (all frames)"] = slider
     w, h = (int(v) for v in args.size.lower().split("x"))
     viewer.window._qt_window.resize(w, h)
     viewer.dims.set_current_step(0, data.shape[0] // 2)
@@ -109,7 +120,10 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     viewer.screenshot(path=str(out), canvas_only=False)
-    print(f"{out}: {source}; {stress.status.text()}")
+    print(f"{out}: {source}, {data.shape}; {stress.status.text()}")
+    print(f"{'step':32s} {'min s':>8s} {'median s':>9s} {'n':>4s}")
+    for name, values in times.items():
+        print(f"{name:32s} {min(values):8.3f} {float(np.median(values)):9.3f} {len(values):4d}")
     viewer.close()
     return 0
 
