@@ -206,6 +206,18 @@ def _maxima(res):
     return out
 
 
+def _calibrations(samples):
+    """SI calibrations σ_xy = m e^{α C*} and m C*^β over (c_star, sigma, l_star) samples."""
+    from tissuestress import inference as I
+
+    cs = [c for c, _, _ in samples]
+    ss = [s for _, s, _ in samples]
+    e = I.fit_exponential(cs, ss, l_star=samples[0][2], stress_name="sigma_xy")
+    p = I.fit_power_law(cs, ss, l_star=samples[0][2], stress_name="sigma_xy")
+    return {"exponential": e.to_dict(), "power": p.to_dict(),
+            "mean_sigma_sq": float(np.mean(np.concatenate(ss) ** 2))}
+
+
 def _shear_cached(sim, args, seed):
     """Quasi-static shear trajectory (steps table, states), cached under ``--cache``."""
     key = f"N{args.n_cells}_p{args.p0}_g{args.gamma_max}_s{seed}"
@@ -231,6 +243,7 @@ def part_validate(args):
 
     warnings.simplefilter("ignore")
     rows = []
+    samples = []
     for seed in args.seeds:
         t0 = time.perf_counter()
         all_steps, all_states = _shear_cached(sim, args, seed)
@@ -245,6 +258,8 @@ def part_validate(args):
         row = {"seed": seed, "n_cells": args.n_cells, "p0": args.p0,
                "gamma_max": args.gamma_max, "frames": len(states), "sim_s": t_sim,
                "exact": _maxima(r_exact)}
+        samples.append((r_exact.c_star, stress["sigma_xy"].to_numpy(), r_exact.l_star))
+        row["calibration"] = _calibrations([samples[-1]])
         if args.px_per_cell > 0:
             t1 = time.perf_counter()
             from tissuestress.sim.render import render_movie
@@ -263,6 +278,17 @@ def part_validate(args):
         rows.append(row)
         print(json.dumps(row, indent=1, default=float), flush=True)
 
+    calib_all = _calibrations(samples) if len(samples) > 1 else None
+    for r in rows:
+        c = r["calibration"]
+        print(f"seed {r['seed']}: σ_xy = m e^(α C*): α = {c['exponential']['exponent']:.2f}, "
+              f"m = {c['exponential']['m']:.3g}, MSE = {c['exponential']['mse']:.2e}; "
+              f"σ_xy = m C*^β: β = {c['power']['exponent']:.2f}, MSE = {c['power']['mse']:.2e};"
+              f" mean σ_xy^2 = {c['mean_sigma_sq']:.2e}")
+    if calib_all:
+        print(f"all seeds: α = {calib_all['exponential']['exponent']:.2f} (MSE "
+              f"{calib_all['exponential']['mse']:.2e}), β = {calib_all['power']['exponent']:.2f}"
+              f" (MSE {calib_all['power']['mse']:.2e})")
     print(f"\nvalidation on simulator movies: N={args.n_cells}, p0={args.p0}, "
           f"gamma 0..{args.gamma_max} every {args.every} steps")
     print(f"{'seed':>4} {'source':>7} {'stress':>10} {'l*(σ)':>6} {'R(σ,C)':>7} {'ω*(σ)':>6} "
@@ -278,7 +304,7 @@ def part_validate(args):
                       f"{s['r_c_max']:>7.3f} {s['omega_star']:>6.0f} {s['r_f_max']:>7.3f} "
                       f"{m['image_l_star']:>7.2f} {m['image_r_max']:>6.3f} "
                       f"{s['r_sigma_c_star']:>8.3f}")
-    return {"rows": rows, "params": vars(args)}
+    return {"rows": rows, "calibration_all_seeds": calib_all, "params": vars(args)}
 
 
 def main(argv=None):
