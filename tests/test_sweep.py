@@ -219,3 +219,28 @@ def test_cli_sweep_resumes_the_same_folder(serial_sweep, capsys):
     assert "4 skipped" in capsys.readouterr().out
     rc = cli.main(["sweep", "--p0", "3.7", "--seeds", "x", "-o", str(out), "--serial"])
     assert rc == 2
+
+
+def test_validate_report_on_a_tiny_sweep(serial_sweep, tmp_path):
+    """The report runs end to end on a sweep too small for most fits (degenerate input)."""
+    from tissuestress import cli
+
+    out, _ = serial_sweep
+    docs = tmp_path / "docs"
+    summary = tmp_path / "validation.json"
+    rc = cli.main(["validate", "--report-only", "--run-dir", str(out), "--p0", "3.7", "3.9",
+                   "--seeds", "1-2", "--n-cells", "36", "--gamma-max", "0.06",
+                   "--modulus-every", "10", "--positions-every", "10", "--gamma-ss", "0.02",
+                   "--docs", str(docs), "--summary", str(summary)])
+    assert rc == 0
+    rec = json.loads(summary.read_text())
+    assert rec["numbers"]["runs_per_p0"] == {"3.70": 2, "3.90": 2}
+    assert rec["paper"]["l_star"] == 0.61
+    text = (docs / "validation.md").read_text()
+    assert "| l* maximising R_sigma,C(l) | 0.61 |" in text
+    for name in ("G0", "yield", "solid", "avalanches", "inference"):
+        assert (docs / f"validation_{name}.png").read_bytes()[:4] == b"\x89PNG"
+    # a grid with no finished run is refused with a clear message
+    rc = cli.main(["validate", "--report-only", "--run-dir", str(out), "--p0", "3.5",
+                   "--docs", str(docs), "--summary", str(summary)])
+    assert rc == 2

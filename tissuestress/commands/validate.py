@@ -152,6 +152,16 @@ def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dic
     return {"summary": s, "sgr": sgr_fit, "inference": (per_run, curves), "numbers": numbers}
 
 
+def _nanmean(a):
+    """Mean over runs (axis 0) ignoring NaN; NaN where a column has no value, silently."""
+    import numpy as np
+
+    a = np.asarray(a, float)
+    cnt = np.isfinite(a).sum(0)
+    tot = np.where(np.isfinite(a), a, 0.0).sum(0)
+    return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+
 def _inference_numbers(per_run, curves) -> dict:
     import numpy as np
 
@@ -164,8 +174,9 @@ def _inference_numbers(per_run, curves) -> dict:
         allf = np.vstack([c["r_sigma_f"] for (p, n), c in curves.items() if n == name])
         lg = next(c["l_grid"] for (p, n), c in curves.items() if n == name)
         og = next(c["omega_grid"] for (p, n), c in curves.items() if n == name)
-        mc = np.nanmean(allc, axis=0)
-        mf = np.nanmean(allf, axis=0)
+        mc, mf = _nanmean(allc), _nanmean(allf)
+        if not (np.isfinite(mc).any() and np.isfinite(mf).any()):
+            continue
         ic, jf = int(np.nanargmax(mc)), int(np.nanargmax(mf))
         near = lg[mc >= mc[ic] - 0.02]
         inf[name] = {
@@ -319,8 +330,8 @@ def figures(res: dict, docs) -> list:
             for i, p0 in enumerate(sorted({p for p, nm in curves if nm == name})):
                 c = curves[(p0, name)]
                 lab = f"{p0:.2f}" if name == "sigma_xy" else None
-                a.plot(c["l_grid"], np.nanmean(c["r_sigma_c"], 0), ls, color=f"C{i}", label=lab)
-                b.plot(c["omega_grid"], np.nanmean(c["r_sigma_f"], 0), ls, color=f"C{i}",
+                a.plot(c["l_grid"], _nanmean(c["r_sigma_c"]), ls, color=f"C{i}", label=lab)
+                b.plot(c["omega_grid"], _nanmean(c["r_sigma_f"]), ls, color=f"C{i}",
                        label=lab)
         a.axvline(0.61, color="gray", ls=":", label="paper $l^*$")
         b.axvline(120, color="gray", ls=":", label=r"paper $\omega^*$")
