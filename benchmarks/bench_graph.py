@@ -483,8 +483,9 @@ the repository; see its README). Interior vertices: not touching background or t
   line through the whole boundary puts the vertex slightly off the junction, towards the
   concave side; a move beyond `max_shift` (2 px) is rejected and the corner kept.
 - A pixelated 4-fold vertex and a true edge shorter than about 0.5 px cannot be told apart
-  from the pixels; with the defaults about 90 % of the 4-fold vertices of a rotated square
-  lattice merge and the rest stay as two 3-fold vertices joined by a sub-pixel edge
+  from the pixels; with the defaults most 4-fold vertices merge (95 of 98 in the rotated
+  square lattice of the tests) and the rest stay as two 3-fold vertices joined by a sub-pixel
+  edge
   (`refine=False`, or a larger `merge_distance`, merges them all).
 - 0-regions narrower than `2 max_line_width + 1` px everywhere count as lines: a 4-6 px gap
   between two tissue pieces is bridged with the default 3. Where a line meets a background
