@@ -269,3 +269,12 @@ def test_stress_inference_matches_a_direct_pearson_computation(tmp_path):
     direct = [np.corrcoef(sig, C[:, j])[0, 1] for j in range(l_grid.size)]
     np.testing.assert_allclose(curves[(3.75, "sigma_xy")]["r_sigma_c"][0], direct, atol=1e-10)
     assert per_run["n_frames"].iloc[0] == 11
+
+
+def test_paper_comparison_table():
+    t = mech.paper_comparison(p0_star=3.85, tau=1.5)
+    assert t.loc["p0_star", "difference"] == pytest.approx(0.04)
+    assert t.loc["tau", "relative"] == pytest.approx((1.5 - 1.36) / 1.36)
+    assert np.isnan(t.loc["k", "ours"]) and t.loc["k", "paper"] == 0.0386
+    with pytest.raises(ValueError, match="unknown"):
+        mech.paper_comparison(p_star=3.8)

@@ -56,6 +56,8 @@ __all__ = [
     "sgr_fit",
     "stress_inference",
     "summarise",
+    "PAPER",
+    "paper_comparison",
 ]
 
 #: |G| below this is the numerical floor (fluid); paper: ~1e-12
@@ -64,6 +66,17 @@ FLOOR = 1e-8
 SOLID_MIN = 1e-4
 #: threshold used when the pooled p.d.f.(G) is not bimodal
 FIXED_THRESHOLD = 1e-6
+
+#: the paper's values (N = 400, 84 samples per p0, gamma to 6; main text, Methods, PHYSICS.md)
+PAPER = {
+    "p0_star": 3.81,  # start-up modulus G0 vanishes
+    "p0_yield_vanishes": 4.0,  # steady-state yield stress vanishes
+    "k": 0.0386,  # dual-state SGR elastic constant
+    "tau": 1.36,  # avalanche-size exponent
+    "l_star": 0.61,  # maximiser of R_{sigma,C(l)}
+    "r_c_max": 0.9,  # R_{sigma,C(l*)} exceeds this
+    "omega_star": 120.0,  # maximiser of R_{sigma,F(omega)}, degrees
+}
 
 _STEP_NEEDS = ("run_id", "p0", "gamma", "sigma_xy", "sigma_e_xy", "energy", "n_t1", "G")
 
@@ -588,3 +601,30 @@ def summarise(runs: pd.DataFrame, steps: pd.DataFrame, *, gamma_ss: float = 1.0,
         out["solid"] = solid_fraction(steps, thr, gamma_ss).assign(rule=rule)
         out["pdf"] = modulus_pdf(steps, gamma_ss=gamma_ss)
     return out
+
+
+def paper_comparison(**ours) -> pd.DataFrame:
+    """Table of our values beside the paper's (:data:`PAPER`).
+
+    Parameters
+    ----------
+    **ours : float
+        Any keys of :data:`PAPER` (``p0_star``, ``p0_yield_vanishes``, ``k``, ``tau``,
+        ``l_star``, ``r_c_max``, ``omega_star``) with our value (None or NaN: not measured).
+
+    Returns
+    -------
+    DataFrame
+        Index the quantity; columns ``paper``, ``ours``, ``difference`` (ours - paper) and
+        ``relative`` (difference / paper).
+    """
+    unknown = sorted(set(ours) - set(PAPER))
+    if unknown:
+        raise ValueError(f"unknown quantities {unknown}; known: {sorted(PAPER)}")
+    rows = []
+    for key, ref in PAPER.items():
+        v = ours.get(key)
+        v = np.nan if v is None else float(v)
+        rows.append({"quantity": key, "paper": ref, "ours": v, "difference": v - ref,
+                     "relative": (v - ref) / ref})
+    return pd.DataFrame(rows).set_index("quantity")

@@ -324,6 +324,8 @@ def run_sweep(
         ``"serial"``: in this process, one run after the other (no dask needed).
     scheduler : str, optional
         Address of a running dask scheduler (``"tcp://host:8786"``); implies the dask backend.
+        The workers write the run folders themselves, so ``outdir`` must be on a filesystem
+        they share with this process (and tissuestress installed on every worker).
     n_workers : int, optional
         LocalCluster size (default: the number of CPUs, at most the number of runs to do).
     threads_per_worker : int

@@ -552,6 +552,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
 
@@ -594,7 +595,18 @@ def run(args: argparse.Namespace) -> int:
     text = report(res, params, command, paper)
     with io.atomic_path(docs / "validation.md") as tmp:
         tmp.write_text(text)
-    io.write_json({"params": params, "paper": PAPER, "numbers": res["numbers"],
+    from .. import mechanics
+
+    n = res["numbers"]
+    it = n.get("inference", {}).get("sigma_xy", {})
+    comp = mechanics.paper_comparison(
+        p0_star=n.get("p0_star"), p0_yield_vanishes=n.get("p0_yield_vanishes"),
+        k=n.get("sgr", {}).get("k"), tau=(n.get("tau") or {}).get("tau"),
+        l_star=it.get("l_star_mean_curve"), r_c_max=it.get("r_c_max_mean_curve"),
+        omega_star=it.get("omega_star_mean_curve"))
+    n["comparison"] = {q: {k: (None if not np.isfinite(v) else float(v)) for k, v in r.items()}
+                       for q, r in comp.iterrows()}
+    io.write_json({"params": params, "paper": PAPER, "numbers": n,
                    "versions": io.versions()}, args.summary)
     print(f"wrote {docs / 'validation.md'}, figures and {args.summary}")
     return 0
