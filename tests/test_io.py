@@ -170,3 +170,17 @@ def test_real_label_movie(real_data):
     assert movie.shape == (8, 199, 206)
     counts = [len(np.unique(f[f > 0])) for f in movie]
     assert counts == [90, 80, 83, 82, 81, 80, 77, 69]
+
+
+def test_intensity_image_refused_in_auto_mode(rng):
+    noisy = rng.integers(0, 255, size=(64, 64)).astype(np.uint8)
+    with pytest.raises(ValueError, match="intensity image"):
+        io.as_label_movie(noisy)
+    movie, info = io.as_label_movie(noisy, kind="labels")  # forcing is allowed
+    assert info.kind == "labels" and movie.shape == (1, 64, 64)
+    assert io.neighbour_agreement(_labels()) > 0.9
+
+
+def test_real_raw_intensity_movie_refused(real_data):
+    with pytest.raises(ValueError, match="intensity image"):
+        io.read_frames(real_data / "epitools_wingdisc" / "benchmark_RegIm_8frames.tif")

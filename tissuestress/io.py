@@ -108,8 +108,10 @@ def _read_one_file(path: Path) -> np.ndarray:
                     raise ValueError(f"{path}: the .npz archive holds no array")
                 key = next((k for k in ("labels", "frames", "masks") if k in keys), keys[0])
                 arr = z[key]
-        elif suffix == ".zarr" or (path.is_dir() and (path / ".zarray").exists()) or (
-            path.is_dir() and (path / "zarr.json").exists()
+        elif (
+            suffix == ".zarr"
+            or (path.is_dir() and (path / ".zarray").exists())
+            or (path.is_dir() and (path / "zarr.json").exists())
         ):
             arr = _read_zarr(path)
         elif suffix in IMAGE_SUFFIXES:
@@ -154,7 +156,8 @@ def _frame_files(folder: Path) -> list[Path]:
     files = [
         p
         for p in folder.iterdir()
-        if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES + ARRAY_SUFFIXES
+        if p.is_file()
+        and p.suffix.lower() in IMAGE_SUFFIXES + ARRAY_SUFFIXES
         and not p.name.startswith(".")
     ]
     return sorted(files, key=natural_key)
@@ -167,9 +170,7 @@ def _is_rgb(arr: np.ndarray) -> bool:
 def _rgb_to_binary(arr: np.ndarray, where: str) -> np.ndarray:
     """Collapse a binary RGB(A) image to a boolean mask, or raise if it is not binary."""
     rgb = arr[..., :3]
-    if not np.array_equal(rgb[..., 0], rgb[..., 1]) or not np.array_equal(
-        rgb[..., 0], rgb[..., 2]
-    ):
+    if not np.array_equal(rgb[..., 0], rgb[..., 1]) or not np.array_equal(rgb[..., 0], rgb[..., 2]):
         raise ValueError(
             f"{where}: RGB image is not binary (its colour channels differ); tissuestress "
             "reads RGB only as black/white skeleton images. Convert colour label images to "
@@ -246,6 +247,23 @@ def _stack_files(frame_files: list[Path], where: str) -> np.ndarray:
     )
 
 
+INTENSITY_AGREEMENT = 0.5
+
+
+def neighbour_agreement(frame: np.ndarray) -> float:
+    """Fraction of horizontally or vertically adjacent pixel pairs with equal values.
+
+    Label images are piecewise constant (typically > 0.9: only boundary pairs differ);
+    raw microscopy intensities are not (typically < 0.3). Used to refuse intensity images.
+    """
+    frame = np.asarray(frame)
+    same = np.count_nonzero(frame[1:] == frame[:-1]) + np.count_nonzero(
+        frame[:, 1:] == frame[:, :-1]
+    )
+    total = frame[1:].size + frame[:, 1:].size
+    return same / total if total else 1.0
+
+
 def detect_kind(movie: np.ndarray) -> tuple[str, str]:
     """Decide whether a (T, H, W) array holds labels or binary skeleton images.
 
@@ -256,7 +274,10 @@ def detect_kind(movie: np.ndarray) -> tuple[str, str]:
 
     Returns
     -------
-    kind : {"labels", "skeleton"}
+    kind : {"labels", "skeleton", "intensity"}
+        ``"intensity"`` means the values vary pixel to pixel like a raw microscopy image
+        (:func:`neighbour_agreement` below 0.5); :func:`as_label_movie` refuses it in
+        ``"auto"`` mode.
     reason : str
         A sentence saying why.
 
@@ -272,6 +293,13 @@ def detect_kind(movie: np.ndarray) -> tuple[str, str]:
     else:
         values = np.unique(movie[: min(len(movie), 3)])
         if values.size > 2:
+            agree = neighbour_agreement(movie[0])
+            if agree < INTENSITY_AGREEMENT:
+                return "intensity", (
+                    f"{values.size}+ distinct values but only {agree:.0%} of neighbouring "
+                    "pixels share a value (a segmentation has > 80 %): this looks like an "
+                    "intensity image, not labels"
+                )
             return "labels", f"{values.size}+ distinct integer values: a label image"
         sample = movie != 0
     frac = float(sample.mean())
@@ -334,9 +362,7 @@ def skeleton_to_labels(
 
 
 def _border_ids(labels: np.ndarray) -> np.ndarray:
-    return np.unique(
-        np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    )
+    return np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
 
 
 def _relabel(labels: np.ndarray):
@@ -395,6 +421,11 @@ def as_label_movie(
             kind, reason = "skeleton", "binary RGB image: a skeleton (junction lines)"
         else:
             kind, reason = detect_kind(movie)
+        if kind == "intensity":
+            raise ValueError(
+                f"{where}: {reason}. Segment it first (e.g. Cellpose, watershed), or pass "
+                "kind='labels' if it really is a label image."
+            )
     else:
         reason = "requested"
     if kind == "skeleton":
@@ -443,7 +474,8 @@ def read_frames(
     ValueError
         Missing, empty or unreadable file; float images with non-integer values; NaN;
         negative labels; an RGB image that is not binary; more dimensions than a (possibly
-        RGB) movie; frames of different shapes in a folder.
+        RGB) movie; frames of different shapes in a folder; in ``"auto"`` mode, an integer
+        image that looks like raw intensities rather than labels.
 
     Examples
     --------
@@ -456,14 +488,18 @@ def read_frames(
         if not frame_files:
             raise ValueError("read_frames: the list of frame files is empty")
         arr = _stack_files(frame_files, where="file list")
-        movie, info = as_label_movie(arr, kind=kind, where=f"{frame_files[0].parent}/[{len(frame_files)} files]")
+        movie, info = as_label_movie(
+            arr, kind=kind, where=f"{frame_files[0].parent}/[{len(frame_files)} files]"
+        )
         info.files = [str(p) for p in frame_files]
         return (movie, info) if return_info else movie
     path = Path(path)
     files: list[str] = []
-    is_zarr = path.suffix.lower() == ".zarr" or (path / ".zarray").exists() or (
-        path / "zarr.json"
-    ).exists()
+    is_zarr = (
+        path.suffix.lower() == ".zarr"
+        or (path / ".zarray").exists()
+        or (path / "zarr.json").exists()
+    )
     if path.is_dir() and not is_zarr:
         frame_files = _frame_files(path)
         if not frame_files:
@@ -474,8 +510,14 @@ def read_frames(
         arr = _read_one_file(path)
     movie, info = as_label_movie(arr, kind=kind, where=str(path))
     info.files = files
-    log.info("%s: read %s frames %s as %s (%s)", path, movie.shape[0], movie.shape[1:],
-             info.kind, info.reason)
+    log.info(
+        "%s: read %s frames %s as %s (%s)",
+        path,
+        movie.shape[0],
+        movie.shape[1:],
+        info.kind,
+        info.reason,
+    )
     return (movie, info) if return_info else movie
 
 
