@@ -227,11 +227,11 @@ def _splitmix64(state):
 
 
 @njit(cache=True)
-def _boot_cstar_kernel(sorted_len, offsets, l_star, n_boot, seed):
+def _boot_cstar_kernel(lengths, offsets, l_star, n_boot, seed):
     """C(l*) of ``n_boot`` within-frame resamples of the edges of every frame.
 
-    sorted_len : (E,) float64, lengths sorted within each frame segment
-    offsets : (T + 1,) int64, frame t is sorted_len[offsets[t]:offsets[t + 1]]
+    lengths : (E,) float64, grouped by frame (any order within a frame)
+    offsets : (T + 1,) int64, frame t is lengths[offsets[t]:offsets[t + 1]]
     Returns (T, n_boot) float64. Each frame has its own random stream (seed, t), so a frame's
     interval does not depend on the other frames.
     """
@@ -245,7 +245,7 @@ def _boot_cstar_kernel(sorted_len, offsets, l_star, n_boot, seed):
         un = np.uint64(n)
         state = np.uint64(seed) * np.uint64(0x2545F4914F6CDD1D) + np.uint64(t + 1)
         state, _ = _splitmix64(state)
-        buf = np.empty(n + 1, np.int64)
+        buf = np.empty(n + 1)
         half = n // 2
         for b in range(n_boot):
             tot0 = 0.0
@@ -253,34 +253,24 @@ def _boot_cstar_kernel(sorted_len, offsets, l_star, n_boot, seed):
             for k in range(half):
                 # two indices in [0, n) from one 64-bit draw (multiply-shift, n < 2**32)
                 state, z = _splitmix64(state)
-                j0 = np.int64(((z & m32) * un) >> s32)
-                j1 = np.int64(((z >> s32) * un) >> s32)
-                buf[2 * k] = j0
-                buf[2 * k + 1] = j1
-                tot0 += sorted_len[s + j0]
-                tot1 += sorted_len[s + j1]
+                v0 = lengths[s + np.int64(((z & m32) * un) >> s32)]
+                v1 = lengths[s + np.int64(((z >> s32) * un) >> s32)]
+                buf[2 * k] = v0
+                buf[2 * k + 1] = v1
+                tot0 += v0
+                tot1 += v1
             if n % 2:
                 state, z = _splitmix64(state)
-                j0 = np.int64(((z & m32) * un) >> s32)
-                buf[n - 1] = j0
-                tot0 += sorted_len[s + j0]
-            tot = tot0 + tot1
-            mean = tot / n
+                v0 = lengths[s + np.int64(((z & m32) * un) >> s32)]
+                buf[n - 1] = v0
+                tot0 += v0
+            mean = (tot0 + tot1) / n
             if not mean > 0.0:
                 out[t, b] = np.nan
                 continue
-            # number of sorted lengths with L / mean <= l_star (monotone: binary search)
-            lo = 0
-            hi = n
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if sorted_len[s + mid] / mean <= l_star:
-                    lo = mid + 1
-                else:
-                    hi = mid
             cnt = 0
-            for k in range(n):
-                if buf[k] < lo:
+            for k in range(n):  # the resample's own normalisation: l = L / mean_b
+                if buf[k] / mean <= l_star:
                     cnt += 1
             out[t, b] = cnt / n
     return out
@@ -303,7 +293,8 @@ def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = 200, se
     Returns
     -------
     samples : ndarray, shape (T, n_boot)
-        C(l*) of each resample (fraction in [0, 1]).
+        C(l*) of each resample (fraction in [0, 1]): the edges of the frame are drawn with
+        replacement and normalised by the resample's mean length.
     """
     if not np.isfinite(l_star):
         raise ValueError(f"l_star must be finite, got {l_star!r}")
@@ -311,11 +302,16 @@ def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = 200, se
         raise ValueError(f"n_boot must be >= 1, got {n_boot!r}")
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed!r}")
-    order = np.lexsort((ea.length, ea.index))
-    sorted_len = np.ascontiguousarray(ea.length[order], dtype=np.float64)
+    idx = ea.index
+    if idx.size > 1 and np.any(idx[1:] < idx[:-1]):
+        order = np.argsort(idx, kind="stable")
+        lengths = ea.length[order]
+    else:  # already grouped by frame (the usual table order)
+        lengths = ea.length
     offsets = np.zeros(ea.n_frames + 1, np.int64)
     np.cumsum(ea.n_edges, out=offsets[1:])
-    return _boot_cstar_kernel(sorted_len, offsets, float(l_star), int(n_boot), int(seed))
+    return _boot_cstar_kernel(np.ascontiguousarray(lengths, dtype=np.float64), offsets,
+                              float(l_star), int(n_boot), int(seed))
 
 
 # ----------------------------------------------------------------------------- results
@@ -698,8 +694,8 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
         c_star = _edges._cumulative(sub, np.array([l_use]))[:, 0]
         if n_boot:
             samples = bootstrap_c_star(sub, l_use, n_boot, int(seed))
-            c_int = np.column_stack([np.nanquantile(samples, a, axis=1),
-                                     np.nanquantile(samples, 1 - a, axis=1)])
+            q = np.nanquantile if np.isnan(samples).any() else np.quantile
+            c_int = np.column_stack([q(samples, a, axis=1), q(samples, 1 - a, axis=1)])
     for name, vals in (("c_star", c_star), ("c_star_low", c_int[:, 0]),
                        ("c_star_high", c_int[:, 1])):
         col = np.full(len(frames), np.nan)
