@@ -61,24 +61,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--serial", action="store_true")
     parser.add_argument("--report-only", action="store_true",
                         help="no new runs: report on the finished runs in RUN_DIR")
+    parser.add_argument("--compare-n-cells", type=int, nargs="*", default=[],
+                        help="also sweep these N (seeds --compare-seeds) for a finite-size table")
+    parser.add_argument("--compare-seeds", nargs="+", default=["0-7"])
     parser.add_argument("--command", default=None,
                         help="command line to print in the report as the way to regenerate it")
 
 
-def _grid(args) -> dict:
+def _grid(args, n_cells=None, seeds=None) -> dict:
     from ..sweep import parse_seeds
 
-    return {"p0": list(args.p0), "seed": parse_seeds(args.seeds), "n_cells": args.n_cells,
+    return {"p0": list(args.p0), "seed": parse_seeds(seeds or args.seeds),
+            "n_cells": n_cells or args.n_cells,
             "gamma_max": args.gamma_max, "dgamma": args.dgamma, "f_tol": args.f_tol,
             "modulus_every": args.modulus_every, "positions_every": args.positions_every}
 
 
-def _select(runs, args):
-    """The runs of RUN_DIR that belong to this grid (other runs in the folder are ignored)."""
+def _select(runs, steps, grid):
+    """The finished runs of RUN_DIR in ``grid`` (others ignored), minus the excluded ones.
+
+    A run whose gamma = 0 minimisation hit the iteration cap starts from a non-equilibrium
+    state (its G0 is meaningless): it is excluded from every summary and listed.
+    """
     from ..sweep import expand_grid, run_id
 
-    want = {run_id(p) for p in expand_grid(_grid(args))}
-    return runs[runs["run_id"].isin(want)]
+    want = {run_id(p) for p in expand_grid(grid)}
+    runs = runs[runs["run_id"].isin(want)]
+    bad = runs[~runs["init_converged"].astype(bool)] if "init_converged" in runs else runs[:0]
+    runs = runs[~runs["run_id"].isin(set(bad["run_id"]))]
+    return runs, steps[steps["run_id"].isin(set(runs["run_id"]))], bad
+
+
+def _finite_size_row(n_cells, numbers) -> dict:
+    it = numbers.get("inference", {}).get("sigma_xy", {})
+    tau, tau1 = numbers.get("tau") or {}, numbers.get("tau_xmin1") or {}
+    return {"n_cells": n_cells, "n_runs": numbers["n_runs"],
+            "seeds_per_p0": max(numbers["runs_per_p0"].values()),
+            "p0_star": numbers["p0_star"], "p0_yield_vanishes": numbers["p0_yield_vanishes"],
+            "coexistence_p0": numbers.get("coexistence_p0", []),
+            "tau": tau.get("tau"), "tau_interval": tau.get("interval"),
+            "tau_xmin": tau.get("x_min"), "size_cutoff": tau.get("cutoff"),
+            "tau_xmin1": tau1.get("tau"), "k": numbers.get("sgr", {}).get("k"),
+            "l_star": it.get("l_star_mean_curve"), "r_c_max": it.get("r_c_max_mean_curve"),
+            "omega_star": it.get("omega_star_mean_curve")}
 
 
 def analyse(run_dir, runs, steps, *, gamma_ss=1.0, inference_p0_max=3.85) -> dict:
@@ -418,6 +443,24 @@ def report(res: dict, params: dict, command: str, paper_command: str) -> str:
               f"| omega* maximising R_sigma,F(omega) | {P['omega_star']:.0f} deg | "
               f"{_fmt(it.get('omega_star_mean_curve'), '{:.0f}')} deg (tension), "
               f"{_fmt(ie.get('omega_star_mean_curve'), '{:.0f}')} deg (energy) | |", ""]
+    fs = n.get("finite_size", [])
+    if len(fs) > 1:
+        lines += ["## Finite-size trend", "",
+                  "The same protocol at other N (fewer seeds), to see which way the numbers move"
+                  " toward the paper's N = 400:", "",
+                  "| N | runs (max per p0) | p0* | sigma_yield vanishes | coexistence p0 |"
+                  " tau (KS x_min) | size cutoff | tau (x_min = 1) | k | l* | R | omega* |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in sorted(fs, key=lambda r: r["n_cells"]):
+            lines.append(
+                f"| {r['n_cells']} | {r['n_runs']} ({r['seeds_per_p0']}) | "
+                f"{_fmt(r['p0_star'], '{:.3f}')} | {_fmt(r['p0_yield_vanishes'], '{:.3f}')} | "
+                f"{', '.join(f'{v:.2f}' for v in r['coexistence_p0']) or 'none'} | "
+                f"{_fmt(r['tau'], '{:.2f}')} | {_fmt(r['size_cutoff'], '{:.0f}')} | "
+                f"{_fmt(r['tau_xmin1'], '{:.2f}')} | {_fmt(r['k'])} | "
+                f"{_fmt(r['l_star'], '{:.2f}')} | {_fmt(r['r_c_max'], '{:.2f}')} | "
+                f"{_fmt(r['omega_star'], '{:.0f}')} |")
+        lines += [""]
     lines += _discussion(n, params)
     # per-p0 table
     y, su, chi = s["yield"], s["start_up"], s["chi"]
@@ -560,29 +603,37 @@ def run(args: argparse.Namespace) -> int:
     from ..sweep import load_sweep, run_sweep
 
     grid = _grid(args)
+    others = [_grid(args, n, args.compare_seeds) for n in args.compare_n_cells
+              if n != args.n_cells]
     if not args.report_only:
-        table = run_sweep(grid, args.run_dir, backend="serial" if args.serial else "dask",
-                          scheduler=args.scheduler, n_workers=args.workers, progress=True)
-        n_err = int((table["status"] == "error").sum())
-        if n_err:
-            print(f"{n_err} runs failed (see error.json in {args.run_dir}); reporting the rest",
-                  file=sys.stderr)
-    runs, steps = load_sweep(args.run_dir)
-    if runs.empty:
+        for g in [grid, *others]:
+            table = run_sweep(g, args.run_dir, backend="serial" if args.serial else "dask",
+                              scheduler=args.scheduler, n_workers=args.workers, progress=True)
+            n_err = int((table["status"] == "error").sum())
+            if n_err:
+                print(f"{n_err} runs failed (see error.json in {args.run_dir}); reporting the "
+                      "rest", file=sys.stderr)
+    runs_all, steps_all = load_sweep(args.run_dir)
+    if runs_all.empty:
         raise ValueError(f"{args.run_dir}: no finished runs")
-    runs = _select(runs, args)
+    runs, steps, bad = _select(runs_all, steps_all, grid)
     if runs.empty:
         raise ValueError(f"{args.run_dir}: no finished run of this grid")
-    # a run whose gamma = 0 minimisation hit the iteration cap starts from a non-equilibrium
-    # state (its G0 is meaningless): it is excluded from every summary and listed
-    bad = runs[~runs["init_converged"].astype(bool)] if "init_converged" in runs else runs[:0]
-    runs = runs[~runs["run_id"].isin(set(bad["run_id"]))]
-    steps = steps[steps["run_id"].isin(set(runs["run_id"]))]
     res = analyse(args.run_dir, runs, steps, gamma_ss=args.gamma_ss,
                   inference_p0_max=args.inference_p0_max)
-    res["numbers"]["excluded_runs"] = [
-        {"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
-        for _, r in bad.iterrows()]
+    excluded = [{"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
+                for _, r in bad.iterrows()]
+    fs = [_finite_size_row(args.n_cells, res["numbers"])]
+    for g in others:
+        r2, s2, b2 = _select(runs_all, steps_all, g)
+        excluded += [{"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
+                     for _, r in b2.iterrows()]
+        if len(r2) and r2["p0"].nunique() >= 2:
+            n2 = analyse(args.run_dir, r2, s2, gamma_ss=args.gamma_ss,
+                         inference_p0_max=args.inference_p0_max)["numbers"]
+            fs.append(_finite_size_row(g["n_cells"], n2))
+    res["numbers"]["excluded_runs"] = excluded
+    res["numbers"]["finite_size"] = fs
     docs = Path(args.docs)
     figures(res, docs)
     params = {**grid, "seeds": " ".join(args.seeds), "gamma_ss": args.gamma_ss}
