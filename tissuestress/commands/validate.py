@@ -535,19 +535,24 @@ def _discussion(n: dict, params: dict) -> list[str]:
     if coex:
         out.append(
             f"- **Coexistence** (0 < rho_solid < 1) at p0 = {', '.join(f'{v:.2f}' for v in coex)}"
-            " against 3.81 - 4.0 in the paper. rho_solid is sampled every "
-            f"{params['modulus_every']} strain steps over a steady window of only "
-            f"{params['gamma_max'] - params['gamma_ss']:.1f}; at p0 just above p0\\* a small, "
-            "short-sheared tissue may not yet have visited its fluid states. Which of N, strain "
-            "or sampling moves the onset is not decided by this run; the paper-scale command "
-            "above decides it.")
+            " against 3.81 - 4.0 in the paper"
+            + (" (the same range on our 0.05 grid, with rho_solid = 1 below it)."
+               if min(coex) <= P["p0_star"] + 0.05 else
+               f". rho_solid is sampled every {params['modulus_every']} strain steps over a "
+               f"steady window of only {params['gamma_max'] - params['gamma_ss']:.1f}; at p0 "
+               "just above p0\\* a small, short-sheared tissue may not yet have visited its "
+               "fluid states. Which of N, strain or sampling moves the onset is not decided by "
+               "this run; the paper-scale command above decides it."))
     sg = n.get("sgr", {})
     if "k" in sg:
         out.append(
             f"- **k** = {sg['k']:.3g} against {P['k']}: not comparable number for number. The "
             "paper writes chi = x/x0 *proportional to* <dE>/<E> without the constant, so we fit "
-            f"that constant (c = {sg['c']:.3g}) together with k, and the model's sigma_0 = "
-            "sqrt(k chi x0) S(chi) makes k and c trade off. What is reproduced is the shape: "
+            f"that constant (c = {sg['c']:.3g}) together with k: c is set mainly by where chi "
+            "reaches 1 (sigma_0 = 0, so sigma_yield vanishes), k by the amplitude "
+            "(sigma_0 = sqrt(k chi x0) S(chi)). With a different chi scale or a different "
+            "<dE> (per event or per cell) the fitted k changes, and the paper's chi(p0) is not "
+            "published, so its k cannot be re-derived. What is reproduced is the shape: "
             "sigma_yield(p0) = rho_solid sigma_0(chi(p0)) with p0-independent k follows the "
             "measured curve, including its vanishing where chi reaches 1 and rho_solid -> 0. "
             "Our <dE> is the total energy released by a stress drop with at least one T1, "
@@ -565,7 +570,8 @@ def _discussion(n: dict, params: dict) -> list[str]:
             "x_min; the paper's 1.36 is the better-sampled number."
             + (f" With x_min = 1 the fit gives {n['tau_xmin1']['tau']:.2f} "
                f"[{n['tau_xmin1']['interval'][0]:.2f}, {n['tau_xmin1']['interval'][1]:.2f}] "
-               f"(n = {n['tau_xmin1']['n']})." if n.get("tau_xmin1") else ""))
+               f"(n = {n['tau_xmin1']['n']})."
+               if n.get("tau_xmin1") and tau["x_min"] != 1 else ""))
     it = n.get("inference", {}).get("sigma_xy", {})
     if it:
         out.append(
