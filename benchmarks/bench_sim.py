@@ -167,7 +167,7 @@ def bench_fire(
             s = runs[pred].steps.iloc[1:]
             rows.append(
                 dict(
-                    p0=p0, algorithm="fire2 (default)", dt0="default", predictor=pred,
+                    p0=p0, algorithm="fire2 (default)", dt0=sim.fire.DT0, predictor=pred,
                     steps=len(s), mean_iter=float(s.n_iter.mean()),
                     median_iter=float(s.n_iter.median()), max_iter=int(s.n_iter.max()),
                     all_converged=bool(s.converged.all()), cpu_s_per_step=cpu / len(s),
@@ -183,15 +183,17 @@ def bench_fire(
 
 
 def bench_full(n, gamma, p0=3.7, dt0=None, algorithm="fire2"):
+    from tissuestress.sim.fire import DT0
+
     st0 = sim.random_state(n, seed=0, p0=p0)
-    kw = {} if dt0 is None else {"dt0": dt0}
+    kw = {"dt0": DT0 if dt0 is None else dt0}
     t = _timer()
     res = sim.shear(st0, p0, gamma, dgamma=2e-3, algorithm=algorithm, **kw)
     cpu, wall = _since(t)
     s = res.steps.iloc[1:]
     return dict(
         n=n, p0=p0, gamma_max=gamma, steps=len(s), algorithm=algorithm,
-        dt0=kw.get("dt0", "default"), cpu_s=cpu, wall_s=wall,
+        dt0=kw["dt0"], cpu_s=cpu, wall_s=wall,
         mean_iter=float(s.n_iter.mean()), all_converged=bool(s.converged.all()),
         n_not_converged=int((~s.converged).sum()), n_t1=int(s.n_t1.sum()),
         mean_sigma_xy_gamma_ge_1=float(s.sigma_xy[s.gamma >= 1].mean()) if gamma > 1 else None,

@@ -36,7 +36,7 @@ from .state import State
 __all__ = ["MinimizeInfo", "minimize", "DT0"]
 
 #: default initial FIRE time step (unit masses, model units); chosen by benchmarks/bench_sim.py
-DT0 = 0.03
+DT0 = 0.02
 
 # status codes of the kernel
 _CONVERGED, _MAX_ITER, _RETRIANGULATE = 0, 1, 2
