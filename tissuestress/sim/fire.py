@@ -36,6 +36,7 @@ from .state import State
 __all__ = ["MinimizeInfo", "minimize", "DT0"]
 
 #: default initial FIRE time step (unit masses, model units); chosen by benchmarks/bench_sim.py
+#: (0.03 is ~10 % faster in most runs but was 2.4x slower in one; see docs/simulator_speed.md)
 DT0 = 0.02
 
 # status codes of the kernel
@@ -214,8 +215,8 @@ def minimize(
     criterion : {"max", "mean"}
         max_i |F_i| (paper's Methods) or mean_i |F_i| (paper's published code).
     algorithm : {"fire2", "fire"}
-        FIRE 2.0 (Guenole 2020; the default, ~5-15 % fewer iterations per strain step in
-        benchmarks/bench_sim.py) or FIRE (Bitzek 2006).
+        FIRE 2.0 (Guenole 2020; the default, 4-13 % fewer iterations per strain step than
+        FIRE in benchmarks/bench_sim.py, docs/simulator_speed.md) or FIRE (Bitzek 2006).
     dt0 : float
         Initial time step (unit masses); dt_max defaults to 10 dt0.
     record_t1 : bool
