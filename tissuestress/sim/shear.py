@@ -41,7 +41,7 @@ T1_COLUMNS = [
 # ------------------------------------------------------------------ edge tables
 
 
-def edges(states, p0=None, frame: int | None = None, kappa_a: float = 0.0) -> pd.DataFrame:
+def edges(states, p0=None, frame: int | None = None) -> pd.DataFrame:
     """Edge table of exact Voronoi geometry, with the columns of docs/data_model.md.
 
     Parameters
@@ -53,8 +53,6 @@ def edges(states, p0=None, frame: int | None = None, kappa_a: float = 0.0) -> pd
         2[(p_i - p0) + (p_j - p0)]); NaN when not given.
     frame : int, optional
         Frame index of the first state (default 0).
-    kappa_a : float
-        Unused by the geometry; accepted for symmetry with the other functions.
 
     Returns
     -------
