@@ -133,9 +133,7 @@ def bench_noise(n):
     )
 
 
-def bench_fire(
-    n, n_steps, p0s=(3.7, 3.85), dt0s=(0.01, 0.02, 0.03, 0.04), algs=("fire", "fire2")
-):
+def bench_fire(n, n_steps, p0s=(3.7, 3.85), dt0s=(0.01, 0.02, 0.03, 0.04), algs=("fire", "fire2")):
     rows = []
     for p0 in p0s:
         st0 = sim.random_state(n, seed=0, p0=p0)
@@ -147,11 +145,18 @@ def bench_fire(
                 s = res.steps.iloc[1:]
                 rows.append(
                     dict(
-                        p0=p0, algorithm=alg, dt0=dt0, steps=len(s),
-                        mean_iter=float(s.n_iter.mean()), median_iter=float(s.n_iter.median()),
-                        max_iter=int(s.n_iter.max()), all_converged=bool(s.converged.all()),
-                        cpu_s_per_step=cpu / len(s), wall_s_per_step=wall / len(s),
-                        n_t1=int(s.n_t1.sum()), retri_per_step=float(s.n_retriangulations.mean()),
+                        p0=p0,
+                        algorithm=alg,
+                        dt0=dt0,
+                        steps=len(s),
+                        mean_iter=float(s.n_iter.mean()),
+                        median_iter=float(s.n_iter.median()),
+                        max_iter=int(s.n_iter.max()),
+                        all_converged=bool(s.converged.all()),
+                        cpu_s_per_step=cpu / len(s),
+                        wall_s_per_step=wall / len(s),
+                        n_t1=int(s.n_t1.sum()),
+                        retri_per_step=float(s.n_retriangulations.mean()),
                     )  # fmt: skip
                 )
                 r = rows[-1]
@@ -167,11 +172,18 @@ def bench_fire(
             s = runs[pred].steps.iloc[1:]
             rows.append(
                 dict(
-                    p0=p0, algorithm="fire2 (default)", dt0=sim.fire.DT0, predictor=pred,
-                    steps=len(s), mean_iter=float(s.n_iter.mean()),
-                    median_iter=float(s.n_iter.median()), max_iter=int(s.n_iter.max()),
-                    all_converged=bool(s.converged.all()), cpu_s_per_step=cpu / len(s),
-                    wall_s_per_step=wall / len(s), n_t1=int(s.n_t1.sum()),
+                    p0=p0,
+                    algorithm="fire2 (default)",
+                    dt0=sim.fire.DT0,
+                    predictor=pred,
+                    steps=len(s),
+                    mean_iter=float(s.n_iter.mean()),
+                    median_iter=float(s.n_iter.median()),
+                    max_iter=int(s.n_iter.max()),
+                    all_converged=bool(s.converged.all()),
+                    cpu_s_per_step=cpu / len(s),
+                    wall_s_per_step=wall / len(s),
+                    n_t1=int(s.n_t1.sum()),
                     retri_per_step=float(s.n_retriangulations.mean()),
                 )  # fmt: skip
             )
@@ -222,6 +234,7 @@ def bench_grid(n, gamma, p0, f_tols=(1e-8, 1e-10, 1e-12, 1e-14), dgammas=(1e-2, 
         return res.steps.sigma_xy.to_numpy()[idx], res.steps.sigma_e_xy.to_numpy()[idx]
 
     ref_t, ref_e = on_grid(ref_res)
+
     def window_mean(res):
         # strain average (trapezoid), comparable between step sizes
         s = res.steps
@@ -241,15 +254,20 @@ def bench_grid(n, gamma, p0, f_tols=(1e-8, 1e-10, 1e-12, 1e-14), dgammas=(1e-2, 
         g = float(gmod(res.final, p0)) if gmod else None
         rows.append(
             dict(
-                f_tol=ft, dgamma=dg, cpu_s=cpu, wall_s=wall,
+                f_tol=ft,
+                dgamma=dg,
+                cpu_s=cpu,
+                wall_s=wall,
                 mean_iter=float(res.steps.n_iter.iloc[1:].mean()),
                 all_converged=bool(res.steps.converged.all()),
                 mean_sigma=window_mean(res),
                 err_mean_sigma=window_mean(res) - ref_mean,
                 rms_sigma_on_grid=float(np.sqrt(np.mean((st_ - ref_t) ** 2))),
                 rms_sigma_e_on_grid=float(np.sqrt(np.mean((se_ - ref_e) ** 2))),
-                n_t1=int(res.steps.n_t1.sum()), t1_minus_ref=int(res.steps.n_t1.sum()) - ref_t1,
-                G_final=g, G_final_minus_ref=(g - g_ref) if gmod else None,
+                n_t1=int(res.steps.n_t1.sum()),
+                t1_minus_ref=int(res.steps.n_t1.sum()) - ref_t1,
+                G_final=g,
+                G_final_minus_ref=(g - g_ref) if gmod else None,
             )  # fmt: skip
         )
     return dict(n=n, gamma_max=gamma, p0=p0, reference=f"f_tol={min(f_tols)}, "
@@ -277,8 +295,12 @@ def bench_reference_step(n, p0=3.7):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
-    ap.add_argument("--only", nargs="*", default=None,
-                    choices=["force", "noise", "fire", "full", "grid", "reference"])
+    ap.add_argument(
+        "--only",
+        nargs="*",
+        default=None,
+        choices=["force", "noise", "fire", "full", "grid", "reference"],
+    )
     ap.add_argument("--gamma-full", type=float, default=6.0)
     ap.add_argument("--grid-n", type=int, default=100)
     ap.add_argument("--grid-gamma", type=float, default=1.0)

@@ -23,24 +23,52 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gamma-max", type=float, default=1.0, help="strain to apply (1)")
     parser.add_argument("--dgamma", type=float, default=2e-3, help="strain step (2e-3)")
     parser.add_argument("--seed", type=int, default=0, help="random initial state seed (0)")
-    parser.add_argument("--f-tol", type=float, default=1e-12,
-                        help="FIRE stops when the residual force is below this (1e-12)")
-    parser.add_argument("--criterion", choices=("max", "mean"), default="max",
-                        help="residual: max |F_i| (default) or mean |F_i| (paper's code)")
-    parser.add_argument("--algorithm", choices=("fire2", "fire"), default="fire2",
-                        help="FIRE 2.0 (default) or FIRE (Bitzek 2006)")
-    parser.add_argument("--max-iter", type=int, default=100_000,
-                        help="FIRE iteration cap per step (100000)")
-    parser.add_argument("--modulus-every", type=int, default=None, metavar="K",
-                        help="Born-Huang shear modulus G every K steps")
-    parser.add_argument("--intra-t1", action="store_true",
-                        help="also record T1s inside each minimisation (iteration index)")
-    parser.add_argument("--save-positions", action="store_true",
-                        help="write positions.npy (T, N, 2)")
-    parser.add_argument("--render", type=float, default=None, metavar="PX",
-                        help="write movie.tif, a labelled movie with PX pixels per cell")
-    parser.add_argument("--render-every", type=int, default=1, metavar="K",
-                        help="render every K-th step (1)")
+    parser.add_argument(
+        "--f-tol",
+        type=float,
+        default=1e-12,
+        help="FIRE stops when the residual force is below this (1e-12)",
+    )
+    parser.add_argument(
+        "--criterion",
+        choices=("max", "mean"),
+        default="max",
+        help="residual: max |F_i| (default) or mean |F_i| (paper's code)",
+    )
+    parser.add_argument(
+        "--algorithm",
+        choices=("fire2", "fire"),
+        default="fire2",
+        help="FIRE 2.0 (default) or FIRE (Bitzek 2006)",
+    )
+    parser.add_argument(
+        "--max-iter", type=int, default=100_000, help="FIRE iteration cap per step (100000)"
+    )
+    parser.add_argument(
+        "--modulus-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="Born-Huang shear modulus G every K steps",
+    )
+    parser.add_argument(
+        "--intra-t1",
+        action="store_true",
+        help="also record T1s inside each minimisation (iteration index)",
+    )
+    parser.add_argument(
+        "--save-positions", action="store_true", help="write positions.npy (T, N, 2)"
+    )
+    parser.add_argument(
+        "--render",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="write movie.tif, a labelled movie with PX pixels per cell",
+    )
+    parser.add_argument(
+        "--render-every", type=int, default=1, metavar="K", help="render every K-th step (1)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("-o", "--output", required=True, metavar="OUTPUT",
                         help="output folder")  # fmt: skip

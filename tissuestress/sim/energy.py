@@ -197,8 +197,22 @@ def _evaluate(
         off, u, ring_ptr, ring_tri, ring_corner, p0, kappa, dvert, areas, perims, g, check, tol
     )
     ok = ok and ok_edges
-    _accumulate(tri_cells, off, u, mb, mc, ring_ptr, ring_tri, ring_corner, dvert, g, gt, frc,
-                stress, with_stress)
+    _accumulate(
+        tri_cells,
+        off,
+        u,
+        mb,
+        mc,
+        ring_ptr,
+        ring_tri,
+        ring_corner,
+        dvert,
+        g,
+        gt,
+        frc,
+        stress,
+        with_stress,
+    )
     return en, ok
 
 
