@@ -89,18 +89,23 @@ def test_square_lattice_cocircular_zero_length_edges():
     assert np.all(np.isfinite(tess.vertices))
 
 
-def test_nearly_coincident_centres_finite_or_clear_error(rng):
+@pytest.mark.parametrize("dist", [1e-9, 1e-13, 0.0])
+def test_nearly_coincident_centres_finite_or_clear_error(dist, rng):
     pos = rng.uniform(0, 6, (36, 2))
-    pos[1] = pos[0] + [1e-9, 0.0]
+    pos[1] = pos[0] + [dist, 0.0]
     st = sim.State(pos)
     try:
         tess = sim.tessellate(st)
     except ValueError as exc:
-        assert "coincid" in str(exc)
+        assert "coincide" in str(exc)
+        assert dist < 1e-10  # 1e-9 apart must still work
     else:
         assert np.all(np.isfinite(tess.areas))
         assert tess.areas.sum() == pytest.approx(st.area, rel=1e-9)
         assert (0, 1) in set(map(tuple, tess.neighbours.tolist()))
+        if dist >= 1e-9:  # scipy's own Voronoi is wrong below that (its areas stop summing up)
+            ref_a, _ = _reference_cells(st)
+            np.testing.assert_allclose(tess.areas, ref_a, atol=1e-6)
 
 
 def test_delaunay_check_and_carry_topology(rng):

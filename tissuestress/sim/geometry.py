@@ -175,8 +175,9 @@ def triangulate(state: State, margin: float | None = None) -> Topology:
     Raises
     ------
     ValueError
-        If qhull drops centres (coincident or nearly coincident cells) or the triangulation is
-        not a valid torus triangulation.
+        If qhull drops centres (coincident or nearly coincident cells), the triangulation is
+        not a valid torus triangulation, or it is not Delaunay for the exact centres (centres
+        closer than the qhull perturbation, ~1e-10 cell spacings).
     """
     from scipy.spatial import Delaunay, QhullError
 
@@ -244,7 +245,15 @@ def triangulate(state: State, margin: float | None = None) -> Topology:
         cells[flip] = cells[flip][:, [0, 2, 1]]
         shifts[flip] = shifts[flip][:, [0, 2, 1]]
         p[flip] = p[flip][:, [0, 2, 1]]
-    return _build_rings(cells, shifts, p, n)
+    topo = _build_rings(cells, shifts, p, n)
+    # qhull saw jogged points; the result must be Delaunay for the true ones (it is unless two
+    # centres are closer than the jog, ~1e-10 spacings)
+    if not delaunay_ok(state, topo):
+        raise ValueError(
+            "the triangulation is not Delaunay for the given centres: some centres nearly "
+            "coincide (closer than ~1e-10 cell spacings)"
+        )
+    return topo
 
 
 def _build_rings(cells, shifts, p, n) -> Topology:
