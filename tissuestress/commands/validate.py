@@ -97,6 +97,7 @@ def _finite_size_row(n_cells, numbers) -> dict:
     tau, tau1 = numbers.get("tau") or {}, numbers.get("tau_xmin1") or {}
     return {"n_cells": n_cells, "n_runs": numbers["n_runs"],
             "seeds_per_p0": max(numbers["runs_per_p0"].values()),
+            "cpu_minutes": numbers["seconds_total"] / 60,
             "p0_star": numbers["p0_star"], "p0_yield_vanishes": numbers["p0_yield_vanishes"],
             "coexistence_p0": numbers.get("coexistence_p0", []),
             "tau": tau.get("tau"), "tau_interval": tau.get("interval"),
@@ -448,12 +449,13 @@ def report(res: dict, params: dict, command: str, paper_command: str) -> str:
         lines += ["## Finite-size trend", "",
                   "The same protocol at other N (fewer seeds), to see which way the numbers move"
                   " toward the paper's N = 400:", "",
-                  "| N | runs (max per p0) | p0* | sigma_yield vanishes | coexistence p0 |"
+                  "| N | runs (max per p0) | CPU min | p0* | sigma_yield vanishes | coexistence p0 |"
                   " tau (KS x_min) | size cutoff | tau (x_min = 1) | k | l* | R | omega* |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sorted(fs, key=lambda r: r["n_cells"]):
             lines.append(
                 f"| {r['n_cells']} | {r['n_runs']} ({r['seeds_per_p0']}) | "
+                f"{r['cpu_minutes']:.0f} | "
                 f"{_fmt(r['p0_star'], '{:.3f}')} | {_fmt(r['p0_yield_vanishes'], '{:.3f}')} | "
                 f"{', '.join(f'{v:.2f}' for v in r['coexistence_p0']) or 'none'} | "
                 f"{_fmt(r['tau'], '{:.2f}')} | {_fmt(r['size_cutoff'], '{:.0f}')} | "
