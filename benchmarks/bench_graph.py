@@ -182,7 +182,7 @@ def speed(repeats):
     out["stage_ms"] = {
         "int32 copy": 1e3 * best_time(lambda: np.array(lab, dtype=np.int32), repeats),
         "corner test": 1e3 * best_time(lambda: K.find_corners(l32), repeats),
-        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l32, gi, gj, False), repeats),
+        "edge tracing": 1e3 * best_time(lambda: K.trace_edges(l32, gi, gj, False, 10), repeats),
         "extract (all)": 1e3 * best_time(lambda: graph.extract(lab), repeats),
     }
     g = graph.extract(lab)
@@ -421,8 +421,10 @@ not edit the tables by hand. Method: see the docstring of `tissuestress/graph.py
   outside of the image count as labels): half-integer positions, no skeleton.
 - **Edges** are crack paths (pixel sides between the same two cells) from vertex to vertex,
   followed in a numba kernel that also sums the crack midpoints' first and second moments.
-- **Refinement** (default): a total-least-squares line per edge through its crack midpoints;
-  each vertex moves to the sample-weighted least-squares intersection of its edges' lines.
+- **Refinement** (default): a total-least-squares line per edge through its crack midpoints
+  (for a curved edge, whose midpoints scatter by more than 0.4 px RMS about that line, the
+  line through the 10 cracks nearest to each end instead); each vertex moves to the
+  sample-weighted least-squares intersection of the lines its edges offer it.
   Costs ~1 ms per 1024 x 1024 frame because the sums come out of the tracing pass.
 - **Polish** (`polish=True`, off by default): the vertices are then fitted jointly so that
   each edge's crack midpoints lie as close as possible to the straight chord between its two
@@ -479,9 +481,10 @@ the repository; see its README). Interior vertices: not touching background or t
 {figure}
 
 ## Limits worth knowing
-- Refinement and polish assume straight edges. On curved junctions (the forsys movie) a
-  line through the whole boundary puts the vertex slightly off the junction, towards the
-  concave side; a move beyond `max_shift` (2 px) is rejected and the corner kept.
+- Refinement treats a curved edge by its local direction at each end (10 cracks), which is
+  noisier than a whole-edge fit. Polish assumes straight edges everywhere: on the curved
+  junctions of the forsys movie it drags vertices towards the best-fitting chords (moves of
+  up to its 1.5 px cap), so do not use `polish=True` on curved tissue.
 - A pixelated 4-fold vertex and a true edge shorter than about 0.5 px cannot be told apart
   from the pixels; with the defaults most 4-fold vertices merge (95 of 98 in the rotated
   square lattice of the tests) and the rest stay as two 3-fold vertices joined by a sub-pixel

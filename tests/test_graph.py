@@ -537,3 +537,27 @@ def test_two_cells_sharing_two_edges():
     np.testing.assert_allclose(np.sort(g.length[k]), [13.0, 13.0], atol=1e-9)
     assert (angle_error(g.angle[k], 0.0) < 1e-9).all()
     assert g.interior[k].all()
+
+
+@pytest.mark.parametrize("lines", [False, True])
+def test_curved_edges_refined_vertex_stays_at_the_junction(lines):
+    """Three cells with strongly curved (spiral) boundaries meeting at a known point: the
+    refinement uses each edge's local direction at the vertex, not a line through the arc."""
+    rr, cc = np.indices((200, 200))
+    jx, jy = 100.3, -100.6
+    r = np.hypot(cc - jx, -rr - jy)
+    theta = np.arctan2(-rr - jy, cc - jx) + 0.012 * r  # boundaries turn by ~70 deg over 100 px
+    lab = 1 + (np.floor((theta % (2 * np.pi)) / (2 * np.pi / 3))).astype(int)
+    if lines:
+        lab[one_sided_lines(lab)] = 0
+    g = graph.extract(lab)
+    inner = ~(g.vertex_border | g.vertex_background)
+    assert inner.sum() == 1 and g.vertex_degree[inner].tolist() == [3]
+    err = np.hypot(*(g.vertices[inner][0] - [jx, jy]))
+    raw = graph.extract(lab, refine=False)
+    raw_err = np.hypot(*(raw.vertices[~(raw.vertex_border | raw.vertex_background)][0]
+                         - [jx, jy]))
+    if lines:  # one-sided 1-px lines shift the boundary by half a pixel
+        assert err < 0.9 and err <= raw_err
+    else:  # whole-arc lines would intersect far away (the move would be rejected)
+        assert err < 0.18 and err < 0.75 * raw_err

@@ -102,7 +102,7 @@ def ref_trace(lab):
 
 def kernel_trace(lab):
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, _, sums, coff, mids = K.trace_edges(lab, gi, gj, True)
+    ev, ecell, nsteps, _, sums, coff, mids, _, _ = K.trace_edges(lab, gi, gj, True, 10)
     W = lab.shape[1]
     keys = gi * (W + 1) + gj
     out = []
@@ -202,19 +202,25 @@ def test_trace_edges_matches_reference(k, dtype):
 
 
 def test_trace_sums_and_midpoints_are_consistent():
-    """Per-edge moment sums equal the moments of the listed crack midpoints; each midpoint
+    """Per-edge moment sums (whole path, first and last 4 cracks) equal the moments of the
+    listed crack midpoints; each midpoint
     list is a connected unit-step path; turns are counted as direction changes."""
     lab = render_voronoi(12, 8.0, seed=3).labels.astype(np.int64)
     gi, gj, _, _ = K.find_corners(lab)
-    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj, True)
+    ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
+        lab, gi, gj, True, 4)
     assert coff[-1] == len(mids) and (np.diff(coff) == nsteps).all()
     for k in range(len(ev)):
         m = mids[coff[k]:coff[k + 1]]
         start = np.array([gj[ev[k, 0]] - 0.5, 0.5 - gi[ev[k, 0]]])
         d = m - start
-        np.testing.assert_allclose(
-            sums[k], [d[:, 0].sum(), d[:, 1].sum(), (d[:, 0] ** 2).sum(),
-                      (d[:, 0] * d[:, 1]).sum(), (d[:, 1] ** 2).sum()], atol=1e-9)
+        def moments(q):
+            return [q[:, 0].sum(), q[:, 1].sum(), (q[:, 0] ** 2).sum(),
+                    (q[:, 0] * q[:, 1]).sum(), (q[:, 1] ** 2).sum()]
+
+        np.testing.assert_allclose(sums[k], moments(d), atol=1e-9)
+        np.testing.assert_allclose(head[k], moments(d[:4]), atol=1e-9)  # window = 4
+        np.testing.assert_allclose(tail[k], moments(d[-4:]), atol=1e-9)
         # the path: first midpoint half a pixel from the start vertex, consecutive midpoints
         # 1 apart (straight) or sqrt(1/2) apart (turn)
         assert np.isclose(np.hypot(*(m[0] - start)), 0.5)

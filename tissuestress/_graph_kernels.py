@@ -352,7 +352,7 @@ def _checker_partner(tl, tr, d_in):
 
 
 @njit(cache=True)
-def trace_edges(lab, gi, gj, want_mids):
+def trace_edges(lab, gi, gj, want_mids, window):
     """Follow every cell-cell crack path from one vertex grid point to the next.
 
     Parameters
@@ -361,6 +361,8 @@ def trace_edges(lab, gi, gj, want_mids):
     gi, gj : (V,) int64, vertex grid points from :func:`find_corners` (raster order)
     want_mids : bool
         Also list every crack midpoint (``coff``, ``mids``); otherwise they come back empty.
+    window : int
+        Number of cracks at each end of a path summed separately in ``head`` / ``tail``.
 
     Returns
     -------
@@ -380,6 +382,9 @@ def trace_edges(lab, gi, gj, want_mids):
         The crack midpoints of edge k are rows ``coff[k]:coff[k + 1]`` of ``mids``.
     mids : (M, 2) float64
         Crack midpoints ``(x, y)`` in graph coordinates, in path order.
+    head, tail : (E, 5) float64
+        The same sums as ``sums`` over the first / last ``min(nsteps, window)`` cracks (the
+        local boundary direction at the start / end vertex of a curved edge).
     """
     H, W = lab.shape
     nv = gi.shape[0]
@@ -390,6 +395,11 @@ def trace_edges(lab, gi, gj, want_mids):
     nsteps = np.empty(cap, dtype=np.int64)
     nturns = np.empty(cap, dtype=np.int64)
     sums = np.empty((cap, 5), dtype=np.float64)
+    head = np.zeros((cap, 5), dtype=np.float64)
+    tail = np.zeros((cap, 5), dtype=np.float64)
+    window = max(window, 1)
+    rbx = np.empty(window, dtype=np.float64)
+    rby = np.empty(window, dtype=np.float64)
     coff = np.zeros(cap + 1, dtype=np.int64)
     mcap = 32 * nv + 64 if want_mids else 1
     mids = np.empty((mcap, 2), dtype=np.float64)
@@ -437,6 +447,14 @@ def trace_edges(lab, gi, gj, want_mids):
                 sxx += mx * mx
                 sxy += mx * my
                 syy += my * my
+                if steps < window:
+                    head[ne, 0] += mx
+                    head[ne, 1] += my
+                    head[ne, 2] += mx * mx
+                    head[ne, 3] += mx * my
+                    head[ne, 4] += my * my
+                rbx[steps % window] = mx
+                rby[steps % window] = my
                 steps += 1
                 i += _DI[d]
                 j += _DJ[d]
@@ -463,6 +481,7 @@ def trace_edges(lab, gi, gj, want_mids):
                 d = nd
             if end < 0:
                 nmid = start_mid
+                head[ne, :] = 0.0
                 continue
             d_back = (d + 2) % 4
             done[end * 4 + d_back] = True  # do not trace it back from the other end
@@ -481,6 +500,12 @@ def trace_edges(lab, gi, gj, want_mids):
             sums[ne, 2] = sxx
             sums[ne, 3] = sxy
             sums[ne, 4] = syy
+            for t in range(min(steps, window)):
+                tail[ne, 0] += rbx[t]
+                tail[ne, 1] += rby[t]
+                tail[ne, 2] += rbx[t] * rbx[t]
+                tail[ne, 3] += rbx[t] * rby[t]
+                tail[ne, 4] += rby[t] * rby[t]
             ne += 1
             coff[ne] = nmid
             if ne == cap:  # cannot happen (each vertex has at most 4 cracks)
@@ -488,7 +513,8 @@ def trace_edges(lab, gi, gj, want_mids):
         if ne == cap:
             break
     return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), nturns[:ne].copy(), \
-        sums[:ne].copy(), coff[:ne + 1].copy(), mids[:nmid].copy()
+        sums[:ne].copy(), coff[:ne + 1].copy(), mids[:nmid].copy(), head[:ne].copy(), \
+        tail[:ne].copy()
 
 
 # ----------------------------------------------------------------------------- polishing

@@ -32,9 +32,12 @@ Method
    label's diagonal connected. Closed boundaries without a vertex (a cell enclosed by one
    other cell) are not edges.
 4. **Refinement (optional, default on).** A total-least-squares line is fitted to the crack
-   midpoints of every edge (the boundary samples between its two cells); each vertex moves to
-   the point minimising the sample-weighted squared distances to the lines of its incident
-   edges (at least two lines with at least three samples each; a weak pull to the corner
+   midpoints of every edge (the boundary samples between its two cells). If the samples
+   scatter about it by no more than a digitised straight line does (RMS <= 0.4 px) the edge
+   is straight and offers that line to both its vertices; otherwise (a curved junction) it
+   offers each vertex the line through its 10 cracks nearest to that vertex (the local
+   tangent). Each vertex moves to the point minimising the sample-weighted squared distances
+   to the lines offered by its incident edges (at least two lines with at least three samples each; a weak pull to the corner
    position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected;
    vertices on the image border stay on it).
    The sums for the fits are gathered while tracing, so refinement costs almost nothing.
@@ -294,19 +297,22 @@ def extract(
         return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
                             n_line, n_bg)
     want_mids = bool(refine and polish)
-    ev, ecell, nsteps, nturns, sums, coff, mids = K.trace_edges(lab, gi, gj, want_mids)
+    ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
+        lab, gi, gj, want_mids, _END_WINDOW)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
+    lines = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]]) if refine else None
 
     keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
-    ev, ecell, nsteps, nturns, sums = ev[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep]
+    ev, ecell, nsteps, nturns = ev[keep], ecell[keep], nsteps[keep], nturns[keep]
+    if refine:
+        lines = tuple(x[keep] for x in lines)
     eidx = np.flatnonzero(keep)  # rows of the traced edges (for their crack midpoints)
-    ref = raw[ev[:, 0]]  # origin of the sums of each edge
 
     # --- refine, then merge vertices joined by very short edges, then refine the merged ones
     if merge_distance is None:
         merge_distance = 0.5 if refine else 1.0
     on_border = (flags & 1) > 0  # corners on the image border stay there
-    pos1 = _refine(raw, ev, nsteps, sums, ref, max_shift, on_border) if refine else raw
+    pos1 = _refine(raw, ev, lines, max_shift, on_border) if refine else raw
     d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
     short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
     nv_raw = raw.shape[0]
@@ -323,12 +329,12 @@ def extract(
     vg = np.bincount(comp, (flags & 2).astype(float), nc) > 0
     e = comp[ev]
     keep = e[:, 0] != e[:, 1]
-    e, ecell, nsteps, nturns, sums, ref = (
-        e[keep], ecell[keep], nsteps[keep], nturns[keep], sums[keep], ref[keep]
-    )
+    e, ecell, nsteps, nturns = e[keep], ecell[keep], nsteps[keep], nturns[keep]
     eidx = eidx[keep]
+    if refine:
+        lines = tuple(x[keep] for x in lines)
     if refine and nc < nv_raw:
-        pos = _refine(pos, e, nsteps, sums, ref, max_shift, vb)
+        pos = _refine(pos, e, lines, max_shift, vb)
     # drop vertices without any cell-cell edge and renumber
     used = np.zeros(nc, dtype=bool)
     used[e.ravel()] = True
@@ -384,42 +390,76 @@ def _polish(pos, e, eidx, coff, mids, max_shift, fixed, sweeps=3):
     return out
 
 
-def _edge_lines(nsteps, sums, ref, min_samples=3):
-    """Total-least-squares line of each edge's crack midpoints.
+#: Cracks at each end of an edge used for the local boundary direction of a curved edge.
+_END_WINDOW = 10
+#: An edge whose crack midpoints scatter about their least-squares line by more than this
+#: (RMS, px) is treated as curved: each vertex then uses the local line of its end of the edge.
+#: A digitised straight line scatters by at most ~0.3 px.
+_STRAIGHT_RMS = 0.4
 
-    Returns unit normals (E, 2), offsets c (E,) with ``n . p = c`` on the line, and a validity
-    mask (at least ``min_samples`` samples).
-    """
-    n = nsteps.astype(np.float64)
-    mx = sums[:, 0] / n
-    my = sums[:, 1] / n
-    cxx = sums[:, 2] / n - mx * mx
-    cxy = sums[:, 3] / n - mx * my
-    cyy = sums[:, 4] / n - my * my
+
+def _tls(s, n, ref):
+    """Total-least-squares line of sums ``s`` (E, 5) of ``n`` points relative to ``ref``.
+
+    Returns unit normals (E, 2), offsets (E,) with ``normal . p = offset`` on the line, and
+    the mean squared distance of the points to the line (the minor eigenvalue)."""
+    n = np.maximum(n, 1).astype(np.float64)
+    mx = s[:, 0] / n
+    my = s[:, 1] / n
+    cxx = s[:, 2] / n - mx * mx
+    cxy = s[:, 3] / n - mx * my
+    cyy = s[:, 4] / n - my * my
     theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the major axis
     normal = np.column_stack([-np.sin(theta), np.cos(theta)])
-    cx = ref[:, 0] + mx
-    cy = ref[:, 1] + my
-    offset = normal[:, 0] * cx + normal[:, 1] * cy
-    ok = nsteps >= min_samples
-    return normal, offset, ok
+    offset = normal[:, 0] * (ref[:, 0] + mx) + normal[:, 1] * (ref[:, 1] + my)
+    lam = 0.5 * (cxx + cyy) - np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
+    return normal, offset, np.maximum(lam, 0.0)
 
 
-def _refine(pos, e, nsteps, sums, ref, max_shift, fixed, reg=0.1):
+def _edge_lines(nsteps, sums, head, tail, ref, min_samples=3):
+    """The boundary line each edge offers to its start and to its end vertex.
+
+    A straight edge (RMS scatter of its crack midpoints about their least-squares line at most
+    ``_STRAIGHT_RMS``) offers its whole-edge line to both ends, weighted by its number of
+    samples; a curved edge offers, at each end, the line through its ``_END_WINDOW`` cracks
+    nearest to that end (the local tangent). Lines from fewer than ``min_samples`` cracks get
+    weight 0.
+
+    Returns
+    -------
+    (normal0, offset0, weight0, normal1, offset1, weight1) for the start / end vertex.
+    """
+    n_all, c_all, lam = _tls(sums, nsteps, ref)
+    k = np.minimum(nsteps, _END_WINDOW)
+    n_h, c_h, _ = _tls(head, k, ref)
+    n_t, c_t, _ = _tls(tail, k, ref)
+    straight = lam <= _STRAIGHT_RMS**2
+    w_all = nsteps * (nsteps >= min_samples)
+    w_end = k * (k >= min_samples)
+    n0 = np.where(straight[:, None], n_all, n_h)
+    c0 = np.where(straight, c_all, c_h)
+    n1 = np.where(straight[:, None], n_all, n_t)
+    c1 = np.where(straight, c_all, c_t)
+    w = np.where(straight, w_all, w_end).astype(np.float64)
+    return n0, c0, w, n1, c1, w
+
+
+def _refine(pos, e, lines, max_shift, fixed, reg=0.1):
     """Least-squares intersection of the incident edge lines at every vertex.
 
-    Minimises ``sum_k w_k (n_k . p - c_k)^2 + reg |p - p_corner|^2`` with ``w_k`` the number of
-    boundary samples of edge k (the variance of a fitted line's position at its end falls like
-    1 / samples).
+    Minimises ``sum_k w_k (n_k . p - c_k)^2 + reg |p - p_corner|^2`` over the lines that the
+    incident edges offer to this vertex (see :func:`_edge_lines`), ``w_k`` their numbers of
+    boundary samples (the variance of a fitted line's position at its end falls like
+    1 / samples). Vertices with fewer than two lines, ``fixed`` ones (on the image border) and
+    moves longer than ``max_shift`` keep their position.
     """
-    normal, offset, ok = _edge_lines(nsteps, sums, ref)
-    w = nsteps.astype(np.float64) * ok
+    n0, c0, w0, n1, c1, w1 = lines
     nv = pos.shape[0]
     a = np.concatenate([e[:, 0], e[:, 1]])
-    ww = np.concatenate([w, w])
-    nx = np.concatenate([normal[:, 0], normal[:, 0]])
-    ny = np.concatenate([normal[:, 1], normal[:, 1]])
-    c = np.concatenate([offset, offset])
+    ww = np.concatenate([w0, w1])
+    nx = np.concatenate([n0[:, 0], n1[:, 0]])
+    ny = np.concatenate([n0[:, 1], n1[:, 1]])
+    c = np.concatenate([c0, c1])
     axx = np.bincount(a, ww * nx * nx, nv) + reg
     axy = np.bincount(a, ww * nx * ny, nv)
     ayy = np.bincount(a, ww * ny * ny, nv) + reg
