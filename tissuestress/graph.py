@@ -260,8 +260,9 @@ def extract(
     polish : bool
         After refinement, fit the vertices jointly so that every edge's boundary samples lie
         as close as possible to the straight chord between its two vertices (a few
-        Gauss-Seidel sweeps of Gauss-Newton steps). About 5 % smaller length errors and a
-        closer C(l) on Voronoi tessellations for roughly 30-40 % more time; off by default.
+        Gauss-Seidel sweeps of Gauss-Newton steps). About 3 % smaller length errors and a
+        closer C(l) on Voronoi tessellations for roughly 50 % more time; off by default.
+        It assumes straight edges: on curved junctions it moves vertices off them.
 
     Returns
     -------
