@@ -422,7 +422,7 @@ not edit the tables by hand. Method: see the docstring of `tissuestress/graph.py
 - **Edges** are crack paths (pixel sides between the same two cells) from vertex to vertex,
   followed in a numba kernel that also sums the crack midpoints' first and second moments.
 - **Refinement** (default): a total-least-squares line per edge through its crack midpoints
-  (for a curved edge, whose midpoints scatter by more than 0.4 px RMS about that line, the
+  (for a curved edge, whose line passes more than 1 px from one of its end corners, the
   line through the 10 cracks nearest to each end instead); each vertex moves to the
   sample-weighted least-squares intersection of the lines its edges offer it.
   Costs ~1 ms per 1024 x 1024 frame because the sums come out of the tracing pass.

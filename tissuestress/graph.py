@@ -32,9 +32,9 @@ Method
    label's diagonal connected. Closed boundaries without a vertex (a cell enclosed by one
    other cell) are not edges.
 4. **Refinement (optional, default on).** A total-least-squares line is fitted to the crack
-   midpoints of every edge (the boundary samples between its two cells). If the samples
-   scatter about it by no more than a digitised straight line does (RMS <= 0.4 px) the edge
-   is straight and offers that line to both its vertices; otherwise (a curved junction) it
+   midpoints of every edge (the boundary samples between its two cells). If that line passes
+   within 1 px of both end corners the edge is straight and offers the line to both its
+   vertices; otherwise (a curved junction, whose ends lie about 2/3 of its sagitta off) it
    offers each vertex the line through its 10 cracks nearest to that vertex (the local
    tangent). Each vertex moves to the point minimising the sample-weighted squared distances
    to the lines offered by its incident edges (at least two lines with at least three samples each; a weak pull to the corner
@@ -301,7 +301,8 @@ def extract(
     ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
         lab, gi, gj, want_mids, _END_WINDOW)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
-    lines = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]]) if refine else None
+    lines = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]]) \
+        if refine else None
 
     keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
     ev, ecell, nsteps, nturns = ev[keep], ecell[keep], nsteps[keep], nturns[keep]
@@ -393,10 +394,11 @@ def _polish(pos, e, eidx, coff, mids, max_shift, fixed, sweeps=3):
 
 #: Cracks at each end of an edge used for the local boundary direction of a curved edge.
 _END_WINDOW = 10
-#: An edge whose crack midpoints scatter about their least-squares line by more than this
-#: (RMS, px) is treated as curved: each vertex then uses the local line of its end of the edge.
-#: A digitised straight line scatters by at most ~0.3 px.
-_STRAIGHT_RMS = 0.4
+#: An edge is treated as curved when its least-squares line passes further than this (px) from
+#: one of its two end corners: a straight digitised edge, even a ragged one from a filled
+#: boundary line, keeps its ends within about 0.7 px of its line; an arc of sagitta s puts
+#: them about 2 s / 3 away.
+_STRAIGHT_END = 1.0
 
 
 def _tls(s, n, ref):
@@ -417,24 +419,26 @@ def _tls(s, n, ref):
     return normal, offset, np.maximum(lam, 0.0)
 
 
-def _edge_lines(nsteps, sums, head, tail, ref, min_samples=3):
+def _edge_lines(nsteps, sums, head, tail, ref, end, min_samples=3):
     """The boundary line each edge offers to its start and to its end vertex.
 
-    A straight edge (RMS scatter of its crack midpoints about their least-squares line at most
-    ``_STRAIGHT_RMS``) offers its whole-edge line to both ends, weighted by its number of
-    samples; a curved edge offers, at each end, the line through its ``_END_WINDOW`` cracks
-    nearest to that end (the local tangent). Lines from fewer than ``min_samples`` cracks get
-    weight 0.
+    A straight edge (its least-squares line passes within ``_STRAIGHT_END`` of both end
+    corners ``ref`` and ``end``) offers its whole-edge line to both ends, weighted by its
+    number of samples; a curved edge offers, at each end, the line through its
+    ``_END_WINDOW`` cracks nearest to that end (the local tangent). Lines from fewer than
+    ``min_samples`` cracks get weight 0.
 
     Returns
     -------
     (normal0, offset0, weight0, normal1, offset1, weight1) for the start / end vertex.
     """
-    n_all, c_all, lam = _tls(sums, nsteps, ref)
+    n_all, c_all, _ = _tls(sums, nsteps, ref)
     k = np.minimum(nsteps, _END_WINDOW)
     n_h, c_h, _ = _tls(head, k, ref)
     n_t, c_t, _ = _tls(tail, k, ref)
-    straight = lam <= _STRAIGHT_RMS**2
+    d0 = np.abs(np.sum(n_all * ref, axis=1) - c_all)
+    d1 = np.abs(np.sum(n_all * end, axis=1) - c_all)
+    straight = (d0 <= _STRAIGHT_END) & (d1 <= _STRAIGHT_END)
     w_all = nsteps * (nsteps >= min_samples)
     w_end = k * (k >= min_samples)
     n0 = np.where(straight[:, None], n_all, n_h)
