@@ -594,6 +594,22 @@ def _discussion(n: dict, params: dict) -> list[str]:
             f" per-run median R = {iss['r_c_max_runs_median']:.2f}, omega\\* = "
             f"{iss['omega_star_mean_curve']:.0f} deg: C(l) follows the steady-state loading and "
             "unloading too, not only the start-up rise.")
+    fs = sorted(n.get("finite_size", []), key=lambda r: r["n_cells"])
+    if len(fs) > 1:
+        a, b = fs[0], fs[-1]
+
+        def arrow(key, f="{:.2f}"):
+            return f"{_fmt(a[key], f)} -> {_fmt(b[key], f)}"
+
+        out.append(
+            f"- **Finite size** (table above), N = {a['n_cells']} -> {b['n_cells']}: l\\* "
+            f"{arrow('l_star')}, R {arrow('r_c_max')}, avalanche-size cutoff "
+            f"{arrow('size_cutoff', '{:.0f}')}, tau (KS x_min) {arrow('tau')}, p0\\* "
+            f"{arrow('p0_star', '{:.3f}')}, sigma_yield vanishing at "
+            f"{arrow('p0_yield_vanishes', '{:.3f}')}. The larger N has fewer seeds "
+            f"({b['seeds_per_p0']} against {a['seeds_per_p0']} per p0), so a change smaller "
+            "than the seed-to-seed scatter is not a trend; two sizes do not make an "
+            "extrapolation to N = 400.")
     return out + [""]
 
 
