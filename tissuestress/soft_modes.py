@@ -111,7 +111,9 @@ def follow(eigenvalues, eigenvectors, n_track: int | None = None) -> pd.DataFram
     kmin = min(v.size for v in vals)
     n_track = kmin if n_track is None else int(n_track)
     if not 1 <= n_track <= kmin:
-        raise ValueError(f"n_track must be in [1, {kmin}] (fewest modes of any step), got {n_track}")
+        raise ValueError(
+            f"n_track must be in [1, {kmin}] (fewest modes of any step), got {n_track}"
+        )
     order = np.argsort(vals[0], kind="stable")[:n_track]
     unit0 = vecs[0] / np.linalg.norm(vecs[0], axis=0)
     start = unit0[:, order]
@@ -157,7 +159,9 @@ def subspace_overlap(a, b) -> float:
     a = a[:, None] if a.ndim == 1 else a
     b = b[:, None] if b.ndim == 1 else b
     if a.ndim != 2 or b.ndim != 2 or a.shape != b.shape:
-        raise ValueError(f"a and b must be (D, p) arrays of the same shape, got {a.shape}, {b.shape}")
+        raise ValueError(
+            f"a and b must be (D, p) arrays of the same shape, got {a.shape}, {b.shape}"
+        )
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise ValueError("a and b must be finite")
     qa, ra = np.linalg.qr(a)
@@ -281,6 +285,9 @@ class Approach:
         First fine step with a T1 or a stress drop (``None``: no avalanche within ``n_fine``).
     eigenvalues : (S, k_compute) float64
     eigenvectors : (S, 2N, k_compute) float64 or None (``keep_vectors=False``)
+    positions : (S, N, 2) float64
+        Cell centres of every fine state (with ``steps.gamma`` and ``box`` they rebuild it).
+    box : sim.Box
     t1 : DataFrame
         T1 events of the fine run (``sim.shear`` columns).
     params : dict
@@ -291,6 +298,8 @@ class Approach:
     onset: int | None
     eigenvalues: np.ndarray
     eigenvectors: np.ndarray | None
+    positions: np.ndarray
+    box: object
     t1: pd.DataFrame
     params: dict
 
@@ -483,6 +492,8 @@ def approach(
         onset=onset[0],
         eigenvalues=lam_arr,
         eigenvectors=np.stack(vecs) if keep_vectors else None,
+        positions=np.stack([st.positions for st in states]),
+        box=start.box,
         t1=res.t1,
         params=params,
     )
@@ -497,8 +508,9 @@ def softening(gamma, lam, gamma_onset: float, *, n_fit: int | None = None) -> di
     A saddle-node (smooth energy) gives :math:`\lambda \simeq A(\gamma_c-\gamma)^{1/2}`, which
     vanishes at the onset; a cusp-driven onset (the paper's claim for the vertex model) leaves
     :math:`\lambda` finite up to the last stable state. Fitting
-    :math:`\lambda = A(\gamma_c - \gamma)^{\beta}` with :math:`\gamma_c` fixed to ``gamma_onset``
-    tells them apart: :math:`\beta \approx 1/2` and ``ratio`` :math:`\to 0` for a saddle-node,
+    :math:`\lambda = A(\gamma_c - \gamma)^{\beta}` (log-log least squares, with
+    :math:`\gamma_c` scanned over (last stable strain, ``gamma_onset``], where a quasi-static
+    run places it) tells them apart: :math:`\beta \approx 1/2` and ``ratio`` :math:`\to 0` for a saddle-node,
     :math:`\beta \approx 0` and ``ratio`` :math:`\approx 1` for an abrupt onset.
 
     Parameters
@@ -517,6 +529,7 @@ def softening(gamma, lam, gamma_onset: float, *, n_fit: int | None = None) -> di
     dict
         ``ratio`` (:math:`\lambda_{last}/\lambda_{first}`), ``lam_first``, ``lam_last``,
         ``beta`` (fitted exponent, NaN if any :math:`\lambda \le 0`), ``prefactor`` A,
+        ``gamma_c`` (fitted critical strain),
         ``distance`` (:math:`(\gamma_c - \gamma_{last})/(\gamma_c - \gamma_{first})`, the
         strain fraction left at the last state), ``saddle_node_ratio``
         (:math:`\sqrt{\text{distance}}`: the ratio a saddle-node would give).
@@ -537,10 +550,19 @@ def softening(gamma, lam, gamma_onset: float, *, n_fit: int | None = None) -> di
         gf, yf = g[-n_fit:], y[-n_fit:]
     else:
         gf, yf = g, y
-    beta = amp = float("nan")
+    beta = amp = gfit = float("nan")
     if np.all(yf > 0):
-        x = np.log(gc - gf)
-        beta, la = np.polyfit(x, np.log(yf), 1)
+        # gamma_c is only known to lie in (gamma_last, gamma_onset]: fit it too, by scanning
+        last = g[-1]
+        best = None
+        for t in np.geomspace(1e-3, 1.0, 61):
+            gci = last + t * (gc - last)
+            fit = np.polyfit(np.log(gci - gf), np.log(yf), 1, full=True)
+            coef, res = fit[0], fit[1]
+            r = float(res[0]) if len(res) else 0.0
+            if best is None or r < best[0]:
+                best = (r, coef, gci)
+        _, (beta, la), gfit = best
         amp = float(np.exp(la))
     dist = (gc - g[-1]) / (gc - g[0])
     return {
@@ -549,6 +571,7 @@ def softening(gamma, lam, gamma_onset: float, *, n_fit: int | None = None) -> di
         "lam_last": float(y[-1]),
         "beta": float(beta),
         "prefactor": amp,
+        "gamma_c": float(gfit),
         "distance": float(dist),
         "saddle_node_ratio": float(math.sqrt(dist)),
     }
