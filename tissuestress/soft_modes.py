@@ -277,9 +277,10 @@ class Approach:
         One row per fine state, columns ``STEP_COLUMNS``: step, gamma, sigma_xy, energy, n_t1
         (lost neighbour pairs in this step), lambda_min (lowest non-trivial eigenvalue),
         n_negative (eigenvalues below ``-threshold`` among those computed), min_edge (shortest
-        Voronoi edge, model length units), t1_edge_length (length of the edge shared by the first
-        pair of cells that lose contact at onset, i.e. the edge that shrinks to zero; NaN at
-        and after the onset and without one),
+        Voronoi edge, model length units), t1_edge_length (length of the edge shared by the
+        trigger pair, the pair of cells losing contact at onset whose edge was shortest at the
+        last stable state, i.e. the edge that shrinks to zero; NaN at and after the onset and
+        without one),
         residual (max |F|), after_onset.
     onset : int or None
         First fine step with a T1 or a stress drop (``None``: no avalanche within ``n_fine``).
@@ -291,6 +292,8 @@ class Approach:
     t1 : DataFrame
         T1 events of the fine run (``sim.shear`` columns).
     params : dict
+        Arguments, plus ``gamma_start``, ``t1_lost_pair`` (the trigger pair) and
+        ``t1_gained_pair`` (the pair gaining contact in the same T1, if identified).
     """
 
     modes: pd.DataFrame
@@ -438,19 +441,24 @@ def approach(
     n_s = len(vals)
     steps = steps.iloc[:n_s].reset_index(drop=True)
 
+    from .sim import edges as sim_edges
+
+    # the trigger: of the pairs that lose contact at onset, the one whose shared edge was the
+    # shortest in the last stable state (the others are the cascade of the avalanche)
     t1_pair = lost_pair = None
     if onset[0] is not None and len(res.t1):
-        at = res.t1[res.t1["step"] == onset[0]]
-        ev = at[at["gained_i"] >= 0]
-        if len(ev):
-            t1_pair = (int(ev["gained_i"].iloc[0]), int(ev["gained_j"].iloc[0]))
-        ev = at[at["lost_i"] >= 0]
-        if len(ev):
-            lost_pair = (int(ev["lost_i"].iloc[0]), int(ev["lost_j"].iloc[0]))
+        at = res.t1[(res.t1["step"] == onset[0]) & (res.t1["lost_i"] >= 0)]
+        if len(at):
+            e_last = sim_edges(states[onset[0] - 1])
+            lens = [_edge_length(e_last, (int(r.lost_i), int(r.lost_j))) for r in at.itertuples()]
+            lens = np.where(np.isnan(lens), np.inf, lens)
+            r = at.iloc[int(np.argmin(lens))]
+            lost_pair = (int(r["lost_i"]), int(r["lost_j"]))
+            if r["gained_i"] >= 0:
+                t1_pair = (int(r["gained_i"]), int(r["gained_j"]))
     after_flag = np.zeros(n_s, dtype=bool)
     if onset[0] is not None:
         after_flag[onset[0] :] = True
-    from .sim import edges as sim_edges
 
     min_edge, t1_len = [], []
     for s, st in enumerate(states):
