@@ -6,12 +6,12 @@ dgamma / 100 up to the avalanche, following the lowest k Hessian modes
 (:func:`tissuestress.soft_modes.approach`). Writes
 
 * ``benchmarks/results/soft_modes.json`` — parameters, versions, one summary row per avalanche;
-* ``benchmarks/results/soft_modes_steps.json`` — the per-step and per-mode tables;
+* ``benchmarks/results/soft_modes_steps.json`` — the per-step and per-mode tables (thinned);
 * ``docs/soft_modes.png`` and ``docs/soft_modes.md``.
 
 Usage::
 
-    OPENBLAS_NUM_THREADS=1 python scripts/soft_modes_report.py            # N=100, 3 seeds
+    OPENBLAS_NUM_THREADS=1 python scripts/soft_modes_report.py            # N=100, 8 seeds
     OPENBLAS_NUM_THREADS=1 python scripts/soft_modes_report.py --quick    # N=64, 1 seed
 """
 
@@ -65,10 +65,14 @@ def study_one(ap, onset_row, p0, h_check):
     last = sim.State(ap.positions[on - 1], ap.box, float(st["gamma"].iloc[on - 1]))
     lam_fine_h, _ = normal_modes(last, p0, k=1, h=h_check)
     cells = list(ap.params["t1_lost_pair"] or []) + list(ap.params["t1_gained_pair"] or [])
-    w_last = (
-        float(_mode_weight(ap.eigenvectors[on - 1], cells).max()) if cells else float("nan")
-    )
+    w_last = float(_mode_weight(ap.eigenvectors[on - 1], cells).max()) if cells else float("nan")
     w_first = float(_mode_weight(ap.eigenvectors[0], cells).max()) if cells else float("nan")
+    # does the coarse protocol's affine step alone carry the trigger edge through zero length?
+    s0 = sim.State(ap.positions[0], ap.box, float(st["gamma"].iloc[0]))
+    pair = ap.params["t1_lost_pair"]
+    aff_len = float("nan")
+    if pair is not None:
+        aff_len = sm._edge_length(sim.edges(s0.sheared(float(onset_row["dgamma"]))), pair)
     ov = md[md["step"] == on]["overlap_prev"]
     ov_pre = md[(md["step"] > 0) & (md["step"] < on)]["overlap_prev"]
     row.update(
@@ -96,6 +100,9 @@ def study_one(ap, onset_row, p0, h_check):
             "t1_edge_last": float(pre["t1_edge_length"].iloc[-1]),
             "lambda_min_last_h_check": float(lam_fine_h[0]),
             "n_negative_max": int(st["n_negative"].max()),
+            "fluid_start": bool(pre["lambda_min"].iloc[0] < 1e-6),
+            "trigger_edge_after_coarse_affine_step": aff_len,
+            "coarse_affine_step_flips_trigger": bool(pair is not None and np.isnan(aff_len)),
             "t1_cell_weight_first": w_first,
             "t1_cell_weight_last": w_last,
         }
@@ -121,7 +128,7 @@ def figure(results, rows, path):
     ax[0, 0].axvline(0, color="k", lw=0.8, ls="--")
     ax[0, 0].set_xlabel(r"$(\gamma-\gamma_{onset})/\Delta\gamma_{fine}$")
     ax[0, 0].set_ylabel(r"followed eigenvalue $\lambda$ ($K_P$)")
-    ax[0, 0].set_title(f"(a) one avalanche (seed {rows[ex]['seed']}, γ≈{g_on:.4f})")
+    ax[0, 0].set_title(f"(a) p0 {rows[ex]['p0']}, seed {rows[ex]['seed']}, γ ≈ {g_on:.4f}")
     ax[0, 0].legend(fontsize=7)
     # (b) overlap with the previous step
     for _, g in ap.modes.groupby("mode"):
@@ -132,20 +139,22 @@ def figure(results, rows, path):
     ax[0, 1].set_ylabel(r"overlap $\Omega=|e(t)\cdot e(t+1)|$")
     ax[0, 1].set_title("(b) overlap with the previous fine step")
     # (c) all avalanches: lambda_min / its start against the fraction of the approach left
-    xs = np.linspace(0, 1, 200)
+    xs = np.geomspace(1e-3, 1, 200)
     for ap, _ in results:
         if ap.onset is None or ap.onset < 3:
             continue
         pre = ap.steps.iloc[: ap.onset + 1]
         g0, gc = pre["gamma"].iloc[0], pre["gamma"].iloc[-1]
-        ax[1, 0].plot((gc - pre["gamma"]) / (gc - g0), pre["lambda_min"] / pre["lambda_min"].iloc[0],
-                      ".-", ms=2, lw=0.8)  # fmt: skip
+        lam = pre["lambda_min"] / pre["lambda_min"].iloc[0]
+        line = ax[1, 0].plot((gc - pre["gamma"]) / (gc - g0), lam, ".-", ms=2, lw=0.8)
+        # the first state after onset (x = 0) drawn at the left edge
+        ax[1, 0].plot([1.2e-3], [lam.iloc[-1]], "v", color=line[0].get_color(), ms=5)
     ax[1, 0].plot(xs, np.sqrt(xs), "k--", lw=1, label=r"saddle-node $\sqrt{\Delta\gamma}$")
     ax[1, 0].set_xscale("log")
     ax[1, 0].set_xlim(1e-3, 1.05)
     ax[1, 0].set_xlabel(r"$(\gamma_{onset}-\gamma)/(\gamma_{onset}-\gamma_{start})$")
     ax[1, 0].set_ylabel(r"$\lambda_{min}(\gamma)/\lambda_{min}(\gamma_{start})$")
-    ax[1, 0].set_title(f"(c) lowest eigenvalue, all {len(results)} approaches")
+    ax[1, 0].set_title(f"(c) lowest eigenvalue, {len(results)} approaches (▼: after onset)")
     ax[1, 0].legend(fontsize=8)
     # (d) the edge that flips
     for ap, _ in results:
@@ -165,11 +174,11 @@ def figure(results, rows, path):
 def main(argv=None):
     ap_ = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap_.add_argument("--n-cells", type=int, default=100)
-    ap_.add_argument("--p0", type=float, default=3.7)
-    ap_.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap_.add_argument("--p0", type=float, nargs="+", default=[3.7, 3.78])
+    ap_.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7, 8])
     ap_.add_argument("--gamma-max", type=float, default=0.5)
     ap_.add_argument("--dgamma", type=float, default=2e-3)
-    ap_.add_argument("--per-seed", type=int, default=2, help="largest avalanches per seed")
+    ap_.add_argument("--per-seed", type=int, default=3, help="largest avalanches per seed")
     ap_.add_argument("--n-fine", type=int, default=1000, help="fine steps (dgamma/100 each)")
     ap_.add_argument("--k", type=int, default=5)
     ap_.add_argument("--quick", action="store_true", help="N=64, one seed, one avalanche")
@@ -186,21 +195,21 @@ def main(argv=None):
     t_all = time.process_time()
     w_all = time.perf_counter()
     results, rows, timing = [], [], []
-    for seed in a.seeds:
+    for p0, seed in [(p, s) for p in a.p0 for s in a.seeds]:
         t0 = time.process_time()
-        st = sim.random_state(a.n_cells, seed=seed, p0=a.p0)
-        coarse = sim.shear(st, a.p0, a.gamma_max, dgamma=a.dgamma, record_positions=True)
+        st = sim.random_state(a.n_cells, seed=seed, p0=p0)
+        coarse = sim.shear(st, p0, a.gamma_max, dgamma=a.dgamma, record_positions=True)
         t_coarse = time.process_time() - t0
         on = sm.find_onsets(coarse, max_events=a.per_seed, skip_first=5)
         on = on[~on["follows_event"]]
-        print(f"seed {seed}: coarse run {t_coarse:.1f} s CPU, {len(on)} onsets studied")
+        print(f"p0 {p0} seed {seed}: coarse run {t_coarse:.1f} s CPU, {len(on)} onsets studied")
         for _, o in on.iterrows():
             t1 = time.process_time()
-            ap = sm.approach(coarse.states()[int(o.step_before)], a.p0, o.dgamma / 100,
-                             a.n_fine, k=a.k, after=3)  # fmt: skip
+            start = coarse.states()[int(o.step_before)]
+            ap = sm.approach(start, p0, o.dgamma / 100, a.n_fine, k=a.k, after=3)
             o = o.copy()
             o["seed"] = seed
-            row = study_one(ap, o, a.p0, h_check=5e-7)
+            row = {"p0": p0, **study_one(ap, o, p0, h_check=5e-7)}
             dt = time.process_time() - t1
             row["cpu_s"] = dt
             timing.append(dt)
@@ -226,11 +235,15 @@ def main(argv=None):
     }
     suffix = "_quick" if a.quick else ""
     write_json(summary, a.out / f"soft_modes{suffix}.json")
+    # per-step tables, thinned to keep the file small: every 10th fine step, the last 20
+    # before the onset and those after it; floats rounded to 1e-10
     tabs = []
     for i, (ap, _) in enumerate(results):
-        s = ap.steps.copy()
+        on = ap.onset if ap.onset is not None else len(ap.steps)
+        keep = set(range(0, len(ap.steps), 10)) | set(range(max(on - 20, 0), len(ap.steps)))
+        s = ap.steps[ap.steps["step"].isin(keep)].round(10)
+        m = ap.modes[ap.modes["step"].isin(keep)].round(10)
         s.insert(0, "avalanche", i)
-        m = ap.modes.copy()
         m.insert(0, "avalanche", i)
         tabs.append({"steps": s.to_dict(orient="list"), "modes": m.to_dict(orient="list")})
     write_json(tabs, a.out / f"soft_modes{suffix}_steps.json")
@@ -243,6 +256,9 @@ def main(argv=None):
 
 def write_doc(a, df, cpu, wall, path):
     ok = df.dropna(subset=["ratio_lambda_min"])
+    n_none = int(df["fine_onset_step"].isna().sum())
+    n_fluid = int(ok["fluid_start"].sum())
+    ok = ok[~ok["fluid_start"]]
     lines = []
     lines.append("# Normal modes on the approach to an avalanche")
     lines.append("")
@@ -257,7 +273,8 @@ def write_doc(a, df, cpu, wall, path):
     lines.append("## Protocol")
     lines.append("")
     lines.append(
-        f"N = {a.n_cells} cells, p0 = {a.p0} (solid), seeds {a.seeds}; coarse quasi-static shear "
+        f"N = {a.n_cells} cells, p0 = {a.p0} (solid states, below p0* ≈ 3.81), seeds {a.seeds}; "
+        "coarse quasi-static shear "
         f"to γ = {a.gamma_max} with Δγ = {a.dgamma}. From each run the {a.per_seed} largest stress "
         "drops (`soft_modes.find_onsets`, not following another event) were taken; the last "
         f"minimised state before each was re-sheared with Δγ/100 (up to {a.n_fine} fine steps) "
@@ -279,10 +296,12 @@ def write_doc(a, df, cpu, wall, path):
     lines.append("## Results")
     lines.append("")
     cols = [
+        ("p0", "p0", "{:.2f}"),
         ("seed", "seed", "{:d}"),
         ("gamma_before", "γ start", "{:.3f}"),
         ("fine_strain_to_onset_over_dgamma", "(γ_on−γ_start)/Δγ", "{:.2f}"),
-        ("fine_size", "T1s", "{:d}"),
+        ("coarse_size", "T1s coarse", "{:d}"),
+        ("fine_size", "T1s fine", "{:d}"),
         ("lambda_min_first", "λ_min start", "{:.4f}"),
         ("lambda_min_last", "λ_min last stable", "{:.4f}"),
         ("lambda_min_after", "λ_min after", "{:.4f}"),
@@ -302,6 +321,12 @@ def write_doc(a, df, cpu, wall, path):
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     n_ok = len(ok)
+    lines.append(
+        f"{len(df)} onsets were re-sheared; {n_none} reached no avalanche within {a.n_fine} fine "
+        f"steps and {n_fluid} started from a fluid state (λ_min < 1e-6: zero modes, a type I "
+        f"event); the table and the numbers below are the remaining {n_ok}."
+    )
+    lines.append("")
     lines.append(
         f"Over the {n_ok} approaches: the lowest followed eigenvalue at the last stable state is "
         f"{ok['ratio_followed_min'].min():.3f}–{ok['ratio_followed_min'].max():.3f} of its "
@@ -324,14 +349,19 @@ def write_doc(a, df, cpu, wall, path):
         f"last stable state (uniform: {4 / a.n_cells:.2f})."
     )
     lines.append("")
+    n_flip = int(ok["coarse_affine_step_flips_trigger"].sum())
     lines.append(
         "In the coarse run the same avalanche comes "
         f"{(ok['fine_strain_to_onset_over_dgamma'] - 1).min():+.2f} to "
         f"{(ok['fine_strain_to_onset_over_dgamma'] - 1).max():+.2f} coarse steps earlier than on "
-        "the fine path: a coarse affine step of 2e-3 carries a short edge through zero length "
-        "before the minimiser can relax it, so the coarse protocol triggers T1s early; the fine "
-        "path needs more than 100 fine steps (hence up to "
-        f"{a.n_fine} here)."
+        f"the fine path. In {n_flip} of the {n_ok} cases the coarse affine step (Δγ = {a.dgamma}, "
+        "before any relaxation) already carries the trigger edge through zero length: the affine "
+        "move shortens a short edge faster than the relaxed path does, the minimiser then starts "
+        "on the other branch of the cusp and does not come back. The coarse protocol therefore "
+        "triggers such T1s early (the elastic branch would have lasted longer), and the fine "
+        f"path needs more than 100 fine steps (up to {a.n_fine} allowed here). This is a property "
+        "of `sim.shear` at Δγ = 2e-3 worth knowing for onset strains; it does not change the "
+        "conclusion below, which is about the fine path."
     )
     lines.append("")
     lines.append("## What it means")
@@ -366,7 +396,7 @@ def write_doc(a, df, cpu, wall, path):
     lines.append("## Limits")
     lines.append("")
     lines.append(
-        f"A modest study: {n_ok} avalanches, one p0, N = {a.n_cells}; the largest drops of each "
+        f"A modest study: {n_ok} avalanches, p0 = {a.p0}, N = {a.n_cells}; the largest drops of each "
         "run only (mostly small events at this size). Type I events (from fluid states, p0 ≳ "
         "3.81) have zero modes and are not studied. The modes are of the Hessian in centre "
         "coordinates with A0 = 1, K_P = 1, κ_A = 0."
