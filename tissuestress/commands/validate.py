@@ -401,6 +401,12 @@ def report(res: dict, params: dict, command: str, paper_command: str) -> str:
               f"- {n['n_runs']} runs ({', '.join(f'{k}: {v}' for k, v in n['runs_per_p0'].items())}"
               f" per p0), {n['seconds_total'] / 60:.1f} CPU-minutes in total, median"
               f" {n['seconds_per_run_median']:.0f} s per run (2 shared cores, noisy).",
+              f"- Cost of regenerating everything on this page: "
+              f"{sum(r['cpu_minutes'] for r in n.get('finite_size', [])) or n['seconds_total'] / 60:.0f}"
+              " CPU-minutes summed over runs (all N), i.e. about half that in wall time with two "
+              "workers; measured while other jobs shared the two cores, so an upper estimate. "
+              "Fewer seeds (e.g. `--seeds 0-7`, no `--compare-n-cells`) scale it down "
+              "proportionally.",
               f"- Convergence: {n['n_not_converged_steps']} strain steps in "
               f"{n['n_runs_not_all_converged']} runs hit the FIRE iteration cap without reaching"
               " the tolerance (kept, flagged in steps.parquet). Excluded: "
