@@ -184,7 +184,19 @@ def main(argv=None):
     ap_.add_argument("--quick", action="store_true", help="N=64, one seed, one avalanche")
     ap_.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap_.add_argument("--docs", type=Path, default=ROOT / "docs")
+    ap_.add_argument("--doc-only", action="store_true",
+                     help="rewrite docs/soft_modes.md from the stored JSON (no figure)")  # fmt: skip
     a = ap_.parse_args(argv)
+    if a.doc_only:
+        import json
+
+        rec = json.loads((a.out / "soft_modes.json").read_text())
+        for key, val in rec["params"].items():
+            if key not in ("out", "docs", "doc_only"):
+                setattr(a, key, val)
+        rows = pd.DataFrame(rec["avalanches"])
+        write_doc(a, rows, rec["cpu_seconds"], rec["wall_seconds"], a.docs / "soft_modes.md")
+        return 0
     if a.quick:
         a.n_cells, a.seeds, a.per_seed = 64, [1], 1
 
@@ -235,14 +247,14 @@ def main(argv=None):
     }
     suffix = "_quick" if a.quick else ""
     write_json(summary, a.out / f"soft_modes{suffix}.json")
-    # per-step tables, thinned to keep the file small: every 10th fine step, the last 20
-    # before the onset and those after it; floats rounded to 1e-10
+    # per-step tables, thinned to keep the file small: every 20th fine step, the last 10
+    # before the onset and those after it; floats rounded to 1e-9
     tabs = []
     for i, (ap, _) in enumerate(results):
         on = ap.onset if ap.onset is not None else len(ap.steps)
-        keep = set(range(0, len(ap.steps), 10)) | set(range(max(on - 20, 0), len(ap.steps)))
-        s = ap.steps[ap.steps["step"].isin(keep)].round(10)
-        m = ap.modes[ap.modes["step"].isin(keep)].round(10)
+        keep = set(range(0, len(ap.steps), 20)) | set(range(max(on - 10, 0), len(ap.steps)))
+        s = ap.steps[ap.steps["step"].isin(keep)].round(9)
+        m = ap.modes[ap.modes["step"].isin(keep)].round(9)
         s.insert(0, "avalanche", i)
         m.insert(0, "avalanche", i)
         tabs.append({"steps": s.to_dict(orient="list"), "modes": m.to_dict(orient="list")})
@@ -259,6 +271,7 @@ def write_doc(a, df, cpu, wall, path):
     n_none = int(df["fine_onset_step"].isna().sum())
     n_fluid = int(ok["fluid_start"].sum())
     ok = ok[~ok["fluid_start"]]
+    after = ok["lambda_min_after"] / ok["lambda_min_last"]
     lines = []
     lines.append("# Normal modes on the approach to an avalanche")
     lines.append("")
@@ -333,13 +346,15 @@ def write_doc(a, df, cpu, wall, path):
         f"starting value (λ_min itself {ok['ratio_lambda_min'].min():.3f}–"
         f"{ok['ratio_lambda_min'].max():.3f}), where a saddle-node at the same distance would "
         f"have dropped to {ok['saddle_node_ratio'].min():.3f}–{ok['saddle_node_ratio'].max():.3f}. "
-        f"The modes are followed with Ω ≥ {ok['min_overlap_before_onset'].min():.4f} between "
+        "On the approach the modes *stiffen* slightly (they do not soften at all). They are "
+        f"followed with 1 − Ω ≤ {1 - ok['min_overlap_before_onset'].min():.1e} between "
         f"stable steps; at the onset step Ω falls to {ok['overlap_at_onset_min'].min():.3f}–"
         f"{ok['overlap_at_onset_min'].max():.3f} (lowest over the followed modes) and the lowest "
-        f"eigenvalue jumps from {ok['lambda_min_last'].min():.4f}–{ok['lambda_min_last'].max():.4f}"
-        f" to {ok['lambda_min_after'].min():.4f}–{ok['lambda_min_after'].max():.4f}. No negative "
+        f"eigenvalue jumps, within one fine step, to {after.min():.2f}–{after.max():.2f} (median "
+        f"{after.median():.2f}) of its last stable value: down in {int((after < 1).sum())} of the "
+        f"{n_ok} cases, never through zero. No negative "
         f"eigenvalue appeared in any computed spectrum (max count "
-        f"{int(ok['n_negative_max'].max())}). The edge that flips shrinks linearly in γ and is "
+        f"{int(ok['n_negative_max'].max())}). The edge that flips shrinks steadily, close to linearly in γ (panel d), and is "
         f"{ok['t1_edge_last'].min():.1e}–{ok['t1_edge_last'].max():.1e} long at the last stable "
         "state. Recomputing λ_min there with a 4x smaller finite-difference step (h = 5e-7) "
         "changes it by at most "
@@ -350,18 +365,22 @@ def write_doc(a, df, cpu, wall, path):
     )
     lines.append("")
     n_flip = int(ok["coarse_affine_step_flips_trigger"].sum())
+    x = ok["fine_strain_to_onset_over_dgamma"]
+    n_late = int((x > 1).sum())
+    n_same = int((ok["coarse_size"] == ok["fine_size"]).sum())
     lines.append(
-        "In the coarse run the same avalanche comes "
-        f"{(ok['fine_strain_to_onset_over_dgamma'] - 1).min():+.2f} to "
-        f"{(ok['fine_strain_to_onset_over_dgamma'] - 1).max():+.2f} coarse steps earlier than on "
-        f"the fine path. In {n_flip} of the {n_ok} cases the coarse affine step (Δγ = {a.dgamma}, "
-        "before any relaxation) already carries the trigger edge through zero length: the affine "
-        "move shortens a short edge faster than the relaxed path does, the minimiser then starts "
-        "on the other branch of the cusp and does not come back. The coarse protocol therefore "
-        "triggers such T1s early (the elastic branch would have lasted longer), and the fine "
-        f"path needs more than 100 fine steps (up to {a.n_fine} allowed here). This is a property "
-        "of `sim.shear` at Δγ = 2e-3 worth knowing for onset strains; it does not change the "
-        "conclusion below, which is about the fine path."
+        "The fine path reaches the onset (γ_on − γ_start)/Δγ = "
+        f"{x.min():.2f}–{x.max():.2f} (median {x.median():.2f}) coarse steps after the start. A "
+        "coarse run that followed the elastic branch to its end would give a value ≤ 1; in "
+        f"{n_late} of the {n_ok} cases it is larger: the coarse run triggered the avalanche early. "
+        f"In {n_flip} of the {n_ok} cases the coarse affine step (Δγ = {a.dgamma}, before any "
+        "relaxation) already carries the trigger edge through zero length: the affine move "
+        "shortens a short edge faster than the relaxed path does, the minimiser then starts on "
+        "the other side of the cusp (the topology is carried over) and does not come back. This "
+        "is a property of `sim.shear` at Δγ = 2e-3 worth knowing for onset strains; the size of "
+        f"the event is unchanged in {n_same} of the {n_ok} cases. It does not affect the "
+        "conclusion below, which is about the fine path (hence up to "
+        f"{a.n_fine} fine steps instead of the paper's 100)."
     )
     lines.append("")
     lines.append("## What it means")

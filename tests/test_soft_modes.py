@@ -261,3 +261,14 @@ def test_approach_bad_arguments(coarse):
         sm.approach(st, P0, 1e-5, callback=print)
     with pytest.raises(ValueError, match="sim.State"):
         sm.approach(np.zeros((64, 2)), P0, 1e-5)
+
+
+def test_approach_without_onset(coarse):
+    """Too few fine steps to reach the avalanche: no onset, every row stable, NaN T1 edge."""
+    o = sm.find_onsets(coarse).iloc[0]
+    ap = sm.approach(coarse.states()[int(o.step_before)], P0, o.dgamma / 100, 5, k=2, k_extra=0)
+    assert ap.onset is None
+    assert len(ap.steps) == 6 and not ap.steps["after_onset"].any()
+    assert ap.steps["t1_edge_length"].isna().all()
+    assert len(ap.modes) == 12 and ap.eigenvalues.shape == (6, 2)
+    assert ap.params["t1_lost_pair"] is None
