@@ -36,6 +36,43 @@ def _mode_weight(vec, cells):
     return (vec[idx] ** 2).sum(axis=0) / (vec**2).sum(axis=0)
 
 
+def energy_kink(state, p0, pair, n=21):
+    """Energy along the straight path that closes the trigger edge and carries it through zero.
+
+    ``u`` is chosen so that moving the centres by ``t u`` shortens the edge between ``pair`` by
+    ``t`` to first order (``u = -grad l / |grad l|^2``, grad by central differences); the
+    energy (re-triangulated at every point) is sampled for ``t`` in [0, 2 l0]. Returns the mean
+    slopes dE/dt on the side where the edge still exists and on the flipped side
+    (K_P per length).
+    """
+    from tissuestress import sim
+    from tissuestress import soft_modes as sm
+
+    x0 = state.positions.copy()
+
+    def length(x):
+        return sm._edge_length(sim.edges(sim.State(x, state.box, state.gamma)), pair)
+
+    l0 = length(x0)
+    hh = 1e-3 * l0
+    grad = np.zeros_like(x0)
+    for i in range(x0.shape[0]):
+        for a in range(2):
+            xp, xm = x0.copy(), x0.copy()
+            xp[i, a] += hh
+            xm[i, a] -= hh
+            grad[i, a] = (length(xp) - length(xm)) / (2 * hh)
+    u = -grad / np.sum(grad * grad)
+    ts = np.linspace(0.0, 2.0 * l0, n)
+    e = np.array([sim.energy(sim.State(x0 + t * u, state.box, state.gamma), p0) for t in ts])
+    ls = np.array([length(x0 + t * u) for t in ts])
+    slope = np.diff(e) / np.diff(ts)
+    exists = ~np.isnan(ls)
+    both = exists[:-1] & exists[1:]  # intervals entirely before the flip
+    gone = ~exists[:-1] & ~exists[1:]  # entirely after it
+    return float(slope[both].mean()), float(slope[gone].mean()), float(l0)
+
+
 def study_one(ap, onset_row, p0, h_check):
     from tissuestress import sim
     from tissuestress import soft_modes as sm
@@ -73,6 +110,9 @@ def study_one(ap, onset_row, p0, h_check):
     aff_len = float("nan")
     if pair is not None:
         aff_len = sm._edge_length(sim.edges(s0.sheared(float(onset_row["dgamma"]))), pair)
+    kink = (np.nan, np.nan, np.nan)
+    if pair is not None:
+        kink = energy_kink(last, p0, pair)
     ov = md[md["step"] == on]["overlap_prev"]
     ov_pre = md[(md["step"] > 0) & (md["step"] < on)]["overlap_prev"]
     row.update(
@@ -101,6 +141,8 @@ def study_one(ap, onset_row, p0, h_check):
             "lambda_min_last_h_check": float(lam_fine_h[0]),
             "n_negative_max": int(st["n_negative"].max()),
             "fluid_start": bool(pre["lambda_min"].iloc[0] < 1e-6),
+            "kink_slope_before": kink[0],
+            "kink_slope_after": kink[1],
             "trigger_edge_after_coarse_affine_step": aff_len,
             "coarse_affine_step_flips_trigger": bool(pair is not None and np.isnan(aff_len)),
             "t1_cell_weight_first": w_first,
@@ -362,6 +404,18 @@ def write_doc(a, df, cpu, wall, path):
         "(relative). The largest weight of any of the 2k computed modes on the four cells of the "
         f"T1 is {ok['t1_cell_weight_last'].min():.2f}–{ok['t1_cell_weight_last'].max():.2f} at the "
         f"last stable state (uniform: {4 / a.n_cells:.2f})."
+    )
+    lines.append("")
+    kb, ka = ok["kink_slope_before"].abs(), ok["kink_slope_after"]
+    lines.append(
+        "The cusp, measured: from the last stable state, move the centres along the straight "
+        "line that shortens the trigger edge at unit rate (t = the decrease of its length) and "
+        "carry it through zero length, re-triangulating at every point (`energy_kink` in the "
+        "script). The slope dE/dt is "
+        f"|dE/dt| ≤ {kb.max():.1e} while the edge exists (the state is a minimum of its branch) "
+        f"and {ka.min():.3f} to {ka.max():.3f} (median {ka.median():.3f}) K_P per length as soon "
+        "as it has flipped: the energy has a kink, a downhill force of finite size appears at "
+        "zero edge length, with no softening before it."
     )
     lines.append("")
     n_flip = int(ok["coarse_affine_step_flips_trigger"].sum())
