@@ -442,8 +442,8 @@ def write_doc(a, df, cpu, wall, path):
     lines.append(
         "There is no gradual softening: the lowest modes stay stiff all the way to the T1 and "
         "the instability is not a saddle-node. The onset is set by the geometry of the Voronoi "
-        "tessellation, an edge reaching zero length, where the energy has a cusp (the perimeter "
-        "depends on |l|, and the tension changes when the pair of cells sharing the edge changes). "
+        "tessellation, an edge reaching zero length, where the energy has a kink (measured above: "
+        "its slope along the path jumps from zero to a finite downhill value when the edge flips). "
         "This agrees with the paper's claim (an abrupt drop at onset, never zero, because the "
         "landscape is cusped). The test suite shows that the same machinery does see a smooth "
         "softening when there is one: a 1-D saddle-node gives β = 1/2 and the hexagonal lattice "
@@ -462,8 +462,9 @@ def write_doc(a, df, cpu, wall, path):
         "1-D test of the cusp shows). The 'drop' of the eigenvalues after the onset is a "
         "comparison between two different branches (different topologies) and a new minimum; "
         "a smooth mode-following picture cannot predict it from the pre-onset spectrum. Finer "
-        "fine steps would not change this: on the branch the curvature is smooth and positive, "
-        "and the branch simply ends."
+        "steps cannot reveal a softening that the branch does not have: along it the lowest "
+        f"curvature changes by at most {100 * (ok['ratio_lambda_min'].max() - 1):.0f} % over the "
+        "whole approach, smoothly, and then the branch simply ends."
     )
     lines.append("")
     lines.append("## Limits")
