@@ -42,6 +42,14 @@ DT0 = 0.02
 # status codes of the kernel
 _CONVERGED, _MAX_ITER, _RETRIANGULATE = 0, 1, 2
 
+#: stall detection at a T1 cusp: over the last STALL_WINDOW iterations, at least
+#: STALL_RETRI_FRACTION of them re-triangulated and the best residual fell by less than
+#: STALL_PROGRESS (relative). Such a run sits on a four-fold vertex where the force is
+#: discontinuous (a Voronoi edge of length ~0 flips back and forth) and stops as "stalled_t1".
+STALL_WINDOW = 2000
+STALL_RETRI_FRACTION = 0.5
+STALL_PROGRESS = 0.01
+
 
 @dataclass(frozen=True)
 class MinimizeInfo:
@@ -62,7 +70,10 @@ class MinimizeInfo:
     n_retriangulations : int
         Full re-triangulations done because the Delaunay test failed.
     reason : str
-        "converged" or "max_iter".
+        "converged", "max_iter", or "stalled_t1": FIRE oscillated across a neighbour change
+        (re-triangulating on most iterations without lowering the residual, see
+        ``STALL_WINDOW``); the state sits on a cusp of the energy (a Voronoi edge of length ~0,
+        force discontinuous there) and is not a force-balanced state.
     criterion : str
     f_tol : float
     t1 : list of DataFrame
@@ -183,6 +194,24 @@ def _fire_kernel(
         res = _residual(frc, use_max)
 
 
+def _is_stalled(hist):
+    """True if the last STALL_WINDOW iterations re-triangulated often without progress.
+
+    ``hist`` lists (iteration, best residual so far) at each re-triangulation.
+    """
+    it_now, best_now = hist[-1]
+    if it_now < STALL_WINDOW:
+        return False
+    start = it_now - STALL_WINDOW
+    k = len(hist) - 1
+    while k > 0 and hist[k - 1][0] >= start:
+        k -= 1
+    if len(hist) - k < STALL_RETRI_FRACTION * STALL_WINDOW or k == 0:
+        return False
+    best_then = hist[k - 1][1]  # best residual at (just before) the window's start
+    return best_now > (1.0 - STALL_PROGRESS) * best_then
+
+
 def minimize(
     state: State,
     p0,
@@ -275,6 +304,8 @@ def minimize(
         en, ok = ev.evaluate(pos, vecs)
     fs = np.array([dt0, 0.1, 0.0, 0.0, np.inf, en])
     it = 0
+    stalled = False
+    hist = []  # (iteration, best residual) at each re-triangulation, for stall detection
     while True:
         w = ev.ws
         t = ev.topo
@@ -286,6 +317,10 @@ def minimize(
         )  # fmt: skip
         if status != _RETRIANGULATE:
             break
+        hist.append((it, fs[4]))
+        if _is_stalled(hist):
+            stalled = True
+            status = _MAX_ITER
         if not np.all(np.isfinite(pos)):
             raise ValueError("FIRE diverged (non-finite positions); try a smaller dt0")
         cur = State(pos, state.box, state.gamma)
@@ -301,6 +336,9 @@ def minimize(
         ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
         en, _ = ev.evaluate(pos, vecs, check=False)
         fs[5] = en
+        if stalled:
+            res = float(_residual(ev.forces, criterion == "max"))
+            break
     final = State(pos, state.box, state.gamma)
     # wrapping changes the lattice shifts of the corners: carry the topology over
     final_topo = carry_topology(topo, pos, vecs, final.positions, vecs)
@@ -311,7 +349,7 @@ def minimize(
         best_residual=float(min(fs[4], res)),
         energy=float(en),
         n_retriangulations=n_retri,
-        reason="converged" if status == _CONVERGED else "max_iter",
+        reason="converged" if status == _CONVERGED else ("stalled_t1" if stalled else "max_iter"),
         criterion=criterion,
         f_tol=float(f_tol),
         t1=events,

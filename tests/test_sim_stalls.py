@@ -1,0 +1,69 @@
+"""FIRE from raw random centres: reported stalls converge, or stop honestly at a T1 cusp."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tissuestress import sim
+from tissuestress.sim.fire import STALL_WINDOW, _is_stalled
+
+
+def _max_force(state, p0):
+    return float(np.hypot(*sim.forces(state, p0).T).max())
+
+
+@pytest.mark.parametrize("n, seed, p0", [(25, 0, 3.75), (64, 3, 3.70), (64, 3, 4.00)])
+def test_reported_cases_converge(n, seed, p0):
+    out, info = sim.minimize(sim.random_state(n, seed=seed), p0)
+    assert info.converged and info.reason == "converged"
+    assert _max_force(out, p0) < 1e-12 * (1 + 1e-3)
+
+
+def test_regression_gamma0_minimisations_converge():
+    # raw uniform centres -> FIRE at gamma = 0; seeds 7 and 9 at N = 25 are known cusp stalls
+    # (tested below); every case here must reach max|F| < 1e-12 at the default settings
+    for n in (25, 36, 64):
+        for p0 in (3.70, 3.75, 4.00):
+            for seed in range(4):
+                out, info = sim.minimize(sim.random_state(n, seed=seed), p0)
+                assert info.converged, (n, p0, seed, info)
+                assert _max_force(out, p0) < 1e-12 * (1 + 1e-3), (n, p0, seed)
+
+
+def test_t1_cusp_stall_is_reported_honestly():
+    p0 = 3.7
+    out, info = sim.minimize(sim.random_state(25, seed=9), p0)
+    assert not info.converged and info.reason == "stalled_t1"
+    assert info.n_iter < 10 * STALL_WINDOW  # stopped early, not at the 100 000 cap
+    true_res = _max_force(out, p0)
+    assert info.residual == pytest.approx(true_res, rel=1e-9)
+    assert true_res > 1.0  # far from force balance
+    # it sits on a neighbour change: one Voronoi edge of (almost) zero length
+    assert sim.edges(out)["length"].min() < 1e-3
+    # and on a cusp: the energy rises on both sides along the force direction although the
+    # force there is large (the perimeter is not differentiable at a four-fold vertex)
+    x = np.array(out.positions)
+    d = sim.forces(out, p0)
+    d /= np.linalg.norm(d)
+    e0 = sim.energy(out, p0)
+    for t in (-2e-5, 2e-5):
+        assert sim.energy(sim.State(x + t * d, out.box, 0.0), p0) > e0
+    # restarting FIRE from there (fresh dt and velocities) does not leave the cusp either
+    _, info2 = sim.minimize(out, p0)
+    assert not info2.converged and info2.reason == "stalled_t1"
+
+
+def test_stall_detector_on_synthetic_histories():
+    w = STALL_WINDOW
+    # re-triangulation every iteration, no progress -> stalled
+    flat = [(i, 10.0) for i in range(1, 2 * w)]
+    assert _is_stalled(flat)
+    # same frequency but the best residual keeps falling -> not stalled
+    falling = [(i, 10.0 * 0.999**i) for i in range(1, 2 * w)]
+    assert not _is_stalled(falling)
+    # no progress but re-triangulation rare (slow honest convergence) -> not stalled
+    rare = [(i, 10.0) for i in range(1, 2 * w, 10)]
+    assert not _is_stalled(rare)
+    # too early to judge
+    assert not _is_stalled([(i, 10.0) for i in range(1, w - 1)])
