@@ -67,3 +67,32 @@ def test_stall_detector_on_synthetic_histories():
     assert not _is_stalled(rare)
     # too early to judge
     assert not _is_stalled([(i, 10.0) for i in range(1, w - 1)])
+
+
+@pytest.mark.parametrize("n, seed, p0", [(25, 9, 3.70), (25, 7, 4.00), (25, 7, 3.85)])
+def test_pre_relaxation_avoids_the_cusp(n, seed, p0):
+    # the same uniform centres that stall above converge after a pre-relaxation at p0 = 3.0
+    _, raw_info = sim.minimize(sim.random_state(n, seed=seed), p0, max_iter=3 * STALL_WINDOW)
+    assert not raw_info.converged
+    st = sim.random_state(n, seed=seed, p0=p0, pre_p0=3.0)
+    assert _max_force(st, p0) < 1e-12 * (1 + 1e-3)
+    assert sim.edges(st)["length"].min() > 0
+
+
+def test_pre_relaxation_regression_and_validation():
+    for n in (25, 49):
+        for p0 in (3.70, 3.75, 4.00):
+            for seed in range(6, 10):
+                st = sim.random_state(n, seed=seed, p0=p0, pre_p0=3.0)
+                assert _max_force(st, p0) < 1e-12 * (1 + 1e-3), (n, p0, seed)
+    with pytest.raises(ValueError, match="pre_p0"):
+        sim.random_state(25, seed=0, p0=3.7, pre_p0=-1.0)
+
+
+def test_stall_detection_can_be_disabled():
+    st = sim.random_state(25, seed=9)
+    out, info = sim.minimize(st, 3.7, max_iter=3000, stall_window=None)
+    assert not info.converged and info.reason == "max_iter" and info.n_iter == 3000
+    assert info.residual == pytest.approx(_max_force(out, 3.7), rel=1e-9)
+    with pytest.raises(ValueError, match="stall_window"):
+        sim.minimize(st, 3.7, stall_window=-1)

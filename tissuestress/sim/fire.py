@@ -194,19 +194,19 @@ def _fire_kernel(
         res = _residual(frc, use_max)
 
 
-def _is_stalled(hist):
-    """True if the last STALL_WINDOW iterations re-triangulated often without progress.
+def _is_stalled(hist, window=STALL_WINDOW):
+    """True if the last ``window`` iterations re-triangulated often without progress.
 
     ``hist`` lists (iteration, best residual so far) at each re-triangulation.
     """
     it_now, best_now = hist[-1]
-    if it_now < STALL_WINDOW:
+    if it_now < window:
         return False
-    start = it_now - STALL_WINDOW
+    start = it_now - window
     k = len(hist) - 1
     while k > 0 and hist[k - 1][0] >= start:
         k -= 1
-    if len(hist) - k < STALL_RETRI_FRACTION * STALL_WINDOW or k == 0:
+    if len(hist) - k < STALL_RETRI_FRACTION * window or k == 0:
         return False
     best_then = hist[k - 1][1]  # best residual at (just before) the window's start
     return best_now > (1.0 - STALL_PROGRESS) * best_then
@@ -225,6 +225,7 @@ def minimize(
     record_t1: bool = False,
     topology: Topology | None = None,
     max_step: float = 0.1,
+    stall_window: int | None = STALL_WINDOW,
 ) -> tuple[State, MinimizeInfo]:
     """Minimise the energy over the cell centres with FIRE at fixed box and strain.
 
@@ -256,6 +257,13 @@ def minimize(
         Largest displacement of any centre in one iteration, in mean cell spacings
         sqrt(A/N) (the whole move is scaled down; it only acts far from a minimum, e.g. from
         random centres, and keeps FIRE from blowing up there).
+    stall_window : int or None
+        Stop with ``reason="stalled_t1"`` when, over this many iterations, at least half
+        re-triangulated and the best residual fell by less than 1 % (FIRE zigzagging across a
+        T1 cusp of the energy, where the force is discontinuous). None or 0 disables it (the
+        behaviour before this check: such runs go on to ``max_iter``; a few of them slide off
+        the cusp after ~1e5 iterations and converge). To avoid the cusps from raw random
+        centres use ``random_state(..., pre_p0=3.0)``.
 
     Returns
     -------
@@ -277,6 +285,8 @@ def minimize(
         raise ValueError(f"dt0 must be positive, got {dt0}")
     dt_max = 10.0 * dt0 if dt_max is None else float(dt_max)
     fire2 = algorithm == "fire2"
+    if stall_window is not None and int(stall_window) < 0:
+        raise ValueError(f"stall_window must be >= 0 or None, got {stall_window}")
     if not max_step > 0:
         raise ValueError(f"max_step must be positive, got {max_step}")
     spacing = np.sqrt(state.area / state.n)
@@ -318,7 +328,7 @@ def minimize(
         if status != _RETRIANGULATE:
             break
         hist.append((it, fs[4]))
-        if _is_stalled(hist):
+        if stall_window and _is_stalled(hist, int(stall_window)):
             stalled = True
             status = _MAX_ITER
         if not np.all(np.isfinite(pos)):

@@ -70,6 +70,7 @@ def random_state(
     kappa_a: float = 0.0,
     box=None,
     min_dist: float = 0.0,
+    pre_p0: float | None = None,
     **minimize_kw,
 ) -> State:
     """Uniformly random centres (seeded) in the default square box L = sqrt(n), at gamma = 0.
@@ -89,6 +90,15 @@ def random_state(
         As for :class:`State`.
     min_dist : float
         Reject-and-redraw centres closer than this to an earlier one (0: pure Poisson).
+    pre_p0 : float, optional
+        If given (with ``p0``), the uniform random centres are first minimised at this shape
+        index (e.g. 3.0: positive line tensions) and then fully minimised at ``p0``. From raw
+        centres FIRE at p0 ~> 3.7 can stop on a T1 cusp of the energy (a four-fold vertex where
+        the perimeter is not differentiable and the energy rises on both sides; ``minimize``
+        reports ``reason="stalled_t1"``); at small p0 such cusps are ridges, not valleys, so the
+        pre-relaxed state avoids them. The centres are still drawn uniformly; the final state is
+        a force-balanced state at ``p0`` (not the same one as without pre-relaxation). Default
+        None: no pre-relaxation (the bundled sample data and sweeps use that).
     **minimize_kw
         Passed to :func:`tissuestress.sim.minimize` (e.g. ``f_tol``, ``max_iter``).
 
@@ -118,5 +128,9 @@ def random_state(
         return state
     from .fire import minimize
 
+    if pre_p0 is not None:
+        if not (np.isfinite(pre_p0) and pre_p0 > 0):
+            raise ValueError(f"pre_p0 must be a positive number, got {pre_p0}")
+        state, _ = minimize(state, float(pre_p0), kappa_a, **minimize_kw)
     out, _ = minimize(state, p0, kappa_a, **minimize_kw)
     return out
