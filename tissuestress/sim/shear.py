@@ -243,6 +243,10 @@ def shear(
     mkw = dict(
         f_tol=f_tol, max_iter=max_iter, criterion=criterion, algorithm=algorithm, dt0=dt0,
         record_t1=record_intra_t1,
+        # an avalanche step legitimately re-triangulates on most iterations for a long time:
+        # never cut a shear step short with minimize's T1-stall detector (it only stops at
+        # max_iter, reported as not converged)
+        stall_window=None,
     )  # fmt: skip
     params = dict(
         n_cells=state.n, box=[state.box.lx, state.box.ly], gamma0=state.gamma,
