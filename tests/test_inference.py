@@ -9,18 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests._tables import table
 from tissuestress import edges as E
 from tissuestress import inference as I
-
-
-def table(frames, lengths, angles, interior=None):
-    n = len(frames)
-    return pd.DataFrame({
-        "frame": np.asarray(frames, np.int64), "cell_i": np.zeros(n, np.int64),
-        "cell_j": np.ones(n, np.int64), "x0": 0.0, "y0": 0.0, "x1": 0.0, "y1": 0.0,
-        "length": np.asarray(lengths, float), "angle": np.asarray(angles, float),
-        "interior": np.ones(n, bool) if interior is None else np.asarray(interior, bool),
-    })
 
 
 def two_population_movie(k, N=50, a=0.3, b=1.5):
