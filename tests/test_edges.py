@@ -99,6 +99,18 @@ def test_against_brute_force(rng, d):
     np.testing.assert_allclose(E.cumulative_length(tab, lg), ref_cumulative(tab, lg))
 
 
+def test_chunked_counts_equal_one_pass(rng, monkeypatch):
+    """Counting in chunks smaller than a frame (frames split across chunks) changes nothing."""
+    tab = random_table(rng, T=9, E_max=60).sample(frac=1.0, random_state=3)  # frames interleaved
+    lg = np.linspace(0.01, 2.5, 23)
+    grid = np.arange(0, 180, 11.0)
+    C1, F1 = E.cumulative_length(tab, lg), E.orientation_fraction(tab, grid, 12.0)
+    monkeypatch.setattr(E, "_CHUNK", 7)
+    np.testing.assert_array_equal(E.cumulative_length(tab, lg), C1)
+    np.testing.assert_array_equal(E.orientation_fraction(tab, grid, 12.0), F1)
+    np.testing.assert_allclose(C1, ref_cumulative(tab, lg))
+
+
 def test_interior_only_and_nan_rows_dropped():
     tab = table([0, 0, 0, 0], [1, 3, np.nan, 100], [0, 90, 10, 45],
                 interior=[True, True, True, False])

@@ -190,8 +190,13 @@ def _grid(values, name: str) -> np.ndarray:
     return g
 
 
+#: Edges handled at once by the vectorised counts (bounds their temporary arrays to a few
+#: hundred MB however long the movie is).
+_CHUNK = 1 << 22
+
+
 def _counts_leq(index: np.ndarray, values: np.ndarray, n_frames: int, queries: np.ndarray,
-                strict: bool = False) -> np.ndarray:
+                strict: bool = False, scale: np.ndarray | None = None) -> np.ndarray:
     """Per-frame counts of values <= q (or < q if ``strict``) for every query q.
 
     Parameters
@@ -200,17 +205,34 @@ def _counts_leq(index: np.ndarray, values: np.ndarray, n_frames: int, queries: n
     values : (E,) float
     n_frames : int
     queries : (Q,) float, any order
+    scale : (T,) float, optional
+        Divide each value by the ``scale`` of its frame first (normalised lengths); values
+        that become NaN are not counted.
 
     Returns
     -------
     counts : (T, Q) int64
+
+    Notes
+    -----
+    Works on chunks of :data:`_CHUNK` edges, in any order of ``index``, so that its
+    temporary arrays do not grow with the movie.
     """
     order = np.argsort(queries, kind="stable")
     q = queries[order]
     nq = q.size
-    # first k with q[k] >= v (v <= q[k] for all k >= b) or q[k] > v for strict
-    b = np.searchsorted(q, values, side="right" if strict else "left")
-    hist = np.bincount(index * (nq + 1) + b, minlength=n_frames * (nq + 1))
+    hist = np.zeros(n_frames * (nq + 1), dtype=np.int64)
+    for s in range(0, index.size, _CHUNK):
+        idx, v = index[s:s + _CHUNK], values[s:s + _CHUNK]
+        if scale is not None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                v = v / scale[idx]
+            ok = np.isfinite(v)
+            if not ok.all():
+                idx, v = idx[ok], v[ok]
+        # first k with q[k] >= v (v <= q[k] for all k >= b) or q[k] > v for strict
+        b = np.searchsorted(q, v, side="right" if strict else "left")
+        hist += np.bincount(idx.astype(np.int64) * (nq + 1) + b, minlength=hist.size)
     cum = np.cumsum(hist.reshape(n_frames, nq + 1), axis=1)[:, :nq]
     out = np.empty_like(cum)
     out[:, order] = cum
@@ -269,9 +291,7 @@ def cumulative_length(table: pd.DataFrame, l_grid=None, *, interior_only: bool =
 def _cumulative(ea: EdgeArrays, grid: np.ndarray) -> np.ndarray:
     if ea.n_frames == 0:
         return np.zeros((0, grid.size))
-    l = ea.l
-    ok = np.isfinite(l)
-    counts = _counts_leq(ea.index[ok], l[ok], ea.n_frames, grid)
+    counts = _counts_leq(ea.index, ea.length, ea.n_frames, grid, scale=ea.mean_length)
     with np.errstate(invalid="ignore", divide="ignore"):
         C = counts / ea.n_edges[:, None]
     C[~(ea.mean_length > 0)] = np.nan
