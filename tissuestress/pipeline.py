@@ -80,6 +80,11 @@ class Options:
         Seed of every random choice (bootstraps).
     min_edges : int
         Frames with fewer interior edges are left out of the correlation.
+    n_surrogates : int
+        Surrogate maps of the significance test of R_max (0: no test, p = NaN).
+    detrend : str
+        Detrending of that test: "diff" (default), "none", "linear" or "smooth"
+        (:mod:`tissuestress.significance`).
     figures : bool
         :meth:`MovieResult.save` writes the figures.
     forces : bool
@@ -110,6 +115,8 @@ class Options:
     n_boot: int = 200
     seed: int = 0
     min_edges: int = 10
+    n_surrogates: int = 999
+    detrend: str = "diff"
     figures: bool = True
     forces: bool = False
     map_window: float = 3.0
@@ -140,6 +147,11 @@ class Options:
             raise ValueError(f"seed must be >= 0, got {self.seed!r}")
         if int(self.min_edges) < 1:
             raise ValueError(f"min_edges must be >= 1, got {self.min_edges!r}")
+        if int(self.n_surrogates) < 0:
+            raise ValueError(f"n_surrogates must be >= 0, got {self.n_surrogates!r}")
+        if self.detrend not in ("none", "diff", "linear", "smooth"):
+            raise ValueError("detrend must be 'none', 'diff', 'linear' or 'smooth', got "
+                             f"{self.detrend!r}")
         mw = self.map_window
         if not (isinstance(mw, (int, float)) and math.isfinite(mw) and mw >= 0):
             raise ValueError(f"map_window must be a number of cells >= 0, got {mw!r}")
@@ -159,7 +171,8 @@ class Options:
     def infer_kwargs(self) -> dict:
         """Keyword arguments of :func:`tissuestress.inference.infer`."""
         return {"delta_omega": float(self.delta_omega), "n_boot": int(self.n_boot),
-                "seed": int(self.seed), "min_edges": int(self.min_edges)}
+                "seed": int(self.seed), "min_edges": int(self.min_edges),
+                "n_surrogates": int(self.n_surrogates), "detrend": self.detrend}
 
     def to_dict(self) -> dict:
         """The options as a JSON-friendly dictionary."""
@@ -561,6 +574,8 @@ def _write_maps(res, path: Path) -> Path:
             for name, sc in res.stress.items():
                 curves[f"r_sigma_c_{name}"] = sc.r_sigma_c
                 curves[f"r_sigma_f_{name}"] = sc.r_sigma_f
+            if getattr(res, "significance", None) is not None:
+                curves["significance_null"] = res.significance.null
             np.savez_compressed(fh, r_map=res.r_map, l_grid=res.l_grid,
                                 omega_grid=res.omega_grid, cumulative=res.cumulative,
                                 orientation=res.orientation, **curves)
@@ -589,6 +604,8 @@ def write_figures(result: MovieResult, out) -> list[str]:
     for name, sc in res.stress.items():
         if np.isfinite(sc.r_sigma_c).any():
             emit(plots.stress_correlation(sc), f"r_sigma_{name}.png")
+    if getattr(res, "significance", None) is not None and res.significance.null.size:
+        emit(plots.significance(res), "significance.png")
     fr = result.frames
     if "sigma_fi_xy" in fr.columns and np.isfinite(fr["sigma_fi_xy"]).any():
         emit(plots.sigma_fi(fr, stress=result.stress, time=_time_axis(result)), "sigma_fi.png")

@@ -396,6 +396,8 @@ class StressWidget(_LayerWidget):
             text += f"; ground truth {name}: R(σ, C*) = {sc.r_sigma_c_star:.3f}"
         if out.t1 is not None:
             text += f"; {len(out.t1)} T1s"
+        # the verdict of the significance test (is there a stress signal at all?)
+        text += f"\nverdict: {r.verdict}"
         self.status.setText(text)
 
     def _short_edges_layer(self, layer) -> tuple:

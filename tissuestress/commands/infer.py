@@ -41,6 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-boot", type=int, default=200,
                         help="bootstrap resamples for the intervals (0: none)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    parser.add_argument("--n-surrogates", type=int, default=999,
+                        help="surrogates of the significance test of R_max (0: no test)")
+    parser.add_argument("--detrend", choices=("diff", "none", "linear", "smooth"),
+                        default="diff",
+                        help="detrending of the significance test (default: first differences)")
     parser.add_argument("--min-edges", type=int, default=10,
                         help="frames with fewer interior edges are excluded")
     parser.add_argument("--no-refine", action="store_true",
@@ -95,11 +100,13 @@ def options_from_args(args: argparse.Namespace, **extra):
              "delta_omega": "--delta-omega",
              "n_boot": "--n-boot", "seed": "--seed", "min_edges": "--min-edges",
              "merge_distance": "--merge-distance", "max_line_width": "--max-line-width",
-             "kind": "--kind", "map_window": "--map-window", "map_kind": "--map-kind"}
+             "kind": "--kind", "map_window": "--map-window", "map_kind": "--map-kind",
+             "n_surrogates": "--n-surrogates", "detrend": "--detrend"}
     kw = {"pixel_size": _quantity(args, "pixel_size", "length", "--pixel-size"),
           "frame_interval": _quantity(args, "frame_interval", "time", "--frame-interval"),
           "kind": args.kind, **extra}
-    for k in ("delta_omega", "n_boot", "seed", "min_edges", "map_window", "map_kind"):
+    for k in ("delta_omega", "n_boot", "seed", "min_edges", "map_window", "map_kind",
+              "n_surrogates", "detrend"):
         if hasattr(args, k):
             kw[k] = getattr(args, k)
     try:
@@ -114,6 +121,9 @@ def options_from_args(args: argparse.Namespace, **extra):
 
 
 # ----------------------------------------------------------------------------- printing
+
+#: Warnings printed per movie (all are in summary.json).
+MAX_WARNINGS_SHOWN = 6
 
 
 def _fmt(x, spec=".2f"):
@@ -138,6 +148,7 @@ COLUMNS = [
     ("l*", 18, "<", _with_interval("l_star")),
     ("ω* (deg)", 18, "<", _with_interval("omega_star", ".0f")),
     ("R_max", 18, "<", _with_interval("r_max")),
+    ("p", 6, ">", lambda s: _fmt(s.get("p_value"), ".3f")),
 ]
 
 
@@ -150,7 +161,10 @@ def _stress_lines(s) -> list[str]:
 
 def _warning_lines(s) -> list[str]:
     w = s.get("warnings") or []
-    return [f"{len(w)} warning(s), e.g.: {w[0][:90]}"] if w else []
+    lines = [f"warning: {x[:160]}" for x in w[:MAX_WARNINGS_SHOWN]]
+    if len(w) > MAX_WARNINGS_SHOWN:
+        lines.append(f"(+{len(w) - MAX_WARNINGS_SHOWN} more warning(s) in summary.json)")
+    return lines
 
 
 def _read_note_lines(s) -> list[str]:
@@ -206,6 +220,10 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
             for detail in DETAIL_LINES:
                 for line in detail(s):
                     p(f"{pad}   {line}")
+        p("verdict (α = 0.05; p from surrogates that keep each series' autocorrelation, "
+          "docs/inference.md):")
+        for s in results:
+            p(f"  {s['name']}: {s.get('verdict') or 'not tested'}")
     singles = [s["name"] for s in results if s["n_frames"] == 1]
     if len(singles) >= 3:
         p(f"note: {len(singles)} movies have a single frame ({', '.join(singles[:4])}…); if "
