@@ -558,7 +558,8 @@ def run_one(spec: MovieSpec, options, *, progress: bool = False, prov: dict | No
         if spec.kind == "table":
             src_path, src = src, io.read_table(src)
             io.check_edge_table(src, where=str(src_path))
-        res = pipeline.run(src, options, stress=spec.stress, name=spec.name, progress=progress)
+        res = pipeline.run(src, options, stress=spec.stress, name=spec.name, progress=progress,
+                           spill_dir=Path(spec.outdir).parent)  # a big table: linked on save
         return _save(spec, res, prov)
     except Exception as exc:  # one bad movie must not stop the batch
         return _fail(spec, exc, prov)

@@ -31,6 +31,7 @@ __all__ = [
     "EdgeArrays",
     "EdgeTableWarning",
     "edge_arrays",
+    "edge_arrays_from_chunks",
     "normalised_lengths",
     "cumulative_length",
     "orientation_fraction",
@@ -60,7 +61,7 @@ class EdgeArrays:
     ----------
     frames : ndarray, shape (T,), int64
         Sorted distinct frame ids that have at least one used edge.
-    index : ndarray, shape (E,), int64
+    index : ndarray, shape (E,), int64 (int32 from :func:`edge_arrays_from_chunks`)
         Position in ``frames`` of each used edge.
     length : ndarray, shape (E,), float64
         Raw edge length L (units of the table).
@@ -70,7 +71,7 @@ class EdgeArrays:
         Used edges per frame.
     mean_length : ndarray, shape (T,), float64
         Mean raw length per frame.
-    row : ndarray, shape (E,), int64
+    row : ndarray, shape (E,), int64 (int32 from :func:`edge_arrays_from_chunks`)
         Positional row of each used edge in the input table.
     warnings : tuple of str
         What was dropped and why.
@@ -164,6 +165,117 @@ def edge_arrays(table: pd.DataFrame, *, interior_only: bool = True, warn: bool =
     angle = np.mod(angle[row], 180.0)
     angle[angle >= 180.0] = 0.0  # np.mod(-1e-17, 180) rounds to 180.0
     T = frames.size
+    n_edges = np.bincount(index, minlength=T).astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_length = np.bincount(index, weights=length, minlength=T) / n_edges
+    zero = np.flatnonzero(mean_length <= 0)
+    if zero.size:
+        _warn(msgs, f"frame(s) {frames[zero].tolist()} have only zero-length edges: "
+              "normalised lengths are undefined there", warn)
+    return EdgeArrays(frames=frames, index=index, length=length, angle=angle, n_edges=n_edges,
+                      mean_length=mean_length, row=row, warnings=tuple(msgs))
+
+
+def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
+                            warn: bool = True, prepare=None) -> EdgeArrays:
+    """:func:`edge_arrays` of a table given in chunks, keeping only the used edges' numbers.
+
+    The result equals ``edge_arrays(pd.concat(chunks, ignore_index=True))`` exactly (the same
+    values, sums in the same order, the same warnings) except for dtypes: ``index`` and
+    ``row`` are int32 when they fit. Memory: about 32 bytes per row at the end, 24 per used
+    edge after, plus one chunk; the table itself is never whole in memory.
+
+    Parameters
+    ----------
+    chunks : iterable of DataFrame
+        Consecutive pieces of an edge table (at least ``frame``, ``length``, ``angle`` and
+        normally ``interior``), e.g. :meth:`tissuestress.edgefile.EdgeFile.iter_chunks`.
+    n_rows : int
+        Total rows of the chunks (an upper bound is enough): the arrays are allocated once.
+    interior_only, warn
+        As in :func:`edge_arrays`.
+    prepare : callable, optional
+        ``prepare(chunk) -> chunk`` applied to each chunk first (e.g. dropping duplicate
+        rows); ``row`` then counts positions in the prepared chunks.
+
+    Returns
+    -------
+    EdgeArrays
+
+    Raises
+    ------
+    ValueError
+        As :func:`edge_arrays`, or more rows than ``n_rows``.
+    """
+    n_rows = int(n_rows)
+    length = np.empty(n_rows)
+    angle = np.empty(n_rows)
+    fv = np.empty(n_rows, np.int64)
+    row = np.empty(n_rows, np.int32 if n_rows < 2**31 else np.int64)
+    msgs: list[str] = []
+    n_used = n_bad = n_neg = n_seen = 0
+    no_interior = False
+    uniq: list[np.ndarray] = []
+    for chunk in chunks:
+        if prepare is not None:
+            chunk = prepare(chunk)
+        if not isinstance(chunk, pd.DataFrame):
+            raise ValueError(f"an edge table must be a pandas DataFrame, got "
+                             f"{type(chunk).__name__}")
+        missing = [c for c in REQUIRED_COLUMNS if c not in chunk.columns]
+        if missing:
+            raise ValueError(
+                f"edge table lacks column(s) {missing}; required: {list(REQUIRED_COLUMNS)} "
+                "(see docs/data_model.md)"
+            )
+        try:
+            frame = pd.to_numeric(chunk["frame"]).to_numpy(dtype=np.float64)
+            ln = pd.to_numeric(chunk["length"]).to_numpy(dtype=np.float64)
+            an = pd.to_numeric(chunk["angle"]).to_numpy(dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"edge table columns frame/length/angle must be numeric ({exc})"
+                             ) from exc
+        keep = np.ones(len(chunk), dtype=bool)
+        if interior_only:
+            if "interior" in chunk.columns:
+                interior = chunk["interior"].to_numpy()
+                keep &= pd.notna(interior) & (interior == True)  # noqa: E712
+            else:
+                no_interior = True
+        bad = keep & ~(np.isfinite(frame) & np.isfinite(ln) & np.isfinite(an))
+        n_bad += int(bad.sum())
+        keep &= ~bad
+        n_neg += int((ln[keep] < 0).sum())
+        if keep.any() and not np.all(frame[keep] == np.round(frame[keep])):
+            raise ValueError("edge table column 'frame' must hold integer frame indices")
+        r = np.flatnonzero(keep)
+        k = r.size
+        if n_used + k > n_rows:
+            raise ValueError(f"the chunks hold more than n_rows = {n_rows} rows")
+        s = slice(n_used, n_used + k)
+        fv[s] = frame[r]
+        length[s] = ln[r]
+        a = np.mod(an[r], 180.0)
+        a[a >= 180.0] = 0.0  # np.mod(-1e-17, 180) rounds to 180.0
+        angle[s] = a
+        row[s] = r + n_seen
+        uniq.append(np.unique(fv[s]))
+        n_used += k
+        n_seen += len(chunk)
+    if no_interior:
+        msgs.append("edge table has no 'interior' column: all rows are used")
+    if n_bad:
+        _warn(msgs, f"dropped {n_bad} row(s) with NaN/inf frame, length or angle", warn)
+    if n_neg:
+        raise ValueError(f"edge table has {n_neg} negative length(s)")
+    frames = np.unique(np.concatenate(uniq)) if uniq else np.zeros(0, np.int64)
+    T = frames.size
+    index = np.empty(n_used, np.int32 if T < 2**31 else np.int64)
+    for s in range(0, n_used, _CHUNK):
+        e = min(s + _CHUNK, n_used)
+        index[s:e] = np.searchsorted(frames, fv[s:e])
+    del fv
+    length, angle, row = length[:n_used], angle[:n_used], row[:n_used]
     n_edges = np.bincount(index, minlength=T).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_length = np.bincount(index, weights=length, minlength=T) / n_edges

@@ -44,6 +44,7 @@ __all__ = [
     "StressCorrelation",
     "Calibration",
     "infer",
+    "DuplicateDropper",
     "correlation_map",
     "stress_correlations",
     "fit_exponential",
@@ -753,8 +754,12 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
 
     Parameters
     ----------
-    table : DataFrame
-        Edge table (docs/data_model.md) of a movie; one ``frame`` value per time point.
+    table : DataFrame or tissuestress.edges.EdgeArrays
+        Edge table (docs/data_model.md) of a movie; one ``frame`` value per time point. Or
+        its used edges as arrays, already validated and with duplicate rows dropped (e.g.
+        :func:`tissuestress.edges.edge_arrays_from_chunks` of a table on disk, with
+        :class:`DuplicateDropper` as ``prepare``); their ``warnings`` are reported and
+        ``interior_only`` is then ignored.
     delta_omega : float
         Cone half-width Δω of F(ω) in degrees (paper: 18°).
     l_grid : array_like, optional
@@ -836,9 +841,12 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     if not (max_length_ratio > 1):
         raise ValueError(f"max_length_ratio must be > 1, got {max_length_ratio!r}")
     msgs: list[str] = []
-    if isinstance(table, pd.DataFrame):
-        table = _drop_duplicate_rows(table, msgs)
-    ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
+    if isinstance(table, _edges.EdgeArrays):  # already validated (e.g. read in chunks)
+        ea = table
+    else:
+        if isinstance(table, pd.DataFrame):
+            table = _drop_duplicate_rows(table, msgs)
+        ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
     for m in ea.warnings:
         _warn(msgs, m)
     ea = _drop_absurd_lengths(ea, float(max_length_ratio), msgs)
@@ -1014,26 +1022,63 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
     return f"no significant stress signal ({ps})"
 
 
+def _duplicate_mask(table: pd.DataFrame):
+    """(len(table),) bool: exact duplicates of an earlier row (None when there are none)."""
+    cols = [c for c in ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1") if c in table]
+    if not {"x0", "y0", "x1", "y1"} <= set(cols) or len(table) == 0:
+        return None
+    geo = ~((table["x0"] == table["x1"]) & (table["y0"] == table["y1"])).to_numpy()
+    if not geo.any():
+        return None
+    dup = np.zeros(len(table), bool)
+    dup[geo] = table.loc[geo, cols].duplicated(keep="first").to_numpy()
+    return dup if dup.any() else None
+
+
+def _duplicates_message(n: int, frames: np.ndarray) -> str:
+    return (f"dropped {int(n)} duplicated row(s) (the same edge twice in a frame; they would "
+            f"narrow the intervals) in {frames.size} frame(s): {frames[:10].tolist()}")
+
+
 def _drop_duplicate_rows(table: pd.DataFrame, msgs: list) -> pd.DataFrame:
     """Drop exact duplicates of an edge (same frame, cells and end points), warned.
 
     Rows whose end points coincide (x0, y0) == (x1, y1) are never called duplicates: hand-made
     tables without geometry repeat them legitimately.
     """
-    cols = [c for c in ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1") if c in table]
-    if not {"x0", "y0", "x1", "y1"} <= set(cols) or len(table) == 0:
+    dup = _duplicate_mask(table)
+    if dup is None:
         return table
-    geo = ~((table["x0"] == table["x1"]) & (table["y0"] == table["y1"])).to_numpy()
-    if not geo.any():
-        return table
-    dup = np.zeros(len(table), bool)
-    dup[geo] = table.loc[geo, cols].duplicated(keep="first").to_numpy()
-    if dup.any():
-        fr = np.unique(table["frame"].to_numpy()[dup])
-        _warn(msgs, f"dropped {int(dup.sum())} duplicated row(s) (the same edge twice in a frame; "
-              f"they would narrow the intervals) in {fr.size} frame(s): {fr[:10].tolist()}")
-        return table.loc[~dup]
-    return table
+    fr = np.unique(table["frame"].to_numpy()[dup])
+    _warn(msgs, _duplicates_message(int(dup.sum()), fr))
+    return table.loc[~dup]
+
+
+class DuplicateDropper:
+    """``prepare`` for :func:`tissuestress.edges.edge_arrays_from_chunks`: drops the rows
+    :func:`infer` drops as duplicates, chunk by chunk (chunks must hold whole frames).
+
+    After the chunks are consumed, :attr:`message` is the warning :func:`infer` gives for
+    the whole table (None when nothing was dropped); prepend it to the arrays' warnings.
+    """
+
+    def __init__(self):
+        self.n = 0
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, chunk: pd.DataFrame) -> pd.DataFrame:
+        dup = _duplicate_mask(chunk)
+        if dup is None:
+            return chunk
+        self.n += int(dup.sum())
+        self.frames.append(np.unique(chunk["frame"].to_numpy()[dup]))
+        return chunk.loc[~dup]
+
+    @property
+    def message(self) -> str | None:
+        if not self.n:
+            return None
+        return _duplicates_message(self.n, np.unique(np.concatenate(self.frames)))
 
 
 def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _edges.EdgeArrays:

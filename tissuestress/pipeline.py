@@ -101,6 +101,15 @@ class Options:
         Follow the cells through the movie and find T1 transitions and divisions
         (:mod:`tissuestress.tracking`): ``t1.parquet``, ``divisions.parquet`` and the
         ``n_t1``/``n_divisions`` columns of ``frames.csv``. Movies only (not edge tables).
+        Skipped, with a warning, when the edge table is kept on disk (``max_table_mb``).
+    max_table_mb : float or None
+        Largest edge table (MB, as a DataFrame, ~100 B a row) kept in memory. A movie whose
+        rows outgrow it has them appended to a Parquet file as they are made
+        (:mod:`tissuestress.edgefile`): the inference reads back only the columns it needs,
+        the stress map and the figures read a few frames at a time, ``MovieResult.table``
+        reads the file on each access, ``save`` links the file into ``edges.parquet``, and
+        the tracking stage (which needs the whole table) is skipped with a warning. The
+        numbers are identical either way. 0: always on disk; None: always in memory.
     """
 
     pixel_size: float | None = None
@@ -122,6 +131,7 @@ class Options:
     map_window: float = 3.0
     map_kind: str = "gaussian"
     track: bool = True
+    max_table_mb: float | None = 512.0
 
     def __post_init__(self):
         for name in ("pixel_size", "frame_interval"):
@@ -157,6 +167,10 @@ class Options:
             raise ValueError(f"map_window must be a number of cells >= 0, got {mw!r}")
         if self.map_kind not in ("gaussian", "square"):
             raise ValueError(f"map_kind must be 'gaussian' or 'square', got {self.map_kind!r}")
+        mt = self.max_table_mb
+        if mt is not None and not (isinstance(mt, (int, float)) and math.isfinite(mt)
+                                   and mt >= 0):
+            raise ValueError(f"max_table_mb must be a number of MB >= 0 (or None), got {mt!r}")
 
     @property
     def length_scale(self) -> float:
@@ -341,25 +355,58 @@ def frame_table(fr: FrameResult, options: Options) -> pd.DataFrame:
 
 
 class _Collector:
-    """Gathers per-frame results into the edge table and the per-frame records."""
+    """Gathers per-frame results into the edge table and the per-frame records.
 
-    def __init__(self, options: Options, keep_graphs: bool = False):
+    With ``spill`` the rows move to a Parquet file (:class:`tissuestress.edgefile.EdgeWriter`
+    in ``spill_dir``) as soon as they outgrow ``options.max_table_mb``; :meth:`table` then
+    gives an :class:`tissuestress.edgefile.EdgeFile`.
+    """
+
+    def __init__(self, options: Options, keep_graphs: bool = False, *, spill: bool = False,
+                 spill_dir=None):
         self.options, self.keep = options, keep_graphs
         self.parts: list[pd.DataFrame] = []
         self.records: list[dict] = []
         self.kept: list[FrameResult] = []
+        self.limit = options.max_table_mb if spill else None
+        self.spill_dir = spill_dir
+        self.nbytes = 0
+        self.writer = None
 
     def add(self, fr: FrameResult) -> None:
+        from .edgefile import EdgeWriter, table_nbytes
+
         self.records.append(fr.record)
         if fr.graph.n_edges:
-            self.parts.append(frame_table(fr, self.options))
+            part = frame_table(fr, self.options)
+            if self.writer is not None:
+                self.writer.write(part)
+            else:
+                self.parts.append(part)
+                self.nbytes += table_nbytes(part)
+                if self.limit is not None and self.nbytes > 1e6 * float(self.limit):
+                    self.writer = EdgeWriter(self.spill_dir)
+                    for p in self.parts:
+                        self.writer.write(p)
+                    self.parts = []
         if self.keep:
             self.kept.append(fr)
 
-    def table(self) -> pd.DataFrame:
+    def table(self):
         from . import graph as _graph
 
+        if self.writer is not None:
+            out = self.writer.close()
+            self.writer = None
+            if out is not None:
+                return out
         return _graph.tables_concat(self.parts, pixel_size=self.options.length_scale)
+
+    def discard(self) -> None:
+        """A failed run: the spill file (if any) is removed."""
+        if self.writer is not None:
+            self.writer.discard()
+            self.writer = None
 
     def record_table(self) -> pd.DataFrame:
         cols = list(RECORD_COLUMNS) + (list(FORCE_COLUMNS) if self.options.forces else [])
@@ -428,7 +475,10 @@ class MovieResult:
     name : str
         The movie's name (its result folder in a batch).
     table : pandas.DataFrame
-        The edge table (``edges.parquet``).
+        The edge table (``edges.parquet``). When it is kept on disk (a movie whose rows
+        outgrew ``Options.max_table_mb``, or a big saved bundle loaded), each access reads
+        the whole file (its memory, ~100 B a row, and a few seconds per million rows): use
+        :meth:`iter_table` or :meth:`table_of` for parts, :attr:`edge_file` for the file.
     frames : pandas.DataFrame
         One row per frame (``frames.csv``): the graph numbers of :func:`process_frame` (for
         movies read from images) joined with the inference's per-frame columns (``n_edges``,
@@ -451,7 +501,7 @@ class MovieResult:
     """
 
     name: str
-    table: pd.DataFrame
+    table: pd.DataFrame = field(repr=False)
     frames: pd.DataFrame
     inference: object
     summary: dict
@@ -465,6 +515,46 @@ class MovieResult:
     def warnings(self) -> list[str]:
         """Every warning of the run (inference and input)."""
         return list(self.summary.get("warnings", []))
+
+    @property
+    def edge_file(self):
+        """The :class:`tissuestress.edgefile.EdgeFile` holding the edge table, or None when
+        the table is in memory."""
+        t = self.__dict__.get("_table")
+        return t if _on_disk(t) else None
+
+    @property
+    def n_edge_rows(self) -> int:
+        """Rows of the edge table (without reading it)."""
+        return len(self.__dict__.get("_table"))
+
+    def iter_table(self, columns=None):
+        """The edge table in chunks of whole frames (the table itself when in memory).
+
+        Parameters
+        ----------
+        columns : sequence of str, optional
+            Only these columns (and ``frame``).
+
+        Yields
+        ------
+        pandas.DataFrame
+        """
+        ef = self.edge_file
+        if ef is not None:
+            yield from ef.iter_chunks(columns)
+            return
+        t = self.__dict__.get("_table")
+        yield t if columns is None else t[list(dict.fromkeys(["frame", *columns]))]
+
+    def table_of(self, frames, columns=None) -> pd.DataFrame:
+        """The edge-table rows of the given frame ids (reads only those from disk)."""
+        ef = self.edge_file
+        if ef is not None:
+            return ef.read_frames(frames, columns)
+        t = self.__dict__.get("_table")
+        sel = t[t["frame"].isin(np.atleast_1d(frames))]
+        return sel if columns is None else sel[list(columns)]
 
     def save(self, outdir, *, figures: bool | None = None) -> list[Path]:
         """Write the bundle into ``outdir`` atomically, file by file, ``summary.json`` last.
@@ -503,7 +593,9 @@ class MovieResult:
             for name in stale:
                 if isinstance(name, str) and Path(name).name == name and name != "summary.json":
                     (out / name).unlink(missing_ok=True)
-        written = [io.write_table(self.table, out / "edges.parquet"),
+        ef = self.edge_file
+        written = [ef.place(out / "edges.parquet") if ef is not None
+                   else io.write_table(self.table, out / "edges.parquet"),
                    io.write_table(self.frames, out / "frames.csv"),
                    _write_maps(self.inference, out / "maps.npz")]
         if self.local is not None:
@@ -541,7 +633,8 @@ class MovieResult:
             raise FileNotFoundError(f"{out}: no summary.json (not a finished tissuestress "
                                     "result)")
         summary = json.loads((out / "summary.json").read_text())
-        table = io.read_table(out / "edges.parquet")
+        options = Options.from_dict(summary.get("parameters", {}))
+        table = _read_edges(out / "edges.parquet", options.max_table_mb)
         frames = io.read_table(out / "frames.csv")
         with np.load(out / "maps.npz", allow_pickle=False) as z:
             maps = {k: z[k] for k in z.files}
@@ -559,9 +652,34 @@ class MovieResult:
         extra = {k: io.read_table(out / f"{k}.parquet") for k in ("t1", "divisions")
                  if (out / f"{k}.parquet").is_file()}
         return cls(name=summary["name"], table=table, frames=frames, inference=res,
-                   summary=summary, stress=stress,
-                   options=Options.from_dict(summary.get("parameters", {})), local=local,
-                   **extra)
+                   summary=summary, stress=stress, options=options, local=local, **extra)
+
+
+def _table_get(self):
+    t = self.__dict__.get("_table")
+    return t.read() if _on_disk(t) else t
+
+
+def _table_set(self, value):
+    self.__dict__["_table"] = value
+
+
+MovieResult.table = property(_table_get, _table_set, doc=(
+    "The edge table (a DataFrame); read from disk on each access when it is kept there "
+    "(:attr:`MovieResult.edge_file`)."))
+
+
+def _read_edges(path: Path, max_table_mb):
+    """A saved edge table: in memory, or as an :class:`~tissuestress.edgefile.EdgeFile`
+    when it is larger than ``max_table_mb`` (and is a Parquet file)."""
+    from . import io
+    from .edgefile import EdgeFile
+
+    if path.suffix == ".parquet" and max_table_mb is not None:
+        ef = EdgeFile(path)
+        if ef.nbytes > 1e6 * float(max_table_mb):
+            return ef
+    return io.read_table(path)
 
 
 def _write_maps(res, path: Path) -> Path:
@@ -587,7 +705,7 @@ def write_figures(result: MovieResult, out) -> list[str]:
     from . import plots
 
     out = Path(out)
-    res, table = result.inference, result.table
+    res = result.inference
     written: list[str] = []
 
     def emit(fig, name):
@@ -598,9 +716,10 @@ def write_figures(result: MovieResult, out) -> list[str]:
     emit(plots.c_star(res, stress=result.stress, time=_time_axis(result)), "c_star.png")
     emit(plots.c_of_l(res), "c_of_l.png")
     used = res.used_frames
-    if used.size:
-        emit(plots.polar(table, int(used[0])), "polar_first.png")
-        emit(plots.polar(table, int(used[-1])), "polar_last.png")
+    if used.size:  # only the rows of the frames drawn are read (from disk, if there)
+        tab = result.table_of([int(used[0]), int(used[-1])])
+        emit(plots.polar(tab, int(used[0])), "polar_first.png")
+        emit(plots.polar(tab, int(used[-1])), "polar_last.png")
     for name, sc in res.stress.items():
         if np.isfinite(sc.r_sigma_c).any():
             emit(plots.stress_correlation(sc), f"r_sigma_{name}.png")
@@ -609,14 +728,29 @@ def write_figures(result: MovieResult, out) -> list[str]:
     fr = result.frames
     if "sigma_fi_xy" in fr.columns and np.isfinite(fr["sigma_fi_xy"]).any():
         emit(plots.sigma_fi(fr, stress=result.stress, time=_time_axis(result)), "sigma_fi.png")
-        if "tension" in table.columns and table["tension"].notna().any():
-            last = int(table.loc[table["tension"].notna(), "frame"].max())
-            emit(plots.tension_map(table, last), "tension_map.png")
+        last = _last_tension_frame(result)
+        if last is not None:
+            emit(plots.tension_map(result.table_of([last]), last), "tension_map.png")
     if result.local is not None:
         emit(plots.stress_map(result.local), "stress_map.png")
     if result.t1 is not None and "n_t1" in result.frames.columns:
         emit(plots.c_star_t1(res, result.frames, time=_time_axis(result)), "t1.png")
     return written
+
+
+def _last_tension_frame(result: MovieResult):
+    """Last frame id with a finite ``tension`` in the edge table (None if none), by chunks."""
+    last = None
+    ef = result.edge_file
+    cols = ef.columns if ef is not None else result.__dict__["_table"].columns
+    if "tension" not in cols:
+        return None
+    for chunk in result.iter_table(["tension"]):
+        ok = chunk["tension"].notna().to_numpy()
+        if ok.any():
+            m = int(chunk["frame"].to_numpy()[ok].max())
+            last = m if last is None else max(last, m)
+    return last
 
 
 def _time_axis(result: MovieResult):
@@ -648,7 +782,7 @@ def _n_cells_table(table: pd.DataFrame) -> pd.Series:
 
 def run(source, options: Options | None = None, *, stress=None, name: str | None = None,
         on_frame: Callable | None = None, progress: bool = False,
-        frames: range | slice | None = None) -> MovieResult:
+        frames: range | slice | None = None, spill_dir=None) -> MovieResult:
     """Run the whole pipeline on one movie.
 
     The same as :func:`run_iter` consumed to the end, with ``on_frame`` called on each
@@ -675,6 +809,11 @@ def run(source, options: Options | None = None, *, stress=None, name: str | None
     frames : range or slice, optional
         Only these frames of the movie (a chunk of a long movie); the tables keep the file's
         frame numbers.
+    spill_dir : path, optional
+        Where the edge rows go when they outgrow ``options.max_table_mb`` (a hidden folder
+        made inside it, removed with the result; default the system temporary folder). On
+        the file system of the output, :meth:`MovieResult.save` links the file instead of
+        copying it.
 
     Returns
     -------
@@ -686,7 +825,7 @@ def run(source, options: Options | None = None, *, stress=None, name: str | None
         Unreadable or invalid input (named in the message), no edges in any frame.
     """
     gen = run_iter(source, options, stress=stress, name=name, progress=progress,
-                   frames=frames)
+                   frames=frames, spill_dir=spill_dir)
     while True:
         try:
             fr = next(gen)
@@ -697,7 +836,7 @@ def run(source, options: Options | None = None, *, stress=None, name: str | None
 
 
 def run_iter(source, options: Options | None = None, *, stress=None, name: str | None = None,
-             progress: bool = False, frames: range | slice | None = None):
+             progress: bool = False, frames: range | slice | None = None, spill_dir=None):
     """The pipeline as a generator: yields each frame's :class:`FrameResult`, returns the
     :class:`MovieResult` (``StopIteration.value``; napari workers and GUIs use this form).
 
@@ -725,13 +864,20 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
                 options = with_movie_units(options, movie)
                 timings["open_s"] = time.perf_counter() - t0
                 t1 = time.perf_counter()
-                col = _Collector(options)
-                for fr in iter_frames(movie, options, progress=progress):
-                    col.add(fr)
-                    yield fr
-                table, records = col.table(), col.record_table()
+                col = _Collector(options, spill=True, spill_dir=spill_dir)
+                try:
+                    for fr in iter_frames(movie, options, progress=progress):
+                        col.add(fr)
+                        yield fr
+                    table, records = col.table(), col.record_table()
+                except BaseException:  # failed or abandoned: no spill file left behind
+                    col.discard()
+                    raise
                 timings["graph_s"] = time.perf_counter() - t1
-                if options.track:
+                if options.track and _on_disk(table):
+                    warnings.warn(_track_skipped(table, movie, options), UserWarning,
+                                  stacklevel=2)
+                elif options.track:
                     t3 = time.perf_counter()
                     tracked_out = _track(movie, info, table)
                     timings["track_s"] = time.perf_counter() - t3
@@ -759,7 +905,8 @@ def _infer(table, records, stress_df, options: Options, timings: dict):
         raise ValueError(f"no edges found in any frame{why}")
     t2 = time.perf_counter()
     sigma = None if stress_df is None else stress_df.drop(columns=["gamma"], errors="ignore")
-    res = inference.infer(table, stress=sigma, **options.infer_kwargs())
+    res = inference.infer(_edge_arrays_on_disk(table) if _on_disk(table) else table,
+                          stress=sigma, **options.infer_kwargs())
     timings["infer_s"] = time.perf_counter() - t2
     local = _stress_map(table, res, options)
     if local is not None:
@@ -881,6 +1028,7 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
         "stress_file": str(stress) if isinstance(stress, (str, Path)) else None,
         "n_frames": int(len(frames)),
         "n_frames_used": int(frames["used"].sum()),
+        "edge_table": {"rows": int(len(table)), "on_disk": _on_disk(table)},
         "mean_edges_per_frame": float(res.frames["n_edges"].mean()),
         "length_unit": "pixel" if options.pixel_size is None else "µm",
         "time_unit": "frame" if options.frame_interval is None else "s",
@@ -907,11 +1055,114 @@ def _stress_map(table: pd.DataFrame, res, options: Options):
     if not options.map_window or not np.isfinite(res.l_star):
         return None
     try:
+        if _on_disk(table):
+            return _stress_map_on_disk(table, res.l_star, options)
         return stressmap.local_c_star(table, res.l_star, window=float(options.map_window),
                                       kind=options.map_kind, min_edges=int(options.min_edges))
     except ValueError as exc:
         warnings.warn(f"no stress map: {exc}", stressmap.StressMapWarning, stacklevel=2)
         return None
+
+
+def _on_disk(table) -> bool:
+    """The edge table is an :class:`tissuestress.edgefile.EdgeFile` (kept on disk)."""
+    from .edgefile import EdgeFile
+
+    return isinstance(table, EdgeFile)
+
+
+#: Columns the inference reads back from an edge table on disk (duplicates need the geometry).
+_INFER_COLUMNS = ("frame", "length", "angle", "interior", "cell_i", "cell_j", "x0", "y0", "x1",
+                  "y1")
+#: Columns the stress map reads back from an edge table on disk.
+_MAP_COLUMNS = ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "border", "length",
+                "angle", "interior")
+
+
+def _edge_arrays_on_disk(ef):
+    """The inference's input from an edge table on disk, read in chunks of whole frames:
+    exactly what :func:`tissuestress.inference.infer` makes of the whole table (duplicate
+    rows dropped and warned the same way), about 24 bytes per used edge."""
+    from dataclasses import replace
+
+    from . import edges, inference
+
+    drop = inference.DuplicateDropper()
+    cols = [c for c in _INFER_COLUMNS if c in ef.columns]
+    ea = edges.edge_arrays_from_chunks(ef.iter_chunks(cols), ef.n_rows, warn=False,
+                                       prepare=drop)
+    if drop.message:
+        ea = replace(ea, warnings=(drop.message, *ea.warnings))
+    return ea
+
+
+def _stress_map_on_disk(ef, l_star: float, options: Options):
+    """:func:`tissuestress.stressmap.local_c_star` of an edge table on disk, a chunk of
+    frames at a time (every number depends on one frame only, so the result is the same)."""
+    from . import stressmap
+
+    cols = [c for c in _MAP_COLUMNS if c in ef.columns]
+    sizes: list[float] = []
+    ext = None
+    for chunk in ef.iter_chunks(cols):  # pass 1: the windows (cell size, field of view)
+        for _, tab in chunk.groupby("frame", sort=True):
+            try:
+                sizes.append(stressmap.estimate_cell_size(tab))
+            except ValueError as exc:
+                if "no frame with cells" not in str(exc):
+                    raise
+        try:
+            e = stressmap._vertex_extent(chunk)
+        except ValueError:
+            continue
+        ext = e if ext is None else (min(ext[0], e[0]), max(ext[1], e[1]),
+                                     min(ext[2], e[2]), max(ext[3], e[3]))
+    if not sizes or ext is None:
+        raise ValueError("estimate_cell_size: no frame with cells and a non-zero extent")
+    win = stressmap.make_windows(None, float(options.map_window), kind=options.map_kind,
+                                 cell_size=float(np.median(sizes)), bounds=ext)
+    parts, others, first = [], [], None
+    for chunk in ef.iter_chunks(cols):  # pass 2: local C* per window per frame
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", stressmap.StressMapWarning)
+            try:
+                lc = stressmap.local_c_star(chunk, l_star, window=win,
+                                            min_edges=int(options.min_edges))
+            except ValueError as exc:
+                if "has no usable edges" in str(exc):
+                    continue
+                raise
+        first = first or lc
+        parts.append(lc.table)
+        others += [m for m in lc.warnings if "window-frames have fewer than" not in m
+                   and m not in others]
+    if first is None:
+        raise ValueError("local_c_star: the edge table has no usable edges")
+    tab = pd.concat(parts, ignore_index=True)
+    msgs = list(others)
+    n_unused = int((~tab["used"].to_numpy(bool)).sum())
+    if n_unused:  # the message local_c_star gives for the whole table
+        msgs.append(f"{n_unused} of {len(tab)} window-frames have fewer than "
+                    f"{int(options.min_edges)} edges (C* = NaN there); window side "
+                    f"{win.size_cells:.3g} cells")
+    for m in msgs:
+        warnings.warn(m, stressmap.StressMapWarning, stacklevel=2)
+    return stressmap.LocalCStar(table=tab, windows=win, l_star=first.l_star,
+                                normalise=first.normalise, warnings=tuple(msgs),
+                                params=dict(first.params))
+
+
+def _track_skipped(ef, movie, options: Options) -> str:
+    """The warning of a tracking stage skipped because the edge table is on disk."""
+    shape = tuple(getattr(movie, "shape", ()))
+    labels_mb = 4e-6 * float(np.prod(shape)) if len(shape) == 3 else float("nan")
+    return (f"tracking skipped (no t1.parquet, divisions.parquet, n_t1/n_divisions): the edge "
+            f"table ({ef.n_rows:,} rows, {ef.nbytes / 1e6:,.0f} MB) is larger than "
+            f"max_table_mb = {options.max_table_mb:g} MB and is kept on disk, but T1 detection "
+            f"needs all of it in memory (about {1.5 * ef.nbytes / 1e9:.1f} GB) and the tracked "
+            f"label movie too ({labels_mb / 1e3:.1f} GB as int32); to track, run with "
+            "max_table_mb=None on a machine with that memory, or track chunks of frames "
+            "with tissuestress.tracking.track and t1_events")
 
 
 def _track(movie, info, table: pd.DataFrame):
