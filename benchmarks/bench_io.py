@@ -23,8 +23,12 @@ Modes (``run`` runs each in a subprocess and reads its peak RSS, ``ru_maxrss``):
 * ``stream-read``: iterate :func:`tissuestress.io.open_movie` (decode, validate, int32);
 * ``stream-graph``: the same, plus :func:`tissuestress.graph.extract` and the frame's edge
   rows (``graph.to_table``), written to a Parquet file one frame at a time (memory flat);
-* ``pipeline``: :func:`tissuestress.pipeline.run` on the streamed movie (no bootstrap, no
-  figures): frames streamed, but the edge table of all frames is kept in memory;
+* ``pipeline``: :func:`tissuestress.pipeline.run` on the streamed movie (default options
+  ``--options '{"n_boot": 0, "figures": false, "min_edges": 10}'``, JSON, any
+  :class:`~tissuestress.pipeline.Options` field): frames streamed; the edge table is kept in
+  memory up to ``max_table_mb`` (default 512 MB), beyond that appended to a Parquet file and
+  read back in chunks (``--save DIR``: the file goes in DIR and the bundle is saved into
+  ``DIR/result``, timed);
 * ``in-memory`` (small movies only): :func:`tissuestress.io.read_frames` then
   ``graph.edge_table``: the old way, the whole movie as int32 in memory;
 * ``threads N`` / ``processes N``: ``stream-graph`` over the first ``--parallel-frames``
@@ -145,7 +149,11 @@ def _chunk_worker(chunk):
     return n
 
 
-def measure(mode: str, path: str, n_frames: int | None, jobs: int) -> dict:
+DEFAULT_PIPELINE_OPTIONS = {"n_boot": 0, "figures": False, "min_edges": 10}
+
+
+def measure(mode: str, path: str, n_frames: int | None, jobs: int,
+            pipeline_options: dict | None = None, save: str | None = None) -> dict:
     """Run one mode in this process and return its numbers (peak RSS added by the caller)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -189,10 +197,20 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int) -> dict:
             if fr.frame % step == 0:
                 rss_trace.append((fr.frame, _rss_now_mb()))
 
-        res = pipeline.run(movie, pipeline.Options(n_boot=0, figures=False, min_edges=10),
-                           on_frame=sample)
+        popts = {**DEFAULT_PIPELINE_OPTIONS, **(pipeline_options or {})}
+        res = pipeline.run(movie, pipeline.Options(**popts), on_frame=sample,
+                           spill_dir=save)
         rss_trace.append(("after inference", _rss_now_mb()))
-        n_edges = len(res.table)
+        n_edges = res.n_edge_rows
+        extra = {"pipeline_options": popts, "edge_table": res.summary.get("edge_table"),
+                 "timings_s": res.summary.get("timings"), "warnings": res.warnings,
+                 "l_star": res.inference.l_star, "r_max": res.inference.r_max,
+                 "p_value": res.inference.p_value}
+        if save:
+            ts = time.perf_counter()
+            res.save(Path(save) / "result")
+            extra["save_s"] = time.perf_counter() - ts
+            rss_trace.append(("after save", _rss_now_mb()))
     elif mode == "in-memory":
         arr = io.read_frames(path)
         table = graph.edge_table(arr[: len(movie)])
@@ -214,6 +232,8 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int) -> dict:
     else:
         raise ValueError(f"unknown mode {mode!r}")
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if mode != "pipeline":
+        extra = {}
     if mode == "processes":  # the workers' CPU time, not this process's
         ch = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = ch.ru_utime + ch.ru_stime
@@ -222,7 +242,7 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int) -> dict:
             "cpu_ms_per_frame": 1e3 * cpu / len(movie), "edges": n_edges,
             "edges_per_frame": n_edges / len(movie), "rss_trace_mb": rss_trace,
             "pixel_size_um": movie.info.pixel_size, "frame_interval_s": movie.info.frame_interval,
-            "format": movie.info.format}
+            "format": movie.info.format, **extra}
 
 
 def _rss_now_mb() -> float:
@@ -231,15 +251,20 @@ def _rss_now_mb() -> float:
 
 
 def one(args) -> None:
-    res = measure(args.mode, args.movie, args.frames, args.jobs)
+    res = measure(args.mode, args.movie, args.frames, args.jobs,
+                  json.loads(args.options) if args.options else None, args.save)
     # ru_maxrss (kB) of this process and of its finished children (worker processes)
     res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
     res["peak_rss_children_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e3
     print("RESULT " + json.dumps(res))
 
 
-def _run_sub(mode, movie, frames, jobs=1) -> dict:
+def _run_sub(mode, movie, frames, jobs=1, options=None, save=None) -> dict:
     cmd = [sys.executable, __file__, "one", mode, "--movie", str(movie), "--jobs", str(jobs)]
+    if options:
+        cmd += ["--options", options]
+    if save:
+        cmd += ["--save", save]
     if frames:
         cmd += ["--frames", str(frames)]
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -276,7 +301,8 @@ def run(args) -> None:
                 show(r)
         else:
             rows.append(_run_sub(mode, movie, args.frames if mode != "in-memory"
-                                 else args.in_memory_frames))
+                                 else args.in_memory_frames, options=args.options,
+                                 save=args.save))
             show(rows[-1])
     load1 = os.getloadavg()[0]
     dest = RESULTS.with_name(args.json) if args.json else RESULTS
@@ -310,6 +336,11 @@ def main(argv=None) -> None:
     o.add_argument("--movie", required=True)
     o.add_argument("--frames", type=int, default=None)
     o.add_argument("--jobs", type=int, default=1)
+    for q in (r, o):
+        q.add_argument("--options", default=None, help="pipeline mode: Options as JSON, "
+                       f"over {json.dumps(DEFAULT_PIPELINE_OPTIONS)}")
+        q.add_argument("--save", default=None, help="pipeline mode: spill the edge table in "
+                       "this folder and save the result bundle into DIR/result (timed)")
     args = ap.parse_args(argv)
     {"generate": generate, "run": run, "one": one}[args.cmd](args)
 
