@@ -257,3 +257,20 @@ def test_memory_does_not_grow_with_the_movie(small_groups):
     # sort) and its per-frame curves: measured 51 B a row here, against 337 in memory
     disk_slope = (dpeak40 - dpeak10) / extra_rows
     assert disk_slope < 64 and disk_slope < 0.25 * (mpeak40 - mpeak10) / extra_rows
+
+
+def test_tracking_without_labels_gives_the_same_events(movie):
+    """The pipeline tracks without keeping the relabelled movie (T x H x W int32): the same
+    tracks, T1s and divisions as with it."""
+    from tissuestress import graph, tracking
+
+    table = graph.edge_table(movie)
+    a = tracking.track(movie, kind="labels")
+    b = tracking.track(movie, kind="labels", keep_labels=False)
+    assert a.labels.shape == movie.shape and b.labels is None
+    pd.testing.assert_frame_equal(b.tracks, a.tracks)
+    pd.testing.assert_frame_equal(tracking.t1_events(b, edges=table),
+                                  tracking.t1_events(a, edges=table))
+    pd.testing.assert_frame_equal(tracking.divisions(b), tracking.divisions(a))
+    with pytest.raises(ValueError, match="keep_labels=False"):
+        tracking.neighbour_pairs(b)

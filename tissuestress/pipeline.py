@@ -1186,7 +1186,7 @@ def _track(movie, info, table: pd.DataFrame):
                 numbers = (f - f[0]) // step
         except ValueError:
             numbers = None
-    tracked = tracking.track(movie, frames=numbers, kind="labels")
+    tracked = tracking.track(movie, frames=numbers, kind="labels", keep_labels=False)
     edges = table.assign(frame=np.searchsorted(fnum, table["frame"].to_numpy(np.int64)))
     t1 = tracking.t1_events(tracked, edges=edges)
     div = tracking.divisions(tracked)

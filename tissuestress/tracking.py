@@ -140,9 +140,10 @@ class Tracked:
 
     Attributes
     ----------
-    labels : (T, H, W) int32
+    labels : (T, H, W) int32 or None
         The movie with every cell's pixels set to its track id (ids ``1, 2, ...`` in order of
-        first appearance; 0 stays background/boundary).
+        first appearance; 0 stays background/boundary); None from ``track(...,
+        keep_labels=False)``.
     tracks : DataFrame
         One row per cell per frame, columns :data:`TRACK_COLUMNS`: ``frame`` (frame number),
         ``index`` (position in the movie, 0-based), ``id`` (track id), ``parent`` (the mother's
@@ -233,6 +234,9 @@ def _as_movie(movie, kind: str):
     from . import io
 
     if isinstance(movie, Tracked):
+        if movie.labels is None:
+            raise ValueError("this Tracked has no labels (tracked with keep_labels=False): "
+                             "pass the movie itself")
         return movie.labels
     if isinstance(movie, io.Movie):  # lazy: frames are read (and validated) one at a time
         return movie
@@ -442,6 +446,7 @@ def track(
     predict: bool = True,
     detect_divisions: bool = True,
     progress: bool = False,
+    keep_labels: bool = True,
 ) -> Tracked:
     """Follow every cell of a label movie from frame to frame (method: module docstring).
 
@@ -470,6 +475,10 @@ def track(
         Detect divisions (else a daughter is linked to its mother or starts a new track).
     progress : bool
         Show a tqdm progress bar.
+    keep_labels : bool
+        Keep the relabelled movie (``Tracked.labels``, T x H x W int32: 16.8 GB for 1,000
+        frames of 2048²). False: ``labels`` is None; T1s from an edge table
+        (``t1_events(tracked, edges=...)``) and divisions still work.
 
     Returns
     -------
@@ -493,7 +502,7 @@ def track(
     fr = _frames_arg(frames, T)
     msgs: list[str] = []
 
-    out = np.zeros(labels_in.shape, dtype=np.int32)
+    out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
     rows: list[tuple] = []  # per frame: arrays for the tracks table
     parent_of: dict[int, int] = {}
     div_rows: list[tuple] = []
@@ -624,7 +633,8 @@ def track(
         link[new] = _NEW
         cur.tid = tid
         cur.disp = disp
-        out[t] = K.apply_lut(cur.dense, tid.astype(np.int32)) if n else 0
+        if out is not None:
+            out[t] = K.apply_lut(cur.dense, tid.astype(np.int32)) if n else 0
         k = np.arange(1, n + 1)
         rows.append((
             np.full(n, fr[t]), np.full(n, t), tid[k], cur.raw[k], cur.c[k], -cur.r[k],
@@ -797,7 +807,10 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
     from . import graph
 
     labels = tracked.labels if isinstance(tracked, Tracked) else np.asarray(tracked)
-    if labels.ndim != 3:
+    if labels is None and edges is None:
+        raise ValueError("neighbour_pairs: this Tracked has no labels (keep_labels=False); "
+                         "pass edges= (the edge table of the input movie)")
+    if labels is not None and labels.ndim != 3:
         raise ValueError(f"neighbour_pairs needs a (T, H, W) movie, got shape {labels.shape}")
     if edges is None:
         with warnings.catch_warnings():
