@@ -173,10 +173,19 @@ def _awkward_table():
     return pd.concat(parts, ignore_index=True)
 
 
-def test_edge_arrays_from_chunks_equals_whole_table():
-    tab = _awkward_table()
+def _frame_chunks(tab):
     bounds = np.flatnonzero(np.r_[True, np.diff(tab["frame"].to_numpy()) != 0, True])
-    chunks = [tab.iloc[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    return [tab.iloc[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+@pytest.mark.parametrize("order", ["shuffled", "sorted", "split"])
+def test_edge_arrays_from_chunks_equals_whole_table(order):
+    tab = _awkward_table()
+    if order != "shuffled":
+        tab = tab.sort_values("frame", kind="stable").reset_index(drop=True)
+    chunks = _frame_chunks(tab)
+    if order == "split":  # a frame cut across two chunks
+        chunks = [tab.iloc[:50], tab.iloc[50:70], tab.iloc[70:]]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         whole = edges.edge_arrays(tab)
@@ -184,6 +193,9 @@ def test_edge_arrays_from_chunks_equals_whole_table():
     for f in ("frames", "index", "length", "angle", "n_edges", "mean_length", "row"):
         np.testing.assert_array_equal(getattr(part, f), getattr(whole, f), err_msg=f)
     assert part.warnings == whole.warnings and part.index.dtype == np.int32
+    if order != "shuffled":
+        return
+    chunks = _frame_chunks(tab)
     # with the duplicates dropped chunk by chunk, infer sees exactly what it makes of the table
     drop = inference.DuplicateDropper()
     ea = edges.edge_arrays_from_chunks(iter(chunks), len(tab), warn=False, prepare=drop)
@@ -274,3 +286,25 @@ def test_tracking_without_labels_gives_the_same_events(movie):
     pd.testing.assert_frame_equal(tracking.divisions(b), tracking.divisions(a))
     with pytest.raises(ValueError, match="keep_labels=False"):
         tracking.neighbour_pairs(b)
+
+
+def test_length_filter_in_chunks_is_the_same(monkeypatch):
+    """The absurd-length filter's per-frame medians, sorted a few frames at a time, exclude
+    exactly the edges the one-sort version excludes (tiny chunks: many frames per cut, and
+    frames larger than a chunk)."""
+    tab = _awkward_table().sort_values("frame", kind="stable").reset_index(drop=True)
+    tab.loc[[3, 50, 51, 130], "length"] = [400.0, 900.0, 0.0, 1e4]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ea = edges.edge_arrays(tab)
+        ref = inference._frame_medians(ea)
+        whole = [np.median(ea.length[ea.index == k]) for k in range(ea.n_frames)]
+        np.testing.assert_array_equal(ref, whole)
+        a = inference.infer(tab, n_boot=0, n_surrogates=0, min_edges=5)
+        for chunk in (7, 30, 45):
+            monkeypatch.setattr(edges, "_CHUNK", chunk)
+            np.testing.assert_array_equal(inference._frame_medians(ea), ref)
+            b = inference.infer(tab, n_boot=0, n_surrogates=0, min_edges=5)
+            assert b.warnings == a.warnings and any("longer than" in w for w in a.warnings)
+            np.testing.assert_array_equal(b.c_star, a.c_star)
+            np.testing.assert_array_equal(b.cumulative, a.cumulative)

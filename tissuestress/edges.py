@@ -182,8 +182,9 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
 
     The result equals ``edge_arrays(pd.concat(chunks, ignore_index=True))`` exactly (the same
     values, sums in the same order, the same warnings) except for dtypes: ``index`` and
-    ``row`` are int32 when they fit. Memory: about 32 bytes per row at the end, 24 per used
-    edge after, plus one chunk; the table itself is never whole in memory.
+    ``row`` are int32 when they fit. Memory: 24 bytes per row (32 while building when the
+    chunks' frames are not in increasing order), plus one chunk; the table itself is never
+    whole in memory.
 
     Parameters
     ----------
@@ -210,12 +211,15 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
     n_rows = int(n_rows)
     length = np.empty(n_rows)
     angle = np.empty(n_rows)
-    fv = np.empty(n_rows, np.int64)
-    row = np.empty(n_rows, np.int32 if n_rows < 2**31 else np.int64)
+    small = np.int32 if n_rows < 2**31 else np.int64
+    row = np.empty(n_rows, small)
+    index = np.empty(n_rows, small)  # frame positions while chunks come in frame order
+    seen: list[np.ndarray] = []
+    fv = None  # frame ids of the rows, once the chunks are out of order
+    n_frames_seen = 0
     msgs: list[str] = []
     n_used = n_bad = n_neg = n_seen = 0
     no_interior = False
-    uniq: list[np.ndarray] = []
     for chunk in chunks:
         if prepare is not None:
             chunk = prepare(chunk)
@@ -253,13 +257,23 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
         if n_used + k > n_rows:
             raise ValueError(f"the chunks hold more than n_rows = {n_rows} rows")
         s = slice(n_used, n_used + k)
-        fv[s] = frame[r]
+        fr = frame[r].astype(np.int64)
+        u, inv = np.unique(fr, return_inverse=True)
+        if fv is None and u.size and seen and u[0] <= seen[-1][-1]:  # out of order
+            fv = np.empty(n_rows, np.int64)
+            fv[:n_used] = np.concatenate(seen)[index[:n_used]]
+        if fv is None:
+            index[s] = inv.ravel() + n_frames_seen
+        else:
+            fv[s] = fr
+        if u.size:
+            seen.append(u)
+            n_frames_seen += u.size
         length[s] = ln[r]
         a = np.mod(an[r], 180.0)
         a[a >= 180.0] = 0.0  # np.mod(-1e-17, 180) rounds to 180.0
         angle[s] = a
         row[s] = r + n_seen
-        uniq.append(np.unique(fv[s]))
         n_used += k
         n_seen += len(chunk)
     if no_interior:
@@ -268,14 +282,14 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
         _warn(msgs, f"dropped {n_bad} row(s) with NaN/inf frame, length or angle", warn)
     if n_neg:
         raise ValueError(f"edge table has {n_neg} negative length(s)")
-    frames = np.unique(np.concatenate(uniq)) if uniq else np.zeros(0, np.int64)
+    frames = np.unique(np.concatenate(seen)) if seen else np.zeros(0, np.int64)
     T = frames.size
-    index = np.empty(n_used, np.int32 if T < 2**31 else np.int64)
-    for s in range(0, n_used, _CHUNK):
-        e = min(s + _CHUNK, n_used)
-        index[s:e] = np.searchsorted(frames, fv[s:e])
-    del fv
-    length, angle, row = length[:n_used], angle[:n_used], row[:n_used]
+    if fv is not None:
+        for s in range(0, n_used, _CHUNK):
+            e = min(s + _CHUNK, n_used)
+            index[s:e] = np.searchsorted(frames, fv[s:e])
+        del fv
+    index, length, angle, row = index[:n_used], length[:n_used], angle[:n_used], row[:n_used]
     n_edges = np.bincount(index, minlength=T).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_length = np.bincount(index, weights=length, minlength=T) / n_edges

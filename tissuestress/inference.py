@@ -1085,17 +1085,12 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     """Exclude edges longer than ``ratio`` times their frame's median length (warned)."""
     if ea.length.size == 0:
         return ea
-    order = np.lexsort((ea.length, ea.index))
-    starts = np.zeros(ea.n_frames + 1, np.int64)
-    np.cumsum(ea.n_edges, out=starts[1:])
-    srt = ea.length[order]
-    lo = starts[:-1] + (ea.n_edges - 1) // 2
-    hi = starts[:-1] + ea.n_edges // 2
-    ok_f = ea.n_edges > 0
-    med = np.full(ea.n_frames, np.nan)
-    med[ok_f] = 0.5 * (srt[lo[ok_f]] + srt[hi[ok_f]])
-    with np.errstate(invalid="ignore"):
-        bad = (med[ea.index] > 0) & (ea.length > ratio * med[ea.index])
+    med = _frame_medians(ea)
+    bad = np.empty(ea.length.size, bool)
+    for s in range(0, bad.size, _edges._CHUNK):  # chunks: temporaries bounded on long movies
+        m = med[ea.index[s:s + _edges._CHUNK]]
+        with np.errstate(invalid="ignore"):
+            bad[s:s + _edges._CHUNK] = (m > 0) & (ea.length[s:s + _edges._CHUNK] > ratio * m)
     if not bad.any():
         return ea
     fr = np.unique(ea.frames[ea.index[bad]])
@@ -1111,6 +1106,42 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     return _edges.EdgeArrays(frames=ea.frames, index=index, length=length,
                              angle=ea.angle[keep], n_edges=n_edges, mean_length=mean_length,
                              row=ea.row[keep], warnings=ea.warnings)
+
+
+def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
+    """(T,) median raw length of each frame (NaN for a frame without edges).
+
+    Edges grouped by frame (the usual table order) are sorted a group of frames of about
+    ``edges._CHUNK`` edges at a time (whole frames), so that the sort's
+    temporaries stay bounded however long the movie; otherwise all at once. The values are
+    the same either way.
+    """
+    T = ea.n_frames
+    starts = np.zeros(T + 1, np.int64)
+    np.cumsum(ea.n_edges, out=starts[1:])
+    idx = ea.index
+    grouped = idx.size < 2 or not np.any(idx[1:] < idx[:-1])
+    cuts = [0, T]
+    if grouped:  # frame boundaries every ~_CHUNK edges
+        cuts = np.unique(np.r_[0, np.searchsorted(starts, np.arange(
+            _edges._CHUNK, int(starts[-1]), _edges._CHUNK), side="right") - 1, T])
+        cuts = [int(c) for c in cuts]
+    med = np.full(T, np.nan)
+    for f0, f1 in zip(cuts[:-1], cuts[1:], strict=True):
+        if f1 <= f0:
+            continue
+        if grouped:
+            s, e = int(starts[f0]), int(starts[f1])
+            seg, sidx = ea.length[s:e], idx[s:e]
+        else:
+            s, seg, sidx = 0, ea.length, idx
+        srt = seg[np.lexsort((seg, sidx))]
+        n = ea.n_edges[f0:f1]
+        lo = starts[f0:f1] - s + (n - 1) // 2
+        hi = starts[f0:f1] - s + n // 2
+        ok = n > 0
+        med[f0:f1][ok] = 0.5 * (srt[lo[ok]] + srt[hi[ok]])
+    return med
 
 
 def _power_warning(T: int, edges_per_frame: float, msgs: list) -> None:
