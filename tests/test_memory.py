@@ -35,7 +35,8 @@ def _stress(n):
 
 
 def _opts(**kw):
-    return pipeline.Options(n_boot=25, n_surrogates=49, seed=5, track=False, **kw)
+    return pipeline.Options(**{"n_boot": 25, "n_surrogates": 49, "seed": 5, "track": False,
+                               **kw})
 
 
 def _spill_dirs(root):
@@ -308,3 +309,35 @@ def test_length_filter_in_chunks_is_the_same(monkeypatch):
             assert b.warnings == a.warnings and any("longer than" in w for w in a.warnings)
             np.testing.assert_array_equal(b.c_star, a.c_star)
             np.testing.assert_array_equal(b.cumulative, a.cumulative)
+
+
+def test_spills_from_the_first_frame_when_the_movie_predicts_it(movie, tmp_path):
+    """The decision uses the rows per frame so far x the movie's frames: a movie predicted to
+    outgrow max_table_mb is on disk from its first frame; one predicted to fit never is."""
+    full = pipeline.run(movie, _opts(max_table_mb=None, n_boot=0, n_surrogates=0))
+    mb = edgefile.table_nbytes(full.table) / 1e6
+    seen = {}
+
+    def look(fr):
+        seen.setdefault(fr.frame, len(_spill_dirs(tmp_path)))
+
+    res = pipeline.run(movie, _opts(max_table_mb=mb / 3, n_boot=0, n_surrogates=0),
+                       on_frame=look, spill_dir=tmp_path)
+    assert seen[0] == 1 and res.edge_file is not None
+    res = pipeline.run(movie, _opts(max_table_mb=2 * mb, n_boot=0, n_surrogates=0),
+                       spill_dir=tmp_path)
+    assert res.edge_file is None and res.summary["edge_table"]["on_disk"] is False
+
+
+def test_cli_flag(tmp_path):
+    import argparse
+
+    from tissuestress.commands import infer as cmd
+
+    p = argparse.ArgumentParser()
+    cmd.add_arguments(p)
+    opts = [cmd.options_from_args(p.parse_args(["x", "-o", "o", *a])) for a in
+            ([], ["--max-table-mb", "0"], ["--max-table-mb", "inf"])]
+    assert [o.max_table_mb for o in opts] == [512.0, 0.0, None]
+    with pytest.raises(ValueError, match="--max-table-mb must be"):
+        cmd.options_from_args(p.parse_args(["x", "-o", "o", "--max-table-mb", "-1"]))

@@ -104,7 +104,8 @@ class Options:
         Skipped, with a warning, when the edge table is kept on disk (``max_table_mb``).
     max_table_mb : float or None
         Largest edge table (MB, as a DataFrame, ~100 B a row) kept in memory. A movie whose
-        rows outgrow it has them appended to a Parquet file as they are made
+        rows outgrow it (or, from the first frames, are predicted to: rows per frame so far
+        x frames) has them appended to a Parquet file as they are made
         (:mod:`tissuestress.edgefile`): the inference reads back only the columns it needs,
         the stress map and the figures read a few frames at a time, ``MovieResult.table``
         reads the file on each access, ``save`` links the file into ``edges.parquet``, and
@@ -363,7 +364,7 @@ class _Collector:
     """
 
     def __init__(self, options: Options, keep_graphs: bool = False, *, spill: bool = False,
-                 spill_dir=None):
+                 spill_dir=None, n_frames: int | None = None):
         self.options, self.keep = options, keep_graphs
         self.parts: list[pd.DataFrame] = []
         self.records: list[dict] = []
@@ -372,6 +373,7 @@ class _Collector:
         self.spill_dir = spill_dir
         self.nbytes = 0
         self.writer = None
+        self.n_frames = n_frames
 
     def add(self, fr: FrameResult) -> None:
         from .edgefile import EdgeWriter, table_nbytes
@@ -384,7 +386,13 @@ class _Collector:
             else:
                 self.parts.append(part)
                 self.nbytes += table_nbytes(part)
-                if self.limit is not None and self.nbytes > 1e6 * float(self.limit):
+                # the table so far, or the whole movie's as the frames so far predict it
+                # (spilling from the start keeps the process small: freed memory is seldom
+                # given back to the system)
+                total = self.nbytes
+                if self.n_frames:
+                    total = max(total, self.nbytes / len(self.records) * self.n_frames)
+                if self.limit is not None and total > 1e6 * float(self.limit):
                     self.writer = EdgeWriter(self.spill_dir)
                     for p in self.parts:
                         self.writer.write(p)
@@ -864,7 +872,8 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
                 options = with_movie_units(options, movie)
                 timings["open_s"] = time.perf_counter() - t0
                 t1 = time.perf_counter()
-                col = _Collector(options, spill=True, spill_dir=spill_dir)
+                col = _Collector(options, spill=True, spill_dir=spill_dir,
+                                 n_frames=len(movie))
                 try:
                     for fr in iter_frames(movie, options, progress=progress):
                         col.add(fr)
@@ -875,7 +884,7 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
                     raise
                 timings["graph_s"] = time.perf_counter() - t1
                 if options.track and _on_disk(table):
-                    warnings.warn(_track_skipped(table, movie, options), UserWarning,
+                    warnings.warn(_track_skipped(table, options), UserWarning,
                                   stacklevel=2)
                 elif options.track:
                     t3 = time.perf_counter()
@@ -1152,17 +1161,14 @@ def _stress_map_on_disk(ef, l_star: float, options: Options):
                                 params=dict(first.params))
 
 
-def _track_skipped(ef, movie, options: Options) -> str:
+def _track_skipped(ef, options: Options) -> str:
     """The warning of a tracking stage skipped because the edge table is on disk."""
-    shape = tuple(getattr(movie, "shape", ()))
-    labels_mb = 4e-6 * float(np.prod(shape)) if len(shape) == 3 else float("nan")
     return (f"tracking skipped (no t1.parquet, divisions.parquet, n_t1/n_divisions): the edge "
             f"table ({ef.n_rows:,} rows, {ef.nbytes / 1e6:,.0f} MB) is larger than "
             f"max_table_mb = {options.max_table_mb:g} MB and is kept on disk, but T1 detection "
-            f"needs all of it in memory (about {1.5 * ef.nbytes / 1e9:.1f} GB) and the tracked "
-            f"label movie too ({labels_mb / 1e3:.1f} GB as int32); to track, run with "
-            "max_table_mb=None on a machine with that memory, or track chunks of frames "
-            "with tissuestress.tracking.track and t1_events")
+            f"needs all of it in memory (about {1.5 * ef.nbytes / 1e9:.1f} GB); to track, run with "
+            "max_table_mb=None (CLI: --max-table-mb inf) on a machine with that memory, or "
+            "track chunks of frames with tissuestress.tracking.track and t1_events")
 
 
 def _track(movie, info, table: pd.DataFrame):

@@ -61,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "junction graph): tension column, sigma_fi_* in frames.csv")
     parser.add_argument("--no-tracking", action="store_true",
                         help="do not follow cells (no t1.parquet, divisions.parquet, n_t1)")
+    parser.add_argument("--max-table-mb", type=float, default=512.0, metavar="MB",
+                        help="a movie's edge table larger than this is kept on disk, not in "
+                             "memory (same results; tracking is then skipped); 0: always, "
+                             "inf: never (default 512)")
     parser.add_argument("--jobs", type=int, default=1,
                         help="movies processed in parallel (processes)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -101,7 +105,8 @@ def options_from_args(args: argparse.Namespace, **extra):
              "n_boot": "--n-boot", "seed": "--seed", "min_edges": "--min-edges",
              "merge_distance": "--merge-distance", "max_line_width": "--max-line-width",
              "kind": "--kind", "map_window": "--map-window", "map_kind": "--map-kind",
-             "n_surrogates": "--n-surrogates", "detrend": "--detrend"}
+             "n_surrogates": "--n-surrogates", "detrend": "--detrend",
+             "max_table_mb": "--max-table-mb"}
     kw = {"pixel_size": _quantity(args, "pixel_size", "length", "--pixel-size"),
           "frame_interval": _quantity(args, "frame_interval", "time", "--frame-interval"),
           "kind": args.kind, **extra}
@@ -109,6 +114,9 @@ def options_from_args(args: argparse.Namespace, **extra):
               "n_surrogates", "detrend"):
         if hasattr(args, k):
             kw[k] = getattr(args, k)
+    if getattr(args, "max_table_mb", None) is not None:
+        mt = float(args.max_table_mb)
+        kw["max_table_mb"] = None if mt == float("inf") else mt
     try:
         return Options(**kw)
     except ValueError as exc:
