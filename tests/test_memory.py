@@ -341,3 +341,29 @@ def test_cli_flag(tmp_path):
     assert [o.max_table_mb for o in opts] == [512.0, 0.0, None]
     with pytest.raises(ValueError, match="--max-table-mb must be"):
         cmd.options_from_args(p.parse_args(["x", "-o", "o", "--max-table-mb", "-1"]))
+
+
+def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
+    """A long in-memory table gets its stress map a few frames at a time (the Gaussian
+    windows' edge-window pairs of a whole movie take GBs): the same table, windows and
+    warnings as one local_c_star call, NaN lengths and a zero-length frame included."""
+    from types import SimpleNamespace
+
+    from tissuestress import graph, stressmap
+
+    tab = graph.edge_table(movie)
+    tab.loc[[5, 40, 700], "length"] = np.nan
+    tab.loc[tab["frame"] == 6, "length"] = 0.0
+    assert pipeline._frame_groups(tab) is not None and len(pipeline._frame_groups(tab)) > 4
+    opts = pipeline.Options(map_window=2.0)
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        lc = pipeline._stress_map(tab, SimpleNamespace(l_star=0.7), opts)
+    with warnings.catch_warnings(record=True) as ref_w:
+        warnings.simplefilter("always")
+        ref = stressmap.local_c_star(tab, 0.7, window=2.0, kind=opts.map_kind,
+                                     min_edges=opts.min_edges)
+    pd.testing.assert_frame_equal(lc.table, ref.table)
+    assert lc.windows == ref.windows and lc.params == ref.params
+    assert lc.warnings == ref.warnings and len(ref.warnings) >= 2
+    assert [str(w.message) for w in got] == [str(w.message) for w in ref_w]

@@ -1066,6 +1066,12 @@ def _stress_map(table: pd.DataFrame, res, options: Options):
     try:
         if _on_disk(table):
             return _stress_map_on_disk(table, res.l_star, options)
+        groups = _frame_groups(table)
+        if groups is not None:  # a long table: the windows' pairs a few frames at a time
+            win = stressmap.make_windows(table, float(options.map_window),
+                                         kind=options.map_kind)
+            return _stress_map_chunks(lambda: (table.iloc[a:b] for a, b in groups), win,
+                                      res.l_star, options)
         return stressmap.local_c_star(table, res.l_star, window=float(options.map_window),
                                       kind=options.map_kind, min_edges=int(options.min_edges))
     except ValueError as exc:
@@ -1130,8 +1136,43 @@ def _stress_map_on_disk(ef, l_star: float, options: Options):
         raise ValueError("estimate_cell_size: no frame with cells and a non-zero extent")
     win = stressmap.make_windows(None, float(options.map_window), kind=options.map_kind,
                                  cell_size=float(np.median(sizes)), bounds=ext)
+    return _stress_map_chunks(lambda: ef.iter_chunks(cols), win, l_star, options)
+
+
+def _frame_groups(table: pd.DataFrame, rows: int | None = None):
+    """``[(start, stop), ...]`` row ranges of whole frames, about ``rows`` rows each
+    (default :data:`tissuestress.edgefile.ROW_GROUP_ROWS`), for a table longer than 4 of them
+    whose ``frame`` column is sorted; else None (the table is used whole)."""
+    from .edgefile import ROW_GROUP_ROWS
+
+    rows = int(rows or ROW_GROUP_ROWS)
+    if len(table) <= 4 * rows or "frame" not in table.columns:
+        return None
+    try:
+        fr = pd.to_numeric(table["frame"]).to_numpy(np.float64)
+    except (TypeError, ValueError):
+        return None
+    if not (np.all(np.isfinite(fr)) and np.all(fr[1:] >= fr[:-1])):
+        return None
+    starts = np.flatnonzero(np.r_[True, fr[1:] != fr[:-1]])  # first row of each frame
+    cuts = np.unique(starts[np.searchsorted(starts, np.arange(0, len(fr), rows),
+                                            side="right") - 1])
+    bounds = [*cuts.tolist(), len(fr)]
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+def _stress_map_chunks(chunks, win, l_star: float, options: Options):
+    """:func:`tissuestress.stressmap.local_c_star` on the windows ``win``, chunk by chunk
+    (``chunks()``: an iterator of tables of whole frames, in frame order); the same table,
+    numbers and warnings as one call on the whole table."""
+    import re
+
+    from . import stressmap
+
     parts, others, first = [], [], None
-    for chunk in ef.iter_chunks(cols):  # pass 2: local C* per window per frame
+    n_nan = 0
+    zero_frames: list[int] = []
+    for chunk in chunks():  # pass 2: local C* per window per frame
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", stressmap.StressMapWarning)
             try:
@@ -1143,12 +1184,24 @@ def _stress_map_on_disk(ef, l_star: float, options: Options):
                 raise
         first = first or lc
         parts.append(lc.table)
-        others += [m for m in lc.warnings if "window-frames have fewer than" not in m
-                   and m not in others]
+        for m in lc.warnings:
+            nan = re.match(r"dropped (\d+) row\(s\) with NaN/inf", m)
+            zero = re.match(r"frame\(s\) \[(.*)\] have only zero-length edges", m)
+            if nan:
+                n_nan += int(nan.group(1))
+            elif zero:
+                zero_frames += [int(v) for v in zero.group(1).split(",")]
+            elif "window-frames have fewer than" not in m and m not in others:
+                others.append(m)
     if first is None:
         raise ValueError("local_c_star: the edge table has no usable edges")
     tab = pd.concat(parts, ignore_index=True)
-    msgs = list(others)
+    # the messages of edges.edge_arrays for the whole table, in its order
+    msgs = others + ([f"dropped {n_nan} row(s) with NaN/inf frame, length or angle"]
+                     if n_nan else [])
+    if zero_frames:
+        msgs.append(f"frame(s) {zero_frames} have only zero-length edges: normalised lengths "
+                    "are undefined there")
     n_unused = int((~tab["used"].to_numpy(bool)).sum())
     if n_unused:  # the message local_c_star gives for the whole table
         msgs.append(f"{n_unused} of {len(tab)} window-frames have fewer than "
