@@ -67,6 +67,17 @@ def test_on_disk_run_is_identical(movie, small_groups, tmp_path):
     assert b.local.windows == a.local.windows and b.local.warnings == a.local.warnings
     assert b.warnings == a.warnings
     assert b.summary["edge_table"] == {"rows": len(a.table), "on_disk": True}
+    # both read in chunks here (a long table in memory too): the same as infer on the table
+    assert pipeline._frame_groups(a.table) is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        direct = inference.infer(a.table, **_opts().infer_kwargs())
+        plain = pipeline.run(movie, _opts(), stress=None)
+    assert (direct.l_star, direct.r_max, direct.p_value) == (ia.l_star, ia.r_max, ia.p_value)
+    np.testing.assert_array_equal(direct.r_map, ia.r_map)
+    np.testing.assert_array_equal(direct.c_star_interval, ia.c_star_interval)
+    assert direct.warnings == plain.inference.warnings
+    pd.testing.assert_frame_equal(direct.frames, plain.inference.frames)
 
 
 def test_on_disk_bundle_and_load(movie, small_groups, tmp_path):

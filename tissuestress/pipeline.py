@@ -914,8 +914,13 @@ def _infer(table, records, stress_df, options: Options, timings: dict):
         raise ValueError(f"no edges found in any frame{why}")
     t2 = time.perf_counter()
     sigma = None if stress_df is None else stress_df.drop(columns=["gamma"], errors="ignore")
-    res = inference.infer(_edge_arrays_on_disk(table) if _on_disk(table) else table,
-                          stress=sigma, **options.infer_kwargs())
+    if _on_disk(table):
+        source = _edge_arrays_on_disk(table)
+    else:  # a long table: read a few frames at a time too, without copying its columns
+        groups = _frame_groups(table)
+        source = table if groups is None else _edge_arrays_of_chunks(
+            (table.iloc[a:b] for a, b in groups), len(table))
+    res = inference.infer(source, stress=sigma, **options.infer_kwargs())
     timings["infer_s"] = time.perf_counter() - t2
     local = _stress_map(table, res, options)
     if local is not None:
@@ -1098,14 +1103,19 @@ def _edge_arrays_on_disk(ef):
     """The inference's input from an edge table on disk, read in chunks of whole frames:
     exactly what :func:`tissuestress.inference.infer` makes of the whole table (duplicate
     rows dropped and warned the same way), about 24 bytes per used edge."""
+    cols = [c for c in _INFER_COLUMNS if c in ef.columns]
+    return _edge_arrays_of_chunks(ef.iter_chunks(cols), ef.n_rows)
+
+
+def _edge_arrays_of_chunks(chunks, n_rows: int):
+    """What :func:`tissuestress.inference.infer` makes of the concatenated ``chunks``
+    (tables of whole frames): duplicates dropped and warned, edges as compact arrays."""
     from dataclasses import replace
 
     from . import edges, inference
 
     drop = inference.DuplicateDropper()
-    cols = [c for c in _INFER_COLUMNS if c in ef.columns]
-    ea = edges.edge_arrays_from_chunks(ef.iter_chunks(cols), ef.n_rows, warn=False,
-                                       prepare=drop)
+    ea = edges.edge_arrays_from_chunks(chunks, n_rows, warn=False, prepare=drop)
     if drop.message:
         ea = replace(ea, warnings=(drop.message, *ea.warnings))
     return ea
