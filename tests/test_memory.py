@@ -349,7 +349,7 @@ def test_cli_flag(tmp_path):
     cmd.add_arguments(p)
     opts = [cmd.options_from_args(p.parse_args(["x", "-o", "o", *a])) for a in
             ([], ["--max-table-mb", "0"], ["--max-table-mb", "inf"])]
-    assert [o.max_table_mb for o in opts] == [512.0, 0.0, None]
+    assert [o.max_table_mb for o in opts] == [256.0, 0.0, None]
     with pytest.raises(ValueError, match="--max-table-mb must be"):
         cmd.options_from_args(p.parse_args(["x", "-o", "o", "--max-table-mb", "-1"]))
 

@@ -110,7 +110,10 @@ class Options:
         the stress map and the figures read a few frames at a time, ``MovieResult.table``
         reads the file on each access, ``save`` links the file into ``edges.parquet``, and
         the tracking stage (which needs the whole table) is skipped with a warning. The
-        numbers are identical either way. 0: always on disk; None: always in memory.
+        numbers are identical either way. 0: always on disk; None: always in memory. The
+        default, 256 MB (~2.5 M rows, e.g. 100 frames of 2048² with 8,000 cells), keeps a
+        tracked run under ~2 GB: in memory, table + tracking peak at ~5x the table
+        (docs/inputs.md).
     """
 
     pixel_size: float | None = None
@@ -132,7 +135,7 @@ class Options:
     map_window: float = 3.0
     map_kind: str = "gaussian"
     track: bool = True
-    max_table_mb: float | None = 512.0
+    max_table_mb: float | None = 256.0
 
     def __post_init__(self):
         for name in ("pixel_size", "frame_interval"):

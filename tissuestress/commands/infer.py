@@ -61,10 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "junction graph): tension column, sigma_fi_* in frames.csv")
     parser.add_argument("--no-tracking", action="store_true",
                         help="do not follow cells (no t1.parquet, divisions.parquet, n_t1)")
-    parser.add_argument("--max-table-mb", type=float, default=512.0, metavar="MB",
+    parser.add_argument("--max-table-mb", type=float, default=256.0, metavar="MB",
                         help="a movie's edge table larger than this is kept on disk, not in "
                              "memory (same results; tracking is then skipped); 0: always, "
-                             "inf: never (default 512)")
+                             "inf: never (default 256)")
     parser.add_argument("--jobs", type=int, default=1,
                         help="movies processed in parallel (processes)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
