@@ -497,7 +497,33 @@ def _propagation_section(prop) -> list[str]:
                 "not reached inside it, and the slopes rest on three or four lag bins, so this "
                 "is a weak test; the maps (`validation_propagation.png`) show the two-lobed "
                 "phi_x spreading from the trigger as in the paper's Fig. b."]
+    elif ps["slope"] is not None:
+        out += ["", _propagation_box_limited(prop, tab)]
     return out + [""]
+
+
+def _propagation_box_limited(prop, tab) -> str:
+    """The verdict when the FWHM of phi_y leaves the box after fewer than three lag bins."""
+    half = 0.5 * (prop["x_edges"][-1] - prop["x_edges"][0])
+    ok = [i for i in range(len(tab["dt"]))
+          if tab["fwhm_y"][i] is not None and tab["peak_separation"][i] is not None]
+    text = (f"The FWHM of phi_y is reached inside the box (half-width {half:.0f} cell spacings "
+            f"at this N) only in {len(ok)} of {len(tab['dt'])} lag bins, so it has no slope "
+            "with an error")
+    if len(ok) >= 2:
+        a, b = ok[0], ok[-1]
+        ddt = tab["dt"][b] - tab["dt"][a]
+        g_fw = (tab["fwhm_y"][b] - tab["fwhm_y"][a]) / ddt
+        g_ps = (tab["peak_separation"][b] - tab["peak_separation"][a]) / ddt
+        text += (f"; over those bins the FWHM grows by {g_fw:.2f} and the peak separation by "
+                 f"{g_ps:.2f} cell spacings per iteration: no sign that the peaks separate "
+                 "faster than phi_y widens" if g_ps <= g_fw else
+                 f"; over those bins the FWHM grows by {g_fw:.2f} and the peak separation by "
+                 f"{g_ps:.2f} cell spacings per iteration (faster, as in the paper, but from "
+                 "two bins only)")
+    return (text + ". The test is limited by the box at this N; the maps "
+            "(`validation_propagation.png`) show the two-lobed phi_x spreading from the "
+            "trigger as in the paper's Fig. b.")
 
 
 def _replay_section(rp) -> list[str]:
