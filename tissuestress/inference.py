@@ -44,6 +44,7 @@ __all__ = [
     "StressCorrelation",
     "Calibration",
     "infer",
+    "DuplicateDropper",
     "correlation_map",
     "stress_correlations",
     "fit_exponential",
@@ -753,8 +754,12 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
 
     Parameters
     ----------
-    table : DataFrame
-        Edge table (docs/data_model.md) of a movie; one ``frame`` value per time point.
+    table : DataFrame or tissuestress.edges.EdgeArrays
+        Edge table (docs/data_model.md) of a movie; one ``frame`` value per time point. Or
+        its used edges as arrays, already validated and with duplicate rows dropped (e.g.
+        :func:`tissuestress.edges.edge_arrays_from_chunks` of a table on disk, with
+        :class:`DuplicateDropper` as ``prepare``); their ``warnings`` are reported and
+        ``interior_only`` is then ignored.
     delta_omega : float
         Cone half-width Δω of F(ω) in degrees (paper: 18°).
     l_grid : array_like, optional
@@ -836,9 +841,12 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     if not (max_length_ratio > 1):
         raise ValueError(f"max_length_ratio must be > 1, got {max_length_ratio!r}")
     msgs: list[str] = []
-    if isinstance(table, pd.DataFrame):
-        table = _drop_duplicate_rows(table, msgs)
-    ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
+    if isinstance(table, _edges.EdgeArrays):  # already validated (e.g. read in chunks)
+        ea = table
+    else:
+        if isinstance(table, pd.DataFrame):
+            table = _drop_duplicate_rows(table, msgs)
+        ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
     for m in ea.warnings:
         _warn(msgs, m)
     ea = _drop_absurd_lengths(ea, float(max_length_ratio), msgs)
@@ -1014,43 +1022,75 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
     return f"no significant stress signal ({ps})"
 
 
+def _duplicate_mask(table: pd.DataFrame):
+    """(len(table),) bool: exact duplicates of an earlier row (None when there are none)."""
+    cols = [c for c in ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1") if c in table]
+    if not {"x0", "y0", "x1", "y1"} <= set(cols) or len(table) == 0:
+        return None
+    geo = ~((table["x0"] == table["x1"]) & (table["y0"] == table["y1"])).to_numpy()
+    if not geo.any():
+        return None
+    dup = np.zeros(len(table), bool)
+    dup[geo] = table.loc[geo, cols].duplicated(keep="first").to_numpy()
+    return dup if dup.any() else None
+
+
+def _duplicates_message(n: int, frames: np.ndarray) -> str:
+    return (f"dropped {int(n)} duplicated row(s) (the same edge twice in a frame; they would "
+            f"narrow the intervals) in {frames.size} frame(s): {frames[:10].tolist()}")
+
+
 def _drop_duplicate_rows(table: pd.DataFrame, msgs: list) -> pd.DataFrame:
     """Drop exact duplicates of an edge (same frame, cells and end points), warned.
 
     Rows whose end points coincide (x0, y0) == (x1, y1) are never called duplicates: hand-made
     tables without geometry repeat them legitimately.
     """
-    cols = [c for c in ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1") if c in table]
-    if not {"x0", "y0", "x1", "y1"} <= set(cols) or len(table) == 0:
+    dup = _duplicate_mask(table)
+    if dup is None:
         return table
-    geo = ~((table["x0"] == table["x1"]) & (table["y0"] == table["y1"])).to_numpy()
-    if not geo.any():
-        return table
-    dup = np.zeros(len(table), bool)
-    dup[geo] = table.loc[geo, cols].duplicated(keep="first").to_numpy()
-    if dup.any():
-        fr = np.unique(table["frame"].to_numpy()[dup])
-        _warn(msgs, f"dropped {int(dup.sum())} duplicated row(s) (the same edge twice in a frame; "
-              f"they would narrow the intervals) in {fr.size} frame(s): {fr[:10].tolist()}")
-        return table.loc[~dup]
-    return table
+    fr = np.unique(table["frame"].to_numpy()[dup])
+    _warn(msgs, _duplicates_message(int(dup.sum()), fr))
+    return table.loc[~dup]
+
+
+class DuplicateDropper:
+    """``prepare`` for :func:`tissuestress.edges.edge_arrays_from_chunks`: drops the rows
+    :func:`infer` drops as duplicates, chunk by chunk (chunks must hold whole frames).
+
+    After the chunks are consumed, :attr:`message` is the warning :func:`infer` gives for
+    the whole table (None when nothing was dropped); prepend it to the arrays' warnings.
+    """
+
+    def __init__(self):
+        self.n = 0
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, chunk: pd.DataFrame) -> pd.DataFrame:
+        dup = _duplicate_mask(chunk)
+        if dup is None:
+            return chunk
+        self.n += int(dup.sum())
+        self.frames.append(np.unique(chunk["frame"].to_numpy()[dup]))
+        return chunk.loc[~dup]
+
+    @property
+    def message(self) -> str | None:
+        if not self.n:
+            return None
+        return _duplicates_message(self.n, np.unique(np.concatenate(self.frames)))
 
 
 def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _edges.EdgeArrays:
     """Exclude edges longer than ``ratio`` times their frame's median length (warned)."""
     if ea.length.size == 0:
         return ea
-    order = np.lexsort((ea.length, ea.index))
-    starts = np.zeros(ea.n_frames + 1, np.int64)
-    np.cumsum(ea.n_edges, out=starts[1:])
-    srt = ea.length[order]
-    lo = starts[:-1] + (ea.n_edges - 1) // 2
-    hi = starts[:-1] + ea.n_edges // 2
-    ok_f = ea.n_edges > 0
-    med = np.full(ea.n_frames, np.nan)
-    med[ok_f] = 0.5 * (srt[lo[ok_f]] + srt[hi[ok_f]])
-    with np.errstate(invalid="ignore"):
-        bad = (med[ea.index] > 0) & (ea.length > ratio * med[ea.index])
+    med = _frame_medians(ea)
+    bad = np.empty(ea.length.size, bool)
+    for s in range(0, bad.size, _edges._CHUNK):  # chunks: temporaries bounded on long movies
+        m = med[ea.index[s:s + _edges._CHUNK]]
+        with np.errstate(invalid="ignore"):
+            bad[s:s + _edges._CHUNK] = (m > 0) & (ea.length[s:s + _edges._CHUNK] > ratio * m)
     if not bad.any():
         return ea
     fr = np.unique(ea.frames[ea.index[bad]])
@@ -1066,6 +1106,42 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     return _edges.EdgeArrays(frames=ea.frames, index=index, length=length,
                              angle=ea.angle[keep], n_edges=n_edges, mean_length=mean_length,
                              row=ea.row[keep], warnings=ea.warnings)
+
+
+def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
+    """(T,) median raw length of each frame (NaN for a frame without edges).
+
+    Edges grouped by frame (the usual table order) are sorted a group of frames of about
+    ``edges._CHUNK`` edges at a time (whole frames), so that the sort's
+    temporaries stay bounded however long the movie; otherwise all at once. The values are
+    the same either way.
+    """
+    T = ea.n_frames
+    starts = np.zeros(T + 1, np.int64)
+    np.cumsum(ea.n_edges, out=starts[1:])
+    idx = ea.index
+    grouped = idx.size < 2 or not np.any(idx[1:] < idx[:-1])
+    cuts = [0, T]
+    if grouped:  # frame boundaries every ~_CHUNK edges
+        cuts = np.unique(np.r_[0, np.searchsorted(starts, np.arange(
+            _edges._CHUNK, int(starts[-1]), _edges._CHUNK), side="right") - 1, T])
+        cuts = [int(c) for c in cuts]
+    med = np.full(T, np.nan)
+    for f0, f1 in zip(cuts[:-1], cuts[1:], strict=True):
+        if f1 <= f0:
+            continue
+        if grouped:
+            s, e = int(starts[f0]), int(starts[f1])
+            seg, sidx = ea.length[s:e], idx[s:e]
+        else:
+            s, seg, sidx = 0, ea.length, idx
+        srt = seg[np.lexsort((seg, sidx))]
+        n = ea.n_edges[f0:f1]
+        lo = starts[f0:f1] - s + (n - 1) // 2
+        hi = starts[f0:f1] - s + n // 2
+        ok = n > 0
+        med[f0:f1][ok] = 0.5 * (srt[lo[ok]] + srt[hi[ok]])
+    return med
 
 
 def _power_warning(T: int, edges_per_frame: float, msgs: list) -> None:
