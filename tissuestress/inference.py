@@ -1238,6 +1238,7 @@ class Calibration:
         return self.m * _basis(self.model, c, self.exponent)
 
     def to_dict(self) -> dict:
+        """JSON-friendly record (what :meth:`save` writes)."""
         return {"model": self.model, "exponent": float(self.exponent), "m": float(self.m),
                 "mse": float(self.mse), "n_points": int(self.n_points),
                 "n_samples": int(self.n_samples),

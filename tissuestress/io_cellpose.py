@@ -61,6 +61,7 @@ class RestrictedUnpickler(pickle.Unpickler):
         self._where = where
 
     def find_class(self, module: str, name: str):
+        """Return an allowed numpy/container global; refuse every other (ValueError)."""
         if (module, name) in ALLOWED_GLOBALS:
             if module.startswith("numpy.core.") and _NUMPY2:
                 module = "numpy._core." + module[len("numpy.core."):]
@@ -73,6 +74,7 @@ class RestrictedUnpickler(pickle.Unpickler):
         )
 
     def persistent_load(self, pid):  # pragma: no cover - numpy never writes these
+        """Refuse persistent ids (numpy never writes them)."""
         raise ValueError(f"{self._where}: refusing a pickle with persistent ids ({pid!r})")
 
 

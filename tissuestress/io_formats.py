@@ -200,6 +200,7 @@ class Source:
         self.notes: list[str] = []
 
     def read(self, t: int) -> np.ndarray:  # pragma: no cover - abstract
+        """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -270,6 +271,7 @@ class ArraySource(Source):
                              "segment")
 
     def read(self, t: int) -> np.ndarray:
+        """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
         idx = []
         for i, a in enumerate(self._axes):
             if i == self._t_axis:
@@ -434,6 +436,7 @@ class TiffSource(Source):
             _resolution_physical(page0, self.physical)
 
     def read(self, t: int) -> np.ndarray:
+        """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
         tf = self._tf
         if tf is None or tf.filehandle.closed:
             with self._lock:
@@ -467,6 +470,7 @@ class TiffSource(Source):
         return out
 
     def close(self) -> None:
+        """Release open files (a closed source reopens on the next read where it can)."""
         with self._lock:
             if self._tf is not None:
                 self._tf.close()
@@ -839,6 +843,7 @@ class FilesSource(Source):
         self._open = (0, first)
 
     def read(self, t: int) -> np.ndarray:
+        """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
         i = int(np.searchsorted(self._starts, t, side="right") - 1)
         with self._lock:
             idx, src = self._open
@@ -854,6 +859,7 @@ class FilesSource(Source):
         return out
 
     def close(self) -> None:
+        """Release open files (a closed source reopens on the next read where it can)."""
         with self._lock:
             _, src = self._open
             if src is not None:

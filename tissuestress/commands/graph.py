@@ -24,6 +24,7 @@ TABLE_SUFFIXES = (".parquet", ".csv")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress graph`` to its sub-parser."""
     from ._inputs import add_input_arguments
 
     add_input_arguments(parser)
@@ -82,6 +83,7 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress graph`` with the parsed flags; returns the exit code (0 = success)."""
     from pathlib import Path
 
     from .. import batch, io

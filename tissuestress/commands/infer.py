@@ -30,6 +30,7 @@ from ._inputs import add_unit_arguments  # noqa: E402,F401  (part of this module
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress infer`` to its sub-parser."""
     from ._inputs import add_input_arguments
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter  # keep the list below
@@ -259,6 +260,7 @@ def _words(args):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress infer`` with the parsed flags; returns the exit code (0 = success)."""
     from .. import batch
     from ._inputs import find_movies, output_folder
 

@@ -22,6 +22,7 @@ HELP = "quasi-static shear of a Voronoi tissue -> stress/strain table, T1 events
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress simulate`` to its sub-parser."""
     parser.add_argument("--n-cells", type=int, default=400, help="number of cells N (400)")
     parser.add_argument("--p0", type=float, required=True, help="preferred shape index p0")
     parser.add_argument("--kappa-a", type=float, default=0.0, help="area stiffness (0)")
@@ -118,6 +119,7 @@ def _check_plan(args, sim) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress simulate`` with the parsed flags; returns the exit code (0 = success)."""
     import sys
     import time
     from pathlib import Path

@@ -21,6 +21,7 @@ HELP = "ensemble of shear runs over p0 x seeds (dask or serial), resumable"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress sweep`` to its sub-parser."""
     parser.add_argument("--p0", type=float, nargs="+", required=True, help="shape indices")
     parser.add_argument("--seeds", nargs="+", default=["0"],
                         help="seeds: ranges and lists, e.g. 0-3 or 0,4,7 (default 0)")
@@ -71,6 +72,7 @@ def grid_from_args(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress sweep`` with the parsed flags; returns the exit code (0 = success)."""
     from ..sweep import run_sweep
 
     table = run_sweep(

@@ -22,6 +22,7 @@ DEFAULT_P0 = [3.70, 3.75, 3.80, 3.85, 3.90, 3.95, 4.00]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress validate`` to its sub-parser."""
     parser.add_argument("--run-dir", default="validation_run/sweep",
                         help="sweep folder (resumable; keep it outside the repository)")
     parser.add_argument("--docs", default="docs", help="folder for validation.md and figures")
@@ -658,6 +659,7 @@ def _per_p0_section(t) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress validate`` with the parsed flags; returns the exit code (0 = success)."""
     import json
     import shlex
     import sys

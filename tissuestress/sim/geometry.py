@@ -72,6 +72,7 @@ class Topology:
 
     @property
     def n_cells(self) -> int:
+        """Number of cells N (rings of the topology)."""
         return self.ring_ptr.shape[0] - 1
 
     @cached_property
