@@ -1232,9 +1232,10 @@ def _track_skipped(ef, options: Options) -> str:
     return (f"tracking skipped (no t1.parquet, divisions.parquet, n_t1/n_divisions): the edge "
             f"table ({ef.n_rows:,} rows, {ef.nbytes / 1e6:,.0f} MB) is larger than "
             f"max_table_mb = {options.max_table_mb:g} MB and is kept on disk, but T1 detection "
-            f"needs all of it in memory (about {1.5 * ef.nbytes / 1e9:.1f} GB); to track, run with "
-            "max_table_mb=None (CLI: --max-table-mb inf) on a machine with that memory, or "
-            "track chunks of frames with tissuestress.tracking.track and t1_events")
+            f"needs all of it in memory and ~2.5x more (about {3.5 * ef.nbytes / 1e9:.1f} GB; "
+            "docs/inputs.md); to track, run with max_table_mb=None (CLI: --max-table-mb inf) "
+            "on a machine with that memory, or track chunks of frames with "
+            "tissuestress.tracking.track and t1_events")
 
 
 def _track(movie, info, table: pd.DataFrame):
