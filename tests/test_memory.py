@@ -378,3 +378,41 @@ def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
     assert lc.windows == ref.windows and lc.params == ref.params
     assert lc.warnings == ref.warnings and len(ref.warnings) >= 2
     assert [str(w.message) for w in got] == [str(w.message) for w in ref_w]
+
+
+def test_farmed_chunks_joined_on_disk(tmp_path, small_groups):
+    """A movie farmed in chunks of frames (``infer --chunk-frames``) whose parts together
+    outgrow max_table_mb is joined a part at a time into one Parquet file: the same result
+    folder as the serial run (tracking skipped, warned, and nothing left behind)."""
+    import tifffile
+
+    from tests._batch_data import hidden_leftovers, label_movie, result_fingerprint
+    from tissuestress import batch, farm
+
+    (tmp_path / "data").mkdir()
+    tifffile.imwrite(tmp_path / "data" / "long.tif", label_movie(T=12, size=64, n=40, seed=3))
+    for name, mt in (("serial", None), ("farmed", 0)):
+        opts = pipeline.Options(n_boot=10, n_surrogates=19, figures=False, max_table_mb=mt)
+        spec = batch.discover([tmp_path / "data" / "long.tif"], tmp_path / name)[0]
+        prov = batch.provenance(spec, opts)
+        if name == "serial":
+            _, summary, err = batch.run_one(spec, opts, prov=prov)
+            assert summary["edge_table"]["on_disk"] is False and summary["tracking"]
+            continue
+        recs = [farm.graph_chunk(spec, opts, prov, a, b) for a, b in farm.plan(spec, opts, 5)]
+        _, summary, err = farm.finish_chunks(spec, opts, prov, recs)
+        assert err is None and summary["edge_table"]["on_disk"] is True
+        assert any(w.startswith("tracking skipped") for w in summary["warnings"])
+    a, b = (result_fingerprint(tmp_path / n / "long") for n in ("serial", "farmed"))
+    for name in ("edges.parquet", "stress_map.parquet"):
+        pd.testing.assert_frame_equal(b[name], a[name])
+    fa = pd.read_csv(tmp_path / "serial" / "long" / "frames.csv")
+    fb = pd.read_csv(tmp_path / "farmed" / "long" / "frames.csv")
+    assert list(fb.columns) == [c for c in fa.columns if c not in ("n_t1", "n_divisions")]
+    pd.testing.assert_frame_equal(fb, fa[fb.columns])
+    assert a["summary.json"]["l_star"] == b["summary.json"]["l_star"]
+    assert a["summary.json"]["r_max"] == b["summary.json"]["r_max"]
+    assert a["summary.json"]["p_value"] == b["summary.json"]["p_value"]
+    for k in a["maps.npz"]:
+        np.testing.assert_array_equal(a["maps.npz"][k], b["maps.npz"][k])
+    assert hidden_leftovers(tmp_path) == []

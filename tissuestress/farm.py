@@ -132,7 +132,7 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
     """
     import pandas as pd
 
-    from . import batch, graph, io, pipeline
+    from . import batch, io, pipeline
 
     try:
         t0 = time.perf_counter()
@@ -146,11 +146,11 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
         for r in records:
             rec = json.loads(Path(r).read_text())
             stem = Path(r).name[: -len(".json")]
-            tables.append(io.read_table(Path(r).with_name(f"{stem}.edges.parquet")))
+            tables.append(Path(r).with_name(f"{stem}.edges.parquet"))
             frames.append(io.read_table(Path(r).with_name(f"{stem}.frames.parquet")))
             extra.extend(rec.get("warnings", []))
             graph_s += float(rec.get("graph_s", 0.0))
-        table = graph.tables_concat(tables, pixel_size=opts.length_scale)
+        table = _join_tables(tables, opts, Path(spec.outdir).parent)
         recs = pd.concat(frames, ignore_index=True)
         src = spec.source if len(spec.source) > 1 else spec.source[0]
         res = pipeline.from_graphs(
@@ -162,6 +162,30 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
         return batch._save(spec, res, prov)
     except Exception as exc:  # one bad movie must not stop the batch
         return batch._fail(spec, exc, prov)
+
+
+def _join_tables(paths, options, spill_dir):
+    """The parts' edge tables joined in frame order: one DataFrame, or, when together they
+    are larger than ``options.max_table_mb``, one Parquet file
+    (:class:`tissuestress.edgefile.EdgeFile` in a hidden folder of ``spill_dir``) written a
+    part at a time."""
+    from . import graph, io
+    from .edgefile import EdgeFile, EdgeWriter
+
+    limit = options.max_table_mb
+    if limit is not None and sum(EdgeFile(p).nbytes for p in paths) > 1e6 * float(limit):
+        writer = EdgeWriter(spill_dir)
+        try:
+            for p in paths:
+                writer.write(io.read_table(p))
+            out = writer.close()
+        except BaseException:
+            writer.discard()
+            raise
+        if out is not None:
+            return out
+    return graph.tables_concat([io.read_table(p) for p in paths],
+                               pixel_size=options.length_scale)
 
 
 def _client(scheduler: str):

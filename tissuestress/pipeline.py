@@ -942,8 +942,9 @@ def from_graphs(table: pd.DataFrame, records: pd.DataFrame | None,
 
     Parameters
     ----------
-    table : pandas.DataFrame
-        The movie's edge table (the chunks' tables concatenated in frame order).
+    table : pandas.DataFrame or tissuestress.edgefile.EdgeFile
+        The movie's edge table (the chunks' tables concatenated in frame order), or the
+        chunks' rows in one Parquet file (a long movie; tracking is then skipped, warned).
     records : pandas.DataFrame or None
         The per-frame graph records (:data:`RECORD_COLUMNS`), or None for an edge-table input.
     options : Options, optional
@@ -967,8 +968,10 @@ def from_graphs(table: pd.DataFrame, records: pd.DataFrame | None,
     tracked = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        if options.track and records is not None and isinstance(source, (str, Path, list,
-                                                                         tuple)):
+        movie_source = records is not None and isinstance(source, (str, Path, list, tuple))
+        if options.track and movie_source and _on_disk(table):
+            warnings.warn(_track_skipped(table, options), UserWarning, stacklevel=2)
+        elif options.track and movie_source:
             # tracking is sequential over frames: it runs here, on the whole movie
             t3 = time.perf_counter()
             movie, opened = _open(source, options, None)
