@@ -163,6 +163,12 @@ def test_interrupted_save_leaves_no_partial_edges(movie, tmp_path, monkeypatch):
         with pytest.raises(OSError):
             res.save(tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == []
+    with monkeypatch.context() as m:  # another file system: a streamed copy
+        m.setattr(os, "link", fail)
+        res.save(tmp_path / "copy")
+    assert os.stat(tmp_path / "copy" / "edges.parquet").st_nlink == 1
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "copy" / "edges.parquet"),
+                                  res.table)
     res.save(tmp_path / "out")
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "out" / "edges.parquet"),
                                   res.table)
