@@ -348,3 +348,28 @@ def test_ctrl_c_with_jobs_2_cancels_pending_work_and_reports_what_finished(tmp_p
     assert infer(data, "-o", out, *FAST, "--resume") == 0
     assert len([q for q in out.iterdir() if (q / "summary.json").is_file()]) == len(names)
     assert not hidden_leftovers(out)
+
+
+def test_jobs_on_one_movie_runs_its_frames_in_threads_with_the_same_result(tmp_path, capsys):
+    """``--jobs 2`` with a single movie parallelises its frames (threads); the result equals a
+    one-job run and ``--resume`` with another ``--jobs`` keeps it (threads are not provenance)."""
+    from tests._helpers import voronoi_movie
+
+    data = tmp_path / "data"
+    data.mkdir()
+    np.save(data / "movie.npy", voronoi_movie(n_frames=6, shape=(90, 100), n_cells=40))
+    out, ref = tmp_path / "out", tmp_path / "ref"
+    assert infer(data / "movie.npy", "-o", out, *FAST, "--jobs", "2", "--no-tracking") == 0
+    assert infer(data / "movie.npy", "-o", ref, *FAST, "--no-tracking") == 0
+    got, want = _summary(out / "movie"), _summary(ref / "movie")
+    assert got["parameters"]["threads"] == 2 and want["parameters"]["threads"] == 1
+    assert got["provenance"] == want["provenance"]
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "movie" / "edges.parquet"),
+                                  pd.read_parquet(ref / "movie" / "edges.parquet"))
+    pd.testing.assert_frame_equal(pd.read_csv(out / "movie" / "frames.csv"),
+                                  pd.read_csv(ref / "movie" / "frames.csv"))
+    for key in ("l_star", "omega_star", "r_max", "p_value"):
+        assert got[key] == want[key]
+    capsys.readouterr()
+    assert infer(data / "movie.npy", "-o", out, *FAST, "--no-tracking", "--resume") == 0
+    assert "0 done, 1 skipped" in capsys.readouterr().out

@@ -42,7 +42,7 @@ import json
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 __all__ = ["MovieSpec", "BatchReport", "OutputExists", "classify_folder", "discover",
@@ -429,8 +429,17 @@ def provenance(spec: MovieSpec, options) -> dict:
     """
     from . import __version__
 
-    return {"source": fingerprint(spec_files(spec)), "options": options.to_dict(),
-            "tissuestress": __version__}
+    return {"source": fingerprint(spec_files(spec)),
+            "options": _result_options(options.to_dict()), "tissuestress": __version__}
+
+
+#: Options that change how a movie is computed, not its result (left out of the provenance,
+#: so that ``--resume`` with another ``--jobs`` keeps the finished movies).
+EXECUTION_OPTIONS = ("threads",)
+
+
+def _result_options(d: dict) -> dict:
+    return {k: v for k, v in d.items() if k not in EXECUTION_OPTIONS}
 
 
 def _differences(old: dict, new: dict) -> str:
@@ -466,6 +475,8 @@ def result_status(spec: MovieSpec, prov: dict) -> tuple[str, str]:
         old = summary.get("provenance")
         if not isinstance(old, dict):
             return "outdated", "made by a version that did not record its inputs"
+        if isinstance(old.get("options"), dict):
+            old = {**old, "options": _result_options(old["options"])}
         if old != prov:
             return "outdated", _differences(old, prov)
         for name, size in (summary.get("output_bytes") or {}).items():
@@ -636,7 +647,10 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
         From :func:`discover` (all with result folders under one output folder).
     options : tissuestress.pipeline.Options
     jobs : int
-        Movies processed at once (separate processes) when no scheduler is given.
+        Movies processed at once (separate processes) when no scheduler is given; with
+        fewer movies than jobs, each movie's frames run in ``jobs // processes`` threads
+        (``Options.threads``, results identical; left out of the provenance, like every
+        option in :data:`EXECUTION_OPTIONS`).
     resume : bool
         Skip movies whose folder holds a finished result of the same provenance
         (:func:`result_status`); redo the others.
@@ -714,6 +728,8 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
             farm.run_movies(todo, options, provs, scheduler, collect_once,
                             chunk_frames=chunk_frames)
         elif jobs == 1 or len(todo) <= 1:
+            if jobs > 1 and int(options.threads) == 1:  # one movie: its frames in threads
+                options = replace(options, threads=jobs)
             for s in todo:
                 if progress:
                     print(f"{s.name}: {s.source[0]}{' …' if len(s.source) > 1 else ''}",
@@ -756,6 +772,8 @@ def _run_processes(todo, options, provs, jobs, mp_context, collect) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     workers = min(jobs, len(todo), os.cpu_count() or 1)
+    if jobs > workers and int(options.threads) == 1:  # fewer movies than jobs: frames in threads
+        options = replace(options, threads=max(1, jobs // workers))
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(mp_context),
                              initializer=_worker_init, initargs=(os.getpid(),))
     try:

@@ -67,7 +67,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "memory (same results; tracking is then skipped); 0: always, "
                              "inf: never (default 256)")
     parser.add_argument("--jobs", type=int, default=1,
-                        help="movies processed in parallel (processes)")
+                        help="movies processed in parallel processes; one movie (or fewer "
+                        "movies than jobs): its frames in parallel threads")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="farm the movies (and chunks of frames of long movies) to the "
                              "workers of a dask scheduler, e.g. tcp://host:8786; OUTDIR must "
