@@ -88,6 +88,7 @@ class EdgeArrays:
 
     @property
     def n_frames(self) -> int:
+        """Number of frames T (rows of the per-frame arrays)."""
         return int(self.frames.size)
 
     @property

@@ -1076,6 +1076,7 @@ class DuplicateDropper:
 
     @property
     def message(self) -> str | None:
+        """The warning about the rows dropped so far (None when there were none)."""
         if not self.n:
             return None
         return _duplicates_message(self.n, np.unique(np.concatenate(self.frames)))
