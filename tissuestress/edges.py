@@ -165,6 +165,11 @@ def edge_arrays(table: pd.DataFrame, *, interior_only: bool = True, warn: bool =
     length = length[row]
     angle = np.mod(angle[row], 180.0)
     angle[angle >= 180.0] = 0.0  # np.mod(-1e-17, 180) rounds to 180.0
+    return _finish(frames, index, length, angle, row, msgs, warn)
+
+
+def _finish(frames, index, length, angle, row, msgs, warn) -> EdgeArrays:
+    """Per-frame counts and mean lengths of the kept rows, and the EdgeArrays."""
     T = frames.size
     n_edges = np.bincount(index, minlength=T).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -284,22 +289,13 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
     if n_neg:
         raise ValueError(f"edge table has {n_neg} negative length(s)")
     frames = np.unique(np.concatenate(seen)) if seen else np.zeros(0, np.int64)
-    T = frames.size
     if fv is not None:
         for s in range(0, n_used, _CHUNK):
             e = min(s + _CHUNK, n_used)
             index[s:e] = np.searchsorted(frames, fv[s:e])
         del fv
     index, length, angle, row = index[:n_used], length[:n_used], angle[:n_used], row[:n_used]
-    n_edges = np.bincount(index, minlength=T).astype(np.int64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_length = np.bincount(index, weights=length, minlength=T) / n_edges
-    zero = np.flatnonzero(mean_length <= 0)
-    if zero.size:
-        _warn(msgs, f"frame(s) {frames[zero].tolist()} have only zero-length edges: "
-              "normalised lengths are undefined there", warn)
-    return EdgeArrays(frames=frames, index=index, length=length, angle=angle, n_edges=n_edges,
-                      mean_length=mean_length, row=row, warnings=tuple(msgs))
+    return _finish(frames, index, length, angle, row, msgs, warn)
 
 
 def _as_arrays(table, interior_only: bool) -> EdgeArrays:
