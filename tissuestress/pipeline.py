@@ -891,7 +891,7 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
                                   stacklevel=2)
                 elif options.track:
                     t3 = time.perf_counter()
-                    tracked_out = _track(movie, info, table)
+                    tracked_out = _track(movie, table)
                     timings["track_s"] = time.perf_counter() - t3
             finally:
                 if opened:
@@ -976,7 +976,7 @@ def from_graphs(table: pd.DataFrame, records: pd.DataFrame | None,
             t3 = time.perf_counter()
             movie, opened = _open(source, options, None)
             try:
-                tracked = _track(movie, movie.info, table)
+                tracked = _track(movie, table)
             finally:
                 if opened:
                     movie.close()
@@ -999,8 +999,6 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
     ``tracked``: the output of the tracking stage (:func:`_track`), if it ran."""
     from . import io
 
-    tracked_out = tracked
-
     caught_msgs: list[str] = []
     for msg in extra_warnings:
         if msg not in res.warnings and msg not in caught_msgs:
@@ -1021,8 +1019,8 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
     if options.frame_interval is not None:
         frames.insert(1, "time_s", frames["frame"].to_numpy() * float(options.frame_interval))
     t1_table = div_table = None
-    if tracked_out is not None:
-        t1_table, div_table, per_frame, track_summary = tracked_out
+    if tracked is not None:
+        t1_table, div_table, per_frame, track_summary = tracked
         for col_name in ("n_t1", "n_divisions"):
             frames[col_name] = per_frame[col_name].reindex(frames["frame"]).fillna(0).astype(
                 np.int64).to_numpy()
@@ -1057,7 +1055,7 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
                        **{k: v for k, v in inf_params.items() if k not in option_names}},
         "warnings": list(res.warnings) + caught_msgs,
         **({"forces": _forces_summary(frames, stress_df, options)} if options.forces else {}),
-        "tracking": None if tracked_out is None else track_summary,
+        "tracking": None if tracked is None else track_summary,
         "versions": io.versions(),
         "timings": timings,
     }
@@ -1241,7 +1239,7 @@ def _track_skipped(ef, options: Options) -> str:
             "tissuestress.tracking.track and t1_events")
 
 
-def _track(movie, info, table: pd.DataFrame):
+def _track(movie, table: pd.DataFrame):
     """Tracking stage: (t1, divisions, per-frame counts, summary), frames numbered as in
     ``frames.csv`` and the edge table.
 
@@ -1253,7 +1251,7 @@ def _track(movie, info, table: pd.DataFrame):
     T = len(movie)
     fnum = np.asarray(getattr(movie, "frame_numbers", np.arange(T)), dtype=np.int64)
     numbers = None
-    files = list(getattr(info, "files", None) or [])
+    files = list(getattr(movie.info, "files", None) or [])
     if len(files) == T > 1:
         try:
             f = tracking.frame_numbers(files)
