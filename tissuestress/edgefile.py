@@ -154,10 +154,10 @@ class EdgeFile:
         import pyarrow.parquet as pq
 
         self.path = Path(path)
-        meta = pq.ParquetFile(self.path).metadata
+        pf = pq.ParquetFile(self.path)  # the footer, read once: row counts and schema
+        meta, schema = pf.metadata, pf.schema_arrow
         self.n_rows = int(meta.num_rows)
         self.n_row_groups = int(meta.num_row_groups)
-        schema = pq.read_schema(self.path)
         self.columns = [c for c in schema.names if not c.startswith("__index_level_")]
         self.nbytes = self.n_rows * sum(_row_bytes(schema.field(c).type) for c in self.columns)
         self._cleanup = (weakref.finalize(self, shutil.rmtree, str(owned_dir), True)
