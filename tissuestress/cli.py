@@ -94,6 +94,17 @@ def cli_words(msg: str, parser: argparse.ArgumentParser | None) -> str:
     return re.sub(r"(?<![\w.-])([a-z][a-z0-9]*(?:_[a-z0-9]+)+)\b", identifier, msg)
 
 
+def flag_error(exc: BaseException, names) -> ValueError:
+    """``exc`` as a ValueError whose message starts with its flag when it starts with one of
+    ``names`` (keyword names, ``pixel_size must`` -> ``--pixel-size must``); for checks made
+    before a parser is at hand (:func:`cli_words` does the whole message)."""
+    msg = str(exc)
+    for name in names:
+        if msg.startswith(name + " "):
+            return ValueError("--" + name.replace("_", "-") + msg[len(name):])
+    return ValueError(msg)
+
+
 def _error_text(exc: BaseException) -> str:
     """An exception as a sentence for the user (no Python type names for OS errors)."""
     if isinstance(exc, OSError) and exc.strerror:

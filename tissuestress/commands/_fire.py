@@ -39,6 +39,7 @@ def fire_options(args: argparse.Namespace):
 
     Bad values raise ValueError naming the flag.
     """
+    from ..cli import flag_error
     from ..sim import FireOptions
 
     given = {name: getattr(args, "fire_" + name) for name in FLAGS
@@ -46,9 +47,4 @@ def fire_options(args: argparse.Namespace):
     try:
         return FireOptions(**given)
     except ValueError as exc:
-        msg = str(exc)
-        for name in FLAGS:
-            if msg.startswith(name + " "):
-                msg = "--" + name.replace("_", "-") + msg[len(name):]
-                break
-        raise ValueError(msg) from None
+        raise flag_error(exc, FLAGS) from None

@@ -100,15 +100,13 @@ def options_from_args(args: argparse.Namespace, **extra):
 
     A bad value is reported with the flag's name (``--pixel-size must be ...``).
     """
+    from ..cli import flag_error
     from ..pipeline import Options
 
-    flags = {"pixel_size": "--pixel-size", "frame_interval": "--frame-interval",
-             "delta_omega": "--delta-omega",
-             "n_boot": "--n-boot", "seed": "--seed", "min_edges": "--min-edges",
-             "merge_distance": "--merge-distance", "max_line_width": "--max-line-width",
-             "kind": "--kind", "map_window": "--map-window", "map_kind": "--map-kind",
-             "n_surrogates": "--n-surrogates", "detrend": "--detrend",
-             "max_table_mb": "--max-table-mb"}
+    # the Options named by a flag of the same name (``pixel_size`` -> ``--pixel-size``)
+    flags = ("pixel_size", "frame_interval", "delta_omega", "n_boot", "seed", "min_edges",
+             "merge_distance", "max_line_width", "kind", "map_window", "map_kind",
+             "n_surrogates", "detrend", "max_table_mb")
     kw = {"pixel_size": _quantity(args, "pixel_size", "length", "--pixel-size"),
           "frame_interval": _quantity(args, "frame_interval", "time", "--frame-interval"),
           "kind": args.kind, **extra}
@@ -122,12 +120,7 @@ def options_from_args(args: argparse.Namespace, **extra):
     try:
         return Options(**kw)
     except ValueError as exc:
-        msg = str(exc)
-        for k, flag in flags.items():
-            if msg.startswith(k + " "):
-                msg = flag + msg[len(k):]
-                break
-        raise ValueError(msg) from None
+        raise flag_error(exc, flags) from None
 
 
 # ----------------------------------------------------------------------------- printing
