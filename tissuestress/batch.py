@@ -89,6 +89,11 @@ class MovieSpec:
     stress: str | None = None
     outdir: str = ""
 
+    @property
+    def input(self):
+        """The source as the readers take it: its one path, or the list of frame files."""
+        return self.source if len(self.source) > 1 else self.source[0]
+
 
 def _natural_key(p: Path):
     from .io import natural_key
@@ -565,7 +570,7 @@ def run_one(spec: MovieSpec, options, *, progress: bool = False, prov: dict | No
 
     prov = provenance(spec, options) if prov is None else prov
     try:
-        src = spec.source if len(spec.source) > 1 else spec.source[0]
+        src = spec.input
         if spec.kind == "table":
             src_path, src = src, io.read_table(src)
             io.check_edge_table(src, where=str(src_path))
@@ -579,7 +584,7 @@ def run_one(spec: MovieSpec, options, *, progress: bool = False, prov: dict | No
 def _save(spec: MovieSpec, res, prov: dict):
     from . import io
 
-    res.summary["source"] = spec.source if len(spec.source) > 1 else spec.source[0]
+    res.summary["source"] = spec.input
     res.summary["input"] = spec.kind
     res.summary["provenance"] = prov
     with io.atomic_dir(spec.outdir) as tmp:

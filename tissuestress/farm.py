@@ -48,7 +48,7 @@ def _parts_dir(spec, prov: dict) -> Path:
 def _open(spec, options):
     from . import io
 
-    src = spec.source if len(spec.source) > 1 else spec.source[0]
+    src = spec.input
     return io.open_movie(src, kind=options.kind, pixel_size=options.pixel_size,
                          frame_interval=options.frame_interval)
 
@@ -152,7 +152,7 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
             graph_s += float(rec.get("graph_s", 0.0))
         table = _join_tables(tables, opts, Path(spec.outdir).parent)
         recs = pd.concat(frames, ignore_index=True)
-        src = spec.source if len(spec.source) > 1 else spec.source[0]
+        src = spec.input
         res = pipeline.from_graphs(
             table, recs, opts, source=src, info=info, stress=spec.stress, name=spec.name,
             timings={"open_s": open_s, "graph_s": graph_s},

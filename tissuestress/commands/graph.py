@@ -56,7 +56,7 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
 
     out = Path(out)
     prov = batch.provenance(spec, opts)
-    src = spec.source if len(spec.source) > 1 else spec.source[0]
+    src = spec.input
     movie = io.open_movie(src, kind=opts.kind, pixel_size=opts.pixel_size,
                           frame_interval=opts.frame_interval)  # frames streamed
     info = movie.info
