@@ -553,6 +553,21 @@ def test_new_parameters_are_validated():
             I.infer(tab, **kw)
 
 
+def test_infer_names_a_bad_test_option_as_the_test_does():
+    """infer checks detrend / surrogate up front, with the significance test's own message."""
+    from tissuestress import significance as S
+
+    tab = two_population_movie([5, 9, 14])
+    x = np.random.default_rng(0).random((10, 2))
+    for kw in ({"detrend": "loess"}, {"surrogate": "bootstrap"}):
+        with pytest.raises(ValueError) as ref:
+            S.max_correlation_test(x, x, **kw)
+        with pytest.raises(ValueError) as got:
+            I.infer(tab, n_surrogates=0, **kw)  # even when the test is skipped
+        assert str(got.value) == str(ref.value)
+        assert repr(next(iter(kw.values()))) in str(got.value)
+
+
 def test_default_intervals_are_percentile_for_the_location_and_basic_for_r_max():
     tab, _ = synthetic_movie(T=25, E_per=200)
     res = I.infer(tab, n_boot=80, seed=5, n_surrogates=0)

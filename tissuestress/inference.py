@@ -831,10 +831,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     n_surrogates = int(n_surrogates)
     if n_surrogates < 0:
         raise ValueError(f"n_surrogates must be >= 0, got {n_surrogates}")
-    if detrend not in _sig.DETRENDS:
-        raise ValueError(f"detrend must be one of {_sig.DETRENDS}, got {detrend!r}")
-    if surrogate not in _sig.SURROGATES:
-        raise ValueError(f"surrogate must be one of {_sig.SURROGATES}, got {surrogate!r}")
+    _sig.check_methods(detrend, surrogate)
     if interval_method not in INTERVAL_METHODS + ("auto",):
         raise ValueError(f"interval_method must be one of {INTERVAL_METHODS}, got "
                          f"{interval_method!r}")

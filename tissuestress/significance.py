@@ -59,6 +59,7 @@ __all__ = [
     "SURROGATES",
     "MIN_TEST_FRAMES",
     "SignificanceResult",
+    "check_methods",
     "detrend_series",
     "standardise",
     "surrogate_series",
@@ -318,6 +319,22 @@ def _null_maxima(Zc: np.ndarray, S_source: np.ndarray, n: int, method: str, rng,
     return out
 
 
+def check_methods(detrend: str, surrogate: str) -> None:
+    """Raise ValueError unless ``detrend`` is in :data:`DETRENDS` and ``surrogate`` in
+    :data:`SURROGATES` (the options of :func:`max_correlation_test`, also checked up front by
+    :func:`tissuestress.inference.infer`).
+
+    Parameters
+    ----------
+    detrend : str
+    surrogate : str
+    """
+    if detrend not in DETRENDS:
+        raise ValueError(f"detrend must be one of {DETRENDS}, got {detrend!r}")
+    if surrogate not in SURROGATES:
+        raise ValueError(f"surrogate must be one of {SURROGATES}, got {surrogate!r}")
+
+
 def max_correlation_test(C, F, *, detrend: str = "diff", surrogate: str = "aaft",
                          n_surrogates: int = 999, seed: int = 0, block: int | None = None,
                          min_frames: int = MIN_TEST_FRAMES) -> SignificanceResult:
@@ -352,10 +369,7 @@ def max_correlation_test(C, F, *, detrend: str = "diff", surrogate: str = "aaft"
     The surrogates are made from whichever of the two (standardised, detrended) series has
     fewer non-constant columns; the null is symmetric in C and F.
     """
-    if detrend not in DETRENDS:
-        raise ValueError(f"detrend must be one of {DETRENDS}, got {detrend!r}")
-    if surrogate not in SURROGATES:
-        raise ValueError(f"surrogate must be one of {SURROGATES}, got {surrogate!r}")
+    check_methods(detrend, surrogate)
     n_surrogates = int(n_surrogates)
     if n_surrogates < 1:
         raise ValueError(f"n_surrogates must be >= 1, got {n_surrogates}")
