@@ -34,7 +34,7 @@ Method
    With ``detrend="diff"`` the surrogates are made from the series before differencing
    (a linear trend removed) and then differenced, so that they share the end effects of the
    observed differences (phase-randomising the differences themselves is liberal on short
-   movies: 5.9 % false positives at α = 0.05 on 20-frame no-signal movies, against 4.9 %).
+   movies: 5.9 % false positives at α = 0.05 on 20-frame no-signal movies, against 4.8 %).
    With ``"linear"`` / ``"smooth"`` the surrogates are projected off the trend and
    re-standardised (same degrees of freedom as the observed residuals).
 4. **Statistic and p-value.** For every surrogate the whole map is recomputed and its maximum
