@@ -228,17 +228,17 @@ def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     picks = rng.integers(0, T, size=(n_boot, T))
     rows = np.repeat(np.arange(n_boot), T) * T
     W = np.bincount(rows + picks.ravel(), minlength=n_boot * T).reshape(n_boot, T) / T
-    Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
-    Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
-    tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
-    tol_f = 1e-20 * (np.abs(F).max(0, initial=0.0) ** 2 + 1e-300)
-    return _boot_map_kernel(Cc, Fc, np.ascontiguousarray(W), tol_c, tol_f)
+    return _weighted_map_maxima(C, F, W)
 
 
 def _jackknife_maps(C: np.ndarray, F: np.ndarray):
     """Maximiser of the R map with each frame left out in turn (T leave-one-out maps)."""
     T = C.shape[0]
-    W = (1.0 - np.eye(T)) / (T - 1)
+    return _weighted_map_maxima(C, F, (1.0 - np.eye(T)) / (T - 1))
+
+
+def _weighted_map_maxima(C: np.ndarray, F: np.ndarray, W: np.ndarray):
+    """Maximiser of the weighted R map for every row of frame weights W (n, T), Σw = 1."""
     Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
     Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
     tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
