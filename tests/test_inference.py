@@ -379,7 +379,12 @@ def test_infer_reports_p_value_and_verdict():
     tab, _ = synthetic_movie(T=40)
     res = I.infer(tab, n_boot=0, n_surrogates=199)
     assert res.p_value == pytest.approx(1 / 200)
-    assert res.significance.statistic <= res.r_max + 1e-12 or res.params["detrend"] != "none"
+    assert res.params["detrend"] == "diff" and res.significance.detrend == "diff"
+    # without detrending the test's statistic is the movie's own R_max (the same map)
+    raw = I.infer(tab, n_boot=0, n_surrogates=199, detrend="none")
+    assert raw.significance.statistic == pytest.approx(raw.r_max, abs=1e-12)
+    assert (raw.l_grid[raw.significance.l_index], raw.omega_grid[raw.significance.omega_index]) \
+        == (raw.l_star, raw.omega_star)
     assert res.verdict.startswith("stress signal (p < 0.005")
     d = res.to_dict()
     assert d["p_value"] == pytest.approx(1 / 200) and d["verdict"] == res.verdict
