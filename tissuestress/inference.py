@@ -270,7 +270,7 @@ def interval(boot, estimate: float, ci: float = 0.95, method: str = "bca", jackk
         The sample statistic θ̂.
     ci : float
         Coverage in (0, 1).
-    method : {"percentile", "bc", "bca"}
+    method : {"percentile", "basic", "bc", "bca"}
     jackknife : array_like, shape (T,), optional
         Leave-one-out replicates θ_(i) for ``"bca"`` (without them "bca" is "bc").
     transform : {None, "fisher"}
