@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -1096,14 +1096,11 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
           f"length (largest {ea.length[bad].max():.3g}; a tracing or unit error?) in "
           f"{fr.size} frame(s): {fr[:10].tolist()}")
     keep = ~bad
-    index = ea.index[keep]
-    length = ea.length[keep]
-    n_edges = np.bincount(index, minlength=ea.n_frames).astype(np.int64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_length = np.bincount(index, weights=length, minlength=ea.n_frames) / n_edges
-    return _edges.EdgeArrays(frames=ea.frames, index=index, length=length,
-                             angle=ea.angle[keep], n_edges=n_edges, mean_length=mean_length,
-                             row=ea.row[keep], warnings=ea.warnings)
+    # per-frame counts and means of the kept edges as edge_arrays makes them; the warnings
+    # stay those of ``ea`` (already reported; no frame loses its median edge)
+    out = _edges._finish(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
+                         ea.row[keep], [], False)
+    return replace(out, warnings=ea.warnings)
 
 
 def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
