@@ -80,6 +80,7 @@ def _identity(p: Mapping) -> dict:
 _FLOAT_KEYS = ("p0", "gamma_max", "dgamma", "kappa_a")
 _INT_KEYS = ("seed", "n_cells")
 _OPT_INT_KEYS = ("modulus_every", "positions_every")
+_OPT_FLOAT_KEYS = ("pre_p0", "dgamma_min")
 
 
 def normalise_params(params: Mapping) -> dict:
@@ -130,22 +131,13 @@ def normalise_params(params: Mapping) -> dict:
             raise ValueError(f"{k} must be an integer, got {v!r}")
         out[k] = iv
     out["record_intra_t1"] = bool(p["record_intra_t1"])
-    if p["pre_p0"] is None:
-        out["pre_p0"] = None
-    else:
+    for k in _OPT_FLOAT_KEYS:
         try:
-            out["pre_p0"] = float(p["pre_p0"])
+            out[k] = None if p[k] is None else float(p[k])
         except (TypeError, ValueError):
-            raise ValueError(f"pre_p0 must be a number, got {p['pre_p0']!r}") from None
-    if p["dgamma_min"] is None:
-        out["dgamma_min"] = None
-    else:
-        try:
-            out["dgamma_min"] = float(p["dgamma_min"])
-        except (TypeError, ValueError):
-            raise ValueError(f"dgamma_min must be a number, got {p['dgamma_min']!r}") from None
-        if not 0 < out["dgamma_min"] <= float(p["dgamma"]):
-            raise ValueError(f"dgamma_min must be in (0, dgamma], got {p['dgamma_min']!r}")
+            raise ValueError(f"{k} must be a number, got {p[k]!r}") from None
+    if out["dgamma_min"] is not None and not 0 < out["dgamma_min"] <= out["dgamma"]:
+        raise ValueError(f"dgamma_min must be in (0, dgamma], got {p['dgamma_min']!r}")
     out.update(FireOptions(**{k: p[k] for k in FireOptions.fields()}).to_dict())
     if out["n_cells"] < 4:
         raise ValueError(f"n_cells must be >= 4, got {out['n_cells']}")
