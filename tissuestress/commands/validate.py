@@ -229,6 +229,12 @@ def _ci(d, key="tau", f="{:.2f}"):
     return f"{_fmt(d[key], f)} [{_fmt(lo, f)}, {_fmt(hi, f)}]"
 
 
+def _table(header: list, rows) -> list[str]:
+    """Markdown table lines: the header, its rule and one line per row (a list of cells)."""
+    return (["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows])
+
+
 def _cpu_hours_paper(fs: list) -> str:
     """Estimated CPU hours of the paper-scale sweep from the measured cost per run."""
     from .. import paper
@@ -289,36 +295,34 @@ def report(summary: dict, command: str) -> str:
     it = n.get("inference", {}).get("sigma_xy", {})
     ie = n.get("inference", {}).get("sigma_e_xy", {})
     pl = n.get("p_large", {})
-    L += ["## Against the paper", "",
-          "| quantity | paper | here | where in the paper |", "|---|---|---|---|",
-          f"| p0* (G0 vanishes) | {P('p0_star')} | {_fmt(n['p0_star'], '{:.3f}')} | "
-          f"{paper.PAPER['p0_star'].where} |",
-          f"| p0 where sigma_yield vanishes | ~{P('p0_yield_vanishes')} | "
-          f"{_fmt(n['p0_yield_vanishes'], '{:.3f}')} | {paper.PAPER['p0_yield_vanishes'].where} |",
-          f"| coexistence (0 < rho_solid < 1) | {P('coexistence')[0]} - {P('coexistence')[1]} | "
-          f"{', '.join(f'{v:.2f}' for v in n.get('coexistence_p0', [])) or 'none'} | "
-          f"{paper.PAPER['coexistence'].where} |",
-          f"| SGR elastic constant k | {P('k')} | {_fmt(sg.get('k'))} (chi = "
-          f"{_fmt(sg.get('c'))} <dE>/<E>) | {paper.PAPER['k'].where} |",
-          f"| tau, type II (avalanches), cutoff model | {P('tau')} | {_ci(tau)} (S_c = "
-          f"{_fmt((tau or {}).get('s_c'), '{:.0f}')}, n = {(tau or {}).get('n')}, x_min = "
-          f"{(tau or {}).get('x_min')}) | {paper.PAPER['tau'].where} |",
-          f"| S_s against p0 | flat | Kruskal-Wallis p = "
-          f"{_fmt(n.get('S_s_flatness', {}).get('S_s', {}).get('p'), '{:.2g}')} "
-          "(S_s per p0 in the table below) | " f"{paper.PAPER['s_s_flat'].where} |",
-          f"| l* | {P('l_star')} | {_fmt(it.get('l_star_mean_curve'), '{:.2f}')} (tension), "
-          f"{_fmt(ie.get('l_star_mean_curve'), '{:.2f}')} (energy) | "
-          f"{paper.PAPER['l_star'].where} |",
-          f"| max R_sigma,C(l) | > {P('r_c_min')} | "
-          f"{_fmt(it.get('r_c_max_mean_curve'), '{:.2f}')} | {paper.PAPER['r_c_min'].where} |",
-          f"| omega* | {P('omega_star'):.0f} deg | "
-          f"{_fmt(it.get('omega_star_mean_curve'), '{:.0f}')} deg | "
-          f"{paper.PAPER['omega_star'].where} |",
-          f"| P(S >= {P('s_large')} given C*) rises with C* | yes | "
-          + (f"{_fmt(pl.get('p_low_cstar'), '{:.2f}')} (lowest C* fifth) -> "
-             f"{_fmt(pl.get('p_high_cstar'), '{:.2f}')} (highest); Spearman(C*, S) = "
-             f"{_fmt(pl.get('spearman', {}).get('rho'), '{:.2f}')}" if pl else "n/a")
-          + f" | {paper.PAPER['s_large'].where} |", ""]
+    W = {k: v.where for k, v in paper.PAPER.items()}
+    L += ["## Against the paper", ""] + _table(["quantity", "paper", "here", "where in the paper"], [
+        ["p0* (G0 vanishes)", P("p0_star"), _fmt(n["p0_star"], "{:.3f}"), W["p0_star"]],
+        ["p0 where sigma_yield vanishes", f"~{P('p0_yield_vanishes')}",
+         _fmt(n["p0_yield_vanishes"], "{:.3f}"), W["p0_yield_vanishes"]],
+        ["coexistence (0 < rho_solid < 1)", f"{P('coexistence')[0]} - {P('coexistence')[1]}",
+         ", ".join(f"{v:.2f}" for v in n.get("coexistence_p0", [])) or "none",
+         W["coexistence"]],
+        ["SGR elastic constant k", P("k"),
+         f"{_fmt(sg.get('k'))} (chi = {_fmt(sg.get('c'))} <dE>/<E>)", W["k"]],
+        ["tau, type II (avalanches), cutoff model", P("tau"),
+         f"{_ci(tau)} (S_c = {_fmt((tau or {}).get('s_c'), '{:.0f}')}, n = "
+         f"{(tau or {}).get('n')}, x_min = {(tau or {}).get('x_min')})", W["tau"]],
+        ["S_s against p0", "flat", "Kruskal-Wallis p = "
+         f"{_fmt(n.get('S_s_flatness', {}).get('S_s', {}).get('p'), '{:.2g}')} "
+         "(S_s per p0 in the table below)", W["s_s_flat"]],
+        ["l*", P("l_star"), f"{_fmt(it.get('l_star_mean_curve'), '{:.2f}')} (tension), "
+         f"{_fmt(ie.get('l_star_mean_curve'), '{:.2f}')} (energy)", W["l_star"]],
+        ["max R_sigma,C(l)", f"> {P('r_c_min')}", _fmt(it.get("r_c_max_mean_curve"), "{:.2f}"),
+         W["r_c_min"]],
+        ["omega*", f"{P('omega_star'):.0f} deg",
+         f"{_fmt(it.get('omega_star_mean_curve'), '{:.0f}')} deg", W["omega_star"]],
+        [f"P(S >= {P('s_large')} given C*) rises with C*", "yes",
+         f"{_fmt(pl.get('p_low_cstar'), '{:.2f}')} (lowest C* fifth) -> "
+         f"{_fmt(pl.get('p_high_cstar'), '{:.2f}')} (highest); Spearman(C*, S) = "
+         f"{_fmt(pl.get('spearman', {}).get('rho'), '{:.2f}')}" if pl else "n/a",
+         W["s_large"]],
+    ]) + [""]
     L += _avalanche_section(n, t, summary)
     L += _structure_section(n, t)
     L += _propagation_section(summary.get("propagation"))
@@ -363,14 +367,14 @@ def _avalanche_section(n, t, summary) -> list[str]:
            "smallest observed sizes with >= 50 sizes above; 95 % profile-likelihood interval; "
            "the likelihood-ratio p-value of the cutoff). On synthetic samples it recovers "
            "tau = 1.36 and S_c = 100 (benchmarks/bench_powerlaw.py, and equals the `powerlaw` "
-           "package's truncated_power_law to 6e-5).", "",
-           "| events (steady window) | model | tau [95 %] | S_c | n | x_min | p(cutoff) |",
-           "|---|---|---|---|---|---|---|"]
-    for name, d in (("type II (avalanches)", tau), ("type I", t1), ("type II", tr),
-                    ("all drops, whole strain (the old fit)", old)):
-        if d:
-            out.append(f"| {name} | {d['model']} | {_ci(d)} | {_fmt(d['s_c'], '{:.0f}')} | "
-                       f"{d['n']} | {d['x_min']} | {_fmt(d['p_cutoff'], '{:.2g}')} |")
+           "package's truncated_power_law to 6e-5).", ""]
+    out += _table(["events (steady window)", "model", "tau [95 %]", "S_c", "n", "x_min",
+                   "p(cutoff)"],
+                  [[name, d["model"], _ci(d), _fmt(d["s_c"], "{:.0f}"), d["n"], d["x_min"],
+                    _fmt(d["p_cutoff"], "{:.2g}")]
+                   for name, d in (("type II (avalanches)", tau), ("type I", t1),
+                                   ("type II", tr),
+                                   ("all drops, whole strain (the old fit)", old)) if d])
     n_i = sum(v or 0 for v in t["avalanche_stats"].get("n_type_I", []))
     n_ii = sum(v or 0 for v in t["avalanche_stats"].get("n_type_II", []))
     out += ["", f"Type I / type II events in the steady window: {n_i} / {n_ii}."
@@ -407,14 +411,12 @@ def _structure_section(n, t) -> list[str]:
         out += ["## C* of failure states and the size that follows", "",
                 f"{pl['n_failure_states']} failure states (the state before a stress drop with "
                 f"a T1, p0 < 3.81, steady window), C* = C(l* = {n.get('l_star_used', 0):.2f}) "
-                "of the exact Voronoi edges. Binned in C* fifths:", "",
-                "| C* bin | n | P(S >= " + str(pl["s_large"]) + ") [Wilson 95 %] |",
-                "|---|---|---|"]
+                "of the exact Voronoi edges. Binned in C* fifths:", ""]
         tab = t["p_large"]
-        for i in range(len(tab["n"])):
-            out.append(f"| {tab['c_lo'][i]:.3f} - {tab['c_hi'][i]:.3f} | {tab['n'][i]} | "
-                       f"{_fmt(tab['p'][i], '{:.2f}')} [{_fmt(tab['p_lo'][i], '{:.2f}')}, "
-                       f"{_fmt(tab['p_hi'][i], '{:.2f}')}] |")
+        out += _table(["C* bin", "n", f"P(S >= {pl['s_large']}) [Wilson 95 %]"],
+                      [[f"{tab['c_lo'][i]:.3f} - {tab['c_hi'][i]:.3f}", tab["n"][i],
+                        f"{_fmt(tab['p'][i], '{:.2f}')} [{_fmt(tab['p_lo'][i], '{:.2f}')}, "
+                        f"{_fmt(tab['p_hi'][i], '{:.2f}')}]"] for i in range(len(tab["n"]))])
         sp = pl.get("spearman", {})
         out += ["", f"Spearman correlation of C* and S: {_fmt(sp.get('rho'), '{:.2f}')} "
                 f"(p = {_fmt(sp.get('p'), '{:.2g}')}, n = {sp.get('n')}). The paper's threshold "
@@ -427,16 +429,15 @@ def _structure_section(n, t) -> list[str]:
                 "the empirical c.d.f. of the raw edge lengths L (units sqrt(A0)) on 0.05 < L < "
                 "0.5, minus one, so that the density is p(L) ~ L^theta "
                 "(`edges.instability_exponent`). Every stored state of p0 < 3.81 in the steady "
-                "window, six equal-count theta bins:", "",
-                "| theta | states | P(yield at next step) | S-bar of that event |",
-                "|---|---|---|---|"]
+                "window, six equal-count theta bins:", ""]
         tab = t["theta"]
-        for i in range(len(tab["n_states"])):
-            out.append(f"| {tab['theta_lo'][i]:.2f} - {tab['theta_hi'][i]:.2f} | "
-                       f"{tab['n_states'][i]} | {_fmt(tab['p_yield'][i], '{:.3f}')} "
-                       f"[{_fmt(tab['p_lo'][i], '{:.3f}')}, {_fmt(tab['p_hi'][i], '{:.3f}')}] |"
-                       f" {_fmt(tab['S_mean'][i], '{:.1f}')} +- "
-                       f"{_fmt(tab['S_sem'][i], '{:.1f}')} |")
+        out += _table(["theta", "states", "P(yield at next step)", "S-bar of that event"],
+                      [[f"{tab['theta_lo'][i]:.2f} - {tab['theta_hi'][i]:.2f}",
+                        tab["n_states"][i],
+                        f"{_fmt(tab['p_yield'][i], '{:.3f}')} [{_fmt(tab['p_lo'][i], '{:.3f}')},"
+                        f" {_fmt(tab['p_hi'][i], '{:.3f}')}]",
+                        f"{_fmt(tab['S_mean'][i], '{:.1f}')} +- {_fmt(tab['S_sem'][i], '{:.1f}')}"]
+                       for i in range(len(tab["n_states"]))])
         out += ["", f"Spearman over bins: theta vs S-bar {_fmt(th['spearman_theta_S']['rho'], '{:.2f}')}"
                 f", theta vs P(yield) {_fmt(th['spearman_theta_p_yield']['rho'], '{:.2f}')} "
                 "(the paper: lower theta, larger and more likely avalanches, i.e. both negative)."
@@ -446,16 +447,17 @@ def _structure_section(n, t) -> list[str]:
         out += ["## Stress calibrations against p0 (SI)", "",
                 "sigma = m_exp e^(alpha C*) and sigma = m_pow C*^beta, m = <mean_t sigma / "
                 "mean_t g(C*)> as in the SI, the runs of each p0 as samples, every 5th state of "
-                "the whole run (start-up included), 95 % bootstrap over runs:", "",
-                "| p0 | runs | alpha | MSE exp | beta | MSE pow | <sigma^2> |",
-                "|---|---|---|---|---|---|---|"]
-        for i in range(len(cal["p0"])):
-            out.append(f"| {cal['p0'][i]:.2f} | {cal['n_runs'][i]} | "
-                       f"{_fmt(cal['alpha'][i], '{:.2f}')} [{_fmt(cal['alpha_lo'][i], '{:.2f}')},"
-                       f" {_fmt(cal['alpha_hi'][i], '{:.2f}')}] | {_fmt(cal['mse_exp'][i])} | "
-                       f"{_fmt(cal['beta'][i], '{:.2f}')} [{_fmt(cal['beta_lo'][i], '{:.2f}')},"
-                       f" {_fmt(cal['beta_hi'][i], '{:.2f}')}] | {_fmt(cal['mse_pow'][i])} | "
-                       f"{_fmt(cal['sigma_rms'][i] ** 2 if cal['sigma_rms'][i] else None)} |")
+                "the whole run (start-up included), 95 % bootstrap over runs:", ""]
+
+        def ci(key, i):
+            return (f"{_fmt(cal[key][i], '{:.2f}')} [{_fmt(cal[key + '_lo'][i], '{:.2f}')}, "
+                    f"{_fmt(cal[key + '_hi'][i], '{:.2f}')}]")
+
+        out += _table(["p0", "runs", "alpha", "MSE exp", "beta", "MSE pow", "<sigma^2>"],
+                      [[f"{cal['p0'][i]:.2f}", cal["n_runs"][i], ci("alpha", i),
+                        _fmt(cal["mse_exp"][i]), ci("beta", i), _fmt(cal["mse_pow"][i]),
+                        _fmt(cal["sigma_rms"][i] ** 2 if cal["sigma_rms"][i] else None)]
+                       for i in range(len(cal["p0"]))])
         out += ["", "The paper: alpha and beta increase with p0; the MSE is about two orders "
                 "of magnitude below the stress and falls with p0.", ""]
     return out
@@ -470,14 +472,12 @@ def _propagation_section(prop) -> list[str]:
            f"phi(r, dt) of {prop['n_t1']} T1s inside {prop['n_avalanches']} type-II avalanches "
            f"(>= 5 T1s) at p0 = {', '.join(f'{v:.2f}' for v in prop['p0'])} (the paper shows "
            "3.72); time is the FIRE iteration inside the avalanche step, space the cell spacing,"
-           " minimum image in the sheared box (`propagation.propagation_field`).", "",
-           "| dt bin (iterations) | pairs | phi_x peak separation | FWHM of phi_y |",
-           "|---|---|---|---|"]
+           " minimum image in the sheared box (`propagation.propagation_field`).", ""]
     tab = prop["table"]
-    for i in range(len(tab["dt"])):
-        out.append(f"| {tab['dt_lo'][i]:.0f} - {tab['dt_hi'][i]:.0f} | {tab['n_pairs'][i]} | "
-                   f"{_fmt(tab['peak_separation'][i], '{:.2f}')} | "
-                   f"{_fmt(tab['fwhm_y'][i], '{:.2f}')} |")
+    out += _table(["dt bin (iterations)", "pairs", "phi_x peak separation", "FWHM of phi_y"],
+                  [[f"{tab['dt_lo'][i]:.0f} - {tab['dt_hi'][i]:.0f}", tab["n_pairs"][i],
+                    _fmt(tab["peak_separation"][i], "{:.2f}"), _fmt(tab["fwhm_y"][i], "{:.2f}")]
+                   for i in range(len(tab["dt"]))])
     ps, fw = sl["peak_separation"], sl["fwhm_y"]
     out += ["", f"Growth with dt (least squares, +- s.e.): peak separation "
             f"{_fmt(ps['slope'], '{:.2g}')} +- {_fmt(ps['stderr'], '{:.1g}')}, FWHM "
@@ -543,13 +543,13 @@ def _replay_section(rp) -> list[str]:
            "Triggers (paper, Discussion): short edges near 135 degrees (l <= 0.3, within 20 "
            "degrees) of one configuration are shrunk by hand one at a time (their two cells "
            "pulled apart just past the flip, `replay.trigger_avalanches`), and the state "
-           "relaxed at fixed strain:", "",
-           "| configuration | sigma | triggers | size median [10 %, 90 %] | min - max | healed |",
-           "|---|---|---|---|---|---|"]
-    for name, s in rp.get("trigger_stats", {}).items():
-        out.append(f"| {name} | {s['sigma']:.3f} | {s['n']} | {s['median']:.0f} "
-                   f"[{s['q10']:.0f}, {s['q90']:.0f}] | {s['min']} - {s['max']} | "
-                   f"{s['frac_healed']:.2f} |")
+           "relaxed at fixed strain:", ""]
+    out += _table(["configuration", "sigma", "triggers", "size median [10 %, 90 %]",
+                   "min - max", "healed"],
+                  [[name, f"{s['sigma']:.3f}", s["n"],
+                    f"{s['median']:.0f} [{s['q10']:.0f}, {s['q90']:.0f}]",
+                    f"{s['min']} - {s['max']}", f"{s['frac_healed']:.2f}"]
+                   for name, s in rp.get("trigger_stats", {}).items()])
     out += ["", "The size of the avalanche depends strongly on where it starts in the same "
             "configuration (the spread in each row), and the closer the configuration is to "
             "failure the larger the avalanches the same kind of trigger sets off.", ""]
@@ -564,17 +564,18 @@ def _protocol_section(pr) -> list[str]:
     if pre:
         out += ["Starts from raw uniform centres against the pre-relaxed start "
                 "(`sim.random_state(pre_p0=3.0)`): gamma = 0 minimisations that did not "
-                "converge (FIRE stalled on a T1 cusp or hit the cap), Wilson 95 %:", "",
-                "| N | p0 | raw | pre-relaxed | mean iterations raw / pre |", "|---|---|---|---|---|"]
+                "converge (FIRE stalled on a T1 cusp or hit the cap), Wilson 95 %:", ""]
         rows = pre["rows"]
+        cells = []
         for r in rows:
             if r["start"] != "raw":
                 continue
             q = next(x for x in rows if x["n_cells"] == r["n_cells"] and x["p0"] == r["p0"]
                      and x["start"] != "raw")
-            out.append(f"| {r['n_cells']} | {r['p0']:.2f} | {r['not_converged']}/{r['seeds']}"
-                       f" | {q['not_converged']}/{q['seeds']} | {r['mean_iterations']:.0f} / "
-                       f"{q['mean_iterations']:.0f} |")
+            cells.append([r["n_cells"], f"{r['p0']:.2f}", f"{r['not_converged']}/{r['seeds']}",
+                          f"{q['not_converged']}/{q['seeds']}",
+                          f"{r['mean_iterations']:.0f} / {q['mean_iterations']:.0f}"])
+        out += _table(["N", "p0", "raw", "pre-relaxed", "mean iterations raw / pre"], cells)
         raw_bad = sum(r["not_converged"] for r in rows if r["start"] == "raw")
         raw_n = sum(r["seeds"] for r in rows if r["start"] == "raw")
         pre_bad = sum(r["not_converged"] for r in rows if r["start"] != "raw")
@@ -592,14 +593,15 @@ def _protocol_section(pr) -> list[str]:
         f, b = bt["fixed"], bt["backtracked"]
         out += [f"Backtracking strain step (`--dgamma-min`; the step is halved while its affine"
                 f" part would flip an edge): N = 64, p0 {bt['p0']}, seeds {bt['seeds']}, gamma "
-                "to 2, against the fixed-step runs of the same starts:", "",
-                "| protocol | tau (type II) | " + " | ".join(
-                    f"S-bar, sigma_yield at {p}" for p in f["per_p0"]) + " | rows per run |",
-                "|---|---|" + "---|" * len(f["per_p0"]) + "---|"]
-        for name, d in (("fixed dgamma = 2e-3", f), ("backtracked to 1.25e-4", b)):
-            out.append(f"| {name} | {_ci(d['tau'])} | " + " | ".join(
-                f"{v['S_mean']:.2f}, {v['sigma_yield']:.4f} +- {v['sigma_yield_sem']:.4f}"
-                for v in d["per_p0"].values()) + f" | {d['mean_rows_per_run']:.0f} |")
+                "to 2, against the fixed-step runs of the same starts:", ""]
+        out += _table(["protocol", "tau (type II)",
+                       *(f"S-bar, sigma_yield at {p}" for p in f["per_p0"]), "rows per run"],
+                      [[name, _ci(d["tau"]),
+                        *(f"{v['S_mean']:.2f}, {v['sigma_yield']:.4f} +- "
+                          f"{v['sigma_yield_sem']:.4f}" for v in d["per_p0"].values()),
+                        f"{d['mean_rows_per_run']:.0f}"]
+                       for name, d in (("fixed dgamma = 2e-3", f),
+                                       ("backtracked to 1.25e-4", b))])
         out += ["", "Backtracking cuts about " + f"{b['mean_rows_per_run'] / f['mean_rows_per_run'] - 1:.0%}"
                 " more (smaller) steps into a run; within these intervals it changes neither "
                 "tau nor S-bar nor sigma_yield. The quasi-static bias of the fixed step (the "
@@ -610,22 +612,21 @@ def _protocol_section(pr) -> list[str]:
 
 
 def _finite_size_section(fs) -> list[str]:
-    out = ["## Finite-size trend", "",
-           "| N | runs (seeds per p0) | p0 | gamma to | wall min | p0* | sigma_yield vanishes | "
-           "coexistence | tau (type II, cutoff) | S_c | k | l* | R | omega* |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for r in sorted(fs, key=lambda r: r["n_cells"]):
         tau = (f"{_fmt(r['tau'], '{:.2f}')} [{_fmt(r['tau_interval'][0], '{:.2f}')}, "
                f"{_fmt(r['tau_interval'][1], '{:.2f}')}] (n = {r['tau_n']})"
                if r.get("tau_interval") else "n/a")
-        out.append(f"| {r['n_cells']} | {r['n_runs']} ({r['seeds_per_p0']}) | "
-                   f"{min(r['p0']):.2f}-{max(r['p0']):.2f} | {r['gamma_max']:g} | "
-                   f"{r['cpu_minutes']:.0f} | {_fmt(r['p0_star'], '{:.3f}')} | "
-                   f"{_fmt(r['p0_yield_vanishes'], '{:.3f}')} | "
-                   f"{', '.join(f'{v:.2f}' for v in r['coexistence_p0']) or 'none'} | {tau} | "
-                   f"{_fmt(r['s_c'], '{:.0f}')} | {_fmt(r['k'])} | "
-                   f"{_fmt(r['l_star'], '{:.2f}')} | {_fmt(r['r_c_max'], '{:.2f}')} | "
-                   f"{_fmt(r['omega_star'], '{:.0f}')} |")
+        rows.append([r["n_cells"], f"{r['n_runs']} ({r['seeds_per_p0']})",
+                     f"{min(r['p0']):.2f}-{max(r['p0']):.2f}", f"{r['gamma_max']:g}",
+                     f"{r['cpu_minutes']:.0f}", _fmt(r["p0_star"], "{:.3f}"),
+                     _fmt(r["p0_yield_vanishes"], "{:.3f}"),
+                     ", ".join(f"{v:.2f}" for v in r["coexistence_p0"]) or "none", tau,
+                     _fmt(r["s_c"], "{:.0f}"), _fmt(r["k"]), _fmt(r["l_star"], "{:.2f}"),
+                     _fmt(r["r_c_max"], "{:.2f}"), _fmt(r["omega_star"], "{:.0f}")])
+    out = ["## Finite-size trend", ""] + _table(
+        ["N", "runs (seeds per p0)", "p0", "gamma to", "wall min", "p0*", "sigma_yield vanishes",
+         "coexistence", "tau (type II, cutoff)", "S_c", "k", "l*", "R", "omega*"], rows)
     return out + ["", "The N = 400 rows use fewer seeds and a shorter p0 range; a difference "
                   "smaller than the intervals is not a trend.", ""]
 
@@ -633,10 +634,7 @@ def _finite_size_section(fs) -> list[str]:
 def _per_p0_section(t) -> list[str]:
     y, su, st = t["yield"], t["start_up"], t["avalanche_stats"]
     so = t.get("solid", {})
-    out = ["## Per p0", "",
-           "| p0 | runs | G0 | sigma_yield (tension) | rho_solid | yielding events (I / II) "
-           "| S-bar [95 %] | S_s (type II) [95 %] | mean drop |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for i, p0 in enumerate(y["p0"]):
         j = st["p0"].index(p0) if p0 in st["p0"] else None
         k = so["p0"].index(p0) if so and p0 in so["p0"] else None
@@ -647,13 +645,15 @@ def _per_p0_section(t) -> list[str]:
             return (f"{_fmt(st[key + '_mean'][j], '{:.2f}')} [{_fmt(st[key + '_lo'][j], '{:.2f}')}"
                     f", {_fmt(st[key + '_hi'][j], '{:.2f}')}]")
 
-        out.append(f"| {p0:.2f} | {y['n_runs'][i]} | {_fmt(su['G0_mean'][i])} | "
-                   f"{_fmt(y['sigma_yield'][i])} +- {_fmt(y['sigma_yield_sem'][i], '{:.2g}')} | "
-                   f"{_fmt(so['rho_solid'][k]) if k is not None else 'n/a'} | "
-                   + (f"{st['n_events'][j]} ({st['n_type_I'][j]} / {st['n_type_II'][j]}) | "
-                      if j is not None else "n/a | ")
-                   + f"{iv('S')} | {iv('S_s')} | "
-                   + (f"{_fmt(st['drop_mean'][j])} |" if j is not None else "n/a |"))
+        rows.append([f"{p0:.2f}", y["n_runs"][i], _fmt(su["G0_mean"][i]),
+                     f"{_fmt(y['sigma_yield'][i])} +- {_fmt(y['sigma_yield_sem'][i], '{:.2g}')}",
+                     _fmt(so["rho_solid"][k]) if k is not None else "n/a",
+                     f"{st['n_events'][j]} ({st['n_type_I'][j]} / {st['n_type_II'][j]})"
+                     if j is not None else "n/a", iv("S"), iv("S_s"),
+                     _fmt(st["drop_mean"][j]) if j is not None else "n/a"])
+    out = ["## Per p0", ""] + _table(
+        ["p0", "runs", "G0", "sigma_yield (tension)", "rho_solid", "yielding events (I / II)",
+         "S-bar [95 %]", "S_s (type II) [95 %]", "mean drop"], rows)
     return out + ["", "(+- one standard error over runs; [..] percentile bootstrap over runs.)",
                   ""]
 
