@@ -244,8 +244,6 @@ def shear(
     state : State
         Initial state; it is minimised first (step 0).
     p0 : float or (N,) array
-    gamma_max : float
-        Strain to apply (> 0).
     kappa_a : float
         Area stiffness kappa_A >= 0.
     gamma_max : float
