@@ -35,6 +35,10 @@ def test_normalise_fills_defaults_and_types():
     ({"p0": 3.8, "modulus_every": 0}, "modulus_every"),
     ({"p0": 3.8, "gamma_max": 1e-4}, "step"),
     ({"p0": float("nan")}, "finite"),
+    ({"p0": 3.8, "pre_p0": "x"}, "pre_p0 must be a number"),
+    ({"p0": 3.8, "dgamma_min": "x"}, "dgamma_min must be a number"),
+    ({"p0": 3.8, "dgamma_min": 1e-2}, r"dgamma_min must be in \(0, dgamma\]"),
+    ({"p0": 3.8, "dgamma_min": 0.0}, r"dgamma_min must be in \(0, dgamma\]"),
 ])
 def test_normalise_rejects_bad_parameters(bad, word):
     with pytest.raises(ValueError, match=word):
