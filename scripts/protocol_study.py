@@ -50,14 +50,10 @@ def prerelax(seeds: int, seeds_400: int) -> list[dict]:
                 its, cpu = [], 0.0
                 for seed in range(ns):
                     t = time.process_time()
-                    if kind == "raw":
-                        raw = sim.random_state(n, seed=seed)
-                        _, info = sim.minimize(raw, p0)
-                        its.append(info.n_iter)
-                    else:
-                        pre = sim.random_state(n, seed=seed, p0=3.0)
-                        _, info = sim.minimize(pre, p0)
-                        its.append(info.n_iter)
+                    start = (sim.random_state(n, seed=seed) if kind == "raw"
+                             else sim.random_state(n, seed=seed, p0=3.0))
+                    _, info = sim.minimize(start, p0)
+                    its.append(info.n_iter)
                     cpu += time.process_time() - t
                     if not info.converged:
                         if getattr(info, "reason", "") == "stalled_t1":
