@@ -585,7 +585,9 @@ def _protocol_section(pr) -> list[str]:
                 " then FIRE), it keeps the ids and results of every stored ensemble, and the "
                 "few stalled starts are excluded from every summary and listed (above). "
                 "`--pre-p0 3.0` (sweep, simulate) gives the pre-relaxed start, which never "
-                "stalled here and needs 5-45x fewer iterations at p0 >= 3.95; its start-up "
+                "stalled here and needs 5-46x fewer iterations at p0 >= 3.95 (the "
+                "pre-relaxation's own iterations not counted; CPU time per start, "
+                "pre-relaxation included, 1.7-5x less); its start-up "
                 "states are other minima of the same energy, so ensembles of the two kinds "
                 "should not be mixed.", ""]
     bt = pr.get("backtrack")
