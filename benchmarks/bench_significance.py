@@ -15,7 +15,8 @@ Parts (``--part``):
     frame the previous one with centres displaced by N(0, 0.1²) cell spacings, re-minimised:
     autocorrelated frames, lag-1 autocorrelation of C and F ≈ 0.6, no applied stress), and
     (d) that wandering tissue with the stretch of (b), a = 0.5. Every detrending x surrogate
-    construction on (a), (c) and the a = 0.5 linear stretch; phase surrogates on the rest.
+    construction on (a), (c) and the a = 0.5 linear stretch; the first of ``--surrogates``
+    (AAFT by default) on the rest.
 ``floor``
     The issue's floor: false-positive rate of the default test exactly as ``infer`` runs it
     (999 surrogates) on every disjoint 20-frame movie of the pool.
@@ -30,7 +31,7 @@ Parts (``--part``):
     noise of the no-signal pool plus a stress signal of known amplitude; the strains either
     ramp (a stress trend) or are random (stress fluctuations, no trend).
 ``coverage``
-    Coverage of the frame-bootstrap intervals (percentile, bias-corrected, BCa) of l*, ω*,
+    Coverage of the frame-bootstrap intervals (percentile, basic, bias-corrected, BCa) of l*, ω*,
     R_max: movies of T frames drawn independently from a pool of shear-run frames, whose pooled
     map gives the true values.
 ``speed``
