@@ -26,9 +26,6 @@ from pathlib import Path
 HELP = "infer l*, ω*, R_max and the stress proxy C*(t) from segmented movies (batch)"
 
 
-from ._inputs import add_unit_arguments  # noqa: E402,F401  (part of this module's API)
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the flags of ``tissuestress infer`` to its sub-parser."""
     from ._inputs import add_input_arguments
