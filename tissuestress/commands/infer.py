@@ -30,7 +30,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the flags of ``tissuestress infer`` to its sub-parser."""
     from ._inputs import add_input_arguments
 
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter  # keep the list below
     add_input_arguments(parser)
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                         help="result folder (one sub-folder per movie: OUTDIR/<movie>/)")
