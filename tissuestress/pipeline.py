@@ -218,7 +218,9 @@ class FrameResult:
         junctions, border and background ones included; the inference's ``n_edges`` counts
         the interior ones it used), ``n_merged``, ``n_line_pixels``, ``n_background_pixels``
         (0-pixels assigned to cells as boundary lines / kept as background) and ``message``
-        (why a graph is empty, else '').
+        (why a graph is empty, else ''); with ``Options.forces`` also :data:`FORCE_COLUMNS`.
+    forces : tissuestress.forces.ForceResult or None
+        The frame's force inference (``Options.forces``; None when off or the graph is empty).
     """
 
     frame: int
