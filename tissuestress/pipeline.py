@@ -719,6 +719,7 @@ def write_figures(result: MovieResult, out) -> list[str]:
 
     out = Path(out)
     res = result.inference
+    axis = _time_axis(result)  # x axis of the time plots
     written: list[str] = []
 
     def emit(fig, name):
@@ -726,7 +727,7 @@ def write_figures(result: MovieResult, out) -> list[str]:
         written.append(name)
 
     emit(plots.r_map(res), "r_map.png")
-    emit(plots.c_star(res, stress=result.stress, time=_time_axis(result)), "c_star.png")
+    emit(plots.c_star(res, stress=result.stress, time=axis), "c_star.png")
     emit(plots.c_of_l(res), "c_of_l.png")
     used = res.used_frames
     if used.size:  # only the rows of the frames drawn are read (from disk, if there)
@@ -740,14 +741,14 @@ def write_figures(result: MovieResult, out) -> list[str]:
         emit(plots.significance(res), "significance.png")
     fr = result.frames
     if "sigma_fi_xy" in fr.columns and np.isfinite(fr["sigma_fi_xy"]).any():
-        emit(plots.sigma_fi(fr, stress=result.stress, time=_time_axis(result)), "sigma_fi.png")
+        emit(plots.sigma_fi(fr, stress=result.stress, time=axis), "sigma_fi.png")
         last = _last_tension_frame(result)
         if last is not None:
             emit(plots.tension_map(result.table_of([last]), last), "tension_map.png")
     if result.local is not None:
         emit(plots.stress_map(result.local), "stress_map.png")
     if result.t1 is not None and "n_t1" in result.frames.columns:
-        emit(plots.c_star_t1(res, result.frames, time=_time_axis(result)), "t1.png")
+        emit(plots.c_star_t1(res, result.frames, time=axis), "t1.png")
     return written
 
 
