@@ -110,8 +110,7 @@ def graph_chunk(spec, options, prov: dict, start: int, stop: int) -> str:
     io.write_table(records, parts / f"{stem}.frames.parquet")
     io.write_json({"start": start, "stop": stop, "provenance": prov,
                    "graph_s": time.perf_counter() - t0,
-                   "warnings": [str(w.message) for w in caught
-                                if not issubclass(w.category, DeprecationWarning)]},
+                   "warnings": pipeline._messages(caught)},
                   rec_path)
     return str(rec_path)
 
@@ -156,8 +155,7 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
         res = pipeline.from_graphs(
             table, recs, opts, source=src, info=info, stress=spec.stress, name=spec.name,
             timings={"open_s": open_s, "graph_s": graph_s},
-            extra_warnings=[str(w.message) for w in caught
-                            if not issubclass(w.category, DeprecationWarning)] + extra)
+            extra_warnings=pipeline._messages(caught) + extra)
         res.summary["timings"]["chunks"] = len(records)  # how it ran, like the timings
         return batch._save(spec, res, prov)
     except Exception as exc:  # one bad movie must not stop the batch

@@ -904,7 +904,7 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
                 source, pd.DataFrame) else "edge table")
         stress_df = None if stress is None else io.read_stress(stress)
         res, local = _infer(table, records, stress_df, options, timings)
-    extra = [str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)]
+    extra = _messages(caught)
     return _assemble(table, records, res, options, source=source, info=info, stress=stress,
                      stress_df=stress_df, name=name, input_kind=input_kind, timings=timings,
                      extra_warnings=extra, t0=t0, local=local, tracked=tracked_out)
@@ -986,13 +986,18 @@ def from_graphs(table: pd.DataFrame, records: pd.DataFrame | None,
             timings["track_s"] = time.perf_counter() - t3
         stress_df = None if stress is None else io.read_stress(stress)
         res, local = _infer(table, records, stress_df, options, timings)
-    extra = list(extra_warnings) + [str(w.message) for w in caught
-                                    if not issubclass(w.category, DeprecationWarning)]
+    extra = list(extra_warnings) + _messages(caught)
     return _assemble(table, records, res, options, source=source, info=info, stress=stress,
                      stress_df=stress_df, name=name,
                      input_kind="movie" if records is not None else "table", timings=timings,
                      extra_warnings=extra, t0=t0 - sum(timings.values()), local=local,
                      tracked=tracked)
+
+
+def _messages(caught) -> list[str]:
+    """The messages of warnings caught during a run (``warnings.catch_warnings(record=True)``)
+    that go into its report: all but deprecations."""
+    return [str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)]
 
 
 def _assemble(table, records, res, options: Options, *, source, info, stress, stress_df, name,
