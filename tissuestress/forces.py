@@ -538,7 +538,7 @@ def _assemble(net: Network, merge_length: float):
     vrow[vb] = np.arange(vb.size)
     n_v = vb.size
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     jd = np.column_stack([d[:, 1], -d[:, 0]])
     curved = net.curved & used & (net.left >= 0) & (net.right >= 0)
     t_edges = np.flatnonzero(used)
@@ -759,7 +759,7 @@ def batchelor_stress(net: Network, tension, pressure):
     """
     nc = net.cell_ids.size
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     w = np.where(lng > 0, 0.5 / np.where(lng > 0, lng, 1.0), 0.0)
     t = np.asarray(tension, dtype=np.float64)
     t_eff = np.where(lng > 0, t, 0.0)
@@ -1041,7 +1041,7 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, pressure):
         return out
     area = float(net.cell_area[mask].sum())
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     w_edge = np.zeros(net.n_edges)
     for side in (net.left, net.right):
         ok = side >= 0
