@@ -967,12 +967,12 @@ def infer(
     if neg:
         _warn(f"force inference: {neg} of {t.size} inferred tensions are negative")
     cs, st, area = batchelor_stress(net, tension, pressure)
+    st_std = _stress_std(net, sysm, post, lu, x, S, tmean, cs)
     if not pressures_ok:  # the deviatoric part needs no pressure; the isotropic part does
         cs, st, area = batchelor_stress(net, tension, np.where(
             np.isin(np.arange(net.cell_ids.size), sysm.p_cells), 0.0, np.nan))
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
         st[0, 0] = st[1, 1] = np.nan
-    st_std = _stress_std(net, sysm, post, lu, x, S, tmean, pressure)
     return ForceResult(
         tension=tension, pressure=pressure, cell_ids=net.cell_ids.copy(), stress=st,
         stress_std=st_std, cell_stress=cs, stress_area=area, mu=10.0 ** best, abic=abic,
@@ -1027,16 +1027,16 @@ def _condition(H, lu, post):
     return c if np.isfinite(c) else float("inf")
 
 
-def _stress_std(net, sysm, post, lu, x, S, tmean, pressure):
+def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
     """Posterior standard deviation of the junction part of the three stress components.
 
     Linear in the unnormalised tensions t: sigma = (g . t) / mean(t); its gradient
     (g - sigma / K) / mean(t) is pushed through the posterior covariance s^2 H^-1 (one solve
-    per component, s^2 = S / (N + K - M)).
+    per component, s^2 = S / (N + K - M)). ``cell_stress``: :func:`batchelor_stress` of the
+    normalised tensions and the pressures (its defined cells are the ones averaged).
     """
     out = np.full((2, 2), np.nan)
-    cs = batchelor_stress(net, _full_t(net, sysm, x, tmean), pressure)[0]
-    mask = np.isfinite(cs[:, 0, 1])
+    mask = np.isfinite(cell_stress[:, 0, 1])
     if not mask.any():
         return out
     area = float(net.cell_area[mask].sum())
@@ -1060,12 +1060,6 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, pressure):
         out[i, j] = math.sqrt(max(s2 * float(grad @ v), 0.0))
     out[1, 0] = out[0, 1]
     return out
-
-
-def _full_t(net, sysm, x, tmean):
-    t = np.full(net.n_edges, np.nan)
-    t[sysm.t_edges] = x[:sysm.n_t] / tmean
-    return t
 
 
 def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000, n_perm: int = 1000) -> dict:
