@@ -611,15 +611,20 @@ def validation_sizes(sizes_ii, fit: dict | None, sizes_i=None, scaled_drops=None
     return fig
 
 
+def _interval_bars(ax, x, m, lo, hi, **kw):
+    """Error bars of the interval [lo, hi] around m (missing or inverted ends drawn as 0)."""
+    err = np.vstack([m - lo, hi - m])
+    ax.errorbar(x, m, np.clip(np.nan_to_num(err), 0, None), **kw)
+
+
 def validation_avalanche_stats(t: dict):
     """S, mean stress drop and S_s against p0 (paper Fig. avalanches a and inset)."""
     fig, (a, b) = _panels(2)
     p = _col(t, "p0")
 
     def bars(ax, key, **kw):
-        m = _col(t, f"{key}_mean")
-        err = np.vstack([m - _col(t, f"{key}_lo"), _col(t, f"{key}_hi") - m])
-        ax.errorbar(p, m, np.clip(np.nan_to_num(err), 0, None), marker="o", capsize=2, **kw)
+        _interval_bars(ax, p, _col(t, f"{key}_mean"), _col(t, f"{key}_lo"), _col(t, f"{key}_hi"),
+                       marker="o", capsize=2, **kw)
 
     bars(a, "S", label=r"$\bar S$ (all yielding events)")
     bars(a, "S_s", ls="--", label=r"$\bar S_s$ (type II, avalanches)")
@@ -719,8 +724,8 @@ def validation_failure(p_large: dict, failure: dict, s_large: int, p_scaled=None
             continue
         m = _col(tab, "c_mid")
         p = _col(tab, "p")
-        err = np.vstack([p - _col(tab, "p_lo"), _col(tab, "p_hi") - p])
-        b.errorbar(m, p, np.clip(np.nan_to_num(err), 0, None), marker=mk, capsize=2, label=f"$S \\geq {s_min}$")
+        _interval_bars(b, m, p, _col(tab, "p_lo"), _col(tab, "p_hi"), marker=mk, capsize=2,
+                       label=f"$S \\geq {s_min}$")
     b.set_xlabel("$C^*$ of the failure state")
     b.set_ylabel(r"$P(S \geq s \mid C^*)$ (Wilson 95 %)")
     b.legend(fontsize=8)
@@ -734,9 +739,8 @@ def validation_theta(t: dict):
     a.errorbar(th, _col(t, "S_mean"), _col(t, "S_sem"), marker="o")
     a.set_xlabel(r"$\theta$ (c.d.f.$(L)\propto L^{\theta+1}$ on $0.05<L<0.5$)")
     a.set_ylabel(r"$\bar S$ of the next event")
-    p = _col(t, "p_yield")
-    err = np.vstack([p - _col(t, "p_lo"), _col(t, "p_hi") - p])
-    b.errorbar(th, p, np.clip(np.nan_to_num(err), 0, None), marker="s", color="C1")
+    _interval_bars(b, th, _col(t, "p_yield"), _col(t, "p_lo"), _col(t, "p_hi"), marker="s",
+                   color="C1")
     b.set_xlabel(r"$\theta$")
     b.set_ylabel(r"$P_{yield}$ at the next step (Wilson 95 %)")
     return fig
@@ -747,9 +751,8 @@ def validation_calibration(t: dict):
     fig, (a, b, c) = _panels(3, 4.0)
     p = _col(t, "p0")
     for ax, key in ((a, "alpha"), (b, "beta")):
-        m = _col(t, key)
-        err = np.vstack([m - _col(t, f"{key}_lo"), _col(t, f"{key}_hi") - m])
-        ax.errorbar(p, m, np.clip(np.nan_to_num(err), 0, None), marker="o", capsize=2)
+        _interval_bars(ax, p, _col(t, key), _col(t, f"{key}_lo"), _col(t, f"{key}_hi"),
+                       marker="o", capsize=2)
         ax.set_xlabel("$p_0$")
     a.set_ylabel(r"$\alpha$ of $\sigma = m\,e^{\alpha C^*}$")
     b.set_ylabel(r"$\beta$ of $\sigma = m\,C^{*\beta}$")
