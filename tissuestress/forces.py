@@ -261,8 +261,10 @@ def network(graph, *, cell_area=None) -> Network:
     cidx = inv.reshape(-1, 2)
     nv = v.shape[0]
     left_l, right_l = _sides_from_angles(e, cidx, tang, nv)
-    balanced = ~(np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool))
-    balanced &= np.bincount(e.ravel(), minlength=nv) >= 3
+    # a vertex on the image border or next to background has no balance
+    vb = np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool)
+    deg = np.bincount(e.ravel(), minlength=nv)
+    balanced = ~vb & (deg >= 3)
     # closed cells: each of its vertices carries exactly two of its edges
     nc = ids.size
     key = np.concatenate([cidx[:, 0] * nv + e[:, 0], cidx[:, 0] * nv + e[:, 1],
@@ -270,11 +272,9 @@ def network(graph, *, cell_area=None) -> Network:
     uk, kc = np.unique(key, return_counts=True)
     bad = np.zeros(nc, dtype=bool)
     bad[(uk[kc != 2] // nv)] = True
-    on_open = ~balanced[uk % nv] & ~(np.bincount(e.ravel(), minlength=nv)[uk % nv] >= 3)
-    bad[uk[on_open] // nv] = True
+    bad[uk[deg[uk % nv] < 3] // nv] = True  # a cell with an open end (vertex of degree < 3)
     closed = ~bad & (np.bincount(cidx.ravel(), minlength=nc) >= 3)
     # a vertex on the image border or background makes the cell open there
-    vb = np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool)
     touch = np.concatenate([cidx[vb[e[:, 0]] | vb[e[:, 1]], 0],
                             cidx[vb[e[:, 0]] | vb[e[:, 1]], 1]])
     closed[touch] = False
