@@ -81,7 +81,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -924,7 +924,7 @@ def infer(
         _warn(f"force inference: ill-conditioned even with a ridge on the pressures "
               f"(condition {cond:.3g} > {cond_max:.3g}); no result")
         r = _nan_result(ne, net.cell_ids, "ill-conditioned system", sysm.n_merged, nb, warns)
-        return _replace(r, ill_conditioned=True, condition=cond)
+        return replace(r, ill_conditioned=True, condition=cond)
     if ill:
         _warn(f"force inference: the balance equations do not determine the pressures "
               f"(condition number above {cond_max:.3g} without a ridge, e.g. a pressure pattern "
@@ -996,12 +996,6 @@ def _limit(post, lu, x, mu, tol=1e-15, max_iter=200):
             return x, k  # converged, or stalled at the round-off floor
         prev = step
     return x, max_iter
-
-
-def _replace(r, **kw):
-    from dataclasses import replace
-
-    return replace(r, **kw)
 
 
 def _condition(H, lu, post):
