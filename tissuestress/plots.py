@@ -68,12 +68,20 @@ def _stress_series(result, stress):
         return []
     used = result.used_frames
     if isinstance(stress, pd.DataFrame):
-        df = stress.set_index("frame") if "frame" in stress.columns else stress
-        cols = [c for c in df.columns if c != "gamma" and pd.api.types.is_numeric_dtype(df[c])]
-        return [(str(c), df[c].reindex(used).to_numpy(float)) for c in cols]
+        return _table_series(stress, used)
     if isinstance(stress, pd.Series):
         return [(str(stress.name or "sigma"), stress.reindex(used).to_numpy(float))]
     return [("sigma", np.asarray(stress, float))]
+
+
+def _table_series(stress, frames):
+    """``[(column, values on frames)]`` of the numeric columns of a stress table (``frame`` +
+    columns, or indexed by frame; ``gamma`` left out)."""
+    import pandas as pd
+
+    df = stress.set_index("frame") if "frame" in stress.columns else stress
+    cols = [c for c in df.columns if c != "gamma" and pd.api.types.is_numeric_dtype(df[c])]
+    return [(str(c), df[c].reindex(frames).to_numpy(float)) for c in cols]
 
 
 #: Legend names of the simulator's two stress measures.
@@ -406,12 +414,7 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None):
         h2, l2 = ax2.get_legend_handles_labels()
         handles, labels = handles + h2, labels + l2
     if stress is not None:
-        import pandas as pd
-
-        st = stress.set_index("frame") if "frame" in stress.columns else stress
-        for k, c in enumerate(c for c in st.columns if c != "gamma"
-                              and pd.api.types.is_numeric_dtype(st[c])):
-            v = st[c].reindex(f).to_numpy(float)
+        for k, (c, v) in enumerate(_table_series(stress, f)):
             if np.nanstd(v) > 0:
                 z = (v - np.nanmean(v)) / np.nanstd(v) * np.nanstd(xy) + np.nanmean(xy)
                 (h,) = ax.plot(x, z, color=f"C{4 + k}", lw=1, alpha=0.8,
