@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 from scipy.spatial import Voronoi, cKDTree
 
 
@@ -174,13 +175,9 @@ def angle_error(a, b):
 
 
 def ks_distance(x, y) -> float:
-    """Kolmogorov distance between the empirical c.d.f.s of two samples."""
-    x = np.sort(np.asarray(x, float))
-    y = np.sort(np.asarray(y, float))
-    grid = np.concatenate([x, y])
-    fx = np.searchsorted(x, grid, side="right") / x.size
-    fy = np.searchsorted(y, grid, side="right") / y.size
-    return float(np.max(np.abs(fx - fy)))
+    """Kolmogorov distance between the empirical c.d.f.s of two samples (``scipy.stats.ks_2samp``
+    statistic)."""
+    return float(stats.ks_2samp(np.asarray(x, float), np.asarray(y, float)).statistic)
 
 
 # ----------------------------------------------------------------------------- label movies
