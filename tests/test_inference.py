@@ -385,7 +385,7 @@ def test_infer_reports_p_value_and_verdict():
     assert raw.significance.statistic == pytest.approx(raw.r_max, abs=1e-12)
     assert (raw.l_grid[raw.significance.l_index], raw.omega_grid[raw.significance.omega_index]) \
         == (raw.l_star, raw.omega_star)
-    assert res.verdict.startswith("stress signal (p < 0.005")
+    assert res.verdict.startswith("stress signal (p ≤ 0.005")
     d = res.to_dict()
     assert d["p_value"] == pytest.approx(1 / 200) and d["verdict"] == res.verdict
     assert d["significance"]["detrend"] == I.DEFAULT_DETREND

@@ -998,7 +998,8 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
     Returns
     -------
     str
-        e.g. ``"stress signal (p = 0.001, R_max = 0.99)"``,
+        e.g. ``"stress signal (p ≤ 0.001, R_max = 0.99)"`` (p at its smallest possible value,
+        1 / (n_surrogates + 1)),
         ``"no significant stress signal (p = 0.41)"`` or
         ``"not testable: movie too short (5 frames)"``.
     """
@@ -1012,7 +1013,7 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
                    f"{_sig.MIN_TEST_FRAMES})"
         return "not testable: R_{C,F} undefined (constant series)"
     B = result.significance.n_surrogates if result.significance is not None else 0
-    ps = f"p < {1.0 / (B + 1) + 1e-12:.2g}" if B and p <= 1.0 / (B + 1) + 1e-12 \
+    ps = f"p ≤ {1.0 / (B + 1):.2g}" if B and p <= 1.0 / (B + 1) + 1e-12 \
         else f"p = {p:.2g}"
     if p <= alpha:
         return f"stress signal ({ps}, R_max = {result.r_max:.2f})"
