@@ -122,6 +122,24 @@ def test_overrides_win_and_are_noted(tmp_path):
         io.open_movie(p, pixel_size=0)
 
 
+def test_override_notes_word_for_word(tmp_path):
+    p = tmp_path / "ij.tif"
+    tifffile.imwrite(p, _movie(), imagej=True, resolution=(4, 4),
+                     metadata={"axes": "TYX", "unit": "um", "finterval": 30})
+    with io.open_movie(p, pixel_size=0.1, frame_interval=10) as m:
+        assert (m.info.frame_interval, m.info.frame_interval_from) == (10.0, "given")
+        notes = [n for n in m.info.notes if n.startswith("the file gives")]
+    assert notes == [
+        "the file gives 0.25 µm per pixel (ImageJ resolution (unit um)); 0.1 µm was given "
+        "and is used",
+        "the file gives 30 s between frames (ImageJ finterval (sec)); 10 s was given and is "
+        "used",
+    ]
+    with io.open_movie(p, pixel_size=0.25, frame_interval=30) as m:  # agreeing: no note
+        assert m.info.pixel_size_from == m.info.frame_interval_from == "given"
+        assert not any(n.startswith("the file gives") for n in m.info.notes)
+
+
 # ----------------------------------------------------------------------------- laziness
 
 

@@ -591,6 +591,16 @@ def _check_positive(value, name: str):
     return v
 
 
+def _given_or_file(given, value, value_from, unit: str, what: str, notes: list):
+    """``(value, from)`` of a unit: the given one over the file's (noted when they differ)."""
+    if given is None:
+        return value, value_from
+    if value is not None and abs(value - given) > 1e-9 * given:
+        notes.append(f"the file gives {value:g} {unit} {what} ({value_from}); {given:g} {unit} "
+                     "was given and is used")
+    return given, "given"
+
+
 def open_movie(
     path,
     kind: str = "auto",
@@ -686,18 +696,10 @@ def open_movie(
     notes = list(source.notes) + list(phys.notes)
     if source.labels_expected:
         notes.append(f"{source.labels_expected}; its pixels were read as {kind}")
-    px, px_from = phys.pixel_size, phys.pixel_size_from
-    if ps is not None:
-        if px is not None and abs(px - ps) > 1e-9 * ps:
-            notes.append(f"the file gives {px:g} µm per pixel ({px_from}); {ps:g} µm was "
-                         "given and is used")
-        px, px_from = ps, "given"
-    dt, dt_from = phys.frame_interval, phys.frame_interval_from
-    if fi is not None:
-        if dt is not None and abs(dt - fi) > 1e-9 * fi:
-            notes.append(f"the file gives {dt:g} s between frames ({dt_from}); {fi:g} s was "
-                         "given and is used")
-        dt, dt_from = fi, "given"
+    px, px_from = _given_or_file(ps, phys.pixel_size, phys.pixel_size_from, "µm",
+                                 "per pixel", notes)
+    dt, dt_from = _given_or_file(fi, phys.frame_interval, phys.frame_interval_from, "s",
+                                 "between frames", notes)
     info = MovieInfo(
         source=name, kind=kind, reason=reason, shape=(n, *source.frame_shape),
         files=tuple(source.files), format=source.format,
