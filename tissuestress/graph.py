@@ -335,10 +335,9 @@ def extract(
     ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
         lab, gi, gj, want_mids, _END_WINDOW)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
-    lines = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]]) \
-        if refine else None
-    ends = _end_directions(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]]) \
-        if refine else None
+    lines = ends = None
+    if refine:
+        lines, ends = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]])
 
     keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
     ev, ecell, nsteps, nturns = ev[keep], ecell[keep], nsteps[keep], nturns[keep]
@@ -468,7 +467,8 @@ def _tls(s, n, ref):
 
 
 def _edge_lines(nsteps, sums, head, tail, ref, end, min_samples=3):
-    """The boundary line each edge offers to its start and to its end vertex.
+    """The boundary line each edge offers to its start and to its end vertex, and its end
+    directions (one set of line fits for both).
 
     A straight edge (its least-squares line passes within ``_STRAIGHT_END`` of both end
     corners ``ref`` and ``end``) offers its whole-edge line to both ends, weighted by its
@@ -478,7 +478,13 @@ def _edge_lines(nsteps, sums, head, tail, ref, end, min_samples=3):
 
     Returns
     -------
-    (normal0, offset0, weight0, normal1, offset1, weight1) for the start / end vertex.
+    lines : tuple
+        ``(normal0, offset0, weight0, normal1, offset1, weight1)`` for the start / end vertex.
+    ends : tuple
+        ``(curved, t0, t1)``: (E,) bool, the edge is not straight and its end windows hold at
+        least ``min_samples`` cracks; and (E, 2) unit directions of the end-window lines at
+        the start / end vertex, each oriented from that vertex towards the centroid of those
+        cracks (into the edge). The directions are only meaningful where ``curved``.
     """
     n_all, c_all, _ = _tls(sums, nsteps, ref)
     k = np.minimum(nsteps, _END_WINDOW)
@@ -494,25 +500,8 @@ def _edge_lines(nsteps, sums, head, tail, ref, end, min_samples=3):
     n1 = np.where(straight[:, None], n_all, n_t)
     c1 = np.where(straight, c_all, c_t)
     w = np.where(straight, w_all, w_end).astype(np.float64)
-    return n0, c0, w, n1, c1, w
 
-
-def _end_directions(nsteps, sums, head, tail, ref, end, min_samples=3):
-    """Which edges are curved (as in :func:`_edge_lines`) and their end directions.
-
-    Returns ``(curved, t0, t1)``: (E,) bool, and (E, 2) unit directions of the lines fitted
-    to the ``_END_WINDOW`` cracks nearest to the start / end vertex, each oriented from that
-    vertex towards the centroid of those cracks (into the edge). Only meaningful where
-    ``curved``; edges whose end windows hold fewer than ``min_samples`` cracks are not
-    called curved.
-    """
-    n_all, c_all, _ = _tls(sums, nsteps, ref)
-    k = np.minimum(nsteps, _END_WINDOW)
-    n_h, _, _ = _tls(head, k, ref)
-    n_t, _, _ = _tls(tail, k, ref)
-    d0 = np.abs(np.sum(n_all * ref, axis=1) - c_all)
-    d1 = np.abs(np.sum(n_all * end, axis=1) - c_all)
-    curved = ~((d0 <= _STRAIGHT_END) & (d1 <= _STRAIGHT_END)) & (k >= min_samples)
+    curved = ~straight & (k >= min_samples)
     kk = np.maximum(k, 1).astype(np.float64)[:, None]
     out = []
     for nrm, win, vert in ((n_h, head, ref), (n_t, tail, end)):
@@ -520,7 +509,7 @@ def _end_directions(nsteps, sums, head, tail, ref, end, min_samples=3):
         towards = ref + win[:, :2] / kk - vert  # vertex -> centroid of the end window
         sgn = np.where(np.sum(t * towards, axis=1) < 0, -1.0, 1.0)
         out.append(t * sgn[:, None])
-    return curved, out[0], out[1]
+    return (n0, c0, w, n1, c1, w), (curved, out[0], out[1])
 
 
 def _refine(pos, e, lines, max_shift, fixed, reg=0.1):
