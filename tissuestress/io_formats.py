@@ -280,13 +280,17 @@ class ArraySource(Source):
                 idx.append(slice(None))
             else:
                 idx.append(0)
-        out = np.asarray(self.arr[tuple(idx)])
-        kept = [a for i, a in enumerate(self._axes) if a in "YXS"]
-        order = [kept.index(a) for a in "YXS" if a in kept]
-        out = np.transpose(out, order)
-        if "S" in kept and not self.rgb:
-            out = out[..., 0]
-        return out
+        kept = "".join(a for a in self._axes if a in "YXS")
+        return _to_yxs(np.asarray(self.arr[tuple(idx)]), kept, self.rgb)
+
+
+def _to_yxs(out: np.ndarray, axes: str, rgb: bool) -> np.ndarray:
+    """A frame whose axes are ``axes`` (some order of Y, X and maybe S) as (H, W), or
+    (H, W, C) when ``rgb``; a non-RGB sample axis keeps its first sample."""
+    out = np.transpose(out, [axes.index(a) for a in "YXS" if a in axes])
+    if "S" in axes and not rgb:
+        out = out[..., 0]
+    return out
 
 
 def _guess_axes(shape: tuple, where: str) -> str:
@@ -461,13 +465,7 @@ class TiffSource(Source):
                 f"{self.path}: frame {t} could not be read ({type(exc).__name__}: {exc}); "
                 "the file may be truncated or damaged"
             ) from exc
-        axes = self._page_axes
-        out = np.asarray(out).reshape(self._page_shape)
-        order = [axes.index(a) for a in "YXS" if a in axes]
-        out = np.transpose(out, order)
-        if "S" in axes and not self.rgb:
-            out = out[..., 0]
-        return out
+        return _to_yxs(np.asarray(out).reshape(self._page_shape), self._page_axes, self.rgb)
 
     def close(self) -> None:
         """Release open files (a closed source reopens on the next read where it can)."""
