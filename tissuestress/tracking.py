@@ -931,11 +931,8 @@ class _PairFrames:
         return res
 
     def has(self, u: int, ref: int, codes: np.ndarray) -> np.ndarray:
-        c, _ = self.mapped(u, ref)
-        if c.size == 0:
-            return np.zeros(codes.size, bool)
-        p = np.minimum(np.searchsorted(c, codes), c.size - 1)
-        return c[p] == codes
+        """Which pair ``codes`` (in the ids of ``ref``) are in contact at ``u``."""
+        return _isin_sorted(codes, self.mapped(u, ref)[0])
 
     def neighbours(self, u: int, ref: int, cell: int) -> np.ndarray:
         """Neighbours of ``cell`` at ``u``, in the ids of ``ref``."""
