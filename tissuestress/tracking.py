@@ -20,12 +20,13 @@ Tracking (frame ``t - 1`` -> frame ``t``)
 2. **Assignment, then refinement.** The links maximising the summed IoU (each cell linked at
    most once, or not at all) are chosen by scipy's sparse assignment solver
    (:func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching` on the augmented
-   "no-link" problem; one call per frame). The cells without a confident link (``IoU < 0.5``)
-   are then moved by the local drift *of this step*, measured on the confident links, and
-   compared again (at most two such passes); the assignment is solved again on all candidates.
-   This follows smooth flows and jumps alike: the affine drift of a sheared simulator box (cells
+   "no-link" problem; one solver call per assignment). The cells without a confident link
+   (``IoU < 0.5``) are then moved by the local drift *of this step*, measured on the confident
+   links, and compared again (at most two such passes); the assignment is solved again on all
+   candidates. This follows smooth flows: the affine drift of a sheared simulator box (cells
    near the top and bottom of the image move far between frames), a tissue drifting through the
-   field of view, the coherent moves of an avalanche.
+   field of view; not the jumps of a system-spanning avalanche (docs/tracking.md: recall about
+   one half in those frames).
 3. **Gap closing.** Cells of frame ``t`` still unlinked are compared in the same way with the
    cells last seen ``2 .. max_gap + 1`` frames earlier that lost their link (a cell merged with
    a neighbour or missed by the segmentation for up to ``max_gap`` frames keeps its id).
