@@ -144,9 +144,6 @@ def _more_than_two_values(frame: np.ndarray) -> bool:
     v1 = other[0]
     return bool(np.any(other != v1))
 
-def _is_rgb(arr: np.ndarray) -> bool:
-    return arr.ndim in (3, 4) and arr.shape[-1] in (3, 4) and arr.shape[-2] > 4
-
 
 def _rgb_to_binary(arr: np.ndarray, where: str) -> np.ndarray:
     """Collapse a binary RGB(A) image to a boolean mask, or raise if it is not binary."""
