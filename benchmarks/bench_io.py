@@ -169,11 +169,9 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int,
     rss_trace = []
     n_edges = 0
     if mode == "stream-read":
-        for i, frame in enumerate(movie):
-            n_edges += int(frame[0, 0] >= 0)
+        for i, _frame in enumerate(movie):  # read, validated, int32; nothing else
             if i % max(len(movie) // 10, 1) == 0:
                 rss_trace.append((i, _rss_now_mb()))
-        n_edges = 0
     elif mode == "stream-graph":
         out = Path(path).with_suffix(".edges.parquet")
         writer = None
@@ -305,11 +303,12 @@ def run(args) -> None:
                                  save=args.save))
             show(rows[-1])
     load1 = os.getloadavg()[0]
+    from tissuestress import io
+
     dest = RESULTS.with_name(args.json) if args.json else RESULTS
-    dest.parent.mkdir(parents=True, exist_ok=True)
     out = {"movie": str(movie), "movie_mb": movie.stat().st_size / 1e6,
            "load_average_start_end": [load0, load1], "cpus": os.cpu_count(), "rows": rows}
-    dest.write_text(json.dumps(out, indent=2) + "\n")
+    io.write_json(out, dest)  # atomic: a killed run leaves the old results
     print(f"load average {load0:.1f} -> {load1:.1f}; wrote {dest}")
 
 
