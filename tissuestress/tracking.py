@@ -205,7 +205,7 @@ def frame_numbers(files) -> np.ndarray:
     Parameters
     ----------
     files : sequence of str or path
-        Frame files in movie order (e.g. ``FrameInfo.files`` of :func:`io.read_frames`).
+        Frame files in movie order (e.g. ``MovieInfo.files`` of :func:`io.open_movie`).
 
     Returns
     -------
