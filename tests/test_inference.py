@@ -379,7 +379,12 @@ def test_infer_reports_p_value_and_verdict():
     tab, _ = synthetic_movie(T=40)
     res = I.infer(tab, n_boot=0, n_surrogates=199)
     assert res.p_value == pytest.approx(1 / 200)
-    assert res.significance.statistic <= res.r_max + 1e-12 or res.params["detrend"] != "none"
+    assert res.params["detrend"] == "diff" and res.significance.detrend == "diff"
+    # without detrending the test's statistic is the movie's own R_max (the same map)
+    raw = I.infer(tab, n_boot=0, n_surrogates=199, detrend="none")
+    assert raw.significance.statistic == pytest.approx(raw.r_max, abs=1e-12)
+    assert (raw.l_grid[raw.significance.l_index], raw.omega_grid[raw.significance.omega_index]) \
+        == (raw.l_star, raw.omega_star)
     assert res.verdict.startswith("stress signal (p < 0.005")
     d = res.to_dict()
     assert d["p_value"] == pytest.approx(1 / 200) and d["verdict"] == res.verdict
@@ -551,6 +556,21 @@ def test_new_parameters_are_validated():
                     ({"surrogate": "x"}, "surrogate"), ({"interval_method": "x"}, "interval")]:
         with pytest.raises(ValueError, match=msg):
             I.infer(tab, **kw)
+
+
+def test_infer_names_a_bad_test_option_as_the_test_does():
+    """infer checks detrend / surrogate up front, with the significance test's own message."""
+    from tissuestress import significance as S
+
+    tab = two_population_movie([5, 9, 14])
+    x = np.random.default_rng(0).random((10, 2))
+    for kw in ({"detrend": "loess"}, {"surrogate": "bootstrap"}):
+        with pytest.raises(ValueError) as ref:
+            S.max_correlation_test(x, x, **kw)
+        with pytest.raises(ValueError) as got:
+            I.infer(tab, n_surrogates=0, **kw)  # even when the test is skipped
+        assert str(got.value) == str(ref.value)
+        assert repr(next(iter(kw.values()))) in str(got.value)
 
 
 def test_default_intervals_are_percentile_for_the_location_and_basic_for_r_max():

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -228,17 +228,17 @@ def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     picks = rng.integers(0, T, size=(n_boot, T))
     rows = np.repeat(np.arange(n_boot), T) * T
     W = np.bincount(rows + picks.ravel(), minlength=n_boot * T).reshape(n_boot, T) / T
-    Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
-    Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
-    tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
-    tol_f = 1e-20 * (np.abs(F).max(0, initial=0.0) ** 2 + 1e-300)
-    return _boot_map_kernel(Cc, Fc, np.ascontiguousarray(W), tol_c, tol_f)
+    return _weighted_map_maxima(C, F, W)
 
 
 def _jackknife_maps(C: np.ndarray, F: np.ndarray):
     """Maximiser of the R map with each frame left out in turn (T leave-one-out maps)."""
     T = C.shape[0]
-    W = (1.0 - np.eye(T)) / (T - 1)
+    return _weighted_map_maxima(C, F, (1.0 - np.eye(T)) / (T - 1))
+
+
+def _weighted_map_maxima(C: np.ndarray, F: np.ndarray, W: np.ndarray):
+    """Maximiser of the weighted R map for every row of frame weights W (n, T), Σw = 1."""
     Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
     Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
     tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
@@ -270,7 +270,7 @@ def interval(boot, estimate: float, ci: float = 0.95, method: str = "bca", jackk
         The sample statistic θ̂.
     ci : float
         Coverage in (0, 1).
-    method : {"percentile", "bc", "bca"}
+    method : {"percentile", "basic", "bc", "bca"}
     jackknife : array_like, shape (T,), optional
         Leave-one-out replicates θ_(i) for ``"bca"`` (without them "bca" is "bc").
     transform : {None, "fisher"}
@@ -831,10 +831,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     n_surrogates = int(n_surrogates)
     if n_surrogates < 0:
         raise ValueError(f"n_surrogates must be >= 0, got {n_surrogates}")
-    if detrend not in _sig.DETRENDS:
-        raise ValueError(f"detrend must be one of {_sig.DETRENDS}, got {detrend!r}")
-    if surrogate not in _sig.SURROGATES:
-        raise ValueError(f"surrogate must be one of {_sig.SURROGATES}, got {surrogate!r}")
+    _sig.check_methods(detrend, surrogate)
     if interval_method not in INTERVAL_METHODS + ("auto",):
         raise ValueError(f"interval_method must be one of {INTERVAL_METHODS}, got "
                          f"{interval_method!r}")
@@ -1099,14 +1096,11 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
           f"length (largest {ea.length[bad].max():.3g}; a tracing or unit error?) in "
           f"{fr.size} frame(s): {fr[:10].tolist()}")
     keep = ~bad
-    index = ea.index[keep]
-    length = ea.length[keep]
-    n_edges = np.bincount(index, minlength=ea.n_frames).astype(np.int64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_length = np.bincount(index, weights=length, minlength=ea.n_frames) / n_edges
-    return _edges.EdgeArrays(frames=ea.frames, index=index, length=length,
-                             angle=ea.angle[keep], n_edges=n_edges, mean_length=mean_length,
-                             row=ea.row[keep], warnings=ea.warnings)
+    # per-frame counts and means of the kept edges as edge_arrays makes them; the warnings
+    # stay those of ``ea`` (already reported; no frame loses its median edge)
+    out = _edges._finish(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
+                         ea.row[keep], [], False)
+    return replace(out, warnings=ea.warnings)
 
 
 def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
