@@ -81,7 +81,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -261,8 +261,10 @@ def network(graph, *, cell_area=None) -> Network:
     cidx = inv.reshape(-1, 2)
     nv = v.shape[0]
     left_l, right_l = _sides_from_angles(e, cidx, tang, nv)
-    balanced = ~(np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool))
-    balanced &= np.bincount(e.ravel(), minlength=nv) >= 3
+    # a vertex on the image border or next to background has no balance
+    vb = np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool)
+    deg = np.bincount(e.ravel(), minlength=nv)
+    balanced = ~vb & (deg >= 3)
     # closed cells: each of its vertices carries exactly two of its edges
     nc = ids.size
     key = np.concatenate([cidx[:, 0] * nv + e[:, 0], cidx[:, 0] * nv + e[:, 1],
@@ -270,11 +272,9 @@ def network(graph, *, cell_area=None) -> Network:
     uk, kc = np.unique(key, return_counts=True)
     bad = np.zeros(nc, dtype=bool)
     bad[(uk[kc != 2] // nv)] = True
-    on_open = ~balanced[uk % nv] & ~(np.bincount(e.ravel(), minlength=nv)[uk % nv] >= 3)
-    bad[uk[on_open] // nv] = True
+    bad[uk[deg[uk % nv] < 3] // nv] = True  # a cell with an open end (vertex of degree < 3)
     closed = ~bad & (np.bincount(cidx.ravel(), minlength=nc) >= 3)
     # a vertex on the image border or background makes the cell open there
-    vb = np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool)
     touch = np.concatenate([cidx[vb[e[:, 0]] | vb[e[:, 1]], 0],
                             cidx[vb[e[:, 0]] | vb[e[:, 1]], 1]])
     closed[touch] = False
@@ -538,7 +538,7 @@ def _assemble(net: Network, merge_length: float):
     vrow[vb] = np.arange(vb.size)
     n_v = vb.size
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     jd = np.column_stack([d[:, 1], -d[:, 0]])
     curved = net.curved & used & (net.left >= 0) & (net.right >= 0)
     t_edges = np.flatnonzero(used)
@@ -759,7 +759,7 @@ def batchelor_stress(net: Network, tension, pressure):
     """
     nc = net.cell_ids.size
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     w = np.where(lng > 0, 0.5 / np.where(lng > 0, lng, 1.0), 0.0)
     t = np.asarray(tension, dtype=np.float64)
     t_eff = np.where(lng > 0, t, 0.0)
@@ -924,7 +924,7 @@ def infer(
         _warn(f"force inference: ill-conditioned even with a ridge on the pressures "
               f"(condition {cond:.3g} > {cond_max:.3g}); no result")
         r = _nan_result(ne, net.cell_ids, "ill-conditioned system", sysm.n_merged, nb, warns)
-        return _replace(r, ill_conditioned=True, condition=cond)
+        return replace(r, ill_conditioned=True, condition=cond)
     if ill:
         _warn(f"force inference: the balance equations do not determine the pressures "
               f"(condition number above {cond_max:.3g} without a ridge, e.g. a pressure pattern "
@@ -967,12 +967,12 @@ def infer(
     if neg:
         _warn(f"force inference: {neg} of {t.size} inferred tensions are negative")
     cs, st, area = batchelor_stress(net, tension, pressure)
+    st_std = _stress_std(net, sysm, post, lu, x, S, tmean, cs)
     if not pressures_ok:  # the deviatoric part needs no pressure; the isotropic part does
         cs, st, area = batchelor_stress(net, tension, np.where(
             np.isin(np.arange(net.cell_ids.size), sysm.p_cells), 0.0, np.nan))
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
         st[0, 0] = st[1, 1] = np.nan
-    st_std = _stress_std(net, sysm, post, lu, x, S, tmean, pressure)
     return ForceResult(
         tension=tension, pressure=pressure, cell_ids=net.cell_ids.copy(), stress=st,
         stress_std=st_std, cell_stress=cs, stress_area=area, mu=10.0 ** best, abic=abic,
@@ -998,12 +998,6 @@ def _limit(post, lu, x, mu, tol=1e-15, max_iter=200):
     return x, max_iter
 
 
-def _replace(r, **kw):
-    from dataclasses import replace
-
-    return replace(r, **kw)
-
-
 def _condition(H, lu, post):
     """1-norm condition estimate of the Jacobi-scaled H (Hager/Higham, scipy.onenormest)."""
     from scipy.sparse import diags
@@ -1027,21 +1021,21 @@ def _condition(H, lu, post):
     return c if np.isfinite(c) else float("inf")
 
 
-def _stress_std(net, sysm, post, lu, x, S, tmean, pressure):
+def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
     """Posterior standard deviation of the junction part of the three stress components.
 
     Linear in the unnormalised tensions t: sigma = (g . t) / mean(t); its gradient
     (g - sigma / K) / mean(t) is pushed through the posterior covariance s^2 H^-1 (one solve
-    per component, s^2 = S / (N + K - M)).
+    per component, s^2 = S / (N + K - M)). ``cell_stress``: :func:`batchelor_stress` of the
+    normalised tensions and the pressures (its defined cells are the ones averaged).
     """
     out = np.full((2, 2), np.nan)
-    cs = batchelor_stress(net, _full_t(net, sysm, x, tmean), pressure)[0]
-    mask = np.isfinite(cs[:, 0, 1])
+    mask = np.isfinite(cell_stress[:, 0, 1])
     if not mask.any():
         return out
     area = float(net.cell_area[mask].sum())
     d = net.edge_vector
-    lng = np.hypot(d[:, 0], d[:, 1])
+    lng = net.length
     w_edge = np.zeros(net.n_edges)
     for side in (net.left, net.right):
         ok = side >= 0
@@ -1060,12 +1054,6 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, pressure):
         out[i, j] = math.sqrt(max(s2 * float(grad @ v), 0.0))
     out[1, 0] = out[0, 1]
     return out
-
-
-def _full_t(net, sysm, x, tmean):
-    t = np.full(net.n_edges, np.nan)
-    t[sysm.t_edges] = x[:sysm.n_t] / tmean
-    return t
 
 
 def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000, n_perm: int = 1000) -> dict:
