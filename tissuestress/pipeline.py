@@ -1268,7 +1268,7 @@ def _track(movie, table: pd.DataFrame):
                 numbers = (f - f[0]) // step
         except ValueError:
             numbers = None
-    tracked = tracking.track(movie, frames=numbers, kind="labels", keep_labels=False)
+    tracked = tracking.track(movie, frames=numbers, kind=movie.info.kind, keep_labels=False)
     edges = table.assign(frame=np.searchsorted(fnum, table["frame"].to_numpy(np.int64)))
     t1 = tracking.t1_events(tracked, edges=edges)
     div = tracking.divisions(tracked)
@@ -1281,7 +1281,7 @@ def _track(movie, table: pd.DataFrame):
         t1[c] = renumber(t1[c])
     div["frame"] = renumber(div["frame"])
     per_frame = pd.DataFrame({
-        "n_t1": t1.groupby("frame").size().reindex(fnum, fill_value=0).to_numpy(),
+        "n_t1": tracking.t1_per_frame(t1, fnum),
         "n_divisions": div.groupby("frame").size().reindex(fnum, fill_value=0).to_numpy(),
     }, index=fnum)
     summary = {
