@@ -315,15 +315,18 @@ def test_ctrl_c_with_jobs_2_cancels_pending_work_and_reports_what_finished(tmp_p
     p = mp.get_context("fork").Process(target=_interrupted_jobs, args=(data, out, log, pids))
     p.start()
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (
-            out.is_dir() and any((q / "summary.json").is_file() for q in out.iterdir())):
+    def finished():  # result folders in place (not the hidden ones still being written)
+        return sorted(q.name for q in out.iterdir()
+                      if not q.name.startswith(".") and (q / "summary.json").is_file())
+
+    while time.monotonic() < deadline and not (out.is_dir() and finished()):
         time.sleep(0.02)
     os.kill(p.pid, signal.SIGINT)
     t_int = time.monotonic()
     p.join(60)
     stopped_after = time.monotonic() - t_int
     assert p.exitcode == 130
-    done = sorted(q.name for q in out.iterdir() if (q / "summary.json").is_file())
+    done = finished()
     text = log.read_text()
     assert 1 <= len(done) < len(names), text  # pending movies were not run
     m = re.search(r"(\d+) done, 0 skipped \(--resume\), 0 failed, (\d+) not run \(interrupted\)",
