@@ -123,3 +123,19 @@ def test_a_worker_killed_mid_movie_costs_only_its_part(cluster, tmp_path):
     # the chunks finished before the kill were not computed again
     assert all(seen_at_end[name] == stamp for name, stamp in before.items())
     assert len(seen_at_end) == 10
+
+
+def test_a_farmed_run_leaves_the_callers_dask_config_alone(cluster, data, tmp_path):
+    """The farm's client is not made dask's global default: a caller's own client opened and
+    closed around a run used to leave ``scheduler = dask.distributed`` with no client behind it
+    (later dask computations then failed: "no Client active")."""
+    import dask
+
+    specs = batch.discover([data / "data" / "long.tif"], tmp_path / "out")
+    opts = pipeline.Options(n_boot=0, figures=False)
+    before = dask.config.get("scheduler", None)
+    seen = []
+    report = batch.run_batch(specs, opts, scheduler=cluster.scheduler_address, chunk_frames=5,
+                             on_done=lambda *a: seen.append(dask.config.get("scheduler", None)))
+    assert not report.failed and seen == [before]
+    assert dask.config.get("scheduler", None) == before

@@ -193,7 +193,9 @@ def _client(scheduler: str):
         raise ValueError("farming to a dask scheduler needs dask.distributed: pip install "
                          "'tissuestress[distributed]'") from None
     try:
-        return Client(scheduler, timeout=CONNECT_TIMEOUT)
+        # not the global default: dask's config would be left set to a closed client when
+        # another client (the caller's) opened and closed around this one
+        return Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise ValueError(f"scheduler={scheduler}: no dask scheduler answers there ({exc})") \
             from None
@@ -247,7 +249,7 @@ def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
                 f = client.submit(finish_chunks, s, options, prov, parts, pure=False,
                                   key=f"finish-{s.name}-{prov['source']['digest'][:12]}")
             futures[f] = s
-        for f in as_completed(list(futures)):
+        for f in as_completed(list(futures), loop=client.loop):
             s = futures[f]
             try:
                 item = f.result()

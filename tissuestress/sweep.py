@@ -425,19 +425,19 @@ def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick):
 
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        client = Client(scheduler, set_as_default=False)  # leave the caller's dask config
     else:
         nw = int(n_workers) if n_workers else min(os.cpu_count() or 1, len(todo))
         if nw < 1:
             raise ValueError(f"n_workers must be >= 1, got {n_workers}")
         cluster = LocalCluster(n_workers=nw, threads_per_worker=int(threads_per_worker),
                                processes=True, dashboard_address=":0")
-        client = Client(cluster)
+        client = Client(cluster, set_as_default=False)
     try:
         out = str(Path(outdir).resolve())
         futures = {client.submit(run_one, p, out, pure=False, key=f"run-{run_id(p)}"): p
                    for p in todo}
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             p = futures[fut]
             try:
                 r = fut.result()
