@@ -1,4 +1,4 @@
-"""Speed of force inference (tissuestress.forces.infer), hyper-parameter choice included.
+"""Speed of force inference (tissuestress.stress.forces.infer), hyper-parameter choice included.
 
 Run from the repository root::
 
@@ -12,7 +12,7 @@ as the minimum process CPU time over repeats on one core:
   force inference runs on by default in ``tissuestress infer`` only if it costs less);
 * ``forces.infer`` on that graph (assembly, the ABIC search with one sparse LU per
   evaluation, the condition estimate, the stress and its posterior standard deviation);
-* ``forces.infer`` on the exact periodic geometry (``forces.network_from_sim``; every vertex
+* ``forces.infer`` on the exact periodic geometry (``sim.force_network``; every vertex
   balanced, so the ABIC runs to its lower end and the mu -> 0 limit is refined).
 
 It prints a table and writes ``benchmarks/results/forces.json``. The target of issue 10 is a
@@ -33,7 +33,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tissuestress import forces, graph, sim  # noqa: E402
+from tissuestress import sim
+from tissuestress.junctions import graph
+from tissuestress.stress import forces
 
 
 def best_cpu(fn, repeats):
@@ -62,7 +64,7 @@ def main(argv=None):
         img = sim.render(st, px_per_cell=20)
         t_graph, g = best_cpu(lambda img=img: graph.extract(img), repeats)
         t_img, r_img = best_cpu(lambda g=g: forces.infer(g), repeats)
-        net = forces.network_from_sim(st)
+        net = sim.force_network(st)
         t_exact, r_ex = best_cpu(lambda net=net: forces.infer(net), repeats)
         row = {"n_cells": n, "image": list(img.shape), "graph_s": t_graph,
                "forces_image_s": t_img, "forces_exact_s": t_exact,

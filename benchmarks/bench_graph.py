@@ -39,7 +39,8 @@ from tests._helpers import (  # noqa: E402
     match_edges,
     render_voronoi,
 )
-from tissuestress import graph, io  # noqa: E402
+from tissuestress import io
+from tissuestress.junctions import graph
 
 REAL = ROOT.parent / "shared" / "data" / "real"
 METHODS = {"corner test": {"refine": False}, "refined": {"refine": True},
@@ -175,7 +176,7 @@ def speed(repeats):
     out["edges"] = len(t)
     out["interior_edges"] = int(t.interior.sum())
     # a stage breakdown of the default path
-    from tissuestress import _graph_kernels as K
+    from tissuestress.junctions import graph_kernels as K
 
     l32 = np.ascontiguousarray(lab, dtype=np.int32)
     gi, gj, _, _ = K.find_corners(l32)

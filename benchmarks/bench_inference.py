@@ -72,8 +72,8 @@ def _best(fn, repeats, key=None):
 
 
 def _speed_row(T, Ne, args):
-    from tissuestress import edges as E
-    from tissuestress import inference as I
+    from tissuestress.junctions import edges as E
+    from tissuestress.stress import inference as I
 
     tab, _ = synthetic_table(T, Ne)
     ea = E.edge_arrays(tab, warn=False)
@@ -96,8 +96,8 @@ def _speed_row(T, Ne, args):
 
 
 def part_speed(args):
-    from tissuestress import edges as E
-    from tissuestress import inference as I
+    from tissuestress.junctions import edges as E
+    from tissuestress.stress import inference as I
 
     rows = []
     sizes = [(50, 200), (200, 500), (500, 1000), (1000, 1000)]
@@ -208,7 +208,7 @@ def _maxima(res):
 
 def _calibrations(samples):
     """SI calibrations σ_xy = m e^{α C*} and m C*^β over (c_star, sigma, l_star) samples."""
-    from tissuestress import inference as I
+    from tissuestress.stress import inference as I
 
     cs = [c for c, _, _ in samples]
     ss = [s for _, s, _ in samples]
@@ -233,8 +233,9 @@ def _shear_cached(sim, args, seed):
 
 
 def part_validate(args):
-    from tissuestress import graph, sim
-    from tissuestress import inference as I
+    from tissuestress import sim
+    from tissuestress.junctions import graph
+    from tissuestress.stress import inference as I
 
     warnings.simplefilter("ignore")
     rows = []

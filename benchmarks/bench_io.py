@@ -21,11 +21,11 @@ series of zlib-compressed 512 x 512 tiles with PhysicalSizeX = 0.5 µm and TimeI
 Modes (``run`` runs each in a subprocess and reads its peak RSS, ``ru_maxrss``):
 
 * ``stream-read``: iterate :func:`tissuestress.io.open_movie` (decode, validate, int32);
-* ``stream-graph``: the same, plus :func:`tissuestress.graph.extract` and the frame's edge
+* ``stream-graph``: the same, plus :func:`tissuestress.junctions.graph.extract` and the frame's edge
   rows (``graph.to_table``), written to a Parquet file one frame at a time (memory flat);
-* ``pipeline``: :func:`tissuestress.pipeline.run` on the streamed movie (default options
+* ``pipeline``: :func:`tissuestress.workflow.pipeline.run` on the streamed movie (default options
   ``--options '{"n_boot": 0, "figures": false, "min_edges": 10}'``, JSON, any
-  :class:`~tissuestress.pipeline.Options` field): frames streamed; the edge table is kept in
+  :class:`~tissuestress.workflow.pipeline.Options` field): frames streamed; the edge table is kept in
   memory up to ``max_table_mb`` (default 512 MB), beyond that appended to a Parquet file and
   read back in chunks (``--save DIR``: the file goes in DIR and the bundle is saved into
   ``DIR/result``, timed);
@@ -134,7 +134,7 @@ def generate(args) -> None:
 
 
 def _frame_rows(movie, i):
-    from tissuestress import graph
+    from tissuestress.junctions import graph
 
     t = int(movie.frame_numbers[i])
     g = graph.extract(movie[i])
@@ -158,7 +158,8 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int,
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from tissuestress import graph, io
+    from tissuestress import io
+    from tissuestress.junctions import graph
 
     movie = io.open_movie(path)
     if n_frames:
@@ -187,7 +188,7 @@ def measure(mode: str, path: str, n_frames: int | None, jobs: int,
         writer.close()
         out.unlink()
     elif mode == "pipeline":
-        from tissuestress import pipeline
+        from tissuestress.workflow import pipeline
 
         step = max(len(movie) // 10, 1)
 

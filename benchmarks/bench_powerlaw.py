@@ -5,7 +5,7 @@ Samples (n = 4000 each, seeds 0 .. SEEDS-1) from the two cutoff kinds of a finit
 * ``exp``: P(S) ~ S^-1.36 exp(-S/100) on S >= 1 (a smooth cutoff, the default model);
 * ``hard``: P(S) ~ S^-1.36 on 1 <= S <= 100 (a hard truncation).
 
-Fits (tissuestress.powerlaw.fit unless said otherwise):
+Fits (tissuestress.theory.powerlaw.fit unless said otherwise):
 
 * ``cutoff, x_min=1`` and ``cutoff, KS x_min`` -- the default model (joint MLE of tau and S_c,
   profile-likelihood 95 % interval);
@@ -39,8 +39,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from tissuestress import io  # noqa: E402
-from tissuestress import powerlaw as pl  # noqa: E402
+from tissuestress import io
+from tissuestress.theory import powerlaw as pl
 
 TAU, S_C = 1.36, 100
 OUT = Path(__file__).resolve().parent / "results" / "powerlaw.json"

@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tissuestress import io, propagation, sgr
+from tissuestress import io
+from tissuestress.sim import propagation
+from tissuestress.theory import sgr
 
 HERE = Path(__file__).resolve().parent
 

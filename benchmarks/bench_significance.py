@@ -197,7 +197,7 @@ def _write(df: pd.DataFrame, path: Path) -> None:
 
 def _cf(table: pd.DataFrame):
     """C(l, t), F(ω, t) on the default grids, and the frame ids."""
-    from tissuestress import edges as E
+    from tissuestress.junctions import edges as E
 
     ea = E.edge_arrays(table, warn=False)
     return (E._cumulative(ea, E.DEFAULT_L_GRID), E._orientation(ea, E.DEFAULT_OMEGA_GRID, 18.0),
@@ -246,7 +246,7 @@ def stretched(table: pd.DataFrame, s_of_frame: dict) -> pd.DataFrame:
 
 
 def _test(C, F, detrend, surrogate, B, seed):
-    from tissuestress import significance as S
+    from tissuestress.stress import significance as S
 
     return S.max_correlation_test(C, F, detrend=detrend, surrogate=surrogate, n_surrogates=B,
                                   seed=seed).p_value
@@ -340,7 +340,7 @@ def part_fpr(args):
 
 def part_floor(args):
     """The issue's floor: FPR of the default test (as ``infer`` runs it) on disjoint movies."""
-    from tissuestress import inference as I
+    from tissuestress.stress import inference as I
 
     pool = iid_pool()
     C_all, F_all, frames = _cf(pool)
@@ -480,8 +480,8 @@ def part_xsec(args):
 
 
 def part_coverage(args):
-    from tissuestress import edges as E
-    from tissuestress import inference as I
+    from tissuestress.junctions import edges as E
+    from tissuestress.stress import inference as I
 
     runs = shear_runs(100)
     lg, og = E.DEFAULT_L_GRID, E.DEFAULT_OMEGA_GRID
@@ -544,8 +544,8 @@ def part_speed(args):
     sys.path.insert(0, str(HERE))
     from bench_inference import synthetic_table
 
-    from tissuestress import edges as E
-    from tissuestress import significance as S
+    from tissuestress.junctions import edges as E
+    from tissuestress.stress import significance as S
 
     tab, _ = synthetic_table(100, 3600)
     ea = E.edge_arrays(tab, warn=False)
@@ -576,8 +576,9 @@ def part_speed(args):
 
 
 def part_sample(args):
-    from tissuestress import graph, io
-    from tissuestress import inference as I
+    from tissuestress import io
+    from tissuestress.junctions import graph
+    from tissuestress.stress import inference as I
 
     movie = io.read_frames(HERE.parent / "sample_data")
     table = graph.edge_table(movie)

@@ -5,7 +5,7 @@ Simulator shear movies with known stress, imaged the way a microscope and a segm
 spurious boundaries, dropped or duplicated frames, a field of view inside the tissue, frames per
 movie, departures from the ideal model (p0 from 3.70 to 3.95, a spread of p0 between cells,
 kappa_A > 0), and the cost per frame. Then stress maps: C* in windows
-(:func:`tissuestress.stressmap.local_c_star`) against the true local tension stress.
+(:func:`tissuestress.stress.stressmap.local_c_star`) against the true local tension stress.
 
 Seeds are drawn at run time (from fresh entropy) unless ``--seeds`` gives them, so nothing is
 tuned on the movies measured; calibrations are fitted on other seeds ("calibration seeds") than
@@ -202,7 +202,7 @@ def force_series(items, to_model: float):
     """Force inference on each frame (graphs or states): sigma_FI,xy per frame in mean tension
     per model length unit (the pixel unit converted with ``to_model`` px per unit), the
     results, and the CPU time per frame."""
-    from tissuestress import forces
+    from tissuestress.stress import forces
 
     t = time.process_time()
     res = []
@@ -222,7 +222,8 @@ def make_movie(run, im: Imaging, renders: Renders, seed: int, want_graphs=False)
     movie frame, -1 if none), shown (the run frame actually shown), cpu per frame of each
     stage, geometry for stress maps (pixel size, crop origin, image shape), graphs (optional).
     """
-    from tissuestress import graph, sim
+    from tissuestress import sim
+    from tissuestress.junctions import graph
     from tissuestress.sim import imaging
 
     T = len(run["gamma"])
@@ -298,7 +299,7 @@ def corr(a, b) -> float:
 
 def c_star_series(table, n_frames, l_star=None):
     """Image-only inference of one movie: l*, R_max and C*(t) on frames 0..n_frames-1."""
-    from tissuestress import inference
+    from tissuestress.stress import inference
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -317,7 +318,7 @@ def fit_calibration(cal_movies, stress):
     """Calibration on calibration movies (known stress): l* = the maximiser of the mean over
     those movies of R(sigma, C(l)) (the stress-based l*), then the better (lower mse) of the
     exponential and power-law fits of sigma against C*(l*)."""
-    from tissuestress import inference
+    from tissuestress.stress import inference
 
     curves = []
     for m in cal_movies:
@@ -663,7 +664,7 @@ def map_sources(run, seed, plan):
 def fi_local(fi, centres, win):
     """Force inference's per-cell sigma_xy averaged in windows (square: cells whose centre is
     inside; Gaussian: weighted by the window), per frame; NaN with fewer than 3 cells."""
-    from tissuestress.stressmap import _pairs
+    from tissuestress.stress.stressmap import _pairs
 
     rows = []
     for t, (r, cen) in enumerate(zip(fi, centres, strict=True)):
@@ -724,7 +725,7 @@ def map_scores(est, truth, run, y, n_null=20):
 
 
 def map_movie(run, seed, plan, movie_kind, figure=None):
-    from tissuestress import stressmap
+    from tissuestress.stress import stressmap
 
     rows = []
     for source, tab, truth, bounds, cs, to_model, fi, centres in map_sources(run, seed, plan):
@@ -880,7 +881,9 @@ def part_real() -> dict:
     """What the real movies beside the project look like in the benchmark's terms: frames,
     cells in view, pixels per cell (stressmap.estimate_cell_size) in the first and last
     frame. Skipped when ../shared/data/real is absent."""
-    from tissuestress import graph, io, stressmap
+    from tissuestress import io
+    from tissuestress.junctions import graph
+    from tissuestress.stress import stressmap
 
     root = Path(os.environ.get("TISSUESTRESS_REAL_DATA", REPO.parent / "shared" / "data"
                                / "real"))

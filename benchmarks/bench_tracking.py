@@ -14,8 +14,8 @@ every frame. The real movie: ``../shared/data/real/ishihara_wt3`` (102 frames, 8
 cells, skeletons converted to labels first, not timed). Times are CPU seconds
 (``time.process_time``) of one process, minimum over repeats, for
 
-* ``track``: :func:`tissuestress.tracking.track`;
-* ``t1 (graphs)``: :func:`tissuestress.tracking.t1_events` including the junction graphs of
+* ``track``: :func:`tissuestress.junctions.tracking.track`;
+* ``t1 (graphs)``: :func:`tissuestress.junctions.tracking.t1_events` including the junction graphs of
   every frame (standalone use);
 * ``t1 (edge table)``: the same from an edge table already made by the pipeline
   (``edges=``), as ``tissuestress infer`` runs it.
@@ -39,7 +39,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tissuestress import graph, io, tracking  # noqa: E402
+from tissuestress import io
+from tissuestress.junctions import graph, tracking
 
 REAL = ROOT.parent / "shared" / "data" / "real"
 

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import special  # noqa: E402
 
-from tissuestress import powerlaw, sgr  # noqa: E402
+from tissuestress.theory import powerlaw, sgr
 
 HERE = Path(__file__).resolve().parent
 K = 0.0386

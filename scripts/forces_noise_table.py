@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from _force_networks import balanced_periodic  # noqa: E402
 
-from tissuestress import forces  # noqa: E402
+from tissuestress.stress import forces
 
 #: network size (cells per side of the periodic hexagonal start) -> relaxation parameters
 SIZES = {4: dict(t_spread=0.3, a_spread=0.3, jitter=0.3),

@@ -35,7 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 REAL = ROOT.parent / "shared" / "data" / "real"
 
-from tissuestress import forces, graph, io, pipeline  # noqa: E402
+from tissuestress import io
+from tissuestress.junctions import graph
+from tissuestress.stress import forces
+from tissuestress.workflow import pipeline
 
 
 def boot_r(a, b, seed=0, n=2000, rank=False):

@@ -4,7 +4,7 @@
 For fresh seeds (not used elsewhere in the project) a minimised random Voronoi tissue is
 sheared quasi-statically (``sim.shear``); every ``--every``-th step is a frame. Per frame:
 
-* **exact geometry**: ``forces.infer(forces.network_from_sim(state))`` (periodic, every vertex
+* **exact geometry**: ``forces.infer(sim.force_network(state))`` (periodic, every vertex
   balanced);
 * **image**: ``sim.render(state, px_per_cell)`` -> ``graph.extract`` -> ``forces.infer``;
 * the truth: ``sim.edge_tensions`` (T_ij = 2[(p_i - p0) + (p_j - p0)], normalised to mean 1 over
@@ -37,7 +37,9 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tissuestress import forces, graph, inference, sim  # noqa: E402
+from tissuestress import sim
+from tissuestress.junctions import graph
+from tissuestress.stress import forces, inference
 
 
 def pearson(a, b):
@@ -83,7 +85,7 @@ def run_movie(n, p0, seed, gamma_max, dgamma, every, px):
         state = sim.State(res.positions[s], box, float(steps["gamma"].iloc[s]))
         truth = true_tension_map(state, p0)
         c0 = time.process_time()
-        net = forces.network_from_sim(state)
+        net = sim.force_network(state)
         fe = forces.infer(net, warn=False)
         c1 = time.process_time()
         img = sim.render(state, px_per_cell=px)

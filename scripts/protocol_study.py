@@ -33,7 +33,7 @@ OUT = REPO / "benchmarks" / "results" / "protocol.json"
 
 
 def _wilson(k, n):
-    from tissuestress.avalanches import _wilson
+    from tissuestress.sim.avalanches import _wilson
 
     p, lo, hi = _wilson(np.array([k]), np.array([n]), 0.95)
     return float(p[0]), float(lo[0]), float(hi[0])
@@ -76,8 +76,9 @@ def prerelax(seeds: int, seeds_400: int) -> list[dict]:
 
 
 def _summary(run_dir, seeds, p0s, gamma_ss: float = 1.0) -> dict:
-    from tissuestress import mechanics as mech
-    from tissuestress import sweep
+    from tissuestress.sim import mechanics as mech
+    from tissuestress.sim import rigidity as mech_rigidity
+    from tissuestress.sim import sweep
 
     runs, steps = sweep.load_sweep(run_dir)
     runs = runs[(runs["n_cells"] == 64) & runs["seed"].isin(seeds) & runs["p0"].isin(p0s)]
@@ -85,7 +86,7 @@ def _summary(run_dir, seeds, p0s, gamma_ss: float = 1.0) -> dict:
         runs = runs[runs["init_converged"].astype(bool)]
     steps = steps[steps["run_id"].isin(set(runs["run_id"]))]
     steps = mech.pre_yield_moduli(run_dir, runs, steps)
-    ev = mech.avalanche_events(steps, threshold=mech.FIXED_THRESHOLD)
+    ev = mech.avalanche_events(steps, threshold=mech_rigidity.FIXED_THRESHOLD)
     ss = ev[ev["gamma_before"] >= gamma_ss]
     out = {"n_runs": int(len(runs)), "runs": sorted(runs["run_id"])}
     fit = mech.size_exponent(ss)
@@ -107,7 +108,7 @@ def _summary(run_dir, seeds, p0s, gamma_ss: float = 1.0) -> dict:
 
 
 def backtrack(fixed, backtracked) -> dict:
-    from tissuestress import sweep
+    from tissuestress.sim import sweep
 
     runs_b, _ = sweep.load_sweep(backtracked)
     seeds = sorted(int(s) for s in runs_b["seed"].unique())

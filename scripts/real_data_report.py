@@ -39,7 +39,7 @@ def movies(real: Path) -> dict:
 
 def detrend_table(res) -> list[dict]:
     """The test under every detrending (same C, F, seed)."""
-    from tissuestress import significance as S
+    from tissuestress.stress import significance as S
 
     rows = []
     if res.cumulative.shape[0] < 3:
@@ -57,7 +57,7 @@ def detrend_table(res) -> list[dict]:
 def figure(name, mr, rows, path):
     from matplotlib.figure import Figure
 
-    from tissuestress import plots
+    from tissuestress.report import figures as plots
 
     res = mr.inference
     fig = Figure(figsize=(13, 3.4), layout="constrained")
@@ -90,7 +90,8 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("/tmp/real_data_report"))
     ap.add_argument("--only", nargs="*", default=None)
     args = ap.parse_args(argv)
-    from tissuestress import io, pipeline
+    from tissuestress import io
+    from tissuestress.workflow import pipeline
 
     warnings.simplefilter("ignore")
     out = {"movies": {}, "load_average": list(os.getloadavg())}

@@ -1,9 +1,9 @@
 """Normal modes on the approach to avalanches: a modest study and its report.
 
 Coarse quasi-static runs (N cells, p0, dgamma = 2e-3) give avalanche onsets
-(:func:`tissuestress.soft_modes.find_onsets`); each pre-yield state is re-sheared with
+(:func:`tissuestress.sim.soft_modes.find_onsets`); each pre-yield state is re-sheared with
 dgamma / 100 up to the avalanche, following the lowest k Hessian modes
-(:func:`tissuestress.soft_modes.approach`). Writes
+(:func:`tissuestress.sim.soft_modes.approach`). Writes
 
 * ``benchmarks/results/soft_modes.json`` — parameters, versions, one summary row per avalanche;
 * ``benchmarks/results/soft_modes_steps.json`` — the per-step and per-mode tables (thinned);
@@ -46,7 +46,7 @@ def energy_kink(state, p0, pair, n=21):
     (K_P per length).
     """
     from tissuestress import sim
-    from tissuestress import soft_modes as sm
+    from tissuestress.sim import soft_modes as sm
 
     x0 = state.positions.copy()
 
@@ -75,7 +75,7 @@ def energy_kink(state, p0, pair, n=21):
 
 def study_one(ap, onset_row, p0, h_check):
     from tissuestress import sim
-    from tissuestress import soft_modes as sm
+    from tissuestress.sim import soft_modes as sm
     from tissuestress.sim.modulus import normal_modes
 
     st, md = ap.steps, ap.modes
@@ -243,8 +243,8 @@ def main(argv=None):
         a.n_cells, a.seeds, a.per_seed = 64, [1], 1
 
     from tissuestress import sim
-    from tissuestress import soft_modes as sm
     from tissuestress.io import versions, write_json
+    from tissuestress.sim import soft_modes as sm
 
     t_all = time.process_time()
     w_all = time.perf_counter()

@@ -8,7 +8,7 @@ giving ragged boundaries like a real segmentation). Each frame is split into con
 components (the periodic box wraps cells across the image border; the image is treated as a
 field of view) and its label ids are scrambled. ``tracking.track`` + ``tracking.t1_events`` run on
 that; the true T1s are the Delaunay neighbour exchanges between consecutive rendered states
-(``tracking.simulated_t1``), written to ``t1.parquet`` in the output folder. A detected T1 is
+(``sim.simulated_t1``), written to ``t1.parquet`` in the output folder. A detected T1 is
 correct when its four cells (mapped back to simulator cells) match a true one whose frame lies
 within ``--tolerance`` frames of the detected four-fold phase (``frame_lost .. frame``). Only T1s whose site lies at least one cell diameter inside the
 image count (on both sides). Steps with a system-spanning avalanche (more than ``--big`` true
@@ -96,7 +96,8 @@ def to_true_ids(t1, tr, truth):
 
 
 def main(argv=None):
-    from tissuestress import io, sim, tracking
+    from tissuestress import io, sim
+    from tissuestress.junctions import tracking
 
     a = parse_args(argv)
     out = Path(a.out)
@@ -111,7 +112,7 @@ def main(argv=None):
     rows = []
     truth_written = False
     for px in a.px:
-        truth_t1 = tracking.simulated_t1(states, px)
+        truth_t1 = sim.simulated_t1(states, px)
         if not truth_written:
             io.write_table(truth_t1, out / "t1.parquet")
             truth_written = True
@@ -146,7 +147,7 @@ def main(argv=None):
 
 def score(det_t, truth_t1, big_frames, h, w, px, jit, persist, delay, cpu, a):
     """Recall / precision rows for quiet frames, avalanche frames and all frames."""
-    from tissuestress import tracking
+    from tissuestress.junctions import tracking
 
     rows = []
     margin = px

@@ -88,7 +88,9 @@ def reversals(t1, window=10):
 
 
 def analyse(path, name):
-    from tissuestress import pipeline, powerlaw, tracking
+    from tissuestress.junctions import tracking
+    from tissuestress.theory import powerlaw
+    from tissuestress.workflow import pipeline
 
     c0 = time.process_time()
     res = pipeline.run(path, pipeline.Options(n_boot=0, figures=False))

@@ -2,7 +2,7 @@
 
 The forces here are computed cell by cell (each cell's polygon walked counter-clockwise,
 dA/dr_k = J (p_{k+1} - p_{k-1}) / 2), independently of the edge-by-edge assembly in
-``tissuestress.forces``.
+``tissuestress.stress.forces``.
 """
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from tissuestress import forces, sim
+from tissuestress import sim
+from tissuestress.stress import forces
 
 
 def _j(d):
@@ -27,7 +28,7 @@ class PeriodicTopology:
                        hexa.box, 0.0)
         tess = sim.tessellate(st)
         topo = tess.topology
-        self.net0 = forces.network_from_sim(st)
+        self.net0 = sim.force_network(st)
         self.r0 = np.asarray(tess.vertices, dtype=float)
         ptr = topo.ring_ptr
         self.ptr = ptr

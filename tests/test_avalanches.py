@@ -1,4 +1,4 @@
-"""Tests of tissuestress.avalanches on hand-made series and seeded synthetic samples."""
+"""Tests of tissuestress.sim.avalanches on hand-made series and seeded synthetic samples."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import avalanches as av
-from tissuestress import mechanics as mech
-from tissuestress import propagation as pr
+from tissuestress.sim import avalanches as av
+from tissuestress.sim import propagation as pr
+from tissuestress.sim import rigidity
 
 
 # ----------------------------------------------------------------------------- segmentation
@@ -189,7 +189,7 @@ def test_types_with_missing_moduli_and_zero_t1_drops():
     auto = av.find_avalanches(gamma, sigma, G=G)
     assert pd.isna(auto["type"][0]) and auto["type"][1] == "I"
     # a solid G just above the fixed threshold and a fluid one below: only the rule decides
-    thr = mech.FIXED_THRESHOLD
+    thr = rigidity.FIXED_THRESHOLD
     ev = av.find_avalanches(gamma, sigma, G=[1.0, 2 * thr, 1.0, thr / 2, 1.0])
     assert ev["type"].tolist() == ["II", "I"]
 

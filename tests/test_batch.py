@@ -29,7 +29,8 @@ from tests._batch_data import (
     tiny_table,
     write_tables,
 )
-from tissuestress import batch, io, pipeline
+from tissuestress import io
+from tissuestress.workflow import batch, pipeline
 
 
 def _summary(folder: Path) -> dict:

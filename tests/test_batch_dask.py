@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests._batch_data import FAST, assert_same_result, infer, label_movie, write_tables
-from tissuestress import batch, pipeline
+from tissuestress.workflow import batch, pipeline
 
 distributed = pytest.importorskip("dask.distributed", reason="dask.distributed is not installed")
 
@@ -55,7 +55,7 @@ def test_cluster_result_equals_the_serial_one(cluster, data, tmp_path, capsys):
 
 def test_chunk_parts_are_reused_by_a_later_run(cluster, data, tmp_path):
     """A long movie's finished chunks (parts on disk) are not recomputed by the next run."""
-    from tissuestress import farm
+    from tissuestress.workflow import farm
 
     specs = batch.discover([data / "data" / "long.tif"], tmp_path / "out")
     opts = pipeline.Options(n_boot=0, figures=False)
@@ -73,7 +73,7 @@ def test_chunk_parts_are_reused_by_a_later_run(cluster, data, tmp_path):
 
 
 def test_unreachable_scheduler_is_a_clear_error(data, tmp_path, capsys, monkeypatch):
-    from tissuestress import farm
+    from tissuestress.workflow import farm
 
     monkeypatch.setattr(farm, "CONNECT_TIMEOUT", "1s")
     assert infer(data / "data" / "m00.parquet", "-o", tmp_path / "out", *FAST,

@@ -34,7 +34,8 @@ from tests._batch_data import (
     same_result,
     write_tables,
 )
-from tissuestress import io, pipeline
+from tissuestress import io
+from tissuestress.workflow import pipeline
 
 N_MOVIES = 20
 #: Options of the stale results the output starts with.

@@ -12,20 +12,10 @@ import pandas as pd
 import pytest
 
 from tests._helpers import stress_table, voronoi_movie
-from tissuestress import batch, cli, pipeline
+from tissuestress import cli
+from tissuestress.workflow import batch, pipeline
 
 FIGS = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_last.png")
-
-
-def _has_graph() -> bool:
-    try:
-        from tissuestress import graph  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_graph = pytest.mark.skipif(not _has_graph(), reason="tissuestress.graph not available")
 
 
 def run_cli(*args) -> int:
@@ -113,7 +103,7 @@ def test_edge_table_input_end_to_end(tmp_path, capsys):
     assert {"frame", "n_cells", "n_edges", "mean_length", "c_star", "c_star_low",
             "c_star_high", "sigma_xy", "sigma_e_xy"} <= set(frames.columns)
     # the summary agrees with an independent call of the library on the same table
-    from tissuestress import inference
+    from tissuestress.stress import inference
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -212,7 +202,6 @@ def test_cli_argument_errors(tmp_path, capsys):
 # --------------------------------------------------------------------- images (graph)
 
 
-@needs_graph
 def test_label_movie_end_to_end(tmp_path, capsys):
     import tifffile
 
@@ -239,7 +228,6 @@ def test_label_movie_end_to_end(tmp_path, capsys):
     assert no_temp_files(out)
 
 
-@needs_graph
 def test_real_forsys_in_vivo_movie(real_data, tmp_path):
     files = [real_data / "forsys_in_vivo" / f"t_{i}.tif" for i in range(5)]
     out = tmp_path / "out"
@@ -255,7 +243,6 @@ def test_real_forsys_in_vivo_movie(real_data, tmp_path):
     assert any("too short to test" in w for w in summary["warnings"])
 
 
-@needs_graph
 def test_real_epitools_wingdisc_movie(real_data, tmp_path):
     path = real_data / "epitools_wingdisc" / "benchmark_CLabels_8frames.tif"
     out = tmp_path / "out"

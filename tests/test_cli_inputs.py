@@ -12,7 +12,9 @@ import pandas as pd
 import pytest
 
 from tests._batch_data import FAST, infer, label_movie, tiny_table, write_tables
-from tissuestress import cli, graph
+from tissuestress import cli
+from tissuestress.cli import app, words
+from tissuestress.junctions import graph
 
 
 def run_graph(*args) -> int:
@@ -187,7 +189,7 @@ def test_errors_speak_cli_not_python(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "Not a directory" in err or "not a folder" in err
     assert "Error" not in err.split("error:", 1)[1]
-    assert cli.cli_words("pass backend='serial'", cli._subparser(cli.build_parser(),
+    assert words.cli_words("pass backend='serial'", app.subparser(app.build_parser(),
                                                                  "sweep")) == "pass --serial"
 
 

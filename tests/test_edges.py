@@ -1,4 +1,4 @@
-"""Tests of tissuestress.edges: C(l), F(ω) (with the 0°/180° wrap), polar histograms, θ."""
+"""Tests of tissuestress.junctions.edges: C(l), F(ω) (with the 0°/180° wrap), polar histograms, θ."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from tests._helpers import table
-from tissuestress import edges as E
+from tissuestress.junctions import edges as E
 
 
 def random_table(rng, T=7, E_max=40):

@@ -1,4 +1,4 @@
-"""Force inference (tissuestress.forces): exactness, ABIC, hard cases."""
+"""Force inference (tissuestress.stress.forces): exactness, ABIC, hard cases."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from _force_networks import PeriodicTopology, balanced_periodic
 
-from tissuestress import forces, graph, sim
-from tissuestress.forces import ForceWarning
+from tissuestress import sim
+from tissuestress.junctions import graph
+from tissuestress.stress import forces
+from tissuestress.stress.forces import ForceWarning
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +204,7 @@ def test_square_lattice_four_fold_vertices_are_merged_and_ill_conditioned():
     they are contracted into four-fold vertices; a checkerboard pressure exerts no force on
     any of them, so the pressures are undetermined: a warning, pressures NaN, tensions kept
     (all equal by symmetry)."""
-    net = forces.network_from_sim(sim.square_lattice(6))
+    net = sim.force_network(sim.square_lattice(6))
     assert (net.length < 1e-9).sum() == 36
     with pytest.warns(ForceWarning, match="do not determine the pressures"):
         fr = forces.infer(net)
@@ -247,7 +249,7 @@ def test_too_few_cells_gives_nan_and_a_message():
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="JunctionGraph"):
         forces.infer(np.zeros((3, 3)))
-    net = forces.network_from_sim(sim.hexagonal_lattice(4, 4))
+    net = sim.force_network(sim.hexagonal_lattice(4, 4))
     with pytest.raises(ValueError, match="mu must be"):
         forces.infer(net, mu=-1.0)
     with pytest.raises(ValueError, match="mu_range"):
@@ -298,7 +300,7 @@ def test_exact_voronoi_geometry_gives_the_maxwell_cremona_self_stress():
     this is the only balanced solution, so force inference on exact simulator geometry
     returns it, whatever the model's own tensions 2[(p_i - p0) + (p_j - p0)] are."""
     st = sim.random_state(64, seed=4, p0=3.75)
-    net = forces.network_from_sim(st)
+    net = sim.force_network(st)
     fr = forces.infer(net, merge_length=0, warn=False)
     tess = sim.tessellate(st)
     # distance between the centres = twice the distance of centre i to the edge's line

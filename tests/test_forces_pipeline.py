@@ -6,7 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import forces, graph, pipeline, sim
+from tissuestress import sim
+from tissuestress.junctions import graph
+from tissuestress.stress import forces
+from tissuestress.workflow import pipeline
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +83,7 @@ def test_rendered_frame_border_cells_and_tension_recovery():
     assert np.isnan(fr.cell_stress[idx]).all()
     assert fr.stress_area < 64 * (24 ** 2)
     ex = forces.infer(st, warn=False)
-    net = forces.network_from_sim(st)
+    net = sim.force_network(st)
     key = {tuple(sorted((int(a), int(b)))): t
            for a, b, t in zip(net.left, net.right, ex.tension, strict=True)}
     pairs = g.edge_cells - 1

@@ -1,4 +1,4 @@
-"""tissuestress.graph: analytic cases, hard cases, accuracy against exact Voronoi geometry."""
+"""tissuestress.junctions.graph: analytic cases, hard cases, accuracy against exact Voronoi geometry."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from scipy.spatial import cKDTree
 
 from tests._helpers import angle_error, ks_distance, match_edges, render_voronoi
 from tests._helpers import nearest_labels as nearest
-from tissuestress import graph, io
+from tissuestress import io
+from tissuestress.junctions import graph
 
 
 def edge_set(g, decimals=6):
@@ -494,7 +495,7 @@ def test_label_noise_keeps_graph_invariants(seed):
         assert (g.vertices[:, 0] >= -0.5).all() and (g.vertices[:, 0] <= w - 0.5).all()
         assert (g.vertices[:, 1] <= 0.5).all() and (g.vertices[:, 1] >= -(h - 0.5)).all()
         # the two cells of every edge touch across a pixel side once lines are filled
-        from tissuestress import _graph_kernels as K
+        from tissuestress.junctions import graph_kernels as K
 
         pairs = set()
         f, _, _ = K.fill_lines(np.ascontiguousarray(lab, dtype=np.int64), 3)

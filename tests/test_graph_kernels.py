@@ -1,4 +1,4 @@
-"""The numba kernels of tissuestress.graph against slow pure-numpy/Python references."""
+"""The numba kernels of tissuestress.junctions.graph against slow pure-numpy/Python references."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 from tests._helpers import render_voronoi
-from tissuestress import _graph_kernels as K
+from tissuestress.junctions import graph_kernels as K
 
 # ----------------------------------------------------------------------------- references
 
@@ -334,7 +334,7 @@ def test_fill_lines_never_invents_labels_and_keeps_cells():
 
 
 def test_components_numbered_by_smallest_node():
-    from tissuestress.graph import _components
+    from tissuestress.junctions.graph import _components
 
     comp = _components(6, np.array([0, 4, 2]), np.array([3, 5, 3]))
     assert comp.tolist() == [0, 1, 0, 0, 2, 2]
@@ -347,7 +347,7 @@ def test_components_numbered_by_smallest_node():
 
 
 def test_count_cells():
-    from tissuestress.graph import _count_cells
+    from tissuestress.junctions.graph import _count_cells
 
     lab = np.array([[0, 7, 7], [3, 3, 100]], dtype=np.int64)
     assert _count_cells(lab, 0, 100) == 3

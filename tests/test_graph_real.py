@@ -1,4 +1,4 @@
-"""tissuestress.graph on real third-party segmentations (skipped when the data are absent)."""
+"""tissuestress.junctions.graph on real third-party segmentations (skipped when the data are absent)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from tissuestress import graph, io
+from tissuestress import io
+from tissuestress.junctions import graph
 
 # per-frame label counts stated in ../shared/data/real/README.md (independent of this code)
 EPITOOLS_LABELS = [90, 80, 83, 82, 81, 80, 77, 69]

@@ -1,4 +1,4 @@
-"""Tests of tissuestress.inference: R map, l*, ω*, C*, bootstrap, stress checks, calibrations."""
+"""Tests of tissuestress.stress.inference: R map, l*, ω*, C*, bootstrap, stress checks, calibrations."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 
 from tests._helpers import stress_table as synthetic_movie
 from tests._helpers import table
-from tissuestress import edges as E
-from tissuestress import inference as I
+from tissuestress.junctions import edges as E
+from tissuestress.stress import inference as I
 
 
 def two_population_movie(k, N=50, a=0.3, b=1.5):
@@ -319,7 +319,7 @@ def test_calibration_degenerate():
 def test_plots_draw_normal_and_degenerate_results(tmp_path):
     from matplotlib.figure import Figure
 
-    from tissuestress import plots
+    from tissuestress.report import figures as plots
 
     tab, sigma = synthetic_movie(T=12, E_per=100)
     good = I.infer(tab, stress=sigma, n_boot=10)
@@ -411,7 +411,8 @@ def test_short_movie_gets_nan_p_value_and_a_warning_not_an_exception():
 def test_sample_data_is_significant():
     from pathlib import Path
 
-    from tissuestress import graph, io
+    from tissuestress import io
+    from tissuestress.junctions import graph
     movie = io.read_frames(Path(__file__).resolve().parents[1] / "sample_data")
     res = I.infer(graph.edge_table(movie), n_boot=0)
     assert res.p_value < 0.01
@@ -560,7 +561,7 @@ def test_new_parameters_are_validated():
 
 def test_infer_names_a_bad_test_option_as_the_test_does():
     """infer checks detrend / surrogate up front, with the significance test's own message."""
-    from tissuestress import significance as S
+    from tissuestress.stress import significance as S
 
     tab = two_population_movie([5, 9, 14])
     x = np.random.default_rng(0).random((10, 2))

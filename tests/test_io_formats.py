@@ -13,8 +13,8 @@ import pytest
 import tifffile
 
 from tissuestress import io
-from tissuestress.io_cellpose import read_seg_npy
-from tissuestress.io_formats import length_to_um, parse_quantity, time_to_s
+from tissuestress.io.cellpose import read_seg_npy
+from tissuestress.io.formats import length_to_um, parse_quantity, time_to_s
 
 
 def _grid_labels(h=48, w=64, cell=8, offset=0):
@@ -423,7 +423,7 @@ def test_changing_frame_size(tmp_path):
 
 
 def test_16_bit_image_with_65535_labels(tmp_path):
-    from tissuestress import graph
+    from tissuestress.junctions import graph
 
     # 65,535 square cells of 4 x 4 px with ids 1..65535 (the largest uint16) and one
     # background square (0)
@@ -446,7 +446,7 @@ def test_16_bit_image_with_65535_labels(tmp_path):
 def test_untracked_label_ids_are_fine(tmp_path):
     """Frames whose ids are not tracked (renumbered every frame) give the same edge table."""
     from tests._helpers import render_voronoi
-    from tissuestress import graph
+    from tissuestress.junctions import graph
 
     lab = render_voronoi(80, 10, seed=5).labels
     rng = np.random.default_rng(0)
@@ -480,8 +480,8 @@ def test_frames_in_threads_give_the_serial_edge_table(tmp_path):
     import pandas as pd
 
     from tests._helpers import render_voronoi
-    from tissuestress import _graph_kernels as K
-    from tissuestress import graph
+    from tissuestress.junctions import graph
+    from tissuestress.junctions import graph_kernels as K
 
     for kernel in (K.fill_lines, K.find_corners, K.trace_edges):
         assert kernel.targetoptions.get("nogil") is True, kernel

@@ -10,7 +10,8 @@ import pytest
 import tifffile
 
 from tests._helpers import render_voronoi
-from tissuestress import io, pipeline
+from tissuestress import io
+from tissuestress.workflow import pipeline
 
 
 @pytest.fixture(scope="module")

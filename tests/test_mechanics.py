@@ -1,4 +1,4 @@
-"""Tests for tissuestress.mechanics: synthetic run tables with known answers, one tiny real run."""
+"""Tests for tissuestress.sim.mechanics: synthetic run tables with known answers, one tiny real run."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import mechanics as mech
-from tissuestress import sgr
+from tissuestress.sim import mechanics as mech
+from tissuestress.sim import rigidity
+from tissuestress.theory import sgr
 
 
 def _run(run_id, p0, gamma, sigma, *, sigma_e=None, energy=None, n_t1=None, G=None, n=100):
@@ -97,12 +98,12 @@ def _bimodal(rng, n_fluid, n_solid):
 
 def test_threshold_lies_between_the_peaks(rng):
     fluid, solid = _bimodal(rng, 300, 200)
-    thr, rule = mech.modulus_threshold(np.concatenate([fluid, solid, [np.nan]]))
+    thr, rule = rigidity.modulus_threshold(np.concatenate([fluid, solid, [np.nan]]))
     assert rule == "otsu"
     assert np.abs(fluid).max() < thr < solid.min()
     # only solid states: no floor peak, the fixed threshold
-    assert mech.modulus_threshold(solid) == (mech.FIXED_THRESHOLD, "fixed")
-    assert mech.modulus_threshold(fluid) == (mech.FIXED_THRESHOLD, "fixed")
+    assert rigidity.modulus_threshold(solid) == (rigidity.FIXED_THRESHOLD, "fixed")
+    assert rigidity.modulus_threshold(fluid) == (rigidity.FIXED_THRESHOLD, "fixed")
 
 
 def test_solid_fraction_known_answer(rng):
@@ -190,7 +191,7 @@ def test_avalanche_events_and_chi_ratio_known_answer():
 
 
 def test_size_exponent_fits_type_ii_only():
-    from tissuestress import powerlaw
+    from tissuestress.theory import powerlaw
 
     rng = np.random.default_rng(7)
     aval = powerlaw.sample(1.4, 1, 3000, s_c=80, rng=rng)  # type II: power law with cutoff
@@ -242,7 +243,7 @@ def test_sgr_fit_recovers_scale_and_elastic_constant():
 
 def test_energy_stress_start_up_slope_equals_born_huang_G(tmp_path):
     """Born-Huang G is d sigma^E / d gamma: the start-up slope of a solid state matches G0."""
-    from tissuestress import sweep
+    from tissuestress.sim import sweep
 
     grid = {"p0": 3.70, "seed": 1, "n_cells": 36, "gamma_max": 0.01, "dgamma": 1e-3}
     sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
@@ -257,7 +258,8 @@ def test_energy_stress_start_up_slope_equals_born_huang_G(tmp_path):
 
 def test_stress_inference_matches_a_direct_pearson_computation(tmp_path):
     """R_{sigma,C(l)} of a stored run equals corrcoef(sigma, C(l)) built by hand from sim.edges."""
-    from tissuestress import sim, sweep
+    from tissuestress import sim
+    from tissuestress.sim import sweep
 
     grid = {"p0": 3.75, "seed": 2, "n_cells": 36, "gamma_max": 0.06, "positions_every": 3}
     sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
@@ -292,19 +294,19 @@ def test_otsu_threshold_on_bimodal_moduli(rng):
     fluid = rng.normal(0, 1e-12, 700)  # numerical floor, either sign
     solid = 10 ** rng.normal(-2, 0.5, 300)
     g = rng.permutation(np.concatenate([fluid, solid]))
-    thr = mech.otsu_threshold(g)
+    thr = rigidity.otsu_threshold(g)
     assert 1e-9 < thr < 1e-4
     assert np.mean(g > thr) == pytest.approx(0.3)
-    assert mech.modulus_threshold(g) == (thr, "otsu")
+    assert rigidity.modulus_threshold(g) == (thr, "otsu")
     # two point masses: the threshold is the geometric middle of the gap
-    assert mech.otsu_threshold([1e-12] * 5 + [1e-2] * 3) == pytest.approx(1e-7)
+    assert rigidity.otsu_threshold([1e-12] * 5 + [1e-2] * 3) == pytest.approx(1e-7)
     # unimodal (all solid, or all equal): the fallback threshold, so rho_solid = 1
     solid_only = 10 ** rng.normal(-1, 0.3, 500)
-    assert mech.otsu_threshold(solid_only) == mech.FIXED_THRESHOLD
-    assert mech.modulus_threshold(solid_only) == (mech.FIXED_THRESHOLD, "fixed")
-    assert mech.otsu_threshold([1e-3, 1e-3], fallback=1e-5) == 1e-5
+    assert rigidity.otsu_threshold(solid_only) == rigidity.FIXED_THRESHOLD
+    assert rigidity.modulus_threshold(solid_only) == (rigidity.FIXED_THRESHOLD, "fixed")
+    assert rigidity.otsu_threshold([1e-3, 1e-3], fallback=1e-5) == 1e-5
     with pytest.raises(ValueError, match="two"):
-        mech.otsu_threshold([np.nan, 1.0])
+        rigidity.otsu_threshold([np.nan, 1.0])
 
 
 # ----------------------------------------------------------------- recorded states, avalanches
@@ -313,7 +315,9 @@ def test_otsu_threshold_on_bimodal_moduli(rng):
 def test_pre_yield_moduli_equal_the_inline_modulus_and_structure_matches_edges(tmp_path):
     """G recomputed from the stored centres = the shear run's own G at those states; C(l) and
     theta of the structure cache = edges.cumulative_length / instability_exponent by hand."""
-    from tissuestress import edges, sim, sweep
+    from tissuestress import sim
+    from tissuestress.junctions import edges
+    from tissuestress.sim import sweep
 
     grid = {"p0": 3.72, "seed": 1, "n_cells": 25, "gamma_max": 1.0, "dgamma": 1e-2,
             "modulus_every": 1, "positions_every": 1}
@@ -335,7 +339,7 @@ def test_pre_yield_moduli_equal_the_inline_modulus_and_structure_matches_edges(t
     assert st[rid]["theta"][k] == pytest.approx(
         edges.instability_exponent(table["length"], (0.05, 0.5), n_boot=0)[0])
     # the event types use the pre-yield moduli
-    ev = mech.avalanche_events(filled, threshold=mech.FIXED_THRESHOLD)
+    ev = mech.avalanche_events(filled, threshold=rigidity.FIXED_THRESHOLD)
     assert ev["type"].notna().all()
     fc = mech.failure_c_star(ev, st, 0.61)
     j = int(np.argmin(np.abs(st["l_grid"] - 0.61)))

@@ -15,7 +15,10 @@ import pandas as pd
 import pytest
 
 from tests._helpers import voronoi_movie
-from tissuestress import edgefile, edges, inference, pipeline
+from tissuestress.io import edgefile
+from tissuestress.junctions import edges
+from tissuestress.stress import inference
+from tissuestress.workflow import pipeline
 
 
 @pytest.fixture(scope="module")
@@ -292,7 +295,7 @@ def test_memory_does_not_grow_with_the_movie(small_groups):
 def test_tracking_without_labels_gives_the_same_events(movie):
     """The pipeline tracks without keeping the relabelled movie (T x H x W int32): the same
     tracks, T1s and divisions as with it."""
-    from tissuestress import graph, tracking
+    from tissuestress.junctions import graph, tracking
 
     table = graph.edge_table(movie)
     a = tracking.track(movie, kind="labels")
@@ -349,7 +352,7 @@ def test_spills_from_the_first_frame_when_the_movie_predicts_it(movie, tmp_path)
 def test_cli_flag(tmp_path):
     import argparse
 
-    from tissuestress.commands import infer as cmd
+    from tissuestress.cli import infer as cmd
 
     p = argparse.ArgumentParser()
     cmd.add_arguments(p)
@@ -366,7 +369,8 @@ def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
     warnings as one local_c_star call, NaN lengths and a zero-length frame included."""
     from types import SimpleNamespace
 
-    from tissuestress import graph, stressmap
+    from tissuestress.junctions import graph
+    from tissuestress.stress import stressmap
 
     tab = graph.edge_table(movie)
     tab.loc[[5, 40, 700], "length"] = np.nan
@@ -393,7 +397,7 @@ def test_farmed_chunks_joined_on_disk(tmp_path, small_groups):
     import tifffile
 
     from tests._batch_data import hidden_leftovers, label_movie, result_fingerprint
-    from tissuestress import batch, farm
+    from tissuestress.workflow import batch, farm
 
     (tmp_path / "data").mkdir()
     tifffile.imwrite(tmp_path / "data" / "long.tif", label_movie(T=12, size=64, n=40, seed=3))

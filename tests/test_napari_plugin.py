@@ -62,7 +62,7 @@ def plugin_registered():
 
 
 def _graph():
-    return pytest.importorskip("tissuestress.graph")
+    return pytest.importorskip("tissuestress.junctions.graph")
 
 
 # ----------------------------------------------------------------------------- manifest
@@ -307,7 +307,7 @@ def test_sample_through_stress_widget(make_napari_viewer_proxy, qtbot, errors):
     local = widget.bundle.local
     img = np.asarray(widget.map_layer.data)
     assert img.shape == layer.data.shape and img.max() >= 1
-    from tissuestress import stressmap
+    from tissuestress.stress import stressmap
 
     cells = stressmap.cell_values(widget.table, local)
     one = cells[(cells.frame == n - 1) & cells.c_star.notna()].iloc[0]
@@ -364,7 +364,7 @@ def test_junctions_current_frame_matches_extract(make_napari_viewer_proxy, qtbot
     np.testing.assert_allclose(vectors.data[:, 0] + vectors.data[:, 1], expected[g.edges[:, 1]])
     # the edge table is the layer's features, and it is graph.to_table of that frame plus the
     # tensions of force inference ("infer tensions" is on by default)
-    from tissuestress import forces
+    from tissuestress.stress import forces
 
     feats = vectors.features
     pd.testing.assert_frame_equal(feats.drop(columns=["tension"]), graph.to_table(g, frame=2),
@@ -496,8 +496,8 @@ def test_stress_rejects_too_few_frames(make_napari_viewer_proxy, errors):
 
 def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_path):
     graph = _graph()
-    inference = pytest.importorskip("tissuestress.inference")
-    edges = pytest.importorskip("tissuestress.edges")
+    inference = pytest.importorskip("tissuestress.stress.inference")
+    edges = pytest.importorskip("tissuestress.junctions.edges")
     from napari_tissuestress._widgets import StressWidget
 
     movie = voronoi_movie(n_frames=5, shear=0.1)
@@ -555,7 +555,7 @@ def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_p
     frames = pd.read_csv(tmp_path / "out" / "frames.csv")
     np.testing.assert_allclose(frames["c_star"], direct.c_star)
     assert (tmp_path / "out" / "stress_plots.png").stat().st_size > 10_000
-    from tissuestress.pipeline import MovieResult
+    from tissuestress.workflow.pipeline import MovieResult
 
     back = MovieResult.load(tmp_path / "out")
     assert back.inference.l_star == direct.l_star
@@ -600,7 +600,7 @@ def test_work_runs_off_the_main_thread(make_napari_viewer_proxy, qtbot, monkeypa
     import threading
 
     graph = _graph()
-    inference = pytest.importorskip("tissuestress.inference")
+    inference = pytest.importorskip("tissuestress.stress.inference")
     from napari_tissuestress._widgets import JunctionsWidget, StressWidget
 
     seen = []

@@ -11,6 +11,7 @@ import pytest
 
 import tissuestress as ts
 from tissuestress import cli
+from tissuestress.cli import app
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -45,7 +46,7 @@ def test_cli_lists_exactly_the_commands_that_exist(capsys):
     modules = {p.stem for p in (REPO / "tissuestress" / "commands").glob("*.py")
                if not p.stem.startswith("_")}
     assert set(cli.COMMANDS) == modules
-    parser = cli.build_parser()
+    parser = app.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     assert set(sub.choices) == modules
     for name in cli.COMMANDS:

@@ -10,7 +10,10 @@ import pandas as pd
 import pytest
 
 from tests._helpers import voronoi_movie
-from tissuestress import graph, inference, io, pipeline
+from tissuestress import io
+from tissuestress.junctions import graph
+from tissuestress.stress import inference
+from tissuestress.workflow import pipeline
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
 

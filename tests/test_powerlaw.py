@@ -1,11 +1,11 @@
-"""Tests of tissuestress.powerlaw: both models on seeded synthetic samples, known answers."""
+"""Tests of tissuestress.theory.powerlaw: both models on seeded synthetic samples, known answers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tissuestress import powerlaw as pl
+from tissuestress.theory import powerlaw as pl
 
 TAU = 1.36
 S_C = 100

@@ -1,4 +1,4 @@
-"""Tests of tissuestress.propagation: minimum image, pair histogram against numpy, known drifts."""
+"""Tests of tissuestress.sim.propagation: minimum image, pair histogram against numpy, known drifts."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import propagation as pr
+from tissuestress.sim import propagation as pr
 
 
 # ----------------------------------------------------------------------------- propagation

@@ -1,11 +1,12 @@
-"""Tests of tissuestress.replay on a small sheared tissue (re-run of one strain step, triggers)."""
+"""Tests of tissuestress.sim.replay on a small sheared tissue (re-run of one strain step, triggers)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tissuestress import replay, sim
+from tissuestress import sim
+from tissuestress.sim import replay
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of tissuestress.sgr against analytic limits and independent quadrature."""
+"""Tests of tissuestress.theory.sgr against analytic limits and independent quadrature."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize, special
 
-from tissuestress import sgr
+from tissuestress.theory import sgr
 
 K_PAPER = 0.0386
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tissuestress import sim
-from tissuestress.replay import step_start
+from tissuestress.sim.replay import step_start
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def _affine_keeps_topology(state, dg) -> bool:
 def test_sweep_options_keep_the_ids_of_existing_runs_and_run(tmp_path):
     import json
 
-    from tissuestress import sweep
+    from tissuestress.sim import sweep
 
     base = {"p0": 3.8, "seed": 2, "n_cells": 16, "gamma_max": 0.02, "dgamma": 1e-2}
     rid = sweep.run_id(base)

@@ -1,11 +1,11 @@
-"""Tests of tissuestress.significance: surrogates, detrending, the max-over-grid test."""
+"""Tests of tissuestress.stress.significance: surrogates, detrending, the max-over-grid test."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tissuestress import significance as S
+from tissuestress.stress import significance as S
 
 
 def _brute_max(Zc, Zf):

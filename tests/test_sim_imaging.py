@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from tissuestress import graph
+from tissuestress.junctions import graph
 from tissuestress.sim import imaging as im
 from tissuestress.sim import random_state, render
 

@@ -1,4 +1,4 @@
-"""Tests of tissuestress.soft_modes: mode following, onsets, the fine approach to an avalanche."""
+"""Tests of tissuestress.sim.soft_modes: mode following, onsets, the fine approach to an avalanche."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import ortho_group
 
 from tissuestress import sim
-from tissuestress import soft_modes as sm
+from tissuestress.sim import soft_modes as sm
 from tissuestress.sim.modulus import normal_modes
 
 P0 = 3.7

@@ -6,9 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import graph, inference, sim
-from tissuestress import stressmap as sm
+from tissuestress import sim
+from tissuestress.junctions import graph
 from tissuestress.sim import wrap as wrap_positions
+from tissuestress.stress import inference
+from tissuestress.stress import stressmap as sm
 
 
 @pytest.fixture(scope="module")
@@ -165,7 +167,7 @@ def test_wilson_interval_covers_at_its_level():
 
 def test_wilson_width_against_an_edge_bootstrap(tissue):
     # window normalisation: compare with the within-group edge bootstrap of inference
-    from tissuestress.edges import EdgeArrays
+    from tissuestress.junctions.edges import EdgeArrays
 
     states = [tissue.sheared(g) for g in (0.0, 0.05, 0.1)]
     tab = wrapped_edges(states, 3.8)
@@ -281,7 +283,7 @@ def test_per_cell_p0_shear_truth_is_consistent():
 
 
 def test_pipeline_writes_and_reads_back_the_stress_map(tissue, tmp_path):
-    from tissuestress import pipeline
+    from tissuestress.workflow import pipeline
 
     movie = np.stack([sim.render(tissue.sheared(g), 12) for g in (0.0, 0.03, 0.06, 0.09)])
     res = pipeline.run(movie, pipeline.Options(n_boot=0, map_window=4.0))
@@ -305,7 +307,7 @@ def test_pipeline_writes_and_reads_back_the_stress_map(tissue, tmp_path):
 
 
 def test_pipeline_without_room_for_a_window_warns_and_goes_on(tissue):
-    from tissuestress import pipeline
+    from tissuestress.workflow import pipeline
 
     movie = np.stack([sim.render(tissue.sheared(g), 12) for g in (0.0, 0.03, 0.06)])
     res = pipeline.run(movie, pipeline.Options(n_boot=0, map_window=50.0, figures=False))

@@ -1,4 +1,4 @@
-"""Tests for tissuestress.sweep: run ids, grids, a tiny real sweep (serial and dask), resume."""
+"""Tests for tissuestress.sim.sweep: run ids, grids, a tiny real sweep (serial and dask), resume."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tissuestress import sim, sweep
+from tissuestress import sim
+from tissuestress.sim import sweep
 
 TINY = {"p0": [3.70, 3.90], "seed": [1, 2], "n_cells": 36, "gamma_max": 0.06,
         "modulus_every": 10, "positions_every": 10}
@@ -245,7 +246,7 @@ def test_validate_report_on_a_tiny_sweep(serial_sweep, tmp_path):
     rec = json.loads(summary.read_text())
     assert rec["main"]["numbers"]["runs_per_p0"] == {"3.70": 2, "3.90": 2}
     text = (docs / "validation.md").read_text()
-    assert "| l* | 0.61 |" in text  # the paper's value, from tissuestress.paper
+    assert "| l* | 0.61 |" in text  # the paper's value, from tissuestress.theory.paper
     for name in ("G0", "yield", "solid", "avalanches", "inference"):
         assert (docs / f"validation_{name}.png").read_bytes()[:4] == b"\x89PNG"
     # the report is remade from the summary alone

@@ -1,4 +1,4 @@
-"""Tracking, T1 transitions, divisions and bursts (tissuestress.tracking).
+"""Tracking, T1 transitions, divisions and bursts (tissuestress.junctions.tracking).
 
 Synthetic movies are Voronoi tessellations of seed points rendered by nearest seed (a field of
 view: seeds outside the image make cells cut by the border); the expected neighbour changes
@@ -16,8 +16,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from tests._tracking_movies import D, lattice, render, scramble, t1_movie
-from tissuestress import tracking
-from tissuestress.tracking import _max_weight_links
+from tissuestress.junctions import tracking
+from tissuestress.junctions.tracking import _max_weight_links
 
 
 def true_ids(tr, truth):
@@ -346,7 +346,7 @@ def test_division_flicker_rule():
 
 
 def test_bursts_group_in_space_and_time_with_avalanche_columns():
-    from tissuestress import avalanches
+    from tissuestress.sim import avalanches
 
     t1 = pd.DataFrame({
         "frame": [5, 5, 6, 6, 20, 30, 30],

@@ -8,7 +8,9 @@ import pandas as pd
 import pytest
 
 from tests._tracking_movies import render, scramble, t1_movie
-from tissuestress import pipeline, tracking
+from tissuestress import sim
+from tissuestress.junctions import tracking
+from tissuestress.workflow import pipeline
 
 
 def _t1_label_movie():
@@ -95,7 +97,7 @@ def test_sample_movie_t1_recall_with_scrambled_ids():
 
     from skimage.measure import label
 
-    from tissuestress import io, sim
+    from tissuestress import io
 
     root = Path(__file__).resolve().parents[1] / "sample_data"
     movie = io.read_frames(root / "movie.tif")
@@ -103,7 +105,7 @@ def test_sample_movie_t1_recall_with_scrambled_ids():
     st = pd.read_csv(root / "stress.csv")
     states = [sim.State(g[["x", "y"]].to_numpy(), (11.0, 11.0), gm)
               for (_, g), gm in zip(pos.groupby("frame"), st["gamma"], strict=True)]
-    truth_t1 = tracking.simulated_t1(states, 20)
+    truth_t1 = sim.simulated_t1(states, 20)
     rng = np.random.default_rng(0)
     scr = np.zeros(movie.shape, np.int32)
     true_of = []

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tissuestress.commands import validate as V
+from tissuestress.cli import validate as V
 
 
 def _prop(fwhm, sep):

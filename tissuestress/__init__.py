@@ -1,42 +1,36 @@
 """tissuestress: infer mechanical stress in epithelia from segmented movies.
 
-The package is organised around one data model, the *edge table* (see
-:mod:`tissuestress.edges`): one row per cell-cell junction per frame, produced either from
-labelled images (:mod:`tissuestress.graph`) or from the bundled Voronoi simulator
-(:mod:`tissuestress.sim`), and consumed by the stress inference
-(:mod:`tissuestress.inference`).
+The package is organised in layers around one data model, the *edge table* (one row per
+cell-cell junction per frame; docs/data_model.md), each layer importing only those below it::
 
-Submodules are imported lazily, so ``import tissuestress`` is cheap and does not compile any
-numba kernel::
+    cli        the tissuestress command          workflow   pipeline, batches, dask farm
+    report     figures                           sim        simulator and its analyses
+    stress     inference, significance, forces   junctions  graphs, edge tables, tracking
+    io         movies in, results out            theory     SGR, power laws, the paper
+    util       numba cache, progress, optional dependencies
+
+The names a user starts with are here::
 
     import tissuestress as ts
-    frames = ts.io.read_frames("movie.tif")
-    table = ts.graph.edge_table(frames)
+    movie = ts.open_movie("movie.tif")       # a lazy (T, H, W) label movie
+    table = ts.edge_table(movie)             # one row per junction per frame
+    result = ts.infer(table)                 # l*, ω*, R map, C*(t) with intervals
+    res = ts.run("movie.tif")                # what ``tissuestress infer`` computes
 """
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-
 __version__ = "0.1.0"
 
-#: the public submodules (every module or sub-package of this folder whose name does not start
-#: with an underscore), found on import so that a new module cannot be left out
-_SUBMODULES = tuple(
-    sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
-)
+from tissuestress import util, theory, io, junctions, stress, sim, report, workflow  # noqa: I001
+from tissuestress.io import open_movie, read_frames
+from tissuestress.junctions.graph import edge_table, extract
+from tissuestress.stress.inference import infer
+from tissuestress.workflow.pipeline import MovieResult, Options, run
 
-__all__ = ["__version__", *_SUBMODULES]
-
-
-def __getattr__(name: str):
-    if name in _SUBMODULES:
-        module = importlib.import_module(f".{name}", __name__)
-        globals()[name] = module
-        return module
-    raise AttributeError(f"module 'tissuestress' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_SUBMODULES))
+__all__ = [
+    "__version__",
+    "util", "theory", "io", "junctions", "stress", "sim", "report", "workflow",
+    "open_movie", "read_frames", "edge_table", "extract", "infer", "run", "Options",
+    "MovieResult",
+]

@@ -4,8 +4,8 @@ Coordinates: tissuestress works in image coordinates with x = column and **y = �
 (``docs/data_model.md``); napari draws ``(row, col)``. A vertex ``(x, y)`` is therefore shown at
 ``(row, col) = (−y, x)``, with the frame index prepended for a movie: ``(t, −y, x)``.
 
-Nothing here computes science: graphs come from :func:`tissuestress.graph.extract`, edge tables
-from :mod:`tissuestress.graph`, normalised lengths and C(l) from :mod:`tissuestress.edges`.
+Nothing here computes science: graphs come from :func:`tissuestress.junctions.graph.extract`, edge tables
+from :mod:`tissuestress.junctions.graph`, normalised lengths and C(l) from :mod:`tissuestress.junctions.edges`.
 These functions only reshape their outputs into arrays and keyword dictionaries that napari's
 ``Points`` and ``Vectors`` layers take, so they can be tested without a viewer.
 """
@@ -96,7 +96,7 @@ def vertex_points(graphs: Sequence[tuple[int, object]], is_2d: bool) -> np.ndarr
     Parameters
     ----------
     graphs : sequence of (t, JunctionGraph)
-        Frame index and the output of :func:`tissuestress.graph.extract` for that frame.
+        Frame index and the output of :func:`tissuestress.junctions.graph.extract` for that frame.
     is_2d : bool
         Drop the frame coordinate (a single 2-D image).
 
@@ -269,7 +269,7 @@ def t1_points_layer(t1, name: str, placement: dict | None = None,
                     pixel_size: float = 1.0) -> tuple:
     """Layer-data tuple ``(data, kwargs, "points")`` of T1 sites over a ``(T, H, W)`` movie.
 
-    Each T1 of :func:`tissuestress.tracking.t1_events` (``frame`` a movie index, ``x``, ``y``
+    Each T1 of :func:`tissuestress.junctions.tracking.t1_events` (``frame`` a movie index, ``x``, ``y``
     in the edge table's units, i.e. pixels × ``pixel_size``) is a point ``(frame, row, col)``
     shown in the frame where the new junction first exists; the table is the layer's
     ``features``.
@@ -344,7 +344,7 @@ def concat_tables(tables: list):
     Parameters
     ----------
     tables : list of pandas.DataFrame
-        Outputs of :func:`tissuestress.graph.to_table`, at least one.
+        Outputs of :func:`tissuestress.junctions.graph.to_table`, at least one.
 
     Returns
     -------
@@ -375,7 +375,7 @@ def stress_map_labels(movie: np.ndarray, table, local, cmap: str = "viridis"):
     """
     import matplotlib
 
-    from tissuestress import stressmap
+    from tissuestress.stress import stressmap
 
     img = stressmap.cell_image(movie, stressmap.cell_values(table, local))
     ok = np.isfinite(img)

@@ -1,6 +1,6 @@
 """The three panels of the Stress dock (Qt-free matplotlib, each draws into a given ``ax``).
 
-Where :mod:`tissuestress.plots` provides the figure, the panel calls it; what is drawn here on
+Where :mod:`tissuestress.report.figures` provides the figure, the panel calls it; what is drawn here on
 top is only what follows the viewer: the marker of the current frame, the current frame's C(l)
 curve and the ground-truth stress of the sample (when the layer's metadata has it).
 """
@@ -28,12 +28,12 @@ def truth_series(truth, n_frames: int):
 
 
 def cstar_panel(ax, result, frame: int, truth=None) -> None:
-    """C*(t) with its band (:func:`tissuestress.plots.c_star`), the current frame marked.
+    """C*(t) with its band (:func:`tissuestress.report.figures.c_star`), the current frame marked.
 
     ``truth`` (see :func:`truth_series`) is drawn on a twin axis when the inference was given
     it (its values are then in ``result.frames``, aligned to the used frames).
     """
-    from tissuestress import plots
+    from tissuestress.report import figures as plots
 
     stress, label = None, r"$\sigma$"
     got = truth_series(truth, 1 + int(result.frames["frame"].max()))
@@ -47,20 +47,20 @@ def cstar_panel(ax, result, frame: int, truth=None) -> None:
 
 
 def rmap_panel(ax, result) -> None:
-    """The R_{C(l),F(ω)} map with l* and ω* (:func:`tissuestress.plots.r_map`)."""
-    from tissuestress import plots
+    """The R_{C(l),F(ω)} map with l* and ω* (:func:`tissuestress.report.figures.r_map`)."""
+    from tissuestress.report import figures as plots
 
     plots.r_map(result, ax)
     ax.set_title("R map", fontsize=10)
 
 
 def cl_panel(ax, result, frame: int) -> None:
-    """C(l) curves of a few frames (:func:`tissuestress.plots.c_of_l`), the current one bold.
+    """C(l) curves of a few frames (:func:`tissuestress.report.figures.c_of_l`), the current one bold.
 
     The current frame's curve (``gid="current_frame"``) and its C* point
     (``gid="current_cstar"``) are then moved by :func:`set_frame`.
     """
-    from tissuestress import plots
+    from tissuestress.report import figures as plots
 
     plots.c_of_l(result, ax, n_curves=6)
     lg = np.asarray(result.l_grid, dtype=float)

@@ -133,7 +133,7 @@ class _LayerWidget(QWidget):
 
 def _extract_frames(movie: np.ndarray, frames: list[int], refine: bool, forces: bool = False):
     """Worker body: the pipeline's per-frame stage for each frame (yields once per frame)."""
-    from tissuestress import pipeline
+    from tissuestress.workflow import pipeline
 
     opts = pipeline.Options(refine=refine, forces=forces)
     graphs, tables = [], []
@@ -248,9 +248,9 @@ def _replace_layer(viewer, layer_data: tuple):
 
 
 def _infer_movie(movie: np.ndarray, options, stress):
-    """Worker body: :func:`tissuestress.pipeline.run_iter` (one yield per frame, one at the
-    end); returns the :class:`~tissuestress.pipeline.MovieResult` or a :class:`_Failed`."""
-    from tissuestress import pipeline
+    """Worker body: :func:`tissuestress.workflow.pipeline.run_iter` (one yield per frame, one at the
+    end); returns the :class:`~tissuestress.workflow.pipeline.MovieResult` or a :class:`_Failed`."""
+    from tissuestress.workflow import pipeline
 
     try:
         result = yield from pipeline.run_iter(movie, options, stress=stress)
@@ -268,8 +268,8 @@ def _infer_movie(movie: np.ndarray, options, stress):
 class StressWidget(_LayerWidget):
     """Infer stress over the time axis of a Labels movie; dock C*(t), the R map and C(l).
 
-    The edge table is made with :func:`tissuestress.graph.edge_table` and the inference with
-    :func:`tissuestress.inference.infer`, in a worker thread with a progress bar. Results: a
+    The edge table is made with :func:`tissuestress.junctions.graph.edge_table` and the inference with
+    :func:`tissuestress.stress.inference.infer`, in a worker thread with a progress bar. Results: a
     Vectors layer ``"<name> short edges"`` of the edges with normalised length ``l <= l*``
     (the edges counted by C*) carrying the edge table as ``features``, a table of C*(t) with
     its interval, and three plots; the C(l) plot follows the time slider.
@@ -332,7 +332,7 @@ class StressWidget(_LayerWidget):
             self._fail(got)
             return None
         movie, _ = got
-        from tissuestress.inference import MIN_FRAMES
+        from tissuestress.stress.inference import MIN_FRAMES
 
         if len(movie) < MIN_FRAMES:
             self._fail(
@@ -341,7 +341,7 @@ class StressWidget(_LayerWidget):
                 f"{MIN_FRAMES} frames (T, H, W)."
             )
             return None
-        from tissuestress.pipeline import Options
+        from tissuestress.workflow.pipeline import Options
 
         self._source = layer
         self._movie = movie
@@ -401,7 +401,7 @@ class StressWidget(_LayerWidget):
         self.status.setText(text)
 
     def _short_edges_layer(self, layer) -> tuple:
-        from tissuestress import edges
+        from tissuestress.junctions import edges
 
         table = self.table.copy()
         table["l"] = edges.normalised_lengths(table)
@@ -482,7 +482,7 @@ class StressWidget(_LayerWidget):
     def export(self, folder) -> list[Path]:
         """Write the result into ``folder``, as ``tissuestress infer`` writes a movie's folder.
 
-        Files: those of :meth:`tissuestress.pipeline.MovieResult.save` (``edges.parquet``,
+        Files: those of :meth:`tissuestress.workflow.pipeline.MovieResult.save` (``edges.parquet``,
         ``frames.csv``, ``maps.npz``, the figures, ``summary.json`` last; readable with
         ``MovieResult.load``), plus ``stress_plots.png`` and ``stress_plots.svg`` (the docked
         figure).
@@ -492,7 +492,7 @@ class StressWidget(_LayerWidget):
         list of Path
             The files written.
         """
-        from tissuestress.plots import save
+        from tissuestress.report.figures import save
 
         if self.result is None:
             raise ValueError("nothing to export yet: run the stress inference first")

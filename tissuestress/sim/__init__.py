@@ -1,26 +1,43 @@
-"""Bundled Voronoi vertex-model simulator under quasi-static Lees-Edwards shear.
+"""The simulator: a numba Voronoi vertex model under quasi-static Lees-Edwards shear, and its analyses.
 
-Public API (see issue 3 and docs/simulator_speed.md)::
+This layer owns the ground truth: the sheared periodic box (:mod:`.space`), states
+(:mod:`.state`, :mod:`.lattice`), periodic Delaunay/Voronoi geometry (:mod:`.geometry`), energy,
+forces and both stress measures (:mod:`.energy`), FIRE (:mod:`.fire`), the shear protocol and T1s
+(:mod:`.shear`), the run folder format (:mod:`.runs`), the Born-Huang modulus and normal modes
+(:mod:`.modulus`), rendering to labelled images with imaging errors (:mod:`.rendering`,
+:mod:`.imaging`); and the analyses of runs: avalanches (:mod:`.avalanches`), the fluid/solid rule
+(:mod:`.rigidity`), soft modes (:mod:`.soft_modes`), ensembles (:mod:`.sweep`), replays of
+avalanches (:mod:`.replay`), the propagation field (:mod:`.propagation`), the paper's reproduction
+(:mod:`.mechanics`), and the adapters of the simulator's truth into the image side's data model
+(:mod:`.truth`). It may import every layer below it (util, theory, io, junctions, stress); none of
+those imports it.
+
+Example::
 
     from tissuestress import sim
     st = sim.random_state(400, seed=0, p0=3.75)        # minimised random tissue
     res = sim.shear(st, 3.75, gamma_max=1.0)            # quasi-static shear
     res.steps                                          # per-step table (gamma, sigma_xy, ...)
     table = sim.edges(st)                              # edge table (docs/data_model.md)
-
     run = sim.load_run("run/")                         # a folder written by simulate/sweep
 
-Modules: :mod:`.space` (Box, tilt, wrapping, minimum images), :mod:`.state` (State),
-:mod:`.geometry` (periodic Delaunay/Voronoi), :mod:`.energy` (energy, forces, stresses),
-:mod:`.fire` (FIRE minimiser, FireOptions), :mod:`.shear` (quasi-static shear, T1 detection,
-edge tables), :mod:`.runs` (the run folder format), :mod:`.lattice` (initial states),
-:mod:`.modulus` (Hessian, Born-Huang shear modulus, normal modes), :mod:`.rendering` (labelled
-images). Conventions: docs/physics.md.
+Conventions: docs/physics.md.
 """
 
 from __future__ import annotations
 
-from .energy import (
+from tissuestress.sim import (
+    avalanches,
+    imaging,
+    mechanics,
+    propagation,
+    replay,
+    rigidity,
+    soft_modes,
+    sweep,
+    truth,
+)
+from tissuestress.sim.energy import (
     cell_energies,
     edge_tensions,
     energy,
@@ -30,15 +47,22 @@ from .energy import (
     forces,
     tension_stress,
 )
-from .fire import FireOptions, MinimizeInfo, minimize
-from .geometry import Tessellation, Topology, delaunay_ok, tessellate, triangulate
-from .lattice import P_HEX, hexagonal_lattice, random_state, square_lattice
-from .modulus import hessian, normal_modes, shear_modulus
-from .rendering import image_shape, pixel_size, render, render_movie, to_image_coords
-from .runs import load_run
-from .shear import ShearResult, detect_t1, edges, shear
-from .space import minimum_image, wrap
-from .state import Box, State
+from tissuestress.sim.fire import FireOptions, MinimizeInfo, minimize
+from tissuestress.sim.geometry import Tessellation, Topology, delaunay_ok, tessellate, triangulate
+from tissuestress.sim.lattice import P_HEX, hexagonal_lattice, random_state, square_lattice
+from tissuestress.sim.modulus import hessian, normal_modes, shear_modulus
+from tissuestress.sim.rendering import (
+    image_shape,
+    pixel_size,
+    render,
+    render_movie,
+    to_image_coords,
+)
+from tissuestress.sim.runs import ShearResult, load_run
+from tissuestress.sim.shear import detect_t1, edges, shear
+from tissuestress.sim.space import minimum_image, wrap
+from tissuestress.sim.state import Box, State
+from tissuestress.sim.truth import force_network, simulated_t1
 
 __all__ = [
     "Box",
@@ -78,5 +102,15 @@ __all__ = [
     "hessian",
     "shear_modulus",
     "normal_modes",
+    "force_network",
+    "simulated_t1",
+    "avalanches",
+    "imaging",
+    "mechanics",
+    "propagation",
+    "replay",
+    "rigidity",
+    "soft_modes",
+    "sweep",
+    "truth",
 ]
-

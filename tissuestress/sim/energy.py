@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .geometry import (
+from tissuestress.sim.geometry import (
     INCIRCLE_TOL,
     Topology,
     Workspace,
@@ -37,7 +37,7 @@ from .geometry import (
     _corner_offsets,
     triangulate,
 )
-from .state import State
+from tissuestress.sim.state import State
 
 __all__ = [
     "energy",

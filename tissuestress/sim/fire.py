@@ -16,7 +16,7 @@ Stopping: ``criterion="max"`` stops when max_i |F_i| < f_tol (the paper's Method
 
 The settings of a minimisation are one frozen :class:`FireOptions`, passed unchanged through
 :func:`minimize`, :func:`~tissuestress.sim.shear`, :func:`~tissuestress.sim.random_state`, the
-sweeps (:mod:`tissuestress.sweep`) and the ``simulate``/``sweep`` commands.
+sweeps (:mod:`tissuestress.sim.sweep`) and the ``simulate``/``sweep`` commands.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .energy import Evaluator, _evaluate
-from .geometry import (
+from tissuestress.sim.energy import Evaluator, _evaluate
+from tissuestress.sim.geometry import (
     INCIRCLE_TOL,
     Topology,
     carry_topology,
@@ -36,7 +36,7 @@ from .geometry import (
     neighbours_changed,
     triangulate,
 )
-from .state import State
+from tissuestress.sim.state import State
 
 __all__ = ["FireOptions", "MinimizeInfo", "minimize", "DT0"]
 

@@ -23,9 +23,10 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 from numba import njit
+from scipy.spatial import Delaunay, QhullError
 
-from .space import wrap
-from .state import State
+from tissuestress.sim.space import wrap
+from tissuestress.sim.state import State
 
 __all__ = [
     "Topology",
@@ -181,7 +182,6 @@ def triangulate(state: State, margin: float | None = None) -> Topology:
         not a valid torus triangulation, or it is not Delaunay for the exact centres (centres
         closer than the qhull perturbation, ~1e-10 cell spacings).
     """
-    from scipy.spatial import Delaunay, QhullError
 
     pos = np.ascontiguousarray(state.positions)
     n = pos.shape[0]

@@ -36,6 +36,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 __all__ = [
     "adjacent_pairs",
@@ -239,7 +242,6 @@ def warp_boundaries(labels, amplitude: float, correlation: float = 3.0, seed=Non
     -------
     (H, W) array of the input dtype; its labels are a subset of the input's.
     """
-    from scipy import ndimage
 
     lab = _labels2d(labels)
     amp, cor = float(amplitude), float(correlation)
@@ -290,8 +292,6 @@ def merge_boundaries(labels, fraction: float, seed=None, max_gap: int = 3,
     pairs : (M, 2) int64, only with ``return_pairs``
         The removed contacts ``(i, j)``, ``i < j``.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
 
     lab = _labels2d(labels)
     f = _fraction(fraction, "fraction")
@@ -374,7 +374,6 @@ def split_cells(labels, fraction: float, seed=None, line_width: int = 0, min_are
         Labels of the cells that were cut (the new labels are ``max + 1 ... max + K`` in
         this order).
     """
-    from scipy import ndimage
 
     lab = _labels2d(labels)
     f = _fraction(fraction, "fraction")

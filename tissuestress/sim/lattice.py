@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .space import minimum_image
-from .state import State
+from tissuestress.sim.fire import FireOptions, minimize
+from tissuestress.sim.space import minimum_image
+from tissuestress.sim.state import State
 
 __all__ = ["hexagonal_lattice", "square_lattice", "random_state", "P_HEX"]
 
@@ -130,7 +131,6 @@ def random_state(
     state = State(pos, st.box, 0.0)
     if p0 is None:
         return state
-    from .fire import FireOptions, minimize
 
     opts = FireOptions.resolve(fire, **fire_kw)
     if pre_p0 is not None:

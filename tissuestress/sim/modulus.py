@@ -46,8 +46,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.sparse import coo_matrix
 
-from .space import lattice_vectors
+from tissuestress.sim.energy import Evaluator
+from tissuestress.sim.geometry import tessellate, triangulate
+from tissuestress.sim.space import lattice_vectors
+from tissuestress.sim.state import State
 
 __all__ = ["hessian", "strain_derivatives", "shear_modulus", "normal_modes"]
 
@@ -70,9 +74,6 @@ class _CoreModel:
     """
 
     def __init__(self, state, p0, kappa_a):
-        from .energy import Evaluator
-        from .geometry import triangulate
-        from .state import State
 
         if not isinstance(state, State):
             raise ValueError(f"expected a sim.State, got {type(state).__name__}")
@@ -103,7 +104,6 @@ class _CoreModel:
         return float(s[0, 0, 1] + s[1, 0, 1])
 
     def edge_min(self):
-        from .geometry import tessellate
 
         tess = tessellate(self.state, self.topology)
         return float(np.hypot(*np.asarray(tess.edge_vector).T).min())
@@ -161,7 +161,6 @@ def _hessian(m, h, sparse, symmetrize=True):
         else:
             hm[:, k] = col
     if sparse:
-        from scipy.sparse import coo_matrix
 
         hs = coo_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n2, n2)

@@ -38,6 +38,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
+
+from tissuestress.sim import imaging
+from tissuestress.sim.state import State
 
 __all__ = ["render", "render_movie", "pixel_size", "image_shape", "to_image_coords"]
 
@@ -45,7 +49,6 @@ __all__ = ["render", "render_movie", "pixel_size", "image_shape", "to_image_coor
 def _as_state(state):
     """A :class:`~tissuestress.sim.State` from a State or any object with ``positions``,
     ``box`` and ``gamma`` (checked by the State constructor)."""
-    from .state import State
 
     if isinstance(state, State):
         return state
@@ -126,7 +129,6 @@ def _images(pos, lx, ly, g, layers=2):
 
 def _boundary_distance(xy, pts, origin, k=9):
     """Distance of each sample point to the boundary of the Voronoi cell containing it."""
-    from scipy.spatial import cKDTree
 
     tree = cKDTree(pts)
     d, idx = tree.query(xy, k=k)
@@ -225,7 +227,6 @@ def render(
     lab = _draw(state, px_per_cell, boundary_width, jitter, rng, supersample)
     if fov is None and not (warp or merge or split):
         return lab
-    from . import imaging
 
     if fov is not None:
         if np.ndim(fov) == 0:
@@ -239,7 +240,6 @@ def render(
 
 def _draw(state, px_per_cell, boundary_width, jitter, rng, supersample) -> np.ndarray:
     """The clean render (see :func:`render`)."""
-    from scipy.spatial import cKDTree
 
     st, lx, ly, g, n, s, h, w = _geometry(state, px_per_cell)
     boundary_width = float(boundary_width)

@@ -21,12 +21,16 @@ read as that one movie (``tissuestress infer run/``). Every write is atomic
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "save_run", "load_run"]
+from tissuestress.io import read_table, versions, write_json, write_table
+from tissuestress.sim.state import State
+
+__all__ = ["ShearResult", "FORMAT", "FORMAT_VERSION", "save_run", "load_run"]
 
 FORMAT = "tissuestress.sim.run"
 FORMAT_VERSION = 1
@@ -44,6 +48,65 @@ def _positions_table(positions: np.ndarray, steps: np.ndarray) -> pd.DataFrame:
             "y": positions[:, :, 1].ravel(),
         }
     )
+
+
+@dataclass(frozen=True, eq=False)
+class ShearResult:
+    """Result of :func:`shear`.
+
+    Attributes
+    ----------
+    steps : DataFrame
+        One row per minimised state (step 0 = the initial state), columns ``STEP_COLUMNS``:
+        step, gamma (accumulated), gamma_box, energy, sigma_xy (the paper's tension stress,
+        eq. def:stress), sigma_e_xy (energy stress (1/A) d eps/d gamma), sigma_xx, sigma_yy
+        (tension stress diagonal), n_iter, residual, converged, n_retriangulations, n_t1 (pairs
+        lost since the previous step, the paper's S), n_gained, G (Born-Huang modulus, NaN when
+        not computed).
+    t1 : DataFrame
+        T1 events, columns ``T1_COLUMNS``: step, iteration (-1 for between-step events; the
+        FIRE iteration for intra-minimisation events), lost_i, lost_j, gained_i, gained_j, x, y.
+    positions : (S, N, 2) float64 or None
+        Centres of the recorded states (``record_positions=True``: every step).
+    final : State
+        The last state.
+    params : dict
+        The parameters of the run.
+    position_steps : (S,) int64 or None
+        The step of each recorded state in ``positions``.
+    meta : dict
+        What a run folder holds besides the parameters (:func:`~tissuestress.sim.load_run`:
+        versions, a sweep's run_id and results, ...); empty for a fresh result.
+    """
+
+    steps: pd.DataFrame
+    t1: pd.DataFrame
+    positions: np.ndarray | None
+    final: State
+    params: dict = field(default_factory=dict)
+    position_steps: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.positions is not None and self.position_steps is None:
+            object.__setattr__(self, "position_steps", self.steps["step"].to_numpy(np.int64))
+
+    def states(self) -> list[State]:
+        """The recorded states (needs ``record_positions=True``)."""
+        if self.positions is None:
+            raise ValueError("positions were not recorded (use record_positions=True)")
+        box = self.final.box
+        gam = self.steps.set_index("step")["gamma"].loc[self.position_steps].to_numpy(float)
+        return [State(p, box, g) for p, g in zip(self.positions, gam, strict=True)]
+
+    def save(self, folder, *, positions_every: int | None = 1, extra: dict | None = None):
+        """Write the run folder of :mod:`tissuestress.sim.runs` (read it with ``sim.load_run``).
+
+        steps.parquet, t1.parquet, final.parquet, positions.parquet (every
+        ``positions_every``-th recorded state, if positions were recorded) and params.json
+        (last; ``extra`` adds top-level keys). Returns the folder.
+        """
+        return save_run(self, folder, positions_every=positions_every, extra=extra)
 
 
 def save_run(result, folder, *, positions_every: int | None = 1, extra: dict | None = None):
@@ -65,7 +128,6 @@ def save_run(result, folder, *, positions_every: int | None = 1, extra: dict | N
     Path
         The folder.
     """
-    from ..io import versions, write_json, write_table
 
     extra = dict(extra or {})
     clash = sorted(set(extra) & set(_RESERVED))
@@ -130,9 +192,6 @@ def load_run(folder):
     ValueError
         params.json is not of this format, or the files do not fit together.
     """
-    from ..io import read_table
-    from .shear import ShearResult
-    from .state import State
 
     folder = Path(folder)
     pj = folder / "params.json"

@@ -9,15 +9,22 @@ states (pairs lost and pairs gained).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import pandas as pd
 
-from .energy import Evaluator, edge_tensions
-from .fire import FireOptions, minimize
-from .geometry import carry_topology, delaunay_ok, detect_t1, neighbours_changed, tessellate
-from .state import State
+from tissuestress.sim.energy import Evaluator, edge_tensions
+from tissuestress.sim.fire import FireOptions, minimize
+from tissuestress.sim.geometry import (
+    carry_topology,
+    delaunay_ok,
+    detect_t1,
+    neighbours_changed,
+    tessellate,
+)
+from tissuestress.sim.modulus import shear_modulus
+from tissuestress.sim.runs import ShearResult
+from tissuestress.sim.state import State
+from tissuestress.util.progress import progress_bar
 
 __all__ = ["ShearResult", "shear", "plan_steps", "MAX_STEPS", "detect_t1", "edges", "EDGE_COLUMNS", "STEP_COLUMNS"]
 
@@ -101,65 +108,6 @@ def edges(states, p0=None, frame: int | None = None) -> pd.DataFrame:
 # ------------------------------------------------------------------ the shear protocol
 
 
-@dataclass(frozen=True, eq=False)
-class ShearResult:
-    """Result of :func:`shear`.
-
-    Attributes
-    ----------
-    steps : DataFrame
-        One row per minimised state (step 0 = the initial state), columns ``STEP_COLUMNS``:
-        step, gamma (accumulated), gamma_box, energy, sigma_xy (the paper's tension stress,
-        eq. def:stress), sigma_e_xy (energy stress (1/A) d eps/d gamma), sigma_xx, sigma_yy
-        (tension stress diagonal), n_iter, residual, converged, n_retriangulations, n_t1 (pairs
-        lost since the previous step, the paper's S), n_gained, G (Born-Huang modulus, NaN when
-        not computed).
-    t1 : DataFrame
-        T1 events, columns ``T1_COLUMNS``: step, iteration (-1 for between-step events; the
-        FIRE iteration for intra-minimisation events), lost_i, lost_j, gained_i, gained_j, x, y.
-    positions : (S, N, 2) float64 or None
-        Centres of the recorded states (``record_positions=True``: every step).
-    final : State
-        The last state.
-    params : dict
-        The parameters of the run.
-    position_steps : (S,) int64 or None
-        The step of each recorded state in ``positions``.
-    meta : dict
-        What a run folder holds besides the parameters (:func:`~tissuestress.sim.load_run`:
-        versions, a sweep's run_id and results, ...); empty for a fresh result.
-    """
-
-    steps: pd.DataFrame
-    t1: pd.DataFrame
-    positions: np.ndarray | None
-    final: State
-    params: dict = field(default_factory=dict)
-    position_steps: np.ndarray | None = None
-    meta: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        if self.positions is not None and self.position_steps is None:
-            object.__setattr__(self, "position_steps", self.steps["step"].to_numpy(np.int64))
-
-    def states(self) -> list[State]:
-        """The recorded states (needs ``record_positions=True``)."""
-        if self.positions is None:
-            raise ValueError("positions were not recorded (use record_positions=True)")
-        box = self.final.box
-        gam = self.steps.set_index("step")["gamma"].loc[self.position_steps].to_numpy(float)
-        return [State(p, box, g) for p, g in zip(self.positions, gam, strict=True)]
-
-    def save(self, folder, *, positions_every: int | None = 1, extra: dict | None = None):
-        """Write the run folder of :mod:`tissuestress.sim.runs` (read it with ``sim.load_run``).
-
-        steps.parquet, t1.parquet, final.parquet, positions.parquet (every
-        ``positions_every``-th recorded state, if positions were recorded) and params.json
-        (last; ``extra`` adds top-level keys). Returns the folder.
-        """
-        from .runs import save_run
-
-        return save_run(self, folder, positions_every=positions_every, extra=extra)
 
 
 def _observe(state, topo, p0, kappa_a):
@@ -294,12 +242,7 @@ def shear(
     n_steps = plan_steps(gamma_max, dgamma, modulus_every=modulus_every, max_steps=max_steps)
     if dgamma_min is not None and not (np.isfinite(dgamma_min) and 0 < dgamma_min <= dgamma):
         raise ValueError(f"dgamma_min must be in (0, dgamma], got {dgamma_min!r}")
-    gmod = None
-    if modulus_every is not None:
-        try:
-            from .modulus import shear_modulus as gmod
-        except ImportError as exc:
-            raise ValueError(f"modulus_every needs tissuestress.sim.modulus: {exc}") from None
+    gmod = shear_modulus if modulus_every is not None else None
     # an avalanche step legitimately re-triangulates on most iterations for a long time:
     # never cut a shear step short with minimize's T1-stall detector (it only stops at
     # max_iter, reported as not converged)
@@ -316,7 +259,6 @@ def shear(
 
     bar = None
     if progress:
-        from ..io import progress_bar  # at most a line every 10 s off a terminal
 
         bar = progress_bar(None, total=n_steps, desc="shear", unit="step")
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .space import Box, minimum_image, wrap
+from tissuestress.sim.space import Box, minimum_image, wrap
 
 __all__ = ["Box", "State"]
 

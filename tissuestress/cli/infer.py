@@ -1,0 +1,288 @@
+"""Infer tissue stress from segmented movies: C(l), F(ω), the R_{C,F} map, l*, ω* and C*(t).
+
+PATHs are movie files, edge tables, folders of frames or folders of movies (below).
+Every movie gets its own result folder OUTDIR/<name>/ with edges.parquet, frames.csv, maps.npz,
+t1.parquet and divisions.parquet (cells followed from frame to frame; --no-tracking skips
+it), summary.json and figures (r_map.png, c_star.png, c_of_l.png, polar_first.png,
+polar_last.png, t1.png).
+The folder is written whole into a hidden temporary folder and renamed into place, so it is
+always the complete result of one run. summary.json records what made it (a fingerprint of the
+input files, every option, the version): --resume skips exactly the movies finished with the
+same inputs and options and redoes the others; without --resume or --force, existing result
+folders are refused. A known stress next to a movie (stress.csv in a frames folder or in a
+folder holding one movie, or <movie>.stress.csv / <movie>_stress.csv beside a movie file;
+columns frame, sigma_xy and optionally sigma_e_xy and gamma) adds R_{σ,C*} and the stress-based
+l* to the report. One bad movie is reported (OUTDIR/<name>/failed.json) and the others go on;
+the exit code is 1 if any failed, 130 after Ctrl-C (finished movies are kept and listed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from tissuestress.cli._inputs import add_input_arguments, find_movies, output_folder
+from tissuestress.cli.words import cli_words, flag_error
+from tissuestress.io import parse_quantity
+from tissuestress.workflow import batch
+from tissuestress.workflow.pipeline import Options
+
+HELP = "infer l*, ω*, R_max and the stress proxy C*(t) from segmented movies (batch)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``tissuestress infer`` to its sub-parser."""
+
+    add_input_arguments(parser)
+    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
+                        help="result folder (one sub-folder per movie: OUTDIR/<movie>/)")
+    parser.add_argument("--delta-omega", type=float, default=18.0,
+                        help="cone half-width Δω of F(ω) in degrees (paper: 18)")
+    parser.add_argument("--n-boot", type=int, default=200,
+                        help="bootstrap resamples for the intervals (0: none)")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    parser.add_argument("--n-surrogates", type=int, default=999,
+                        help="surrogates of the significance test of R_max (0: no test)")
+    parser.add_argument("--detrend", choices=("diff", "none", "linear", "smooth"),
+                        default="diff",
+                        help="detrending of the significance test (default: first differences)")
+    parser.add_argument("--min-edges", type=int, default=10,
+                        help="frames with fewer interior edges are excluded")
+    parser.add_argument("--no-refine", action="store_true",
+                        help="no sub-pixel vertex refinement (faster)")
+    parser.add_argument("--no-figures", action="store_true", help="write tables only")
+    parser.add_argument("--map-window", type=float, default=3.0, metavar="CELLS",
+                        help="stress map: window side in cells (local C* at l*; 0: no map)")
+    parser.add_argument("--map-kind", choices=("gaussian", "square"), default="gaussian",
+                        help="stress map window shape (default gaussian)")
+    parser.add_argument("--forces", action="store_true",
+                        help="also infer junction tensions, cell pressures and the stress "
+                             "tensor per frame (Bayesian force inference; costs more than the "
+                             "junction graph): tension column, sigma_fi_* in frames.csv")
+    parser.add_argument("--no-tracking", action="store_true",
+                        help="do not follow cells (no t1.parquet, divisions.parquet, n_t1)")
+    parser.add_argument("--max-table-mb", type=float, default=256.0, metavar="MB",
+                        help="a movie's edge table larger than this is kept on disk, not in "
+                             "memory (same results; tracking is then skipped); 0: always, "
+                             "inf: never (default 256)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="movies processed in parallel processes; one movie (or fewer "
+                        "movies than jobs): its frames in parallel threads")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="farm the movies (and chunks of frames of long movies) to the "
+                             "workers of a dask scheduler, e.g. tcp://host:8786; OUTDIR must "
+                             "be on a filesystem the workers share")
+    parser.add_argument("--chunk-frames", type=int, default=None, metavar="K",
+                        help="with --scheduler: split movies longer than K frames into "
+                             "chunks of K frames (default 16)")
+    parser.add_argument("--resume", action="store_true",
+                        help="skip movies finished with the same inputs and options; redo "
+                             "the others")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite existing result folders")
+
+
+def _quantity(args, name: str, kind: str, flag: str):
+
+    value = getattr(args, name, None)
+    if value is None:
+        return None
+    try:
+        return parse_quantity(value, kind)
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
+
+
+def options_from_args(args: argparse.Namespace, **extra):
+    """The :class:`tissuestress.workflow.pipeline.Options` of the command-line flags.
+
+    A bad value is reported with the flag's name (``--pixel-size must be ...``).
+    """
+
+    # the Options named by a flag of the same name (``pixel_size`` -> ``--pixel-size``)
+    flags = ("pixel_size", "frame_interval", "delta_omega", "n_boot", "seed", "min_edges",
+             "merge_distance", "max_line_width", "kind", "map_window", "map_kind",
+             "n_surrogates", "detrend", "max_table_mb")
+    kw = {"pixel_size": _quantity(args, "pixel_size", "length", "--pixel-size"),
+          "frame_interval": _quantity(args, "frame_interval", "time", "--frame-interval"),
+          "kind": args.kind, **extra}
+    for k in ("delta_omega", "n_boot", "seed", "min_edges", "map_window", "map_kind",
+              "n_surrogates", "detrend"):
+        if hasattr(args, k):
+            kw[k] = getattr(args, k)
+    if getattr(args, "max_table_mb", None) is not None:
+        mt = float(args.max_table_mb)
+        kw["max_table_mb"] = None if mt == float("inf") else mt
+    try:
+        return Options(**kw)
+    except ValueError as exc:
+        raise flag_error(exc, flags) from None
+
+
+# ----------------------------------------------------------------------------- printing
+
+#: Warnings printed per movie (all are in summary.json).
+MAX_WARNINGS_SHOWN = 6
+
+
+def _fmt(x, spec=".2f"):
+    return "—" if x is None else format(x, spec)
+
+
+def _interval(iv, spec=".2f"):
+    if not iv or iv[0] is None:
+        return ""
+    return f" [{format(iv[0], spec)}, {format(iv[1], spec)}]"
+
+
+def _with_interval(key, spec=".2f"):
+    return lambda s: _fmt(s.get(key), spec) + _interval(s.get(f"{key}_interval"), spec)
+
+
+#: Columns of the summary table after the movie name: (header, width, align, cell), with
+#: ``align`` "<" or ">" and ``cell(summary) -> str``. Add a column by appending here.
+COLUMNS = [
+    ("frames", 6, ">", lambda s: str(s["n_frames_used"])),
+    ("edges/fr", 8, ">", lambda s: f"{s['mean_edges_per_frame']:.0f}"),
+    ("l*", 18, "<", _with_interval("l_star")),
+    ("ω* (deg)", 18, "<", _with_interval("omega_star", ".0f")),
+    ("R_max", 18, "<", _with_interval("r_max")),
+    ("p", 6, ">", lambda s: _fmt(s.get("p_value"), ".3f")),
+]
+
+
+def _stress_lines(s) -> list[str]:
+    return [f"{name}: R(σ,C*) = {_fmt(st['r_sigma_c_star'])}; stress-based l* = "
+            f"{_fmt(st['l_star'])} (R = {_fmt(st['r_c_max'])}), ω* = "
+            f"{_fmt(st['omega_star'], '.0f')} (R = {_fmt(st['r_f_max'])})"
+            for name, st in s.get("stress", {}).items()]
+
+
+def _warning_lines(s) -> list[str]:
+    w = s.get("warnings") or []
+    lines = [f"warning: {x[:160]}" for x in w[:MAX_WARNINGS_SHOWN]]
+    if len(w) > MAX_WARNINGS_SHOWN:
+        lines.append(f"(+{len(w) - MAX_WARNINGS_SHOWN} more warning(s) in summary.json)")
+    return lines
+
+
+def _read_note_lines(s) -> list[str]:
+    notes = (s.get("read") or {}).get("notes") or []
+    return [f"read: {n}" for n in notes]
+
+
+#: Lines printed under a movie's row, indented: functions summary -> list of str.
+DETAIL_LINES = [_stress_lines, _read_note_lines, _warning_lines]
+
+#: Widest movie-name column; longer names get a line of their own above their numbers.
+NAME_WIDTH_MAX = 32
+
+
+def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
+                  report=None, words=None) -> None:
+    """One screen: a line per movie (full names), stress checks, warning counts, failures.
+
+    Parameters
+    ----------
+    results, failed, skipped
+        As in :class:`tissuestress.workflow.batch.BatchReport`.
+    outdir : path
+    elapsed : float
+        Seconds.
+    stream : file, optional
+        Default ``sys.stdout``.
+    report : tissuestress.workflow.batch.BatchReport, optional
+        Adds what was redone and why, and, after Ctrl-C, what was not run.
+    words : callable, optional
+        Rewrites library messages in the command line's words (:func:`tissuestress.cli.cli_words`).
+    """
+    words = words or (lambda m: m)
+    stream = sys.stdout if stream is None else stream
+    p = lambda line: print(line.rstrip(), file=stream)  # noqa: E731
+    redone = report.redone if report is not None else []
+    head = (f"\ntissuestress infer: {len(results)} done, {len(skipped)} skipped (--resume), "
+            f"{len(failed)} failed")
+    if report is not None and report.interrupted:
+        head += f", {len(report.not_run)} not run (interrupted)"
+    p(f"{head}, {elapsed:.1f} s -> {outdir}")
+    if results:
+        width = max(5, min(NAME_WIDTH_MAX, max(len(s["name"]) for s in results)))
+        pad = " " * width
+        p(f"{'movie':<{width}} " + " ".join(f"{h:{a}{w}}" for h, w, a, _ in COLUMNS))
+        for s in results:
+            cells = " ".join(f"{cell(s):{a}{w}}" for _, w, a, cell in COLUMNS)
+            if len(s["name"]) > width:
+                p(s["name"])
+                p(f"{pad} {cells}")
+            else:
+                p(f"{s['name']:<{width}} {cells}")
+            for detail in DETAIL_LINES:
+                for line in detail(s):
+                    p(f"{pad}   {line}")
+        p("verdict (α = 0.05; p from surrogates that keep each series' autocorrelation, "
+          "docs/inference.md):")
+        for s in results:
+            p(f"  {s['name']}: {s.get('verdict') or 'not tested'}")
+    singles = [s["name"] for s in results if s["n_frames"] == 1]
+    if len(singles) >= 3:
+        p(f"note: {len(singles)} movies have a single frame ({', '.join(singles[:4])}…); if "
+          "they are the frames of one movie, pass them with --one-movie or put them in a "
+          "folder of their own")
+    for spec, why in redone:
+        p(f"redone {spec.name}: {why}")
+    for spec, err in failed:
+        p(f"FAILED {spec.name}: {words(err)}")
+    if report is not None and report.interrupted and report.not_run:
+        names = [s.name for s in report.not_run]
+        p(f"interrupted: not run: {', '.join(names[:10])}{' …' if len(names) > 10 else ''}; "
+          "run again with --resume to finish")
+
+
+# ----------------------------------------------------------------------------- entry point
+
+
+def _words(args):
+    """Library message -> the words of this command line (flags, not keyword arguments)."""
+
+    parser = getattr(args, "_parser", None)
+    return lambda msg: cli_words(msg, parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``tissuestress infer`` with the parsed flags; returns the exit code (0 = success)."""
+
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.chunk_frames is not None and args.chunk_frames < 1:
+        raise ValueError(f"--chunk-frames must be >= 1, got {args.chunk_frames}")
+    if args.resume and args.force:
+        raise ValueError("--resume and --force exclude each other (--force redoes every movie)")
+    opts = options_from_args(args, refine=not args.no_refine, figures=not args.no_figures,
+                             forces=bool(getattr(args, "forces", False)),
+                             track=not getattr(args, "no_tracking", False))
+    outdir = output_folder(args.output)
+    specs = find_movies(args, outdir)
+    if args.force:
+        n = sum(Path(s.outdir).exists() for s in specs)
+        if n:
+            print(f"note: --force: {n} existing result folder(s) in {outdir} will be replaced",
+                  file=sys.stderr)
+    quiet = args.quiet
+    serial = args.jobs == 1 and args.scheduler is None
+
+    def on_done(spec, summary, err):
+        if not quiet and not serial:
+            print(f"{'FAILED' if err else 'done'} {spec.name}", file=sys.stderr)
+
+    t0 = time.perf_counter()
+    report = batch.run_batch(
+        specs, opts, jobs=args.jobs, resume=args.resume, force=args.force,
+        progress=not quiet and serial, on_done=on_done, scheduler=args.scheduler,
+        chunk_frames=args.chunk_frames)
+    print_summary(report.results, report.failed, report.skipped, outdir,
+                  time.perf_counter() - t0, report=report, words=_words(args))
+    if report.interrupted:
+        return 130
+    return 1 if report.failed else 0

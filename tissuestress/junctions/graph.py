@@ -1,0 +1,721 @@
+"""Label images to junction graphs: vertices, cell-cell edges and the edge table.
+
+The front end of tissuestress. :func:`extract` turns ONE 2-D label frame into a
+:class:`JunctionGraph`; :func:`edge_table` runs it over a movie and returns the edge table of
+``docs/data_model.md``.
+
+Coordinates
+-----------
+Pixel ``(r, c)`` is centred at ``x = c``, ``y = -r`` (x = column, y points up, docs/physics.md,
+"Image-side definitions"), so pixel corners sit at half-integers. Angles are degrees in
+``[0, 180)``, counter-clockwise from +x.
+
+Method
+------
+1. **Boundary lines.** 0-valued pixels are either *background* or *boundary line*. A 0-pixel
+   is background when it lies in the morphological opening of the 0-set by a
+   ``(2 w + 1)``-pixel square, ``w = max_line_width`` (default 3): it belongs to a 0-region
+   that is at least ``2 w + 1`` pixels wide somewhere. Every other 0-pixel is a line pixel
+   (lines 1 to ``w`` pixels wide, 4- or 8-connected, including skeleton-derived lines) and is
+   given to a neighbouring cell by rounds of propagation from the cells (most frequent label
+   among the already-assigned 4-neighbours, else diagonal neighbours; ties between the two
+   sides of a symmetric line are broken by a pixel hash, so the filled boundary runs along the
+   middle of the line on average, without a systematic half-pixel shift). The corner test
+   below then "looks through" the lines. Touching-label images (no 0-pixels) skip this step.
+2. **Vertices (corner test).** A pixel corner (grid point) is a vertex when its 2x2 window
+   holds three or more distinct labels, counting background (0) and the outside of the image
+   as labels. This puts vertices on half-integer positions without skeletonising.
+3. **Edges.** From every vertex, each crack (pixel side) that separates two different cells is
+   followed through grid points holding only those two labels until the next vertex: that
+   path is one edge, shared by exactly two cells; two cells sharing several junctions give
+   several edges. Diagonal (checkerboard) grid points are resolved by keeping the smaller
+   label's diagonal connected. Closed boundaries without a vertex (a cell enclosed by one
+   other cell) are not edges.
+4. **Refinement (optional, default on).** A total-least-squares line is fitted to the crack
+   midpoints of every edge (the boundary samples between its two cells). If that line passes
+   within 1 px of both end corners the edge is straight and offers the line to both its
+   vertices; otherwise (a curved junction, whose ends lie about 2/3 of its sagitta off) it
+   offers each vertex the line through its 10 cracks nearest to that vertex (the local
+   tangent). Each vertex moves to the point minimising the sample-weighted squared distances
+   to the lines offered by its incident edges (at least two lines with at least three samples each; a weak pull to the corner
+   position regularises nearly parallel lines; a move larger than ``max_shift`` is rejected;
+   vertices on the image border stay on it).
+   The sums for the fits are gathered while tracing, so refinement costs almost nothing.
+5. **Merging.** Edges whose chord (after refinement) is at most ``merge_distance`` are
+   contracted: their end vertices become one vertex (refined again from all its remaining
+   edges, or at the mean corner position without refinement), counted in ``n_merged``. A
+   pixelated 4-fold vertex is usually two 3-label corners one crack apart; refinement puts
+   both on nearly the same point, so the default 0.5 px merges it while a true 1-px edge
+   survives. Without refinement the default is 1 px (every one-crack edge). A 2x2 window
+   with four labels is a 4-fold vertex directly.
+6. **Polish (optional, off by default).** With ``polish=True`` the final vertices are fitted
+   jointly: a few Gauss-Seidel sweeps of Gauss-Newton steps minimise the squared distances of
+   every edge's crack midpoints to the straight chord between its two vertices.
+
+Flags: an edge touches the *border* when an end vertex's window reaches outside the image, the
+*background* when it holds a background pixel; ``interior`` is neither. A path has only its
+two cells along its interior, so end vertices decide.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from tissuestress.junctions import graph_kernels as K
+from tissuestress.util.jit import will_compile
+from tissuestress.util.progress import progress_bar
+
+__all__ = ["JunctionGraph", "extract", "iter_graphs", "edge_table", "to_table", "tables_concat",
+           "TABLE_COLUMNS"]
+
+TABLE_COLUMNS = (
+    "frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle", "interior",
+    "border", "background", "v0", "v1", "contour_length",
+)
+
+#: Mean over uniformly distributed orientations of (crack-midpoint polyline length / true
+#: length) for a digital straight line, 4/pi * (sin 45deg + (sqrt 2 - 1)(1 - cos 45deg)).
+_CONTOUR_BIAS = 4.0 / np.pi * (np.sqrt(0.5) + (np.sqrt(2.0) - 1.0) * (1.0 - np.sqrt(0.5)))
+
+
+@dataclass(frozen=True, eq=False)
+class JunctionGraph:
+    """The junction graph of one label frame (see the module docstring for the method).
+
+    Attributes
+    ----------
+    vertices : (V, 2) float64
+        Vertex positions ``(x, y)`` in pixels, x = column, y = -row.
+    vertex_degree : (V,) int64
+        Number of incident edges (3 at an ordinary interior vertex, 4 at a four-fold one;
+        1 or 2 where cells meet the background or the image border).
+    vertex_border, vertex_background : (V,) bool
+        The vertex touches the image border / a background region.
+    edges : (E, 2) int64
+        End-vertex indices of each edge, ``v0 < v1``.
+    edge_cells : (E, 2) int64
+        Label ids of the two cells sharing the edge, ``cell_i < cell_j``.
+    border, background, interior : (E,) bool
+        Edge touches the image border / a background region / neither.
+    contour_length : (E,) float64
+        Length of the pixel boundary path in pixels, staircase-corrected (the crack-midpoint
+        polyline divided by its orientation-averaged bias 1.0548; the residual error of a
+        straight edge is between -5.2 % and +2.6 % depending on its angle).
+    n_cells : int
+        Distinct positive labels in the frame (cells cut by the border included).
+    n_merged : int
+        Vertices made by merging two or more pixel-corner vertices (4-fold vertices and
+        vertex clusters joined by edges no longer than ``merge_distance``).
+    n_line_pixels, n_background_pixels : int
+        0-valued pixels assigned to cells as boundary lines / kept as background.
+    refined : bool
+        Whether sub-pixel refinement was applied.
+    message : str
+        Why the graph is empty ('' when it is not).
+    curved : (E,) bool or None
+        The edge was found curved during refinement (its least-squares line misses an end
+        corner by more than 1 px, see :func:`extract`); ``None`` without refinement.
+    end_tangents : (E, 2, 2) float64 or None
+        Unit direction of each edge at its ends, pointing into the edge:
+        ``end_tangents[k, 0]`` at vertex ``edges[k, 0]``, ``end_tangents[k, 1]`` at
+        ``edges[k, 1]`` (y up). The chord direction for a straight edge; for a curved one the
+        direction of the line fitted to its 10 cracks nearest to that end (the local tangent,
+        the direction of the junction at the vertex). ``None`` without refinement (use the
+        chord).
+    """
+
+    vertices: np.ndarray
+    vertex_degree: np.ndarray
+    vertex_border: np.ndarray
+    vertex_background: np.ndarray
+    edges: np.ndarray
+    edge_cells: np.ndarray
+    border: np.ndarray
+    background: np.ndarray
+    interior: np.ndarray
+    contour_length: np.ndarray
+    n_cells: int
+    n_merged: int
+    n_line_pixels: int = 0
+    n_background_pixels: int = 0
+    refined: bool = False
+    message: str = ""
+    curved: np.ndarray | None = None
+    end_tangents: np.ndarray | None = None
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices V."""
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        """Number of edges E."""
+        return int(self.edges.shape[0])
+
+    @property
+    def length(self) -> np.ndarray:
+        """(E,) float64 chord length ``|v1 - v0|`` in pixels."""
+        d = self.vertices[self.edges[:, 1]] - self.vertices[self.edges[:, 0]]
+        return np.hypot(d[:, 0], d[:, 1])
+
+    @property
+    def angle(self) -> np.ndarray:
+        """(E,) float64 edge orientation in degrees, ``[0, 180)``, CCW from +x, y up."""
+        d = self.vertices[self.edges[:, 1]] - self.vertices[self.edges[:, 0]]
+        return _angle_deg(d[:, 0], d[:, 1])
+
+    def table(self, frame: int = 0, pixel_size: float = 1.0):
+        """This graph's rows of the edge table; see :func:`to_table`."""
+        return to_table(self, frame=frame, pixel_size=pixel_size)
+
+
+def _angle_deg(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    a = np.degrees(np.arctan2(dy, dx)) % 180.0
+    return np.where(a >= 180.0, a - 180.0, a)
+
+
+def _empty_graph(n_cells: int, message: str, n_line: int = 0, n_bg: int = 0) -> JunctionGraph:
+    z = np.zeros(0, dtype=bool)
+    return JunctionGraph(
+        vertices=np.zeros((0, 2)), vertex_degree=np.zeros(0, np.int64), vertex_border=z,
+        vertex_background=z, edges=np.zeros((0, 2), np.int64),
+        edge_cells=np.zeros((0, 2), np.int64), border=z, background=z, interior=z,
+        contour_length=np.zeros(0), n_cells=n_cells, n_merged=0, n_line_pixels=n_line,
+        n_background_pixels=n_bg, refined=False, message=message,
+    )
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _as_label_frame(frame) -> tuple[np.ndarray, int, int]:
+    """Validate one label frame; return it C-contiguous as int32 (int64 if ids need it) with
+    its smallest and largest label."""
+    arr = np.asarray(frame)
+    if arr.dtype == object:
+        raise ValueError("extract: an object array is not a label image")
+    if arr.ndim == 3:
+        raise ValueError(
+            f"extract takes one 2-D label frame, got shape {arr.shape}; use edge_table for movies"
+        )
+    if arr.ndim != 2:
+        raise ValueError(f"extract takes one 2-D label frame, got shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"extract: the frame holds no pixels (shape {arr.shape})")
+    if arr.dtype == bool:
+        arr = arr.view(np.uint8)
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.isfinite(arr).all():
+            raise ValueError("extract: the frame contains NaN or infinite values")
+        if not np.all(arr == np.round(arr)):
+            raise ValueError("extract: float frame with non-integer values is not a label image")
+        if arr.size and np.abs(arr).max() > 2.0**53:
+            raise ValueError(
+                f"extract: float label {arr.max():.6g} is beyond 2**53, where floats cannot "
+                "hold every integer (neighbouring ids merge, ids near 2**63 overflow); store "
+                "the labels as integers")
+    elif not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"extract: unsupported dtype {arr.dtype}; expected integer labels")
+    lo, hi = arr.min(), arr.max()
+    if lo < 0:
+        raise ValueError(f"extract: negative labels (min {lo}); labels must be >= 0")
+    if hi > np.iinfo(np.int64).max:
+        raise ValueError("extract: label ids above 2**63 - 1 are not supported")
+    dtype = np.int32 if hi <= np.iinfo(np.int32).max else np.int64
+    return np.ascontiguousarray(arr, dtype=dtype), int(lo), int(hi)
+
+
+def _count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
+    """Distinct positive labels of a non-negative label frame (ids up to ``hi``)."""
+    if hi <= 0:
+        return 0
+    if hi <= 8 * lab.size + 1024:
+        return int(np.count_nonzero(np.bincount(lab.ravel())[1:]))
+    u = np.unique(lab)
+    return int((u > 0).sum())
+
+
+def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of ``n`` nodes joined by the pairs ``(a[k], b[k])``.
+
+    Returns the component id of each node, ``0 .. n_components - 1``, numbered in order of
+    the smallest node of each component (scipy.sparse.csgraph labels them in that order).
+    """
+    if a.size == 0:
+        return np.arange(n, dtype=np.int64)
+
+    adj = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(n, n))
+    _, comp = connected_components(adj, directed=False)
+    return comp.astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- extract
+
+
+def extract(
+    frame,
+    *,
+    refine: bool = True,
+    merge_distance: float | None = None,
+    min_cells: int = 3,
+    max_line_width: int = 3,
+    max_shift: float = 2.0,
+    polish: bool = False,
+) -> JunctionGraph:
+    """Junction graph of one 2-D label frame.
+
+    Parameters
+    ----------
+    frame : (H, W) array of int (or bool, or integer-valued float)
+        Cell labels ``> 0``; ``0`` is background or a boundary line between cells. Label ids
+        need not be consecutive (uint32 and int64 ids are fine).
+    refine : bool
+        Move vertices to the least-squares intersection of lines fitted to the boundary
+        pixels of their edges (sub-pixel accuracy; see module docstring, step 5).
+    merge_distance : float or None
+        Edges whose chord is no longer than this, in pixels, are contracted and their end
+        vertices merged (4-fold vertices, vertex clusters). The chord is measured after
+        refinement when ``refine`` is on. ``None``: 0.5 px with refinement (a pixelated 4-fold
+        vertex, two 3-label corners one crack apart, refines to nearly one point, while a true
+        1-px edge keeps its length), 1 px without (every one-crack edge is contracted).
+        ``0`` merges only coincident vertices.
+    min_cells : int
+        Frames with fewer distinct cells give an empty graph and a ``message``.
+    max_line_width : int
+        Widest 0-valued boundary line, in pixels (w). A 0-pixel is background when it lies in
+        a (2w + 1) x (2w + 1) square of 0-pixels (the opening of the 0-set); so 0-regions
+        narrower than 2w + 1 px everywhere count as lines. The margin is needed because the
+        junction of three w-px lines is wider than w.
+    max_shift : float
+        Largest accepted refinement move of a vertex, in pixels.
+    polish : bool
+        After refinement, fit the vertices jointly so that every edge's boundary samples lie
+        as close as possible to the straight chord between its two vertices (a few
+        Gauss-Seidel sweeps of Gauss-Newton steps). About 3 % smaller length errors and a
+        closer C(l) on Voronoi tessellations for roughly 50 % more time; off by default.
+        It assumes straight edges: on curved junctions it moves vertices off them.
+
+    Returns
+    -------
+    JunctionGraph
+
+    Raises
+    ------
+    ValueError
+        A 3-D array ("use edge_table for movies"), negative labels, NaN, non-integer floats,
+        or invalid parameters.
+    """
+
+    lab, lo, hi = _as_label_frame(frame)
+    if merge_distance is not None and not (np.isfinite(merge_distance) and merge_distance >= 0):
+        raise ValueError(f"merge_distance must be a finite number >= 0, got {merge_distance}")
+    if int(max_line_width) != max_line_width or max_line_width < 0:
+        raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
+    if not max_shift > 0:
+        raise ValueError(f"max_shift must be > 0, got {max_shift}")
+    n_cells = _count_cells(lab, lo, hi)
+    if n_cells == 0:
+        return _empty_graph(0, "no cells: every pixel is 0")
+    if n_cells < min_cells:
+        return _empty_graph(n_cells, f"{n_cells} cell(s), fewer than min_cells={min_cells}")
+
+    n_line = n_bg = 0
+    if lo == 0:
+        lab, n_line, n_bg = K.fill_lines(lab, int(max_line_width))
+        n_line, n_bg = int(n_line), int(n_bg)
+    gi, gj, _nlab, flags = K.find_corners(lab)
+    if gi.size == 0:
+        return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
+                            n_line, n_bg)
+    want_mids = bool(refine and polish)
+    ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
+        lab, gi, gj, want_mids, _END_WINDOW)
+    raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
+    lines = ends = None
+    if refine:
+        lines, ends = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]])
+
+    keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
+    ev, ecell, nsteps, nturns = ev[keep], ecell[keep], nsteps[keep], nturns[keep]
+    if refine:
+        lines = tuple(x[keep] for x in lines)
+        ends = tuple(x[keep] for x in ends)
+    eidx = np.flatnonzero(keep)  # rows of the traced edges (for their crack midpoints)
+
+    # --- refine, then merge vertices joined by very short edges, then refine the merged ones
+    if merge_distance is None:
+        merge_distance = 0.5 if refine else 1.0
+    on_border = (flags & 1) > 0  # corners on the image border stay there
+    pos1 = _refine(raw, ev, lines, max_shift, on_border) if refine else raw
+    d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
+    short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
+    nv_raw = raw.shape[0]
+    comp = _components(nv_raw, ev[short, 0], ev[short, 1])
+    nc = int(comp.max()) + 1
+    size = np.bincount(comp, minlength=nc)
+    if nc == nv_raw:
+        pos = pos1.copy()
+    else:
+        pos = np.column_stack([
+            np.bincount(comp, raw[:, 0], nc), np.bincount(comp, raw[:, 1], nc)
+        ]) / size[:, None]
+    vb = np.bincount(comp, (flags & 1).astype(float), nc) > 0
+    vg = np.bincount(comp, (flags & 2).astype(float), nc) > 0
+    e = comp[ev]
+    keep = e[:, 0] != e[:, 1]
+    e, ecell, nsteps, nturns = e[keep], ecell[keep], nsteps[keep], nturns[keep]
+    eidx = eidx[keep]
+    if refine:
+        lines = tuple(x[keep] for x in lines)
+        ends = tuple(x[keep] for x in ends)
+    if refine and nc < nv_raw:
+        pos = _refine(pos, e, lines, max_shift, vb)
+    # drop vertices without any cell-cell edge and renumber
+    used = np.zeros(nc, dtype=bool)
+    used[e.ravel()] = True
+    n_merged = int(((size >= 2) & used).sum())
+    new_id = np.cumsum(used) - 1
+    e = new_id[e]
+    pos, vb, vg = pos[used], vb[used], vg[used]
+    if e.shape[0] == 0:
+        return _empty_graph(n_cells, "no cell-cell edge between two vertices", n_line, n_bg)
+    swap = e[:, 0] > e[:, 1]
+    e[swap] = e[swap][:, ::-1]
+    if refine:
+        curved, t0, t1 = ends
+        t0, t1 = np.where(swap[:, None], t1, t0), np.where(swap[:, None], t0, t1)
+    degree = np.bincount(e.ravel(), minlength=pos.shape[0]).astype(np.int64)
+    refined = bool(refine)
+    if refine and polish:
+        pos = _polish(pos, e, eidx, coff, mids, max_shift, vb)
+    if refine:  # a refined vertex never leaves the image rectangle
+        h, w = lab.shape
+        pos[:, 0] = np.clip(pos[:, 0], -0.5, w - 0.5)
+        pos[:, 1] = np.clip(pos[:, 1], -(h - 0.5), 0.5)
+
+    border = vb[e[:, 0]] | vb[e[:, 1]]
+    background = vg[e[:, 0]] | vg[e[:, 1]]
+    contour = (nsteps - nturns * (1.0 - np.sqrt(0.5))) / _CONTOUR_BIAS
+    tangents = None
+    if refine:  # straight edges: the chord of the final vertices
+        chord = pos[e[:, 1]] - pos[e[:, 0]]
+        chord = chord / np.maximum(np.hypot(chord[:, 0], chord[:, 1]), 1e-300)[:, None]
+        t0 = np.where(curved[:, None], t0, chord)
+        t1 = np.where(curved[:, None], t1, -chord)
+        tangents = np.ascontiguousarray(np.stack([t0, t1], axis=1))
+    return JunctionGraph(
+        vertices=pos, vertex_degree=degree, vertex_border=vb, vertex_background=vg,
+        edges=np.ascontiguousarray(e, dtype=np.int64), edge_cells=ecell, border=border,
+        background=background, interior=~(border | background), contour_length=contour,
+        n_cells=n_cells, n_merged=n_merged, n_line_pixels=n_line, n_background_pixels=n_bg,
+        refined=refined, message="", curved=curved if refine else None, end_tangents=tangents,
+    )
+
+
+def _polish(pos, e, eidx, coff, mids, max_shift, fixed, sweeps=3):
+    """Straight-edge polygon fit of the vertices (see :func:`_graph_kernels.polish_vertices`);
+    a vertex that would end further than ``max_shift`` from its start, or is ``fixed``, keeps
+    its start."""
+
+    n = coff[eidx + 1] - coff[eidx]
+    new_off = np.zeros(len(eidx) + 1, dtype=np.int64)
+    np.cumsum(n, out=new_off[1:])
+    take = np.repeat(coff[eidx] - new_off[:-1], n) + np.arange(new_off[-1])
+    m = np.ascontiguousarray(mids[take])
+    inc = np.concatenate([e[:, 0], e[:, 1]])
+    order = np.argsort(inc, kind="stable")
+    vedge = (order % len(e)).astype(np.int64)
+    voff = np.zeros(pos.shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(inc, minlength=pos.shape[0]), out=voff[1:])
+    out = K.polish_vertices(np.ascontiguousarray(pos), np.ascontiguousarray(e), new_off, m,
+                            voff, vedge, sweeps, 0.1, 0.5)
+    moved = (np.hypot(*(out - pos).T) > max_shift) | fixed
+    out[moved] = pos[moved]
+    return out
+
+
+#: Cracks at each end of an edge used for the local boundary direction of a curved edge.
+_END_WINDOW = 10
+#: An edge is treated as curved when its least-squares line passes further than this (px) from
+#: one of its two end corners: a straight digitised edge, even a ragged one from a filled
+#: boundary line, keeps its ends within about 0.7 px of its line; an arc of sagitta s puts
+#: them about 2 s / 3 away.
+_STRAIGHT_END = 1.0
+
+
+def _tls(s, n, ref):
+    """Total-least-squares line of sums ``s`` (E, 5) of ``n`` points relative to ``ref``.
+
+    Returns unit normals (E, 2), offsets (E,) with ``normal . p = offset`` on the line, and
+    the mean squared distance of the points to the line (the minor eigenvalue)."""
+    n = np.maximum(n, 1).astype(np.float64)
+    mx = s[:, 0] / n
+    my = s[:, 1] / n
+    cxx = s[:, 2] / n - mx * mx
+    cxy = s[:, 3] / n - mx * my
+    cyy = s[:, 4] / n - my * my
+    theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the major axis
+    normal = np.column_stack([-np.sin(theta), np.cos(theta)])
+    offset = normal[:, 0] * (ref[:, 0] + mx) + normal[:, 1] * (ref[:, 1] + my)
+    lam = 0.5 * (cxx + cyy) - np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
+    return normal, offset, np.maximum(lam, 0.0)
+
+
+def _edge_lines(nsteps, sums, head, tail, ref, end, min_samples=3):
+    """The boundary line each edge offers to its start and to its end vertex, and its end
+    directions (one set of line fits for both).
+
+    A straight edge (its least-squares line passes within ``_STRAIGHT_END`` of both end
+    corners ``ref`` and ``end``) offers its whole-edge line to both ends, weighted by its
+    number of samples; a curved edge offers, at each end, the line through its
+    ``_END_WINDOW`` cracks nearest to that end (the local tangent). Lines from fewer than
+    ``min_samples`` cracks get weight 0.
+
+    Returns
+    -------
+    lines : tuple
+        ``(normal0, offset0, weight0, normal1, offset1, weight1)`` for the start / end vertex.
+    ends : tuple
+        ``(curved, t0, t1)``: (E,) bool, the edge is not straight and its end windows hold at
+        least ``min_samples`` cracks; and (E, 2) unit directions of the end-window lines at
+        the start / end vertex, each oriented from that vertex towards the centroid of those
+        cracks (into the edge). The directions are only meaningful where ``curved``.
+    """
+    n_all, c_all, _ = _tls(sums, nsteps, ref)
+    k = np.minimum(nsteps, _END_WINDOW)
+    n_h, c_h, _ = _tls(head, k, ref)
+    n_t, c_t, _ = _tls(tail, k, ref)
+    d0 = np.abs(np.sum(n_all * ref, axis=1) - c_all)
+    d1 = np.abs(np.sum(n_all * end, axis=1) - c_all)
+    straight = (d0 <= _STRAIGHT_END) & (d1 <= _STRAIGHT_END)
+    w_all = nsteps * (nsteps >= min_samples)
+    w_end = k * (k >= min_samples)
+    n0 = np.where(straight[:, None], n_all, n_h)
+    c0 = np.where(straight, c_all, c_h)
+    n1 = np.where(straight[:, None], n_all, n_t)
+    c1 = np.where(straight, c_all, c_t)
+    w = np.where(straight, w_all, w_end).astype(np.float64)
+
+    curved = ~straight & (k >= min_samples)
+    kk = np.maximum(k, 1).astype(np.float64)[:, None]
+    out = []
+    for nrm, win, vert in ((n_h, head, ref), (n_t, tail, end)):
+        t = np.column_stack([nrm[:, 1], -nrm[:, 0]])  # along the fitted line
+        towards = ref + win[:, :2] / kk - vert  # vertex -> centroid of the end window
+        sgn = np.where(np.sum(t * towards, axis=1) < 0, -1.0, 1.0)
+        out.append(t * sgn[:, None])
+    return (n0, c0, w, n1, c1, w), (curved, out[0], out[1])
+
+
+def _refine(pos, e, lines, max_shift, fixed, reg=0.1):
+    """Least-squares intersection of the incident edge lines at every vertex.
+
+    Minimises ``sum_k w_k (n_k . p - c_k)^2 + reg |p - p_corner|^2`` over the lines that the
+    incident edges offer to this vertex (see :func:`_edge_lines`), ``w_k`` their numbers of
+    boundary samples (the variance of a fitted line's position at its end falls like
+    1 / samples). Vertices with fewer than two lines, ``fixed`` ones (on the image border) and
+    moves longer than ``max_shift`` keep their position.
+    """
+    n0, c0, w0, n1, c1, w1 = lines
+    nv = pos.shape[0]
+    a = np.concatenate([e[:, 0], e[:, 1]])
+    ww = np.concatenate([w0, w1])
+    nx = np.concatenate([n0[:, 0], n1[:, 0]])
+    ny = np.concatenate([n0[:, 1], n1[:, 1]])
+    c = np.concatenate([c0, c1])
+    axx = np.bincount(a, ww * nx * nx, nv) + reg
+    axy = np.bincount(a, ww * nx * ny, nv)
+    ayy = np.bincount(a, ww * ny * ny, nv) + reg
+    bx = np.bincount(a, ww * nx * c, nv) + reg * pos[:, 0]
+    by = np.bincount(a, ww * ny * c, nv) + reg * pos[:, 1]
+    nlines = np.bincount(a, (ww > 0).astype(float), nv)
+    det = axx * ayy - axy * axy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = (ayy * bx - axy * by) / det
+        py = (axx * by - axy * bx) / det
+    shift = np.hypot(px - pos[:, 0], py - pos[:, 1])
+    good = (nlines >= 2) & np.isfinite(px) & np.isfinite(py) & (shift <= max_shift) & ~fixed
+    out = pos.copy()
+    out[good, 0] = px[good]
+    out[good, 1] = py[good]
+    return out
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def _check_pixel_size(pixel_size) -> None:
+    """Refuse a pixel size that would write zero, NaN, infinite or mirrored lengths."""
+    ok = isinstance(pixel_size, (int, float, np.integer, np.floating)) and not isinstance(
+        pixel_size, bool)
+    if not (ok and np.isfinite(pixel_size) and pixel_size > 0):
+        raise ValueError(f"pixel_size must be a finite number > 0, got {pixel_size!r}")
+
+
+def to_table(graph: JunctionGraph, frame: int = 0, pixel_size: float = 1.0):
+    """Edge-table rows (docs/data_model.md) of one graph.
+
+    Parameters
+    ----------
+    graph : JunctionGraph
+    frame : int
+        Value of the ``frame`` column.
+    pixel_size : float
+        Physical size of a pixel; coordinates, ``length`` and ``contour_length`` are
+        multiplied by it.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`TABLE_COLUMNS`: ``frame, cell_i, cell_j, x0, y0, x1, y1, length,
+        angle, interior, border, background, v0, v1, contour_length``.
+    """
+
+    _check_pixel_size(pixel_size)
+    v = graph.vertices * pixel_size
+    e = graph.edges
+    p0 = v[e[:, 0]]
+    p1 = v[e[:, 1]]
+    dx = p1[:, 0] - p0[:, 0]
+    dy = p1[:, 1] - p0[:, 1]
+    n = e.shape[0]
+    return pd.DataFrame({
+        "frame": np.full(n, frame, dtype=np.int64),
+        "cell_i": graph.edge_cells[:, 0].astype(np.int64),
+        "cell_j": graph.edge_cells[:, 1].astype(np.int64),
+        "x0": p0[:, 0], "y0": p0[:, 1], "x1": p1[:, 0], "y1": p1[:, 1],
+        "length": np.hypot(dx, dy),
+        "angle": _angle_deg(dx, dy),
+        "interior": graph.interior.astype(bool),
+        "border": graph.border.astype(bool),
+        "background": graph.background.astype(bool),
+        "v0": e[:, 0].astype(np.int64), "v1": e[:, 1].astype(np.int64),
+        "contour_length": graph.contour_length * pixel_size,
+    }, columns=list(TABLE_COLUMNS))
+
+
+def _frame_sequence(frames):
+    if isinstance(frames, Sequence):  # lists, tuples, lazy movies (io.Movie): frame by frame
+        return frames
+    arr = np.asarray(frames)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3:
+        raise ValueError(
+            f"edge_table expects a (T, H, W) movie or one (H, W) frame, got shape {arr.shape}"
+        )
+    return arr
+
+
+def iter_graphs(frames, *, refine: bool = True, progress: bool = False, which=None,
+                **extract_kwargs):
+    """Junction graphs of a movie, one frame at a time: yields ``(t, JunctionGraph)``.
+
+    Parameters
+    ----------
+    frames : (T, H, W) or (H, W) array, or a sequence of 2-D frames
+        Label frames; a sequence is read one frame at a time (frames can be lazy).
+    refine : bool
+        Sub-pixel vertex refinement (see :func:`extract`).
+    progress : bool
+        Show a progress bar over frames (at most one line every 10 s off a terminal).
+    which : sequence of int, optional
+        Only these frame indices, in this order (default: all).
+    **extract_kwargs
+        Passed to :func:`extract`.
+
+    Yields
+    ------
+    t : int
+        Frame index.
+    graph : JunctionGraph
+    """
+    seq = _frame_sequence(frames)
+    order = list(range(len(seq))) if which is None else [int(t) for t in which]
+    bad = [t for t in order if not 0 <= t < len(seq)]
+    if bad:
+        raise ValueError(f"frame index {bad[0]} out of range: the movie has {len(seq)} frames")
+    if not progress or not order:
+        for t in order:
+            yield t, extract(seq[t], refine=refine, **extract_kwargs)
+        return
+
+
+    if will_compile(K.find_corners, K.trace_edges):
+        print("tissuestress: compiling the junction-graph kernels (first run after "
+              "installation only; a few seconds)", file=sys.stderr)
+    # the first frame (which may compile) runs before the bar starts, so its ETA is honest
+    first = extract(seq[order[0]], refine=refine, **extract_kwargs)
+    bar = progress_bar(order[1:], desc="junction graph", unit="frame", initial=1,
+                       total=len(order))
+    yield order[0], first
+    for t in bar:
+        yield t, extract(seq[t], refine=refine, **extract_kwargs)
+
+
+def edge_table(
+    frames,
+    *,
+    pixel_size: float = 1.0,
+    refine: bool = True,
+    progress: bool = False,
+    on_frame=None,
+    **extract_kwargs,
+):
+    """Edge table of a label movie: one row per edge per frame.
+
+    Parameters
+    ----------
+    frames : (T, H, W) or (H, W) array, or a sequence of 2-D frames
+        Label frames (a 2-D array is one frame, T = 1).
+    pixel_size : float
+        Physical size of a pixel (e.g. micrometres); coordinates and lengths are multiplied by
+        it. Default 1: pixels.
+    refine : bool
+        Sub-pixel vertex refinement (see :func:`extract`).
+    progress : bool
+        Show a tqdm progress bar over frames (on a terminal; elsewhere, e.g. a log file, at
+        most one line every 10 s).
+    on_frame : callable, optional
+        Called as ``on_frame(t, graph)`` with each frame's :class:`JunctionGraph` right after
+        it is extracted, in frame order (progress in a GUI, per-frame analyses that need the
+        graph itself; see :mod:`tissuestress.workflow.pipeline`).
+    **extract_kwargs
+        Passed to :func:`extract` (``merge_distance``, ``min_cells``, ``max_line_width``,
+        ``max_shift``, ``polish``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``frame, cell_i, cell_j, x0, y0, x1, y1, length, angle, interior, border,
+        background, v0, v1, contour_length`` (docs/data_model.md). Frames whose graph is empty
+        contribute no rows and a ``UserWarning`` saying why.
+    """
+    _check_pixel_size(pixel_size)
+    parts = []
+    for t, g in iter_graphs(frames, refine=refine, progress=progress, **extract_kwargs):
+        if on_frame is not None:
+            on_frame(t, g)
+        if g.n_edges == 0:
+            warnings.warn(f"frame {t}: no edges ({g.message})", UserWarning, stacklevel=2)
+            continue
+        parts.append(to_table(g, frame=t, pixel_size=pixel_size))
+    return tables_concat(parts, pixel_size=pixel_size)
+
+
+def tables_concat(parts, pixel_size: float = 1.0):
+    """One edge table from per-frame tables (an empty table with all columns if none)."""
+
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        return to_table(_empty_graph(0, ""), frame=0, pixel_size=pixel_size)
+    return pd.concat(parts, ignore_index=True)

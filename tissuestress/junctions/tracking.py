@@ -1,0 +1,1425 @@
+r"""Cells followed through a movie: tracking, T1 transitions, divisions and T1 bursts.
+
+:func:`track` gives every cell of a label movie one id for its whole life (per-frame
+segmentations whose ids are unrelated between frames are the normal input);
+:func:`t1_events` finds T1 transitions (neighbour exchanges) from the junction graphs of the
+tracked frames; :func:`divisions` lists cell divisions; :func:`bursts` groups T1s that follow
+one another in space and time into events with the columns of the simulator's avalanche table
+(:func:`tissuestress.sim.avalanches.find_avalanches`), so the same size statistics run on both.
+
+Tracking (frame ``t - 1`` -> frame ``t``)
+-----------------------------------------
+1. **Overlap with predicted motion.** Each cell of frame ``t - 1`` is moved by the *local
+   drift* of the previous step (the median displacement over itself and its 6 nearest
+   neighbours among the cells linked then; zero at the first step; scaled by the frame
+   interval across a gap) and its pixels are compared with frame ``t``. Each overlapping pair
+   is a candidate link weighted by its intersection over union ``IoU`` *within the common
+   field of view* (a cell counts only its pixels that stay inside the image under the move, so
+   a cell entering or leaving through the border keeps a high IoU); pairs with
+   ``IoU >= min_iou`` are candidates.
+2. **Assignment, then refinement.** The links maximising the summed IoU (each cell linked at
+   most once, or not at all) are chosen by scipy's sparse assignment solver
+   (:func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching` on the augmented
+   "no-link" problem; one solver call per assignment). The cells without a confident link
+   (``IoU < 0.5``) are then moved by the local drift *of this step*, measured on the confident
+   links, and compared again (at most two such passes); the assignment is solved again on all
+   candidates. This follows smooth flows: the affine drift of a sheared simulator box (cells
+   near the top and bottom of the image move far between frames), a tissue drifting through the
+   field of view; not the jumps of a system-spanning avalanche (docs/tracking.md: recall about
+   one half in those frames).
+3. **Gap closing.** Cells of frame ``t`` still unlinked are compared in the same way with the
+   cells last seen ``2 .. max_gap + 1`` frames earlier that lost their link (a cell merged with
+   a neighbour or missed by the segmentation for up to ``max_gap`` frames keeps its id).
+4. **Divisions.** A cell ``m`` of frame ``t - 1`` divides when two cells of frame ``t``, each
+   unlinked or linked to ``m``, lie mostly inside it (``>= 50 %`` of each one's area overlaps
+   the moved ``m``), each covers ``>= 20 %`` of ``m``, together they cover ``>= 60 %`` of ``m``
+   and their summed area is 0.6 - 1.6 times ``m``'s. Both daughters get new ids whose
+   ``parent`` is ``m``; ``m``'s track ends.
+5. **Far moves.** Remaining unlinked cells are linked by centroid distance to the predicted
+   position (at most ``max_distance``, default one median cell diameter; area ratio 1/2 to 2),
+   again by the assignment solver.
+6. Everything else ends a track (the cell left the field of view when it touched the image
+   border in its last frame, else it vanished: extrusion, or a segmentation loss longer than
+   ``max_gap``) or starts one (entered through the border, or appeared).
+
+The image is a field of view: nothing is periodic. In a simulator render the periodic box
+wraps cells across the image border; a cell crossing the border leaves on one side and a new
+track enters on the other (split the render's labels into connected components first, as
+``scripts/tracking_accuracy.py`` does, so that the two pieces of a wrapped cell are two cells).
+
+T1 transitions
+--------------
+For consecutive observed frames ``u - 1, u`` the neighbour pairs (cells sharing at least one
+junction of :func:`tissuestress.junctions.graph.extract`) are compared after mapping daughters born at
+``u`` to their mother, so a division neither hides nor fakes a T1. A contact ``(i, j)`` is
+*lost* at ``u`` when both cells exist at ``u`` but no longer touch; ``(k, l)`` is *gained* when
+they newly touch.
+
+**Flicker rule** (a debounced contact history): a contact changes state only when the new
+state lasts ``persist`` consecutive observed frames (default 2) while both cells exist, and
+only from a settled old state (the most recent run of ``persist`` equal observations before
+``u``, or the first observation). So a contact that disappears for one frame and comes back is
+neither lost nor regained, and a contact that appears for one frame is neither gained nor lost:
+neither makes a T1.
+
+A T1 pairs a lost contact ``(i, j)`` at ``u`` with a gained ``(k, l)`` at ``u + d``,
+``0 <= d <= max_delay`` (default 10: in images a junction shorter than about a pixel is not seen,
+so a four-fold vertex may last several frames; on the simulator renders the old junction is
+invisible up to 8 frames before the exchange at Δγ = 0.02 per frame), such that ``k`` and ``l``
+both touched ``i`` and ``j`` before (at ``u - 1``), ``i`` and ``j`` both touch ``k`` and ``l``
+after (at ``u + d``) and ``i``, ``j`` do not touch then: the four cells of a neighbour exchange.
+The smallest delay wins; each gained contact serves one T1. The site ``(x, y)`` is the midpoint
+of the new junction (image coordinates of ``docs/data_model.md``: x = column, y = -row, pixels).
+
+Bursts
+------
+T1s closer than ``radius`` in space and at most ``window`` frames apart in time are linked;
+the connected groups (single linkage) are the bursts, numbered in order of their first frame.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components, min_weight_full_bipartite_matching
+from scipy.spatial import cKDTree
+from tqdm.auto import tqdm
+
+from tissuestress import io
+from tissuestress.junctions import graph
+from tissuestress.junctions import tracking_kernels as K
+
+__all__ = [
+    "Tracked",
+    "track",
+    "t1_events",
+    "divisions",
+    "bursts",
+    "neighbour_pairs",
+    "frame_numbers",
+    "t1_per_frame",
+    "match_t1",
+    "T1_COLUMNS",
+    "TRACK_COLUMNS",
+    "DIVISION_COLUMNS",
+    "BURST_COLUMNS",
+]
+
+#: columns of :attr:`Tracked.tracks`
+TRACK_COLUMNS = (
+    "frame", "index", "id", "parent", "label", "x", "y", "area", "border", "link",
+)  # fmt: skip
+#: columns of :func:`t1_events`
+T1_COLUMNS = (
+    "frame", "lost_i", "lost_j", "gained_i", "gained_j", "x", "y", "frame_lost", "frame_before",
+    "angle_lost", "angle_gained", "interior",
+)  # fmt: skip
+#: columns of :func:`divisions`
+DIVISION_COLUMNS = (
+    "frame", "mother", "daughter_1", "daughter_2", "x", "y", "angle", "area_mother",
+    "area_ratio", "border",
+)  # fmt: skip
+#: columns of :func:`bursts` (those of ``avalanches.find_avalanches`` first)
+BURST_COLUMNS = (
+    "event", "step_before", "step_after", "gamma_before", "gamma_after", "sigma_before",
+    "sigma_after", "drop", "size", "energy_drop", "G_before", "type", "frame_first",
+    "frame_last", "x", "y", "extent", "n_cells",
+)  # fmt: skip
+
+#: most overlap passes per frame (each with the drift measured by the previous one)
+_MAX_PASSES = 3
+
+LINKS = ("new", "overlap", "gap", "division", "distance")
+_NEW, _OVERLAP, _GAP, _DIVISION, _DISTANCE = range(5)
+
+
+# ----------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True, eq=False)
+class Tracked:
+    """Result of :func:`track`.
+
+    Attributes
+    ----------
+    labels : (T, H, W) int32 or None
+        The movie with every cell's pixels set to its track id (ids ``1, 2, ...`` in order of
+        first appearance; 0 stays background/boundary); None from ``track(...,
+        keep_labels=False)``.
+    tracks : DataFrame
+        One row per cell per frame, columns :data:`TRACK_COLUMNS`: ``frame`` (frame number),
+        ``index`` (position in the movie, 0-based), ``id`` (track id), ``parent`` (the mother's
+        track id for a daughter of a division, else 0; constant along a track), ``label`` (the
+        cell's id in the input frame), ``x``, ``y`` (centroid, pixels, x = column, y = -row),
+        ``area`` (pixels), ``border`` (the cell touches the image border), ``link`` (how the
+        cell was linked to its previous frame: one of :data:`LINKS`).
+    lineage : DataFrame
+        One row per track: ``id, parent, first_frame, last_frame, n_frames, origin, fate``.
+        ``origin``: ``"start"`` (in the first frame), ``"division"``, ``"entered"`` (first seen
+        touching the border), ``"appeared"``. ``fate``: ``"end"`` (alive in the last frame),
+        ``"divided"``, ``"left"`` (last seen touching the border), ``"vanished"`` (disappeared
+        inside the image: extrusion or a segmentation loss).
+    frames : (T,) int64
+        Frame number of each movie index (``0 .. T-1`` unless given, e.g. from file names).
+    division_events : DataFrame
+        ``index, frame, mother, daughter_1, daughter_2`` for every division (unfiltered; see
+        :func:`divisions`).
+    params : dict
+        Parameters of the call.
+    warnings : tuple of str
+    """
+
+    labels: np.ndarray
+    tracks: pd.DataFrame
+    lineage: pd.DataFrame
+    frames: np.ndarray
+    division_events: pd.DataFrame
+    params: dict = field(default_factory=dict)
+    warnings: tuple = ()
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of distinct track ids."""
+        return int(len(self.lineage))
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary: counts of tracks, origins, fates, links."""
+        lin, tr = self.lineage, self.tracks
+        return {
+            "n_frames": int(len(self.frames)),
+            "n_tracks": self.n_tracks,
+            "origin": {k: int(v) for k, v in lin["origin"].value_counts().items()},
+            "fate": {k: int(v) for k, v in lin["fate"].value_counts().items()},
+            "links": {k: int(v) for k, v in tr["link"].value_counts().items()},
+            "n_divisions": int(len(self.division_events)),
+            "params": self.params,
+            "warnings": list(self.warnings),
+        }
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def frame_numbers(files) -> np.ndarray:
+    """Frame numbers from frame file names: the last integer in each name.
+
+    Parameters
+    ----------
+    files : sequence of str or path
+        Frame files in movie order (e.g. ``MovieInfo.files`` of :func:`io.open_movie`).
+
+    Returns
+    -------
+    (T,) int64
+        ``t_0.tif, t_1.tif, t_3.tif`` give ``[0, 1, 3]`` (frame 2 is missing: a gap).
+
+    Raises
+    ------
+    ValueError
+        A name without an integer, or numbers that do not increase strictly.
+    """
+    out = []
+    for f in files:
+        found = re.findall(r"\d+", Path(f).stem)
+        if not found:
+            raise ValueError(f"frame file {Path(f).name!r} has no frame number in its name")
+        out.append(int(found[-1]))
+    arr = np.asarray(out, dtype=np.int64)
+    if arr.size > 1 and np.any(np.diff(arr) <= 0):
+        raise ValueError(
+            f"frame numbers from the file names do not increase: {arr[:10].tolist()}..."
+        )
+    return arr
+
+
+def _as_movie(movie, kind: str):
+
+    if isinstance(movie, Tracked):
+        if movie.labels is None:
+            raise ValueError("this Tracked has no labels (tracked with keep_labels=False): "
+                             "pass the movie itself")
+        return movie.labels
+    if isinstance(movie, io.Movie):  # lazy: frames are read (and validated) one at a time
+        return movie
+    arr = np.asarray(movie)
+    if arr.ndim == 2:
+        raise ValueError(f"track needs a (T, H, W) movie, got one frame of shape {arr.shape}")
+    out, _ = io.as_label_movie(arr, kind=kind, where="movie")
+    return out
+
+
+def frame_numbers_arg(frames, n: int) -> np.ndarray:
+    if frames is None:
+        return np.arange(n, dtype=np.int64)
+    f = np.asarray(frames)
+    if f.ndim != 1 or f.size != n:
+        raise ValueError(f"frames must give one frame number per movie frame ({n}), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+            raise ValueError("frames must be integers")
+    f = f.astype(np.int64)
+    if n > 1 and np.any(np.diff(f) <= 0):
+        raise ValueError("frames must increase strictly")
+    return f
+
+
+def _densify(frame):
+    """Dense relabelling: (dense int32 frame 1..n, raw ids (n+1,) with raw[0] = 0)."""
+
+    hi = int(frame.max()) if frame.size else 0
+    if hi <= 4 * frame.size + 1024:
+        present = np.zeros(hi + 1, dtype=bool)
+        present[frame.ravel()] = True
+        present[0] = False
+        raw = np.flatnonzero(present)
+        lut = np.zeros(hi + 1, dtype=np.int32)
+        lut[raw] = np.arange(1, raw.size + 1, dtype=np.int32)
+        dense = K.apply_lut(np.ascontiguousarray(frame), lut)
+    else:
+        u, inv = np.unique(frame, return_inverse=True)
+        if u[0] == 0:
+            dense = inv.reshape(frame.shape).astype(np.int32)
+            raw = u[1:]
+        else:
+            dense = (inv.reshape(frame.shape) + 1).astype(np.int32)
+            raw = u
+    return np.ascontiguousarray(dense), np.concatenate([[0], raw]).astype(np.int64)
+
+
+@dataclass
+class _Frame:
+    index: int
+    frame: int
+    dense: np.ndarray
+    raw: np.ndarray  # (n+1,)
+    area: np.ndarray
+    r: np.ndarray  # centroid row (n+1,)
+    c: np.ndarray  # centroid column
+    border: np.ndarray
+    tid: np.ndarray | None = None  # (n+1,) track id of each dense label
+    disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
+    rate: float = 1.0  # frames between this and the previous observed frame
+
+    @property
+    def n(self) -> int:
+        return self.area.size - 1
+
+
+def _frame_state(dense_raw, index, frame) -> _Frame:
+
+    dense, raw = dense_raw
+    n = raw.size - 1
+    area, sr, sc, border = K.cell_moments(dense, n)
+    a = np.maximum(area, 1)
+    return _Frame(index, frame, dense, raw, area, sr / a, sc / a, border)
+
+
+def _local_drift(st: _Frame, k: int = 7) -> np.ndarray:
+    """(n+1, 2) per-cell predicted displacement per frame: the median over the k nearest cells
+    (itself included) with a displacement measured at the last step; zero without any."""
+    if st.disp is None:
+        return np.zeros((st.n + 1, 2))
+    ok = np.flatnonzero(np.isfinite(st.disp[:, 0]))
+    ok = ok[ok > 0]
+    if ok.size == 0:
+        return np.zeros((st.n + 1, 2))
+    return _median_field(st, ok, st.disp[ok], k) / max(st.rate, 1.0)
+
+
+def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7) -> np.ndarray:
+    """(n+1, 2): for every cell of ``st``, the median of the displacements ``d`` measured at
+    cells ``where``, over the k nearest of them (a cell measured is its own nearest)."""
+
+    out = np.zeros((st.n + 1, 2))
+    kk = min(k, where.size)
+    tree = cKDTree(np.column_stack([st.r[where], st.c[where]]))
+    pts = np.column_stack([st.r[1:], st.c[1:]])
+    _, idx = tree.query(pts, k=kk)
+    idx = np.asarray(idx).reshape(pts.shape[0], kk)
+    out[1:] = np.median(d[idx], axis=1)
+    return out
+
+
+def _union_max(p, q, nb):
+    """Union of two candidate lists (a, b, overlap, iou), keeping a pair's larger IoU."""
+    a, b, ov, iou = (np.concatenate([x, y]) for x, y in zip(p, q, strict=True))
+    code = a * (nb + 1) + b
+    o = np.lexsort((-iou, code))
+    code, ov, iou = code[o], ov[o], iou[o]
+    first = np.r_[True, code[1:] != code[:-1]] if code.size else np.zeros(0, bool)
+    code, ov, iou = code[first], ov[first], iou[first]
+    return code // (nb + 1), code % (nb + 1), ov, iou
+
+
+def _overlap_links(a, b, iou, min_iou):
+    """Overlap links chosen by max-weight assignment on IoU >= min_iou: (a, b, iou)."""
+    cand = iou >= min_iou
+    a, b, iou = a[cand], b[cand], iou[cand]
+    chosen = _max_weight_links(a, b, iou)
+    return a[chosen], b[chosen], iou[chosen]
+
+
+def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
+    """Candidate pairs between shifted prev cells and cur cells: (a, b, overlap, iou).
+
+    ``iou`` is the intersection over union within the common field of view: a previous cell
+    counts only its pixels that stay inside the image when moved, a current cell only its
+    pixels that were inside the image before the move (by the shift of the previous cell it
+    overlaps most), so a cell entering or leaving through the border keeps a high IoU.
+    Only the ``active`` prev cells are compared when given.
+    """
+
+    sr = np.rint(shift[:, 0]).astype(np.int64)
+    sc = np.rint(shift[:, 1]).astype(np.int64)
+    if active is None:
+        active = np.ones(prev.n + 1, dtype=bool)
+    code, count = K.overlap_runs(prev.dense, cur.dense, sr, sc, active, cur.n)
+    if code.size == 0:
+        z = np.zeros(0, np.int64)
+        return z, z, z, np.zeros(0)
+    u, inv = np.unique(code, return_inverse=True)
+    ov = np.bincount(inv, weights=count).astype(np.int64)
+    a, b = u // (cur.n + 1), u % (cur.n + 1)
+    if sr.any() or sc.any():
+        ina = K.inside_counts(prev.dense, sr, sc, prev.n)
+        # each current cell moved back by the shift of its largest overlap
+        o = np.lexsort((ov, b))
+        best = np.zeros(cur.n + 1, dtype=np.int64)
+        best[b[o]] = a[o]  # the last (largest) overlap of each b wins
+        inb = K.inside_counts(cur.dense, -sr[best], -sc[best], cur.n)
+        inb[best == 0] = cur.area[best == 0]
+        ea, eb = ina[a], inb[b]
+    else:
+        ea, eb = prev.area[a], cur.area[b]
+    iou = ov / np.maximum(ea + eb - ov, 1)
+    return a, b, ov, iou
+
+
+def _max_weight_links(a, b, w):
+    """Max-weight bipartite matching of candidate links (a_k, b_k, weight_k in (0, 1]).
+
+    The augmented assignment problem (every row and column may stay unmatched) is solved in
+    one call of scipy's sparse solver
+    :func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching`: rows are the ``a``
+    cells plus one "unmatched" row per ``b`` cell, columns the ``b`` cells plus one
+    "unmatched" column per ``a`` cell. A link costs ``1 - w``, leaving a cell unmatched 1/2,
+    so the optimum maximises the summed weight of the chosen links. Returns the indices of
+    the chosen candidates.
+    """
+
+    m = a.size
+    if m == 0:
+        return np.zeros(0, np.int64)
+    ua, ia = np.unique(a, return_inverse=True)
+    ub, ib = np.unique(b, return_inverse=True)
+    na, nb = ua.size, ub.size
+    # all costs are offset by 1 (every full matching has na + nb edges, so the optimum is
+    # unchanged) because the sparse solver takes stored zeros for missing edges
+    rows = np.concatenate([ia, np.arange(na), na + ib, na + np.arange(nb)])
+    cols = np.concatenate([ib, nb + np.arange(na), nb + ia, np.arange(nb)])
+    cost = np.concatenate([2.0 - w, np.full(na, 1.5), np.ones(m), np.full(nb, 1.5)])
+    g = csr_matrix((cost, (rows, cols)), shape=(na + nb, na + nb))
+    r, c = min_weight_full_bipartite_matching(g)
+    sel = (r < na) & (c < nb)
+    code = ia.astype(np.int64) * nb + ib
+    order = np.argsort(code)
+    pos = np.searchsorted(code, r[sel].astype(np.int64) * nb + c[sel], sorter=order)
+    return np.sort(order[pos])
+
+
+# ----------------------------------------------------------------------------- track
+
+
+def track(
+    movie,
+    *,
+    frames=None,
+    kind: str = "auto",
+    min_iou: float = 0.2,
+    max_distance: float | None = None,
+    max_gap: int = 1,
+    predict: bool = True,
+    detect_divisions: bool = True,
+    progress: bool = False,
+    keep_labels: bool = True,
+) -> Tracked:
+    """Follow every cell of a label movie from frame to frame (method: module docstring).
+
+    Parameters
+    ----------
+    movie : (T, H, W) array or tissuestress.io.Movie
+        Label movie (ids need not agree between frames), or a binary skeleton movie (turned
+        into labels first, as :func:`tissuestress.io.as_label_movie` does); a lazy
+        :class:`tissuestress.io.Movie` is read one frame at a time.
+    frames : (T,) array of int, optional
+        Frame number of each movie frame, strictly increasing; a jump (``0, 1, 3``) is a
+        missing frame (see :func:`frame_numbers` for numbers from file names). Default
+        ``0 .. T-1``.
+    kind : {"auto", "labels", "skeleton"}
+        How to read pixel values (see :func:`tissuestress.io.as_label_movie`).
+    min_iou : float
+        Smallest intersection over union of an overlap link, in (0, 1).
+    max_distance : float, optional
+        Largest centroid distance (pixels, from the predicted position) of a far-move link;
+        default one median cell diameter ``2 sqrt(median area / pi)``.
+    max_gap : int
+        Frames a cell may be missing and still keep its id (0 disables gap closing).
+    predict : bool
+        Move cells by the local drift of their neighbours before comparing frames.
+    detect_divisions : bool
+        Detect divisions (else a daughter is linked to its mother or starts a new track).
+    progress : bool
+        Show a tqdm progress bar.
+    keep_labels : bool
+        Keep the relabelled movie (``Tracked.labels``, T x H x W int32: 16.8 GB for 1,000
+        frames of 2048²). False: ``labels`` is None; T1s from an edge table
+        (``t1_events(tracked, edges=...)``) and divisions still work.
+
+    Returns
+    -------
+    Tracked
+
+    Raises
+    ------
+    ValueError
+        Not a movie, bad ``frames``, or parameters out of range.
+    """
+
+    if not 0 < min_iou < 1:
+        raise ValueError(f"min_iou must be in (0, 1), got {min_iou}")
+    if int(max_gap) != max_gap or max_gap < 0:
+        raise ValueError(f"max_gap must be an integer >= 0, got {max_gap}")
+    if max_distance is not None and not (np.isfinite(max_distance) and max_distance > 0):
+        raise ValueError(f"max_distance must be a positive number of pixels, got {max_distance}")
+    labels_in = _as_movie(movie, kind)
+    T = labels_in.shape[0]
+    fr = frame_numbers_arg(frames, T)
+    msgs: list[str] = []
+
+    out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
+    rows: list[tuple] = []  # per frame: arrays for the tracks table
+    parent_of: dict[int, int] = {}
+    div_rows: list[tuple] = []
+    next_id = 1
+    history: list[_Frame] = []  # previous frames, most recent last
+    lost: dict[int, tuple[int, int]] = {}  # track id -> (history position, dense label)
+
+    it = range(T)
+    if progress:
+
+        it = tqdm(it, desc="tracking", unit="frame")
+    for t in it:
+        cur = _frame_state(_densify(labels_in[t]), t, int(fr[t]))
+        n = cur.n
+        tid = np.zeros(n + 1, dtype=np.int64)
+        link = np.zeros(n + 1, dtype=np.int8)
+        disp = np.full((n + 1, 2), np.nan)
+        if history and n > 0:
+            prev = history[-1]
+            cur.rate = float(fr[t] - prev.frame)
+            zero = np.zeros((prev.n + 1, 2))
+            # pass 1: every cell moved by the local drift of the previous step (or not moved)
+            drift = _local_drift(prev) * cur.rate if predict else zero
+            a, b, ov, iou = _overlaps(prev, cur, drift)
+            la, lb, liou = _overlap_links(a, b, iou, min_iou)
+            if predict:
+                # passes 2, 3: the cells without a confident link (IoU >= 0.5) are moved by
+                # the local drift of this step, measured on the confident links
+                cands = (a, b, ov, iou)
+                for _ in range(_MAX_PASSES - 1):
+                    conf = liou >= 0.5
+                    active = np.ones(prev.n + 1, dtype=bool)
+                    active[la[conf]] = False
+                    active[0] = False
+                    if not conf.any() or not active.any():
+                        break
+                    d = np.column_stack([cur.r[lb[conf]] - prev.r[la[conf]],
+                                         cur.c[lb[conf]] - prev.c[la[conf]]])
+                    drift = _median_field(prev, la[conf], d)
+                    new = _overlaps(prev, cur, drift, active)
+                    # divisions look at each cell's overlaps under its last drift
+                    keep = ~active[a]
+                    a, b, ov = (np.concatenate([a[keep], new[0]]),
+                                np.concatenate([b[keep], new[1]]),
+                                np.concatenate([ov[keep], new[2]]))
+                    cands = _union_max(cands, new, cur.n)
+                    n_before = int(conf.sum())
+                    la, lb, liou = _overlap_links(cands[0], cands[1], cands[3], min_iou)
+                    if int((liou >= 0.5).sum()) <= n_before:
+                        break
+            matched_prev = np.zeros(prev.n + 1, dtype=bool)
+            matched_prev[la] = True
+            tid[lb] = prev.tid[la]
+            link[lb] = _OVERLAP
+
+            # --- gap closing against tracks lost in the last max_gap frames
+            if lost and max_gap > 0:
+                _close_gaps(history, lost, cur, tid, link, fr[t], min_iou, predict)
+
+            # --- divisions
+            if detect_divisions:
+                inside = ov / np.maximum(cur.area[b], 1)
+                cover = ov / np.maximum(prev.area[a], 1)
+                okd = (inside >= 0.5) & (cover >= 0.2)
+                free = (tid[b] == 0) | (tid[b] == prev.tid[a])
+                okd &= free
+                if okd.any():
+                    da, db, dov = a[okd], b[okd], ov[okd]
+                    order = np.lexsort((-dov, da))
+                    da, db, dov = da[order], db[order], dov[order]
+                    first = np.r_[True, da[1:] != da[:-1]]
+                    starts = np.flatnonzero(first)
+                    counts = np.diff(np.r_[starts, da.size])
+                    used_b = np.zeros(n + 1, dtype=bool)
+                    for s in starts[counts >= 2]:
+                        m, b1, b2 = da[s], db[s], db[s + 1]
+                        if used_b[b1] or used_b[b2]:
+                            continue
+                        am = prev.area[m]
+                        if dov[s] + dov[s + 1] < 0.6 * am:
+                            continue
+                        ratio = (cur.area[b1] + cur.area[b2]) / am
+                        if not 0.6 <= ratio <= 1.6:
+                            continue
+                        mother = int(prev.tid[m])
+                        # the mother's own link (to a daughter) is undone
+                        for bb in (b1, b2):
+                            tid[bb] = next_id
+                            parent_of[next_id] = mother
+                            link[bb] = _DIVISION
+                            next_id += 1
+                            used_b[bb] = True
+                        matched_prev[m] = True
+                        div_rows.append((t, int(fr[t]), mother, int(tid[b1]), int(tid[b2])))
+            # --- far moves by centroid distance
+            free_prev = np.flatnonzero(~matched_prev)
+            free_prev = free_prev[(free_prev > 0) & (prev.area[free_prev] > 0)]
+            free_prev = free_prev[~np.isin(prev.tid[free_prev], tid)]
+            free_cur = np.flatnonzero(tid == 0)
+            free_cur = free_cur[(free_cur > 0) & (cur.area[free_cur] > 0)]
+            if free_prev.size and free_cur.size:
+                dmax = max_distance
+                if dmax is None:
+                    dmax = 2.0 * np.sqrt(np.median(prev.area[1:]) / np.pi)
+                _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax)
+            # displacement of the linked cells (per observed interval)
+            linked = np.flatnonzero((tid > 0) & (link != _DIVISION))
+            # previous position of each linked cell (from its last frame)
+            pos = _last_positions(history, tid[linked])
+            disp[linked, 0] = cur.r[linked] - pos[:, 0]
+            disp[linked, 1] = cur.c[linked] - pos[:, 1]
+            # tracks that lost their link this frame
+            alive = set(tid[tid > 0].tolist())
+            divided = {r[2] for r in div_rows if r[0] == t}
+            for d in np.flatnonzero(~matched_prev)[1:] if prev.n else []:
+                pid = int(prev.tid[d])
+                if pid and pid not in alive and pid not in divided:
+                    lost[pid] = (len(history) - 1, int(d))
+            for pid in list(lost):
+                if pid in alive or pid in divided:
+                    del lost[pid]
+        # new tracks
+        new = np.flatnonzero(tid == 0)[1:] if n else np.zeros(0, np.int64)
+        new = new[cur.area[new] > 0]
+        tid[new] = np.arange(next_id, next_id + new.size)
+        next_id += new.size
+        link[new] = _NEW
+        cur.tid = tid
+        cur.disp = disp
+        if out is not None:
+            out[t] = K.apply_lut(cur.dense, tid.astype(np.int32)) if n else 0
+        k = np.arange(1, n + 1)
+        rows.append((
+            np.full(n, fr[t]), np.full(n, t), tid[k], cur.raw[k], cur.c[k], -cur.r[k],
+            cur.area[k], cur.border[k], link[k],
+        ))
+        history.append(cur)
+        # keep only what gap closing and the previous-position lookup need
+        keep_from = max(0, len(history) - (max_gap + 2))
+        if keep_from:
+            history = history[keep_from:]
+            lost = {p: (h - keep_from, d) for p, (h, d) in lost.items() if h - keep_from >= 0}
+        lost = {p: v for p, v in lost.items() if len(history) - 1 - v[0] <= max_gap}
+
+    tracks = _tracks_table(rows, parent_of)
+    lineage = _lineage(tracks, parent_of, div_rows, fr)
+    div = pd.DataFrame(div_rows, columns=["index", "frame", "mother", "daughter_1", "daughter_2"])
+    if (tracks["link"] == "distance").mean() > 0.05 if len(tracks) else False:
+        msgs.append(
+            f"{(tracks['link'] == 'distance').mean():.0%} of links are by centroid distance: "
+            "cells move far between frames (or the segmentation changes much); check the "
+            "frame interval"
+        )
+    params = dict(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
+                  predict=predict, detect_divisions=detect_divisions, kind=kind)
+    return Tracked(labels=out, tracks=tracks, lineage=lineage, frames=fr, division_events=div,
+                   params=params, warnings=tuple(msgs))
+
+
+def _last_positions(history: list[_Frame], ids: np.ndarray) -> np.ndarray:
+    """(len(ids), 2) centroid (row, col) of each track id in the most recent frame of
+    ``history`` that holds it (NaN if none)."""
+    out = np.full((ids.size, 2), np.nan)
+    todo = np.ones(ids.size, dtype=bool)
+    for st in reversed(history):
+        if not todo.any():
+            break
+        order = np.argsort(st.tid)
+        pos = np.searchsorted(st.tid, ids, sorter=order)
+        pos = np.minimum(pos, st.tid.size - 1)
+        hit = todo & (st.tid[order[pos]] == ids) & (ids > 0)
+        d = order[pos[hit]]
+        out[hit, 0] = st.r[d]
+        out[hit, 1] = st.c[d]
+        todo &= ~hit
+    return out
+
+
+def _close_gaps(history, lost, cur, tid, link, frame_now, min_iou, predict):
+    """Link unlinked cells of ``cur`` to tracks lost in earlier frames (in place)."""
+    by_h: dict[int, list[int]] = {}
+    for h, d in lost.values():  # h: position in history of the frame the track was last seen
+        by_h.setdefault(h, []).append(d)
+    for h in sorted(by_h, reverse=True):
+        old = history[h]
+        free = np.flatnonzero(tid == 0)
+        free = free[free > 0]
+        if free.size == 0:
+            return
+        steps = frame_now - old.frame
+        drift = _local_drift(old) * steps if predict else np.zeros((old.n + 1, 2))
+        want = np.zeros(old.n + 1, dtype=bool)
+        want[by_h[h]] = True
+        a, b, ov, iou = _overlaps(old, cur, drift, want)
+        free_b = np.zeros(cur.n + 1, dtype=bool)
+        free_b[free] = True
+        sel = free_b[b]
+        la, lb, _ = _overlap_links(a[sel], b[sel], iou[sel], max(min_iou, 0.3))
+        tid[lb] = old.tid[la]
+        link[lb] = _GAP
+
+
+def _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax):
+
+    pr = prev.r[free_prev] + drift[free_prev, 0]
+    pc = prev.c[free_prev] + drift[free_prev, 1]
+    tree = cKDTree(np.column_stack([cur.r[free_cur], cur.c[free_cur]]))
+    hits = tree.query_ball_point(np.column_stack([pr, pc]), r=dmax)
+    ca, cb, w = [], [], []
+    for i, lst in enumerate(hits):
+        for j in lst:
+            aa, bb = free_prev[i], free_cur[j]
+            ratio = cur.area[bb] / max(prev.area[aa], 1)
+            if not 0.5 <= ratio <= 2.0:
+                continue
+            d = np.hypot(cur.r[bb] - pr[i], cur.c[bb] - pc[i])
+            ca.append(aa)
+            cb.append(bb)
+            w.append(1.0 - d / dmax + 1e-9)
+    if not ca:
+        return
+    ca, cb, w = np.asarray(ca), np.asarray(cb), np.asarray(w)
+    chosen = _max_weight_links(ca, cb, w)
+    tid[cb[chosen]] = prev.tid[ca[chosen]]
+    link[cb[chosen]] = _DISTANCE
+
+
+def _tracks_table(rows, parent_of) -> pd.DataFrame:
+    if rows:
+        cols = [np.concatenate([r[k] for r in rows]) for k in range(9)]
+    else:
+        cols = [np.zeros(0)] * 9
+    ids = cols[2].astype(np.int64)
+    par = np.array([parent_of.get(int(i), 0) for i in ids], dtype=np.int64) if ids.size else \
+        np.zeros(0, np.int64)
+    df = pd.DataFrame({
+        "frame": cols[0].astype(np.int64), "index": cols[1].astype(np.int64), "id": ids,
+        "parent": par, "label": cols[3].astype(np.int64), "x": cols[4].astype(float),
+        "y": cols[5].astype(float), "area": cols[6].astype(np.int64),
+        "border": cols[7].astype(bool),
+        "link": pd.Categorical.from_codes(cols[8].astype(np.int8), categories=list(LINKS)),
+    }, columns=list(TRACK_COLUMNS))
+    return df
+
+
+def _lineage(tracks: pd.DataFrame, parent_of, div_rows, fr) -> pd.DataFrame:
+    cols = ["id", "parent", "first_frame", "last_frame", "n_frames", "origin", "fate"]
+    if tracks.empty:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in cols})
+    g = tracks.groupby("id", sort=True)
+    first = g["index"].idxmin()
+    last = g["index"].idxmax()
+    ids = first.index.to_numpy()
+    t0 = tracks.loc[first.to_numpy()]
+    t1 = tracks.loc[last.to_numpy()]
+    mothers = {r[2] for r in div_rows}
+    parent = np.array([parent_of.get(int(i), 0) for i in ids], dtype=np.int64)
+    i0 = t0["index"].to_numpy()
+    origin = np.where(parent > 0, "division",
+                      np.where(i0 == 0, "start",
+                               np.where(t0["border"].to_numpy(), "entered", "appeared")))
+    i1 = t1["index"].to_numpy()
+    ismother = np.isin(ids, list(mothers))
+    fate = np.where(ismother, "divided",
+                    np.where(i1 == len(fr) - 1, "end",
+                             np.where(t1["border"].to_numpy(), "left", "vanished")))
+    return pd.DataFrame({
+        "id": ids, "parent": parent, "first_frame": t0["frame"].to_numpy(),
+        "last_frame": t1["frame"].to_numpy(), "n_frames": g.size().to_numpy(),
+        "origin": origin, "fate": fate,
+    }, columns=cols)
+
+
+# ----------------------------------------------------------------------------- neighbours
+
+
+def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwargs):
+    """Neighbour pairs of every frame: cells sharing at least one junction.
+
+    Parameters
+    ----------
+    tracked : Tracked or (T, H, W) array of int
+        A tracked movie (or any label movie whose ids are to be used as they are).
+    edges : DataFrame, optional
+        An edge table (docs/data_model.md) already computed on the *input* movie of
+        :func:`track` (``frame`` = movie index, cell ids = input labels); its cell ids are
+        mapped to track ids with ``tracked.tracks``. Saves extracting the graphs again.
+        Default: :func:`tissuestress.junctions.graph.edge_table` of ``tracked.labels``.
+    **extract_kwargs
+        Passed to :func:`tissuestress.junctions.graph.edge_table` when ``edges`` is not given.
+
+    Returns
+    -------
+    DataFrame
+        One row per pair per frame: ``index`` (movie index), ``cell_i < cell_j`` (track ids),
+        ``x``, ``y`` (midpoint of their longest junction, pixels), ``angle`` (its orientation,
+        degrees in [0, 180)), ``length`` (summed chord length of their junctions, pixels),
+        ``interior`` (every junction of the pair is interior).
+    """
+
+    labels = tracked.labels if isinstance(tracked, Tracked) else np.asarray(tracked)
+    if labels is None and edges is None:
+        raise ValueError("neighbour_pairs: this Tracked has no labels (keep_labels=False); "
+                         "pass edges= (the edge table of the input movie)")
+    if labels is not None and labels.ndim != 3:
+        raise ValueError(f"neighbour_pairs needs a (T, H, W) movie, got shape {labels.shape}")
+    if edges is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # frames without edges: no pairs
+            edges = graph.edge_table(labels, **extract_kwargs)
+        ci = edges["cell_i"].to_numpy(np.int64)
+        cj = edges["cell_j"].to_numpy(np.int64)
+        idx = edges["frame"].to_numpy(np.int64)
+    else:
+        need = {"frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle"}
+        if not need <= set(edges.columns):
+            raise ValueError(f"edges must be an edge table with columns {sorted(need)}")
+        if not isinstance(tracked, Tracked):
+            raise ValueError("edges= needs the Tracked result of track() to map the input ids")
+        tr = tracked.tracks
+        idx = edges["frame"].to_numpy(np.int64)
+        key_t = tr["index"].to_numpy(np.int64) * (1 << 32) + tr["label"].to_numpy(np.int64)
+        order = np.argsort(key_t)
+        ks = key_t[order]
+        ids_sorted = tr["id"].to_numpy(np.int64)[order]
+
+        def lookup(lbl):
+            key = idx * (1 << 32) + lbl
+            p = np.minimum(np.searchsorted(ks, key), max(ks.size - 1, 0))
+            ok = ks.size > 0
+            hit = (ks[p] == key) if ok else np.zeros(key.size, bool)
+            return np.where(hit, ids_sorted[p] if ok else 0, 0)
+
+        a = lookup(edges["cell_i"].to_numpy(np.int64))
+        b = lookup(edges["cell_j"].to_numpy(np.int64))
+        ci, cj = np.minimum(a, b), np.maximum(a, b)
+    inter = edges["interior"].to_numpy(bool) if "interior" in edges else np.ones(len(edges), bool)
+    mx = 0.5 * (edges["x0"].to_numpy(float) + edges["x1"].to_numpy(float))
+    my = 0.5 * (edges["y0"].to_numpy(float) + edges["y1"].to_numpy(float))
+    ln = edges["length"].to_numpy(float)
+    ang = edges["angle"].to_numpy(float)
+    ok = (ci > 0) & (cj > 0) & (ci != cj)
+    df = pd.DataFrame({"index": idx[ok], "cell_i": ci[ok], "cell_j": cj[ok], "x": mx[ok],
+                       "y": my[ok], "angle": ang[ok], "length": ln[ok], "interior": inter[ok]})
+    df = df.sort_values(["index", "cell_i", "cell_j", "length"], ascending=[True, True, True,
+                                                                          False], kind="stable")
+    g = df.groupby(["index", "cell_i", "cell_j"], sort=False)
+    out = g.first()
+    out["length"] = g["length"].sum()
+    out["interior"] = g["interior"].all()
+    return out.reset_index()[["index", "cell_i", "cell_j", "x", "y", "angle", "length",
+                              "interior"]]
+
+
+class _PairFrames:
+    """Neighbour pairs per movie index with ancestor mapping (daughters -> mother)."""
+
+    def __init__(self, pairs: pd.DataFrame, tracks: pd.DataFrame, n_index: int):
+        self.n_index = n_index
+        max_id = int(max(tracks["id"].max() if len(tracks) else 0,
+                         pairs[["cell_i", "cell_j"]].to_numpy().max() if len(pairs) else 0))
+        self.K = max_id + 1
+        lin = tracks.groupby("id")
+        self.first = np.full(self.K, np.iinfo(np.int64).max, dtype=np.int64)
+        self.parent = np.zeros(self.K, dtype=np.int64)
+        f = lin["index"].min()
+        self.first[f.index.to_numpy()] = f.to_numpy()
+        p = lin["parent"].first()
+        self.parent[p.index.to_numpy()] = p.to_numpy()
+        ti = tracks["index"].to_numpy(np.int64)
+        tid = tracks["id"].to_numpy(np.int64)
+        o = np.argsort(ti, kind="stable")
+        cuts = np.searchsorted(ti[o], np.arange(n_index + 1))
+        self.ids = [np.sort(tid[o][cuts[u]:cuts[u + 1]]) for u in range(n_index)]
+        pi = pairs["index"].to_numpy(np.int64)
+        cuts = np.searchsorted(pi, np.arange(n_index + 1))
+        self.code, self.geo = [], []
+        ci = pairs["cell_i"].to_numpy(np.int64)
+        cj = pairs["cell_j"].to_numpy(np.int64)
+        geo = pairs[["x", "y", "angle", "length", "interior"]].to_numpy(float)
+        for u in range(n_index):
+            s = slice(cuts[u], cuts[u + 1])
+            c = ci[s] * self.K + cj[s]
+            o = np.argsort(c)
+            self.code.append(c[o])
+            self.geo.append(geo[s][o])
+        self._cache: dict = {}
+
+    def ancestor(self, ids: np.ndarray, ref: int) -> np.ndarray:
+        """Ids mapped to their ancestor alive at index ``ref`` (0 when there is none)."""
+        out = ids.copy()
+        for _ in range(64):
+            late = (out > 0) & (self.first[out] > ref)
+            if not late.any():
+                break
+            out[late] = self.parent[out[late]]
+        return out
+
+    def alive(self, u: int, ref: int) -> np.ndarray:
+        """Sorted ids at ``ref`` whose lineage is present at ``u``."""
+        a = self.ancestor(self.ids[u], ref)
+        return np.unique(a[a > 0])
+
+    def mapped(self, u: int, ref: int):
+        """(sorted codes, geometry) of the pairs of ``u`` in the ids of ``ref``."""
+        key = (u, ref)
+        if key in self._cache:
+            return self._cache[key]
+        c, g = self.code[u], self.geo[u]
+        if u == ref:
+            res = (c, g)
+        else:
+            i = self.ancestor(c // self.K, ref)
+            j = self.ancestor(c % self.K, ref)
+            ok = (i > 0) & (j > 0) & (i != j)
+            i, j, g = i[ok], j[ok], g[ok]
+            cc = np.minimum(i, j) * self.K + np.maximum(i, j)
+            o = np.lexsort((-g[:, 3], cc))  # longest junction first within a code
+            cc, g = cc[o], g[o]
+            first = np.r_[True, cc[1:] != cc[:-1]] if cc.size else np.zeros(0, bool)
+            res = (cc[first], g[first])
+        self._remember(key, res)
+        return res
+
+    def has(self, u: int, ref: int, codes: np.ndarray) -> np.ndarray:
+        """Which pair ``codes`` (in the ids of ``ref``) are in contact at ``u``."""
+        return _isin_sorted(codes, self.mapped(u, ref)[0])
+
+    def neighbours(self, u: int, ref: int, cell: int) -> np.ndarray:
+        """Neighbours of ``cell`` at ``u``, in the ids of ``ref``."""
+        key = ("adj", u, ref)
+        adj = self._cache.get(key)
+        if adj is None:
+            c, _ = self.mapped(u, ref)
+            i, j = c // self.K, c % self.K
+            src = np.concatenate([i, j])
+            dst = np.concatenate([j, i])
+            o = np.argsort(src, kind="stable")
+            indptr = np.searchsorted(src[o], np.arange(self.K + 1))
+            adj = (indptr, dst[o])
+            self._remember(key, adj)
+        indptr, dst = adj
+        return dst[indptr[cell]:indptr[cell + 1]]
+
+    def _remember(self, key, value):
+        self._cache[key] = value
+
+    def forget_before(self, ref: int) -> None:
+        """Drop cached mappings to reference frames before ``ref`` (never asked again)."""
+        for key in [k for k in self._cache if k[-1] < ref]:
+            del self._cache[key]
+
+
+def _isin_sorted(values: np.ndarray, sorted_arr: np.ndarray) -> np.ndarray:
+    if sorted_arr.size == 0:
+        return np.zeros(values.size, bool)
+    p = np.minimum(np.searchsorted(sorted_arr, values), sorted_arr.size - 1)
+    return sorted_arr[p] == values
+
+
+# ----------------------------------------------------------------------------- T1 events
+
+
+def _settled_before(pf: _PairFrames, codes: np.ndarray, ref: int, persist: int,
+                    max_back: int = 50) -> np.ndarray:
+    """Debounced contact state at ``ref`` of pairs given in the ids of ``ref``.
+
+    Walking back from ``ref``, the state is the value of the most recent run of ``persist``
+    equal observations (present / absent); a pair whose history is shorter (its cells appear,
+    or the movie starts) takes its earliest observed value. True = in contact.
+    """
+    n = codes.size
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    K = pf.K
+    i0, j0 = codes // K, codes % K
+    run_val = pf.has(ref, ref, codes)
+    run_len = np.ones(n, dtype=np.int64)
+    todo = np.ones(n, dtype=bool)
+    for v in range(ref - 1, max(-1, ref - 1 - max_back), -1):
+        idx = np.flatnonzero(todo)
+        if idx.size == 0:
+            break
+        i = pf.ancestor(i0[idx], v)
+        j = pf.ancestor(j0[idx], v)
+        ids_v = pf.ids[v]
+        exists = (i > 0) & (j > 0) & (i != j) & _isin_sorted(i, ids_v) & _isin_sorted(j, ids_v)
+        # history starts here: the earliest observed value stands
+        stop = idx[~exists]
+        out[stop] = run_val[stop]
+        todo[stop] = False
+        idx, i, j = idx[exists], i[exists], j[exists]
+        x = pf.has(v, v, np.minimum(i, j) * K + np.maximum(i, j))
+        same = x == run_val[idx]
+        run_len[idx] = np.where(same, run_len[idx] + 1, 1)
+        run_val[idx] = x
+        done = idx[run_len[idx] >= persist]
+        out[done] = run_val[done]
+        todo[done] = False
+    out[todo] = run_val[todo]
+    return out
+
+
+def t1_events(
+    tracked,
+    *,
+    edges: pd.DataFrame | None = None,
+    pairs: pd.DataFrame | None = None,
+    persist: int = 2,
+    max_delay: int = 10,
+    **extract_kwargs,
+) -> pd.DataFrame:
+    """T1 transitions (neighbour exchanges) of a tracked movie (method: module docstring).
+
+    Parameters
+    ----------
+    tracked : Tracked
+        From :func:`track`. (A plain ``(T, H, W)`` label movie whose ids already follow the
+        cells is tracked first.)
+    edges : DataFrame, optional
+        Edge table of the *input* movie (see :func:`neighbour_pairs`), to avoid extracting
+        the junction graphs again.
+    pairs : DataFrame, optional
+        Output of :func:`neighbour_pairs` (overrides ``edges``).
+    persist : int
+        Observed frames a lost contact must stay lost, and a gained contact present, to count
+        (the flicker rule; 1 accepts every change).
+    max_delay : int
+        Largest number of observed frames between the loss of the old contact and the gain of
+        the new one (a four-fold vertex lasting ``max_delay`` frames).
+    **extract_kwargs
+        Passed to :func:`tissuestress.junctions.graph.edge_table` when the graphs are extracted here.
+
+    Returns
+    -------
+    DataFrame
+        One row per T1, columns :data:`T1_COLUMNS`: ``frame`` (frame number where the new
+        contact first exists), ``lost_i < lost_j`` (track ids of the cells that stop
+        touching), ``gained_i < gained_j`` (the cells that start), ``x``, ``y`` (midpoint of
+        the new junction, pixels, x = column, y = -row), ``frame_lost`` (first frame without
+        the old contact), ``frame_before`` (last frame with it), ``angle_lost``,
+        ``angle_gained`` (orientation of the old junction at ``frame_before`` and of the new
+        one at ``frame``, degrees in [0, 180), counter-clockwise, y up), ``interior`` (both
+        junctions touch neither the image border nor background). Cells are named by their
+        ids at ``frame_before`` (a daughter born meanwhile by its mother). ``attrs``:
+        ``n_lost``, ``n_gained`` (persistent contact changes), ``n_unpaired_lost``.
+    """
+    if int(persist) != persist or persist < 1:
+        raise ValueError(f"persist must be an integer >= 1, got {persist}")
+    if int(max_delay) != max_delay or max_delay < 0:
+        raise ValueError(f"max_delay must be an integer >= 0, got {max_delay}")
+    if not isinstance(tracked, Tracked):
+        tracked = track(tracked)
+    if pairs is None:
+        pairs = neighbour_pairs(tracked, edges=edges, **extract_kwargs)
+    T = len(tracked.frames)
+    fr = tracked.frames
+    pf = _PairFrames(pairs, tracked.tracks, T)
+    K = pf.K
+    lost_at: list[np.ndarray] = [np.zeros(0, np.int64)] * T
+    gained_at: list[np.ndarray] = [np.zeros(0, np.int64)] * T
+    n_lost = n_gained = 0
+    for u in range(1, T):
+        ref = u - 1
+        pf.forget_before(ref)
+        prev_c, _ = pf.mapped(ref, ref)
+        cur_c, _ = pf.mapped(u, ref)
+        alive_u = pf.alive(u, ref)
+        lost = prev_c[~_isin_sorted(prev_c, cur_c)]
+        lost = lost[_isin_sorted(lost // K, alive_u) & _isin_sorted(lost % K, alive_u)]
+        gained = cur_c[~_isin_sorted(cur_c, prev_c)]
+        ids_ref = pf.ids[ref]
+        gained = gained[_isin_sorted(gained // K, ids_ref) & _isin_sorted(gained % K, ids_ref)]
+        for u2 in range(u + 1, min(u + persist, T)):
+            al = pf.alive(u2, ref)
+            keep = ~pf.has(u2, ref, lost) & _isin_sorted(lost // K, al) & \
+                _isin_sorted(lost % K, al)
+            lost = lost[keep]
+            gained = gained[pf.has(u2, ref, gained)]
+        if persist > 1:
+            # ... and the contact had settled in its old state before (debounced history)
+            lost = lost[_settled_before(pf, lost, ref, persist)]
+            gained = gained[~_settled_before(pf, gained, ref, persist)]
+        lost_at[u], gained_at[u] = lost, gained
+        n_lost += lost.size
+        n_gained += gained.size
+
+    rows = []
+    used = [np.zeros(g.size, bool) for g in gained_at]
+    pf._cache.clear()
+    for u in range(1, T):
+        ref = u - 1
+        pf.forget_before(ref)
+        if lost_at[u].size == 0:
+            continue
+        prev_c, prev_g = pf.mapped(ref, ref)
+        for code in lost_at[u]:
+            i, j = int(code // K), int(code % K)
+            code_arr = np.array([code])
+            flank = set(pf.neighbours(ref, ref, i).tolist()) & \
+                set(pf.neighbours(ref, ref, j).tolist())
+            if len(flank) < 2:
+                continue
+            hit = None
+            for d in range(0, max_delay + 1):
+                u2 = u + d
+                if u2 >= T:
+                    break
+                if gained_at[u2].size == 0:
+                    continue
+                gkey = ("gained", u2, ref)
+                gij = pf._cache.get(gkey)
+                if gij is None:
+                    g = gained_at[u2]
+                    gij = (pf.ancestor(g // K, ref).tolist(), pf.ancestor(g % K, ref).tolist())
+                    pf._remember(gkey, gij)
+                gi, gj = gij
+                for c in range(len(gi)):
+                    k, m = gi[c], gj[c]
+                    if used[u2][c] or k not in flank or m not in flank:
+                        continue
+                    quartet = np.array([min(i, k) * K + max(i, k), min(i, m) * K + max(i, m),
+                                        min(j, k) * K + max(j, k), min(j, m) * K + max(j, m)])
+                    if pf.has(u2, ref, quartet).all() and not pf.has(u2, ref, code_arr)[0]:
+                        hit = (u2, c, min(k, m), max(k, m))
+                        break
+                if hit is not None:
+                    break
+            if hit is None:
+                continue
+            u2, c, k, m = hit
+            used[u2][c] = True
+            gc, gg = pf.mapped(u2, ref)
+            pos = np.searchsorted(gc, k * K + m)
+            newg = gg[pos]
+            old = prev_g[np.searchsorted(prev_c, code)]
+            rows.append((int(fr[u2]), i, j, k, m, newg[0], newg[1], int(fr[u]), int(fr[ref]),
+                         old[2], newg[2], bool(old[4] > 0.5 and newg[4] > 0.5)))
+    out = pd.DataFrame(rows, columns=list(T1_COLUMNS))
+    out = out.astype({"frame": np.int64, "lost_i": np.int64, "lost_j": np.int64,
+                      "gained_i": np.int64, "gained_j": np.int64, "x": float, "y": float,
+                      "frame_lost": np.int64, "frame_before": np.int64, "angle_lost": float,
+                      "angle_gained": float, "interior": bool})
+    out = out.sort_values(["frame", "lost_i", "lost_j"], kind="stable").reset_index(drop=True)
+    out.attrs.update(n_lost=int(n_lost), n_gained=int(n_gained),
+                     n_unpaired_lost=int(n_lost - len(out)), persist=int(persist),
+                     max_delay=int(max_delay))
+    return out
+
+
+def t1_per_frame(t1: pd.DataFrame, frames) -> np.ndarray:
+    """Number of T1s completed at each frame (``t1["frame"]``), aligned to ``frames``.
+
+    Parameters
+    ----------
+    t1 : DataFrame
+        From :func:`t1_events`.
+    frames : (T,) array of int
+        Frame numbers (e.g. ``Tracked.frames``).
+
+    Returns
+    -------
+    (T,) int64
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    f = t1["frame"].to_numpy(np.int64)
+    pos = np.searchsorted(frames, f)
+    ok = (pos < frames.size) & (frames[np.minimum(pos, frames.size - 1)] == f)
+    return np.bincount(pos[ok], minlength=frames.size).astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- divisions
+
+
+def divisions(tracked: Tracked, *, min_frames: int = 2) -> pd.DataFrame:
+    """Cell divisions of a tracked movie.
+
+    Flicker rule: a division counts only when both daughters are followed for at least
+    ``min_frames`` observed frames (or until the end of the movie); a cell that a segmentation
+    error splits for one frame is not a division.
+
+    Parameters
+    ----------
+    tracked : Tracked
+        From :func:`track`.
+    min_frames : int
+        Smallest daughter lifetime in observed frames (1 keeps every detected division).
+
+    Returns
+    -------
+    DataFrame
+        One row per division, columns :data:`DIVISION_COLUMNS`: ``frame`` (first frame of the
+        daughters), ``mother``, ``daughter_1``, ``daughter_2`` (track ids), ``x``, ``y`` (the
+        mother's centroid in its last frame, pixels, x = column, y = -row), ``angle`` (the
+        division axis: orientation of the line joining the daughters' centroids in their first
+        frame, degrees in [0, 180), counter-clockwise, y up; the new junction is roughly
+        perpendicular), ``area_mother`` (pixels), ``area_ratio`` (smaller / larger daughter),
+        ``border`` (the mother or a daughter touches the image border).
+    """
+    if not isinstance(tracked, Tracked):
+        raise ValueError("divisions needs the Tracked result of track()")
+    if int(min_frames) != min_frames or min_frames < 1:
+        raise ValueError(f"min_frames must be an integer >= 1, got {min_frames}")
+    ev = tracked.division_events
+    tr = tracked.tracks
+    cols = list(DIVISION_COLUMNS)
+    if ev.empty:
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in cols}).astype(
+            {"frame": np.int64, "mother": np.int64, "daughter_1": np.int64,
+             "daughter_2": np.int64, "border": bool})
+    lin = tracked.lineage.set_index("id")
+    last_frame = tracked.frames[-1]
+    first_rows = tr.sort_values("index").drop_duplicates("id", keep="first").set_index("id")
+    last_rows = tr.sort_values("index").drop_duplicates("id", keep="last").set_index("id")
+    out = []
+    for r in ev.itertuples(index=False):
+        d1, d2, m = r.daughter_1, r.daughter_2, r.mother
+        ok = all(lin.at[d, "n_frames"] >= min_frames or lin.at[d, "last_frame"] == last_frame
+                 for d in (d1, d2))
+        if not ok:
+            continue
+        a, b, mm = first_rows.loc[d1], first_rows.loc[d2], last_rows.loc[m]
+        ang = float(np.degrees(np.arctan2(b.y - a.y, b.x - a.x)) % 180.0)
+        out.append((int(r.frame), int(m), int(d1), int(d2), float(mm.x), float(mm.y),
+                    ang if ang < 180.0 else 0.0, int(mm.area),
+                    float(min(a.area, b.area) / max(a.area, b.area)),
+                    bool(mm.border or a.border or b.border)))
+    return pd.DataFrame(out, columns=cols).astype(
+        {"frame": np.int64, "mother": np.int64, "daughter_1": np.int64, "daughter_2": np.int64,
+         "border": bool})
+
+
+# ----------------------------------------------------------------------------- bursts
+
+
+def bursts(
+    t1: pd.DataFrame,
+    radius: float,
+    *,
+    window: int = 1,
+    frames=None,
+    c_star=None,
+) -> pd.DataFrame:
+    """Group T1s that follow one another in space and time into bursts.
+
+    Two T1s are linked when their sites are at most ``radius`` apart and their frames at most
+    ``window`` apart; bursts are the connected groups (single linkage). The table has the
+    columns of :func:`tissuestress.sim.avalanches.find_avalanches` first, so the avalanche size
+    statistics (``powerlaw.fit(bursts["size"])``,
+    ``avalanches.failure_states(bursts, c_star)``) run on real movies as on the simulator.
+
+    Parameters
+    ----------
+    t1 : DataFrame
+        From :func:`t1_events` (columns ``frame``, ``frame_before``, ``x``, ``y``,
+        ``lost_i, lost_j, gained_i, gained_j``), or the simulator's T1 table with ``step``
+        instead of ``frame``.
+    radius : float
+        Linking distance, in the units of ``x``, ``y`` (pixels for :func:`t1_events`); a
+        natural choice is 1 - 2 cell diameters. ``numpy.inf`` links all T1s within the
+        window (with ``window=0``: one event per frame, like the simulator's avalanches).
+    window : int
+        Largest frame difference of linked T1s (0: same frame only).
+    frames : (T,) array of int, optional
+        Frame numbers of the movie (``Tracked.frames``) to express ``step_before`` and
+        ``step_after`` as movie indices; default: frame numbers are the indices.
+    c_star : (T,) array, optional
+        C*(t) per movie index, filling ``sigma_before``/``sigma_after`` (and ``drop``).
+
+    Returns
+    -------
+    DataFrame
+        One row per burst, columns :data:`BURST_COLUMNS`: ``event``, ``step_before`` (movie
+        index of the last frame before the burst, i.e. with the first burst contact still
+        present), ``step_after`` (index of its last T1's frame), ``gamma_before``,
+        ``gamma_after`` (NaN: no strain in a movie), ``sigma_before``, ``sigma_after``,
+        ``drop`` (C* at those frames and their difference, NaN without ``c_star``), ``size``
+        (number of T1s, Int64), ``energy_drop``, ``G_before``, ``type`` (NaN), then
+        ``frame_first``, ``frame_last`` (frame numbers), ``x``, ``y`` (mean site),
+        ``extent`` (largest distance of a site from the mean, same units), ``n_cells``
+        (distinct cells involved).
+    """
+
+    if not isinstance(t1, pd.DataFrame):
+        raise ValueError("t1 must be a DataFrame from t1_events")
+    fcol = "frame" if "frame" in t1.columns else "step"
+    need = {fcol, "x", "y"}
+    if not need <= set(t1.columns):
+        raise ValueError(f"t1 must have columns {sorted(need)}")
+    r = float(radius)
+    if not r > 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    if int(window) != window or window < 0:
+        raise ValueError(f"window must be an integer >= 0, got {window}")
+    f = t1[fcol].to_numpy(np.int64)
+    fb = t1["frame_before"].to_numpy(np.int64) if "frame_before" in t1 else f - 1
+    x = t1["x"].to_numpy(float)
+    y = t1["y"].to_numpy(float)
+    n = f.size
+    if frames is None:
+        frames_arr = None
+    else:
+        frames_arr = np.asarray(frames, dtype=np.int64)
+    if n:
+        if np.isfinite(r):
+            pts = np.column_stack([x / r, y / r, f / (window if window > 0 else 1e-6)])
+            pr = cKDTree(pts).query_pairs(np.sqrt(2.0) + 1e-9, output_type="ndarray")
+        else:
+            tpts = (f / (window if window > 0 else 1e-6))[:, None]
+            pr = cKDTree(tpts).query_pairs(1.0 + 1e-9, output_type="ndarray")
+        if pr.size:
+            dd = np.hypot(x[pr[:, 0]] - x[pr[:, 1]], y[pr[:, 0]] - y[pr[:, 1]])
+            ok = (dd <= r) & (np.abs(f[pr[:, 0]] - f[pr[:, 1]]) <= window)
+            pr = pr[ok]
+        g = coo_matrix((np.ones(len(pr)), (pr[:, 0], pr[:, 1])), shape=(n, n))
+        _, comp = connected_components(g, directed=False)
+    else:
+        comp = np.zeros(0, np.int64)
+    df = pd.DataFrame({"c": comp, "f": f, "fb": fb, "x": x, "y": y})
+    g = df.groupby("c")
+    first, last, before = g["f"].min(), g["f"].max(), g["fb"].min()
+    mx, my, size = g["x"].mean(), g["y"].mean(), g.size()
+    df["dx"] = df["x"] - mx.reindex(df["c"]).to_numpy()
+    df["dy"] = df["y"] - my.reindex(df["c"]).to_numpy()
+    extent = np.hypot(df["dx"], df["dy"]).groupby(df["c"]).max()
+    cells_cols = [c for c in ("lost_i", "lost_j", "gained_i", "gained_j") if c in t1]
+    if cells_cols:
+        melt = pd.DataFrame({"c": np.repeat(comp, len(cells_cols)),
+                             "cell": t1[cells_cols].to_numpy().ravel()})
+        n_cells = melt[melt["cell"] >= 0].groupby("c")["cell"].nunique()
+    else:
+        n_cells = pd.Series(0, index=size.index)
+    order = np.lexsort((mx.to_numpy(), first.to_numpy()))
+
+    def to_index(v):
+        v = np.asarray(v, dtype=np.int64)
+        if frames_arr is None:
+            return v
+        return np.searchsorted(frames_arr, v)
+
+    sb = to_index(before.to_numpy()[order])
+    sa = to_index(last.to_numpy()[order])
+    sig_b = sig_a = np.full(sb.size, np.nan)
+    if c_star is not None:
+        cs = np.asarray(c_star, dtype=float)
+        okb = (sb >= 0) & (sb < cs.size)
+        oka = (sa >= 0) & (sa < cs.size)
+        sig_b = np.where(okb, cs[np.clip(sb, 0, max(cs.size - 1, 0))], np.nan)
+        sig_a = np.where(oka, cs[np.clip(sa, 0, max(cs.size - 1, 0))], np.nan)
+    nan = np.full(sb.size, np.nan)
+    out = pd.DataFrame({
+        "event": np.arange(sb.size, dtype=np.int64), "step_before": sb, "step_after": sa,
+        "gamma_before": nan, "gamma_after": nan, "sigma_before": sig_b, "sigma_after": sig_a,
+        "drop": sig_b - sig_a, "size": pd.array(size.to_numpy()[order], dtype="Int64"),
+        "energy_drop": nan, "G_before": nan,
+        "type": pd.Series([np.nan] * sb.size, dtype=object),
+        "frame_first": first.to_numpy()[order], "frame_last": last.to_numpy()[order],
+        "x": mx.to_numpy()[order], "y": my.to_numpy()[order],
+        "extent": extent.to_numpy()[order],
+        "n_cells": n_cells.reindex(size.index).fillna(0).to_numpy(np.int64)[order],
+    }, columns=list(BURST_COLUMNS))
+    return out
+
+
+# ----------------------------------------------------------------------------- scoring
+
+
+def match_t1(detected: pd.DataFrame, truth: pd.DataFrame, *, tolerance: int = 1) -> dict:
+    """Match detected T1s to true ones (same id space): recall and precision.
+
+    A detected T1 matches a true one when both name the same lost pair and the same gained pair
+    (unordered) and the true ``frame`` lies within ``tolerance`` frames of the detected
+    exchange: of its ``frame`` or, when the detected table has ``frame_lost``, of the interval
+    ``frame_lost .. frame`` (the four-fold phase, during which the true exchange happened).
+    Each true T1 is matched at most once (closest first).
+
+    Parameters
+    ----------
+    detected, truth : DataFrame
+        Columns ``frame, lost_i, lost_j, gained_i, gained_j`` (e.g. :func:`t1_events` with
+        ids mapped to the simulator's cells, and the simulator's T1s between rendered frames).
+    tolerance : int
+        Largest frame difference of a match.
+
+    Returns
+    -------
+    dict
+        ``n_true``, ``n_detected``, ``n_matched``, ``recall`` (matched / true), ``precision``
+        (matched / detected; NaN when nothing was detected), ``found`` ((n_true,) bool),
+        ``matched`` ((n_detected,) bool).
+    """
+    def keys(df):
+        a = np.sort(df[["lost_i", "lost_j"]].to_numpy(np.int64), axis=1)
+        b = np.sort(df[["gained_i", "gained_j"]].to_numpy(np.int64), axis=1)
+        return [tuple(v) for v in np.column_stack([a, b])], df["frame"].to_numpy(np.int64)
+
+    kd, fd = keys(detected)
+    lo = detected["frame_lost"].to_numpy(np.int64) if "frame_lost" in detected else fd
+    kt, ft = keys(truth)
+    by_key: dict = {}
+    for i, k in enumerate(kt):
+        by_key.setdefault(k, []).append(i)
+    found = np.zeros(len(kt), bool)
+    matched = np.zeros(len(kd), bool)
+    cand = []
+    for i, k in enumerate(kd):
+        for j in by_key.get(k, ()):
+            d = max(0, int(lo[i]) - int(ft[j]), int(ft[j]) - int(fd[i]))
+            if d <= tolerance:
+                cand.append((d, i, j))
+    for _, i, j in sorted(cand):
+        if not matched[i] and not found[j]:
+            matched[i] = found[j] = True
+    nt, nd, nm = len(kt), len(kd), int(found.sum())
+    return {"n_true": nt, "n_detected": nd, "n_matched": nm,
+            "recall": nm / nt if nt else np.nan, "precision": nm / nd if nd else np.nan,
+            "found": found, "matched": matched}
+
+

@@ -1,0 +1,13 @@
+"""Reports: the figures of a result and of the validation, drawn from tables alone.
+
+This layer owns what a person looks at: matplotlib figures of the stress inference, forces,
+maps and tracking (:mod:`.figures`) and of the paper's reproduction (:mod:`.validation_figures`).
+Figures are drawn from result tables (never recomputed) and written atomically. It may import
+every layer below it (util, theory, io, junctions, stress, sim), never workflow or cli.
+"""
+
+from __future__ import annotations
+
+from tissuestress.report import figures, validation_figures
+
+__all__ = ["figures", "validation_figures"]

@@ -1,0 +1,119 @@
+"""The simulator's ground truth in the image side's data model.
+
+Adapters from simulator states to the tables and networks of the image side, so that the
+image-side layers (io, junctions, stress) never import the simulator: the exact T1 list of a
+simulated movie in the coordinates of its render (compared with
+:func:`tissuestress.junctions.tracking.t1_events`), and the exact force-inference network of a
+state (for :func:`tissuestress.stress.forces.infer`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from tissuestress.junctions.tracking import frame_numbers_arg
+from tissuestress.sim.geometry import tessellate
+from tissuestress.sim.rendering import to_image_coords
+from tissuestress.sim.shear import detect_t1
+from tissuestress.sim.space import wrap
+from tissuestress.sim.state import State
+from tissuestress.stress.forces import Network
+
+__all__ = ["simulated_t1", "force_network"]
+
+
+def simulated_t1(states, px_per_cell: float = 20, frames=None) -> pd.DataFrame:
+    """Ground-truth T1s of a simulated movie: neighbour exchanges between consecutive states.
+
+    Each pair of consecutive states is compared with :func:`tissuestress.sim.detect_t1`
+    (Delaunay neighbour pairs, i.e. cells sharing a Voronoi edge); only exchanges with both a
+    lost and a gained pair are kept. Cell ids are given as the labels of
+    :func:`tissuestress.sim.render` (cell index + 1) and sites in the image frame of that
+    render (pixels, x = column, y = -row), so the table compares directly with
+    :func:`t1_events` on the rendered movie.
+
+    Parameters
+    ----------
+    states : sequence of sim.State
+        The rendered states (same N and box), frame 0 first.
+    px_per_cell : float
+        The scale used by :func:`tissuestress.sim.render`.
+    frames : (T,) array of int, optional
+        Frame numbers of the states (default ``0 .. T-1``).
+
+    Returns
+    -------
+    DataFrame
+        Columns ``frame`` (the state after the exchange), ``lost_i, lost_j, gained_i,
+        gained_j`` (render labels), ``x``, ``y`` (pixels).
+    """
+    states = list(states)
+    fr = frame_numbers_arg(frames, len(states))
+    parts = []
+    for t in range(1, len(states)):
+        d = detect_t1(states[t - 1], states[t])
+        d = d[(d["lost_i"] >= 0) & (d["gained_i"] >= 0)]
+        if d.empty:
+            continue
+        st = states[t - 1]
+        p = wrap(d[["x", "y"]].to_numpy(float), st.box, st.gamma)
+        xy = to_image_coords(p, st, px_per_cell)
+        parts.append(pd.DataFrame({
+            "frame": np.full(len(d), fr[t], dtype=np.int64),
+            "lost_i": d["lost_i"].to_numpy(np.int64) + 1,
+            "lost_j": d["lost_j"].to_numpy(np.int64) + 1,
+            "gained_i": d["gained_i"].to_numpy(np.int64) + 1,
+            "gained_j": d["gained_j"].to_numpy(np.int64) + 1,
+            "x": xy[:, 0], "y": xy[:, 1],
+        }))
+    if not parts:
+        return pd.DataFrame({c: pd.Series(dtype=np.int64 if c not in "xy" else float)
+                             for c in ("frame", "lost_i", "lost_j", "gained_i", "gained_j",
+                                       "x", "y")})
+    return pd.concat(parts, ignore_index=True)
+
+
+def force_network(state: State) -> Network:
+    """The exact force-inference network of a simulator state (periodic Voronoi tissue).
+
+    Every vertex is balanced, every junction straight, the cell areas are the exact polygon
+    areas, and chords are the periodic edge vectors, so nothing is lost at a border.
+
+    Parameters
+    ----------
+    state : tissuestress.sim.State
+
+    Returns
+    -------
+    Network
+        ``cell_ids`` are the simulator's cell indices; ``vertices`` the Voronoi vertices
+        (one per Delaunay triangle); ``periodic`` True.
+    """
+    if not isinstance(state, State):
+        raise ValueError(f"force_network: expected a sim.State, got {type(state).__name__}")
+    tess = tessellate(state)
+    topo = tess.topology
+    n = topo.n_cells
+    ptr = topo.ring_ptr
+    cnt = np.diff(ptr)
+    cell = np.repeat(np.arange(n), cnt)
+    k = np.arange(ptr[-1]) - ptr[cell]
+    nxt = ptr[cell] + (k + 1) % cnt[cell]
+    t_a = topo.ring_tri
+    t_b = topo.ring_tri[nxt]
+    other = topo.tri_cells[t_a, (topo.ring_corner + 2) % 3]
+    d = tess.polygon_vertices[nxt] - tess.polygon_vertices
+    keep = cell < other  # each junction once, from its lower cell (which is on its left)
+    edges = np.column_stack([t_a[keep], t_b[keep]]).astype(np.int64)
+    d = d[keep]
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    ne = edges.shape[0]
+    return Network(
+        vertices=np.asarray(tess.vertices, dtype=np.float64), edges=edges, edge_vector=d,
+        end_tangents=np.stack([u, -u], axis=1), curved=np.zeros(ne, dtype=bool),
+        left=cell[keep].astype(np.int64), right=other[keep].astype(np.int64),
+        balanced=np.ones(tess.vertices.shape[0], dtype=bool), cell_ids=np.arange(n),
+        cell_area=np.asarray(tess.areas, dtype=np.float64), cell_closed=np.ones(n, bool),
+        periodic=True,
+    )

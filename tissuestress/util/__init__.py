@@ -1,0 +1,16 @@
+"""Utilities every layer may use: numba's cache, progress bars, optional dependencies.
+
+This layer owns the small helpers that are not science: telling whether a numba kernel will
+compile on first call (:mod:`.jit`), progress bars that read well on a terminal and in a log
+(:mod:`.progress`), and the one lazy loader of optional dependencies (:mod:`.optional`). It
+imports nothing from the rest of the package.
+"""
+
+from __future__ import annotations
+
+from tissuestress.util import jit, optional, progress
+from tissuestress.util.jit import will_compile
+from tissuestress.util.optional import optional_import
+from tissuestress.util.progress import progress_bar
+
+__all__ = ["jit", "optional", "progress", "will_compile", "optional_import", "progress_bar"]
