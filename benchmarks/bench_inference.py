@@ -79,10 +79,10 @@ def _speed_row(T, Ne, args):
     ea = E.edge_arrays(tab, warn=False)
     lg, og = E.DEFAULT_L_GRID, E.DEFAULT_OMEGA_GRID
     t_arr, _ = _best(lambda: E.edge_arrays(tab, warn=False), args.repeats)
-    t_c, C = _best(lambda: E._cumulative(ea, lg), args.repeats)
-    t_f, F = _best(lambda: E._orientation(ea, og, 18.0), args.repeats)
+    t_c, C = _best(lambda: E.cumulative(ea, lg), args.repeats)
+    t_f, F = _best(lambda: E.orientation(ea, og, 18.0), args.repeats)
     t_map, _ = _best(lambda: I.correlation_map(C, F), args.repeats)
-    t_bf, _ = _best(lambda: I._boot_frame_maps(C, F, args.n_boot, np.random.default_rng(0)),
+    t_bf, _ = _best(lambda: I.boot_frame_maps(C, F, args.n_boot, np.random.default_rng(0)),
                     args.repeats)
     t_be, _ = _best(lambda: I.bootstrap_c_star(ea, 0.6, args.n_boot, 0), args.repeats)
     t_all, res = _best(lambda: I.infer(tab, n_boot=args.n_boot), args.repeats, "all")

@@ -200,7 +200,7 @@ def _cf(table: pd.DataFrame):
     from tissuestress.junctions import edges as E
 
     ea = E.edge_arrays(table, warn=False)
-    return (E._cumulative(ea, E.DEFAULT_L_GRID), E._orientation(ea, E.DEFAULT_OMEGA_GRID, 18.0),
+    return (E.cumulative(ea, E.DEFAULT_L_GRID), E.orientation(ea, E.DEFAULT_OMEGA_GRID, 18.0),
             ea.frames)
 
 
@@ -500,7 +500,7 @@ def part_coverage(args):
         C_pool = np.concatenate([p[0] for p in parts])
         F_pool = np.concatenate([p[1] for p in parts])
         R = I.correlation_map(C_pool, F_pool)
-        k = I._argmax_finite(R)
+        k = I.argmax_finite(R)
         true_l, true_w, true_r = lg[k[0]], og[k[1]], R[k]
         for T in args.frames_list:
             hits = {f"{q}/{m}": 0 for q in ("l", "w", "r") for m in I.INTERVAL_METHODS}
@@ -509,11 +509,11 @@ def part_coverage(args):
                 idx = rng.choice(C_pool.shape[0], size=T, replace=False)
                 C, F = C_pool[idx], F_pool[idx]
                 Rm = I.correlation_map(C, F)
-                kk = I._argmax_finite(Rm)
+                kk = I.argmax_finite(Rm)
                 ls, ws, rmax = lg[kk[0]], og[kk[1]], Rm[kk]
                 est_r.append(rmax)
-                il, iw, rb = I._boot_frame_maps(C, F, args.n_boot, rng)
-                jl, jw, jr = I._jackknife_maps(C, F)
+                il, iw, rb = I.boot_frame_maps(C, F, args.n_boot, rng)
+                jl, jw, jr = I.jackknife_maps(C, F)
                 dev = (og[iw] - ws + 90.0) % 180.0 - 90.0
                 jdev = (og[jw] - ws + 90.0) % 180.0 - 90.0
                 tdev = (true_w - ws + 90.0) % 180.0 - 90.0
@@ -556,8 +556,8 @@ def part_speed(args):
         best_cf, best_t = np.inf, np.inf
         for _ in range(args.repeats):
             c0 = time.process_time()
-            C = E._cumulative(ea, E.DEFAULT_L_GRID)
-            F = E._orientation(ea, E.DEFAULT_OMEGA_GRID, 18.0)
+            C = E.cumulative(ea, E.DEFAULT_L_GRID)
+            F = E.orientation(ea, E.DEFAULT_OMEGA_GRID, 18.0)
             c1 = time.process_time()
             res = S.max_correlation_test(C, F, detrend=detrend, n_surrogates=999)
             c2 = time.process_time()

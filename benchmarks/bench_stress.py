@@ -39,6 +39,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from tissuestress.stress.stressmap import window_pairs
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 RESULTS = HERE / "results"
@@ -664,7 +666,6 @@ def map_sources(run, seed, plan):
 def fi_local(fi, centres, win):
     """Force inference's per-cell sigma_xy averaged in windows (square: cells whose centre is
     inside; Gaussian: weighted by the window), per frame; NaN with fewer than 3 cells."""
-    from tissuestress.stress.stressmap import _pairs
 
     rows = []
     for t, (r, cen) in enumerate(zip(fi, centres, strict=True)):
@@ -672,7 +673,7 @@ def fi_local(fi, centres, win):
         sxy = r.cell_stress[:, 0, 1]
         ok = np.isfinite(sxy) & (ids >= 0) & (ids < len(cen))
         pts = cen[ids[ok]]
-        e, k, w = _pairs(win, pts)
+        e, k, w = window_pairs(win, pts)
         sw = np.bincount(k, w, win.n)
         sv = np.bincount(k, w * sxy[ok][e], win.n)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -72,8 +72,8 @@ def main(argv=None) -> int:
         return 2
 
     import napari
-    from napari_tissuestress._sample_data import sample_folder, simulated_movie
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.samples import sample_folder, simulated_movie
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
     from qtpy.QtWidgets import QApplication
 
     viewer = napari.Viewer(title="tissuestress", show=True)

@@ -32,10 +32,9 @@ REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "benchmarks" / "results" / "protocol.json"
 
 
-def _wilson(k, n):
-    from tissuestress.sim.avalanches import _wilson
+def wilson_interval(k, n):
 
-    p, lo, hi = _wilson(np.array([k]), np.array([n]), 0.95)
+    p, lo, hi = wilson_interval(np.array([k]), np.array([n]), 0.95)
     return float(p[0]), float(lo[0]), float(hi[0])
 
 
@@ -61,7 +60,7 @@ def prerelax(seeds: int, seeds_400: int) -> list[dict]:
                         else:
                             capped += 1
                 bad = stalled + capped
-                p, lo, hi = _wilson(bad, ns)
+                p, lo, hi = wilson_interval(bad, ns)
                 rows.append({"n_cells": n, "p0": p0, "start": kind, "seeds": ns,
                              "not_converged": bad, "stalled_t1": stalled, "max_iter": capped,
                              "fraction": p, "fraction_lo": lo, "fraction_hi": hi,

@@ -51,7 +51,7 @@ def energy_kink(state, p0, pair, n=21):
     x0 = state.positions.copy()
 
     def length(x):
-        return sm._edge_length(sim.edges(sim.State(x, state.box, state.gamma)), pair)
+        return sm.edge_length(sim.edges(sim.State(x, state.box, state.gamma)), pair)
 
     l0 = length(x0)
     hh = 1e-3 * l0
@@ -109,7 +109,7 @@ def study_one(ap, onset_row, p0, h_check):
     pair = ap.params["t1_lost_pair"]
     aff_len = float("nan")
     if pair is not None:
-        aff_len = sm._edge_length(sim.edges(s0.sheared(float(onset_row["dgamma"]))), pair)
+        aff_len = sm.edge_length(sim.edges(s0.sheared(float(onset_row["dgamma"]))), pair)
     kink = (np.nan, np.nan, np.nan)
     if pair is not None:
         kink = energy_kink(last, p0, pair)

@@ -105,7 +105,7 @@ def test_chunked_counts_equal_one_pass(rng, monkeypatch):
     lg = np.linspace(0.01, 2.5, 23)
     grid = np.arange(0, 180, 11.0)
     C1, F1 = E.cumulative_length(tab, lg), E.orientation_fraction(tab, grid, 12.0)
-    monkeypatch.setattr(E, "_CHUNK", 7)
+    monkeypatch.setattr(E, "CHUNK", 7)
     np.testing.assert_array_equal(E.cumulative_length(tab, lg), C1)
     np.testing.assert_array_equal(E.orientation_fraction(tab, grid, 12.0), F1)
     np.testing.assert_allclose(C1, ref_cumulative(tab, lg))

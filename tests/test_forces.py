@@ -61,7 +61,7 @@ def test_sides_from_angles_match_the_simulator_orientation():
     topo = PeriodicTopology(6, 1)
     n0 = topo.net0
     cells2 = np.column_stack([n0.left, n0.right])
-    left, right = forces._sides_from_angles(n0.edges, cells2, n0.end_tangents, n0.n_vertices)
+    left, right = forces.sides_from_angles(n0.edges, cells2, n0.end_tangents, n0.n_vertices)
     np.testing.assert_array_equal(left, n0.left)
     np.testing.assert_array_equal(right, n0.right)
 
@@ -71,7 +71,7 @@ def test_abic_matches_a_dense_computation(noisy):
     dense numpy (S from the residual itself, not the identity used in the code)."""
     topo, r = noisy
     net = topo.network(r)
-    sysm = forces._assemble(net, 0.0)
+    sysm = forces.assemble(net, 0.0)
     A = sysm.A.toarray()
     N, M = A.shape
     K = sysm.n_t
@@ -273,8 +273,8 @@ def test_stress_std_matches_the_spread_over_noise_draws(noisy):
     topo, r = noisy
     net = topo.network(r)
     fr = forces.infer(net, mu=0.1, merge_length=0)
-    sysm = forces._assemble(net, 0.0)
-    post = forces._Posterior(sysm.A, sysm.n_t)
+    sysm = forces.assemble(net, 0.0)
+    post = forces.Posterior(sysm.A, sysm.n_t)
     _, x, S, _, lu = post.evaluate(-1.0)
     s2 = S / (post.N + post.K - post.M)
     rng = np.random.default_rng(0)

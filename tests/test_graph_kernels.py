@@ -8,6 +8,7 @@ from scipy import ndimage
 
 from tests._helpers import render_voronoi
 from tissuestress.junctions import graph_kernels as K
+from tissuestress.junctions.graph import components, count_cells
 
 # ----------------------------------------------------------------------------- references
 
@@ -334,22 +335,20 @@ def test_fill_lines_never_invents_labels_and_keeps_cells():
 
 
 def test_components_numbered_by_smallest_node():
-    from tissuestress.junctions.graph import _components
 
-    comp = _components(6, np.array([0, 4, 2]), np.array([3, 5, 3]))
+    comp = components(6, np.array([0, 4, 2]), np.array([3, 5, 3]))
     assert comp.tolist() == [0, 1, 0, 0, 2, 2]
-    assert _components(3, np.zeros(0, np.int64), np.zeros(0, np.int64)).tolist() == [0, 1, 2]
+    assert components(3, np.zeros(0, np.int64), np.zeros(0, np.int64)).tolist() == [0, 1, 2]
     # a long chain given in reverse order is still one component numbered 0
     rng = np.random.default_rng(0)
     order = rng.permutation(999)
-    comp = _components(1000, order, order + 1)
+    comp = components(1000, order, order + 1)
     assert (comp == 0).all()
 
 
 def test_count_cells():
-    from tissuestress.junctions.graph import _count_cells
 
     lab = np.array([[0, 7, 7], [3, 3, 100]], dtype=np.int64)
-    assert _count_cells(lab, 0, 100) == 3
+    assert count_cells(lab, 0, 100) == 3
     sparse = np.array([[0, 2**40], [5, 5]], dtype=np.int64)  # huge ids: the np.unique path
-    assert _count_cells(sparse, 0, 2**40) == 2
+    assert count_cells(sparse, 0, 2**40) == 2

@@ -129,7 +129,7 @@ def test_bootstrap_is_reproducible_with_seed():
 def test_frame_bootstrap_equals_explicit_resampling(rng):
     C = rng.random((15, 6))
     F = rng.random((15, 4)) + 0.8 * C[:, :4]
-    il, iw, r = I._boot_frame_maps(C, F, 12, np.random.default_rng(9))
+    il, iw, r = I.boot_frame_maps(C, F, 12, np.random.default_rng(9))
     picks = np.random.default_rng(9).integers(0, 15, size=(12, 15))
     for b in range(12):
         R = np.corrcoef(C[picks[b]].T, F[picks[b]].T)[:6, 6:]
@@ -467,7 +467,7 @@ def test_bca_matches_scipy_bootstrap_for_a_skewed_mean():
 def test_jackknife_maps_equal_leave_one_out(rng):
     C = rng.random((9, 5))
     F = rng.random((9, 4)) + 0.5 * C[:, :4]
-    il, iw, r = I._jackknife_maps(C, F)
+    il, iw, r = I.jackknife_maps(C, F)
     for t in range(9):
         keep = np.arange(9) != t
         R = np.corrcoef(C[keep].T, F[keep].T)[:5, 5:]
@@ -579,7 +579,7 @@ def test_default_intervals_are_percentile_for_the_location_and_basic_for_r_max()
     res = I.infer(tab, n_boot=80, seed=5, n_surrogates=0)
     assert res.params["interval_method"] == "auto"
     # the same resamples, by hand
-    il, iw, rb = I._boot_frame_maps(res.cumulative, res.orientation, 80,
+    il, iw, rb = I.boot_frame_maps(res.cumulative, res.orientation, 80,
                                     np.random.default_rng(5))
     lb = res.l_grid[il]
     assert res.l_star_interval == pytest.approx((np.quantile(lb, 0.025), np.quantile(lb, 0.975)))

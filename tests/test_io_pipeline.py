@@ -55,7 +55,7 @@ def test_units_from_the_file_reach_tables_and_summary(imagej_movie, tmp_path):
                                res_px.table["length"].to_numpy(), rtol=1e-12)
     assert res.inference.l_star == res_px.inference.l_star
     # the time axis of the plots
-    values, label = pipeline._time_axis(res)
+    values, label = pipeline.time_axis(res)
     assert label == "time (min)" and values.iloc[-1] == pytest.approx(22.0)
 
 
@@ -112,7 +112,7 @@ def test_cli_units_flags(imagej_movie, tmp_path, capsys):
 
 def test_napari_reader_scale_from_the_file(imagej_movie):
     pytest.importorskip("napari")
-    from napari_tissuestress._reader import read_segmentation
+    from napari_tissuestress.reader import read_segmentation
 
     [(data, kwargs, kind)] = read_segmentation(imagej_movie)
     assert kind == "labels" and data.shape == (12, *data.shape[1:])

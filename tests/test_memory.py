@@ -71,7 +71,7 @@ def test_on_disk_run_is_identical(movie, small_groups, tmp_path):
     assert b.warnings == a.warnings
     assert b.summary["edge_table"] == {"rows": len(a.table), "on_disk": True}
     # both read in chunks here (a long table in memory too): the same as infer on the table
-    assert pipeline._frame_groups(a.table) is not None
+    assert pipeline.frame_groups(a.table) is not None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         direct = inference.infer(a.table, **_opts().infer_kwargs())
@@ -318,13 +318,13 @@ def test_length_filter_in_chunks_is_the_same(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ea = edges.edge_arrays(tab)
-        ref = inference._frame_medians(ea)
+        ref = inference.frame_medians(ea)
         whole = [np.median(ea.length[ea.index == k]) for k in range(ea.n_frames)]
         np.testing.assert_array_equal(ref, whole)
         a = inference.infer(tab, n_boot=0, n_surrogates=0, min_edges=5)
         for chunk in (7, 30, 45):
-            monkeypatch.setattr(edges, "_CHUNK", chunk)
-            np.testing.assert_array_equal(inference._frame_medians(ea), ref)
+            monkeypatch.setattr(edges, "CHUNK", chunk)
+            np.testing.assert_array_equal(inference.frame_medians(ea), ref)
             b = inference.infer(tab, n_boot=0, n_surrogates=0, min_edges=5)
             assert b.warnings == a.warnings and any("longer than" in w for w in a.warnings)
             np.testing.assert_array_equal(b.c_star, a.c_star)
@@ -375,11 +375,11 @@ def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
     tab = graph.edge_table(movie)
     tab.loc[[5, 40, 700], "length"] = np.nan
     tab.loc[tab["frame"] == 6, "length"] = 0.0
-    assert pipeline._frame_groups(tab) is not None and len(pipeline._frame_groups(tab)) > 4
+    assert pipeline.frame_groups(tab) is not None and len(pipeline.frame_groups(tab)) > 4
     opts = pipeline.Options(map_window=2.0)
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
-        lc = pipeline._stress_map(tab, SimpleNamespace(l_star=0.7), opts)
+        lc = pipeline.stress_map_table(tab, SimpleNamespace(l_star=0.7), opts)
     with warnings.catch_warnings(record=True) as ref_w:
         warnings.simplefilter("always")
         ref = stressmap.local_c_star(tab, 0.7, window=2.0, kind=opts.map_kind,

@@ -20,7 +20,9 @@ napari = pytest.importorskip("napari")
 npe2 = pytest.importorskip("npe2")
 pytest.importorskip("pytestqt")
 
-from napari_tissuestress import _core, _reader, _sample_data  # noqa: E402
+from napari_tissuestress import core as _core  # noqa: E402
+from napari_tissuestress import reader as _reader
+from napari_tissuestress import samples as _sample_data
 
 from tests._helpers import voronoi_movie  # noqa: E402
 
@@ -42,7 +44,7 @@ def skeleton_of(labels):
 @pytest.fixture
 def errors(monkeypatch):
     """Record the messages the widgets send to napari's show_error / show_warning."""
-    from napari_tissuestress import _widgets
+    from napari_tissuestress import widgets as _widgets
 
     got = {"error": [], "warning": []}
     monkeypatch.setattr(_widgets, "show_error", lambda m: got["error"].append(str(m)))
@@ -114,8 +116,8 @@ def test_init_imports_no_qt():
     import sys
 
     code = (
-        "import sys, napari_tissuestress, napari_tissuestress._reader, "
-        "napari_tissuestress._sample_data, napari_tissuestress._core;"
+        "import sys, napari_tissuestress, napari_tissuestress.reader, "
+        "napari_tissuestress.samples, napari_tissuestress.core;"
         "bad = [m for m in sys.modules if m.split('.')[0] in ('PyQt6', 'PyQt5', 'PySide6', "
         "'qtpy', 'napari')]; print(bad); sys.exit(1 if bad else 0)"
     )
@@ -279,7 +281,7 @@ def test_sample_through_stress_widget(make_napari_viewer_proxy, qtbot, errors):
     if _sample_data.sample_folder() is None:
         pytest.skip("sample_data/movie.tif not produced yet")
     _graph()
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     npe2.PluginManager.instance()  # make sure the plugin is known (entry point)
     viewer = make_napari_viewer_proxy()
@@ -343,7 +345,7 @@ def _run(qtbot, widget):
 
 def test_junctions_current_frame_matches_extract(make_napari_viewer_proxy, qtbot, errors):
     graph = _graph()
-    from napari_tissuestress._widgets import JunctionsWidget
+    from napari_tissuestress.widgets import JunctionsWidget
 
     movie = voronoi_movie(n_frames=3)
     viewer = make_napari_viewer_proxy()
@@ -393,7 +395,7 @@ def test_junctions_current_frame_matches_extract(make_napari_viewer_proxy, qtbot
 
 def test_junctions_all_frames_and_2d(make_napari_viewer_proxy, qtbot, errors):
     graph = _graph()
-    from napari_tissuestress._widgets import JunctionsWidget
+    from napari_tissuestress.widgets import JunctionsWidget
 
     movie = voronoi_movie(n_frames=3)
     viewer = make_napari_viewer_proxy()
@@ -424,7 +426,7 @@ def test_junctions_all_frames_and_2d(make_napari_viewer_proxy, qtbot, errors):
 def test_junctions_degenerate_single_cell(make_napari_viewer_proxy, qtbot, errors):
     """One cell on background: no junctions. Empty layers and a warning, not a crash."""
     _graph()
-    from napari_tissuestress._widgets import JunctionsWidget
+    from napari_tissuestress.widgets import JunctionsWidget
 
     frame = np.zeros((40, 40), np.int32)
     frame[10:30, 10:30] = 7
@@ -438,22 +440,22 @@ def test_junctions_degenerate_single_cell(make_napari_viewer_proxy, qtbot, error
 
 
 def test_message_for_image_and_other_layers():
-    from napari_tissuestress._widgets import _labels_movie
+    from napari_tissuestress.widgets import labels_movie
 
     raw = (np.random.default_rng(0).random((3, 30, 30)) * 4000).astype(np.uint16)
-    msg = _labels_movie(napari.layers.Image(raw, name="raw"))
+    msg = labels_movie(napari.layers.Image(raw, name="raw"))
     assert isinstance(msg, str) and "'raw' is a Image layer" in msg
     assert "Convert to Labels" in msg
-    msg = _labels_movie(napari.layers.Points(np.zeros((2, 2)), name="pts"))
+    msg = labels_movie(napari.layers.Points(np.zeros((2, 2)), name="pts"))
     assert "'pts' is a Points layer" in msg and "Labels layer" in msg
-    assert "No layer" in _labels_movie(None)
-    movie, is_2d = _labels_movie(napari.layers.Labels(np.ones((4, 5), np.int32)))
+    assert "No layer" in labels_movie(None)
+    movie, is_2d = labels_movie(napari.layers.Labels(np.ones((4, 5), np.int32)))
     assert movie.shape == (1, 4, 5) and is_2d
 
 
 def test_widgets_reject_non_labels_layer(make_napari_viewer_proxy, errors):
     """The widget path: a Points layer chosen instead of labels; nothing runs, one message."""
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
 
     viewer = make_napari_viewer_proxy()
     viewer.add_points(np.array([[1.0, 2.0], [3.0, 4.0]]), name="spots")
@@ -470,7 +472,7 @@ def test_widgets_reject_non_labels_layer(make_napari_viewer_proxy, errors):
 @pytest.mark.skipif(os.environ.get("QT_QPA_PLATFORM") == "offscreen",
                     reason="Image layers need a GL context (run under xvfb-run)")
 def test_widgets_reject_image_layer(make_napari_viewer_proxy, errors):
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
 
     viewer = make_napari_viewer_proxy()
     viewer.add_image(np.random.default_rng(0).random((3, 30, 30)), name="raw")
@@ -484,7 +486,7 @@ def test_widgets_reject_image_layer(make_napari_viewer_proxy, errors):
 
 
 def test_stress_rejects_too_few_frames(make_napari_viewer_proxy, errors):
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     viewer = make_napari_viewer_proxy()
     viewer.add_labels(voronoi_movie(n_frames=2), name="short")
@@ -498,7 +500,7 @@ def test_stress_widget_end_to_end(make_napari_viewer_proxy, qtbot, errors, tmp_p
     graph = _graph()
     inference = pytest.importorskip("tissuestress.stress.inference")
     edges = pytest.importorskip("tissuestress.junctions.edges")
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     movie = voronoi_movie(n_frames=5, shear=0.1)
     viewer = make_napari_viewer_proxy()
@@ -566,7 +568,7 @@ def test_stress_movie_with_blank_frame(make_napari_viewer_proxy, qtbot, errors):
     """Hard case: one frame of the movie is empty (all background). It is left out with a
     warning; the others are inferred and the C(l) panel says the blank frame is unused."""
     _graph()
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     movie = voronoi_movie(n_frames=5)
     movie[2] = 0
@@ -601,7 +603,7 @@ def test_work_runs_off_the_main_thread(make_napari_viewer_proxy, qtbot, monkeypa
 
     graph = _graph()
     inference = pytest.importorskip("tissuestress.stress.inference")
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
 
     seen = []
     real_extract, real_infer = graph.extract, inference.infer
@@ -641,7 +643,7 @@ def test_work_runs_off_the_main_thread(make_napari_viewer_proxy, qtbot, monkeypa
 def test_real_forsys_skeletons_in_viewer(real_data, make_napari_viewer_proxy, qtbot, errors):
     """Five in-vivo skeleton frames (white lines, RGB) opened together and graphed."""
     graph = _graph()
-    from napari_tissuestress._widgets import JunctionsWidget
+    from napari_tissuestress.widgets import JunctionsWidget
 
     files = [str(real_data / "forsys_in_vivo" / f"t_{t}.tif") for t in range(5)]
     [(data, kwargs, kind)] = _reader.get_reader(files)(files)
@@ -669,7 +671,7 @@ def test_real_forsys_skeletons_in_viewer(real_data, make_napari_viewer_proxy, qt
 def test_real_epitools_movie_stress(real_data, make_napari_viewer_proxy, qtbot, errors):
     """The 8-frame wing-disc label movie through the Stress widget: one C* per frame."""
     _graph()
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     path = str(real_data / "epitools_wingdisc" / "benchmark_CLabels_8frames.tif")
     [(data, kwargs, _)] = _reader.read_segmentation(path)
@@ -691,7 +693,7 @@ def test_real_epitools_movie_stress(real_data, make_napari_viewer_proxy, qtbot, 
 
 def test_widgets_open_from_plugin_menu(make_napari_viewer_proxy, plugin_registered):
     """napari builds both docks itself (viewer injected), as from Plugins → tissuestress."""
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
 
     viewer = make_napari_viewer_proxy()
     viewer.add_labels(voronoi_movie(n_frames=3), name="m")
@@ -721,7 +723,7 @@ def test_stress_with_known_truth(make_napari_viewer_proxy, qtbot, errors):
     """Known answer: a ground truth that is an affine function of C*(t) gives R(σ, C*) = 1;
     the strain column of the truth table is not taken for a stress."""
     _graph()
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     movie = voronoi_movie(n_frames=5, shear=0.1)
     viewer = make_napari_viewer_proxy()
@@ -750,7 +752,7 @@ def test_stress_pixel_size_from_layer_scale(make_napari_viewer_proxy, qtbot, err
     """A layer with 0.25 µm pixels: the table is in µm, the drawn edges still land on the
     pixel corners of the graph (data coordinates), scaled like the labels."""
     graph = _graph()
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress.widgets import StressWidget
 
     movie = voronoi_movie(n_frames=3)
     viewer = make_napari_viewer_proxy()
@@ -773,7 +775,7 @@ def test_unexpected_failure_is_one_clear_message(make_napari_viewer_proxy, qtbot
     """A failure deep in the library (here a RuntimeError) reaches the user as one message,
     not as a traceback from the worker thread; no layer is added."""
     graph = _graph()
-    from napari_tissuestress._widgets import JunctionsWidget, StressWidget
+    from napari_tissuestress.widgets import JunctionsWidget, StressWidget
 
     def broken(*a, **k):
         raise RuntimeError("kernel exploded")
@@ -792,7 +794,7 @@ def test_second_run_while_busy_is_refused(make_napari_viewer_proxy, qtbot, error
     """Pressing the button again before the job finished: a warning, the first job's
     results are drawn for the first layer, the busy press changes nothing."""
     _graph()
-    from napari_tissuestress._widgets import JunctionsWidget
+    from napari_tissuestress.widgets import JunctionsWidget
 
     viewer = make_napari_viewer_proxy()
     viewer.add_labels(voronoi_movie(n_frames=2), name="a")

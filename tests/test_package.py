@@ -112,7 +112,7 @@ def test_sample_data_is_package_data_and_found_outside_a_checkout(tmp_path):
     check in docs/napari.md)."""
     import shutil
 
-    from napari_tissuestress import _sample_data
+    from napari_tissuestress import samples as _sample_data
 
     st = _pyproject()
     src = REPO / st["package-dir"]["napari_tissuestress.sample_data"]
@@ -127,7 +127,7 @@ def test_sample_data_is_package_data_and_found_outside_a_checkout(tmp_path):
     (pkg / "sample_data").mkdir()
     for f in shipped:
         shutil.copy(src / f, pkg / "sample_data" / f)
-    code = ("from napari_tissuestress import _sample_data as s\n"
+    code = ("from napari_tissuestress import samples as _sample_data as s\n"
             "print(s.sample_folder())\n"
             "[(data, kw, kind)] = s.simulated_movie()\n"
             "print(data.shape, kind, len(kw['metadata']['ground_truth']))\n")

@@ -74,7 +74,7 @@ def _mp_trap_survival(z, chi, kappa):
 @pytest.mark.parametrize("kappa", [1, 2, 3])
 @pytest.mark.parametrize("chi", [0.2, 0.9, 1.0, 1.7, 4.0])
 def test_trap_survival_matches_mpmath_across_switch(kappa, chi):
-    z_a = sgr._z_switch(chi, kappa)
+    z_a = sgr.z_switch(chi, kappa)
     zs = np.array([1e-9, 0.3, 3.0, 30.0, 0.999 * z_a, 1.001 * z_a, 2 * z_a, 1e4, 1e12])
     got = sgr.log_trap_survival(np.log(zs), chi, kappa)
     want = np.array([_mp_trap_survival(z, chi, kappa) for z in zs])
@@ -312,7 +312,7 @@ def test_quadrature_converged(monkeypatch):
     gd = np.array([1e-2, 1e-8, 1e-14])
     args = (0.7, 0.2, K_PAPER, 2)
     base = sgr.steady_state(gd, *args)
-    monkeypatch.setattr(sgr, "_PANEL_WIDTH", 0.125)
+    monkeypatch.setattr(sgr, "PANEL_WIDTH", 0.125)
     fine = sgr.steady_state(gd, *args)
     np.testing.assert_allclose(fine.sigma, base.sigma, rtol=1e-11)
     np.testing.assert_allclose(fine.solid_fraction, base.solid_fraction, rtol=1e-11)

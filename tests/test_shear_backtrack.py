@@ -70,5 +70,5 @@ def test_sweep_options_keep_the_ids_of_existing_runs_and_run(tmp_path):
     rec_old = dict(rec["run"])
     rec_old.pop("pre_p0")
     rec_old.pop("dgamma_min")
-    assert sweep._identity(rec_old) == sweep._identity({**rec_old, "pre_p0": None,
+    assert sweep.identity(rec_old) == sweep.identity({**rec_old, "pre_p0": None,
                                                         "dgamma_min": None})

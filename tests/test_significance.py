@@ -121,7 +121,7 @@ def test_null_maxima_match_a_direct_loop():
     for method in ("aaft", "phase", "shift", "block"):
         Zc, _ = S.standardise(C)
         Zf, _ = S.standardise(F)
-        fast = S._null_maxima(Zc, Zf, 70, method, np.random.default_rng(9), None)
+        fast = S.null_maxima(Zc, Zf, 70, method, np.random.default_rng(9), None)
         sur = S.surrogate_series(Zf, 70, method, np.random.default_rng(9))
         slow = np.array([_brute_max(Zc, s) for s in sur])
         np.testing.assert_allclose(fast, slow, atol=1e-12)
@@ -133,8 +133,8 @@ def test_null_maxima_with_a_trend_basis_restandardise():
     F = S.detrend_series(rng.random((14, 3)), "smooth")
     Zc, _ = S.standardise(C)
     Zf, _ = S.standardise(F)
-    Q = S._trend_basis(14, "smooth")
-    fast = S._null_maxima(Zc, Zf, 30, "phase", np.random.default_rng(1), None, Q)
+    Q = S.trend_basis(14, "smooth")
+    fast = S.null_maxima(Zc, Zf, 30, "phase", np.random.default_rng(1), None, Q)
     sur = S.surrogate_series(Zf, 30, "phase", np.random.default_rng(1))
     slow = [_brute_max(Zc, s - Q @ (Q.T @ s)) for s in sur]
     np.testing.assert_allclose(fast, slow, atol=1e-12)

@@ -42,12 +42,12 @@ def neighbour_pairs(st):
 
 
 def test_hessian_symmetric_with_zero_translation_modes(solid64):
-    m = M._model(solid64, 3.7, 0.0, "core")
-    raw = M._hessian(m, M.DEFAULT_STEP, sparse=False, symmetrize=False)
+    m = M.model_of(solid64, 3.7, 0.0, "core")
+    raw = M.hessian_matrix(m, M.DEFAULT_STEP, sparse=False, symmetrize=False)
     scale = np.abs(raw).max()
     assert np.abs(raw - raw.T).max() < 1e-7 * scale  # symmetry of the raw finite difference
     h = M.hessian(solid64, 3.7)
-    t = M._translations(64)
+    t = M.translations(64)
     assert np.abs(h @ t).max() < 1e-7 * scale
     # a minimised solid is a minimum: no negative mode besides round-off
     lam = np.linalg.eigvalsh(h)
@@ -176,7 +176,7 @@ def test_normal_modes(solid64):
     assert lam.shape == (6,) and vec.shape == (128, 6)
     assert np.all(np.diff(lam) >= 0)
     np.testing.assert_allclose(vec.T @ vec, np.eye(6), atol=1e-10)
-    np.testing.assert_allclose(M._translations(64).T @ vec, 0.0, atol=1e-10)
+    np.testing.assert_allclose(M.translations(64).T @ vec, 0.0, atol=1e-10)
     np.testing.assert_allclose(h @ vec, vec * lam, atol=1e-8)
     # the full spectrum has two (near-)zero translations below these
     full = np.linalg.eigvalsh(h)

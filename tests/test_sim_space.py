@@ -140,7 +140,7 @@ def test_fire_options_object_and_keywords_give_the_same_minimisation():
 
 def test_cli_fire_flags_match_fire_options():
     """One flag per FireOptions field, each help naming the field's default."""
-    from tissuestress.cli import _fire
+    from tissuestress.cli import fire_flags as _fire
 
     assert tuple(_fire.FLAGS) == sim.FireOptions.fields()
     defaults = sim.FireOptions().to_dict()

@@ -7,7 +7,7 @@ import pytest
 
 from tests._helpers import max_force
 from tissuestress import sim
-from tissuestress.sim.fire import STALL_WINDOW, _is_stalled
+from tissuestress.sim.fire import STALL_WINDOW, is_stalled
 
 
 @pytest.mark.parametrize("n, seed, p0", [(25, 0, 3.75), (64, 3, 3.70), (64, 3, 4.00)])
@@ -55,15 +55,15 @@ def test_stall_detector_on_synthetic_histories():
     w = STALL_WINDOW
     # re-triangulation every iteration, no progress -> stalled
     flat = [(i, 10.0) for i in range(1, 2 * w)]
-    assert _is_stalled(flat)
+    assert is_stalled(flat)
     # same frequency but the best residual keeps falling -> not stalled
     falling = [(i, 10.0 * 0.999**i) for i in range(1, 2 * w)]
-    assert not _is_stalled(falling)
+    assert not is_stalled(falling)
     # no progress but re-triangulation rare (slow honest convergence) -> not stalled
     rare = [(i, 10.0) for i in range(1, 2 * w, 10)]
-    assert not _is_stalled(rare)
+    assert not is_stalled(rare)
     # too early to judge
-    assert not _is_stalled([(i, 10.0) for i in range(1, w - 1)])
+    assert not is_stalled([(i, 10.0) for i in range(1, w - 1)])
 
 
 @pytest.mark.parametrize("n, seed, p0", [(25, 9, 3.70), (25, 7, 4.00), (25, 7, 3.85)])

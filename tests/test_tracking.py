@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from tests._tracking_movies import D, lattice, render, scramble, t1_movie
 from tissuestress.junctions import tracking
-from tissuestress.junctions.tracking import _max_weight_links
+from tissuestress.junctions.tracking import max_weight_links
 
 
 def true_ids(tr, truth):
@@ -71,7 +71,7 @@ def test_max_weight_links_equals_brute_force():
         a = np.array([p[0] for p in pairs]) + 7
         b = np.array([p[1] for p in pairs]) + 3
         w = rng.uniform(0.01, 1.0, len(pairs))
-        ch = _max_weight_links(a, b, w)
+        ch = max_weight_links(a, b, w)
         assert len(set(a[ch])) == ch.size and len(set(b[ch])) == ch.size
         best = 0.0
         for r in range(len(pairs) + 1):

@@ -54,7 +54,7 @@ def test_pipeline_gap_in_file_numbers(tmp_path):
 
 
 def test_napari_t1_points_layer_coordinates():
-    from napari_tissuestress import _core
+    from napari_tissuestress import core as _core
 
     t1 = pd.DataFrame({"frame": [3, 5], "x": [10.0, 4.0], "y": [-6.0, -2.0]})
     data, kw, kind = _core.t1_points_layer(t1, "T1", pixel_size=2.0)
@@ -66,8 +66,8 @@ def test_napari_t1_points_layer_coordinates():
 def test_t1_sites_in_the_stress_widget(make_napari_viewer_proxy, qtbot, monkeypatch):
     pytest.importorskip("napari")
     pytest.importorskip("pytestqt")
-    from napari_tissuestress import _widgets
-    from napari_tissuestress._widgets import StressWidget
+    from napari_tissuestress import widgets as _widgets
+    from napari_tissuestress.widgets import StressWidget
 
     monkeypatch.setattr(_widgets, "show_error", lambda m: None)
     monkeypatch.setattr(_widgets, "show_warning", lambda m: None)

@@ -21,13 +21,13 @@ def _prop(fwhm, sep):
     ([4.0, 5.0, None, None], [3.0, 6.0, 12.0, 18.0], ("0.10", "0.30"), "faster"),
 ])
 def test_two_bin_growth_rates_and_verdict(fwhm, sep, rates, word):
-    text = "\n".join(V._propagation_section(_prop(fwhm, sep)))
+    text = "\n".join(V.propagation_section(_prop(fwhm, sep)))
     assert "only in 2 of 4 lag bins" in text
     assert f"FWHM grows by {rates[0]}" in text and f"peak separation by {rates[1]}" in text
     assert word in text and "half-width 10" in text
 
 
 def test_one_bin_says_there_is_no_slope():
-    text = "\n".join(V._propagation_section(_prop([4.0, None, None, None],
+    text = "\n".join(V.propagation_section(_prop([4.0, None, None, None],
                                                    [3.0, 5.5, 12.0, 18.0])))
     assert "only in 1 of 4 lag bins" in text and "grows by" not in text

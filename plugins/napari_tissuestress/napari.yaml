@@ -5,16 +5,16 @@ categories: ["Measurement", "Visualization"]
 contributions:
   commands:
     - id: tissuestress.get_reader
-      python_name: napari_tissuestress._reader:get_reader
+      python_name: napari_tissuestress.reader:get_reader
       title: Open a segmentation (labels, skeletons, folders of frames) as Labels
     - id: tissuestress.sample_movie
-      python_name: napari_tissuestress._sample_data:simulated_movie
+      python_name: napari_tissuestress.samples:simulated_movie
       title: Load the simulated sheared-tissue movie with its ground-truth stress
     - id: tissuestress.junctions_widget
-      python_name: napari_tissuestress._widgets:JunctionsWidget
+      python_name: napari_tissuestress.widgets:JunctionsWidget
       title: Junction graph of a Labels layer
     - id: tissuestress.stress_widget
-      python_name: napari_tissuestress._widgets:StressWidget
+      python_name: napari_tissuestress.widgets:StressWidget
       title: Stress inference (C*, R map) over a Labels movie
   readers:
     - command: tissuestress.get_reader

@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 from tissuestress import io
-from tissuestress.cli._inputs import add_input_arguments, find_movies
 from tissuestress.cli.infer import _words, options_from_args
+from tissuestress.cli.inputs import add_input_arguments, find_movies
 from tissuestress.workflow import batch, jobs, pipeline
 
 HELP = "label movies -> junction graph edge tables (Parquet/CSV)"

@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from tissuestress.cli._inputs import add_input_arguments, find_movies, output_folder
+from tissuestress.cli.inputs import add_input_arguments, find_movies, output_folder
 from tissuestress.cli.words import cli_words, flag_error
 from tissuestress.io import parse_quantity
 from tissuestress.workflow import batch

@@ -23,7 +23,7 @@ import numpy as np
 import tifffile
 
 from tissuestress import sim
-from tissuestress.cli._fire import add_fire_arguments, fire_options
+from tissuestress.cli.fire_flags import add_fire_arguments, fire_options
 from tissuestress.io import atomic_dir, atomic_path, write_table
 from tissuestress.sim.rendering import pixel_size
 from tissuestress.sim.shear import plan_steps

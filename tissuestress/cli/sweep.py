@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 
-from tissuestress.cli._fire import add_fire_arguments, fire_options
+from tissuestress.cli.fire_flags import add_fire_arguments, fire_options
 from tissuestress.sim.sweep import parse_seeds, run_sweep
 
 HELP = "ensemble of shear runs over p0 x seeds (dask or serial), resumable"

@@ -325,7 +325,7 @@ def report(summary: dict, command: str) -> str:
     ]) + [""]
     L += _avalanche_section(n, t, summary)
     L += _structure_section(n, t)
-    L += _propagation_section(summary.get("propagation"))
+    L += propagation_section(summary.get("propagation"))
     L += _replay_section(summary.get("replay"))
     L += _protocol_section(summary.get("protocol"))
     L += _finite_size_section(fs)
@@ -462,7 +462,7 @@ def _structure_section(n, t) -> list[str]:
     return out
 
 
-def _propagation_section(prop) -> list[str]:
+def propagation_section(prop) -> list[str]:
     if not prop:
         return ["## Propagation of plastic events", "",
                 "Not computed: no run recorded with `record_intra_t1` in this sweep.", ""]

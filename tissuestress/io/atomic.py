@@ -106,7 +106,7 @@ def write_json(obj, dest: str | os.PathLike) -> Path:
 _PARTIAL_RE = re.compile(r"^\.(?P<name>.+)\.(?:partial|old)-(?P<host>[^-]+)-(?P<pid>\d+)-\w+$")
 
 
-def _host() -> str:
+def host_name() -> str:
 
     return re.sub(r"[^A-Za-z0-9_.]", "_", socket.gethostname()) or "host"
 
@@ -150,7 +150,7 @@ def atomic_dir(dest: str | os.PathLike) -> Iterator[Path]:
     if dest.exists() and not dest.is_dir():
         raise NotADirectoryError(f"{dest}: exists and is not a folder")
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tag = f"{_host()}-{os.getpid()}-{secrets.token_hex(4)}"
+    tag = f"{host_name()}-{os.getpid()}-{secrets.token_hex(4)}"
     tmp = dest.parent / f".{dest.name}.partial-{tag}"
     tmp.mkdir()
     try:
@@ -221,7 +221,7 @@ def clean_partial(folder: str | os.PathLike) -> list[Path]:
     removed: list[Path] = []
     if not folder.is_dir():
         return removed
-    host = _host()
+    host = host_name()
     for p in folder.iterdir():
         m = _PARTIAL_RE.match(p.name)
         if (m and m["host"] == host and int(m["pid"]) != os.getpid()

@@ -33,7 +33,7 @@ import pyarrow as pa
 import pyarrow.parquet
 import pyarrow.parquet as pq
 
-from tissuestress.io.atomic import _host, atomic_path
+from tissuestress.io.atomic import atomic_path, host_name
 
 __all__ = ["EdgeWriter", "EdgeFile", "ROW_GROUP_ROWS", "table_nbytes"]
 
@@ -63,7 +63,7 @@ class EdgeWriter:
         base = Path(spill_dir) if spill_dir is not None else Path(tempfile.gettempdir())
         base.mkdir(parents=True, exist_ok=True)
         self.dir = Path(tempfile.mkdtemp(
-            prefix=f".tissuestress-edges.partial-{_host()}-{os.getpid()}-", dir=base))
+            prefix=f".tissuestress-edges.partial-{host_name()}-{os.getpid()}-", dir=base))
         self.path = self.dir / "edges.parquet"
         self._cleanup = weakref.finalize(self, shutil.rmtree, str(self.dir), True)
         self._writer = None

@@ -165,10 +165,10 @@ def edge_arrays(table: pd.DataFrame, *, interior_only: bool = True, warn: bool =
     length = length[row]
     angle = np.mod(angle[row], 180.0)
     angle[angle >= 180.0] = 0.0  # np.mod(-1e-17, 180) rounds to 180.0
-    return _finish(frames, index, length, angle, row, msgs, warn)
+    return finish_arrays(frames, index, length, angle, row, msgs, warn)
 
 
-def _finish(frames, index, length, angle, row, msgs, warn) -> EdgeArrays:
+def finish_arrays(frames, index, length, angle, row, msgs, warn) -> EdgeArrays:
     """Per-frame counts and mean lengths of the kept rows, and the EdgeArrays."""
     T = frames.size
     n_edges = np.bincount(index, minlength=T).astype(np.int64)
@@ -290,12 +290,12 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
         raise ValueError(f"edge table has {n_neg} negative length(s)")
     frames = np.unique(np.concatenate(seen)) if seen else np.zeros(0, np.int64)
     if fv is not None:
-        for s in range(0, n_used, _CHUNK):
-            e = min(s + _CHUNK, n_used)
+        for s in range(0, n_used, CHUNK):
+            e = min(s + CHUNK, n_used)
             index[s:e] = np.searchsorted(frames, fv[s:e])
         del fv
     index, length, angle, row = index[:n_used], length[:n_used], angle[:n_used], row[:n_used]
-    return _finish(frames, index, length, angle, row, msgs, warn)
+    return finish_arrays(frames, index, length, angle, row, msgs, warn)
 
 
 def _as_arrays(table, interior_only: bool) -> EdgeArrays:
@@ -304,7 +304,7 @@ def _as_arrays(table, interior_only: bool) -> EdgeArrays:
     return edge_arrays(table, interior_only=interior_only)
 
 
-def _grid(values, name: str) -> np.ndarray:
+def as_grid(values, name: str) -> np.ndarray:
     g = np.asarray(values, dtype=np.float64).ravel()
     if g.size == 0:
         raise ValueError(f"{name} is empty")
@@ -315,7 +315,7 @@ def _grid(values, name: str) -> np.ndarray:
 
 #: Edges handled at once by the vectorised counts (bounds their temporary arrays to a few
 #: hundred MB however long the movie is).
-_CHUNK = 1 << 22
+CHUNK = 1 << 22
 
 
 def _counts_leq(index: np.ndarray, values: np.ndarray, n_frames: int, queries: np.ndarray,
@@ -338,15 +338,15 @@ def _counts_leq(index: np.ndarray, values: np.ndarray, n_frames: int, queries: n
 
     Notes
     -----
-    Works on chunks of :data:`_CHUNK` edges, in any order of ``index``, so that its
+    Works on chunks of :data:`CHUNK` edges, in any order of ``index``, so that its
     temporary arrays do not grow with the movie.
     """
     order = np.argsort(queries, kind="stable")
     q = queries[order]
     nq = q.size
     hist = np.zeros(n_frames * (nq + 1), dtype=np.int64)
-    for s in range(0, index.size, _CHUNK):
-        idx, v = index[s:s + _CHUNK], values[s:s + _CHUNK]
+    for s in range(0, index.size, CHUNK):
+        idx, v = index[s:s + CHUNK], values[s:s + CHUNK]
         if scale is not None:
             with np.errstate(invalid="ignore", divide="ignore"):
                 v = v / scale[idx]
@@ -406,12 +406,12 @@ def cumulative_length(table: pd.DataFrame, l_grid=None, *, interior_only: bool =
     frames : ndarray, shape (T,), only if ``return_frames``
     """
     ea = _as_arrays(table, interior_only)
-    grid = _grid(DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
-    C = _cumulative(ea, grid)
+    grid = as_grid(DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    C = cumulative(ea, grid)
     return (C, ea.frames) if return_frames else C
 
 
-def _cumulative(ea: EdgeArrays, grid: np.ndarray) -> np.ndarray:
+def cumulative(ea: EdgeArrays, grid: np.ndarray) -> np.ndarray:
     if ea.n_frames == 0:
         return np.zeros((0, grid.size))
     counts = _counts_leq(ea.index, ea.length, ea.n_frames, grid, scale=ea.mean_length)
@@ -448,16 +448,16 @@ def orientation_fraction(table: pd.DataFrame, omega_grid=None, delta_omega: floa
     frames : ndarray, shape (T,), only if ``return_frames``
     """
     ea = _as_arrays(table, interior_only)
-    grid = np.mod(_grid(DEFAULT_OMEGA_GRID if omega_grid is None else omega_grid, "omega_grid"),
+    grid = np.mod(as_grid(DEFAULT_OMEGA_GRID if omega_grid is None else omega_grid, "omega_grid"),
                   180.0)
     d = float(delta_omega)
     if not np.isfinite(d) or d < 0:
         raise ValueError(f"delta_omega must be a finite angle >= 0 degrees, got {delta_omega!r}")
-    F = _orientation(ea, grid, d)
+    F = orientation(ea, grid, d)
     return (F, ea.frames) if return_frames else F
 
 
-def _orientation(ea: EdgeArrays, grid: np.ndarray, d: float) -> np.ndarray:
+def orientation(ea: EdgeArrays, grid: np.ndarray, d: float) -> np.ndarray:
     T = ea.n_frames
     if T == 0:
         return np.zeros((0, grid.size))
@@ -513,8 +513,8 @@ def polar_histogram(table: pd.DataFrame, frame: int, l_bins=None, omega_bins=Non
         l_bins = np.linspace(0.0, 3.0, int(l_bins) + 1)
     if np.isscalar(omega_bins):
         omega_bins = np.linspace(0.0, 180.0, int(omega_bins) + 1)
-    l_bins = _grid(l_bins, "l_bins")
-    omega_bins = _grid(omega_bins, "omega_bins")
+    l_bins = as_grid(l_bins, "l_bins")
+    omega_bins = as_grid(omega_bins, "omega_bins")
     if np.any(np.diff(l_bins) <= 0) or np.any(np.diff(omega_bins) <= 0):
         raise ValueError("l_bins and omega_bins must be strictly increasing bin edges")
     pos = np.searchsorted(ea.frames, int(frame))

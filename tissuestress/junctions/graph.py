@@ -234,7 +234,7 @@ def _as_label_frame(frame) -> tuple[np.ndarray, int, int]:
     return np.ascontiguousarray(arr, dtype=dtype), int(lo), int(hi)
 
 
-def _count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
+def count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
     """Distinct positive labels of a non-negative label frame (ids up to ``hi``)."""
     if hi <= 0:
         return 0
@@ -244,7 +244,7 @@ def _count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
     return int((u > 0).sum())
 
 
-def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Connected components of ``n`` nodes joined by the pairs ``(a[k], b[k])``.
 
     Returns the component id of each node, ``0 .. n_components - 1``, numbered in order of
@@ -322,7 +322,7 @@ def extract(
         raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
     if not max_shift > 0:
         raise ValueError(f"max_shift must be > 0, got {max_shift}")
-    n_cells = _count_cells(lab, lo, hi)
+    n_cells = count_cells(lab, lo, hi)
     if n_cells == 0:
         return _empty_graph(0, "no cells: every pixel is 0")
     if n_cells < min_cells:
@@ -359,7 +359,7 @@ def extract(
     d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
     short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
     nv_raw = raw.shape[0]
-    comp = _components(nv_raw, ev[short, 0], ev[short, 1])
+    comp = components(nv_raw, ev[short, 0], ev[short, 1])
     nc = int(comp.max()) + 1
     size = np.bincount(comp, minlength=nc)
     if nc == nv_raw:
@@ -603,7 +603,7 @@ def to_table(graph: JunctionGraph, frame: int = 0, pixel_size: float = 1.0):
     }, columns=list(TABLE_COLUMNS))
 
 
-def _frame_sequence(frames):
+def frame_sequence(frames):
     if isinstance(frames, Sequence):  # lists, tuples, lazy movies (io.Movie): frame by frame
         return frames
     arr = np.asarray(frames)
@@ -639,7 +639,7 @@ def iter_graphs(frames, *, refine: bool = True, progress: bool = False, which=No
         Frame index.
     graph : JunctionGraph
     """
-    seq = _frame_sequence(frames)
+    seq = frame_sequence(frames)
     order = list(range(len(seq))) if which is None else [int(t) for t in which]
     bad = [t for t in order if not 0 <= t < len(seq)]
     if bad:

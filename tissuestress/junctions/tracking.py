@@ -361,7 +361,7 @@ def _overlap_links(a, b, iou, min_iou):
     """Overlap links chosen by max-weight assignment on IoU >= min_iou: (a, b, iou)."""
     cand = iou >= min_iou
     a, b, iou = a[cand], b[cand], iou[cand]
-    chosen = _max_weight_links(a, b, iou)
+    chosen = max_weight_links(a, b, iou)
     return a[chosen], b[chosen], iou[chosen]
 
 
@@ -401,7 +401,7 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
     return a, b, ov, iou
 
 
-def _max_weight_links(a, b, w):
+def max_weight_links(a, b, w):
     """Max-weight bipartite matching of candidate links (a_k, b_k, weight_k in (0, 1]).
 
     The augmented assignment problem (every row and column may stay unmatched) is solved in
@@ -725,7 +725,7 @@ def _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax):
     if not ca:
         return
     ca, cb, w = np.asarray(ca), np.asarray(cb), np.asarray(w)
-    chosen = _max_weight_links(ca, cb, w)
+    chosen = max_weight_links(ca, cb, w)
     tid[cb[chosen]] = prev.tid[ca[chosen]]
     link[cb[chosen]] = _DISTANCE
 

@@ -28,12 +28,20 @@ from __future__ import annotations
 
 from tissuestress.sim import (
     avalanches,
+    fire,
+    geometry,
     imaging,
+    lattice,
     mechanics,
+    modulus,
     propagation,
+    rendering,
     replay,
     rigidity,
+    runs,
     soft_modes,
+    space,
+    state,
     sweep,
     truth,
 )
@@ -113,4 +121,12 @@ __all__ = [
     "soft_modes",
     "sweep",
     "truth",
+    "fire",
+    "geometry",
+    "lattice",
+    "modulus",
+    "rendering",
+    "runs",
+    "space",
+    "state",
 ]

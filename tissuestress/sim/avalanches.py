@@ -341,7 +341,7 @@ def _bin_edges(value, name: str) -> np.ndarray:
     return e
 
 
-def _wilson(k: np.ndarray, n: np.ndarray, confidence: float):
+def wilson_interval(k: np.ndarray, n: np.ndarray, confidence: float):
     z = stats.norm.ppf(0.5 + confidence / 2)
     with np.errstate(invalid="ignore", divide="ignore"):
         p = k / n
@@ -392,7 +392,7 @@ def p_large_given_cstar(
     inside = (c >= edges[0]) & (c <= edges[-1])
     n = np.bincount(k[inside], minlength=edges.size - 1).astype(float)
     big = np.bincount(k[inside], weights=(s[inside] >= s_min), minlength=edges.size - 1)
-    p, p_lo, p_hi = _wilson(big, n, confidence)
+    p, p_lo, p_hi = wilson_interval(big, n, confidence)
     return pd.DataFrame(
         {
             "c_lo": edges[:-1],

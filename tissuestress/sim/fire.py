@@ -314,7 +314,7 @@ def _fire_kernel(
         res = _residual(frc, use_max)
 
 
-def _is_stalled(hist, window=STALL_WINDOW):
+def is_stalled(hist, window=STALL_WINDOW):
     """True if the last ``window`` iterations re-triangulated often without progress.
 
     ``hist`` lists (iteration, best residual so far) at each re-triangulation.
@@ -416,7 +416,7 @@ def minimize(
         if status != _RETRIANGULATE:
             break
         hist.append((it, fs[4]))
-        if stall_window and _is_stalled(hist, int(stall_window)):
+        if stall_window and is_stalled(hist, int(stall_window)):
             stalled = True
             status = _MAX_ITER
         if not np.all(np.isfinite(pos)):

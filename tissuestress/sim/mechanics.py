@@ -56,12 +56,12 @@ from tissuestress import io
 from tissuestress.io import atomic_path
 from tissuestress.junctions import edges
 from tissuestress.sim.avalanches import (
-    _wilson,
     find_avalanches,
     p_large_given_cstar,
     scaled_drops,
     t1_in_avalanches,
     trigger_edges,
+    wilson_interval,
 )
 from tissuestress.sim.energy import tension_stress
 from tissuestress.sim.fire import FireOptions
@@ -981,7 +981,7 @@ def theta_statistics(steps: pd.DataFrame, events: pd.DataFrame, structure: dict,
         sel = k == b
         y = size[sel] >= s_min
         n, ny = int(sel.sum()), int(y.sum())
-        p, lo, hi = _wilson(np.array([ny]), np.array([n]), 0.95)
+        p, lo, hi = wilson_interval(np.array([ny]), np.array([n]), 0.95)
         sy = size[sel][y]
         rows.append({"theta_lo": edges[b], "theta_hi": edges[b + 1],
                      "theta_mid": float(np.median(theta[sel])) if n else np.nan,

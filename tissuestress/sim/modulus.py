@@ -109,7 +109,7 @@ class _CoreModel:
         return float(np.hypot(*np.asarray(tess.edge_vector).T).min())
 
 
-def _model(state, p0, kappa_a, model):
+def model_of(state, p0, kappa_a, model):
     if isinstance(model, str):
         if model == "core":
             return _CoreModel(state, p0, kappa_a)
@@ -139,7 +139,7 @@ def _check_method(method):
 # ----------------------------------------------------------------------------- Hessian
 
 
-def _hessian(m, h, sparse, symmetrize=True):
+def hessian_matrix(m, h, sparse, symmetrize=True):
     n2 = 2 * m.n
     x0 = m.x0
     if sparse:
@@ -197,10 +197,10 @@ def hessian(
     (2N, 2N) float64 ndarray or csr_matrix
         ``H[2i + a, 2j + b] = d^2 eps / d r_{i a} d r_{j b}`` (K_P), symmetrised.
     """
-    m = _model(state, p0, kappa_a, model)
+    m = model_of(state, p0, kappa_a, model)
     if sparse is None:
         sparse = m.n > 1000
-    return _hessian(m, _check_step(h), bool(sparse))
+    return hessian_matrix(m, _check_step(h), bool(sparse))
 
 
 def strain_derivatives(
@@ -219,7 +219,7 @@ def strain_derivatives(
     d2e : float
         Units K_P A0.
     """
-    m = _model(state, p0, kappa_a, model)
+    m = model_of(state, p0, kappa_a, model)
     return _strain_derivatives(m, _check_step(h))
 
 
@@ -234,7 +234,7 @@ def _strain_derivatives(m, h):
     return xi, d2e
 
 
-def _translations(n):
+def translations(n):
     t = np.zeros((2 * n, 2))
     t[0::2, 0] = 1.0
     t[1::2, 1] = 1.0
@@ -296,10 +296,10 @@ def shear_modulus(
     if not (threshold >= 0 and math.isfinite(threshold)):
         raise ValueError(f"threshold must be finite and >= 0, got {threshold}")
     h = _check_step(h)
-    m = _model(state, p0, kappa_a, model)
+    m = model_of(state, p0, kappa_a, model)
     if m.n > 3000:
         raise ValueError(f"shear_modulus uses a dense eigendecomposition; N = {m.n} > 3000")
-    hm = _dense(_hessian(m, h, sparse=False))
+    hm = _dense(hessian_matrix(m, h, sparse=False))
     xi, d2e = _strain_derivatives(m, h)
     # restrict to the complement of the two rigid translations
     lam, vec = _complement_eigh(hm)
@@ -336,7 +336,7 @@ def _complement_eigh(hm):
     lam : (2N - 2,) ascending; vec : (2N, 2N - 2), columns orthonormal and orthogonal to T.
     """
     n2 = hm.shape[0]
-    t = _translations(n2 // 2)
+    t = translations(n2 // 2)
     ht = hm @ t
     tht = t.T @ ht
     hp = hm - t @ ht.T - ht @ t.T + t @ tht @ t.T

@@ -314,7 +314,7 @@ class Approach:
     params: dict
 
 
-def _edge_length(e, pair) -> float:
+def edge_length(e, pair) -> float:
     """Length of the edge between cells ``pair`` in edge table ``e`` (NaN if not neighbours)."""
     i, j = min(pair), max(pair)
     hit = e[(e["cell_i"] == i) & (e["cell_j"] == j)]
@@ -456,7 +456,7 @@ def approach(
         at = res.t1[(res.t1["step"] == onset[0]) & (res.t1["lost_i"] >= 0)]
         if len(at):
             e_last = sim_edges(states[onset[0] - 1])
-            lens = [_edge_length(e_last, (int(r.lost_i), int(r.lost_j))) for r in at.itertuples()]
+            lens = [edge_length(e_last, (int(r.lost_i), int(r.lost_j))) for r in at.itertuples()]
             lens = np.where(np.isnan(lens), np.inf, lens)
             r = at.iloc[int(np.argmin(lens))]
             lost_pair = (int(r["lost_i"]), int(r["lost_j"]))
@@ -474,7 +474,7 @@ def approach(
         if lost_pair is None or after_flag[s]:
             t1_len.append(np.nan)
         else:
-            t1_len.append(_edge_length(e, lost_pair))
+            t1_len.append(edge_length(e, lost_pair))
     lam_arr = np.stack(vals)
     step_tab = pd.DataFrame(
         {

@@ -82,7 +82,7 @@ DEFAULTS: dict = {
 _IDENTITY_OMIT_IF_NONE = ("dgamma_min", "pre_p0")
 
 
-def _identity(p: Mapping) -> dict:
+def identity(p: Mapping) -> dict:
     return {k: v for k, v in p.items() if not (k in _IDENTITY_OMIT_IF_NONE and v is None)}
 
 _FLOAT_KEYS = ("p0", "gamma_max", "dgamma", "kappa_a")
@@ -182,7 +182,7 @@ def run_id(params: Mapping) -> str:
         e.g. ``"N100_p3.8000_s0_3f2a9c1b7d"``; equal parameters give equal ids, any change in
         any parameter gives a different one.
     """
-    p = _identity(normalise_params(params))
+    p = identity(normalise_params(params))
     blob = json.dumps(p, sort_keys=True, separators=(",", ":"))
     h = hashlib.sha1(blob.encode()).hexdigest()[:10]
     return f"N{p['n_cells']}_p{p['p0']:.4f}_s{p['seed']}_{h}"
@@ -258,7 +258,7 @@ def _done(folder: Path, params: dict) -> bool:
     except (OSError, json.JSONDecodeError):
         return False
     run = rec.get("run")
-    return isinstance(run, dict) and _identity(run) == _identity(params)
+    return isinstance(run, dict) and identity(run) == identity(params)
 
 
 def run_one(params: Mapping, outdir) -> dict:

@@ -189,7 +189,7 @@ def _unit(d):
     return d / np.where(n > 0, n, 1.0)[:, None]
 
 
-def _sides_from_angles(edges, cells2, tangents, nv):
+def sides_from_angles(edges, cells2, tangents, nv):
     """Left / right cell (label ids) of every edge from the angular order at its vertices.
 
     At a vertex the sector between an edge end and the next end counter-clockwise is the cell
@@ -265,7 +265,7 @@ def network(graph, *, cell_area=None) -> Network:
     ids, inv = np.unique(cells2.ravel(), return_inverse=True)
     cidx = inv.reshape(-1, 2)
     nv = v.shape[0]
-    left_l, right_l = _sides_from_angles(e, cidx, tang, nv)
+    left_l, right_l = sides_from_angles(e, cidx, tang, nv)
     # a vertex on the image border or next to background has no balance
     vb = np.asarray(graph.vertex_border, bool) | np.asarray(graph.vertex_background, bool)
     deg = np.bincount(e.ravel(), minlength=nv)
@@ -482,7 +482,7 @@ def _merge(net: Network, merge_length):
     return comp, ~short, bal_c, int(short.sum())
 
 
-def _assemble(net: Network, merge_length: float):
+def assemble(net: Network, merge_length: float):
 
     comp, keep, bal_c, n_merged = _merge(net, merge_length)
     e = comp[net.edges]
@@ -564,7 +564,7 @@ def _assemble(net: Network, merge_length: float):
 # ----------------------------------------------------------------------------- ABIC
 
 
-class _Posterior:
+class Posterior:
     """Factorisations of H(mu) = A^T A + mu B^T B (+ ridge on pressures) and the ABIC.
 
     The fill-reducing ordering (SuperLU's minimum degree on H + H^T) is computed once, by the
@@ -632,7 +632,7 @@ class _Posterior:
         return out
 
 
-def _minimise_abic(post: _Posterior, lo, hi, step=2.0, xatol=0.05):
+def _minimise_abic(post: Posterior, lo, hi, step=2.0, xatol=0.05):
     """Bracket the ABIC minimum in log10 mu by steps of ``step`` decades from 0, then
     bounded Brent to ``xatol`` decades. Returns (log10 mu, 'lower' / 'upper' / '')."""
 
@@ -679,8 +679,8 @@ def abic_curve(source, log10_mu, *, merge_length=None) -> np.ndarray:
     """
     net = _as_network(source)
     ml = _merge_length(net, merge_length)
-    sysm = _assemble(net, ml)
-    post = _Posterior(sysm.A, sysm.n_t)
+    sysm = assemble(net, ml)
+    post = Posterior(sysm.A, sysm.n_t)
     return np.array([post.evaluate(float(z))[0] for z in np.atleast_1d(log10_mu)])
 
 
@@ -832,7 +832,7 @@ def infer(
     if ne == 0:
         return _nan_result(0, net.cell_ids, "no junctions")
     ml = _merge_length(net, merge_length)
-    sysm = _assemble(net, ml)
+    sysm = assemble(net, ml)
     nb = sysm.n_balanced
     if nb < min_vertices:
         return _nan_result(ne, net.cell_ids, f"{nb} balanced vertice(s) (surrounded by cells "
@@ -847,7 +847,7 @@ def infer(
     ill = False
     pressures_ok = True
     for ridge in (0.0, 1e-8):
-        post = _Posterior(sysm.A, sysm.n_t, ridge=ridge)
+        post = Posterior(sysm.A, sysm.n_t, ridge=ridge)
         try:
             # conditioning at unit prior weight: the tensions are regularised by the prior for
             # any mu > 0 (a small mu only makes the solution direction itself soft), so what

@@ -141,7 +141,7 @@ def correlation_map(C, F) -> np.ndarray:
     return np.clip(R, -1.0, 1.0)
 
 
-def _argmax_finite(R: np.ndarray):
+def argmax_finite(R: np.ndarray):
     """Index of the largest finite value of R (flat), or None if none is finite."""
     flat = np.where(np.isfinite(R), R, -np.inf).ravel()
     k = int(np.argmax(flat))
@@ -212,7 +212,7 @@ def _boot_map_kernel(Cc, Fc, W, tol_c, tol_f):
     return bi, bj, br
 
 
-def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
+def boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     """Maximiser of the R map for ``n_boot`` resamples of the frames (with replacement).
 
     Resampling frames is a weighted Pearson correlation with multinomial weights w (Σw = T);
@@ -233,7 +233,7 @@ def _boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     return _weighted_map_maxima(C, F, W)
 
 
-def _jackknife_maps(C: np.ndarray, F: np.ndarray):
+def jackknife_maps(C: np.ndarray, F: np.ndarray):
     """Maximiser of the R map with each frame left out in turn (T leave-one-out maps)."""
     T = C.shape[0]
     return _weighted_map_maxima(C, F, (1.0 - np.eye(T)) / (T - 1))
@@ -673,7 +673,7 @@ def _stress_columns(stress, frames: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _curve_max(r: np.ndarray, grid: np.ndarray):
-    k = _argmax_finite(r)
+    k = argmax_finite(r)
     if k is None:
         return np.nan, np.nan
     return float(grid[k[0]]), float(r[k[0]])
@@ -728,14 +728,14 @@ def stress_correlations(table: pd.DataFrame, stress, *, l_grid=None, omega_grid=
         One entry per stress series.
     """
     ea = _edges.edge_arrays(table, interior_only=interior_only)
-    l_grid = _edges._grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
-    omega_grid = np.mod(_edges._grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
+    l_grid = _edges.as_grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    omega_grid = np.mod(_edges.as_grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
                                      else omega_grid, "omega_grid"), 180.0)
     msgs: list[str] = []
     cols = _stress_columns(stress, ea.frames)
     used = (ea.n_edges >= int(min_edges)) & (ea.mean_length > 0)
-    C = _edges._cumulative(ea, l_grid)[used]
-    F = _edges._orientation(ea, omega_grid, float(delta_omega))[used]
+    C = _edges.cumulative(ea, l_grid)[used]
+    F = _edges.orientation(ea, omega_grid, float(delta_omega))[used]
     cs = None if c_star is None else np.asarray(c_star, np.float64).ravel()
     if cs is not None and cs.size == ea.n_frames:
         cs = cs[used]
@@ -848,8 +848,8 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     for m in ea.warnings:
         _warn(msgs, m)
     ea = _drop_absurd_lengths(ea, float(max_length_ratio), msgs)
-    l_grid = _edges._grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
-    omega_grid = np.mod(_edges._grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
+    l_grid = _edges.as_grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    omega_grid = np.mod(_edges.as_grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
                                      else omega_grid, "omega_grid"), 180.0)
     if ea.n_frames == 0:
         raise ValueError("the edge table has no usable edges (after dropping NaN rows and "
@@ -876,8 +876,8 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     frames = pd.DataFrame({"frame": ea.frames, "n_edges": ea.n_edges,
                            "mean_length": ea.mean_length, "used": used})
     sub = ea if used.all() else _subset(ea, used)
-    C = _edges._cumulative(sub, l_grid)
-    F = _edges._orientation(sub, omega_grid, d)
+    C = _edges.cumulative(sub, l_grid)
+    F = _edges.orientation(sub, omega_grid, d)
     T = C.shape[0]
     a = (1 - ci) / 2
 
@@ -892,7 +892,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
               + ("" if l_star is None else "; C* uses the given l*"))
     else:
         r_map = correlation_map(C, F)
-        k = _argmax_finite(r_map)
+        k = argmax_finite(r_map)
         if k is None:
             _warn(msgs, "R_{C,F} is undefined everywhere: every C(l, t) or F(ω, t) series is "
                   "constant over frames (no change to correlate)")
@@ -910,7 +910,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
             ls, ws, rmax = float(l_grid[k[0]]), float(omega_grid[k[1]]), float(r_map[k])
             if n_boot:
                 rng = np.random.default_rng(int(seed))
-                il, iw, rb = _boot_frame_maps(C, F, n_boot, rng)
+                il, iw, rb = boot_frame_maps(C, F, n_boot, rng)
                 ok = il >= 0
                 if ok.sum() < n_boot:
                     _warn(msgs, f"{int(n_boot - ok.sum())} of {n_boot} frame resamples had no "
@@ -919,7 +919,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
                     im = ({k: interval_method for k in AUTO_INTERVALS}
                           if interval_method != "auto" else AUTO_INTERVALS)
                     need_jk = T > 3 and "bca" in im.values()
-                    jl, jw, jr = _jackknife_maps(C, F) if need_jk else (None, None, None)
+                    jl, jw, jr = jackknife_maps(C, F) if need_jk else (None, None, None)
                     jok = None if jl is None else jl >= 0
 
                     def jk(v):
@@ -939,7 +939,7 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     c_star = np.full(T, np.nan)
     c_int = np.full((T, 2), np.nan)
     if np.isfinite(l_use):
-        c_star = _edges._cumulative(sub, np.array([l_use]))[:, 0]
+        c_star = _edges.cumulative(sub, np.array([l_use]))[:, 0]
         if n_boot:
             samples = bootstrap_c_star(sub, l_use, n_boot, int(seed))
             q = np.nanquantile if np.isnan(samples).any() else np.quantile
@@ -1085,12 +1085,12 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     """Exclude edges longer than ``ratio`` times their frame's median length (warned)."""
     if ea.length.size == 0:
         return ea
-    med = _frame_medians(ea)
+    med = frame_medians(ea)
     bad = np.empty(ea.length.size, bool)
-    for s in range(0, bad.size, _edges._CHUNK):  # chunks: temporaries bounded on long movies
-        m = med[ea.index[s:s + _edges._CHUNK]]
+    for s in range(0, bad.size, _edges.CHUNK):  # chunks: temporaries bounded on long movies
+        m = med[ea.index[s:s + _edges.CHUNK]]
         with np.errstate(invalid="ignore"):
-            bad[s:s + _edges._CHUNK] = (m > 0) & (ea.length[s:s + _edges._CHUNK] > ratio * m)
+            bad[s:s + _edges.CHUNK] = (m > 0) & (ea.length[s:s + _edges.CHUNK] > ratio * m)
     if not bad.any():
         return ea
     fr = np.unique(ea.frames[ea.index[bad]])
@@ -1100,16 +1100,16 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     keep = ~bad
     # per-frame counts and means of the kept edges as edge_arrays makes them; the warnings
     # stay those of ``ea`` (already reported; no frame loses its median edge)
-    out = _edges._finish(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
+    out = _edges.finish_grid(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
                          ea.row[keep], [], False)
     return replace(out, warnings=ea.warnings)
 
 
-def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
+def frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
     """(T,) median raw length of each frame (NaN for a frame without edges).
 
     Edges grouped by frame (the usual table order) are sorted a group of frames of about
-    ``edges._CHUNK`` edges at a time (whole frames), so that the sort's
+    ``edges.CHUNK`` edges at a time (whole frames), so that the sort's
     temporaries stay bounded however long the movie; otherwise all at once. The values are
     the same either way.
     """
@@ -1121,7 +1121,7 @@ def _frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
     cuts = [0, T]
     if grouped:  # frame boundaries every ~_CHUNK edges
         cuts = np.unique(np.r_[0, np.searchsorted(starts, np.arange(
-            _edges._CHUNK, int(starts[-1]), _edges._CHUNK), side="right") - 1, T])
+            _edges.CHUNK, int(starts[-1]), _edges.CHUNK), side="right") - 1, T])
         cuts = [int(c) for c in cuts]
     med = np.full(T, np.nan)
     for f0, f1 in zip(cuts[:-1], cuts[1:], strict=True):

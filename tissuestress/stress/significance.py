@@ -104,11 +104,11 @@ def detrend_series(X, method: str = "diff") -> np.ndarray:
         return X.copy()
     if method == "diff":
         return np.diff(X, axis=0)
-    Q = _trend_basis(X.shape[0], method)
+    Q = trend_basis(X.shape[0], method)
     return X - Q @ (Q.T @ X)
 
 
-def _trend_basis(T: int, method: str):
+def trend_basis(T: int, method: str):
     """Orthonormal basis (T, d + 1) of the polynomials in t removed by ``method`` (or None)."""
     if method not in ("linear", "smooth"):
         return None
@@ -287,7 +287,7 @@ class SignificanceResult:
                    warnings=tuple(d.get("warnings", ())))
 
 
-def _null_maxima(Zc: np.ndarray, S_source: np.ndarray, n: int, method: str, rng,
+def null_maxima(Zc: np.ndarray, S_source: np.ndarray, n: int, method: str, rng,
                  block, Q=None, diff: bool = False) -> np.ndarray:
     """Max over the grid of Zc^T S_b for n surrogates S_b of S_source, in chunks.
 
@@ -410,16 +410,16 @@ def max_correlation_test(C, F, *, detrend: str = "diff", surrogate: str = "aaft"
     if surrogate == "shift" and n_surrogates > Zc.shape[0] - 1:
         msgs.append(f"significance: only {Zc.shape[0] - 1} distinct circular shifts exist; "
                     f"{n_surrogates} requested (repeats; p >= 1/{Zc.shape[0]})")
-    Q = _trend_basis(Zc.shape[0], detrend)
+    Q = trend_basis(Zc.shape[0], detrend)
     # surrogates of the series with fewer columns (less work); maps are symmetric in C, F
     fixed, (X, keep) = (Zc, (F, kf)) if Zf.shape[1] <= Zc.shape[1] else (Zf, (C, kc))
     if detrend == "diff":
         # surrogates of the (linearly detrended) levels, then differenced like the data
         src = detrend_series(X[:, keep], "linear")
-        null = _null_maxima(fixed, src, n_surrogates, surrogate, rng, block, None, diff=True)
+        null = null_maxima(fixed, src, n_surrogates, surrogate, rng, block, None, diff=True)
     else:
         src = Zf if fixed is Zc else Zc
-        null = _null_maxima(fixed, src, n_surrogates, surrogate, rng, block, Q)
+        null = null_maxima(fixed, src, n_surrogates, surrogate, rng, block, Q)
     null = np.minimum(null, 1.0)
     # ties within round-off count as exceedances (conservative)
     p = (1.0 + np.count_nonzero(null >= stat - 1e-12)) / (1.0 + n_surrogates)

@@ -168,7 +168,7 @@ class Windows:
             raise ValueError(f"not a stress-map window record: {exc}") from exc
 
 
-def _vertex_extent(table: pd.DataFrame):
+def vertex_extent(table: pd.DataFrame):
     x = np.concatenate([table["x0"].to_numpy(float), table["x1"].to_numpy(float)])
     y = np.concatenate([table["y0"].to_numpy(float), table["y1"].to_numpy(float)])
     ok = np.isfinite(x) & np.isfinite(y)
@@ -209,7 +209,7 @@ def estimate_cell_size(table: pd.DataFrame) -> float:
         raise ValueError("estimate_cell_size: the edge table is empty")
     out = []
     for _, tab in table.groupby("frame", sort=True):
-        x_lo, x_hi, y_lo, y_hi = _vertex_extent(tab)
+        x_lo, x_hi, y_lo, y_hi = vertex_extent(tab)
         cells = np.concatenate([tab["cell_i"].to_numpy(), tab["cell_j"].to_numpy()])
         ids = np.unique(cells)
         n = float(ids.size)
@@ -265,7 +265,7 @@ def make_windows(table: pd.DataFrame | None, size: float, *, kind: str = "square
     cs = estimate_cell_size(table) if cell_size is None else float(cell_size)
     if not (math.isfinite(cs) and cs > 0):
         raise ValueError(f"cell_size must be a positive length, got {cell_size!r}")
-    b = _vertex_extent(table) if bounds is None else tuple(float(v) for v in bounds)
+    b = vertex_extent(table) if bounds is None else tuple(float(v) for v in bounds)
     if len(b) != 4 or not all(math.isfinite(v) for v in b) or b[1] <= b[0] or b[3] <= b[2]:
         raise ValueError(f"bounds must be (xmin, xmax, ymin, ymax) with min < max, got {bounds}")
     a = size * cs
@@ -291,7 +291,7 @@ def _midpoints(table: pd.DataFrame, rows: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y])
 
 
-def _pairs(win: Windows, mid: np.ndarray):
+def window_pairs(win: Windows, mid: np.ndarray):
     """(edge, window, weight) triples of every edge with a window; arrays of equal length."""
     if win.kind == "square":
         k = win.locate(mid[:, 0], mid[:, 1])
@@ -451,7 +451,7 @@ def local_c_star(table: pd.DataFrame, l_star: float, *, window=3.0, kind: str = 
     if ea.row.size == 0:
         raise ValueError("local_c_star: the edge table has no usable edges")
     mid = _midpoints(table, ea.row)
-    e, k, w = _pairs(win, mid)
+    e, k, w = window_pairs(win, mid)
     T, W = ea.n_frames, win.n
     g = ea.index[e] * W + k
     L = ea.length[e]
@@ -526,7 +526,7 @@ def local_tension_stress(table: pd.DataFrame, windows: Windows) -> pd.DataFrame:
     ln = np.hypot(dx, dy)
     with np.errstate(invalid="ignore", divide="ignore"):
         f = np.where(ln > 0, ten[rows] / ln, 0.0)
-    e, k, w = _pairs(windows, _midpoints(table, rows))
+    e, k, w = window_pairs(windows, _midpoints(table, rows))
     T, W = frames.size, windows.n
     g = fi[e] * W + k
     norm_area = windows.area if windows.kind == "square" else 2 * math.pi * windows.sigma ** 2

@@ -68,7 +68,7 @@ __all__ = [
 ]
 
 # Gauss-Legendre panels in s = ln l: width and nodes per panel (convergence checked in tests).
-_PANEL_WIDTH = 0.25
+PANEL_WIDTH = 0.25
 _PANEL_NODES = 12
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_PANEL_NODES)
 
@@ -120,7 +120,7 @@ def _bell(y: list[np.ndarray], order: int) -> list[np.ndarray]:
     return out
 
 
-def _z_switch(chi: float, kappa: int) -> float:
+def z_switch(chi: float, kappa: int) -> float:
     """z beyond which the large-z form of G_Gamma is exact to ~1e-15 relative."""
     s = chi + kappa
     return 40.0 + 2.0 * s + 8.0 * np.sqrt(s)
@@ -208,7 +208,7 @@ def log_trap_survival(log_z, chi, kappa=2) -> np.ndarray:
     if np.any(np.isnan(lz)) or np.any(lz == np.inf):
         raise ValueError("log_z must be finite or -inf")
     out = np.empty_like(lz)
-    z_a = _z_switch(chi, kappa)
+    z_a = z_switch(chi, kappa)
     big = lz > np.log(z_a)
     prefactor = kappa * np.log(chi) - special.gammaln(kappa)
     if np.any(~big):
@@ -235,11 +235,11 @@ def _log_w(l: np.ndarray, a: float) -> np.ndarray:
 
 def _panels(s_lo: float, s_hi: float) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Legendre nodes and weights on [s_lo, s_hi] in panels aligned to integers/4."""
-    lo = np.floor(s_lo / _PANEL_WIDTH) * _PANEL_WIDTH
-    n = int(np.ceil((s_hi - lo) / _PANEL_WIDTH))
-    starts = lo + _PANEL_WIDTH * np.arange(n)
-    nodes = starts[:, None] + 0.5 * _PANEL_WIDTH * (_GL_X[None, :] + 1.0)
-    weights = np.broadcast_to(0.5 * _PANEL_WIDTH * _GL_W, nodes.shape)
+    lo = np.floor(s_lo / PANEL_WIDTH) * PANEL_WIDTH
+    n = int(np.ceil((s_hi - lo) / PANEL_WIDTH))
+    starts = lo + PANEL_WIDTH * np.arange(n)
+    nodes = starts[:, None] + 0.5 * PANEL_WIDTH * (_GL_X[None, :] + 1.0)
+    weights = np.broadcast_to(0.5 * PANEL_WIDTH * _GL_W, nodes.shape)
     return nodes.ravel(), weights.ravel().copy()
 
 

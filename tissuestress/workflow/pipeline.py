@@ -331,7 +331,7 @@ def _iter_frames_threaded(movie, options: Options, progress: bool, which, number
     graphs extracted concurrently, at most ``2 * threads`` ahead, and yielded in order."""
 
 
-    seq = _graph._frame_sequence(movie)
+    seq = _graph.frame_sequence(movie)
     order = range(len(seq)) if which is None else [int(t) for t in which]
     bad = [t for t in order if not 0 <= t < len(seq)]
     if bad:
@@ -715,7 +715,7 @@ def write_figures(result: MovieResult, out) -> list[str]:
 
     out = Path(out)
     res = result.inference
-    axis = _time_axis(result)  # x axis of the time plots
+    axis = time_axis(result)  # x axis of the time plots
     written: list[str] = []
 
     def emit(fig, name):
@@ -763,7 +763,7 @@ def _last_tension_frame(result: MovieResult):
     return last
 
 
-def _time_axis(result: MovieResult):
+def time_axis(result: MovieResult):
     """``(values, label)`` for the x axis of time plots: strain when known, else time (s, min
     or h by the movie's span) when the frame interval is known, else frames."""
     st = result.stress
@@ -917,12 +917,12 @@ def _infer(table, records, stress_df, options: Options, timings: dict):
     if _on_disk(table):
         source = _edge_arrays_on_disk(table)
     else:  # a long table: read a few frames at a time too, without copying its columns
-        groups = _frame_groups(table)
+        groups = frame_groups(table)
         source = table if groups is None else _edge_arrays_of_chunks(
             (table.iloc[a:b] for a, b in groups), len(table))
     res = inference.infer(source, stress=sigma, **options.infer_kwargs())
     timings["infer_s"] = time.perf_counter() - t2
-    local = _stress_map(table, res, options)
+    local = stress_map_table(table, res, options)
     if local is not None:
         timings["map_s"] = time.perf_counter() - t2 - timings["infer_s"]
     return res, local
@@ -1066,7 +1066,7 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
                        divisions=div_table)
 
 
-def _stress_map(table: pd.DataFrame, res, options: Options):
+def stress_map_table(table: pd.DataFrame, res, options: Options):
     """Local C* at the movie's l* (None when off, l* undefined or the view too small)."""
 
     if not options.map_window or not np.isfinite(res.l_star):
@@ -1074,7 +1074,7 @@ def _stress_map(table: pd.DataFrame, res, options: Options):
     try:
         if _on_disk(table):
             return _stress_map_on_disk(table, res.l_star, options)
-        groups = _frame_groups(table)
+        groups = frame_groups(table)
         if groups is not None:  # a long table: the windows' pairs a few frames at a time
             win = stressmap.make_windows(table, float(options.map_window),
                                          kind=options.map_kind)
@@ -1136,7 +1136,7 @@ def _stress_map_on_disk(ef, l_star: float, options: Options):
                 if "no frame with cells" not in str(exc):
                     raise
         try:
-            e = stressmap._vertex_extent(chunk)
+            e = stressmap.vertex_extent(chunk)
         except ValueError:
             continue
         ext = e if ext is None else (min(ext[0], e[0]), max(ext[1], e[1]),
@@ -1148,7 +1148,7 @@ def _stress_map_on_disk(ef, l_star: float, options: Options):
     return _stress_map_chunks(lambda: ef.iter_chunks(cols), win, l_star, options)
 
 
-def _frame_groups(table: pd.DataFrame, rows: int | None = None):
+def frame_groups(table: pd.DataFrame, rows: int | None = None):
     """``[(start, stop), ...]`` row ranges of whole frames, about ``rows`` rows each
     (default :data:`tissuestress.io.edgefile.ROW_GROUP_ROWS`), for a table longer than 4 of them
     whose ``frame`` column is sorted; else None (the table is used whole)."""

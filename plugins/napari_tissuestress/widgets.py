@@ -14,6 +14,8 @@ from pathlib import Path
 import napari.viewer
 import numpy as np
 from magicgui.widgets import ComboBox, Container, FloatSpinBox, PushButton, SpinBox, create_widget
+from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+from matplotlib.figure import Figure
 from napari.layers import Labels, Layer
 from napari.qt.threading import create_worker
 from napari.utils.notifications import show_error, show_info, show_warning
@@ -28,7 +30,13 @@ from qtpy.QtWidgets import (
     QWidget,
 )
 
-from . import _core
+from napari_tissuestress import plots as _plots
+from napari_tissuestress import core as _core
+from tissuestress.junctions import edges
+from tissuestress.report.figures import save
+from tissuestress.stress.inference import MIN_FRAMES
+from tissuestress.workflow import pipeline
+from tissuestress.workflow.pipeline import Options
 
 log = logging.getLogger("tissuestress.napari")
 
@@ -40,7 +48,7 @@ class _Failed:
         self.message = message
 
 
-def _labels_movie(layer) -> tuple[np.ndarray, bool] | str:
+def labels_movie(layer) -> tuple[np.ndarray, bool] | str:
     """(movie, is_2d) of a layer, or a message saying why it cannot be used."""
     if layer is None:
         return "No layer chosen: open a segmentation (a Labels layer) first."
@@ -133,7 +141,6 @@ class _LayerWidget(QWidget):
 
 def _extract_frames(movie: np.ndarray, frames: list[int], refine: bool, forces: bool = False):
     """Worker body: the pipeline's per-frame stage for each frame (yields once per frame)."""
-    from tissuestress.workflow import pipeline
 
     opts = pipeline.Options(refine=refine, forces=forces)
     graphs, tables = [], []
@@ -183,7 +190,7 @@ class JunctionsWidget(_LayerWidget):
         if self._busy():
             return None
         layer = self.layer_combo.value
-        got = _labels_movie(layer)
+        got = labels_movie(layer)
         if isinstance(got, str):
             self._fail(got)
             return None
@@ -250,7 +257,6 @@ def _replace_layer(viewer, layer_data: tuple):
 def _infer_movie(movie: np.ndarray, options, stress):
     """Worker body: :func:`tissuestress.workflow.pipeline.run_iter` (one yield per frame, one at the
     end); returns the :class:`~tissuestress.workflow.pipeline.MovieResult` or a :class:`_Failed`."""
-    from tissuestress.workflow import pipeline
 
     try:
         result = yield from pipeline.run_iter(movie, options, stress=stress)
@@ -292,8 +298,6 @@ class StressWidget(_LayerWidget):
             [self.delta_omega, self.n_boot, self.pixel_size, self.run_button, self.export_button]
         )
         self.layer_combo.changed.connect(self._pixel_size_from_layer)
-        from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
-        from matplotlib.figure import Figure
 
         self.figure = Figure(figsize=(4.6, 9.0), constrained_layout=True)
         self.axes = self.figure.subplots(3, 1)
@@ -327,12 +331,11 @@ class StressWidget(_LayerWidget):
         if self._busy():
             return None
         layer = self.layer_combo.value
-        got = _labels_movie(layer)
+        got = labels_movie(layer)
         if isinstance(got, str):
             self._fail(got)
             return None
         movie, _ = got
-        from tissuestress.stress.inference import MIN_FRAMES
 
         if len(movie) < MIN_FRAMES:
             self._fail(
@@ -341,7 +344,6 @@ class StressWidget(_LayerWidget):
                 f"{MIN_FRAMES} frames (T, H, W)."
             )
             return None
-        from tissuestress.workflow.pipeline import Options
 
         self._source = layer
         self._movie = movie
@@ -401,7 +403,6 @@ class StressWidget(_LayerWidget):
         self.status.setText(text)
 
     def _short_edges_layer(self, layer) -> tuple:
-        from tissuestress.junctions import edges
 
         table = self.table.copy()
         table["l"] = edges.normalised_lengths(table)
@@ -451,7 +452,6 @@ class StressWidget(_LayerWidget):
         if t != self._frame:
             self._frame = t
             try:
-                from . import _plots
 
                 _plots.set_frame(self.axes, self.result, t)
                 # redraw with the layout frozen: only line data changed, and constrained layout
@@ -467,7 +467,6 @@ class StressWidget(_LayerWidget):
 
     def draw(self):
         """Redraw the three plots (C*(t) with its band, R map, C(l) of the current frame)."""
-        from . import _plots
 
         truth = None
         if self._source is not None:
@@ -492,7 +491,6 @@ class StressWidget(_LayerWidget):
         list of Path
             The files written.
         """
-        from tissuestress.report.figures import save
 
         if self.result is None:
             raise ValueError("nothing to export yet: run the stress inference first")

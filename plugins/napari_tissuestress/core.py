@@ -14,7 +14,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import matplotlib
 import numpy as np
+import pandas as pd
+
+from tissuestress.io import as_label_movie, read_stress
+from tissuestress.stress import stressmap
 
 #: colour of edges that are not ``interior`` (touching the image border or background)
 BORDER_RGBA = (0.55, 0.55, 0.55, 1.0)
@@ -49,7 +54,6 @@ def layer_movie(data, name: str = "layer") -> tuple[np.ndarray, bool]:
         More than three dimensions, negative or non-integer values (via
         :func:`tissuestress.io.as_label_movie`).
     """
-    from tissuestress.io import as_label_movie
 
     if isinstance(data, (list, tuple)):  # multiscale
         if not data:
@@ -167,7 +171,6 @@ def edge_colors(table, color_by: str = "length", cmap: str | None = None) -> np.
     ndarray, shape (E, 4), float64 in [0, 1]
         Border/background edges (``interior`` False) get :data:`BORDER_RGBA`.
     """
-    import matplotlib
 
     if color_by not in COLOR_BY:
         raise ValueError(f"color_by must be one of {COLOR_BY}, got {color_by!r}")
@@ -216,7 +219,6 @@ def vertices_layer(graphs, is_2d: bool, name: str, placement: dict | None = None
 
     ``features`` holds ``frame`` and ``vertex`` (the index within its frame's graph).
     """
-    import pandas as pd
 
     data = vertex_points(graphs, is_2d)
     frames = np.concatenate(
@@ -326,9 +328,7 @@ def ground_truth_stress(truth):
         Columns ``frame``, optionally ``gamma``, and the stress columns; None when there are
         none.
     """
-    import pandas as pd
 
-    from tissuestress.io import read_stress
 
     if not isinstance(truth, pd.DataFrame) or len(truth) == 0:
         return None
@@ -351,7 +351,6 @@ def concat_tables(tables: list):
     pandas.DataFrame
         One edge table with a fresh ``RangeIndex``.
     """
-    import pandas as pd
 
     if not tables:
         raise ValueError("concat_tables needs at least one table")
@@ -373,9 +372,7 @@ def stress_map_labels(movie: np.ndarray, table, local, cmap: str = "viridis"):
     C* from vmin to vmax and 0 on boundaries and cells without a value; ``colors`` the
     ``(L + 1, 4)`` RGBA rows of a cyclic label colormap (row 0 transparent, row k level k).
     """
-    import matplotlib
 
-    from tissuestress.stress import stressmap
 
     img = stressmap.cell_image(movie, stressmap.cell_values(table, local))
     ok = np.isfinite(img)

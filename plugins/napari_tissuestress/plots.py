@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tissuestress.report import figures as plots
+
 
 def truth_series(truth, n_frames: int):
     """``(frames, values, name)`` of the first stress column of a ground-truth table, or None.
@@ -33,7 +35,6 @@ def cstar_panel(ax, result, frame: int, truth=None) -> None:
     ``truth`` (see :func:`truth_series`) is drawn on a twin axis when the inference was given
     it (its values are then in ``result.frames``, aligned to the used frames).
     """
-    from tissuestress.report import figures as plots
 
     stress, label = None, r"$\sigma$"
     got = truth_series(truth, 1 + int(result.frames["frame"].max()))
@@ -48,7 +49,6 @@ def cstar_panel(ax, result, frame: int, truth=None) -> None:
 
 def rmap_panel(ax, result) -> None:
     """The R_{C(l),F(ω)} map with l* and ω* (:func:`tissuestress.report.figures.r_map`)."""
-    from tissuestress.report import figures as plots
 
     plots.r_map(result, ax)
     ax.set_title("R map", fontsize=10)
@@ -60,7 +60,6 @@ def cl_panel(ax, result, frame: int) -> None:
     The current frame's curve (``gid="current_frame"``) and its C* point
     (``gid="current_cstar"``) are then moved by :func:`set_frame`.
     """
-    from tissuestress.report import figures as plots
 
     plots.c_of_l(result, ax, n_curves=6)
     lg = np.asarray(result.l_grid, dtype=float)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from tissuestress.io import read_frames
+
 SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp", ".npy", ".npz", ".zarr")
 
 
@@ -60,7 +62,6 @@ def read_segmentation(path: str | os.PathLike | list) -> list[tuple]:
         From :func:`tissuestress.io.read_frames`, naming the file and the problem (e.g. an
         intensity image rather than labels); napari shows it to the user.
     """
-    from tissuestress.io import read_frames
 
     src = [str(p) for p in path] if isinstance(path, (list, tuple)) else str(path)
     if isinstance(src, list) and len(src) == 1:

@@ -12,8 +12,13 @@ or an editable install).
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+
+import pandas as pd
+
+from tissuestress.io import read_frames
 
 MOVIE = "movie.tif"
 STRESS = "stress.csv"
@@ -57,7 +62,6 @@ def simulated_movie() -> list[tuple]:
     FileNotFoundError
         When ``sample_data/movie.tif`` is found nowhere (see the module docstring).
     """
-    from tissuestress.io import read_frames
 
     folder = sample_folder()
     if folder is None:
@@ -70,7 +74,6 @@ def simulated_movie() -> list[tuple]:
     meta = {"source": str(folder / MOVIE)}
     kwargs = {"name": "simulated tissue", "metadata": meta}
     if (folder / PARAMS).is_file():
-        import json
 
         params = json.loads((folder / PARAMS).read_text())
         meta["params"] = params
@@ -78,7 +81,6 @@ def simulated_movie() -> list[tuple]:
         if isinstance(size, (int, float)) and size > 0:  # model units (sqrt(A0)) per pixel
             kwargs["scale"] = (1.0, float(size), float(size))
     if (folder / STRESS).is_file():
-        import pandas as pd
 
         meta["ground_truth"] = pd.read_csv(folder / STRESS)
         meta["ground_truth_path"] = str(folder / STRESS)
