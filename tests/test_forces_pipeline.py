@@ -82,7 +82,7 @@ def test_rendered_frame_border_cells_and_tension_recovery():
     idx = np.searchsorted(fr.cell_ids, border_cells)
     assert np.isnan(fr.cell_stress[idx]).all()
     assert fr.stress_area < 64 * (24 ** 2)
-    ex = forces.infer(st, warn=False)
+    ex = forces.infer(sim.force_network(st), warn=False)
     net = sim.force_network(st)
     key = {tuple(sorted((int(a), int(b)))): t
            for a, b, t in zip(net.left, net.right, ex.tension, strict=True)}

@@ -30,8 +30,8 @@ from qtpy.QtWidgets import (
     QWidget,
 )
 
-from napari_tissuestress import plots as _plots
 from napari_tissuestress import core as _core
+from napari_tissuestress import plots as _plots
 from tissuestress.junctions import edges
 from tissuestress.report.figures import save
 from tissuestress.stress.inference import MIN_FRAMES

@@ -23,7 +23,7 @@ from pathlib import Path
 from tissuestress import io
 from tissuestress.cli.infer import _words, options_from_args
 from tissuestress.cli.inputs import add_input_arguments, find_movies
-from tissuestress.workflow import batch, jobs, pipeline
+from tissuestress.workflow import batch, pipeline, runner
 
 HELP = "label movies -> junction graph edge tables (Parquet/CSV)"
 
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             target.with_name(target.stem + ".failed.json").unlink(missing_ok=True)
         except Exception as exc:  # one bad movie must not stop the others
             n_failed += 1
-            msg = _words(args)(jobs.error_message(exc))
+            msg = _words(args)(runner.error_message(exc))
             print(f"FAILED {spec.name}: {msg}")
             try:
                 io.write_json({"name": spec.name, "source": spec.source, "error": msg,

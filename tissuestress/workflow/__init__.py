@@ -2,14 +2,14 @@
 
 This layer owns orchestration, no science of its own: the pipeline (:mod:`.pipeline`: options,
 per-frame processing, the result bundle with ``save``/``load``), one movie to one result folder
-written whole (:mod:`.jobs`), movies found in paths and resumable batch runs (:mod:`.batch`), and
+written whole (:mod:`.runner`), movies found in paths and resumable batch runs (:mod:`.batch`), and
 the same on dask.distributed workers (:mod:`.farm`). It may import every layer below it; only
 the CLI and the napari plugin import it.
 """
 
 from __future__ import annotations
 
-from tissuestress.workflow import batch, farm, jobs, pipeline
+from tissuestress.workflow import batch, farm, pipeline, runner
 from tissuestress.workflow.pipeline import MovieResult, Options, process_frame, run
 
-__all__ = ["batch", "farm", "jobs", "pipeline", "MovieResult", "Options", "process_frame", "run"]
+__all__ = ["batch", "farm", "pipeline", "runner", "MovieResult", "Options", "process_frame", "run"]

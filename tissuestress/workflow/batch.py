@@ -58,7 +58,7 @@ from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
 from tissuestress.io.formats import is_zarr
-from tissuestress.workflow import farm
+from tissuestress.workflow import farm, runner
 
 __all__ = ["MovieSpec", "BatchReport", "OutputExists", "classify_folder", "discover",
            "is_result_folder", "spec_files", "fingerprint", "provenance", "result_status",
@@ -681,7 +681,7 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
                 if progress:
                     print(f"{s.name}: {s.source[0]}{' …' if len(s.source) > 1 else ''}",
                           file=sys.stderr)
-                collect_once(jobs.run_one(s, options, progress=progress, prov=provs[s.name]))
+                collect_once(runner.run_one(s, options, progress=progress, prov=provs[s.name]))
         else:
             _run_processes(todo, options, provs, jobs, mp_context or MP_CONTEXT, collect_once)
     except KeyboardInterrupt:
@@ -719,12 +719,12 @@ def _run_processes(todo, options, provs, jobs, mp_context, collect) -> None:
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(mp_context),
                              initializer=_worker_init, initargs=(os.getpid(),))
     try:
-        futs = {ex.submit(jobs.run_one, s, options, prov=provs[s.name]): s for s in todo}
+        futs = {ex.submit(runner.run_one, s, options, prov=provs[s.name]): s for s in todo}
         for f in as_completed(futs):
             try:
                 collect(f.result())
             except Exception as exc:  # the worker process died (killed, out of memory)
-                collect(jobs.save_failure(futs[f], exc, provs[futs[f].name]))
+                collect(runner.save_failure(futs[f], exc, provs[futs[f].name]))
     except KeyboardInterrupt:
         # cancel what has not started, stop what has: the workers ignore SIGINT
         for f in futs:

@@ -39,7 +39,7 @@ from tissuestress import io
 from tissuestress.io.edgefile import EdgeFile, EdgeWriter
 from tissuestress.junctions import graph
 from tissuestress.util.optional import optional_import
-from tissuestress.workflow import jobs, pipeline
+from tissuestress.workflow import pipeline, runner
 
 __all__ = ["CHUNK_FRAMES", "plan", "graph_chunk", "finish_chunks", "run_movies"]
 
@@ -162,9 +162,9 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
             timings={"open_s": open_s, "graph_s": graph_s},
             extra_warnings=pipeline._messages(caught) + extra)
         res.summary["timings"]["chunks"] = len(records)  # how it ran, like the timings
-        return jobs.save_result(spec, res, prov)
+        return runner.save_result(spec, res, prov)
     except Exception as exc:  # one bad movie must not stop the batch
-        return jobs.save_failure(spec, exc, prov)
+        return runner.save_failure(spec, exc, prov)
 
 
 def _join_tables(paths, options, spill_dir):
@@ -236,7 +236,7 @@ def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
             prov = provs[s.name]
             ranges = plan(s, options, chunk)
             if ranges is None:
-                f = client.submit(jobs.run_one, s, options, prov=prov, pure=False,
+                f = client.submit(runner.run_one, s, options, prov=prov, pure=False,
                                   key=f"movie-{s.name}-{prov['source']['digest'][:12]}")
             else:
                 parts = [client.submit(graph_chunk, s, options, prov, a, b, pure=False,
@@ -250,7 +250,7 @@ def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
             try:
                 item = f.result()
             except Exception as exc:  # lost for good (KilledWorker, ...): record, go on
-                item = jobs.save_failure(s, exc, provs[s.name])
+                item = runner.save_failure(s, exc, provs[s.name])
             collect(item)
             if item[2] is None:  # finished: its parts are no longer needed
                 for p in Path(s.outdir).parent.glob(f".{Path(s.outdir).name}.chunks-*"):
