@@ -409,7 +409,7 @@ def main(argv=None):
 DOC = """# Front-end accuracy and speed: label images to junction graphs
 
 Made by `python benchmarks/bench_graph.py` (numbers in `benchmarks/results/graph.json`); do
-not edit the tables by hand. Method: see the docstring of `tissuestress/graph.py`.
+not edit the tables by hand. Method: see the docstring of `tissuestress/junctions/graph.py`.
 
 ## Method in short
 - **Boundary lines.** 0-valued pixels are background when they belong to the opening of the

@@ -21,8 +21,8 @@ npe2 = pytest.importorskip("npe2")
 pytest.importorskip("pytestqt")
 
 from napari_tissuestress import core as _core  # noqa: E402
-from napari_tissuestress import reader as _reader
-from napari_tissuestress import samples as _sample_data
+from napari_tissuestress import reader as _reader  # noqa: E402
+from napari_tissuestress import samples as _sample_data  # noqa: E402
 
 from tests._helpers import voronoi_movie  # noqa: E402
 

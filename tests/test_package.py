@@ -17,24 +17,24 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_every_name_in_all_resolves_in_a_fresh_interpreter():
-    """``ts.<name>`` works for every name of ``__all__`` without importing it first (in this
-    process other tests have imported the submodules, which would hide a broken lazy import)."""
+    """``ts.<name>`` works for every name of ``__all__`` in a fresh interpreter, and every
+    module file of a layer is importable under the name its folder gives it."""
     code = (
-        "import tissuestress as ts, types\n"
-        "bad = [n for n in ts.__all__ if n != '__version__' and not "
-        "(isinstance(getattr(ts, n), types.ModuleType) and getattr(ts, n).__name__ == "
-        "'tissuestress.' + n)]\n"
+        "import importlib, pathlib, tissuestress as ts\n"
+        "bad = [n for n in ts.__all__ if not hasattr(ts, n)]\n"
+        "root = pathlib.Path(ts.__file__).parent\n"
+        "mods = sorted('tissuestress.' + '.'.join(p.relative_to(root).with_suffix('').parts)\n"
+        "              for p in root.glob('*/*.py') if p.stem != '__init__')\n"
+        "bad += [m for m in mods if importlib.import_module(m).__name__ != m]\n"
         "assert not bad, bad\n"
-        "print(sorted(ts.__all__))\n"
+        "print(len(mods))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=REPO, timeout=300)
     assert out.returncode == 0, out.stderr
-    names = set(eval(out.stdout))  # noqa: S307 - our own printed list
-    assert {"mechanics", "soft_modes", "sim", "pipeline", "io", "sweep", "avalanches"} <= names
-    # every public module file of the package is listed
-    files = {p.stem for p in (REPO / "tissuestress").glob("*.py") if not p.stem.startswith("_")}
-    assert files <= names, files - names
+    assert int(out.stdout) >= 50  # the layers' modules, none left behind at the top
+    top = {p.stem for p in (REPO / "tissuestress").glob("*.py")}
+    assert top == {"__init__", "__main__"}, top
 
 
 def test_unknown_attribute_is_an_attribute_error():
@@ -43,13 +43,14 @@ def test_unknown_attribute_is_an_attribute_error():
 
 
 def test_cli_lists_exactly_the_commands_that_exist(capsys):
-    modules = {p.stem for p in (REPO / "tissuestress" / "commands").glob("*.py")
-               if not p.stem.startswith("_")}
-    assert set(cli.COMMANDS) == modules
+    helpers = {"app", "words", "inputs", "fire_flags"}
+    modules = {p.stem for p in (REPO / "tissuestress" / "cli").glob("*.py")
+               if not p.stem.startswith("_")} - helpers
+    assert set(app.COMMANDS) == modules
     parser = app.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     assert set(sub.choices) == modules
-    for name in cli.COMMANDS:
+    for name in app.COMMANDS:
         with pytest.raises(SystemExit) as stop:
             cli.main([name, "--help"])
         assert stop.value.code == 0
@@ -72,15 +73,15 @@ def test_physics_citations_name_sections_of_docs_physics_md():
     assert not missing, missing
 
 
-def test_ci_runs_ruff_then_exactly_the_readme_test_command():
+def test_ci_runs_ruff_and_lint_imports_then_exactly_the_readme_test_command():
     readme = (REPO / "README.md").read_text()
     block = readme.split("Run the tests", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
     (readme_cmd,) = [ln.strip() for ln in block.splitlines() if ln.strip()]
     ci = [ln.strip() for ln in (REPO / ".ci" / "run").read_text().splitlines()
           if ln.strip() and not ln.lstrip().startswith("#")]
     assert ci[-1] == readme_cmd
-    lint = [i for i, ln in enumerate(ci) if "ruff check ." in ln]
-    assert lint and lint[0] < len(ci) - 1
+    lint = [i for i, ln in enumerate(ci) if "ruff check ." in ln and "lint-imports" in ln]
+    assert lint and lint[0] < len(ci) - 1  # style and the layer contracts before the suite
 
 
 # ----------------------------------------------------------------------------- packaging
@@ -127,7 +128,7 @@ def test_sample_data_is_package_data_and_found_outside_a_checkout(tmp_path):
     (pkg / "sample_data").mkdir()
     for f in shipped:
         shutil.copy(src / f, pkg / "sample_data" / f)
-    code = ("from napari_tissuestress import samples as _sample_data as s\n"
+    code = ("from napari_tissuestress import samples as s\n"
             "print(s.sample_folder())\n"
             "[(data, kw, kind)] = s.simulated_movie()\n"
             "print(data.shape, kind, len(kw['metadata']['ground_truth']))\n")

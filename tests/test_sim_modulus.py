@@ -13,7 +13,7 @@ if not hasattr(sim, "minimize"):
 
 import _scipy_reference as ref  # noqa: E402
 
-from tissuestress.sim import modulus as M
+from tissuestress.sim import modulus as M  # noqa: E402
 
 P_HEX = 2.0 * math.sqrt(2.0 * math.sqrt(3.0))
 

@@ -1,8 +1,8 @@
 """The ``tissuestress`` command line.
 
-Each sub-command lives in its own module under :mod:`tissuestress.cli` and provides
-``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int`` (the exit code).
-The parser imports only those light modules; heavy imports (numba kernels) happen in ``run``.
+Each sub-command lives in its own module of :mod:`tissuestress.cli` and provides ``HELP``
+(one line), ``add_arguments(parser)`` and ``run(args) -> int`` (the exit code). Importing the
+library compiles nothing: numba kernels compile (or load from their cache) on first call.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from tissuestress import __version__
 from tissuestress.cli import graph, infer, simulate, sweep, validate
 from tissuestress.cli.words import cli_words
 
-#: the sub-commands, in the order ``--help`` lists them (one module each under commands/)
+#: the sub-commands, in the order ``--help`` lists them (one module each in cli/)
 COMMANDS = ("infer", "graph", "simulate", "sweep", "validate")
 
 
