@@ -266,7 +266,7 @@ def test_clean_partial_removes_only_dead_writers(tmp_path):
     p = ctx.Process(target=os._exit, args=(0,))
     p.start()
     p.join()
-    host = io.host_name()
+    host = io.atomic.host_name()
     dead = tmp_path / f".m.partial-{host}-{p.pid}-ab12"
     alive = tmp_path / f".m.partial-{host}-{os.getppid()}-cd34"
     other = tmp_path / f".m.partial-otherhost-{p.pid}-ef56"

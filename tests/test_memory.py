@@ -397,7 +397,7 @@ def test_farmed_chunks_joined_on_disk(tmp_path, small_groups):
     import tifffile
 
     from tests._batch_data import hidden_leftovers, label_movie, result_fingerprint
-    from tissuestress.workflow import batch, farm
+    from tissuestress.workflow import batch, farm, runner
 
     (tmp_path / "data").mkdir()
     tifffile.imwrite(tmp_path / "data" / "long.tif", label_movie(T=12, size=64, n=40, seed=3))
@@ -406,7 +406,7 @@ def test_farmed_chunks_joined_on_disk(tmp_path, small_groups):
         spec = batch.discover([tmp_path / "data" / "long.tif"], tmp_path / name)[0]
         prov = batch.provenance(spec, opts)
         if name == "serial":
-            _, summary, err = batch.run_one(spec, opts, prov=prov)
+            _, summary, err = runner.run_one(spec, opts, prov=prov)
             assert summary["edge_table"]["on_disk"] is False and summary["tracking"]
             continue
         recs = [farm.graph_chunk(spec, opts, prov, a, b) for a, b in farm.plan(spec, opts, 5)]

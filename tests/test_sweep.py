@@ -185,7 +185,7 @@ def test_a_failed_run_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
             raise RuntimeError("simulated crash")
         return real_shear(state, p0, *a, **k)
 
-    monkeypatch.setattr(sim, "shear", flaky)
+    monkeypatch.setattr(sweep, "sim_shear", flaky)
     t = sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
     assert sorted(t["status"]) == ["done", "error"]
     bad = t.loc[t["status"] == "error", "run_id"].item()
@@ -195,7 +195,7 @@ def test_a_failed_run_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
     runs, _, errors = sweep.load_sweep(tmp_path, with_errors=True)
     assert len(runs) == 1 and errors["run_id"].tolist() == [bad]
     # the next sweep retries only the failed run and clears its error record
-    monkeypatch.setattr(sim, "shear", real_shear)
+    monkeypatch.setattr(sweep, "sim_shear", real_shear)
     t2 = sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
     assert dict(zip(t2["run_id"], t2["status"], strict=True))[bad] == "done"
     assert sorted(t2["status"]) == ["done", "skipped"]

@@ -25,6 +25,7 @@ import matplotlib
 
 from tissuestress import io
 from tissuestress.report import figures as plots
+from tissuestress.report import validation_figures
 from tissuestress.sim import mechanics as mech
 from tissuestress.sim.sweep import expand_grid, load_sweep, parse_seeds, run_id, run_sweep
 from tissuestress.theory import paper
@@ -181,36 +182,36 @@ def figures(summary: dict, docs) -> list:
     def save(fig, name):
         out.append(plots.save(fig, docs / f"validation_{name}.png"))
 
-    save(plots.validation_start_up(t["start_up"], n["p0_star"] or float("nan")), "G0")
-    save(plots.validation_yield(t["yield"], t.get("sgr_predicted"),
+    save(validation_figures.validation_start_up(t["start_up"], n["p0_star"] or float("nan")), "G0")
+    save(validation_figures.validation_yield(t["yield"], t.get("sgr_predicted"),
                                 n.get("sgr", {}).get("k")), "yield")
     if "solid" in t:
-        save(plots.validation_solid(t["solid"], t["pdf"], n["threshold_G"],
+        save(validation_figures.validation_solid(t["solid"], t["pdf"], n["threshold_G"],
                                     n["threshold_rule"]), "solid")
-    save(plots.validation_sizes(t["sizes_type_II"], n.get("tau"), t["sizes_type_I"],
+    save(validation_figures.validation_sizes(t["sizes_type_II"], n.get("tau"), t["sizes_type_I"],
                                 t["scaled_drops_type_II"]), "avalanches")
-    save(plots.validation_avalanche_stats(t["avalanche_stats"]), "avalanche_stats")
+    save(validation_figures.validation_avalanche_stats(t["avalanche_stats"]), "avalanche_stats")
     inf = n.get("inference", {})
     if "sigma_xy" in inf:
-        save(plots.validation_inference(inf["sigma_xy"]["curves"],
+        save(validation_figures.validation_inference(inf["sigma_xy"]["curves"],
                                         inf.get("sigma_e_xy", {}).get("curves")), "inference")
     if "p_large" in t:
-        save(plots.validation_failure(t["p_large"], t["failure"], n["p_large"]["s_large"],
+        save(validation_figures.validation_failure(t["p_large"], t["failure"], n["p_large"]["s_large"],
                                       t.get("p_large_scaled"), n["p_large"].get("s_scaled")),
              "failure")
     if "theta" in t:
-        save(plots.validation_theta(t["theta"]), "theta")
+        save(validation_figures.validation_theta(t["theta"]), "theta")
     if "calibration" in t:
-        save(plots.validation_calibration(t["calibration"]), "calibration")
+        save(validation_figures.validation_calibration(t["calibration"]), "calibration")
     if summary.get("propagation"):
-        save(plots.validation_propagation(summary["propagation"]), "propagation")
+        save(validation_figures.validation_propagation(summary["propagation"]), "propagation")
     rp = summary.get("replay")
     if rp:
         e = rp["event"]
-        save(plots.validation_trace(rp["trace"], f"N = {e['n_cells']}, p0 = {e['p0']:.2f}, "
+        save(validation_figures.validation_trace(rp["trace"], f"N = {e['n_cells']}, p0 = {e['p0']:.2f}, "
                                     f"S = {e['size']}"), "trace")
         if rp.get("triggers"):
-            save(plots.validation_triggers(rp["triggers"]), "triggers")
+            save(validation_figures.validation_triggers(rp["triggers"]), "triggers")
     return out
 
 

@@ -1100,7 +1100,7 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     keep = ~bad
     # per-frame counts and means of the kept edges as edge_arrays makes them; the warnings
     # stay those of ``ea`` (already reported; no frame loses its median edge)
-    out = _edges.finish_grid(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
+    out = _edges.finish_arrays(ea.frames, ea.index[keep], ea.length[keep], ea.angle[keep],
                          ea.row[keep], [], False)
     return replace(out, warnings=ea.warnings)
 

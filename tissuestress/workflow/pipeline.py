@@ -40,8 +40,8 @@ import numpy as np
 import pandas as pd
 
 from tissuestress import io
-from tissuestress.io import atomic_path
-from tissuestress.io.edgefile import ROW_GROUP_ROWS, EdgeFile, EdgeWriter, table_nbytes
+from tissuestress.io import atomic_path, edgefile
+from tissuestress.io.edgefile import EdgeFile, EdgeWriter, table_nbytes
 from tissuestress.junctions import edges, tracking
 from tissuestress.junctions import graph as _graph
 from tissuestress.report import figures as plots
@@ -1153,7 +1153,7 @@ def frame_groups(table: pd.DataFrame, rows: int | None = None):
     (default :data:`tissuestress.io.edgefile.ROW_GROUP_ROWS`), for a table longer than 4 of them
     whose ``frame`` column is sorted; else None (the table is used whole)."""
 
-    rows = int(rows or ROW_GROUP_ROWS)
+    rows = int(rows or edgefile.ROW_GROUP_ROWS)
     if len(table) <= 4 * rows or "frame" not in table.columns:
         return None
     try:
