@@ -41,6 +41,15 @@ Method
    over the grid taken (so the search over the grid is paid for). The maps of ``b``
    surrogates are one matrix product ``Zc^T [S_1 | … | S_b]`` (BLAS); C and F are computed
    once. ``p = (1 + #{max_b >= max_obs}) / (1 + B)``.
+5. **One pair of series** (``pair_correlation_test``: R(σ_FI, C*), R(σ, C*), ...) gets the same
+   test on a 1 x 1 grid, two-sided: the correlation of the first differences against AAFT
+   surrogates of the linearly detrended levels, differenced. Two independent trending series
+   get a uniform p (a permutation test of the levels calls most of them significant).
+6. **Power.** From the (1 - α) quantile q of the null and the spread of a correlation over the
+   movie's length (Fisher z: sd 1 / sqrt(n - 3) over n differences, or the spread of the pair
+   null itself), ``detectable_r`` is the smallest true correlation of the detrended series
+   found with probability 80 %; ``verdict_text`` says "inconclusive: too short to detect
+   R < x" instead of "no signal" when x exceeds :data:`INCONCLUSIVE_R`.
 
 References for the surrogate constructions: Theiler, Eubank, Longtin, Galdrikian & Farmer,
 "Testing for nonlinearity in time series: the method of surrogate data", Physica D 58, 77 (1992)
@@ -53,7 +62,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import ndtri
+from scipy.special import ndtr, ndtri
 
 __all__ = [
     "DETRENDS",
@@ -65,6 +74,18 @@ __all__ = [
     "standardise",
     "surrogate_series",
     "max_correlation_test",
+    "ALPHA",
+    "POWER",
+    "INCONCLUSIVE_R",
+    "PAIR_TEST",
+    "PairTestResult",
+    "pair_correlation_test",
+    "fisher_spread",
+    "detectable_r",
+    "power_against",
+    "min_detectable_r",
+    "power_summary",
+    "verdict_text",
 ]
 
 #: Detrending variants (see the module docstring).
@@ -468,3 +489,322 @@ POWER_TABLE: dict = {
     (8, 100): 0.05, (10, 100): 0.12, (15, 100): 0.11, (20, 100): 0.20, (30, 100): 0.50,
     (50, 100): 0.66,
 }
+
+# ----------------------------------------------------------------------------- pairs and power
+#
+# One correlation between two per-frame series (R(σ_FI, C*), R(σ, C*), ...) gets the same
+# trend-robust test as R_max: the correlation of their first differences against AAFT
+# surrogates of one of them (made from its linearly detrended levels, then differenced), and
+# a power statement from the same null: the smallest correlation of first differences that
+# the test detects with 80 % probability at the movie's length.
+
+#: Significance level of the verdicts and of the detectable correlation.
+ALPHA = 0.05
+#: Power at which the smallest detectable correlation is stated.
+POWER = 0.8
+#: A test that cannot detect a correlation of first differences below this value (at
+#: :data:`POWER`) is too weak for "no signal": its verdict is "inconclusive".
+INCONCLUSIVE_R = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class PairTestResult:
+    """Result of :func:`pair_correlation_test`.
+
+    Attributes
+    ----------
+    r : float
+        Pearson correlation of the two series as given (levels; trends included), the
+        number to report.
+    r_diff : float
+        Pearson correlation of their first differences: the statistic tested.
+    p_value : float
+        Two-sided: ``(1 + #{|surrogate r_diff| >= |r_diff|}) / (1 + n_surrogates)``; NaN when
+        the series are too short or constant.
+    null : ndarray, shape (n_surrogates,)
+        r_diff of every surrogate (signed).
+    min_detectable_r : float
+        Smallest |correlation of first differences| detected (p <= ``alpha``) with
+        probability ``power`` (:func:`detectable_r`); NaN without a null.
+    n_frames : int
+        Frames where both series are finite.
+    n_surrogates, seed : int
+    alpha, power : float
+    warnings : tuple of str
+    """
+
+    r: float
+    r_diff: float
+    p_value: float
+    null: np.ndarray
+    min_detectable_r: float
+    n_frames: int
+    n_surrogates: int
+    seed: int
+    alpha: float = ALPHA
+    power: float = POWER
+    warnings: tuple = field(default=())
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary (NaN as None), without the null."""
+        def f(x):
+            x = float(x)
+            return x if np.isfinite(x) else None
+
+        return {"r": f(self.r), "r_diff": f(self.r_diff), "p_value": f(self.p_value),
+                "test": PAIR_TEST, "min_detectable_r": f(self.min_detectable_r),
+                "power": float(self.power), "alpha": float(self.alpha),
+                "n_frames": int(self.n_frames), "n_surrogates": int(self.n_surrogates),
+                "seed": int(self.seed), "warnings": list(self.warnings)}
+
+
+#: How :func:`pair_correlation_test` tests (recorded beside its p-values).
+PAIR_TEST = ("two-sided, correlation of first differences against AAFT surrogates of the "
+             "linearly detrended levels (differenced)")
+
+
+def fisher_spread(n: int) -> float:
+    """Standard deviation of atanh(r) for a Pearson r over ``n`` independent points.
+
+    Parameters
+    ----------
+    n : int
+        Number of points (differences, for a differenced series).
+
+    Returns
+    -------
+    float
+        ``1 / sqrt(n - 3)``; NaN for n <= 3.
+    """
+    return 1.0 / np.sqrt(n - 3.0) if n > 3 else float("nan")
+
+
+def detectable_r(threshold: float, spread: float, power: float = POWER) -> float:
+    """Smallest true correlation whose estimate exceeds ``threshold`` with probability ``power``.
+
+    On the Fisher scale an estimated correlation is about normal around atanh(ρ) with
+    standard deviation ``spread``, whatever ρ, so the test "estimate >= threshold" has power
+    ``Φ((atanh ρ - atanh threshold) / spread)`` against ρ; this inverts it.
+
+    Parameters
+    ----------
+    threshold : float
+        Critical value of the test (e.g. the 95 % quantile of the surrogate null), in (-1, 1).
+    spread : float
+        Standard deviation of atanh(estimate) (:func:`fisher_spread`, or measured).
+    power : float
+        Probability of detection, in (0, 1).
+
+    Returns
+    -------
+    float
+        ρ in (-1, 1); NaN when an input is not finite.
+    """
+    if not (np.isfinite(threshold) and np.isfinite(spread)):
+        return float("nan")
+    if not 0.0 < power < 1.0:
+        raise ValueError(f"power must be in (0, 1), got {power!r}")
+    t = float(np.clip(threshold, -1 + 1e-12, 1 - 1e-12))
+    return float(np.tanh(np.arctanh(t) + ndtri(power) * spread))
+
+
+def power_against(r: float, threshold: float, spread: float) -> float:
+    """Probability that a test with critical value ``threshold`` detects a true correlation r.
+
+    The inverse of :func:`detectable_r`: ``Φ((atanh r - atanh threshold) / spread)``.
+
+    Parameters
+    ----------
+    r, threshold : float
+        True correlation and critical value, in (-1, 1).
+    spread : float
+        Standard deviation of atanh(estimate).
+
+    Returns
+    -------
+    float in [0, 1] (NaN when an input is not finite)
+    """
+    if not (np.isfinite(r) and np.isfinite(threshold) and np.isfinite(spread)) or spread <= 0:
+        return float("nan")
+    clip = lambda v: float(np.clip(v, -1 + 1e-12, 1 - 1e-12))  # noqa: E731
+    return float(ndtr((np.arctanh(clip(r)) - np.arctanh(clip(threshold))) / spread))
+
+
+def min_detectable_r(result: SignificanceResult, power: float = POWER,
+                     alpha: float = ALPHA) -> float:
+    """Smallest correlation of first differences that :func:`max_correlation_test` detects.
+
+    The test rejects when the maximum over the grid reaches the (1 - α) quantile q of the
+    surrogate maxima. If C(l, ·) and F(ω, ·) at one grid point have a true correlation ρ
+    (of the detrended series), the maximum is at least their estimate, which is about normal
+    around atanh ρ with sd 1 / sqrt(n - 3) on the Fisher scale (n: points after detrending,
+    T - 1 for first differences); so the test detects ρ >= :func:`detectable_r`(q, ...) with
+    probability at least ``power``: an upper bound of the smallest detectable ρ.
+
+    Parameters
+    ----------
+    result : SignificanceResult
+        With its surrogate maxima, or rebuilt from :meth:`SignificanceResult.to_dict`
+        (without the null: NaN).
+    power, alpha : float
+
+    Returns
+    -------
+    float (NaN when the test was not run)
+    """
+    if result is None or not np.isfinite(result.statistic):
+        return float("nan")
+    n = int(result.n_frames) - (1 if result.detrend == "diff" else 0)
+    if not result.null.size:
+        return float("nan")
+    return detectable_r(result.null_quantile(1.0 - alpha), fisher_spread(n), power)
+
+
+def power_summary(result: SignificanceResult | None, power: float = POWER,
+                  alpha: float = ALPHA) -> dict:
+    """What the R_max test could have detected, JSON-friendly (for ``summary.json``).
+
+    Parameters
+    ----------
+    result : SignificanceResult or None
+    power, alpha : float
+
+    Returns
+    -------
+    dict
+        ``min_detectable_r`` (:func:`min_detectable_r`; None when not tested), ``power``,
+        ``alpha``, ``statistic`` (what the correlation is of), ``inconclusive_below``
+        (:data:`INCONCLUSIVE_R`).
+    """
+    r = min_detectable_r(result, power, alpha) if result is not None else float("nan")
+    what = "correlation of first differences" if result is not None and \
+        result.detrend == "diff" else ("correlation of the detrended series"
+                                       if result is not None else None)
+    return {"min_detectable_r": float(r) if np.isfinite(r) else None, "power": float(power),
+            "alpha": float(alpha), "statistic": what,
+            "inconclusive_above": float(INCONCLUSIVE_R)}
+
+
+def verdict_text(p_value: float, *, min_r: float = float("nan"), r_max: float = float("nan"),
+                 n_surrogates: int = 0, n_frames: int = 0, alpha: float = ALPHA,
+                 what: str = "stress signal") -> str:
+    """One line for a person from a p-value and the power of its test.
+
+    Parameters
+    ----------
+    p_value : float
+        NaN: the caller says why it was not tested.
+    min_r : float
+        Smallest detectable correlation of first differences (:func:`min_detectable_r`).
+    r_max : float
+        The correlation to quote when significant.
+    n_surrogates : int
+        p at 1 / (n_surrogates + 1) is written "p ≤ ...".
+    n_frames : int
+        Frames of the movie (quoted when inconclusive).
+    alpha : float
+    what : str
+        The effect tested, e.g. ``"stress signal"``.
+
+    Returns
+    -------
+    str
+        ``"stress signal (p ≤ 0.001, R_max = 0.98)"``; ``"no significant stress signal
+        (p = 0.41; R ≥ 0.32 of frame-to-frame changes detectable at 80 % power)"``; or, when
+        ``min_r`` > :data:`INCONCLUSIVE_R` (or unknown), ``"inconclusive: too short to
+        detect R < 0.72 (of frame-to-frame changes at 80 % power; p = 0.06, 51 frames)"``.
+    """
+    p = float(p_value)
+    B = int(n_surrogates)
+    ps = f"p ≤ {1.0 / (B + 1):.2g}" if B and p <= 1.0 / (B + 1) + 1e-12 else f"p = {p:.2g}"
+    if p <= alpha:
+        rs = f", R_max = {r_max:.2f}" if np.isfinite(r_max) else ""
+        return f"{what} ({ps}{rs})"
+    pw = f"{100 * POWER:.0f} %"
+    if np.isfinite(min_r) and min_r <= INCONCLUSIVE_R:
+        return (f"no significant {what} ({ps}; R ≥ {min_r:.2f} of frame-to-frame changes "
+                f"detectable at {pw} power)")
+    fr = f", {int(n_frames)} frames" if n_frames else ""
+    if not np.isfinite(min_r):
+        return f"inconclusive: power unknown ({ps}{fr})"
+    return (f"inconclusive: too short to detect R < {min_r:.2f} (of frame-to-frame changes "
+            f"at {pw} power; {ps}{fr})")
+
+
+def pair_correlation_test(a, b, *, n_surrogates: int = 999, seed: int = 0,
+                          min_frames: int = MIN_TEST_FRAMES, power: float = POWER,
+                          alpha: float = ALPHA) -> PairTestResult:
+    """Trend-robust significance and power of the correlation of two per-frame series.
+
+    The test of :func:`max_correlation_test` (default options) for one pair: the statistic
+    is the Pearson correlation of the first differences; the null is made of AAFT
+    surrogates of the linearly detrended levels of ``b``, differenced; p is two-sided.
+    Two series that only trend (or drift like random walks) get a uniform p, whereas a
+    plain permutation test of the levels calls almost every such pair significant.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (T,)
+        Per-frame series (any units); frames where either is NaN are dropped (their
+        neighbours are then differenced across the gap).
+    n_surrogates : int
+        B >= 1; p resolution 1 / (B + 1).
+    seed : int
+        >= 0; the same seed gives the same p.
+    min_frames : int
+        Fewer finite frames: p = NaN and a warning.
+    power, alpha : float
+        For :attr:`PairTestResult.min_detectable_r`: ``detectable_r(q, s, power)`` with q the
+        (1 - α) quantile of |null| and s the standard deviation of atanh(null), the spread of
+        the statistic at this length and autocorrelation.
+
+    Returns
+    -------
+    PairTestResult
+    """
+    n_surrogates = int(n_surrogates)
+    if n_surrogates < 1:
+        raise ValueError(f"n_surrogates must be >= 1, got {n_surrogates}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    x = np.asarray(a, dtype=np.float64).ravel()
+    y = np.asarray(b, dtype=np.float64).ravel()
+    if x.shape != y.shape:
+        raise ValueError(f"a and b must have the same length, got {x.size} and {y.size}")
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    T = int(x.size)
+    nan = float("nan")
+
+    def empty(msg: str, r=nan) -> PairTestResult:
+        return PairTestResult(r, nan, nan, np.zeros(0), nan, T, n_surrogates, int(seed),
+                              alpha, power, (msg,))
+
+    if T < max(int(min_frames), 4):
+        return empty(f"pair test: too short to test ({T} frame(s) where both series are "
+                     f"finite, need {max(int(min_frames), 4)}): p = NaN",
+                     _pearson(x, y) if T >= 3 else nan)
+    r = _pearson(x, y)
+    zx, kx = standardise(np.diff(x)[:, None])
+    zy, ky = standardise(np.diff(y)[:, None])
+    if not (kx.all() and ky.all()):
+        return empty("pair test: a series does not change over frames: p = NaN", r)
+    stat = float(np.clip(zx[:, 0] @ zy[:, 0], -1.0, 1.0))
+    rng = np.random.default_rng(int(seed))
+    S = surrogate_series(detrend_series(y, "linear"), n_surrogates, "aaft", rng)  # (B, T, 1)
+    S = np.diff(S[:, :, 0], axis=1)
+    S -= S.mean(axis=1, keepdims=True)
+    nrm = np.sqrt((S * S).sum(axis=1))
+    null = np.clip(S @ zx[:, 0] / np.where(nrm > 0, nrm, 1.0), -1.0, 1.0)
+    p = (1.0 + np.count_nonzero(np.abs(null) >= abs(stat) - 1e-12)) / (1.0 + n_surrogates)
+    q = float(np.quantile(np.abs(null), 1.0 - alpha))
+    spread = float(np.std(np.arctanh(np.clip(null, -1 + 1e-12, 1 - 1e-12))))
+    return PairTestResult(r, stat, float(p), null, detectable_r(q, spread, power), T,
+                          n_surrogates, int(seed), alpha, power, ())
+
+
+def _pearson(x: np.ndarray, y: np.ndarray) -> float:
+    """Pearson r of two 1-D arrays (NaN when one is constant)."""
+    xc, yc = x - x.mean(), y - y.mean()
+    den = np.sqrt((xc * xc).sum() * (yc * yc).sum())
+    return float(np.clip((xc * yc).sum() / den, -1.0, 1.0)) if den > 0 else float("nan")
