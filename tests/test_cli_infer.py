@@ -255,4 +255,5 @@ def test_real_epitools_wingdisc_movie(real_data, tmp_path):
     assert os.path.getsize(out / "benchmark_CLabels_8frames" / "r_map.png") > 1000
     # l* below the shortest edge of most frames: a degenerate C*, and no significant signal
     assert any("degenerate C*" in w for w in summary["warnings"])
-    assert summary["p_value"] > 0.05 and summary["verdict"].startswith("no significant")
+    assert summary["p_value"] > 0.05 and summary["verdict"].startswith("inconclusive: too short")
+    assert summary["power"]["min_detectable_r"] > 0.5

@@ -34,7 +34,9 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
         assert row["fi_mu"] == pytest.approx(fr.mu)
     assert res.summary["forces"]["frames_inferred"] == len(movie)
     c = res.summary["forces"]["r_sigma_fi_xy_c_star"]
-    assert c["n_frames"] == len(movie) and c["p_value"] is not None
+    # 4 frames: r and its interval, but too short for the trend-robust test (no p)
+    assert c["n_frames"] == len(movie) and c["r"] is not None and c["p_value"] is None
+    assert "first differences" in c["test"]
     files = [p.name for p in res.save(tmp_path / "out")]
     assert "sigma_fi.png" in files and "tension_map.png" in files
     back = pipeline.MovieResult.load(tmp_path / "out")

@@ -395,7 +395,8 @@ def test_infer_reports_p_value_and_verdict():
     noise = table(np.repeat(np.arange(30), 200), rng.gamma(5, 0.2, 6000),
                   rng.uniform(0, 180, 6000))
     r0 = I.infer(noise, n_boot=0, n_surrogates=199)
-    assert r0.p_value > 0.05 and r0.verdict.startswith("no significant stress signal (p = ")
+    # 30 frames cannot show a correlation of frame-to-frame changes below ~0.8: not "no signal"
+    assert r0.p_value > 0.05 and r0.verdict.startswith("inconclusive: too short to detect R < ")
     # the test is skipped on request
     assert np.isnan(I.infer(tab, n_boot=0, n_surrogates=0).p_value)
 

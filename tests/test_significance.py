@@ -378,3 +378,21 @@ def test_verdict_text_names_power():
     strong = S.verdict_text(0.41, min_r=0.3, n_frames=200, n_surrogates=999)
     assert strong.startswith("no significant stress signal (p = 0.41; R ≥ 0.30")
     assert "80 % power" in strong
+
+
+def test_series_correlation_reports_the_trend_robust_p():
+    from tissuestress.stress import forces
+
+    rng = np.random.default_rng(4)
+    T = 100
+    # σ_FI and C* of a movie: both trend, independently (WT3 had r = -0.73 and a permutation
+    # p of 0.001)
+    a = -np.linspace(0, 1, T) + np.cumsum(rng.normal(0, 0.03, T)) + rng.normal(0, 0.05, T)
+    b = np.linspace(0, 1, T) + rng.normal(0, 0.1, T)
+    d = forces.series_correlation(a, b, seed=3, n_surrogates=199)
+    ref = S.pair_correlation_test(a, b, n_surrogates=199, seed=3)
+    assert d["r"] < -0.6 and d["p_value"] == pytest.approx(ref.p_value) and d["p_value"] > 0.05
+    assert d["r_diff"] == pytest.approx(ref.r_diff)
+    assert d["min_detectable_r"] == pytest.approx(ref.min_detectable_r)
+    assert d["interval"][0] <= d["r"] <= d["interval"][1]
+    json.dumps(d, allow_nan=False)

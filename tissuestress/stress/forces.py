@@ -91,6 +91,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import LinearOperator, onenormest, splu
 
 from tissuestress.junctions.graph import JunctionGraph
+from tissuestress.stress import significance as _significance
 
 __all__ = [
     "ForceWarning",
@@ -1000,7 +1001,8 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
     return out
 
 
-def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000, n_perm: int = 1000) -> dict:
+def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000,
+                       n_surrogates: int = 999) -> dict:
     """Pearson correlation over frames of two series, with its uncertainty and significance.
 
     Parameters
@@ -1009,23 +1011,30 @@ def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000, n_perm: int =
         Two per-frame series (e.g. sigma_FI,xy(t) and C*(t)); frames where either is NaN are
         dropped.
     seed : int
-        Seed of the bootstrap and the permutations.
-    n_boot, n_perm : int
-        Bootstrap resamples of frames (95 % percentile interval) and permutations (two-sided
-        p-value of |r|; frames of a movie are not independent, so the p-value is optimistic
-        for strongly autocorrelated series).
+        Seed of the bootstrap and the surrogates.
+    n_boot : int
+        Bootstrap resamples of frames (95 % percentile interval of r).
+    n_surrogates : int
+        Surrogates of the significance test
+        (:func:`tissuestress.stress.significance.pair_correlation_test`: the correlation of
+        the first differences against AAFT surrogates, two-sided; robust to trends and
+        autocorrelation, which make a permutation test of the levels call almost any two
+        drifting series significant).
 
     Returns
     -------
     dict
-        ``r``, ``interval`` [lo, hi], ``p_value``, ``n_frames``; None values when fewer than
-        3 frames or a constant series.
+        ``r``, ``interval`` [lo, hi], ``p_value``, ``n_frames``, and from the test ``r_diff``
+        (correlation of the first differences), ``min_detectable_r`` (the smallest
+        correlation of first differences detected at 80 % power), ``test`` (its
+        description); None values when fewer than 3 frames or a constant series.
     """
     x = np.asarray(a, dtype=np.float64)
     y = np.asarray(b, dtype=np.float64)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    out = {"r": None, "interval": [None, None], "p_value": None, "n_frames": int(x.size)}
+    out = {"r": None, "interval": [None, None], "p_value": None, "n_frames": int(x.size),
+           "r_diff": None, "min_detectable_r": None, "test": _significance.PAIR_TEST}
     if x.size < 3 or np.std(x) == 0 or np.std(y) == 0:
         return out
     r = float(np.corrcoef(x, y)[0, 1])
@@ -1037,9 +1046,8 @@ def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000, n_perm: int =
     den = np.sqrt((xb * xb).sum(1) * (yb * yb).sum(1))
     rb = np.where(den > 0, (xb * yb).sum(1) / np.where(den > 0, den, 1.0), np.nan)
     lo, hi = np.nanpercentile(rb, [2.5, 97.5])
-    yc = y - y.mean()
-    xc = x - x.mean()
-    perm = np.array([np.dot(xc, yc[rng.permutation(y.size)]) for _ in range(n_perm)])
-    p = (1 + np.sum(np.abs(perm) >= abs(np.dot(xc, yc)) - 1e-12)) / (n_perm + 1)
-    out.update(r=r, interval=[float(lo), float(hi)], p_value=float(p))
+    test = _significance.pair_correlation_test(x, y, n_surrogates=n_surrogates, seed=seed)
+    d = test.to_dict()
+    out.update(r=r, interval=[float(lo), float(hi)], p_value=d["p_value"], r_diff=d["r_diff"],
+               min_detectable_r=d["min_detectable_r"])
     return out

@@ -1001,7 +1001,9 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
     str
         e.g. ``"stress signal (p ≤ 0.001, R_max = 0.99)"`` (p at its smallest possible value,
         1 / (n_surrogates + 1)),
-        ``"no significant stress signal (p = 0.41)"`` or
+        ``"no significant stress signal (p = 0.41; R ≥ 0.32 of frame-to-frame changes
+        detectable at 80 % power)"``, ``"inconclusive: too short to detect R < 0.72 (...)"``
+        (:func:`tissuestress.stress.significance.verdict_text`) or
         ``"not testable: movie too short (5 frames)"``.
     """
     p = result.p_value
@@ -1013,12 +1015,10 @@ def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
             return f"not testable: movie too short ({n} usable frames, need " \
                    f"{_sig.MIN_TEST_FRAMES})"
         return "not testable: R_{C,F} undefined (constant series)"
-    B = result.significance.n_surrogates if result.significance is not None else 0
-    ps = f"p ≤ {1.0 / (B + 1):.2g}" if B and p <= 1.0 / (B + 1) + 1e-12 \
-        else f"p = {p:.2g}"
-    if p <= alpha:
-        return f"stress signal ({ps}, R_max = {result.r_max:.2f})"
-    return f"no significant stress signal ({ps})"
+    test = result.significance
+    return _sig.verdict_text(p, min_r=_sig.min_detectable_r(test, alpha=alpha), alpha=alpha,
+                             r_max=result.r_max, n_surrogates=0 if test is None else
+                             test.n_surrogates, n_frames=n)
 
 
 def _duplicate_mask(table: pd.DataFrame):

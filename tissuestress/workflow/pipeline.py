@@ -47,6 +47,7 @@ from tissuestress.junctions import graph as _graph
 from tissuestress.report import figures as plots
 from tissuestress.stress import forces as _forces
 from tissuestress.stress import inference, stressmap
+from tissuestress.stress import significance as _sig
 from tissuestress.stress.stressmap import LocalCStar
 from tissuestress.util.progress import progress_bar
 
@@ -1054,11 +1055,14 @@ def _assemble(table, records, res, options: Options, *, source, info, stress, st
         "parameters": {**options.to_dict(),
                        **{k: v for k, v in inf_params.items() if k not in option_names}},
         "warnings": list(res.warnings) + caught_msgs,
+        "power": _sig.power_summary(res.significance),
         **({"forces": _forces_summary(frames, stress_df, options)} if options.forces else {}),
         "tracking": None if tracked is None else track_summary,
         "versions": io.versions(),
         "timings": timings,
     }
+    for sname, st in summary["stress"].items():
+        st["r_sigma_c_star_test"] = _stress_c_star_test(res, sname, options)
     if local is not None:
         summary["stress_map"] = local.to_dict()
     return MovieResult(name=name, table=table, frames=frames, inference=res, summary=summary,
@@ -1282,8 +1286,8 @@ def _track(movie, table: pd.DataFrame):
 
 def _forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
     """Force-inference numbers of a movie: frames inferred, R(σ_FI,xy, C*) and, with a known
-    stress, R(σ_FI,xy, σ), each with a 95 % bootstrap interval over frames and a permutation
-    p-value (seeded)."""
+    stress, R(σ_FI,xy, σ), each with a 95 % bootstrap interval over frames and the p-value of
+    the trend-robust test (first differences against AAFT surrogates, seeded)."""
 
     ok = np.isfinite(frames["sigma_fi_xy"].to_numpy(float))
     out = {"frames_inferred": int(ok.sum()), "units": _forces.UNITS,
@@ -1299,6 +1303,15 @@ def _forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
                 out[f"r_sigma_fi_xy_{c}"] = _forces.series_correlation(
                     frames["sigma_fi_xy"], st[c].reindex(frames["frame"]), seed=options.seed)
     return out
+
+
+def _stress_c_star_test(res, name: str, options: Options) -> dict:
+    """R(σ, C*) of a known stress with the trend-robust test of
+    :func:`tissuestress.stress.significance.pair_correlation_test` (the same as R_max's)."""
+    fr = res.frames[res.frames["used"]]
+    return _sig.pair_correlation_test(fr[name].to_numpy(float), fr["c_star"].to_numpy(float),
+                                      n_surrogates=options.n_surrogates or 999,
+                                      seed=options.seed).to_dict()
 
 
 def _num(x):
