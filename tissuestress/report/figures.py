@@ -7,6 +7,7 @@ and returns the Figure. :func:`save` writes a figure atomically.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib as mpl
@@ -18,15 +19,55 @@ from matplotlib.figure import Figure
 
 from tissuestress.io import atomic_path
 from tissuestress.junctions.edges import polar_histogram
+from tissuestress.stress import significance as _significance
 
 __all__ = ["r_map", "c_star", "c_star_t1", "c_of_l", "polar", "stress_correlation", "sigma_fi",
-           "tension_map", "stress_map", "significance", "save"]
+           "tension_map", "stress_map", "significance", "save", "is_significant", "length_label",
+           "test_text", "NOT_SIGNIFICANT", "ALPHA"]
+
+
+#: Colour of a curve or marker whose test is not significant.
+NOT_SIGNIFICANT = "0.55"
+#: Significance level of the figures' verdicts.
+ALPHA = 0.05
+
+
+def is_significant(p) -> bool:
+    """True when ``p`` is a finite p-value <= :data:`ALPHA` (None, NaN: False)."""
+    return p is not None and np.isfinite(float(p)) and float(p) <= ALPHA
+
+
+def _wrap(text: str, width: int = 70) -> str:
+    """Break a title into lines of at most ``width`` characters (at spaces)."""
+    if not text:
+        return ""
+    return "\n".join(textwrap.fill(line, width) for line in str(text).split("\n"))
+
+
+def _not_significant_prefix(verdict: str, significant: bool) -> str:
+    """The verdict, prefixed with "not significant: " unless it is or says so itself."""
+    low = verdict.lower()
+    if significant or "significan" in low or low.startswith(("inconclusive", "not test")):
+        return verdict
+    return "not significant: " + verdict
+
+
+def length_label(axis: str, unit: str | None) -> str:
+    """Axis label of an image coordinate: ``"x (µm)"``, ``"y (px, down)"``.
+
+    Parameters
+    ----------
+    axis : {"x", "y"}
+    unit : str or None
+        ``"µm"``, ``"pixel"`` / ``"px"`` or None (pixels).
+    """
+    u = "px" if unit in (None, "", "pixel", "px") else unit
+    return f"{axis} ({u}, down)" if axis == "y" else f"{axis} ({u})"
 
 
 def _fig_ax(ax, figsize=(5.0, 4.0), polar: bool = False):
     if ax is not None:
         return ax.figure, ax
-
     fig = Figure(figsize=figsize, layout="constrained")
     ax = fig.add_subplot(projection="polar" if polar else None)
     return fig, ax
@@ -52,12 +93,16 @@ def r_map(result, ax=None, *, cmap: str = "RdBu_r"):
                        vmax=1, shading="nearest")
     fig.colorbar(im, ax=ax, label=r"$R_{C(l),F(\omega)}$")
     if np.isfinite(result.l_star) and np.isfinite(result.omega_star):
-        ax.plot([result.omega_star], [result.l_star], marker="x", color="k", ms=10, mew=2)
+        sig = is_significant(getattr(result, "p_value", None))
+        mk = "k" if sig else NOT_SIGNIFICANT
+        ax.plot([result.omega_star], [result.l_star], marker="x", color=mk, ms=10, mew=2)
         lo, hi = result.l_star_interval
         if np.isfinite(lo) and np.isfinite(hi):
-            ax.plot([result.omega_star] * 2, [lo, hi], color="k", lw=1)
+            ax.plot([result.omega_star] * 2, [lo, hi], color=mk, lw=1)
         ax.set_title(rf"$l^*={result.l_star:.2f}$, $\omega^*={result.omega_star:.0f}°$, "
-                     rf"$R_{{max}}={result.r_max:.2f}$ (bar: 95% over frames)", fontsize=9)
+                     rf"$R_{{max}}={result.r_max:.2f}$ (bar: 95% over frames)"
+                     + ("" if sig else ", not significant") + "\n"
+                     + _wrap(result.verdict, 70), fontsize=8)
     else:
         ax.text(0.5, 0.5, "R map undefined\n(too few frames or constant series)",
                 transform=ax.transAxes, ha="center", va="center")
@@ -69,7 +114,6 @@ def r_map(result, ax=None, *, cmap: str = "RdBu_r"):
 
 def _stress_series(result, stress):
     """``[(name, values on the used frames)]`` from an array, a Series or a stress table."""
-
     if stress is None:
         return []
     used = result.used_frames
@@ -83,7 +127,6 @@ def _stress_series(result, stress):
 def _table_series(stress, frames):
     """``[(column, values on frames)]`` of the numeric columns of a stress table (``frame`` +
     columns, or indexed by frame; ``gamma`` left out)."""
-
     df = stress.set_index("frame") if "frame" in stress.columns else stress
     cols = [c for c in df.columns if c != "gamma" and pd.api.types.is_numeric_dtype(df[c])]
     return [(str(c), df[c].reindex(frames).to_numpy(float)) for c in cols]
@@ -95,8 +138,12 @@ STRESS_NAMES = {"sigma_xy": r"tension stress $\sigma_{xy}$",
 
 
 def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, time=None,
-           time_label: str | None = None, stress_unit: str = ""):
+           time_label: str | None = None, stress_unit: str = "", stress_tests=None):
     """C*(t) = C(l*, t) with its edge-bootstrap band; known stresses on a twin axis.
+
+    The title is the movie's verdict (:attr:`InferenceResult.verdict`: the significance test
+    of R_max, with p and the power); when that test is not significant (or was not run) C*
+    and its band are drawn grey and labelled so.
 
     Parameters
     ----------
@@ -116,13 +163,16 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
         Label of the x axis when ``time`` is given without one.
     stress_unit : str
         Unit of the stress axis (e.g. ``"K_P A0"`` in the simulator), shown in its label.
+    stress_tests : dict, optional
+        Stress name -> the trend-robust test of R(σ, C*)
+        (:meth:`tissuestress.stress.significance.PairTestResult.to_dict`): its p is put beside R
+        in the legend.
 
     Returns
     -------
     Figure
     """
-
-    fig, ax = _fig_ax(ax, figsize=(6.4, 3.6))
+    fig, ax = _fig_ax(ax, figsize=(6.4, 3.8))
     fr = result.frames[result.frames["used"]]
     t = fr["frame"].to_numpy()
     xlabel = "frame"
@@ -133,11 +183,16 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
         if np.isfinite(x).all():
             t = x
             xlabel = time_label or (xlabel if xlabel != "frame" else "time")
-    ax.fill_between(t, fr["c_star_low"], fr["c_star_high"], color="C0", alpha=0.3, lw=0,
+    sig = is_significant(getattr(result, "p_value", None))
+    colour = "C0" if sig else NOT_SIGNIFICANT
+    ax.fill_between(t, fr["c_star_low"], fr["c_star_high"], color=colour, alpha=0.3, lw=0,
                     label="95% interval (edge bootstrap)")
     ls = result.l_star
-    ax.plot(t, result.c_star, color="C0", marker=".", ms=4,
-            label=rf"$C^*(t)$, $l^*={ls:.2f}$" if np.isfinite(ls) else r"$C^*(t)$")
+    label = rf"$C^*(t)$, $l^*={ls:.2f}$" if np.isfinite(ls) else r"$C^*(t)$"
+    ax.plot(t, result.c_star, color=colour, marker=".", ms=4,
+            label=label + ("" if sig else " (not significant)"))
+    ax.set_title(_wrap(result.verdict, 80), fontsize=8.5,
+                 color="k" if sig else "0.3")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"$C^*$ (fraction of edges with $l \leq l^*$)")
     handles, labels = ax.get_legend_handles_labels()
@@ -149,7 +204,10 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
                 name, name)
             sc = result.stress.get(name) if getattr(result, "stress", None) else None
             if sc is not None and np.isfinite(sc.r_sigma_c_star):
-                label += rf" ($R_{{\sigma,C^*}}={sc.r_sigma_c_star:.2f}$)"
+                label += rf" ($R_{{\sigma,C^*}}={sc.r_sigma_c_star:.2f}$"
+                test = (stress_tests or {}).get(name) or {}
+                label += (f", p = {test['p_value']:.2g})" if test.get("p_value") is not None
+                          else ", no p)")
             (ln,) = ax2.plot(t, vals, color=("C3", "C1")[k], lw=1.2, label=label)
             handles.append(ln)
             labels.append(label)
@@ -173,7 +231,6 @@ def c_of_l(result, ax=None, *, n_curves: int = 10, cmap: str = "viridis"):
     if C.shape[0] == 0:
         ax.text(0.5, 0.5, "no usable frame", transform=ax.transAxes, ha="center")
         return fig
-
     pick = np.unique(np.linspace(0, C.shape[0] - 1, min(n_curves, C.shape[0])).astype(int))
     cm = mpl.colormaps[cmap]
     lo, hi = int(frames[0]), int(max(frames[-1], frames[0] + 1))
@@ -210,7 +267,6 @@ def polar(table, frame: int, ax=None, *, l_max: float = 2.5, n_l: int = 25, n_om
     -------
     Figure
     """
-
     fig, ax = _fig_ax(ax, figsize=(4.5, 4.5), polar=True)
     H, lb, wb = polar_histogram(table, frame, l_bins=np.linspace(0, l_max, n_l + 1),
                                 omega_bins=np.linspace(0, 180, n_omega + 1), density=True)
@@ -229,19 +285,23 @@ def polar(table, frame: int, ax=None, *, l_max: float = 2.5, n_l: int = 25, n_om
     return fig
 
 
-def stress_correlation(sc, ax=None):
+def stress_correlation(sc, ax=None, *, test: dict | None = None):
     """R_{σ,C(l)} against l with l* marked and, on a top axis, R_{σ,F(ω)} (Fig. 4e and inset).
 
     Parameters
     ----------
     sc : StressCorrelation
     ax : Axes, optional
+    test : dict, optional
+        The trend-robust test of R(σ, C*) (``summary.json``'s
+        ``stress.<name>.r_sigma_c_star_test``), named in the title.
 
     Returns
     -------
     Figure
     """
-    fig, ax = _fig_ax(ax)
+    fig, ax = _fig_ax(ax, figsize=(5.0, 4.3))
+    ax.set_title(_wrap(test_text(rf"R($\sigma$, C*), {sc.name}", test), 60), fontsize=8)
     ax.plot(sc.l_grid, sc.r_sigma_c, color="C0", label=rf"$R_{{\sigma,C(l)}}$ ({sc.name})")
     if np.isfinite(sc.l_star):
         ax.plot([sc.l_star], [sc.r_c_max], "o", color="C0",
@@ -266,6 +326,11 @@ def stress_correlation(sc, ax=None):
 def significance(result, ax=None):
     """Histogram of the surrogate maxima of the R map against the observed maximum.
 
+    Both are maxima over the grid of the map of the *detrended* series (first differences by
+    default), which is what the test compares; the movie's R_max (of the raw series, on
+    ``r_map.png``) is quoted beside it. The dashed line is the smallest correlation the test
+    detects at 80 % power (:func:`tissuestress.stress.significance.min_detectable_r`).
+
     Parameters
     ----------
     result : InferenceResult
@@ -276,19 +341,31 @@ def significance(result, ax=None):
     -------
     Figure
     """
-    fig, ax = _fig_ax(ax, figsize=(5.0, 3.2))
+    fig, ax = _fig_ax(ax, figsize=(5.8, 4.0))
     sig = getattr(result, "significance", None)
     if sig is None or sig.null.size == 0 or not np.isfinite(sig.statistic):
         ax.text(0.5, 0.5, "significance not tested\n(movie too short or test skipped)",
                 transform=ax.transAxes, ha="center", va="center")
         ax.set_axis_off()
         return fig
-    ax.hist(sig.null, bins=40, color="0.6", label=f"{sig.null.size} surrogates")
-    ax.axvline(sig.statistic, color="C3", lw=2, label="this movie")
+    what = {"diff": "first differences", "none": "raw series", "linear": "linear trend removed",
+            "smooth": "cubic trend removed"}.get(sig.detrend, sig.detrend)
+    ax.hist(sig.null, bins=40, color="0.6", label=f"{sig.null.size} surrogates (AAFT)"
+            if sig.surrogate == "aaft" else f"{sig.null.size} surrogates ({sig.surrogate})")
+    ok = is_significant(sig.p_value)
+    ax.axvline(sig.statistic, color="C3" if ok else "0.2", lw=2,
+               label=f"this movie: {sig.statistic:.2f} ({what})")
     ax.axvline(sig.null_quantile(0.95), color="k", ls=":", lw=1, label="95 % of the null")
-    ax.set_xlabel(rf"max over the grid of $R$ (detrend: {sig.detrend})")
+    r80 = _significance.min_detectable_r(sig)
+    if np.isfinite(r80):
+        ax.axvline(r80, color="C0", ls="--", lw=1,
+                   label=f"detectable at 80 % power: {r80:.2f}")
+    ax.set_xlabel(f"max over the grid of R of the {what}")
     ax.set_ylabel("surrogates")
-    ax.set_title(result.verdict, fontsize=9)
+    rmax = getattr(result, "r_max", np.nan)
+    note = (f"R_max = {rmax:.2f} is the maximum of the raw series' map (r_map.png); the test "
+            f"compares the {what}") if np.isfinite(rmax) else ""
+    ax.set_title(_wrap(result.verdict + ("\n" + note if note else ""), 80), fontsize=8)
     ax.legend(fontsize=7, loc="upper left")
     return fig
 
@@ -309,7 +386,6 @@ def c_star_t1(result, frames, *, time=None):
     -------
     Figure
     """
-
     fig = Figure(figsize=(6.4, 5.2), constrained_layout=True)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     c_star(result, ax1, time=time)
@@ -331,8 +407,46 @@ def c_star_t1(result, frames, *, time=None):
     return fig
 
 
-def stress_map(local, ax=None, *, frame=None, cmap: str = "viridis"):
+#: Margins (inches) of a map figure: left (y ticks and label), bottom (x ticks and label),
+#: gap to the colourbar, its width, right of it (ticks and label), top per title line.
+_MAP_MARGINS = {"left": 0.85, "bottom": 0.62, "gap": 0.12, "bar": 0.16, "right": 0.8,
+                "line": 0.15}
+
+
+def _map_fig(ax, width: float, height: float, title_lines: int = 1):
+    """Figure, axes and colourbar axes for an image-like map of ``width`` x ``height`` (data
+    units): the axes box has the map's aspect and the colourbar is exactly as tall (placed
+    by hand, not by a layout engine, which sized the bar to the box before the equal aspect
+    shrank the map). With a given ``ax``: ``(ax.figure, ax, None)``."""
+    if ax is not None:
+        return ax.figure, ax, None
+    m = _MAP_MARGINS
+    aspect = float(np.clip(height / width if width > 0 else 1.0, 0.12, 4.0))
+    axes_w = 5.6 if aspect <= 1.2 else 4.4 / aspect ** 0.5
+    axes_h = axes_w * aspect
+    top = m["line"] * title_lines + 0.15
+    W = m["left"] + axes_w + m["gap"] + m["bar"] + m["right"]
+    H = m["bottom"] + axes_h + top
+    fig = Figure(figsize=(W, H))
+    ax = fig.add_axes((m["left"] / W, m["bottom"] / H, axes_w / W, axes_h / H))
+    cax = fig.add_axes(((m["left"] + axes_w + m["gap"]) / W, m["bottom"] / H, m["bar"] / W,
+                        axes_h / H))
+    return fig, ax, cax
+
+
+def _map_colorbar(fig, ax, cax, mappable, label: str):
+    """The colourbar of a map: in ``cax`` when :func:`_map_fig` made one, else beside ``ax``."""
+    if cax is not None:
+        return fig.colorbar(mappable, cax=cax, label=label)
+    return fig.colorbar(mappable, ax=ax, label=label)
+
+
+def stress_map(local, ax=None, *, frame=None, cmap: str = "viridis", verdict: str | None = None,
+               p_value=None, length_unit: str | None = None):
     """Map of local C* (:func:`tissuestress.stress.stressmap.local_c_star`) over the field of view.
+
+    Drawn in image orientation (x = column to the right, y = row downwards, as napari shows
+    the movie), in the table's length unit.
 
     Parameters
     ----------
@@ -342,39 +456,64 @@ def stress_map(local, ax=None, *, frame=None, cmap: str = "viridis"):
         One frame; default the mean over frames (NaN-aware), the map of where stress is high
         on average.
     cmap : str
+    verdict : str, optional
+        The movie's verdict (:attr:`InferenceResult.verdict`), put in the title; with
+        ``p_value`` not significant (or None) the title says the map is not significant.
+    p_value : float, optional
+    length_unit : str, optional
+        ``"µm"`` or ``"pixel"`` (default pixels).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = _fig_ax(ax, figsize=(5.0, 4.2))
     w = local.windows
-    grid = local.grid(frame)
-    extent = (w.x0, w.x0 + w.nx * w.size, w.y0, w.y0 + w.ny * w.size)
-    im = ax.imshow(grid, cmap=cmap, extent=extent, origin="upper", interpolation="nearest")
-    fig.colorbar(im, ax=ax, label=f"local C* (l* = {local.l_star:.2f})")
     when = "mean over frames" if frame is None else f"frame {frame}"
     shape = "Gaussian" if w.kind == "gaussian" else "square"
     tab = local.table if frame is None else local.table[local.table["frame"] == frame]
     half = float(np.nanmedian(tab["c_star_high"] - tab["c_star_low"])) / 2
-    ax.set_title(f"local C*, {shape} windows of {w.size_cells:.3g} cells ({when});\n"
-                 f"one window in one frame: ± {half:.3f} (median 95 % interval)", fontsize=9)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.set_aspect("equal")
+    sig = is_significant(p_value)
+    lines = [f"local C*, {shape} windows of {w.size_cells:.3g} cells ({when}); one window "
+             f"in one frame: ± {half:.3f} (median 95 % interval)"]
+    if verdict:
+        lines.append(_not_significant_prefix(str(verdict), sig))
+    title = _wrap("\n".join(lines), 95)
+    fig, ax, cax = _map_fig(ax, w.nx * w.size, w.ny * w.size, title.count("\n") + 1)
+    grid = local.grid(frame)
+    # table y is -row: the grid's row 0 (largest y) is the image's top row
+    extent = (w.x0, w.x0 + w.nx * w.size, -w.y0, -(w.y0 + w.ny * w.size))
+    im = ax.imshow(grid, cmap=cmap, extent=extent, origin="upper", interpolation="nearest")
+    _map_colorbar(fig, ax, cax, im, f"local C* (l* = {local.l_star:.2f})")
+    ax.set_title(title, fontsize=8, color="k" if sig else "0.3")
+    ax.set_xlabel(length_label("x", length_unit))
+    ax.set_ylabel(length_label("y", length_unit))
+    ax.set_aspect("equal", adjustable="datalim")
     return fig
 
 
 def save(fig, path, dpi: int = 110) -> Path:
     """Write a figure atomically (format from the suffix of ``path``, e.g. ``.png``)."""
-
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=dpi)
     return path
 
 
-def sigma_fi(frames, ax=None, *, stress=None, time=None):
+def test_text(name: str, test: dict | None) -> str:
+    """One line for a correlation and its trend-robust test
+    (:meth:`tissuestress.stress.significance.PairTestResult.to_dict`), e.g.
+    ``"R(σ_FI,xy, C*) = -0.73, p = 0.41 (first differences): not significant"``."""
+    if not test or test.get("r") is None:
+        return f"{name}: not computed"
+    p = test.get("p_value")
+    if p is None:
+        return f"{name} = {test['r']:.2f} (too short to test)"
+    word = "significant" if is_significant(p) else "not significant"
+    return f"{name} = {test['r']:.2f}, p = {p:.2g} (test on first differences): {word}"
+
+
+def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = None,
+             p_value=None):
     """Force-inference stress σ_FI(t) (xx, yy, xy) beside C*(t) on a twin axis.
 
     Parameters
@@ -387,12 +526,17 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None):
         Known stress (``frame`` + columns), drawn z-scored on the C* axis for comparison.
     time : (Series indexed by frame, str), optional
         x values and label (e.g. the shear strain); default: frame index.
+    test : dict, optional
+        The trend-robust test of R(σ_FI,xy, C*) (``summary.json``'s
+        ``forces.r_sigma_fi_xy_c_star``), named in the title.
+    p_value : float, optional
+        p of the movie's significance test: C* is drawn grey when it is not significant.
 
     Returns
     -------
     Figure
     """
-    fig, ax = _fig_ax(ax, figsize=(6.0, 4.0))
+    fig, ax = _fig_ax(ax, figsize=(6.0, 4.2))
     f = frames["frame"].to_numpy()
     x, xlabel = (f, "frame") if time is None else (time[0].reindex(f).to_numpy(), time[1])
     xy = frames["sigma_fi_xy"].to_numpy(float)
@@ -408,7 +552,9 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None):
     handles, labels = ax.get_legend_handles_labels()
     if "c_star" in frames.columns and np.isfinite(frames["c_star"].to_numpy(float)).any():
         ax2 = ax.twinx()
-        ax2.plot(x, frames["c_star"].to_numpy(float), color="k", lw=1.2, ls="--", label="C*")
+        sig = is_significant(p_value)
+        ax2.plot(x, frames["c_star"].to_numpy(float), color="k" if sig else NOT_SIGNIFICANT,
+                 lw=1.2, ls="--", label="C*" + ("" if sig else " (not significant)"))
         ax2.set_ylabel("C*")
         h2, l2 = ax2.get_legend_handles_labels()
         handles, labels = handles + h2, labels + l2
@@ -421,12 +567,17 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None):
                 handles.append(h)
                 labels.append(h.get_label())
     ax.legend(handles, labels, fontsize=7, loc="best")
-    ax.set_title("force inference (Bayesian, ABIC) beside C*", fontsize=9)
+    ax.set_title("force inference (Bayesian, ABIC) beside C*\n"
+                 + _wrap(test_text(r"R($\sigma_{FI,xy}$, C*)", test), 80), fontsize=8)
     return fig
 
 
-def tension_map(table, frame: int, ax=None, *, cmap: str = "magma"):
-    """The junctions of one frame coloured by their inferred tension (y up, as in the data).
+def tension_map(table, frame: int, ax=None, *, cmap: str = "magma", verdict: str | None = None,
+                p_value=None, length_unit: str | None = None):
+    """The junctions of one frame coloured by their inferred tension, in image orientation.
+
+    x = column to the right, y = row downwards (as napari shows the movie; the edge table's
+    y is -row), in the table's length unit.
 
     Parameters
     ----------
@@ -435,28 +586,46 @@ def tension_map(table, frame: int, ax=None, *, cmap: str = "magma"):
     frame : int
     ax : matplotlib Axes, optional
     cmap : str
+    verdict : str, optional
+        A verdict for the title, e.g. the trend-robust test of R(σ_FI,xy, C*); with
+        ``p_value`` not significant (or None) the title says so.
+    p_value : float, optional
+    length_unit : str, optional
+        ``"µm"`` or ``"pixel"`` (default pixels).
 
     Returns
     -------
     Figure
     """
-
-    fig, ax = _fig_ax(ax, figsize=(5.5, 5.0))
     t = table[table["frame"] == frame]
-    segs = np.stack([t[["x0", "y0"]].to_numpy(float), t[["x1", "y1"]].to_numpy(float)], axis=1)
+    xs = t[["x0", "x1"]].to_numpy(float)
+    ys = -t[["y0", "y1"]].to_numpy(float)   # image rows
+    span = lambda v: float(np.ptp(v)) if v.size else 1.0  # noqa: E731
+    sig = is_significant(p_value)
+    lines = [f"frame {frame}: inferred tensions (grey: not inferred)"]
+    if verdict:
+        lines.append(_not_significant_prefix(str(verdict), sig))
+    title = _wrap("\n".join(lines), 95)
+    fig, ax, cax = _map_fig(ax, span(xs), span(ys), title.count("\n") + 1)
+    segs = np.stack([np.column_stack([xs[:, 0], ys[:, 0]]),
+                     np.column_stack([xs[:, 1], ys[:, 1]])], axis=1)
     ten = t["tension"].to_numpy(float)
     ok = np.isfinite(ten)
     if (~ok).any():
         ax.add_collection(LineCollection(segs[~ok], colors="0.75", linewidths=0.8))
     if ok.any():
         lo, hi = np.percentile(ten[ok], [2, 98])
-        lc = LineCollection(segs[ok], cmap=cmap, norm=Normalize(lo, hi), linewidths=1.8)
+        lc = LineCollection(segs[ok], cmap=cmap, norm=Normalize(lo, hi), linewidths=1.2)
         lc.set_array(ten[ok])
         ax.add_collection(lc)
-        fig.colorbar(lc, ax=ax, label="tension (mean 1)")
+        _map_colorbar(fig, ax, cax, lc, "tension (mean 1)")
+    elif cax is not None:
+        cax.set_axis_off()
     ax.autoscale()
-    ax.set_aspect("equal")
-    ax.set_title(f"frame {frame}: inferred tensions (grey: not inferred)", fontsize=9)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    # the limits, not the box, give way to the equal aspect: the colourbar fits the map
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.invert_yaxis()
+    ax.set_title(title, fontsize=8, color="k" if sig else "0.3")
+    ax.set_xlabel(length_label("x", length_unit))
+    ax.set_ylabel(length_label("y", length_unit))
     return fig

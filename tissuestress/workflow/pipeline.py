@@ -712,19 +712,27 @@ def _write_maps(res, path: Path) -> Path:
 
 
 def write_figures(result: MovieResult, out) -> list[str]:
-    """Draw the standard figures of a result into ``out``; returns the file names written."""
+    """Draw the standard figures of a result into ``out``; returns the file names written.
 
+    Every figure of C*, σ or a map carries the movie's verdict (or the trend-robust test of
+    its correlation) and greys what is not significant; maps are in the movie's length unit,
+    in image orientation."""
     out = Path(out)
     res = result.inference
     axis = time_axis(result)  # x axis of the time plots
     written: list[str] = []
+    unit = result.summary.get("length_unit")
+    stress_tests = {k: v.get("r_sigma_c_star_test")
+                    for k, v in (result.summary.get("stress") or {}).items()}
+    fi_test = (result.summary.get("forces") or {}).get("r_sigma_fi_xy_c_star")
 
     def emit(fig, name):
         plots.save(fig, out / name)
         written.append(name)
 
     emit(plots.r_map(res), "r_map.png")
-    emit(plots.c_star(res, stress=result.stress, time=axis), "c_star.png")
+    emit(plots.c_star(res, stress=result.stress, time=axis, stress_tests=stress_tests),
+         "c_star.png")
     emit(plots.c_of_l(res), "c_of_l.png")
     used = res.used_frames
     if used.size:  # only the rows of the frames drawn are read (from disk, if there)
@@ -733,17 +741,22 @@ def write_figures(result: MovieResult, out) -> list[str]:
         emit(plots.polar(tab, int(used[-1])), "polar_last.png")
     for name, sc in res.stress.items():
         if np.isfinite(sc.r_sigma_c).any():
-            emit(plots.stress_correlation(sc), f"r_sigma_{name}.png")
+            emit(plots.stress_correlation(sc, test=stress_tests.get(name)),
+                 f"r_sigma_{name}.png")
     if getattr(res, "significance", None) is not None and res.significance.null.size:
         emit(plots.significance(res), "significance.png")
     fr = result.frames
     if "sigma_fi_xy" in fr.columns and np.isfinite(fr["sigma_fi_xy"]).any():
-        emit(plots.sigma_fi(fr, stress=result.stress, time=axis), "sigma_fi.png")
+        emit(plots.sigma_fi(fr, stress=result.stress, time=axis, test=fi_test,
+                            p_value=res.p_value), "sigma_fi.png")
         last = _last_tension_frame(result)
         if last is not None:
-            emit(plots.tension_map(result.table_of([last]), last), "tension_map.png")
+            emit(plots.tension_map(result.table_of([last]), last, length_unit=unit,
+                                   verdict=plots.test_text("R(σ_FI,xy, C*)", fi_test),
+                                   p_value=(fi_test or {}).get("p_value")), "tension_map.png")
     if result.local is not None:
-        emit(plots.stress_map(result.local), "stress_map.png")
+        emit(plots.stress_map(result.local, verdict=res.verdict, p_value=res.p_value,
+                              length_unit=unit), "stress_map.png")
     if result.t1 is not None and "n_t1" in result.frames.columns:
         emit(plots.c_star_t1(res, result.frames, time=axis), "t1.png")
     return written
