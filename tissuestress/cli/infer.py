@@ -14,6 +14,10 @@ folder holding one movie, or <movie>.stress.csv / <movie>_stress.csv beside a mo
 columns frame, sigma_xy and optionally sigma_e_xy and gamma) adds R_{σ,C*} and the stress-based
 l* to the report. One bad movie is reported (OUTDIR/<name>/failed.json) and the others go on;
 the exit code is 1 if any failed, 130 after Ctrl-C (finished movies are kept and listed).
+OUTDIR/index.html, rebuilt after every run from the result folders in OUTDIR, is the batch
+report for a browser: a row per movie (verdict, p, power, l*, ω*, R_max, a C*(t) sparkline, T1
+rate, warnings; failed movies with their error) and a page per movie (OUTDIR/<name>.html) with
+every figure, the frames table and the parameters.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from pathlib import Path
 from tissuestress.cli.inputs import add_input_arguments, find_movies, output_folder
 from tissuestress.cli.words import cli_words, flag_error
 from tissuestress.io import parse_quantity
+from tissuestress.report.html import INDEX, write_report
 from tissuestress.workflow import batch
 from tissuestress.workflow.pipeline import Options
 
@@ -283,6 +288,12 @@ def run(args: argparse.Namespace) -> int:
         chunk_frames=args.chunk_frames)
     print_summary(report.results, report.failed, report.skipped, outdir,
                   time.perf_counter() - t0, report=report, words=_words(args))
+    try:
+        page = write_report(outdir)
+        if not quiet:
+            print(f"report: {page} (open it in a browser)")
+    except OSError as exc:  # the results are written; a report that cannot be is not fatal
+        print(f"warning: could not write {Path(outdir) / INDEX}: {exc}", file=sys.stderr)
     if report.interrupted:
         return 130
     return 1 if report.failed else 0
