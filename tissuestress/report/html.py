@@ -76,6 +76,7 @@ table.sortable th[aria-sort=descending]::after{content:' \\25BC'}
 td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 tr.failed td{background:#fdecec}.sig{color:#0b6e2e;font-weight:600}.ns{color:#666}
 .inc{color:#9a6700}.small{font-size:12px;color:#555}details summary{cursor:pointer}
+td.verdict{min-width:15em}
 .figs{display:grid;grid-template-columns:repeat(auto-fill,minmax(420px,1fr));gap:12px}
 figure{margin:0;border:1px solid #ddd;padding:6px}figure img{max-width:100%;height:auto}
 figcaption{font-size:12px;color:#444}.scroll{max-height:480px;overflow:auto}
@@ -170,7 +171,7 @@ def t1_rate(frames: pd.DataFrame | None) -> tuple[float, str]:
     return total / cells / (len(frames) - 1), "/cell/frame"
 
 
-def sparkline_svg(values, *, significant: bool = False, width: int = 140,
+def sparkline_svg(values, *, significant: bool = False, width: int = 120,
                   height: int = 30) -> str:
     """An inline SVG line of a series (e.g. C*(t)); grey unless ``significant``.
 
@@ -263,7 +264,8 @@ def _row(entry: dict) -> str:
     cells = [_cell(link, entry["name"].lower())]
     if entry["status"] != "done":
         err = html.escape(entry.get("error", ""))
-        cells.append(_cell(f"<b>FAILED</b>: {err}", "FAILED " + entry.get("error", "")))
+        cells.append(_cell(f"<b>FAILED</b>: {err}", "FAILED " + entry.get("error", ""),
+                           "verdict"))
         cells += [_cell("—", None)] * (len(COLUMNS) - 2)
         return '<tr class="failed">' + "".join(cells) + "</tr>"
     s = entry["summary"]
@@ -277,7 +279,7 @@ def _row(entry: dict) -> str:
     cls = _verdict_class(s)
     cells += [
         _cell(f'<span class="{cls}">{html.escape(str(s.get("verdict", "not tested")))}</span>',
-              {"sig": "0", "ns": "1", "inc": "2"}[cls] + str(s.get("verdict", ""))),
+              {"sig": "0", "ns": "1", "inc": "2"}[cls] + str(s.get("verdict", "")), "verdict"),
         _cell(_num(s.get("p_value"), ".3g"), s.get("p_value"), "num"),
         _cell(_num(pw), pw, "num"),
         _cell(_with_interval(s, "l_star"), s.get("l_star"), "num"),
