@@ -263,10 +263,10 @@ def test_pair_test_two_independent_trending_series_are_not_significant(kind):
     # 200 pairs of independent trending series (20-102 frames): the trend-robust test gives
     # p >= 0.05 in at least 95 % of them, whereas a plain permutation test of the levels (the
     # p that summary.json used to report for R(σ_FI, C*)) calls most of them significant.
-    # The test's own rate is nominal (4.5 % of p < 0.05 with 199 surrogates; 4.2-5.6 % over
-    # 2,000 pairs of each design, benchmarks/bench_report.py --part fpr), so 200 pairs pass
-    # this floor only by a margin of chance: the seeds 0 and 1 give 94.5 % and 95.0 % on the
-    # linear design, this one 96.5 % (linear) and 97.0 % (saturating).
+    # The test's own rate is nominal (4.5 % of p < 0.05 with 199 surrogates; 4.4 % and 4.3 %
+    # over 2,000 pairs of each design, benchmarks/bench_report.py --part fpr), so 200 pairs
+    # pass this floor only by a margin of chance: the seeds 0 and 1 give 94.5 % and 95.0 % on
+    # the linear design, this one 96.5 % (linear) and 97.0 % (saturating).
     data = np.random.default_rng(2)
     perm_rng = np.random.default_rng(99)
     ps, perm = [], []
