@@ -158,8 +158,17 @@ COLUMNS = [
 ]
 
 
+def _test_p(test) -> str:
+    """`` (p = 0.001)`` of a trend-robust pair test in summary.json ("" when absent)."""
+    if not test:
+        return ""
+    p = test.get("p_value")
+    return " (too short to test)" if p is None else f" (p = {p:.2g}, first differences)"
+
+
 def _stress_lines(s) -> list[str]:
-    return [f"{name}: R(σ,C*) = {_fmt(st['r_sigma_c_star'])}; stress-based l* = "
+    return [f"{name}: R(σ,C*) = {_fmt(st['r_sigma_c_star'])}"
+            f"{_test_p(st.get('r_sigma_c_star_test'))}; stress-based l* = "
             f"{_fmt(st['l_star'])} (R = {_fmt(st['r_c_max'])}), ω* = "
             f"{_fmt(st['omega_star'], '.0f')} (R = {_fmt(st['r_f_max'])})"
             for name, st in s.get("stress", {}).items()]
