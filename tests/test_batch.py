@@ -159,14 +159,15 @@ def test_output_inside_the_input_is_never_read_back(tmp_path, capsys):
     text = capsys.readouterr()
     assert "0 done, 3 skipped (--resume), 0 failed" in text.out
     assert "the output folder, not read as input" in text.err
-    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
-        "m00", "m01", "m02"]
+    # result folders (beside them the batch page, index.html, and a page per movie)
+    assert sorted(p.name for p in out.iterdir() if p.is_dir() and not p.name.startswith(".")) \
+        == ["m00", "m01", "m02"]
     # another output: the first one is a result folder, not movies
     assert infer(data, "-o", data / "again", *FAST) == 0
     text = capsys.readouterr()
     assert "3 done" in text.out and "tissuestress result folder" in text.err
-    assert sorted(p.name for p in (data / "again").iterdir() if not p.name.startswith(".")) \
-        == ["m00", "m01", "m02"]
+    assert sorted(p.name for p in (data / "again").iterdir()
+                  if p.is_dir() and not p.name.startswith(".")) == ["m00", "m01", "m02"]
 
 
 def test_output_that_is_the_input_is_refused(tmp_path, capsys, monkeypatch):
@@ -198,7 +199,7 @@ def test_symlink_loops_read_each_movie_once(tmp_path):
         p.kill()
         p.join()
     assert p.exitcode == 0
-    done = sorted(q.name for q in out.iterdir() if not q.name.startswith("."))
+    done = sorted(q.name for q in out.iterdir() if q.is_dir() and not q.name.startswith("."))
     assert len(done) == 3  # m00 of data, m00 and m01 of sub: each once
     sources = {Path(_summary(out / n)["source"]).resolve() for n in done}
     assert sources == {(data / "m00.parquet").resolve(), (data / "sub" / "m00.parquet").resolve(),

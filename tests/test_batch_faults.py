@@ -99,7 +99,7 @@ def _check_trial(ref, out, capsys, expected_codes, exitcode, stale=None):
     """The checks of one trial; returns how many movies the killed run had finished."""
     data, ref_dir = ref["data"], ref["ref"]
     assert exitcode in expected_codes, exitcode
-    left = sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) \
+    left = sorted(p.name for p in out.iterdir() if p.is_dir() and not p.name.startswith(".")) \
         if out.exists() else []
     finished = []
     for name in left:  # a finished result, or the untouched stale one: never a mix
@@ -113,7 +113,8 @@ def _check_trial(ref, out, capsys, expected_codes, exitcode, stale=None):
     text = capsys.readouterr().out
     m = re.search(r"(\d+) done, (\d+) skipped", text)
     assert (int(m[1]), int(m[2])) == (N_MOVIES - len(finished), len(finished)), text
-    for name in sorted(p.name for p in ref_dir.iterdir() if not p.name.startswith(".")):
+    for name in sorted(p.name for p in ref_dir.iterdir()
+                       if p.is_dir() and not p.name.startswith(".")):
         assert_same_result(out / name, ref_dir / name)
     assert not hidden_leftovers(out)
     return len(finished)
