@@ -533,6 +533,8 @@ def test_duplicated_rows_are_dropped_and_named():
     assert not any("duplicated" in w for w in res.warnings)
 
 
+# a length near the float maximum overflows the median and the length cut: no RuntimeWarning
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_one_absurd_length_does_not_move_the_estimate():
     tab, _ = synthetic_movie(T=30)
     ref = I.infer(tab, n_boot=0, n_surrogates=0)

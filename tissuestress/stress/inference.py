@@ -1089,7 +1089,9 @@ def _drop_absurd_lengths(ea: _edges.EdgeArrays, ratio: float, msgs: list) -> _ed
     bad = np.empty(ea.length.size, bool)
     for s in range(0, bad.size, _edges.CHUNK):  # chunks: temporaries bounded on long movies
         m = med[ea.index[s:s + _edges.CHUNK]]
-        with np.errstate(invalid="ignore"):
+        # ratio * m overflows to inf for a median near the float maximum: no finite length
+        # exceeds it, which is the right answer, so the overflow is not a warning
+        with np.errstate(invalid="ignore", over="ignore"):
             bad[s:s + _edges.CHUNK] = (m > 0) & (ea.length[s:s + _edges.CHUNK] > ratio * m)
     if not bad.any():
         return ea
@@ -1137,7 +1139,7 @@ def frame_medians(ea: _edges.EdgeArrays) -> np.ndarray:
         lo = starts[f0:f1] - s + (n - 1) // 2
         hi = starts[f0:f1] - s + n // 2
         ok = n > 0
-        med[f0:f1][ok] = 0.5 * (srt[lo[ok]] + srt[hi[ok]])
+        med[f0:f1][ok] = 0.5 * srt[lo[ok]] + 0.5 * srt[hi[ok]]  # no overflow
     return med
 
 
