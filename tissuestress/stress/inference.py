@@ -819,26 +819,79 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     estimate outside its interval) and a movie too short to test are named. Every such case
     is listed in ``result.warnings`` and emitted as :class:`InferenceWarning`.
     """
+    _check_arguments(ci=ci, n_boot=n_boot, seed=seed, delta_omega=delta_omega,
+                     n_surrogates=n_surrogates, detrend=detrend, surrogate=surrogate,
+                     interval_method=interval_method, max_length_ratio=max_length_ratio)
+    n_boot, n_surrogates, seed, d = int(n_boot), int(n_surrogates), int(seed), float(delta_omega)
+    msgs: list[str] = []
+    ea = _usable_edges(table, interior_only, float(max_length_ratio), msgs)
+    l_grid, omega_grid = _grids(l_grid, omega_grid)
+    params = {"delta_omega": d, "n_boot": n_boot, "seed": seed, "min_edges": int(min_edges),
+              "interior_only": bool(interior_only), "ci": float(ci),
+              "n_surrogates": n_surrogates, "detrend": detrend, "surrogate": surrogate,
+              "interval_method": interval_method, "max_length_ratio": float(max_length_ratio),
+              "l_grid": [float(l_grid.min()), float(l_grid.max()), int(l_grid.size)],
+              "omega_grid": [float(omega_grid.min()), float(omega_grid.max()),
+                             int(omega_grid.size)],
+              "l_star_given": None if l_star is None else float(l_star)}
+    frames, used, sub = _frame_table(ea, min_edges, msgs)
+    C = _edges.cumulative(sub, l_grid)
+    F = _edges.orientation(sub, omega_grid, d)
+    T = C.shape[0]
+    mx = _map_maximum(C, F, l_grid, omega_grid, l_star, params, msgs)
+    nan2 = (np.nan, np.nan)
+    ls_i = ws_i = r_i = nan2
+    if np.isfinite(mx["r_max"]) and n_boot:
+        ls_i, ws_i, r_i = _map_intervals(C, F, l_grid, omega_grid, mx, n_boot, seed, ci,
+                                         interval_method, msgs)
+    l_use = mx["l_star"] if l_star is None else float(l_star)
+    c_star, c_int = _c_star_band(sub, l_use, n_boot, seed, ci)
+    for name, vals in (("c_star", c_star), ("c_star_low", c_int[:, 0]),
+                       ("c_star_high", c_int[:, 1])):
+        col = np.full(len(frames), np.nan)
+        col[used] = vals
+        frames[name] = col
+    test = _significance(C, F, mx["r_max"], sub, detrend=detrend,
+                         surrogate=surrogate, n_surrogates=n_surrogates, seed=seed, msgs=msgs)
+    if np.isfinite(mx["r_max"]) and l_star is None:
+        _degenerate_warnings(mx["r_map"], l_grid, omega_grid, mx["l_star"], mx["omega_star"],
+                             mx["r_max"], ls_i, ws_i, r_i, c_star, msgs)
+    stress_out = _known_stress(stress, ea.frames, frames, used, C, F, l_grid, omega_grid,
+                               c_star, msgs)
+    return InferenceResult(
+        l_star=l_use, omega_star=mx["omega_star"], r_max=mx["r_max"],
+        l_star_interval=ls_i if l_star is None else nan2, omega_star_interval=ws_i,
+        r_max_interval=r_i, c_star=c_star, c_star_interval=c_int, r_map=mx["r_map"],
+        l_grid=l_grid, omega_grid=omega_grid, cumulative=C, orientation=F, frames=frames,
+        warnings=tuple(msgs), params=params, stress=stress_out,
+        p_value=np.nan if test is None else float(test.p_value), significance=test)
+
+
+def _check_arguments(*, ci, n_boot, seed, delta_omega, n_surrogates, detrend, surrogate,
+                     interval_method, max_length_ratio) -> None:
+    """Raise ValueError, naming the argument, for a value :func:`infer` cannot use."""
     if not 0 < ci < 1:
         raise ValueError(f"ci must be in (0, 1), got {ci!r}")
-    n_boot = int(n_boot)
-    if n_boot < 0:
-        raise ValueError(f"n_boot must be >= 0, got {n_boot}")
+    if int(n_boot) < 0:
+        raise ValueError(f"n_boot must be >= 0, got {int(n_boot)}")
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     d = float(delta_omega)
     if not np.isfinite(d) or d <= 0 or d > 90:
         raise ValueError(f"delta_omega must be an angle in (0, 90] degrees, got {delta_omega!r}")
-    n_surrogates = int(n_surrogates)
-    if n_surrogates < 0:
-        raise ValueError(f"n_surrogates must be >= 0, got {n_surrogates}")
+    if int(n_surrogates) < 0:
+        raise ValueError(f"n_surrogates must be >= 0, got {int(n_surrogates)}")
     _sig.check_methods(detrend, surrogate)
     if interval_method not in INTERVAL_METHODS + ("auto",):
         raise ValueError(f"interval_method must be one of {INTERVAL_METHODS}, got "
                          f"{interval_method!r}")
     if not (max_length_ratio > 1):
         raise ValueError(f"max_length_ratio must be > 1, got {max_length_ratio!r}")
-    msgs: list[str] = []
+
+
+def _usable_edges(table, interior_only: bool, max_length_ratio: float,
+                  msgs: list) -> _edges.EdgeArrays:
+    """The edges :func:`infer` uses: validated, duplicates and absurd lengths dropped (warned)."""
     if isinstance(table, _edges.EdgeArrays):  # already validated (e.g. read in chunks)
         ea = table
     else:
@@ -847,23 +900,23 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
         ea = _edges.edge_arrays(table, interior_only=interior_only, warn=False)
     for m in ea.warnings:
         _warn(msgs, m)
-    ea = _drop_absurd_lengths(ea, float(max_length_ratio), msgs)
-    l_grid = _edges.as_grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
-    omega_grid = np.mod(_edges.as_grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
-                                     else omega_grid, "omega_grid"), 180.0)
+    ea = _drop_absurd_lengths(ea, max_length_ratio, msgs)
     if ea.n_frames == 0:
         raise ValueError("the edge table has no usable edges (after dropping NaN rows and "
                          "non-interior edges)")
-    params = {"delta_omega": d, "n_boot": n_boot, "seed": int(seed), "min_edges": int(min_edges),
-              "interior_only": bool(interior_only), "ci": float(ci),
-              "n_surrogates": n_surrogates, "detrend": detrend, "surrogate": surrogate,
-              "interval_method": interval_method, "max_length_ratio": float(max_length_ratio),
-              "l_grid": [float(l_grid.min()), float(l_grid.max()), int(l_grid.size)],
-              "omega_grid": [float(omega_grid.min()), float(omega_grid.max()),
-                             int(omega_grid.size)],
-              "l_star_given": None if l_star is None else float(l_star)}
+    return ea
 
-    # per-frame statistics, every frame with edges
+
+def _grids(l_grid, omega_grid) -> tuple[np.ndarray, np.ndarray]:
+    """The checked l grid (dimensionless) and ω grid (degrees, folded into [0, 180))."""
+    l_grid = _edges.as_grid(_edges.DEFAULT_L_GRID if l_grid is None else l_grid, "l_grid")
+    omega_grid = np.mod(_edges.as_grid(_edges.DEFAULT_OMEGA_GRID if omega_grid is None
+                                     else omega_grid, "omega_grid"), 180.0)
+    return l_grid, omega_grid
+
+
+def _frame_table(ea: _edges.EdgeArrays, min_edges, msgs: list):
+    """Per-frame table of every frame with edges, the (T,) used mask and the used edges."""
     few = ea.n_edges < int(min_edges)
     if few.any():
         _warn(msgs, f"{int(few.sum())} frame(s) with fewer than {min_edges} edges excluded: "
@@ -875,86 +928,96 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     used = ~few & (ea.mean_length > 0) & np.isfinite(ea.mean_length)
     frames = pd.DataFrame({"frame": ea.frames, "n_edges": ea.n_edges,
                            "mean_length": ea.mean_length, "used": used})
-    sub = ea if used.all() else _subset(ea, used)
-    C = _edges.cumulative(sub, l_grid)
-    F = _edges.orientation(sub, omega_grid, d)
-    T = C.shape[0]
-    a = (1 - ci) / 2
+    return frames, used, (ea if used.all() else _subset(ea, used))
 
-    # the map and its maximiser
-    nan2 = (np.nan, np.nan)
-    r_map = np.full((l_grid.size, omega_grid.size), np.nan)
-    ls, ws, rmax = np.nan, np.nan, np.nan
-    ls_i, ws_i, r_i = nan2, nan2, nan2
+
+def _map_maximum(C, F, l_grid, omega_grid, l_star, params: dict, msgs: list) -> dict:
+    """The R_{C,F} map of (T, n_l) C and (T, n_ω) F, its maximiser and the map's warnings.
+
+    Returns ``{"r_map", "l_star", "omega_star", "r_max", "index"}`` (NaN and ``None`` when the
+    movie is too short or every series is constant); records ``n_grid_outside_data`` in
+    ``params``.
+    """
+    T = C.shape[0]
+    out = {"r_map": np.full((l_grid.size, omega_grid.size), np.nan), "l_star": np.nan,
+           "omega_star": np.nan, "r_max": np.nan, "index": None}
     if T < MIN_FRAMES:
         _warn(msgs, f"the movie is too short for a correlation over frames ({T} usable "
               f"frame(s), need {MIN_FRAMES}): no R map, l* or ω*"
               + ("" if l_star is None else "; C* uses the given l*"))
-    else:
-        r_map = correlation_map(C, F)
-        k = argmax_finite(r_map)
-        if k is None:
-            _warn(msgs, "R_{C,F} is undefined everywhere: every C(l, t) or F(ω, t) series is "
-                  "constant over frames (no change to correlate)")
-        else:
-            # C(l) = 0 or 1 in every frame (no edge that short / none longer) or F(ω) = 0
-            # or 1 everywhere is outside the data, not a degenerate movie: noted, not warned
-            trivial_c = np.all((C == 0) | (C == 1), axis=0)
-            trivial_f = np.all((F == 0) | (F == 1), axis=0)
-            trivial = trivial_c[:, None] | trivial_f[None, :]
-            n_other = int((~np.isfinite(r_map) & ~trivial).sum())
-            params["n_grid_outside_data"] = int((~np.isfinite(r_map) & trivial).sum())
-            if n_other:
-                _warn(msgs, f"R_{{C,F}} undefined (a constant series) at {n_other} of "
-                      f"{r_map.size} grid points; the maximum is taken over the rest")
-            ls, ws, rmax = float(l_grid[k[0]]), float(omega_grid[k[1]]), float(r_map[k])
-            if n_boot:
-                rng = np.random.default_rng(int(seed))
-                il, iw, rb = boot_frame_maps(C, F, n_boot, rng)
-                ok = il >= 0
-                if ok.sum() < n_boot:
-                    _warn(msgs, f"{int(n_boot - ok.sum())} of {n_boot} frame resamples had no "
-                          "defined correlation")
-                if ok.any():
-                    im = ({k: interval_method for k in AUTO_INTERVALS}
-                          if interval_method != "auto" else AUTO_INTERVALS)
-                    need_jk = T > 3 and "bca" in im.values()
-                    jl, jw, jr = jackknife_maps(C, F) if need_jk else (None, None, None)
-                    jok = None if jl is None else jl >= 0
+        return out
+    r_map = correlation_map(C, F)
+    out["r_map"] = r_map
+    k = argmax_finite(r_map)
+    if k is None:
+        _warn(msgs, "R_{C,F} is undefined everywhere: every C(l, t) or F(ω, t) series is "
+              "constant over frames (no change to correlate)")
+        return out
+    # C(l) = 0 or 1 in every frame (no edge that short / none longer) or F(ω) = 0
+    # or 1 everywhere is outside the data, not a degenerate movie: noted, not warned
+    trivial_c = np.all((C == 0) | (C == 1), axis=0)
+    trivial_f = np.all((F == 0) | (F == 1), axis=0)
+    trivial = trivial_c[:, None] | trivial_f[None, :]
+    n_other = int((~np.isfinite(r_map) & ~trivial).sum())
+    params["n_grid_outside_data"] = int((~np.isfinite(r_map) & trivial).sum())
+    if n_other:
+        _warn(msgs, f"R_{{C,F}} undefined (a constant series) at {n_other} of "
+              f"{r_map.size} grid points; the maximum is taken over the rest")
+    out.update(l_star=float(l_grid[k[0]]), omega_star=float(omega_grid[k[1]]),
+               r_max=float(r_map[k]), index=k)
+    return out
 
-                    def jk(v):
-                        return None if jl is None else v[jok]
 
-                    lb = l_grid[il[ok]]
-                    dev = (omega_grid[iw[ok]] - ws + 90.0) % 180.0 - 90.0
-                    jdev = None if jl is None else (omega_grid[jw[jok]] - ws + 90.0) % 180 - 90
-                    ls_i = interval(lb, ls, ci, im["l_star"],
-                                    None if jl is None else l_grid[jl[jok]])
-                    d_i = interval(dev, 0.0, ci, im["omega_star"], jdev)
-                    ws_i = (ws + d_i[0], ws + d_i[1])
-                    r_i = interval(rb[ok], rmax, ci, im["r_max"], jk(jr), "fisher")
+def _map_intervals(C, F, l_grid, omega_grid, mx: dict, n_boot: int, seed: int, ci: float,
+                   interval_method: str, msgs: list):
+    """Frame-bootstrap intervals of l*, ω* (degrees, around ω* on the circle) and R_max."""
+    ls, ws, rmax = mx["l_star"], mx["omega_star"], mx["r_max"]
+    nan2 = (np.nan, np.nan)
+    il, iw, rb = boot_frame_maps(C, F, n_boot, np.random.default_rng(seed))
+    ok = il >= 0
+    if ok.sum() < n_boot:
+        _warn(msgs, f"{int(n_boot - ok.sum())} of {n_boot} frame resamples had no "
+              "defined correlation")
+    if not ok.any():
+        return nan2, nan2, nan2
+    im = ({k: interval_method for k in AUTO_INTERVALS}
+          if interval_method != "auto" else AUTO_INTERVALS)
+    need_jk = C.shape[0] > 3 and "bca" in im.values()
+    jl, jw, jr = jackknife_maps(C, F) if need_jk else (None, None, None)
+    jok = None if jl is None else jl >= 0
+    dev = (omega_grid[iw[ok]] - ws + 90.0) % 180.0 - 90.0
+    jdev = None if jl is None else (omega_grid[jw[jok]] - ws + 90.0) % 180 - 90
+    ls_i = interval(l_grid[il[ok]], ls, ci, im["l_star"],
+                    None if jl is None else l_grid[jl[jok]])
+    d_i = interval(dev, 0.0, ci, im["omega_star"], jdev)
+    r_i = interval(rb[ok], rmax, ci, im["r_max"], None if jl is None else jr[jok], "fisher")
+    return ls_i, (ws + d_i[0], ws + d_i[1]), r_i
 
-    # C*(t) and its edge-bootstrap band
-    l_use = ls if l_star is None else float(l_star)
+
+def _c_star_band(sub: _edges.EdgeArrays, l_use: float, n_boot: int, seed: int, ci: float):
+    """C*(t) = C(l_use, t), (T,), and its (T, 2) edge-bootstrap percentile band (NaN if none)."""
+    T = sub.n_frames
     c_star = np.full(T, np.nan)
     c_int = np.full((T, 2), np.nan)
-    if np.isfinite(l_use):
-        c_star = _edges.cumulative(sub, np.array([l_use]))[:, 0]
-        if n_boot:
-            samples = bootstrap_c_star(sub, l_use, n_boot, int(seed))
-            q = np.nanquantile if np.isnan(samples).any() else np.quantile
-            c_int = np.column_stack([q(samples, a, axis=1), q(samples, 1 - a, axis=1)])
-    for name, vals in (("c_star", c_star), ("c_star_low", c_int[:, 0]),
-                       ("c_star_high", c_int[:, 1])):
-        col = np.full(len(frames), np.nan)
-        col[used] = vals
-        frames[name] = col
+    if not np.isfinite(l_use):
+        return c_star, c_int
+    c_star = _edges.cumulative(sub, np.array([l_use]))[:, 0]
+    if n_boot:
+        a = (1 - ci) / 2
+        samples = bootstrap_c_star(sub, l_use, n_boot, seed)
+        q = np.nanquantile if np.isnan(samples).any() else np.quantile
+        c_int = np.column_stack([q(samples, a, axis=1), q(samples, 1 - a, axis=1)])
+    return c_star, c_int
 
-    # significance of R_max, and degenerate maxima
+
+def _significance(C, F, r_max: float, sub: _edges.EdgeArrays, *, detrend: str, surrogate: str,
+                  n_surrogates: int, seed: int, msgs: list):
+    """The surrogate test of R_max (or None when skipped or the movie is too short)."""
+    T = C.shape[0]
     test = None
-    if n_surrogates and T >= MIN_FRAMES and np.isfinite(rmax):
+    if n_surrogates and T >= MIN_FRAMES and np.isfinite(r_max):
         test = _sig.max_correlation_test(C, F, detrend=detrend, surrogate=surrogate,
-                                         n_surrogates=n_surrogates, seed=int(seed))
+                                         n_surrogates=n_surrogates, seed=seed)
         for m in test.warnings:
             _warn(msgs, m)
     elif n_surrogates and (T < max(MIN_FRAMES, _sig.MIN_TEST_FRAMES)):
@@ -962,29 +1025,22 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
               f"need {_sig.MIN_TEST_FRAMES}): p = NaN")
     if test is not None and np.isfinite(test.p_value):
         _power_warning(T, float(np.median(sub.n_edges)), msgs)
-    if np.isfinite(rmax) and l_star is None:
-        _degenerate_warnings(r_map, l_grid, omega_grid, ls, ws, rmax, ls_i, ws_i, r_i, c_star,
-                             msgs)
+    return test
 
-    # known stress
-    stress_out = {}
-    if stress is not None:
-        cols = _stress_columns(stress, ea.frames)
-        for name, sig in cols.items():
-            frames[name] = sig
-            if T >= MIN_FRAMES:
-                stress_out[name] = _stress_corr(name, sig[used], C, F, l_grid, omega_grid,
-                                                c_star, msgs)
-            else:
-                _warn(msgs, f"stress '{name}': the movie is too short for a correlation")
 
-    return InferenceResult(
-        l_star=ls if l_star is None else float(l_star), omega_star=ws, r_max=rmax,
-        l_star_interval=ls_i if l_star is None else nan2, omega_star_interval=ws_i,
-        r_max_interval=r_i, c_star=c_star, c_star_interval=c_int, r_map=r_map,
-        l_grid=l_grid, omega_grid=omega_grid, cumulative=C, orientation=F, frames=frames,
-        warnings=tuple(msgs), params=params, stress=stress_out,
-        p_value=np.nan if test is None else float(test.p_value), significance=test)
+def _known_stress(stress, frame_ids, frames: pd.DataFrame, used, C, F, l_grid, omega_grid,
+                  c_star, msgs: list) -> dict:
+    """Add each known stress series to ``frames`` and correlate it with C and F (by name)."""
+    out = {}
+    if stress is None:
+        return out
+    for name, sig in _stress_columns(stress, frame_ids).items():
+        frames[name] = sig
+        if C.shape[0] >= MIN_FRAMES:
+            out[name] = _stress_corr(name, sig[used], C, F, l_grid, omega_grid, c_star, msgs)
+        else:
+            _warn(msgs, f"stress '{name}': the movie is too short for a correlation")
+    return out
 
 
 def verdict(result: InferenceResult, alpha: float = ALPHA) -> str:
