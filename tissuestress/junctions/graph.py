@@ -316,12 +316,7 @@ def extract(
     """
 
     lab, lo, hi = _as_label_frame(frame)
-    if merge_distance is not None and not (np.isfinite(merge_distance) and merge_distance >= 0):
-        raise ValueError(f"merge_distance must be a finite number >= 0, got {merge_distance}")
-    if int(max_line_width) != max_line_width or max_line_width < 0:
-        raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
-    if not max_shift > 0:
-        raise ValueError(f"max_shift must be > 0, got {max_shift}")
+    _check_extract_arguments(merge_distance, max_line_width, max_shift)
     n_cells = count_cells(lab, lo, hi)
     if n_cells == 0:
         return _empty_graph(0, "no cells: every pixel is 0")
@@ -336,30 +331,81 @@ def extract(
     if gi.size == 0:
         return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
                             n_line, n_bg)
-    want_mids = bool(refine and polish)
-    ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
-        lab, gi, gj, want_mids, _END_WINDOW)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
+    tr = _trace(lab, gi, gj, raw, refine, polish)
+    if merge_distance is None:
+        merge_distance = 0.5 if refine else 1.0
+    pos, vb, vg, n_merged = _merge_vertices(raw, flags, tr, refine, merge_distance, max_shift)
+    if tr.e.shape[0] == 0:
+        return _empty_graph(n_cells, "no cell-cell edge between two vertices", n_line, n_bg)
+    return _assemble(lab, pos, vb, vg, tr, refine, polish, max_shift, n_cells, n_merged,
+                     n_line, n_bg)
+
+
+def _check_extract_arguments(merge_distance, max_line_width, max_shift) -> None:
+    """Raise ValueError, naming the argument, for a value :func:`extract` cannot use."""
+    if merge_distance is not None and not (np.isfinite(merge_distance) and merge_distance >= 0):
+        raise ValueError(f"merge_distance must be a finite number >= 0, got {merge_distance}")
+    if int(max_line_width) != max_line_width or max_line_width < 0:
+        raise ValueError(f"max_line_width must be an integer >= 0, got {max_line_width}")
+    if not max_shift > 0:
+        raise ValueError(f"max_shift must be > 0, got {max_shift}")
+
+
+@dataclass(eq=False)
+class _Traced:
+    """The traced edges of one frame while :func:`extract` refines, merges and renumbers.
+
+    ``e`` (E, 2) vertex ids, ``ecell`` (E, 2) cell labels, ``nsteps`` / ``nturns`` (E,) cracks
+    and turns along the path, ``eidx`` (E,) row of each edge in the kernel's output (for its
+    crack midpoints ``mids`` with offsets ``coff``), ``lines`` / ``ends`` the boundary lines
+    and end directions of :func:`_edge_lines` (None without refinement).
+    """
+
+    e: np.ndarray
+    ecell: np.ndarray
+    nsteps: np.ndarray
+    nturns: np.ndarray
+    eidx: np.ndarray
+    coff: np.ndarray
+    mids: np.ndarray
+    lines: tuple | None
+    ends: tuple | None
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep the edges where ``mask`` (E,) is True."""
+        self.e, self.ecell = self.e[mask], self.ecell[mask]
+        self.nsteps, self.nturns, self.eidx = self.nsteps[mask], self.nturns[mask], self.eidx[mask]
+        if self.lines is not None:
+            self.lines = tuple(x[mask] for x in self.lines)
+            self.ends = tuple(x[mask] for x in self.ends)
+
+
+def _trace(lab, gi, gj, raw, refine: bool, polish: bool) -> _Traced:
+    """Trace the edges between the corners ``(gi, gj)`` (raw positions ``raw`` (V, 2), px)."""
+    ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
+        lab, gi, gj, bool(refine and polish), _END_WINDOW)
     lines = ends = None
     if refine:
         lines, ends = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]])
+    tr = _Traced(ev, ecell, nsteps, nturns, np.arange(ev.shape[0]), coff, mids, lines, ends)
+    tr.keep(ev[:, 0] != ev[:, 1])  # a boundary path from a vertex back to itself is no edge
+    return tr
 
-    keep = ev[:, 0] != ev[:, 1]  # a boundary path from a vertex back to itself is no edge
-    ev, ecell, nsteps, nturns = ev[keep], ecell[keep], nsteps[keep], nturns[keep]
-    if refine:
-        lines = tuple(x[keep] for x in lines)
-        ends = tuple(x[keep] for x in ends)
-    eidx = np.flatnonzero(keep)  # rows of the traced edges (for their crack midpoints)
 
-    # --- refine, then merge vertices joined by very short edges, then refine the merged ones
-    if merge_distance is None:
-        merge_distance = 0.5 if refine else 1.0
+def _merge_vertices(raw, flags, tr: _Traced, refine: bool, merge_distance: float,
+                    max_shift: float):
+    """Refine, merge the vertices joined by edges no longer than ``merge_distance`` (px),
+    refine the merged ones and drop the vertices without an edge; renumbers ``tr.e``.
+
+    Returns the (V, 2) positions, the (V,) border and background flags and ``n_merged``.
+    """
     on_border = (flags & 1) > 0  # corners on the image border stay there
-    pos1 = _refine(raw, ev, lines, max_shift, on_border) if refine else raw
-    d = pos1[ev[:, 1]] - pos1[ev[:, 0]]
+    pos1 = _refine(raw, tr.e, tr.lines, max_shift, on_border) if refine else raw
+    d = pos1[tr.e[:, 1]] - pos1[tr.e[:, 0]]
     short = np.hypot(d[:, 0], d[:, 1]) <= merge_distance
     nv_raw = raw.shape[0]
-    comp = components(nv_raw, ev[short, 0], ev[short, 1])
+    comp = components(nv_raw, tr.e[short, 0], tr.e[short, 1])
     nc = int(comp.max()) + 1
     size = np.bincount(comp, minlength=nc)
     if nc == nv_raw:
@@ -370,33 +416,31 @@ def extract(
         ]) / size[:, None]
     vb = np.bincount(comp, (flags & 1).astype(float), nc) > 0
     vg = np.bincount(comp, (flags & 2).astype(float), nc) > 0
-    e = comp[ev]
-    keep = e[:, 0] != e[:, 1]
-    e, ecell, nsteps, nturns = e[keep], ecell[keep], nsteps[keep], nturns[keep]
-    eidx = eidx[keep]
-    if refine:
-        lines = tuple(x[keep] for x in lines)
-        ends = tuple(x[keep] for x in ends)
+    tr.e = comp[tr.e]
+    tr.keep(tr.e[:, 0] != tr.e[:, 1])
     if refine and nc < nv_raw:
-        pos = _refine(pos, e, lines, max_shift, vb)
+        pos = _refine(pos, tr.e, tr.lines, max_shift, vb)
     # drop vertices without any cell-cell edge and renumber
     used = np.zeros(nc, dtype=bool)
-    used[e.ravel()] = True
+    used[tr.e.ravel()] = True
     n_merged = int(((size >= 2) & used).sum())
-    new_id = np.cumsum(used) - 1
-    e = new_id[e]
-    pos, vb, vg = pos[used], vb[used], vg[used]
-    if e.shape[0] == 0:
-        return _empty_graph(n_cells, "no cell-cell edge between two vertices", n_line, n_bg)
+    tr.e = (np.cumsum(used) - 1)[tr.e]
+    return pos[used], vb[used], vg[used], n_merged
+
+
+def _assemble(lab, pos, vb, vg, tr: _Traced, refine: bool, polish: bool, max_shift: float,
+              n_cells: int, n_merged: int, n_line: int, n_bg: int) -> JunctionGraph:
+    """The JunctionGraph of the merged vertices ``pos`` (V, 2) and edges ``tr`` (polished,
+    clipped to the image, with flags, contour lengths and end tangents)."""
+    e = tr.e
     swap = e[:, 0] > e[:, 1]
     e[swap] = e[swap][:, ::-1]
     if refine:
-        curved, t0, t1 = ends
+        curved, t0, t1 = tr.ends
         t0, t1 = np.where(swap[:, None], t1, t0), np.where(swap[:, None], t0, t1)
     degree = np.bincount(e.ravel(), minlength=pos.shape[0]).astype(np.int64)
-    refined = bool(refine)
     if refine and polish:
-        pos = _polish(pos, e, eidx, coff, mids, max_shift, vb)
+        pos = _polish(pos, e, tr.eidx, tr.coff, tr.mids, max_shift, vb)
     if refine:  # a refined vertex never leaves the image rectangle
         h, w = lab.shape
         pos[:, 0] = np.clip(pos[:, 0], -0.5, w - 0.5)
@@ -404,7 +448,7 @@ def extract(
 
     border = vb[e[:, 0]] | vb[e[:, 1]]
     background = vg[e[:, 0]] | vg[e[:, 1]]
-    contour = (nsteps - nturns * (1.0 - np.sqrt(0.5))) / _CONTOUR_BIAS
+    contour = (tr.nsteps - tr.nturns * (1.0 - np.sqrt(0.5))) / _CONTOUR_BIAS
     tangents = None
     if refine:  # straight edges: the chord of the final vertices
         chord = pos[e[:, 1]] - pos[e[:, 0]]
@@ -414,10 +458,11 @@ def extract(
         tangents = np.ascontiguousarray(np.stack([t0, t1], axis=1))
     return JunctionGraph(
         vertices=pos, vertex_degree=degree, vertex_border=vb, vertex_background=vg,
-        edges=np.ascontiguousarray(e, dtype=np.int64), edge_cells=ecell, border=border,
+        edges=np.ascontiguousarray(e, dtype=np.int64), edge_cells=tr.ecell, border=border,
         background=background, interior=~(border | background), contour_length=contour,
         n_cells=n_cells, n_merged=n_merged, n_line_pixels=n_line, n_background_pixels=n_bg,
-        refined=refined, message="", curved=curved if refine else None, end_tangents=tangents,
+        refined=bool(refine), message="", curved=curved if refine else None,
+        end_tangents=tangents,
     )
 
 
