@@ -386,7 +386,46 @@ def approach(
     -------
     Approach
     """
+    dg, n_fine, k, k_extra, after, h, fire = _check_approach_arguments(
+        state_before, dgamma_fine, n_fine, k, k_extra, after, h, fire, shear_kw)
+    start, info = minimize(state_before, p0, kappa_a, fire=fire)
+    if not info.converged:
+        raise ValueError(f"the starting state did not minimise (residual {info.residual:.2e})")
+    run = _fine_run(start, p0, kappa_a, k=k + k_extra, h=h, dgamma=dg, n_fine=n_fine,
+                    after=after, min_drop=min_drop, fire=fire, shear_kw=shear_kw)
+    onset, states = run["onset"], run["states"]
+    lost_pair, t1_pair = _trigger_pair(run["t1"], states, onset)
+    after_flag = np.zeros(len(states), dtype=bool)
+    if onset is not None:
+        after_flag[onset:] = True
+    lam_arr = np.stack(run["eigenvalues"])
+    step_tab = _step_table(run["steps"], lam_arr, states, lost_pair, after_flag, threshold)
+    fol = follow(run["eigenvalues"], run["eigenvectors"], n_track=k)
+    fol.insert(1, "gamma", step_tab["gamma"].to_numpy()[fol["step"].to_numpy()])
+    fol["after_onset"] = after_flag[fol["step"].to_numpy()]
+    params = dict(
+        n_cells=state_before.n, p0=np.asarray(p0).tolist(), kappa_a=kappa_a, dgamma_fine=dg,
+        n_fine=n_fine, k=k, k_extra=k_extra, after=after, min_drop=min_drop, h=h,
+        gamma_start=float(start.gamma), t1_lost_pair=None if lost_pair is None else list(lost_pair),
+        t1_gained_pair=None if t1_pair is None else list(t1_pair),
+    )  # fmt: skip
+    return Approach(
+        modes=fol[MODE_COLUMNS],
+        steps=step_tab,
+        onset=onset,
+        eigenvalues=lam_arr,
+        eigenvectors=np.stack(run["eigenvectors"]) if keep_vectors else None,
+        positions=np.stack([st.positions for st in states]),
+        box=start.box,
+        t1=run["t1"],
+        params=params,
+    )
 
+
+def _check_approach_arguments(state_before, dgamma_fine, n_fine, k, k_extra, after, h, fire,
+                              shear_kw: dict):
+    """Checked arguments of :func:`approach` (ValueError naming the argument); pops the FIRE
+    options out of ``shear_kw`` into the returned FireOptions."""
     if not isinstance(state_before, State):
         raise ValueError(f"state_before must be a sim.State, got {type(state_before).__name__}")
     dg = float(dgamma_fine)
@@ -397,8 +436,7 @@ def approach(
         raise ValueError(f"n_fine must be >= 1, got {n_fine}")
     k = int(k)
     k_extra = k if k_extra is None else int(k_extra)
-    kc = k + k_extra
-    if k < 1 or k_extra < 0 or kc > 2 * state_before.n - 2:
+    if k < 1 or k_extra < 0 or k + k_extra > 2 * state_before.n - 2:
         raise ValueError(
             f"need 1 <= k and 0 <= k_extra with k + k_extra <= 2N - 2 = {2 * state_before.n - 2}"
             f", got k = {k}, k_extra = {k_extra}"
@@ -413,22 +451,26 @@ def approach(
     fire = FireOptions.resolve(
         fire, **{key: shear_kw.pop(key) for key in FireOptions.fields() if key in shear_kw}
     )
-    start, info = minimize(state_before, p0, kappa_a, fire=fire)
-    if not info.converged:
-        raise ValueError(f"the starting state did not minimise (residual {info.residual:.2e})")
+    return dg, n_fine, k, k_extra, after, h, fire
 
+
+def _fine_run(start, p0, kappa_a, *, k: int, h: float, dgamma: float, n_fine: int, after: int,
+              min_drop: float, fire, shear_kw: dict) -> dict:
+    """Shear ``start`` in steps ``dgamma`` until ``after`` steps past the onset, with the ``k``
+    lowest eigenpairs of every state (step 0 = ``start``).
+
+    Returns ``{"steps" (S rows), "t1", "onset", "states" (S), "eigenvalues" (S x (k,)),
+    "eigenvectors" (S x (2N, k))}``.
+    """
     vals, vecs, states = [], [], []
     sig = [float(tension_stress(start, p0, kappa_a)[0, 1])]
     onset = [None]
 
-    def modes_of(st):
-        lam, vec = normal_modes(st, p0, kappa_a, k=kc, h=h)
+    def callback(step, st, row):
+        lam, vec = normal_modes(st, p0, kappa_a, k=k, h=h)
         vals.append(lam)
         vecs.append(vec)
         states.append(st)
-
-    def callback(step, st, row):
-        modes_of(st)
         drop = sig[-1] - row["sigma_xy"]
         sig.append(row["sigma_xy"])
         if onset[0] is None and (row["n_t1"] > 0 or drop > min_drop):
@@ -436,36 +478,40 @@ def approach(
         return onset[0] is not None and step >= onset[0] + after
 
     res = shear(
-        start, p0, kappa_a, gamma_max=n_fine * dg, dgamma=dg, fire=fire, callback=callback,
-        **shear_kw,
+        start, p0, kappa_a, gamma_max=n_fine * dgamma, dgamma=dgamma, fire=fire,
+        callback=callback, **shear_kw,
     )  # fmt: skip
     # step 0 (the re-minimised start) is not seen by the callback
-    steps = res.steps
-    lam0, vec0 = normal_modes(start, p0, kappa_a, k=kc, h=h)
+    lam0, vec0 = normal_modes(start, p0, kappa_a, k=k, h=h)
     vals.insert(0, lam0)
     vecs.insert(0, vec0)
     states.insert(0, start)
-    n_s = len(vals)
-    steps = steps.iloc[:n_s].reset_index(drop=True)
+    return {"steps": res.steps.iloc[:len(vals)].reset_index(drop=True), "t1": res.t1,
+            "onset": onset[0], "states": states, "eigenvalues": vals, "eigenvectors": vecs}
 
 
-    # the trigger: of the pairs that lose contact at onset, the one whose shared edge was the
-    # shortest in the last stable state (the others are the cascade of the avalanche)
-    t1_pair = lost_pair = None
-    if onset[0] is not None and len(res.t1):
-        at = res.t1[(res.t1["step"] == onset[0]) & (res.t1["lost_i"] >= 0)]
-        if len(at):
-            e_last = sim_edges(states[onset[0] - 1])
-            lens = [edge_length(e_last, (int(r.lost_i), int(r.lost_j))) for r in at.itertuples()]
-            lens = np.where(np.isnan(lens), np.inf, lens)
-            r = at.iloc[int(np.argmin(lens))]
-            lost_pair = (int(r["lost_i"]), int(r["lost_j"]))
-            if r["gained_i"] >= 0:
-                t1_pair = (int(r["gained_i"]), int(r["gained_j"]))
-    after_flag = np.zeros(n_s, dtype=bool)
-    if onset[0] is not None:
-        after_flag[onset[0] :] = True
+def _trigger_pair(t1: pd.DataFrame, states: list, onset):
+    """The trigger of the avalanche at fine step ``onset``: of the pairs that lose contact
+    then, the one whose shared edge was the shortest in the last stable state (the others are
+    the cascade). Returns ``(lost_pair, gained_pair)`` of cell ids, ``None`` where unknown."""
+    if onset is None or not len(t1):
+        return None, None
+    at = t1[(t1["step"] == onset) & (t1["lost_i"] >= 0)]
+    if not len(at):
+        return None, None
+    e_last = sim_edges(states[onset - 1])
+    lens = [edge_length(e_last, (int(r.lost_i), int(r.lost_j))) for r in at.itertuples()]
+    lens = np.where(np.isnan(lens), np.inf, lens)
+    r = at.iloc[int(np.argmin(lens))]
+    lost_pair = (int(r["lost_i"]), int(r["lost_j"]))
+    gained = (int(r["gained_i"]), int(r["gained_j"])) if r["gained_i"] >= 0 else None
+    return lost_pair, gained
 
+
+def _step_table(steps: pd.DataFrame, lam: np.ndarray, states: list, lost_pair, after_flag,
+                threshold: float) -> pd.DataFrame:
+    """:attr:`Approach.steps` of the fine run: ``steps`` with the (S, k) eigenvalues ``lam``,
+    the shortest edge and the length of the trigger pair's edge at each of the S states."""
     min_edge, t1_len = [], []
     for s, st in enumerate(states):
         e = sim_edges(st)
@@ -475,42 +521,21 @@ def approach(
             t1_len.append(np.nan)
         else:
             t1_len.append(edge_length(e, lost_pair))
-    lam_arr = np.stack(vals)
-    step_tab = pd.DataFrame(
+    return pd.DataFrame(
         {
             "step": steps["step"].to_numpy(np.int64),
             "gamma": steps["gamma"].to_numpy(float),
             "sigma_xy": steps["sigma_xy"].to_numpy(float),
             "energy": steps["energy"].to_numpy(float),
             "n_t1": steps["n_t1"].to_numpy(np.int64),
-            "lambda_min": lam_arr[:, 0],
-            "n_negative": (lam_arr < -threshold).sum(axis=1),
+            "lambda_min": lam[:, 0],
+            "n_negative": (lam < -threshold).sum(axis=1),
             "min_edge": min_edge,
             "t1_edge_length": t1_len,
             "residual": steps["residual"].to_numpy(float),
             "after_onset": after_flag,
         }
     )[STEP_COLUMNS]
-    fol = follow(vals, vecs, n_track=k)
-    fol.insert(1, "gamma", step_tab["gamma"].to_numpy()[fol["step"].to_numpy()])
-    fol["after_onset"] = after_flag[fol["step"].to_numpy()]
-    params = dict(
-        n_cells=state_before.n, p0=np.asarray(p0).tolist(), kappa_a=kappa_a, dgamma_fine=dg,
-        n_fine=n_fine, k=k, k_extra=k_extra, after=after, min_drop=min_drop, h=h,
-        gamma_start=float(start.gamma), t1_lost_pair=None if lost_pair is None else list(lost_pair),
-        t1_gained_pair=None if t1_pair is None else list(t1_pair),
-    )  # fmt: skip
-    return Approach(
-        modes=fol[MODE_COLUMNS],
-        steps=step_tab,
-        onset=onset[0],
-        eigenvalues=lam_arr,
-        eigenvectors=np.stack(vecs) if keep_vectors else None,
-        positions=np.stack([st.positions for st in states]),
-        box=start.box,
-        t1=res.t1,
-        params=params,
-    )
 
 
 # ----------------------------------------------------------------------------- diagnosis
