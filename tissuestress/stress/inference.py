@@ -837,7 +837,6 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     frames, used, sub = _frame_table(ea, min_edges, msgs)
     C = _edges.cumulative(sub, l_grid)
     F = _edges.orientation(sub, omega_grid, d)
-    T = C.shape[0]
     mx = _map_maximum(C, F, l_grid, omega_grid, l_star, params, msgs)
     nan2 = (np.nan, np.nan)
     ls_i = ws_i = r_i = nan2
