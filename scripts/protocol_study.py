@@ -76,15 +76,15 @@ def prerelax(seeds: int, seeds_400: int) -> list[dict]:
 
 def _summary(run_dir, seeds, p0s, gamma_ss: float = 1.0) -> dict:
     from tissuestress.sim import mechanics as mech
+    from tissuestress.sim import reproduction, sweep
     from tissuestress.sim import rigidity as mech_rigidity
-    from tissuestress.sim import sweep
 
     runs, steps = sweep.load_sweep(run_dir)
     runs = runs[(runs["n_cells"] == 64) & runs["seed"].isin(seeds) & runs["p0"].isin(p0s)]
     if "init_converged" in runs:
         runs = runs[runs["init_converged"].astype(bool)]
     steps = steps[steps["run_id"].isin(set(runs["run_id"]))]
-    steps = mech.pre_yield_moduli(run_dir, runs, steps)
+    steps = reproduction.pre_yield_moduli(run_dir, runs, steps)
     ev = mech.avalanche_events(steps, threshold=mech_rigidity.FIXED_THRESHOLD)
     ss = ev[ev["gamma_before"] >= gamma_ss]
     out = {"n_runs": int(len(runs)), "runs": sorted(runs["run_id"])}

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from tissuestress.sim import mechanics as mech
-from tissuestress.sim import rigidity
+from tissuestress.sim import reproduction, rigidity
 from tissuestress.theory import sgr
 
 
@@ -265,7 +265,7 @@ def test_stress_inference_matches_a_direct_pearson_computation(tmp_path):
     sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
     runs, _ = sweep.load_sweep(tmp_path)
     l_grid = np.array([0.3, 0.5, 0.61, 0.8])
-    per_run, curves = mech.stress_inference(tmp_path, runs, l_grid=l_grid)
+    per_run, curves = reproduction.stress_inference(tmp_path, runs, l_grid=l_grid)
     assert set(per_run["stress"]) == {"sigma_xy", "sigma_e_xy"}
     run = sim.load_run(tmp_path / runs["run_id"].iloc[0])
     C = []
@@ -323,14 +323,14 @@ def test_pre_yield_moduli_equal_the_inline_modulus_and_structure_matches_edges(t
             "modulus_every": 1, "positions_every": 1}
     sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)
     runs, steps = sweep.load_sweep(tmp_path)
-    filled = mech.pre_yield_moduli(tmp_path, runs, steps)
+    filled = reproduction.pre_yield_moduli(tmp_path, runs, steps)
     pre = filled[np.isfinite(filled["G_pre_yield"])]
     assert len(pre) >= 1  # the run yields at least once
     np.testing.assert_allclose(pre["G_pre_yield"], pre["G"], rtol=1e-10, atol=1e-13)
-    again = mech.pre_yield_moduli(tmp_path, runs, steps)  # from the cache
+    again = reproduction.pre_yield_moduli(tmp_path, runs, steps)  # from the cache
     np.testing.assert_array_equal(again["G_pre_yield"].to_numpy(), filled["G_pre_yield"])
     rid = runs["run_id"].iloc[0]
-    st = mech.state_structure(tmp_path, runs)
+    st = reproduction.state_structure(tmp_path, runs)
     run = sim.load_run(tmp_path / rid)
     k = 7
     table = sim.edges(run.states()[k])

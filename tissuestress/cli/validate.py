@@ -27,6 +27,7 @@ from tissuestress import io
 from tissuestress.report import figures as plots
 from tissuestress.report import validation_figures
 from tissuestress.sim import mechanics as mech
+from tissuestress.sim import reproduction
 from tissuestress.sim.sweep import expand_grid, load_sweep, parse_seeds, run_id, run_sweep
 from tissuestress.theory import paper
 
@@ -133,7 +134,7 @@ def analyse(args) -> dict:
     if runs.empty:
         raise ValueError(f"{args.run_dir}: no finished run of the main grid (N = "
                          f"{args.n_cells}, --seeds {' '.join(args.seeds)})")
-    main = mech.reproduce(args.run_dir, runs, steps, gamma_ss=args.gamma_ss,
+    main = reproduction.reproduce(args.run_dir, runs, steps, gamma_ss=args.gamma_ss,
                           inference_p0_max=args.inference_p0_max)
     excluded = [{"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
                 for _, r in bad.iterrows()]
@@ -144,7 +145,7 @@ def analyse(args) -> dict:
         excluded += [{"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
                      for _, r in b2.iterrows()]
         if len(r2) and r2["p0"].nunique() >= 2:
-            other = mech.reproduce(args.run_dir, r2, s2, gamma_ss=args.gamma_ss,
+            other = reproduction.reproduce(args.run_dir, r2, s2, gamma_ss=args.gamma_ss,
                                    inference_p0_max=args.inference_p0_max, detail=False)
             fs.append(_finite_size_row(other["numbers"], g))
             extra[g["n_cells"]] = (r2, s2, other)
@@ -152,14 +153,14 @@ def analyse(args) -> dict:
     prop = replay = None
     for n_cells in sorted(extra, reverse=True) + [args.n_cells]:
         r2, s2 = (extra[n_cells][:2] if n_cells in extra else (runs, steps))
-        s2 = mech.pre_yield_moduli(args.run_dir, r2, s2)
+        s2 = reproduction.pre_yield_moduli(args.run_dir, r2, s2)
         ev = mech.avalanche_events(s2, threshold=main["numbers"]["threshold_G"])
         if prop is None:
             sel = r2[r2["p0"] <= float(paper.value("p0_star")) + 1e-9]
-            prop = mech.propagation_summary(args.run_dir, sel, ev)
+            prop = reproduction.propagation_summary(args.run_dir, sel, ev)
         if replay is None:
             near = r2[abs(r2["p0"] - r2["p0"].min()) < 1e-9]
-            replay = mech.replay_summary(args.run_dir, near, ev)
+            replay = reproduction.replay_summary(args.run_dir, near, ev)
     protocol = None
     pfile = Path(args.protocol)
     if pfile.is_file():
@@ -361,7 +362,7 @@ def _avalanche_section(n, t, summary) -> list[str]:
     out = ["## Avalanche sizes, done the way the paper did them", "",
            "The paper fits tau on tissue avalanches only (type II: the pre-yield state is "
            "solid). Here every event's type comes from the Born-Huang G of its pre-yield state "
-           "(`mechanics.pre_yield_moduli`), and the default estimator is a discrete power law "
+           "(`reproduction.pre_yield_moduli`), and the default estimator is a discrete power law "
            "with an exponential cutoff, S^-tau exp(-S/S_c), fitted jointly by maximum "
            "likelihood (`powerlaw.fit`; x_min by the KS rule of Clauset et al. over the 20 "
            "smallest observed sizes with >= 50 sizes above; 95 % profile-likelihood interval; "

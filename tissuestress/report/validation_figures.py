@@ -1,7 +1,7 @@
 """Figures of the validation report (the scaled-down reproduction of the paper).
 
 Figures of docs/validation.md (the paper's reproduction). Each takes the JSON-friendly tables
-of :func:`tissuestress.sim.mechanics.reproduce` ({column: list}), so a report is redrawn from its
+of :func:`tissuestress.sim.reproduction.reproduce` ({column: list}), so a report is redrawn from its
 summary JSON alone. The paper's values come from :mod:`tissuestress.theory.paper`.
 """
 

@@ -7,8 +7,9 @@ forces and both stress measures (:mod:`.energy`), FIRE (:mod:`.fire`), the shear
 (:mod:`.modulus`), rendering to labelled images with imaging errors (:mod:`.rendering`,
 :mod:`.imaging`); and the analyses of runs: avalanches (:mod:`.avalanches`), the fluid/solid rule
 (:mod:`.rigidity`), soft modes (:mod:`.soft_modes`), ensembles (:mod:`.sweep`), replays of
-avalanches (:mod:`.replay`), the propagation field (:mod:`.propagation`), the paper's reproduction
-(:mod:`.mechanics`), and the adapters of the simulator's truth into the image side's data model
+avalanches (:mod:`.replay`), the propagation field (:mod:`.propagation`), the statistics of an
+ensemble (:mod:`.mechanics`), the paper's reproduction from a sweep's run folders
+(:mod:`.reproduction`), and the adapters of the simulator's truth into the image side's data model
 (:mod:`.truth`). It may import every layer below it (util, theory, io, junctions, stress); none of
 those imports it.
 
@@ -37,6 +38,7 @@ from tissuestress.sim import (
     propagation,
     rendering,
     replay,
+    reproduction,
     rigidity,
     runs,
     soft_modes,
@@ -115,6 +117,7 @@ __all__ = [
     "avalanches",
     "imaging",
     "mechanics",
+    "reproduction",
     "propagation",
     "replay",
     "rigidity",

@@ -4,7 +4,7 @@ r"""Tissue avalanches: the yielding events of a quasi-static shear run, and thei
   size :math:`S` (number of T1s), :math:`\Delta\sigma`, :math:`\Delta E`, the pre-yield
   modulus and the type (paper, "Statistics of tissue avalanches"): type ``"I"`` when the
   pre-yield state is fluid, type ``"II"`` — a *tissue avalanche* — when it is solid. The
-  fluid/solid rule is :func:`tissuestress.sim.mechanics.modulus_threshold` (one rule for the
+  fluid/solid rule is :func:`tissuestress.sim.rigidity.modulus_threshold` (one rule for the
   package). The table's columns are documented in docs/data_model.md ("The event table").
 * :func:`scaled_drops` — :math:`\Delta\sigma/\langle\Delta\sigma\rangle`.
 * :func:`t1_in_avalanches` — simulator T1 events labelled by the event they belong to (the input
@@ -104,10 +104,10 @@ def find_avalanches(
         when the pre-yield state is fluid (:math:`G \le` ``solid_threshold``) and ``"II"`` (a
         tissue avalanche) when solid; NaN when ``G`` is not given or is NaN at the pre-yield
         state (compute G at every pre-yield state: ``sim.shear(..., modulus_every=...)`` or
-        :func:`tissuestress.sim.mechanics.pre_yield_moduli`).
+        :func:`tissuestress.sim.reproduction.pre_yield_moduli`).
     solid_threshold : float, optional
         Threshold :math:`G_c` between the fluid (numerical floor) and solid peaks; default
-        :func:`tissuestress.sim.mechanics.modulus_threshold` of ``G`` (pass the threshold of a whole
+        :func:`tissuestress.sim.rigidity.modulus_threshold` of ``G`` (pass the threshold of a whole
         ensemble to classify its runs alike).
     merge : bool, default False
         Merge consecutive dropping steps into one event.
