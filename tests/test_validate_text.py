@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tissuestress.cli import validate as V
+from tissuestress.report import validation as V
 
 
 def _prop(fwhm, sep):

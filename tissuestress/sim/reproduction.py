@@ -11,7 +11,9 @@ the report together:
 * :func:`state_structure`: C(l) and θ of every recorded state, cached per run;
 * :func:`reproduce`: every number and table of docs/validation.md for one N;
 * :func:`propagation_summary`: the propagation field φ(r, Δt) of the T1s inside avalanches;
-* :func:`replay_summary`: one avalanche re-run and avalanches triggered by hand.
+* :func:`replay_summary`: one avalanche re-run and avalanches triggered by hand;
+* :func:`validation_summary`: all of them for the finished runs of a sweep folder, the summary
+  JSON of ``tissuestress validate``.
 
 Results are JSON-friendly dicts (tables as ``{column: list}``, NaN as None), the input of
 :mod:`tissuestress.report.validation`.
@@ -37,6 +39,7 @@ from tissuestress.sim.avalanches import (
 from tissuestress.sim.energy import tension_stress
 from tissuestress.sim.fire import FireOptions
 from tissuestress.sim.mechanics import (
+    avalanche_events,
     calibration_by_p0,
     check_steps,
     crossing,
@@ -53,6 +56,7 @@ from tissuestress.sim.replay import trace_avalanche, trigger_avalanches
 from tissuestress.sim.runs import load_run
 from tissuestress.sim.shear import edges as sim_edges
 from tissuestress.sim.state import State as sim_State
+from tissuestress.sim.sweep import expand_grid, load_sweep, run_id
 from tissuestress.stress import inference
 from tissuestress.theory import paper
 
@@ -63,6 +67,7 @@ __all__ = [
     "reproduce",
     "propagation_summary",
     "replay_summary",
+    "validation_summary",
 ]
 
 
@@ -689,3 +694,102 @@ def _flatness(stats_table: pd.DataFrame, events: pd.DataFrame) -> dict:
                          "n_p0": len(groups)}
     return out
 
+
+# ----------------------------------------------------------------- the summary of validate
+
+
+def validation_summary(run_dir, grid: dict, others=(), *, gamma_ss: float = 1.0,
+                       inference_p0_max: float = 3.85, protocol: dict | None = None) -> dict:
+    """The summary JSON of ``tissuestress validate`` from the finished runs of a sweep folder.
+
+    Parameters
+    ----------
+    run_dir : path
+        Sweep folder (:func:`tissuestress.sim.sweep.run_sweep`).
+    grid : dict
+        Parameter grid of the main N (:func:`tissuestress.sim.sweep.expand_grid`).
+    others : sequence of dict
+        Grids of other N, for the finite-size table (each needs two p0 at least).
+    gamma_ss, inference_p0_max : float
+        As in :func:`reproduce`.
+    protocol : dict, optional
+        Results of scripts/protocol_study.py, passed through.
+
+    Returns
+    -------
+    dict
+        ``main`` (:func:`reproduce` of the main grid), ``finite_size`` (one row per N),
+        ``excluded_runs`` (runs whose gamma = 0 minimisation did not converge),
+        ``propagation`` and ``replay`` (on the largest N that has what they need, or None),
+        ``protocol``, ``grid`` and ``others``.
+
+    Raises
+    ------
+    ValueError
+        No finished run in ``run_dir``, or none of the main grid.
+    """
+    runs_all, steps_all = load_sweep(run_dir)
+    if runs_all.empty:
+        raise ValueError(f"{run_dir}: no finished runs")
+    runs, steps, bad = _select(runs_all, steps_all, grid)
+    if runs.empty:
+        seeds = list(grid["seed"])
+        raise ValueError(f"{run_dir}: no finished run of the main grid (N = {grid['n_cells']}, "
+                         f"{len(seeds)} seed(s) from {min(seeds)} to {max(seeds)})")
+    main = reproduce(run_dir, runs, steps, gamma_ss=gamma_ss, inference_p0_max=inference_p0_max)
+    excluded = _excluded(bad)
+    fs = [_finite_size_row(main["numbers"], grid)]
+    extra = {}
+    for g in others:
+        r2, s2, b2 = _select(runs_all, steps_all, g)
+        excluded += _excluded(b2)
+        if len(r2) and r2["p0"].nunique() >= 2:
+            other = reproduce(run_dir, r2, s2, gamma_ss=gamma_ss,
+                              inference_p0_max=inference_p0_max, detail=False)
+            fs.append(_finite_size_row(other["numbers"], g))
+            extra[g["n_cells"]] = (r2, s2)
+    # propagation and the replays on the largest N that has what they need
+    prop = replay = None
+    for n_cells in sorted(extra, reverse=True) + [grid["n_cells"]]:
+        r2, s2 = extra.get(n_cells, (runs, steps))
+        s2 = pre_yield_moduli(run_dir, r2, s2)
+        ev = avalanche_events(s2, threshold=main["numbers"]["threshold_G"])
+        if prop is None:
+            sel = r2[r2["p0"] <= float(paper.value("p0_star")) + 1e-9]
+            prop = propagation_summary(run_dir, sel, ev)
+        if replay is None:
+            near = r2[abs(r2["p0"] - r2["p0"].min()) < 1e-9]
+            replay = replay_summary(run_dir, near, ev)
+    return {"main": main, "finite_size": fs, "excluded_runs": excluded, "propagation": prop,
+            "replay": replay, "protocol": protocol, "grid": grid, "others": list(others)}
+
+
+def _select(runs, steps, grid):
+    """The finished runs in ``grid`` minus those whose start did not converge, their steps,
+    and the runs left out."""
+    want = {run_id(p) for p in expand_grid(grid)}
+    runs = runs[runs["run_id"].isin(want)]
+    bad = runs[~runs["init_converged"].astype(bool)] if "init_converged" in runs else runs[:0]
+    runs = runs[~runs["run_id"].isin(set(bad["run_id"]))]
+    return runs, steps[steps["run_id"].isin(set(runs["run_id"]))], bad
+
+
+def _excluded(bad: pd.DataFrame) -> list[dict]:
+    return [{"run_id": r["run_id"], "init_residual": float(r["init_residual"])}
+            for _, r in bad.iterrows()]
+
+
+def _finite_size_row(n: dict, grid: dict) -> dict:
+    """One row of the finite-size table from the numbers of :func:`reproduce`."""
+    it = n.get("inference", {}).get("sigma_xy", {})
+    tau = n.get("tau") or {}
+    return {"n_cells": n["n_cells"], "n_runs": n["n_runs"],
+            "seeds_per_p0": max(n["runs_per_p0"].values()), "p0": grid["p0"],
+            "gamma_max": grid["gamma_max"], "cpu_minutes": n["seconds_total"] / 60,
+            "p0_star": n["p0_star"], "p0_yield_vanishes": n["p0_yield_vanishes"],
+            "coexistence_p0": n.get("coexistence_p0", []), "tau": tau.get("tau"),
+            "tau_interval": tau.get("tau_interval"), "s_c": tau.get("s_c"),
+            "tau_n": tau.get("n"), "tau_x_min": tau.get("x_min"),
+            "k": n.get("sgr", {}).get("k"), "l_star": it.get("l_star_mean_curve"),
+            "r_c_max": it.get("r_c_max_mean_curve"),
+            "omega_star": it.get("omega_star_mean_curve")}
