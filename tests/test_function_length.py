@@ -1,0 +1,105 @@
+"""Functions stay short: at most MAX_LINES lines of code each, outside numba kernels.
+
+A function's length is its lines from ``def`` to its last line minus its docstring (the
+docstrings are long on purpose: units, shapes, parameters). Numba kernels (decorated with
+``njit``, ``jit``, ``vectorize``, ...) are exempt: splitting a kernel costs calls that numba may
+not inline, and they are measured by the benchmarks instead. The allow-list names the functions
+still over the limit, each with who is shortening it; a new long function fails, and so does an
+allow-listed one that has become short (so the list only shrinks).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = (ROOT / "tissuestress", ROOT / "plugins" / "napari_tissuestress")
+MAX_LINES = 80
+KERNEL_DECORATORS = ("njit", "jit", "vectorize", "guvectorize", "stencil", "cfunc")
+
+#: "path::qualified name" -> the work that shortens it (remove the entry when it is done)
+ALLOWED = {
+    "tissuestress/junctions/tracking.py::track": "tracking rewrite",
+    "tissuestress/junctions/tracking.py::t1_events": "tracking rewrite",
+    "tissuestress/junctions/tracking.py::bursts": "tracking rewrite",
+    "tissuestress/sim/shear.py::shear": "shear takes a config object",
+    "tissuestress/stress/forces.py::infer": "forces.infer rewrite",
+    "tissuestress/io/formats.py::TiffSource.__init__": "not yet split",
+    "tissuestress/junctions/edges.py::edge_arrays_from_chunks": "not yet split",
+    "tissuestress/sim/fire.py::minimize": "not yet split",
+}
+
+
+def code_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """Lines of ``fn`` from ``def`` to its end, without its docstring."""
+    n = fn.end_lineno - fn.lineno + 1
+    first = fn.body[0]
+    if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+            and isinstance(first.value.value, str)):
+        n -= first.end_lineno - first.lineno + 1
+    return n
+
+
+def is_kernel(fn) -> bool:
+    return any(any(k in ast.unparse(d) for k in KERNEL_DECORATORS) for d in fn.decorator_list)
+
+
+def functions(path: Path):
+    """(qualified name, node) of every function and method of a module, nested ones included."""
+    out = []
+
+    def visit(node, prefix):
+        for ch in ast.iter_child_nodes(node):
+            if isinstance(ch, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out.append((prefix + ch.name, ch))
+                visit(ch, prefix + ch.name + ".")
+            elif isinstance(ch, ast.ClassDef):
+                visit(ch, prefix + ch.name + ".")
+            else:
+                visit(ch, prefix)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), "")
+    return out
+
+
+def long_functions() -> dict[str, int]:
+    """"path::name" -> code lines of every non-kernel function over MAX_LINES."""
+    found = {}
+    for pkg in PACKAGES:
+        for path in sorted(pkg.rglob("*.py")):
+            for name, fn in functions(path):
+                n = code_lines(fn)
+                if n > MAX_LINES and not is_kernel(fn):
+                    found[f"{path.relative_to(ROOT).as_posix()}::{name}"] = n
+    return found
+
+
+def test_code_lines_counts_without_the_docstring():
+    tree = ast.parse('def f(x):\n    """One\n\n    two.\n    """\n    y = x\n    return y\n')
+    assert code_lines(tree.body[0]) == 3  # def, y = x, return y
+    tree = ast.parse("def g():\n    return 1\n")
+    assert code_lines(tree.body[0]) == 2
+
+
+def test_kernels_are_recognised():
+    tree = ast.parse("@njit(cache=True)\ndef k(a):\n    return a\n\n@staticmethod\ndef s():\n"
+                     "    pass\n")
+    assert is_kernel(tree.body[0]) and not is_kernel(tree.body[1])
+
+
+def test_no_new_long_function():
+    new = {k: v for k, v in long_functions().items() if k not in ALLOWED}
+    assert not new, f"functions over {MAX_LINES} lines (split them into named steps): {new}"
+
+
+@pytest.mark.parametrize("name", sorted(ALLOWED))
+def test_allow_list_holds_only_long_functions(name):
+    path, qual = name.split("::")
+    assert (ROOT / path).is_file(), f"{path} does not exist: remove {name} from ALLOWED"
+    lengths = {n: code_lines(fn) for n, fn in functions(ROOT / path)}
+    assert qual in lengths, f"{name} does not exist: remove it from ALLOWED"
+    assert lengths[qual] > MAX_LINES, (f"{name} is {lengths[qual]} lines now: remove it from "
+                                       "ALLOWED")
