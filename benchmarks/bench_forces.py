@@ -15,7 +15,7 @@ as the minimum process CPU time over repeats on one core:
 * ``forces.infer`` on the exact periodic geometry (``sim.force_network``; every vertex
   balanced, so the ABIC runs to its lower end and the mu -> 0 limit is refined).
 
-It prints a table and writes ``benchmarks/results/forces.json``. The target of issue 10 is a
+It prints a table and writes ``benchmarks/results/forces.json``. The target is a
 1,000-cell frame in at most 0.2 s including the hyper-parameter choice.
 """
 

@@ -1,4 +1,4 @@
-"""Speed and validation of the stress inference (issue 4).
+"""Speed and validation of the stress inference.
 
 Parts (``--part``):
 

@@ -1,4 +1,4 @@
-"""Speed of the SGR flow curves and of the propagation field (issue 5).
+"""Speed of the SGR flow curves and of the propagation field.
 
 Rows:
 

@@ -1,4 +1,4 @@
-"""How far a stress estimate can be trusted (issue 9): false positives, power, coverage, speed.
+"""How far a stress estimate can be trusted: false positives, power, coverage, speed.
 
 Parts (``--part``):
 

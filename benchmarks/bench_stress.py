@@ -1,4 +1,4 @@
-"""How well does stress inference work on a realistic movie? (issue 11)
+"""How well does stress inference work on a realistic movie?
 
 Simulator shear movies with known stress, imaged the way a microscope and a segmentation would
 (``tissuestress.sim.imaging``), measured against: pixels per cell, boundary jitter, missed and

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Force inference on the real movies of ../shared/data/real (issue 10).
+"""Force inference on the real movies of ../shared/data/real.
 
 1. ``forsys_in_vivo/exp_1.tif`` against ForSys's 30 inferred stresses (``exp_1.csv``). The CSV
    has no positions: ``scripts/forsys_exp1_positions.py`` (run once with ForSys installed

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Force inference against the simulator's ground truth, beside C* (issue 10).
+"""Force inference against the simulator's ground truth, beside C*.
 
 For fresh seeds (not used elsewhere in the project) a minimised random Voronoi tissue is
 sheared quasi-statically (``sim.shear``); every ``--every``-th step is a frame. Per frame:

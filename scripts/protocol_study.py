@@ -1,4 +1,4 @@
-"""Two protocol questions of issue 12, measured: pre-relaxed starts, and the backtracking step.
+"""Two protocol questions, measured: pre-relaxed starts, and the backtracking step.
 
 1. ``prerelax``: how often does the gamma = 0 minimisation from raw uniform centres stall (FIRE
    ends on a T1 cusp, ``reason="stalled_t1"``, or hits the iteration cap), against the

@@ -1,4 +1,4 @@
-"""What tissuestress says about every real movie in ../shared/data/real (issue 9, docs/real_data.md).
+"""What tissuestress says about every real movie in ../shared/data/real (docs/real_data.md).
 
 Runs the pipeline with the default options (the CLI's) on each movie, writes the usual result
 folders under ``--out`` (default /tmp/real_data_report), one summary figure per movie into

@@ -320,7 +320,7 @@ def write_doc(a, df, cpu, wall, path):
     lines.append("# Normal modes on the approach to an avalanche")
     lines.append("")
     lines.append(
-        "Issue 5, last item; paper SI, *Normal modes unable to identify the soft spots in the "
+        "Paper SI, *Normal modes unable to identify the soft spots in the "
         "Vertex-based model*. Made by `OPENBLAS_NUM_THREADS=1 python scripts/soft_modes_report.py` "
         f"({cpu / 60:.1f} CPU minutes, {wall / 60:.1f} min wall on the shared 2-core machine; "
         "timings are noisy). Numbers: `benchmarks/results/soft_modes.json`; per-step tables: "

@@ -1,4 +1,4 @@
-"""Batch runs that never mix, lose or silently distort results (issue 16), through the CLI.
+"""Batch runs that never mix, lose or silently distort results, through the CLI.
 
 Each test is one way a careless (or unlucky) user could get a result that is not the one asked
 for: resume trusting a folder it should not, two runs into one output, the output read back as

@@ -1,5 +1,5 @@
 """``infer --scheduler``: movies and chunks of frames farmed to dask.distributed workers
-(issue 14), on a LocalCluster of two worker processes, one of them killed during a run."""
+on a LocalCluster of two worker processes, one of them killed during a run."""
 
 from __future__ import annotations
 

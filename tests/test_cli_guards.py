@@ -1,4 +1,4 @@
-"""Values that can only fail or silently distort are refused up front (issue 16): the
+"""Values that can only fail or silently distort are refused up front: the
 simulator's inputs, simulate's output folder, and the CLI's refusal before any work."""
 
 from __future__ import annotations

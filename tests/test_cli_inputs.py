@@ -1,5 +1,5 @@
 """The command line's first hour: one input model for infer and graph, CLI words in errors,
-refused values, names in full, failure records, progress off a terminal (issues 13 and 16)."""
+refused values, names in full, failure records, progress off a terminal."""
 
 from __future__ import annotations
 

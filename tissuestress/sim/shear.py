@@ -223,7 +223,7 @@ def shear(
         Refuse plans of more steps than this (default :data:`MAX_STEPS`); see
         :func:`plan_steps`.
     dgamma_min : float, optional
-        Backtracking strain step (issue 12): when the affine part of a step would carry an edge
+        Backtracking strain step: when the affine part of a step would carry an edge
         through zero length (the carried Delaunay topology is no longer valid after the affine
         move), the step is halved, down to ``dgamma_min``, and the strain is applied in these
         smaller sub-steps, each minimised and recorded as its own row (``gamma`` is then not

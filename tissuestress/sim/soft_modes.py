@@ -1,5 +1,5 @@
 r"""Normal modes on the approach to an avalanche (paper SI, "Normal modes unable to identify the
-soft spots in the Vertex-based model"; issue 5).
+soft spots in the Vertex-based model").
 
 Protocol of the paper: take the last force-balanced state before a stress drop of a coarse
 quasi-static run (strain step :math:`\Delta\gamma`), re-shear it with :math:`\Delta\gamma/100`
