@@ -648,10 +648,14 @@ def open_movie(
 
     Examples
     --------
-    >>> with open_movie("movie.ome.tif") as movie:  # doctest: +SKIP
-    ...     print(len(movie), movie.info.pixel_size, movie.info.frame_interval)
-    ...     for labels in movie:
-    ...         ...
+    The repository's sample movie (sample_data/, a rendered simulation), one frame at a time:
+
+    >>> with open_movie("sample_data/movie.tif") as movie:
+    ...     print(len(movie), movie.info.kind, movie.info.shape)
+    ...     first = next(iter(movie))
+    76 labels (76, 220, 220)
+    >>> first.shape, int(first.max())
+    ((220, 220), 121)
     """
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -783,9 +787,9 @@ def read_frames(
 
     Examples
     --------
-    >>> movie = read_frames("sample_data/movie.tif")  # doctest: +SKIP
-    >>> movie.shape  # doctest: +SKIP
-    (40, 256, 256)
+    >>> movie = read_frames("sample_data/movie.tif")
+    >>> movie.shape
+    (76, 220, 220)
     """
     with open_movie(path, kind=kind, **kwargs) as m:
         movie, info = m.read(), m.info

@@ -313,8 +313,18 @@ def extract(
     ValueError
         A 3-D array ("use edge_table for movies"), negative labels, NaN, non-integer floats,
         or invalid parameters.
-    """
 
+    Examples
+    --------
+    The first frame of the sample movie, 121 cells of a rendered simulation:
+
+    >>> from tissuestress.io import read_frames
+    >>> g = extract(read_frames("sample_data/movie.tif")[0])
+    >>> g.n_cells, g.n_edges, int(g.interior.sum())
+    (121, 381, 328)
+    >>> int(g.vertex_degree.sum()) == 2 * g.n_edges  # every edge has two end vertices
+    True
+    """
     lab, lo, hi = _as_label_frame(frame)
     _check_extract_arguments(merge_distance, max_line_width, max_shift)
     n_cells = count_cells(lab, lo, hi)

@@ -818,6 +818,19 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     edge of the grid, C* = 0 or 1 in most frames, an interval covering most of the grid, an
     estimate outside its interval) and a movie too short to test are named. Every such case
     is listed in ``result.warnings`` and emitted as :class:`InferenceWarning`.
+
+    Examples
+    --------
+    The sample movie is a simulated tissue under shear (paper: l* ≈ 0.61, ω* ≈ 120°):
+
+    >>> from tissuestress.io import read_frames
+    >>> from tissuestress.junctions import graph
+    >>> table = graph.edge_table(read_frames("sample_data/movie.tif"))
+    >>> res = infer(table, n_boot=50, n_surrogates=99)
+    >>> res.l_star, res.omega_star, round(res.r_max, 2)
+    (0.67, 118.0, 0.98)
+    >>> res.verdict
+    'stress signal (p ≤ 0.01, R_max = 0.98)'
     """
     _check_arguments(ci=ci, n_boot=n_boot, seed=seed, delta_omega=delta_omega,
                      n_surrogates=n_surrogates, detrend=detrend, surrogate=surrogate,

@@ -637,6 +637,17 @@ def fit(
     ValueError
         Fewer than 10 sizes >= 1, or fewer than two distinct values in the support, or an
         invalid option.
+
+    Examples
+    --------
+    5000 sizes drawn with τ = 1.5 and a cutoff at 200; the fit recovers both:
+
+    >>> sizes = sample(1.5, 1, 5000, s_c=200.0, rng=0)
+    >>> f = fit(sizes, x_min=1)
+    >>> round(f.tau, 2), round(f.s_c), f.n
+    (1.5, 203, 5000)
+    >>> f.tau_interval[0] < 1.5 < f.tau_interval[1]
+    True
     """
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")

@@ -847,6 +847,12 @@ def run(source, options: Options | None = None, *, stress=None, name: str | None
     ------
     ValueError
         Unreadable or invalid input (named in the message), no edges in any frame.
+
+    Examples
+    --------
+    >>> res = run("sample_data/movie.tif", Options(n_boot=50, n_surrogates=99))
+    >>> res.summary["n_frames"], res.inference.l_star, round(res.inference.r_max, 2)
+    (76, 0.67, 0.98)
     """
     gen = run_iter(source, options, stress=stress, name=name, progress=progress,
                    frames=frames, spill_dir=spill_dir)
