@@ -13,6 +13,7 @@ import pytest
 
 from tests._helpers import stress_table, voronoi_movie
 from tissuestress import cli
+from tissuestress.stress import inference
 from tissuestress.workflow import batch, pipeline
 
 FIGS = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_last.png")
@@ -237,7 +238,11 @@ def test_real_forsys_in_vivo_movie(real_data, tmp_path):
     assert summary["n_frames"] == 5 and summary["n_frames_used"] == 5
     frames = pd.read_csv(out / "forsys_in_vivo" / "frames.csv")
     assert (frames["n_cells"] >= 40).all()
-    assert summary["l_star"] is not None and -1 <= summary["r_max"] <= 1
+    # the summary's map maximum is that of the written edge table
+    edges = pd.read_parquet(out / "forsys_in_vivo" / "edges.parquet")
+    direct = inference.infer(edges, n_boot=0, n_surrogates=0)
+    assert np.isfinite(direct.l_star) and summary["l_star"] == direct.l_star
+    assert summary["r_max"] == pytest.approx(direct.r_max, abs=1e-12)
     # 5 frames: too short to test, said so, never an exception
     assert summary["p_value"] is None and "too short" in summary["verdict"]
     assert any("too short to test" in w for w in summary["warnings"])

@@ -226,7 +226,17 @@ def test_isotropic_fluid_like_movie_runs():
     T, n = 30, 200
     tab = table(np.repeat(np.arange(T), n), rng.gamma(5, 0.2, T * n), rng.uniform(0, 180, T * n))
     res = I.infer(tab, n_boot=50)
-    assert np.nanmax(np.abs(res.r_map)) <= 1.0
+    # the map is the Pearson correlation over frames of C(l) and F(omega), cell by cell
+    # undefined exactly where C(l) does not change over frames (no edge that short)
+    constant_c = np.ptp(res.cumulative, axis=0) == 0
+    np.testing.assert_array_equal(~np.isfinite(res.r_map), np.repeat(
+        constant_c[:, None], res.omega_grid.size, axis=1))
+    cells = np.argwhere(np.isfinite(res.r_map))
+    for i, j in cells[:: len(cells) // 5]:
+        direct = np.corrcoef(res.cumulative[:, i], res.orientation[:, j])[0, 1]
+        assert res.r_map[i, j] == pytest.approx(direct, abs=1e-12)
+    # a large R_max by chance (a maximum over 99 x 180 cells), not called significant
+    assert res.p_value > 0.05 and "no significant" in res.verdict
     assert res.l_star_interval[1] - res.l_star_interval[0] > 0.1
 
 
@@ -326,7 +336,15 @@ def test_plots_draw_normal_and_degenerate_results(tmp_path):
     short = I.infer(two_population_movie([5, 9]), n_boot=5)  # no map, l* = NaN
     for res in (good, short):
         for fig in (plots.r_map(res), plots.c_star(res), plots.c_of_l(res)):
-            assert isinstance(fig, Figure)
+            assert isinstance(fig, Figure) and fig.axes
+    # the map shows R itself (omega sorted), with (omega*, l*) marked; an undefined one says so
+    ax = plots.r_map(good).axes[0]
+    shown = np.ma.filled(ax.collections[0].get_array(), np.nan)
+    np.testing.assert_array_equal(np.ravel(shown),
+                                  good.r_map[:, np.argsort(good.omega_grid)].ravel())
+    x, y = ax.lines[0].get_data()
+    assert (x[0], y[0]) == (good.omega_star, good.l_star)
+    assert "undefined" in plots.r_map(short).axes[0].texts[0].get_text()
     fig = Figure()
     ax = fig.add_subplot()
     assert plots.c_star(good, ax, stress=sigma) is fig

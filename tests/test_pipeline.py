@@ -95,7 +95,10 @@ def test_edge_table_source_and_empty_frames(movie, tmp_path):
     """An edge table skips the graph; a blank frame is recorded with its reason."""
     table = graph.edge_table(movie)
     res = pipeline.run(table, pipeline.Options(n_boot=0))
-    assert res.summary["input"] == "table" and res.inference.l_star is not None
+    assert res.summary["input"] == "table"
+    direct = inference.infer(table, n_boot=0, n_surrogates=0)  # the table used as is
+    assert np.isfinite(res.inference.l_star) and res.inference.l_star == direct.l_star
+    assert res.inference.r_max == pytest.approx(direct.r_max, abs=1e-12)
     gappy = movie.copy()
     gappy[2] = 0
     res = pipeline.run(gappy, pipeline.Options(n_boot=0))
