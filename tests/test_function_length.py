@@ -28,7 +28,6 @@ ALLOWED = {
     "tissuestress/sim/shear.py::shear": "shear takes a config object",
     "tissuestress/stress/forces.py::infer": "forces.infer rewrite",
     "tissuestress/io/formats.py::TiffSource.__init__": "not yet split",
-    "tissuestress/junctions/edges.py::edge_arrays_from_chunks": "not yet split",
     "tissuestress/sim/fire.py::minimize": "not yet split",
 }
 

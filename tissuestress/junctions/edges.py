@@ -128,32 +128,13 @@ def edge_arrays(table: pd.DataFrame, *, interior_only: bool = True, warn: bool =
     ValueError
         Not a DataFrame, a required column missing, non-numeric columns, negative lengths.
     """
-    if not isinstance(table, pd.DataFrame):
-        raise ValueError(f"an edge table must be a pandas DataFrame, got {type(table).__name__}")
-    missing = [c for c in REQUIRED_COLUMNS if c not in table.columns]
-    if missing:
-        raise ValueError(
-            f"edge table lacks column(s) {missing}; required: {list(REQUIRED_COLUMNS)} "
-            "(see docs/data_model.md)"
-        )
+    frame, length, angle = _numeric_columns(table)
     msgs: list[str] = []
-    try:
-        frame = pd.to_numeric(table["frame"]).to_numpy(dtype=np.float64)
-        length = pd.to_numeric(table["length"]).to_numpy(dtype=np.float64)
-        angle = pd.to_numeric(table["angle"]).to_numpy(dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"edge table columns frame/length/angle must be numeric ({exc})") from exc
-    keep = np.ones(len(table), dtype=bool)
-    if interior_only:
-        if "interior" in table.columns:
-            interior = table["interior"].to_numpy()
-            keep &= pd.notna(interior) & (interior == True)  # noqa: E712 - object columns too
-        else:
-            msgs.append("edge table has no 'interior' column: all rows are used")
-    bad = keep & ~(np.isfinite(frame) & np.isfinite(length) & np.isfinite(angle))
+    keep, bad, no_interior = _kept_rows(table, frame, length, angle, interior_only)
+    if no_interior:
+        msgs.append("edge table has no 'interior' column: all rows are used")
     if bad.any():
         _warn(msgs, f"dropped {int(bad.sum())} row(s) with NaN/inf frame, length or angle", warn)
-        keep &= ~bad
     if keep.any() and (length[keep] < 0).any():
         raise ValueError(f"edge table has {int((length[keep] < 0).sum())} negative length(s)")
     if keep.any() and not np.all(frame[keep] == np.round(frame[keep])):
@@ -180,6 +161,38 @@ def finish_arrays(frames, index, length, angle, row, msgs, warn) -> EdgeArrays:
               "normalised lengths are undefined there", warn)
     return EdgeArrays(frames=frames, index=index, length=length, angle=angle, n_edges=n_edges,
                       mean_length=mean_length, row=row, warnings=tuple(msgs))
+
+
+def _numeric_columns(table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (N,) float64 ``frame``, ``length`` and ``angle`` of an edge table (checked)."""
+    if not isinstance(table, pd.DataFrame):
+        raise ValueError(f"an edge table must be a pandas DataFrame, got {type(table).__name__}")
+    missing = [c for c in REQUIRED_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(
+            f"edge table lacks column(s) {missing}; required: {list(REQUIRED_COLUMNS)} "
+            "(see docs/data_model.md)"
+        )
+    try:
+        return tuple(pd.to_numeric(table[c]).to_numpy(dtype=np.float64)
+                     for c in ("frame", "length", "angle"))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"edge table columns frame/length/angle must be numeric ({exc})") from exc
+
+
+def _kept_rows(table, frame, length, angle, interior_only: bool):
+    """(N,) bool rows used (interior when asked, finite), (N,) bool rows dropped as NaN/inf,
+    and whether the ``interior`` column was asked for but is missing."""
+    keep = np.ones(len(table), dtype=bool)
+    no_interior = False
+    if interior_only:
+        if "interior" in table.columns:
+            interior = table["interior"].to_numpy()
+            keep &= pd.notna(interior) & (interior == True)  # noqa: E712 - object columns too
+        else:
+            no_interior = True
+    bad = keep & ~(np.isfinite(frame) & np.isfinite(length) & np.isfinite(angle))
+    return keep & ~bad, bad, no_interior
 
 
 def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
@@ -229,32 +242,10 @@ def edge_arrays_from_chunks(chunks, n_rows: int, *, interior_only: bool = True,
     for chunk in chunks:
         if prepare is not None:
             chunk = prepare(chunk)
-        if not isinstance(chunk, pd.DataFrame):
-            raise ValueError(f"an edge table must be a pandas DataFrame, got "
-                             f"{type(chunk).__name__}")
-        missing = [c for c in REQUIRED_COLUMNS if c not in chunk.columns]
-        if missing:
-            raise ValueError(
-                f"edge table lacks column(s) {missing}; required: {list(REQUIRED_COLUMNS)} "
-                "(see docs/data_model.md)"
-            )
-        try:
-            frame = pd.to_numeric(chunk["frame"]).to_numpy(dtype=np.float64)
-            ln = pd.to_numeric(chunk["length"]).to_numpy(dtype=np.float64)
-            an = pd.to_numeric(chunk["angle"]).to_numpy(dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"edge table columns frame/length/angle must be numeric ({exc})"
-                             ) from exc
-        keep = np.ones(len(chunk), dtype=bool)
-        if interior_only:
-            if "interior" in chunk.columns:
-                interior = chunk["interior"].to_numpy()
-                keep &= pd.notna(interior) & (interior == True)  # noqa: E712
-            else:
-                no_interior = True
-        bad = keep & ~(np.isfinite(frame) & np.isfinite(ln) & np.isfinite(an))
+        frame, ln, an = _numeric_columns(chunk)
+        keep, bad, missing_interior = _kept_rows(chunk, frame, ln, an, interior_only)
+        no_interior |= missing_interior
         n_bad += int(bad.sum())
-        keep &= ~bad
         n_neg += int((ln[keep] < 0).sum())
         if keep.any() and not np.all(frame[keep] == np.round(frame[keep])):
             raise ValueError("edge table column 'frame' must hold integer frame indices")
