@@ -330,80 +330,115 @@ class _TiffLog(logging.Handler):
         self.messages.append(record.getMessage())
 
 
+def _open_tiff(path: Path):
+    """Open a TIFF and read the structure of series 0: ``(TiffFile, series0, messages)``.
+
+    ``series0`` holds ``n_series``, ``axes``, ``shape``, ``n_pages`` and the first and last
+    pages (None without pages); ``messages`` are what tifffile logged while parsing. A file
+    that tifffile cannot parse gives ValueError (damaged or truncated) when it has a TIFF
+    header.
+    """
+    logger = logging.getLogger("tifffile")
+    handler = _TiffLog()
+    logger.addHandler(handler)
+    try:
+        try:
+            tf = tifffile.TiffFile(path)
+        except tifffile.TiffFileError as exc:
+            with open(path, "rb") as fh:
+                magic = fh.read(4)
+            if magic[:2] in (b"II", b"MM"):  # a TIFF header: the rest is damaged
+                raise ValueError(f"{path}: the TIFF is damaged or truncated (incomplete "
+                                 f"copy, or still being written?): {exc}") from exc
+            raise
+        try:
+            series = tf.series
+            s = series[0]
+            pages = s.pages
+            n_pages = len(pages)
+            series0 = {"n_series": len(series), "axes": s.get_axes(False),
+                       "shape": s.get_shape(False), "n_pages": n_pages,
+                       "last": pages[n_pages - 1] if n_pages else None,
+                       "page0": pages[0] if n_pages else None}
+        except Exception as exc:
+            tf.close()
+            raise ValueError(f"{path}: the TIFF is damaged or truncated (incomplete copy, "
+                             f"or still being written?): {type(exc).__name__}: {exc}"
+                             ) from exc
+    finally:
+        logger.removeHandler(handler)
+    return tf, series0, handler.messages
+
+
+def _check_complete(path: Path, tf, series0: dict, messages) -> tuple[int, object]:
+    """ValueError unless the TIFF is whole and holds one series of images; returns the number
+    of pages and the first page."""
+    bad = [m for m in messages if any(
+        w in m.lower() for w in ("invalid", "corrupt", "truncat", "failed", "error"))]
+    if bad:
+        raise ValueError(
+            f"{path}: the TIFF is damaged (truncated, or still being written?): tifffile "
+            f"reports {bad[0]!r}"
+        )
+    n_series = series0["n_series"]
+    if n_series > 1:
+        shapes = [tuple(x.shape) for x in tf.series[:4]]
+        raise ValueError(
+            f"{path}: the TIFF holds {n_series} image series of shapes {shapes}"
+            f"{' …' if n_series > 4 else ''}: pages of different shapes (changing "
+            "frame size), or several positions in one file. A movie needs one frame "
+            "shape: crop or pad the frames to one size, or save one position per file."
+        )
+    last = series0["last"]
+    if last is None:
+        raise ValueError(f"{path}: the TIFF holds no image")
+    end = max((o + c for o, c in zip(last.dataoffsets, last.databytecounts, strict=False)),
+              default=0)
+    size = path.stat().st_size
+    if end > size:
+        raise ValueError(
+            f"{path}: the TIFF is truncated: its last page needs {end:,} bytes but the "
+            f"file has {size:,} (incomplete copy, or still being written?)"
+        )
+    return series0["n_pages"], series0["page0"]
+
+
 class TiffSource(Source):
     """A TIFF file (plain, ImageJ hyperstack or OME-TIFF): series 0, one page per frame."""
 
     def __init__(self, path: Path):
         super().__init__()
-
         self.path = path
         self.where = str(path)
-        logger = logging.getLogger("tifffile")
-        handler = _TiffLog()
-        logger.addHandler(handler)
-        try:
-            try:
-                tf = tifffile.TiffFile(path)
-            except tifffile.TiffFileError as exc:
-                with open(path, "rb") as fh:
-                    magic = fh.read(4)
-                if magic[:2] in (b"II", b"MM"):  # a TIFF header: the rest is damaged
-                    raise ValueError(f"{path}: the TIFF is damaged or truncated (incomplete "
-                                     f"copy, or still being written?): {exc}") from exc
-                raise
-            try:
-                series = tf.series
-                n_series = len(series)
-                s = series[0]
-                axes, shape = s.get_axes(False), s.get_shape(False)
-                pages = s.pages
-                n_pages = len(pages)
-                last = pages[n_pages - 1] if n_pages else None
-                page0 = pages[0] if n_pages else None
-            except Exception as exc:
-                tf.close()
-                raise ValueError(f"{path}: the TIFF is damaged or truncated (incomplete copy, "
-                                 f"or still being written?): {type(exc).__name__}: {exc}"
-                                 ) from exc
-        finally:
-            logger.removeHandler(handler)
+        tf, series0, messages = _open_tiff(path)
         self._tf = tf
         self._lock = threading.Lock()
-        bad = [m for m in handler.messages if any(
-            w in m.lower() for w in ("invalid", "corrupt", "truncat", "failed", "error"))]
-        if bad:
+        try:
+            n_pages, page0 = _check_complete(path, tf, series0, messages)
+            self._layout(tf, series0, n_pages, page0)
+        except ValueError:
             tf.close()
-            raise ValueError(
-                f"{path}: the TIFF is damaged (truncated, or still being written?): tifffile "
-                f"reports {bad[0]!r}"
-            )
-        if n_series > 1:
-            shapes = [tuple(x.shape) for x in tf.series[:4]]
-            tf.close()
-            raise ValueError(
-                f"{path}: the TIFF holds {n_series} image series of shapes {shapes}"
-                f"{' …' if n_series > 4 else ''}: pages of different shapes (changing "
-                "frame size), or several positions in one file. A movie needs one frame "
-                "shape: crop or pad the frames to one size, or save one position per file."
-            )
-        if last is None:
-            tf.close()
-            raise ValueError(f"{path}: the TIFF holds no image")
-        end = max((o + c for o, c in zip(last.dataoffsets, last.databytecounts, strict=False)),
-                  default=0)
-        size = path.stat().st_size
-        if end > size:
-            tf.close()
-            raise ValueError(
-                f"{path}: the TIFF is truncated: its last page needs {end:,} bytes but the "
-                f"file has {size:,} (incomplete copy, or still being written?)"
-            )
-        page_axes = page0.axes
+            raise
+        tf.filehandle.lock = True
+        if tf.is_ome:
+            self.format = "ome-tiff"
+            _ome_physical(tf.ome_metadata, self.physical)
+        elif tf.is_imagej:
+            self.format = "imagej-tiff"
+            _imagej_physical(tf.imagej_metadata or {}, page0, self.physical)
+        else:
+            self.format = "tiff"
+            _resolution_physical(page0, self.physical)
+
+    def _layout(self, tf, series0: dict, n_pages: int, page0) -> None:
+        """Frames, frame shape, dtype and notes from the axes of series 0 (ValueError for a
+        layout that is not one 2-D label image per frame)."""
+        path, page_axes = self.path, page0.axes
         # axes outside a page index pages; the page holds Y, X and maybe S
-        outer = [(a, n) for a, n in zip(axes, shape, strict=False) if a not in page_axes]
+        outer = [(a, n) for a, n in zip(series0["axes"], series0["shape"], strict=False)
+                 if a not in page_axes]
         stack = [(a, n) for a, n in outer if n > 1]
         if len(stack) > 1:
-            tf.close()
             desc = ", ".join(f"{a}={n}" for a, n in stack)
             raise ValueError(
                 f"{path}: the TIFF has more than one stack axis ({desc}); tissuestress "
@@ -421,29 +456,17 @@ class TiffSource(Source):
             self.notes.append(f"the TIFF stack axis is {stack[0][0]!r}; its planes are read "
                               "as frames (time)")
         if self.n_frames != n_pages:
-            tf.close()
             raise ValueError(f"{path}: {n_pages} pages for {self.n_frames} frames: "
                              "unsupported TIFF layout")
         self._page_axes = page_axes
         self._page_shape = tuple(page0.shape)
-        tf.filehandle.lock = True
         pshape = dict(zip(page_axes, page0.shape, strict=False))
         self.frame_shape = (int(pshape["Y"]), int(pshape["X"]))
         self.rgb = pshape.get("S", 1) in (3, 4) and not self._planar
         self.dtype = np.dtype(page0.dtype)
         if min(self.frame_shape) < 2:
-            tf.close()
             raise ValueError(f"{path}: frames of shape {self.frame_shape} are too small to "
                              "segment")
-        if tf.is_ome:
-            self.format = "ome-tiff"
-            _ome_physical(tf.ome_metadata, self.physical)
-        elif tf.is_imagej:
-            self.format = "imagej-tiff"
-            _imagej_physical(tf.imagej_metadata or {}, page0, self.physical)
-        else:
-            self.format = "tiff"
-            _resolution_physical(page0, self.physical)
 
     def read(self, t: int) -> np.ndarray:
         """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
