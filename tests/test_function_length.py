@@ -27,7 +27,6 @@ ALLOWED = {
     "tissuestress/junctions/tracking.py::bursts": "tracking rewrite",
     "tissuestress/sim/shear.py::shear": "shear takes a config object",
     "tissuestress/stress/forces.py::infer": "forces.infer rewrite",
-    "tissuestress/sim/fire.py::minimize": "not yet split",
 }
 
 

@@ -374,14 +374,8 @@ def minimize(
         raise ValueError(f"expected a sim.State, got {type(state).__name__}")
     opts = FireOptions.resolve(fire, **fire_kw)
     f_tol, max_iter, criterion, dt0 = opts.f_tol, opts.max_iter, opts.criterion, opts.dt0
-    stall_window, max_step = opts.stall_window, opts.max_step
-    dt_max = 10.0 * dt0 if opts.dt_max is None else opts.dt_max
-    fire2 = opts.algorithm == "fire2"
-    spacing = np.sqrt(state.area / state.n)
-    params = np.array(
-        [dt_max, 0.02 * dt0 if fire2 else 0.0, 5, 1.1, 0.5, 0.1, 0.99, 20 if fire2 else 0,
-         INCIRCLE_TOL, max_step * spacing]
-    )  # fmt: skip
+    stall_window = opts.stall_window
+    params, fire2 = _kernel_parameters(opts, state)
     vecs = state.box_vectors
     pos = np.array(state.positions, dtype=np.float64)
     vel = np.zeros_like(pos)
@@ -391,13 +385,8 @@ def minimize(
     en, ok = ev.evaluate(pos, vecs)
     events = []
     if not ok:
-        new_topo = triangulate(state)
+        topo = _retriangulated(state, topo, record_t1, 0, events, keep_empty=True)
         n_retri += 1
-        if record_t1 and neighbours_changed(topo, new_topo):
-            df = detect_t1(state, state, topo, new_topo)
-            df.insert(0, "iteration", 0)
-            events.append(df)
-        topo = new_topo
         ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
         en, ok = ev.evaluate(pos, vecs)
     fs = np.array([dt0, 0.1, 0.0, 0.0, np.inf, en])
@@ -422,14 +411,8 @@ def minimize(
         if not np.all(np.isfinite(pos)):
             raise ValueError("FIRE diverged (non-finite positions); try a smaller dt0")
         cur = State(pos, state.box, state.gamma)
-        new_topo = triangulate(cur)
+        topo = _retriangulated(cur, topo, record_t1, it, events)
         n_retri += 1
-        if record_t1 and neighbours_changed(topo, new_topo):
-            df = detect_t1(cur, cur, topo, new_topo)
-            if len(df):
-                df.insert(0, "iteration", it)
-                events.append(df)
-        topo = new_topo
         pos = np.array(cur.positions)
         ev = Evaluator(topo, ev.p0, ev.kappa, state.n)
         en, _ = ev.evaluate(pos, vecs, check=False)
@@ -454,3 +437,31 @@ def minimize(
         topology=final_topo,
     )
     return final, info
+
+
+def _kernel_parameters(opts: FireOptions, state: State) -> tuple[np.ndarray, bool]:
+    """The parameter vector of :func:`_fire_kernel` for these options (time steps, FIRE
+    constants, the largest step in units of the cell spacing) and whether it is FIRE 2.0."""
+    dt0 = opts.dt0
+    dt_max = 10.0 * dt0 if opts.dt_max is None else opts.dt_max
+    fire2 = opts.algorithm == "fire2"
+    spacing = np.sqrt(state.area / state.n)
+    params = np.array(
+        [dt_max, 0.02 * dt0 if fire2 else 0.0, 5, 1.1, 0.5, 0.1, 0.99, 20 if fire2 else 0,
+         INCIRCLE_TOL, opts.max_step * spacing]
+    )  # fmt: skip
+    return params, fire2
+
+
+def _retriangulated(cur: State, topo: Topology, record_t1: bool, iteration: int, events: list,
+                    keep_empty: bool = False) -> Topology:
+    """The Delaunay topology of ``cur``; with ``record_t1``, the neighbour changes from
+    ``topo`` are appended to ``events`` with their ``iteration`` (an empty table too when
+    ``keep_empty``)."""
+    new_topo = triangulate(cur)
+    if record_t1 and neighbours_changed(topo, new_topo):
+        df = detect_t1(cur, cur, topo, new_topo)
+        if keep_empty or len(df):
+            df.insert(0, "iteration", iteration)
+            events.append(df)
+    return new_topo
