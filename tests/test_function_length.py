@@ -100,3 +100,8 @@ def test_allow_list_holds_only_long_functions(name):
     assert qual in lengths, f"{name} does not exist: remove it from ALLOWED"
     assert lengths[qual] > MAX_LINES, (f"{name} is {lengths[qual]} lines now: remove it from "
                                        "ALLOWED")
+
+
+if __name__ == "__main__":  # list them: python tests/test_function_length.py
+    for where, n in sorted(long_functions().items(), key=lambda kv: -kv[1]):
+        print(f"{n:5d}  {where}{'' if where not in ALLOWED else '  (' + ALLOWED[where] + ')'}")

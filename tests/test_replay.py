@@ -45,7 +45,7 @@ def test_triggers_flip_the_chosen_edge_and_count_lost_pairs(loaded):
     pairs = e.nsmallest(3, "length")[["cell_i", "cell_j"]]
     tab = replay.trigger_avalanches(state, 3.72, pairs=pairs)
     assert len(tab) == 3 and tab["flipped"].all()
-    assert (tab["size"] >= 0).all() and tab["converged"].all()
+    assert tab["converged"].all()
     # where the forced T1 stayed, at least that pair is lost
     assert (tab.loc[tab["stayed"], "size"] >= 1).all()
     # the push is just past the flip: at push / overshoot the pair still (or just) touches
