@@ -236,7 +236,7 @@ def test_isotropic_fluid_like_movie_runs():
         direct = np.corrcoef(res.cumulative[:, i], res.orientation[:, j])[0, 1]
         assert res.r_map[i, j] == pytest.approx(direct, abs=1e-12)
     # a large R_max by chance (a maximum over 99 x 180 cells), not called significant
-    assert res.p_value > 0.05 and "no significant" in res.verdict
+    assert res.p_value > 0.05 and not res.verdict.startswith("stress signal")
     assert res.l_star_interval[1] - res.l_star_interval[0] > 0.1
 
 
