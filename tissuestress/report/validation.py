@@ -382,6 +382,10 @@ def _structure_section(n, t) -> list[str]:
 
 
 def propagation_section(prop) -> list[str]:
+    """Markdown lines of the propagation section from
+    :func:`tissuestress.sim.reproduction.propagation_summary`'s dict (or None: not computed):
+    the lag table, the growth rates of the peak separation and of the FWHM with their
+    standard errors, and the verdict against the paper."""
     if not prop:
         return ["## Propagation of plastic events", "",
                 "Not computed: no run recorded with `record_intra_t1` in this sweep.", ""]
