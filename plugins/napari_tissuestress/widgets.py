@@ -13,7 +13,15 @@ from pathlib import Path
 
 import napari.viewer
 import numpy as np
-from magicgui.widgets import ComboBox, Container, FloatSpinBox, PushButton, SpinBox, create_widget
+from magicgui.widgets import (
+    CheckBox,
+    ComboBox,
+    Container,
+    FloatSpinBox,
+    PushButton,
+    SpinBox,
+    create_widget,
+)
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
 from napari.layers import Labels, Layer
@@ -39,6 +47,33 @@ from tissuestress.workflow import pipeline
 from tissuestress.workflow.pipeline import Options
 
 log = logging.getLogger("tissuestress.napari")
+
+#: Controls whose starting value differs on purpose from the default of their option, and why.
+#: Every other control made by :func:`option_widget` starts at the option's default.
+WIDGET_DEFAULTS = {
+    ("JunctionsWidget", "forces"): (True, "one frame at a time: tensions cost little here"),
+    ("StressWidget", "pixel_size"): (1.0, "taken from the layer's pixel scale (1 when unset)"),
+}
+
+
+def option_widget(name: str, **overrides):
+    """A magicgui control for the :class:`~tissuestress.workflow.options.Options` field
+    ``name``, made from its :class:`~tissuestress.util.params.Param`: a check box (bool), a
+    combo box (choices) or a spin box with the option's default, valid range, step, label and
+    help (as tooltip). ``overrides`` replace any of those keywords (e.g. ``value``)."""
+    p = Options.params()[name]
+    kw = {"name": name, "label": p.label or name.replace("_", " "), "tooltip": p.help,
+          "value": p.default}
+    if p.type is bool:
+        return CheckBox(**{**kw, **overrides})
+    if p.choices:
+        return ComboBox(**{"choices": list(p.choices), **kw, **overrides})
+    step = p.step if p.step is not None else (1 if p.type is int else 0.1)
+    lo = -1e9 if p.low is None else p.low + (step if p.low_open else 0)
+    hi = p.high if p.high is not None else (p.gui_max if p.gui_max is not None else 1e9)
+    kw.update(min=lo, max=hi, step=step)
+    box = SpinBox if p.type is int else FloatSpinBox
+    return box(**{**kw, **overrides})
 
 
 class _Failed:
@@ -173,8 +208,9 @@ class JunctionsWidget(_LayerWidget):
             choices=["current frame", "all frames"], value="current frame", label="frames"
         )
         self.color_combo = ComboBox(choices=list(_core.COLOR_BY), value="length", label="colour by")
-        self.refine = create_widget(value=True, annotation=bool, label="refine vertices")
-        self.forces = create_widget(value=True, annotation=bool, label="infer tensions")
+        self.refine = option_widget("refine")
+        self.forces = option_widget("forces", label="infer tensions",
+                                    value=WIDGET_DEFAULTS["JunctionsWidget", "forces"][0])
         self.run_button = PushButton(text="Extract junctions")
         self.run_button.changed.connect(self.run)
         self.controls.extend([self.frames_combo, self.color_combo, self.refine, self.forces,
@@ -283,17 +319,17 @@ class StressWidget(_LayerWidget):
 
     def __init__(self, napari_viewer: napari.viewer.Viewer):
         super().__init__(napari_viewer)
-        self.delta_omega = FloatSpinBox(
-            value=18.0, min=1.0, max=89.0, step=1.0, label="Δω (deg)"
-        )
-        self.n_boot = SpinBox(value=200, min=0, max=10000, step=50, label="bootstrap")
-        self.pixel_size = FloatSpinBox(
-            value=1.0, min=1e-6, max=1e6, step=0.0001, label="pixel size"
-        )
+        self.delta_omega = option_widget("delta_omega")
+        self.n_boot = option_widget("n_boot")
+        self.pixel_size = option_widget(
+            "pixel_size", value=WIDGET_DEFAULTS["StressWidget", "pixel_size"][0], min=1e-6,
+            max=1e6)
         self.run_button = PushButton(text="Infer stress")
         self.run_button.changed.connect(self.run)
         self.export_button = PushButton(text="Export tables and figures ...")
         self.export_button.changed.connect(self._export_dialog)
+        #: The controls that are options of the run, as they are (pixel size: from the layer).
+        self.option_controls = [self.delta_omega, self.n_boot]
         self.controls.extend(
             [self.delta_omega, self.n_boot, self.pixel_size, self.run_button, self.export_button]
         )
@@ -351,8 +387,7 @@ class StressWidget(_LayerWidget):
         self._pixel_size = float(self.pixel_size.value)
         try:
             options = Options(pixel_size=self._pixel_size, kind="labels",
-                              delta_omega=float(self.delta_omega.value),
-                              n_boot=int(self.n_boot.value), seed=0)
+                              **{w.name: w.value for w in self.option_controls})
         except ValueError as exc:
             self._fail(str(exc))
             return None

@@ -21,8 +21,14 @@ import time
 from pathlib import Path
 
 from tissuestress import io
-from tissuestress.cli.infer import _words, options_from_args
-from tissuestress.cli.inputs import add_input_arguments, find_movies
+from tissuestress.cli.inputs import (
+    GRAPH_OPTIONS,
+    add_input_arguments,
+    add_option_arguments,
+    find_movies,
+    options_from_args,
+    words_of,
+)
 from tissuestress.workflow import batch, pipeline, runner
 
 HELP = "label movies -> junction graph edge tables (Parquet/CSV)"
@@ -37,19 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="EDGES",
                         help="edge table to write (.parquet or .csv) for one movie, or a "
                              "folder: FOLDER/<movie>.parquet per movie")
-    parser.add_argument("--refine", dest="refine", action="store_true", default=True,
-                        help="sub-pixel vertex refinement (default)")
-    parser.add_argument("--no-refine", dest="refine", action="store_false",
-                        help="vertices at pixel corners only")
-    parser.add_argument("--polish", action="store_true",
-                        help="also fit the vertices jointly to straight edges (slower, a "
-                             "little more accurate)")
-    parser.add_argument("--merge-distance", type=float, default=None,
-                        help="merge vertices joined by edges this short, px (default 0.5 "
-                             "refined, 1 raw)")
-    parser.add_argument("--max-line-width", type=int, default=3,
-                        help="widest 0-valued boundary line in px; wider 0 regions are "
-                             "background")
+    add_option_arguments(parser, GRAPH_OPTIONS)
     parser.add_argument("--force", action="store_true", help="overwrite existing tables")
 
 
@@ -98,9 +92,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"-o {out}: is a folder; name a .parquet/.csv file or drop the suffix")
     if not one_file and out.exists() and not out.is_dir():
         raise ValueError(f"-o {out}: is a file; name a .parquet/.csv table or a folder")
-    opts = options_from_args(args, refine=args.refine, polish=args.polish,
-                             merge_distance=args.merge_distance,
-                             max_line_width=args.max_line_width)
+    opts = options_from_args(args)
     specs = find_movies(args, out)
     tables = [s for s in specs if s.kind == "table"]
     for s in tables:
@@ -134,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
             target.with_name(target.stem + ".failed.json").unlink(missing_ok=True)
         except Exception as exc:  # one bad movie must not stop the others
             n_failed += 1
-            msg = _words(args)(runner.error_message(exc))
+            msg = words_of(args)(runner.error_message(exc))
             print(f"FAILED {spec.name}: {msg}")
             try:
                 io.write_json({"name": spec.name, "source": spec.source, "error": msg,

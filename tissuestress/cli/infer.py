@@ -27,14 +27,24 @@ import sys
 import time
 from pathlib import Path
 
-from tissuestress.cli.inputs import add_input_arguments, find_movies, output_folder
-from tissuestress.cli.words import cli_words, flag_error
-from tissuestress.io import parse_quantity
+from tissuestress.cli.inputs import (
+    READ_OPTIONS,
+    add_input_arguments,
+    add_option_arguments,
+    find_movies,
+    options_from_args,
+    output_folder,
+    words_of,
+)
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.workflow import batch
-from tissuestress.workflow.pipeline import Options
+from tissuestress.workflow.options import Options
 
 HELP = "infer l*, ω*, R_max and the stress proxy C*(t) from segmented movies (batch)"
+
+#: The options with a flag of their own (after the reading flags): every one that has a flag.
+INFER_OPTIONS = tuple(name for name, p in Options.params().items()
+                      if p.cli and name not in READ_OPTIONS)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,35 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_input_arguments(parser)
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                         help="result folder (one sub-folder per movie: OUTDIR/<movie>/)")
-    parser.add_argument("--delta-omega", type=float, default=18.0,
-                        help="cone half-width Δω of F(ω) in degrees (paper: 18)")
-    parser.add_argument("--n-boot", type=int, default=200,
-                        help="bootstrap resamples for the intervals (0: none)")
-    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
-    parser.add_argument("--n-surrogates", type=int, default=999,
-                        help="surrogates of the significance test of R_max (0: no test)")
-    parser.add_argument("--detrend", choices=("diff", "none", "linear", "smooth"),
-                        default="diff",
-                        help="detrending of the significance test (default: first differences)")
-    parser.add_argument("--min-edges", type=int, default=10,
-                        help="frames with fewer interior edges are excluded")
-    parser.add_argument("--no-refine", action="store_true",
-                        help="no sub-pixel vertex refinement (faster)")
-    parser.add_argument("--no-figures", action="store_true", help="write tables only")
-    parser.add_argument("--map-window", type=float, default=3.0, metavar="CELLS",
-                        help="stress map: window side in cells (local C* at l*; 0: no map)")
-    parser.add_argument("--map-kind", choices=("gaussian", "square"), default="gaussian",
-                        help="stress map window shape (default gaussian)")
-    parser.add_argument("--forces", action="store_true",
-                        help="also infer junction tensions, cell pressures and the stress "
-                             "tensor per frame (Bayesian force inference; costs more than the "
-                             "junction graph): tension column, sigma_fi_* in frames.csv")
-    parser.add_argument("--no-tracking", action="store_true",
-                        help="do not follow cells (no t1.parquet, divisions.parquet, n_t1)")
-    parser.add_argument("--max-table-mb", type=float, default=256.0, metavar="MB",
-                        help="a movie's edge table larger than this is kept on disk, not in "
-                             "memory (same results; tracking is then skipped); 0: always, "
-                             "inf: never (default 256)")
+    add_option_arguments(parser, INFER_OPTIONS)
     parser.add_argument("--jobs", type=int, default=1,
                         help="movies processed in parallel processes; one movie (or fewer "
                         "movies than jobs): its frames in parallel threads")
@@ -87,43 +69,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the others")
     parser.add_argument("--force", action="store_true",
                         help="overwrite existing result folders")
-
-
-def _quantity(args, name: str, kind: str, flag: str):
-
-    value = getattr(args, name, None)
-    if value is None:
-        return None
-    try:
-        return parse_quantity(value, kind)
-    except ValueError as exc:
-        raise ValueError(f"{flag}: {exc}") from None
-
-
-def options_from_args(args: argparse.Namespace, **extra):
-    """The :class:`tissuestress.workflow.pipeline.Options` of the command-line flags.
-
-    A bad value is reported with the flag's name (``--pixel-size must be ...``).
-    """
-
-    # the Options named by a flag of the same name (``pixel_size`` -> ``--pixel-size``)
-    flags = ("pixel_size", "frame_interval", "delta_omega", "n_boot", "seed", "min_edges",
-             "merge_distance", "max_line_width", "kind", "map_window", "map_kind",
-             "n_surrogates", "detrend", "max_table_mb")
-    kw = {"pixel_size": _quantity(args, "pixel_size", "length", "--pixel-size"),
-          "frame_interval": _quantity(args, "frame_interval", "time", "--frame-interval"),
-          "kind": args.kind, **extra}
-    for k in ("delta_omega", "n_boot", "seed", "min_edges", "map_window", "map_kind",
-              "n_surrogates", "detrend"):
-        if hasattr(args, k):
-            kw[k] = getattr(args, k)
-    if getattr(args, "max_table_mb", None) is not None:
-        mt = float(args.max_table_mb)
-        kw["max_table_mb"] = None if mt == float("inf") else mt
-    try:
-        return Options(**kw)
-    except ValueError as exc:
-        raise flag_error(exc, flags) from None
 
 
 # ----------------------------------------------------------------------------- printing
@@ -257,13 +202,6 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
 # ----------------------------------------------------------------------------- entry point
 
 
-def _words(args):
-    """Library message -> the words of this command line (flags, not keyword arguments)."""
-
-    parser = getattr(args, "_parser", None)
-    return lambda msg: cli_words(msg, parser)
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``tissuestress infer`` with the parsed flags; returns the exit code (0 = success)."""
 
@@ -273,9 +211,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--chunk-frames must be >= 1, got {args.chunk_frames}")
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other (--force redoes every movie)")
-    opts = options_from_args(args, refine=not args.no_refine, figures=not args.no_figures,
-                             forces=bool(getattr(args, "forces", False)),
-                             track=not getattr(args, "no_tracking", False))
+    opts = options_from_args(args)
     outdir = output_folder(args.output)
     specs = find_movies(args, outdir)
     if args.force:
@@ -296,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not quiet and serial, on_done=on_done, scheduler=args.scheduler,
         chunk_frames=args.chunk_frames)
     print_summary(report.results, report.failed, report.skipped, outdir,
-                  time.perf_counter() - t0, report=report, words=_words(args))
+                  time.perf_counter() - t0, report=report, words=words_of(args))
     try:
         page = write_report(outdir)
         if not quiet:

@@ -2,7 +2,7 @@
 
 This layer owns reading segmentations (TIFF/OME/ImageJ, PNG folders, ``.npy``/``.npz``,
 Zarr/OME-Zarr, Cellpose ``*_seg.npy`` without running code) as lazy label movies in physical
-units (:mod:`.movies`, :mod:`.formats`, :mod:`.cellpose`), edge and stress tables given as input
+units (:mod:`.movies`; their parameters in :mod:`.defaults`, :mod:`.formats`, :mod:`.cellpose`), edge and stress tables given as input
 (:mod:`.tables`), a long movie's edge rows kept on disk (:mod:`.edgefile`), and the atomic writers
 and run records (:mod:`.atomic`). It imports only :mod:`tissuestress.util`; everything above
 reads and writes through it.
@@ -10,7 +10,7 @@ reads and writes through it.
 
 from __future__ import annotations
 
-from tissuestress.io import atomic, cellpose, edgefile, formats, movies, tables
+from tissuestress.io import atomic, cellpose, defaults, edgefile, formats, movies, tables
 from tissuestress.io.atomic import (
     atomic_dir,
     atomic_path,
@@ -45,7 +45,7 @@ from tissuestress.io.tables import (
 )
 
 __all__ = [
-    "atomic", "cellpose", "edgefile", "formats", "movies", "tables",
+    "atomic", "cellpose", "defaults", "edgefile", "formats", "movies", "tables",
     "atomic_dir", "atomic_path", "clean_partial", "read_table", "versions", "write_json",
     "write_table",
     "KINDS", "FrameInfo", "Movie", "MovieInfo", "as_label_movie", "detect_kind", "frame_files",

@@ -47,6 +47,7 @@ from scipy import ndimage
 from skimage.segmentation import relabel_sequential
 
 from tissuestress.io.cellpose import is_cellpose_side_file
+from tissuestress.io.defaults import KIND
 from tissuestress.io.formats import (
     ARRAY_SUFFIXES,
     IMAGE_SUFFIXES,
@@ -71,7 +72,7 @@ __all__ = [
     "parse_quantity",
 ]
 
-KINDS = ("auto", "labels", "skeleton")
+KINDS = KIND.choices
 #: Frames looked at (spread evenly over the movie) to decide labels vs skeleton.
 SAMPLE_FRAMES = 5
 
@@ -597,7 +598,7 @@ def _given_or_file(given, value, value_from, unit: str, what: str, notes: list):
 
 def open_movie(
     path,
-    kind: str = "auto",
+    kind: str = KIND.default,
     *,
     pixel_size: float | str | None = None,
     frame_interval: float | str | None = None,
@@ -657,8 +658,7 @@ def open_movie(
     >>> first.shape, int(first.max())
     ((220, 220), 121)
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    KIND.check(kind, "kind")
     ps = _check_positive(pixel_size, "pixel_size")
     fi = _check_positive(frame_interval, "frame_interval")
     spec = {"path": path, "pixel_size": ps, "frame_interval": fi, "label": label,
@@ -724,7 +724,7 @@ def _select_range(n: int, frames) -> range:
 
 
 def as_label_movie(
-    arr, kind: str = "auto", where: str = "array"
+    arr, kind: str = KIND.default, where: str = "array"
 ) -> tuple[np.ndarray, MovieInfo]:
     """Validate an in-memory array and return it as a (T, H, W) integer label movie.
 
@@ -755,7 +755,7 @@ def as_label_movie(
 
 
 def read_frames(
-    path, kind: str = "auto", return_info: bool = False, **kwargs
+    path, kind: str = KIND.default, return_info: bool = False, **kwargs
 ) -> np.ndarray | tuple[np.ndarray, MovieInfo]:
     """Read a whole segmentation (file, stack or folder of frames) as a (T, H, W) array.
 

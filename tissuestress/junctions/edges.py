@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from tissuestress.junctions.defaults import DELTA_OMEGA
+
 __all__ = [
     "EdgeArrays",
     "EdgeTableWarning",
@@ -412,7 +414,8 @@ def cumulative(ea: EdgeArrays, grid: np.ndarray) -> np.ndarray:
     return C
 
 
-def orientation_fraction(table: pd.DataFrame, omega_grid=None, delta_omega: float = 18.0, *,
+def orientation_fraction(table: pd.DataFrame, omega_grid=None,
+                         delta_omega: float = DELTA_OMEGA.default, *,
                          interior_only: bool = True, return_frames: bool = False):
     """Fraction F(ω, t) of edges oriented within ±Δω of ω (periodic in 180°).
 

@@ -70,6 +70,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from tissuestress.junctions import graph_kernels as K
+from tissuestress.junctions.defaults import MAX_LINE_WIDTH, MERGE_DISTANCE, POLISH, REFINE
 from tissuestress.util.jit import will_compile
 from tissuestress.util.progress import progress_bar
 
@@ -264,12 +265,12 @@ def components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def extract(
     frame,
     *,
-    refine: bool = True,
-    merge_distance: float | None = None,
+    refine: bool = REFINE.default,
+    merge_distance: float | None = MERGE_DISTANCE.default,
     min_cells: int = 3,
-    max_line_width: int = 3,
+    max_line_width: int = MAX_LINE_WIDTH.default,
     max_shift: float = 2.0,
-    polish: bool = False,
+    polish: bool = POLISH.default,
 ) -> JunctionGraph:
     """Junction graph of one 2-D label frame.
 
@@ -671,7 +672,7 @@ def frame_sequence(frames):
     return arr
 
 
-def iter_graphs(frames, *, refine: bool = True, progress: bool = False, which=None,
+def iter_graphs(frames, *, refine: bool = REFINE.default, progress: bool = False, which=None,
                 **extract_kwargs):
     """Junction graphs of a movie, one frame at a time: yields ``(t, JunctionGraph)``.
 
@@ -721,7 +722,7 @@ def edge_table(
     frames,
     *,
     pixel_size: float = 1.0,
-    refine: bool = True,
+    refine: bool = REFINE.default,
     progress: bool = False,
     on_frame=None,
     **extract_kwargs,

@@ -92,6 +92,7 @@ from scipy.spatial import cKDTree
 from tqdm.auto import tqdm
 
 from tissuestress import io
+from tissuestress.io.defaults import KIND
 from tissuestress.junctions import graph
 from tissuestress.junctions import tracking_kernels as K
 
@@ -440,7 +441,7 @@ def track(
     movie,
     *,
     frames=None,
-    kind: str = "auto",
+    kind: str = KIND.default,
     min_iou: float = 0.2,
     max_distance: float | None = None,
     max_gap: int = 1,

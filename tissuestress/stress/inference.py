@@ -38,7 +38,16 @@ from scipy.special import ndtr, ndtri
 
 from tissuestress.io import write_json
 from tissuestress.junctions import edges as _edges
+from tissuestress.junctions.defaults import DELTA_OMEGA
 from tissuestress.stress import significance as _sig
+from tissuestress.stress.defaults import (
+    DETREND,
+    MIN_EDGES,
+    N_BOOT,
+    N_SURROGATES,
+    SEED,
+    SURROGATE,
+)
 
 __all__ = [
     "InferenceWarning",
@@ -58,9 +67,9 @@ __all__ = [
 
 MIN_FRAMES = 3
 #: Default detrending of the significance test (docs/inference.md, "Trends").
-DEFAULT_DETREND = "diff"
+DEFAULT_DETREND = DETREND.default
 #: Default surrogate construction of the significance test (docs/inference.md).
-DEFAULT_SURROGATE = "aaft"
+DEFAULT_SURROGATE = SURROGATE.default
 #: Default interval construction (docs/inference.md, "Coverage"): ``"auto"`` is the
 #: percentile interval for l* and ω* and the basic (Fisher-z) interval for R_max, the
 #: constructions whose coverage was measured closest to nominal.
@@ -387,7 +396,8 @@ def _boot_cstar_kernel(lengths, offsets, l_star, n_boot, seed):
     return out
 
 
-def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = 200, seed: int = 0):
+def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = N_BOOT.default,
+                     seed: int = SEED.default):
     """Within-frame edge bootstrap of C(l*, t).
 
     Parameters
@@ -705,8 +715,9 @@ def _stress_corr(name, sigma, C, F, l_grid, omega_grid, c_star, msgs) -> StressC
 
 
 def stress_correlations(table: pd.DataFrame, stress, *, l_grid=None, omega_grid=None,
-                        delta_omega: float = 18.0, min_edges: int = 10,
-                        interior_only: bool = True, c_star=None) -> dict:
+                        delta_omega: float = DELTA_OMEGA.default,
+                        min_edges: int = MIN_EDGES.default, interior_only: bool = True,
+                        c_star=None) -> dict:
     """Correlate a known stress series with C(l, t) and F(ω, t) (paper Fig. 4e and inset).
 
     Parameters
@@ -745,11 +756,12 @@ def stress_correlations(table: pd.DataFrame, stress, *, l_grid=None, omega_grid=
             for name, sig in cols.items()}
 
 
-def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_grid=None,
-          n_boot: int = 200, seed: int = 0, min_edges: int = 10, stress=None,
-          l_star: float | None = None, interior_only: bool = True,
-          ci: float = 0.95, n_surrogates: int = 999, detrend: str = DEFAULT_DETREND,
-          surrogate: str = DEFAULT_SURROGATE, interval_method: str = DEFAULT_INTERVAL,
+def infer(table: pd.DataFrame, *, delta_omega: float = DELTA_OMEGA.default, l_grid=None,
+          omega_grid=None, n_boot: int = N_BOOT.default, seed: int = SEED.default,
+          min_edges: int = MIN_EDGES.default, stress=None, l_star: float | None = None,
+          interior_only: bool = True, ci: float = 0.95,
+          n_surrogates: int = N_SURROGATES.default, detrend: str = DETREND.default,
+          surrogate: str = SURROGATE.default, interval_method: str = DEFAULT_INTERVAL,
           max_length_ratio: float = MAX_LENGTH_RATIO) -> InferenceResult:
     """Infer l*, ω*, R_max and the stress proxy C*(t) from an edge table (a movie).
 
@@ -833,8 +845,9 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
     'stress signal (p ≤ 0.01, R_max = 0.98)'
     """
     _check_arguments(ci=ci, n_boot=n_boot, seed=seed, delta_omega=delta_omega,
-                     n_surrogates=n_surrogates, detrend=detrend, surrogate=surrogate,
-                     interval_method=interval_method, max_length_ratio=max_length_ratio)
+                     min_edges=min_edges, n_surrogates=n_surrogates, detrend=detrend,
+                     surrogate=surrogate, interval_method=interval_method,
+                     max_length_ratio=max_length_ratio)
     n_boot, n_surrogates, seed, d = int(n_boot), int(n_surrogates), int(seed), float(delta_omega)
     msgs: list[str] = []
     ea = _usable_edges(table, interior_only, float(max_length_ratio), msgs)
@@ -879,20 +892,18 @@ def infer(table: pd.DataFrame, *, delta_omega: float = 18.0, l_grid=None, omega_
         p_value=np.nan if test is None else float(test.p_value), significance=test)
 
 
-def _check_arguments(*, ci, n_boot, seed, delta_omega, n_surrogates, detrend, surrogate,
-                     interval_method, max_length_ratio) -> None:
-    """Raise ValueError, naming the argument, for a value :func:`infer` cannot use."""
+def _check_arguments(*, ci, n_boot, seed, delta_omega, min_edges, n_surrogates, detrend,
+                     surrogate, interval_method, max_length_ratio) -> None:
+    """Raise ValueError, naming the argument, for a value :func:`infer` cannot use (the
+    parameters of the pipeline's options by their :mod:`tissuestress.stress.defaults` and
+    :mod:`tissuestress.junctions.defaults` checks, those Options make)."""
     if not 0 < ci < 1:
         raise ValueError(f"ci must be in (0, 1), got {ci!r}")
-    if int(n_boot) < 0:
-        raise ValueError(f"n_boot must be >= 0, got {int(n_boot)}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
-    d = float(delta_omega)
-    if not np.isfinite(d) or d <= 0 or d > 90:
-        raise ValueError(f"delta_omega must be an angle in (0, 90] degrees, got {delta_omega!r}")
-    if int(n_surrogates) < 0:
-        raise ValueError(f"n_surrogates must be >= 0, got {int(n_surrogates)}")
+    for param, name, value in ((N_BOOT, "n_boot", n_boot), (SEED, "seed", seed),
+                                (DELTA_OMEGA, "delta_omega", delta_omega),
+                                (MIN_EDGES, "min_edges", min_edges),
+                                (N_SURROGATES, "n_surrogates", n_surrogates)):
+        param.check(value, name)
     _sig.check_methods(detrend, surrogate)
     if interval_method not in INTERVAL_METHODS + ("auto",):
         raise ValueError(f"interval_method must be one of {INTERVAL_METHODS}, got "

@@ -64,6 +64,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from tissuestress.stress.defaults import DETREND, N_SURROGATES, SEED, SURROGATE
+
 __all__ = [
     "DETRENDS",
     "SURROGATES",
@@ -89,9 +91,9 @@ __all__ = [
 ]
 
 #: Detrending variants (see the module docstring).
-DETRENDS = ("none", "diff", "linear", "smooth")
+DETRENDS = DETREND.choices
 #: Surrogate constructions.
-SURROGATES = ("phase", "aaft", "shift", "block")
+SURROGATES = SURROGATE.choices
 #: Polynomial degree of the ``"smooth"`` trend.
 SMOOTH_DEGREE = 3
 #: Fewest frames (before detrending) for which a p-value is computed; below it p = NaN.
@@ -100,7 +102,7 @@ MIN_TEST_FRAMES = 8
 _CHUNK = 64
 
 
-def detrend_series(X, method: str = "diff") -> np.ndarray:
+def detrend_series(X, method: str = DETREND.default) -> np.ndarray:
     """Remove the trend of every column of a (T, n) series.
 
     Parameters
@@ -119,8 +121,7 @@ def detrend_series(X, method: str = "diff") -> np.ndarray:
     X = np.asarray(X, dtype=np.float64)
     if X.ndim == 1:
         X = X[:, None]
-    if method not in DETRENDS:
-        raise ValueError(f"detrend must be one of {DETRENDS}, got {method!r}")
+    DETREND.check(method, "detrend")
     if method == "none":
         return X.copy()
     if method == "diff":
@@ -198,6 +199,7 @@ def surrogate_series(Z, n: int, method: str = "aaft", rng=None, block: int | Non
 
 def _surrogate_params(T: int, n: int, method: str, rng, block):
     """The random part of n surrogates: phase factors (n, K) or frame orders (n, T)."""
+    SURROGATE.check(method, "surrogate")
     if method in ("phase", "aaft"):
         K = T // 2 + 1
         ph = rng.uniform(0.0, 2.0 * np.pi, size=(n, K))
@@ -210,15 +212,14 @@ def _surrogate_params(T: int, n: int, method: str, rng, block):
             return np.zeros((n, T), np.int64)
         shifts = np.resize(rng.permutation(np.arange(1, T)), n)
         return (np.arange(T)[None, :] + shifts[:, None]) % T
-    if method == "block":
-        b = max(2, int(round(T ** (1.0 / 3.0)))) if block is None else int(block)
-        if b < 1:
-            raise ValueError(f"block must be >= 1, got {block!r}")
-        starts = np.arange(0, T, b)
-        return np.array([np.concatenate([np.arange(s, min(s + b, T))
-                                         for s in rng.permutation(starts)])
-                         for _ in range(n)], dtype=np.int64).reshape(n, T)
-    raise ValueError(f"surrogate must be one of {SURROGATES}, got {method!r}")
+    # "block"
+    b = max(2, int(round(T ** (1.0 / 3.0)))) if block is None else int(block)
+    if b < 1:
+        raise ValueError(f"block must be >= 1, got {block!r}")
+    starts = np.arange(0, T, b)
+    return np.array([np.concatenate([np.arange(s, min(s + b, T))
+                                     for s in rng.permutation(starts)])
+                     for _ in range(n)], dtype=np.int64).reshape(n, T)
 
 
 def _apply_surrogates(Z: np.ndarray, params: np.ndarray, method: str) -> np.ndarray:
@@ -350,14 +351,14 @@ def check_methods(detrend: str, surrogate: str) -> None:
     detrend : str
     surrogate : str
     """
-    if detrend not in DETRENDS:
-        raise ValueError(f"detrend must be one of {DETRENDS}, got {detrend!r}")
-    if surrogate not in SURROGATES:
-        raise ValueError(f"surrogate must be one of {SURROGATES}, got {surrogate!r}")
+    DETREND.check(detrend, "detrend")
+    SURROGATE.check(surrogate, "surrogate")
 
 
-def max_correlation_test(C, F, *, detrend: str = "diff", surrogate: str = "aaft",
-                         n_surrogates: int = 999, seed: int = 0, block: int | None = None,
+def max_correlation_test(C, F, *, detrend: str = DETREND.default,
+                         surrogate: str = SURROGATE.default,
+                         n_surrogates: int = N_SURROGATES.default, seed: int = SEED.default,
+                         block: int | None = None,
                          min_frames: int = MIN_TEST_FRAMES) -> SignificanceResult:
     """Test the maximum over the grid of the R_{C,F} map against unrelated series.
 

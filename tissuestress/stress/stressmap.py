@@ -51,12 +51,14 @@ from scipy.spatial import cKDTree
 from scipy.stats import norm
 
 from tissuestress.junctions import edges as _edges
+from tissuestress.stress.defaults import MAP_KIND, MAP_WINDOW, MIN_EDGES
 
 __all__ = [
     "Windows",
     "LocalCStar",
     "StressMapWarning",
     "estimate_cell_size",
+    "vertex_extent",
     "make_windows",
     "local_c_star",
     "local_tension_stress",
@@ -64,7 +66,7 @@ __all__ = [
     "cell_image",
 ]
 
-KINDS = ("square", "gaussian")
+KINDS = MAP_KIND.choices
 NORMALISE = ("frame", "window")
 #: Gaussian weights beyond this many standard deviations are dropped.
 CUTOFF = 4.0
@@ -168,7 +170,9 @@ class Windows:
             raise ValueError(f"not a stress-map window record: {exc}") from exc
 
 
-def vertex_extent(table: pd.DataFrame):
+def vertex_extent(table: pd.DataFrame) -> tuple[float, float, float, float]:
+    """``(xmin, xmax, ymin, ymax)`` of the finite vertices ``x0, y0, x1, y1`` of an edge table
+    (its units); ValueError when there is none."""
     x = np.concatenate([table["x0"].to_numpy(float), table["x1"].to_numpy(float)])
     y = np.concatenate([table["y0"].to_numpy(float), table["y1"].to_numpy(float)])
     ok = np.isfinite(x) & np.isfinite(y)
@@ -253,8 +257,7 @@ def make_windows(table: pd.DataFrame | None, size: float, *, kind: str = "square
     ValueError
         Unknown kind, size <= 0, or a window larger than the field of view.
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    MAP_KIND.check(kind, "kind")
     size = float(size)
     if not (math.isfinite(size) and size > 0):
         raise ValueError(f"the window size must be a positive number of cells, got {size!r}")
@@ -388,9 +391,10 @@ class LocalCStar:
                    warnings=tuple(d.get("warnings", ())), params=dict(d.get("params", {})))
 
 
-def local_c_star(table: pd.DataFrame, l_star: float, *, window=3.0, kind: str = "gaussian",
+def local_c_star(table: pd.DataFrame, l_star: float, *, window=MAP_WINDOW.default,
+                 kind: str = MAP_KIND.default,
                  cell_size: float | None = None, bounds=None, normalise: str = "window",
-                 min_edges: int = 10, interior_only: bool = True,
+                 min_edges: int = MIN_EDGES.default, interior_only: bool = True,
                  ci: float = 0.95) -> LocalCStar:
     """C* = C(l*) in windows of the tissue, per frame (a stress map).
 

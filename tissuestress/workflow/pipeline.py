@@ -33,7 +33,7 @@ import warnings
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,7 @@ from tissuestress.stress import inference, stressmap
 from tissuestress.stress import significance as _sig
 from tissuestress.stress.stressmap import LocalCStar
 from tissuestress.util.progress import progress_bar
+from tissuestress.workflow.options import Options
 
 __all__ = [
     "Options", "FrameResult", "MovieResult", "process_frame", "iter_frames", "frame_table",
@@ -61,162 +62,6 @@ __all__ = [
 TABLE_FILES = ("edges.parquet", "frames.csv", "maps.npz", "summary.json")
 #: The standard figures of a saved result (plus ``r_sigma_<name>.png`` per known stress).
 FIGURES = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_last.png")
-
-
-@dataclass(frozen=True)
-class Options:
-    """Every option of a pipeline run (the CLI flags and the napari controls map onto these).
-
-    Attributes
-    ----------
-    pixel_size : float or None
-        µm per pixel; coordinates and lengths are multiplied by it. None (default): the
-        movie file's pixel size when it has one (ImageJ, OME-TIFF, OME-Zarr metadata), else 1
-        (lengths in pixels). A number overrides the file's.
-    frame_interval : float or None
-        Seconds between frames, overriding the file's (None: the file's, if any). With a
-        frame interval ``frames.csv`` gets a ``time_s`` column and time plots a time axis.
-    threads : int
-        Frames processed in parallel threads within one process (the numba kernels release
-        the GIL); results are identical to ``threads=1``.
-    kind : {"auto", "labels", "skeleton"}
-        How pixel values are read (:func:`tissuestress.io.read_frames`).
-    refine, polish : bool
-        Sub-pixel vertex refinement (default on) and the joint straight-edge fit (off); see
-        :func:`tissuestress.junctions.graph.extract`.
-    merge_distance : float or None
-        Vertices joined by an edge this short (px) are merged; None: the graph's default.
-    max_line_width : int
-        Widest 0-valued boundary line (px); wider 0-regions are background.
-    delta_omega : float
-        Cone half-width Δω of F(ω), degrees (paper: 18).
-    n_boot : int
-        Bootstrap resamples for the intervals (0: none).
-    seed : int
-        Seed of every random choice (bootstraps).
-    min_edges : int
-        Frames with fewer interior edges are left out of the correlation.
-    n_surrogates : int
-        Surrogate maps of the significance test of R_max (0: no test, p = NaN).
-    detrend : str
-        Detrending of that test: "diff" (default), "none", "linear" or "smooth"
-        (:mod:`tissuestress.stress.significance`).
-    figures : bool
-        :meth:`MovieResult.save` writes the figures.
-    forces : bool
-        Bayesian force inference per frame (:func:`tissuestress.stress.forces.infer`): a ``tension``
-        column in the edge table, ``sigma_fi_xx/yy/xy`` in ``frames.csv``, a tension map and
-        σ_FI(t) beside C*(t). Off by default: it costs more than the junction graph
-        (benchmarks/bench_forces.py).
-    map_window : float
-        Side, in cells, of the windows of the stress map (local C* at the movie's l*,
-        :func:`tissuestress.stress.stressmap.local_c_star`); 0: no map.
-    map_kind : {"gaussian", "square"}
-        Window shape of the stress map.
-    track : bool
-        Follow the cells through the movie and find T1 transitions and divisions
-        (:mod:`tissuestress.junctions.tracking`): ``t1.parquet``, ``divisions.parquet`` and the
-        ``n_t1``/``n_divisions`` columns of ``frames.csv``. Movies only (not edge tables).
-        Skipped, with a warning, when the edge table is kept on disk (``max_table_mb``).
-    max_table_mb : float or None
-        Largest edge table (MB, as a DataFrame, ~100 B a row) kept in memory. A movie whose
-        rows outgrow it (or, from the first frames, are predicted to: rows per frame so far
-        x frames) has them appended to a Parquet file as they are made
-        (:mod:`tissuestress.io.edgefile`): the inference reads back only the columns it needs,
-        the stress map and the figures read a few frames at a time, ``MovieResult.table``
-        reads the file on each access, ``save`` links the file into ``edges.parquet``, and
-        the tracking stage (which needs the whole table) is skipped with a warning. The
-        numbers are identical either way. 0: always on disk; None: always in memory. The
-        default, 256 MB (~2.5 M rows, e.g. 100 frames of 2048² with 8,000 cells), keeps a
-        tracked run under ~2 GB: in memory, table + tracking peak at ~5x the table
-        (docs/inputs.md).
-    """
-
-    pixel_size: float | None = None
-    frame_interval: float | None = None
-    threads: int = 1
-    kind: str = "auto"
-    refine: bool = True
-    polish: bool = False
-    merge_distance: float | None = None
-    max_line_width: int = 3
-    delta_omega: float = 18.0
-    n_boot: int = 200
-    seed: int = 0
-    min_edges: int = 10
-    n_surrogates: int = 999
-    detrend: str = "diff"
-    figures: bool = True
-    forces: bool = False
-    map_window: float = 3.0
-    map_kind: str = "gaussian"
-    track: bool = True
-    max_table_mb: float | None = 256.0
-
-    def __post_init__(self):
-        for name in ("pixel_size", "frame_interval"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)
-                                      and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0 (or None), got {v!r}")
-        if int(self.threads) < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads!r}")
-        if self.kind not in ("auto", "labels", "skeleton"):
-            raise ValueError(f"kind must be 'auto', 'labels' or 'skeleton', got {self.kind!r}")
-        md = self.merge_distance
-        if md is not None and not (math.isfinite(md) and md >= 0):
-            raise ValueError(f"merge_distance must be a finite number >= 0, got {md!r}")
-        if int(self.max_line_width) < 1:
-            raise ValueError(f"max_line_width must be >= 1, got {self.max_line_width!r}")
-        d = self.delta_omega
-        if not (math.isfinite(d) and 0 < d <= 90):
-            raise ValueError(f"delta_omega must be an angle in (0, 90] degrees, got {d!r}")
-        if int(self.n_boot) < 0:
-            raise ValueError(f"n_boot must be >= 0, got {self.n_boot!r}")
-        if int(self.seed) < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed!r}")
-        if int(self.min_edges) < 1:
-            raise ValueError(f"min_edges must be >= 1, got {self.min_edges!r}")
-        if int(self.n_surrogates) < 0:
-            raise ValueError(f"n_surrogates must be >= 0, got {self.n_surrogates!r}")
-        if self.detrend not in ("none", "diff", "linear", "smooth"):
-            raise ValueError("detrend must be 'none', 'diff', 'linear' or 'smooth', got "
-                             f"{self.detrend!r}")
-        mw = self.map_window
-        if not (isinstance(mw, (int, float)) and math.isfinite(mw) and mw >= 0):
-            raise ValueError(f"map_window must be a number of cells >= 0, got {mw!r}")
-        if self.map_kind not in ("gaussian", "square"):
-            raise ValueError(f"map_kind must be 'gaussian' or 'square', got {self.map_kind!r}")
-        mt = self.max_table_mb
-        if mt is not None and not (isinstance(mt, (int, float)) and math.isfinite(mt)
-                                   and mt >= 0):
-            raise ValueError(f"max_table_mb must be a number of MB >= 0 (or None), got {mt!r}")
-
-    @property
-    def length_scale(self) -> float:
-        """Length of a pixel in the table's unit: ``pixel_size``, or 1 when it is None."""
-        return 1.0 if self.pixel_size is None else float(self.pixel_size)
-
-    def extract_kwargs(self) -> dict:
-        """Keyword arguments of :func:`tissuestress.junctions.graph.extract`."""
-        return {"refine": self.refine, "polish": self.polish,
-                "merge_distance": self.merge_distance, "max_line_width": int(self.max_line_width)}
-
-    def infer_kwargs(self) -> dict:
-        """Keyword arguments of :func:`tissuestress.stress.inference.infer`."""
-        return {"delta_omega": float(self.delta_omega), "n_boot": int(self.n_boot),
-                "seed": int(self.seed), "min_edges": int(self.min_edges),
-                "n_surrogates": int(self.n_surrogates), "detrend": self.detrend}
-
-    def to_dict(self) -> dict:
-        """The options as a JSON-friendly dictionary."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Options:
-        """Options from :meth:`to_dict` output (unknown keys are ignored)."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 @dataclass(frozen=True, eq=False)
