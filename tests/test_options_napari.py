@@ -8,6 +8,7 @@ napari = pytest.importorskip("napari")
 pytest.importorskip("pytestqt")
 
 from napari_tissuestress import widgets  # noqa: E402
+
 from tissuestress.workflow.options import Options  # noqa: E402
 
 
