@@ -14,7 +14,8 @@ import pytest
 from tests._helpers import stress_table, voronoi_movie
 from tissuestress import cli
 from tissuestress.stress import inference
-from tissuestress.workflow import batch, pipeline
+from tissuestress.workflow import batch
+from tissuestress.workflow import result as bundle
 
 FIGS = ("r_map.png", "c_star.png", "c_of_l.png", "polar_first.png", "polar_last.png")
 
@@ -138,14 +139,14 @@ def test_resume_skips_finished_and_redoes_interrupted(tmp_path, monkeypatch, cap
         tab.to_parquet(data / f"{name}.parquet")
     out = tmp_path / "out"
     # b crashes while writing its figures: no summary.json, so it is not "finished"
-    real = pipeline.write_figures
+    real = bundle.write_figures
 
-    def flaky(result, outdir):
-        if result.name == "b":
+    def flaky(res, outdir):
+        if res.name == "b":
             raise RuntimeError("disk full (simulated)")
-        return real(result, outdir)
+        return real(res, outdir)
 
-    monkeypatch.setattr(pipeline, "write_figures", flaky)
+    monkeypatch.setattr(bundle, "write_figures", flaky)  # as MovieResult.save finds it
     assert run_cli(data, "-o", out, "--n-boot", "5") == 1
     assert (out / "a" / "summary.json").is_file()
     assert not (out / "b" / "summary.json").exists()
@@ -154,7 +155,7 @@ def test_resume_skips_finished_and_redoes_interrupted(tmp_path, monkeypatch, cap
     assert sorted(p.name for p in (out / "b").iterdir()) == ["failed.json"]
     assert "FAILED b" in capsys.readouterr().out
     assert no_temp_files(out)
-    monkeypatch.setattr(pipeline, "write_figures", real)
+    monkeypatch.setattr(bundle, "write_figures", real)
     stamp = (out / "a" / "summary.json").stat().st_mtime_ns
     assert run_cli(data, "-o", out, "--n-boot", "5", "--resume") == 0
     assert (out / "a" / "summary.json").stat().st_mtime_ns == stamp  # skipped

@@ -11,7 +11,7 @@ import tifffile
 
 from tests._helpers import render_voronoi
 from tissuestress import io
-from tissuestress.workflow import pipeline
+from tissuestress.workflow import pipeline, result
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_units_from_the_file_reach_tables_and_summary(imagej_movie, tmp_path):
                                res_px.table["length"].to_numpy(), rtol=1e-12)
     assert res.inference.l_star == res_px.inference.l_star
     # the time axis of the plots
-    values, label = pipeline.time_axis(res)
+    values, label = result.time_axis(res)
     assert label == "time (min)" and values.iloc[-1] == pytest.approx(22.0)
 
 

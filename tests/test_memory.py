@@ -18,7 +18,7 @@ from tests._helpers import voronoi_movie
 from tissuestress.io import edgefile
 from tissuestress.junctions import edges
 from tissuestress.stress import inference
-from tissuestress.workflow import pipeline
+from tissuestress.workflow import edgestore, pipeline, stages
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_on_disk_run_is_identical(movie, small_groups, tmp_path):
     assert b.warnings == a.warnings
     assert b.summary["edge_table"] == {"rows": len(a.table), "on_disk": True}
     # both read in chunks here (a long table in memory too): the same as infer on the table
-    assert pipeline.frame_groups(a.table) is not None
+    assert edgestore.frame_groups(a.table) is not None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         direct = inference.infer(a.table, **_opts().infer_kwargs())
@@ -367,7 +367,6 @@ def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
     """A long in-memory table gets its stress map a few frames at a time (the Gaussian
     windows' edge-window pairs of a whole movie take GBs): the same table, windows and
     warnings as one local_c_star call, NaN lengths and a zero-length frame included."""
-    from types import SimpleNamespace
 
     from tissuestress.junctions import graph
     from tissuestress.stress import stressmap
@@ -375,11 +374,11 @@ def test_long_table_stress_map_in_chunks_is_the_same(movie, small_groups):
     tab = graph.edge_table(movie)
     tab.loc[[5, 40, 700], "length"] = np.nan
     tab.loc[tab["frame"] == 6, "length"] = 0.0
-    assert pipeline.frame_groups(tab) is not None and len(pipeline.frame_groups(tab)) > 4
+    assert edgestore.frame_groups(tab) is not None and len(edgestore.frame_groups(tab)) > 4
     opts = pipeline.Options(map_window=2.0)
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
-        lc = pipeline.stress_map_table(tab, SimpleNamespace(l_star=0.7), opts)
+        lc = stages.stress_map(edgestore.as_edge_store(tab), 0.7, opts)
     with warnings.catch_warnings(record=True) as ref_w:
         warnings.simplefilter("always")
         ref = stressmap.local_c_star(tab, 0.7, window=2.0, kind=opts.map_kind,

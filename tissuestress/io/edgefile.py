@@ -149,7 +149,11 @@ class EdgeFile:
     columns : list of str
     nbytes : int
         Memory the whole table takes as a DataFrame (bytes, from the column types).
+    on_disk : bool
+        True (the in-memory table of the pipeline has the same readers and False).
     """
+
+    on_disk = True
 
     def __init__(self, path, owned_dir=None):
 

@@ -117,7 +117,7 @@ def graph_chunk(spec, options, prov: dict, start: int, stop: int) -> str:
     io.write_table(records, parts / f"{stem}.frames.parquet")
     io.write_json({"start": start, "stop": stop, "provenance": prov,
                    "graph_s": time.perf_counter() - t0,
-                   "warnings": pipeline._messages(caught)},
+                   "warnings": pipeline.messages(caught)},
                   rec_path)
     return str(rec_path)
 
@@ -160,7 +160,7 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
         res = pipeline.from_graphs(
             table, recs, opts, source=src, info=info, stress=spec.stress, name=spec.name,
             timings={"open_s": open_s, "graph_s": graph_s},
-            extra_warnings=pipeline._messages(caught) + extra)
+            extra_warnings=pipeline.messages(caught) + extra)
         res.summary["timings"]["chunks"] = len(records)  # how it ran, like the timings
         return runner.save_result(spec, res, prov)
     except Exception as exc:  # one bad movie must not stop the batch

@@ -1,0 +1,320 @@
+"""The stages after the junction graphs, on any edge table: inference, stress map, tracking.
+
+Every input (a movie, frames of a movie graphed on workers, an edge table) reaches these stages
+as an edge store (:mod:`tissuestress.workflow.edgestore`: in memory or on disk, one interface),
+read in chunks of whole frames, so that each stage has one code path and the numbers are the
+same however the table is kept:
+
+* :func:`infer_edges`: :func:`tissuestress.stress.inference.infer` on the edges, read a chunk
+  at a time (duplicate rows dropped and warned as for the whole table), and the stress map;
+* :func:`stress_map`: :func:`tissuestress.stress.stressmap.local_c_star` at the movie's l*, in
+  two passes over the chunks (the windows, then local C* per window per frame);
+* :func:`track_cells`: cells followed through the movie, T1s and divisions (it needs the
+  whole table in memory: skipped, warned, when the table is on disk);
+* :func:`forces_summary`: the movie's numbers of force inference.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+
+from tissuestress.junctions import edges, tracking
+from tissuestress.stress import forces as _forces
+from tissuestress.stress import inference, stressmap
+from tissuestress.workflow.options import Options
+
+__all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress_map",
+           "track_cells", "forces_summary"]
+
+#: Columns the inference reads of an edge table (duplicates need the geometry).
+INFER_COLUMNS = ("frame", "length", "angle", "interior", "cell_i", "cell_j", "x0", "y0", "x1",
+                 "y1")
+#: Columns the stress map reads of an edge table.
+MAP_COLUMNS = ("frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "border", "length",
+               "angle", "interior")
+#: Columns :func:`tissuestress.stress.stressmap.local_c_star` needs.
+MAP_REQUIRED = ("frame", "length", "angle", "x0", "y0", "x1", "y1")
+
+
+def edge_arrays(store) -> edges.EdgeArrays:
+    """The inference's input from an edge store, read in chunks of whole frames: exactly what
+    :func:`tissuestress.stress.inference.infer` makes of the whole table (duplicate rows
+    dropped and warned the same way), about 24 bytes per used edge.
+
+    Parameters
+    ----------
+    store : tissuestress.workflow.edgestore.MemoryEdges or tissuestress.io.edgefile.EdgeFile
+
+    Returns
+    -------
+    tissuestress.junctions.edges.EdgeArrays
+    """
+    cols = [c for c in INFER_COLUMNS if c in store.columns]
+    drop = inference.DuplicateDropper()
+    ea = edges.edge_arrays_from_chunks(store.iter_chunks(cols), store.n_rows, warn=False,
+                                       prepare=drop)
+    if drop.message:
+        ea = replace(ea, warnings=(drop.message, *ea.warnings))
+    return ea
+
+
+def infer_edges(store, records, stress_df, options: Options, timings: dict):
+    """Stage 3: the inference and the stress map of an edge store.
+
+    Parameters
+    ----------
+    store : edge store
+    records : pandas.DataFrame or None
+        Per-frame graph records (for the message of a movie without edges).
+    stress_df : pandas.DataFrame or None
+        Known stress (``frame`` + columns; ``gamma`` is not a stress).
+    options : tissuestress.workflow.options.Options
+    timings : dict
+        ``infer_s`` (and ``map_s``) are added, in seconds.
+
+    Returns
+    -------
+    (tissuestress.stress.inference.InferenceResult, LocalCStar or None)
+
+    Raises
+    ------
+    ValueError
+        No edge in any frame.
+    """
+    if len(store) == 0:
+        why = ""
+        if records is not None and len(records):
+            why = f" ({records['message'].iloc[0]})"
+        raise ValueError(f"no edges found in any frame{why}")
+    t2 = time.perf_counter()
+    sigma = None if stress_df is None else stress_df.drop(columns=["gamma"], errors="ignore")
+    res = inference.infer(edge_arrays(store), stress=sigma, **options.infer_kwargs())
+    timings["infer_s"] = time.perf_counter() - t2
+    local = stress_map(store, res.l_star, options)
+    if local is not None:
+        timings["map_s"] = time.perf_counter() - t2 - timings["infer_s"]
+    return res, local
+
+
+def stress_map(store, l_star: float, options: Options):
+    """Local C* at the movie's l* (:func:`tissuestress.stress.stressmap.local_c_star`), a
+    chunk of frames at a time: every number depends on one frame only, so the table, numbers
+    and warnings are those of one call on the whole table.
+
+    Returns
+    -------
+    tissuestress.stress.stressmap.LocalCStar or None
+        None when the map is off (``options.map_window == 0``), l* is undefined, or the map
+        cannot be made (warned as ``no stress map: ...``: columns missing, the view smaller
+        than a window).
+    """
+    if not options.map_window or not np.isfinite(l_star):
+        return None
+    try:
+        missing = [c for c in MAP_REQUIRED if c not in store.columns]
+        if missing:
+            raise ValueError(f"local_c_star: the edge table lacks column(s) {missing} (see "
+                             "docs/data_model.md)")
+        cols = [c for c in MAP_COLUMNS if c in store.columns]
+        win = _map_windows(store, cols, options)
+        return _stress_map_chunks(lambda: store.iter_chunks(cols), win, l_star, options)
+    except ValueError as exc:
+        warnings.warn(f"no stress map: {exc}", stressmap.StressMapWarning, stacklevel=2)
+        return None
+
+
+def _map_windows(store, cols, options: Options) -> stressmap.Windows:
+    """Pass 1 of the stress map: the windows (median cell size over frames, the field of
+    view of all vertices), as :func:`tissuestress.stress.stressmap.make_windows` makes them
+    of the whole table."""
+    sizes: list[float] = []
+    ext = None
+    for chunk in store.iter_chunks(cols):
+        for _, tab in chunk.groupby("frame", sort=True):
+            try:
+                sizes.append(stressmap.estimate_cell_size(tab))
+            except ValueError as exc:
+                if "no frame with cells" not in str(exc):
+                    raise
+        try:
+            e = stressmap.vertex_extent(chunk)
+        except ValueError:
+            continue
+        ext = e if ext is None else (min(ext[0], e[0]), max(ext[1], e[1]),
+                                     min(ext[2], e[2]), max(ext[3], e[3]))
+    if not sizes or ext is None:
+        raise ValueError("estimate_cell_size: no frame with cells and a non-zero extent")
+    return stressmap.make_windows(None, float(options.map_window), kind=options.map_kind,
+                                  cell_size=float(np.median(sizes)), bounds=ext)
+
+
+def _stress_map_chunks(chunks, win, l_star: float, options: Options):
+    """Pass 2 of the stress map: :func:`tissuestress.stress.stressmap.local_c_star` on the
+    windows ``win``, chunk by chunk (``chunks()``: an iterator of tables of whole frames, in
+    frame order); the same table, numbers and warnings as one call on the whole table."""
+    parts, others, first = [], [], None
+    n_nan = 0
+    zero_frames: list[int] = []
+    for chunk in chunks():  # pass 2: local C* per window per frame
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", stressmap.StressMapWarning)
+            try:
+                lc = stressmap.local_c_star(chunk, l_star, window=win,
+                                            min_edges=int(options.min_edges))
+            except ValueError as exc:
+                if "has no usable edges" in str(exc):
+                    continue
+                raise
+        first = first or lc
+        parts.append(lc.table)
+        for m in lc.warnings:
+            nan = re.match(r"dropped (\d+) row\(s\) with NaN/inf", m)
+            zero = re.match(r"frame\(s\) \[(.*)\] have only zero-length edges", m)
+            if nan:
+                n_nan += int(nan.group(1))
+            elif zero:
+                zero_frames += [int(v) for v in zero.group(1).split(",")]
+            elif "window-frames have fewer than" not in m and m not in others:
+                others.append(m)
+    if first is None:
+        raise ValueError("local_c_star: the edge table has no usable edges")
+    tab = pd.concat(parts, ignore_index=True)
+    # the messages of edges.edge_arrays for the whole table, in its order
+    msgs = others + ([f"dropped {n_nan} row(s) with NaN/inf frame, length or angle"]
+                     if n_nan else [])
+    if zero_frames:
+        msgs.append(f"frame(s) {zero_frames} have only zero-length edges: normalised lengths "
+                    "are undefined there")
+    n_unused = int((~tab["used"].to_numpy(bool)).sum())
+    if n_unused:  # the message local_c_star gives for the whole table
+        msgs.append(f"{n_unused} of {len(tab)} window-frames have fewer than "
+                    f"{int(options.min_edges)} edges (C* = NaN there); window side "
+                    f"{win.size_cells:.3g} cells")
+    for m in msgs:
+        warnings.warn(m, stressmap.StressMapWarning, stacklevel=2)
+    return stressmap.LocalCStar(table=tab, windows=win, l_star=first.l_star,
+                                normalise=first.normalise, warnings=tuple(msgs),
+                                params=dict(first.params))
+
+
+def track_cells(open_movie, store, options: Options, timings: dict):
+    """The tracking stage: cells followed through the movie, T1 transitions and divisions.
+
+    Parameters
+    ----------
+    open_movie : callable or None
+        ``open_movie()`` -> a context manager giving the :class:`tissuestress.io.Movie`
+        (called only when tracking runs); None: no movie (an edge-table input).
+    store : edge store
+        The movie's edge table; tracking needs all of it in memory, so a table on disk skips
+        the stage (warned, with what it would take).
+    options : tissuestress.workflow.options.Options
+    timings : dict
+        ``track_s`` is added (seconds).
+
+    Returns
+    -------
+    (t1, divisions, per_frame, summary) or None
+        Frames numbered as in ``frames.csv`` and the edge table; None when not tracked.
+    """
+    if not options.track or open_movie is None:
+        return None
+    if store.on_disk:
+        warnings.warn(_track_skipped(store, options), UserWarning, stacklevel=2)
+        return None
+    t3 = time.perf_counter()
+    with open_movie() as movie:
+        out = _track(movie, store.read())
+    timings["track_s"] = time.perf_counter() - t3
+    return out
+
+
+def _track_skipped(ef, options: Options) -> str:
+    """The warning of a tracking stage skipped because the edge table is on disk."""
+    return (f"tracking skipped (no t1.parquet, divisions.parquet, n_t1/n_divisions): the edge "
+            f"table ({ef.n_rows:,} rows, {ef.nbytes / 1e6:,.0f} MB) is larger than "
+            f"max_table_mb = {options.max_table_mb:g} MB and is kept on disk, but T1 detection "
+            f"needs all of it in memory and ~2.5x more (about {3.5 * ef.nbytes / 1e9:.1f} GB; "
+            "docs/inputs.md); to track, run with max_table_mb=None (CLI: --max-table-mb inf) "
+            "on a machine with that memory, or track chunks of frames with "
+            "tissuestress.junctions.tracking.track and t1_events")
+
+
+def _track(movie, table: pd.DataFrame):
+    """Tracking stage: (t1, divisions, per-frame counts, summary), frames numbered as in
+    ``frames.csv`` and the edge table.
+
+    Frame numbers are taken from the file names of a folder of frames when they show a gap
+    (``t_3`` missing between ``t_2`` and ``t_4``), so the tracker expects the longer motion.
+    """
+    T = len(movie)
+    fnum = np.asarray(getattr(movie, "frame_numbers", np.arange(T)), dtype=np.int64)
+    numbers = None
+    files = list(getattr(movie.info, "files", None) or [])
+    if len(files) == T > 1:
+        try:
+            f = tracking.frame_numbers(files)
+            step = int(np.diff(f).min())
+            if np.all(np.diff(f) % step == 0):
+                numbers = (f - f[0]) // step
+        except ValueError:
+            numbers = None
+    tracked = tracking.track(movie, frames=numbers, kind=movie.info.kind, keep_labels=False)
+    edges = table.assign(frame=np.searchsorted(fnum, table["frame"].to_numpy(np.int64)))
+    t1 = tracking.t1_events(tracked, edges=edges)
+    div = tracking.divisions(tracked)
+    fr = tracked.frames
+
+    def renumber(v):  # tracker frame numbers -> the movie's frame numbers
+        return fnum[np.searchsorted(fr, np.asarray(v, dtype=np.int64))]
+
+    for c in ("frame", "frame_lost", "frame_before"):
+        t1[c] = renumber(t1[c])
+    div["frame"] = renumber(div["frame"])
+    per_frame = pd.DataFrame({
+        "n_t1": tracking.t1_per_frame(t1, fnum),
+        "n_divisions": div.groupby("frame").size().reindex(fnum, fill_value=0).to_numpy(),
+    }, index=fnum)
+    summary = {
+        **{k: v for k, v in tracked.to_dict().items() if k != "warnings"},
+        "n_t1": int(len(t1)), "n_t1_interior": int(t1["interior"].sum()),
+        "n_divisions": int(len(div)),
+        "t1_rule": {k: t1.attrs.get(k) for k in ("persist", "max_delay")},
+        "gaps": None if numbers is None or np.all(np.diff(numbers) == 1)
+        else [int(v) for v in numbers],
+    }
+    for w in tracked.warnings:
+        warnings.warn(w, UserWarning, stacklevel=2)
+    return t1, div, per_frame, summary
+
+
+def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
+    """Force-inference numbers of a movie: frames inferred, R(σ_FI,xy, C*) and, with a known
+    stress, R(σ_FI,xy, σ), each with a 95 % bootstrap interval over frames and the p-value of
+    the trend-robust test (first differences against AAFT surrogates, seeded)."""
+    ok = np.isfinite(frames["sigma_fi_xy"].to_numpy(float))
+    out = {"frames_inferred": int(ok.sum()), "units": _forces.UNITS,
+           "median_mu": _num(np.nanmedian(frames["fi_mu"])) if ok.any() else None,
+           "median_residual": _num(np.nanmedian(frames["fi_residual"])) if ok.any() else None}
+    if "c_star" in frames.columns:
+        out["r_sigma_fi_xy_c_star"] = _forces.series_correlation(
+            frames["sigma_fi_xy"], frames["c_star"], seed=options.seed)
+    if stress_df is not None:
+        st = stress_df.set_index("frame")
+        for c in st.columns:
+            if c != "gamma" and pd.api.types.is_numeric_dtype(st[c]):
+                out[f"r_sigma_fi_xy_{c}"] = _forces.series_correlation(
+                    frames["sigma_fi_xy"], st[c].reindex(frames["frame"]), seed=options.seed)
+    return out
+
+
+def _num(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
