@@ -8,12 +8,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import tifffile
 
 from tests._helpers import voronoi_movie
 from tissuestress import io
+from tissuestress.io import edgefile
+from tissuestress.io.edgefile import EdgeWriter
 from tissuestress.junctions import graph
 from tissuestress.stress import inference
-from tissuestress.workflow import pipeline
+from tissuestress.workflow import edgestore, pipeline
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
 
@@ -144,3 +147,70 @@ def test_sample_movie_summary(tmp_path):
     assert res.summary["stress"]["sigma_xy"]["r_sigma_c_star"] > 0.9
     assert res.summary["p_value"] < 0.01 and res.summary["verdict"].startswith("stress signal")
     assert res.frames["gamma"].iloc[-1] == pytest.approx(1.5)
+
+
+# ----------------------------------------------------------------------------- one path
+
+
+def _on_disk(table, tmp_path):
+    writer = EdgeWriter(tmp_path)
+    for _, part in table.groupby("frame", sort=True):
+        writer.write(part)
+    return writer.close()
+
+
+def test_edge_stores_read_alike(movie, tmp_path, monkeypatch):
+    """A table in memory and the same table in a Parquet file give the same chunks of whole
+    frames, frames, columns, size and written file."""
+    monkeypatch.setattr(edgefile, "ROW_GROUP_ROWS", 100)  # several chunks of a small movie
+    table = graph.edge_table(movie)
+    mem, disk = edgestore.as_edge_store(table), _on_disk(table, tmp_path)
+    assert isinstance(mem, edgestore.MemoryEdges) and not mem.on_disk and disk.on_disk
+    assert (mem.n_rows, mem.columns, mem.nbytes) == (disk.n_rows, disk.columns, disk.nbytes)
+    cols = ["length", "cell_i"]
+    chunks = {k: list(s.iter_chunks(cols)) for k, s in (("mem", mem), ("disk", disk))}
+    for got in chunks.values():
+        assert len(got) > 2
+        frames = [set(c["frame"]) for c in got]  # every frame in exactly one chunk
+        assert sum(map(len, frames)) == len(set().union(*frames)) == len(movie)
+        pd.testing.assert_frame_equal(pd.concat(got).reset_index(drop=True),
+                                      table[["frame", *cols]])
+    pd.testing.assert_frame_equal(mem.read_frames([1, 4]).reset_index(drop=True),
+                                  disk.read_frames([1, 4]))
+    pd.testing.assert_frame_equal(mem.read(), disk.read())
+    a, b = mem.place(tmp_path / "a.parquet"), disk.place(tmp_path / "b.parquet")
+    pd.testing.assert_frame_equal(pd.read_parquet(a), pd.read_parquet(b))
+    with pytest.raises(TypeError, match="DataFrame or an EdgeFile"):
+        edgestore.as_edge_store(table.to_numpy())
+
+
+def _same_result(a, b):
+    pd.testing.assert_frame_equal(a.frames, b.frames)
+    pd.testing.assert_frame_equal(a.table.reset_index(drop=True), b.table.reset_index(drop=True))
+    drop = ("timings", "versions", "edge_table")
+    assert ({k: v for k, v in a.summary.items() if k not in drop}
+            == {k: v for k, v in b.summary.items() if k not in drop})
+
+
+def test_every_input_takes_the_same_tail(movie, tmp_path):
+    """A movie run whole, its graphs finished elsewhere (from_graphs, as farmed chunks are),
+    and its edge table in memory or on disk give the same result: one tail for all."""
+    path = tmp_path / "m.tif"
+    tifffile.imwrite(path, movie)
+    opts = pipeline.Options(n_boot=20, n_surrogates=49, map_window=2.0)
+    whole = pipeline.run(path, opts)
+    with io.open_movie(path) as m:
+        table, records = pipeline.graph_movie(m, opts)
+        info = m.info
+    farmed = pipeline.from_graphs(table, records, opts, source=path, info=info)
+    _same_result(whole, farmed)
+    assert whole.t1 is not None and farmed.t1 is not None  # tracked in both
+    pd.testing.assert_frame_equal(whole.t1, farmed.t1)
+    in_memory = pipeline.run(table, opts, name="m")
+    on_disk = pipeline.from_graphs(_on_disk(table, tmp_path), None, opts,
+                                   source=table, name="m")
+    assert on_disk.edge_file is not None and in_memory.edge_file is None
+    _same_result(in_memory, on_disk)
+    assert in_memory.summary["input"] == on_disk.summary["input"] == "table"
+    np.testing.assert_array_equal(in_memory.frames["c_star"], whole.frames["c_star"])
+    pd.testing.assert_frame_equal(in_memory.local.table, whole.local.table)
