@@ -35,7 +35,6 @@ leaves a half-written result that ``--resume`` would mistake for a finished one.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import re
 from collections.abc import Iterator, Sequence
@@ -47,7 +46,7 @@ from scipy import ndimage
 from skimage.segmentation import relabel_sequential
 
 from tissuestress.io.cellpose import is_cellpose_side_file
-from tissuestress.io.defaults import KIND
+from tissuestress.io.defaults import FRAME_INTERVAL, KIND, PIXEL_SIZE
 from tissuestress.io.formats import (
     ARRAY_SUFFIXES,
     IMAGE_SUFFIXES,
@@ -573,17 +572,12 @@ def _reopen(spec: dict, kind: str, frames: range) -> Movie:
 
 
 def _check_positive(value, name: str):
-    if value is None:
-        return None
+    """``pixel_size`` or ``frame_interval`` as a number (a string read with its unit), checked
+    by its :mod:`tissuestress.io.defaults` parameter."""
+    param = PIXEL_SIZE if name == "pixel_size" else FRAME_INTERVAL
     if isinstance(value, str):
-        return parse_quantity(value, "length" if name == "pixel_size" else "time")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number > 0, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
+        value = parse_quantity(value, param.quantity)
+    return param.check(value, name)
 
 
 def _given_or_file(given, value, value_from, unit: str, what: str, notes: list):
