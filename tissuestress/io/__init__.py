@@ -2,9 +2,9 @@
 
 This layer owns reading segmentations (TIFF/OME/ImageJ, PNG folders, ``.npy``/``.npz``,
 Zarr/OME-Zarr, Cellpose ``*_seg.npy`` without running code) as lazy label movies in physical
-units (:mod:`.movies`; their parameters in :mod:`.defaults`, :mod:`.formats`, :mod:`.cellpose`), edge and stress tables given as input
-(:mod:`.tables`), a long movie's edge rows kept on disk (:mod:`.edgefile`), and the atomic writers
-and run records (:mod:`.atomic`). It imports only :mod:`tissuestress.util`; everything above
+units (:mod:`.movies`, :mod:`.formats`, :mod:`.cellpose`; the reading parameters stated once in
+:mod:`.defaults`), edge and stress tables given as input (:mod:`.tables`), a long movie's edge
+rows kept on disk (:mod:`.edgefile`), and the atomic writers and run records (:mod:`.atomic`). It imports only :mod:`tissuestress.util`; everything above
 reads and writes through it.
 """
 

@@ -22,5 +22,5 @@ from tissuestress.junctions import (
 from tissuestress.junctions.graph import JunctionGraph, edge_table, extract, iter_graphs
 from tissuestress.junctions.tracking import track
 
-__all__ = ["defaults", "edges", "graph", "graph_kernels", "tracking", "tracking_kernels", "JunctionGraph",
-           "edge_table", "extract", "iter_graphs", "track"]
+__all__ = ["defaults", "edges", "graph", "graph_kernels", "tracking", "tracking_kernels",
+           "JunctionGraph", "edge_table", "extract", "iter_graphs", "track"]
