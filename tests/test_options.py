@@ -14,7 +14,7 @@ from tissuestress import io
 from tissuestress.cli import app, infer
 from tissuestress.cli.inputs import options_from_args
 from tissuestress.junctions import edges, graph, tracking
-from tissuestress.stress import inference, significance, stressmap
+from tissuestress.stress import forces, inference, significance, stressmap
 from tissuestress.theory import paper
 from tissuestress.util.params import Param
 from tissuestress.workflow import options as opt
@@ -34,6 +34,10 @@ LIBRARY_DEFAULTS = [
     (significance.max_correlation_test, "n_surrogates", "n_surrogates"),
     (significance.max_correlation_test, "seed", "seed"),
     (significance.detrend_series, "method", "detrend"),
+    (significance.pair_correlation_test, "n_surrogates", "n_surrogates"),
+    (significance.pair_correlation_test, "seed", "seed"),
+    (forces.series_correlation, "n_surrogates", "n_surrogates"),
+    (forces.series_correlation, "seed", "seed"),
     (stressmap.local_c_star, "window", "map_window"),
     (stressmap.local_c_star, "kind", "map_kind"),
     (stressmap.local_c_star, "min_edges", "min_edges"),

@@ -92,6 +92,7 @@ from scipy.sparse.linalg import LinearOperator, onenormest, splu
 
 from tissuestress.junctions.graph import JunctionGraph
 from tissuestress.stress import significance as _significance
+from tissuestress.stress.defaults import N_SURROGATES, SEED
 
 __all__ = [
     "ForceWarning",
@@ -1001,8 +1002,8 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
     return out
 
 
-def series_correlation(a, b, *, seed: int = 0, n_boot: int = 1000,
-                       n_surrogates: int = 999) -> dict:
+def series_correlation(a, b, *, seed: int = SEED.default, n_boot: int = 1000,
+                       n_surrogates: int = N_SURROGATES.default) -> dict:
     """Pearson correlation over frames of two series, with its uncertainty and significance.
 
     Parameters

@@ -732,7 +732,8 @@ def verdict_text(p_value: float, *, min_r: float = float("nan"), r_max: float = 
             f"at {pw} power; {ps}{fr})")
 
 
-def pair_correlation_test(a, b, *, n_surrogates: int = 999, seed: int = 0,
+def pair_correlation_test(a, b, *, n_surrogates: int = N_SURROGATES.default,
+                          seed: int = SEED.default,
                           min_frames: int = MIN_TEST_FRAMES, power: float = POWER,
                           alpha: float = ALPHA) -> PairTestResult:
     """Trend-robust significance and power of the correlation of two per-frame series.
