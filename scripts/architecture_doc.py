@@ -31,9 +31,11 @@ OUT = ROOT / "docs" / "architecture.md"
 #: One TIFF to summary.json: ``tissuestress infer movie.tif -o out/``, step by step (text, the
 #: functions that do it). Each name is checked to exist when the page is written.
 WALK = [
-    ("The command line is parsed and the flags of `infer` become the run's options.",
+    ("The command line is parsed and the flags of `infer` (made from the options' parameter "
+     "specifications) become the run's options, each value checked by its specification.",
      ["tissuestress.cli.app.main", "tissuestress.cli.infer.run",
-      "tissuestress.cli.infer.options_from_args", "tissuestress.workflow.pipeline.Options"]),
+      "tissuestress.cli.inputs.add_option_arguments", "tissuestress.cli.inputs.options_from_args",
+      "tissuestress.workflow.options.Options", "tissuestress.util.params.Param.check"]),
     ("The paths become movies, one result folder each (a TIFF stack is one movie).",
      ["tissuestress.cli.inputs.find_movies", "tissuestress.workflow.batch.discover",
       "tissuestress.workflow.batch.MovieSpec"]),
@@ -53,23 +55,28 @@ WALK = [
       "tissuestress.junctions.graph_kernels.find_corners",
       "tissuestress.junctions.graph_kernels.trace_edges",
       "tissuestress.workflow.pipeline.process_frame", "tissuestress.junctions.graph.to_table"]),
-    ("The cells are tracked over the movie; T1 events and divisions are read off the tracks.",
-     ["tissuestress.junctions.tracking.track", "tissuestress.junctions.tracking.t1_events",
+    ("The edge table (in memory, or on disk past `max_table_mb`) goes to the tail every input "
+     "shares; the cells are tracked over the movie; T1 events and divisions are read off the "
+     "tracks.",
+     ["tissuestress.workflow.edgestore.as_edge_store", "tissuestress.workflow.pipeline.finish",
+      "tissuestress.workflow.stages.track_cells", "tissuestress.junctions.tracking.track", "tissuestress.junctions.tracking.t1_events",
       "tissuestress.junctions.tracking.divisions"]),
     ("The stress inference on the edge table: C(l, t) and F(ω, t) per frame, the R map over "
      "frames, its maximum (l*, ω*, R_max) with bootstrap intervals, C*(t), and the surrogate "
      "test of R_max; then the local stress map.",
-     ["tissuestress.stress.inference.infer", "tissuestress.junctions.edges.edge_arrays",
+     ["tissuestress.workflow.stages.infer_edges", "tissuestress.workflow.stages.edge_arrays",
+      "tissuestress.stress.inference.infer", "tissuestress.junctions.edges.edge_arrays_from_chunks",
       "tissuestress.junctions.edges.cumulative", "tissuestress.junctions.edges.orientation",
       "tissuestress.stress.inference.correlation_map",
       "tissuestress.stress.significance.max_correlation_test",
-      "tissuestress.workflow.pipeline.stress_map_table",
+      "tissuestress.workflow.stages.stress_map",
       "tissuestress.stress.stressmap.local_c_star"]),
-    ("The result folder is written whole: tables, maps and figures, summary.json last, in a "
-     "hidden folder renamed into place.",
-     ["tissuestress.workflow.runner.save_result", "tissuestress.io.atomic_dir",
-      "tissuestress.workflow.pipeline.MovieResult.save", "tissuestress.io.write_table",
-      "tissuestress.workflow.pipeline.write_figures", "tissuestress.report.figures.r_map",
+    ("The bundle: frames.csv and summary.json made of the inference; the result folder is "
+     "written whole: tables, maps and figures, summary.json last, in a hidden folder renamed "
+     "into place.",
+     ["tissuestress.workflow.result.bundle", "tissuestress.workflow.runner.save_result",
+      "tissuestress.io.atomic_dir", "tissuestress.workflow.result.MovieResult.save",
+      "tissuestress.io.write_table", "tissuestress.workflow.result.write_figures", "tissuestress.report.figures.r_map",
       "tissuestress.io.write_json"]),
 ]
 
