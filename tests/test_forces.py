@@ -8,7 +8,7 @@ from _force_networks import PeriodicTopology, balanced_periodic
 
 from tissuestress import sim
 from tissuestress.junctions import graph
-from tissuestress.stress import forces
+from tissuestress.stress import abic, forces
 from tissuestress.stress.forces import ForceWarning
 
 
@@ -67,8 +67,10 @@ def test_sides_from_angles_match_the_simulator_orientation():
 
 
 def test_abic_matches_a_dense_computation(noisy):
-    """ABIC(mu) from the sparse LU equals (N+K-M) log S - K log mu + log det H computed with
-    dense numpy (S from the residual itself, not the identity used in the code)."""
+    """ABIC(mu) from the sparse LU equals n_d log(2 pi S / n_d) + n_d - K log mu + log det H
+    + 4, n_d = rank(A) + K - M, computed with dense numpy (S from the residual itself, not
+    the identity used in the code; the rank from numpy's SVD, not the code's determinant
+    slope)."""
     topo, r = noisy
     net = topo.network(r)
     sysm = forces.assemble(net, 0.0)
@@ -83,7 +85,9 @@ def test_abic_matches_a_dense_computation(noisy):
         H = A.T @ A + mu * B.T @ B
         x = np.linalg.solve(H, mu * B.T @ np.ones(K))
         S = np.sum((A @ x) ** 2) + mu * np.sum((B @ x - 1) ** 2)
-        want = (N + K - M) * np.log(S) - K * np.log(mu) + np.linalg.slogdet(H)[1]
+        nd = np.linalg.matrix_rank(A) + K - M
+        want = (nd * np.log(2 * np.pi * S / nd) + nd - K * np.log(mu)
+                + np.linalg.slogdet(H)[1] + 4)
         assert g == pytest.approx(want, abs=1e-8 * abs(want))
 
 
@@ -126,7 +130,9 @@ def test_border_and_hole_vertices_have_no_balance(exact):
     """Vertices on a hole (all corners of two cells) and a few more 'border' vertices get no
     balance: edges with no balanced end and cells with no balanced corner are NaN; the rest
     is the Bayesian posterior mode at the chosen mu computed densely from the independent
-    force routine (tensions normalised to mean 1, pressures to mean 0)."""
+    force routine (tensions normalised to mean 1, pressures to mean 0). With the ABIC's own
+    choice (exact data: the lower end) it is the exactly balanced solution closest to the
+    prior mean, computed densely from the rows' null space (numpy's SVD)."""
     topo, r, T, P = exact
     net0 = topo.network(r)
     bal = np.ones(net0.n_vertices, bool)
@@ -135,7 +141,8 @@ def test_border_and_hole_vertices_have_no_balance(exact):
         bal[ring[topo.ptr[c]:topo.ptr[c + 1]]] = False
     bal[[1, 9]] = False
     net = forces.Network(**{**net0.__dict__, "balanced": bal, "periodic": False})
-    fr = forces.infer(net, merge_length=0, warn=False)
+    mu = 0.05
+    fr = forces.infer(net, merge_length=0, warn=False, mu=mu)
     e = net.edges
     has_eq = bal[e[:, 0]] | bal[e[:, 1]]
     assert np.isnan(fr.tension[~has_eq]).all() and np.isfinite(fr.tension[has_eq]).all()
@@ -150,7 +157,6 @@ def test_border_and_hole_vertices_have_no_balance(exact):
     nt = int(has_eq.sum())
     # pin the pressure gauge on the first used cell, as any gauge gives the same mode
     Au = np.delete(Au, nt, axis=1)
-    mu = fr.mu
     H = Au.T @ Au
     H[:nt, :nt] += mu * np.eye(nt)
     rhs = np.zeros(H.shape[0])
@@ -161,11 +167,18 @@ def test_border_and_hole_vertices_have_no_balance(exact):
     p0 = np.r_[0.0, x[nt:]] / x[:nt].mean()
     p0 -= p0.mean()
     np.testing.assert_allclose(fr.pressure[cell_used], p0, atol=1e-7)
-    # the ABIC was minimised: neighbouring mu are worse
-    g = forces.abic_curve(net, np.log10(mu) + np.array([-0.3, 0.0, 0.3]), merge_length=0)
-    assert g[1] <= g[0] and g[1] <= g[2]
     # the cells with NaN pressure or tension are out of the stress
     assert np.isnan(fr.cell_stress[~cell_used]).all()
+    # ABIC's choice on exact data: the balanced solution closest to the prior mean (the
+    # free edges at the hole and the border vertices leave several balanced patterns)
+    fa = forces.infer(net, merge_length=0, warn=False)
+    assert fa.abic_edge == "lower"
+    _, sv, vt = np.linalg.svd(Au)
+    null = vt[sv.size:].T if sv.size < Au.shape[1] else vt[np.abs(sv) < 1e-9 * sv[0]].T
+    assert fa.nullity == null.shape[1] >= 1
+    z = np.linalg.lstsq(null[:nt], np.ones(nt), rcond=None)[0]
+    x0 = null @ z
+    np.testing.assert_allclose(fa.tension[has_eq], x0[:nt] / x0[:nt].mean(), atol=1e-8)
 
 
 def test_curved_junctions_use_their_end_directions(exact):
@@ -274,9 +287,9 @@ def test_stress_std_matches_the_spread_over_noise_draws(noisy):
     net = topo.network(r)
     fr = forces.infer(net, mu=0.1, merge_length=0)
     sysm = forces.assemble(net, 0.0)
-    post = forces.Posterior(sysm.A, sysm.n_t)
-    _, x, S, _, lu = post.evaluate(-1.0)
-    s2 = S / (post.N + post.K - post.M)
+    post = abic.Posterior(sysm.A, sysm.n_t)
+    x, S, lu = post.mode(-1.0)
+    s2 = S / post.n_data
     rng = np.random.default_rng(0)
     vals = []
     A = sysm.A.toarray()

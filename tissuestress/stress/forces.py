@@ -28,16 +28,26 @@ likelihood is ``A x = eps``, ``eps ~ N(0, s^2 I_N)``; the prior is ``T_e ~ N(1, 
 (tensions positive around a common mean, Ishihara & Sugimura's prior) with a flat prior on
 pressures. With ``mu = s^2 / w^2`` the posterior mode minimises
 ``S(x) = |A x|^2 + mu |T - 1|^2``, i.e. solves ``(A^T A + mu B^T B) x = mu B^T 1`` (``B``
-picks the tensions). Integrating ``x`` out (and ``s^2`` at its maximum ``S / (N + K - M)``)
-gives, with ``N`` rows, ``K`` tensions and ``M`` unknowns,
+picks the tensions). Integrating ``x`` out gives the marginal likelihood, and ABIC
+(:mod:`tissuestress.stress.abic`, derived there for more rows than unknowns and fewer):
 
-    ABIC(mu) = (N + K - M) log S(x_mu) - K log mu + log det(A^T A + mu B^T B) + const,
+    ABIC(mu) = n_d log(2 pi S(mu) / n_d) + n_d - K log mu + log det(A^T A + mu B^T B) + 4,
 
-which is minimised over ``log10 mu`` (a coarse grid, then bounded Brent). ``log det`` comes
-from the diagonal of the sparse LU factor. A constant pressure on a connected set of cells
-leaves every row unchanged (each row holds pressure differences only), so one pressure per
-connected component is pinned (this changes ``log det`` by a constant); pressures are reported
-with mean 0 per component.
+with ``K`` tensions, ``M`` unknowns, ``r = rank(A)`` and ``n_d = r + K - M`` the noise's
+degrees of freedom (Ishihara & Sugimura's ``N + K - M`` when the ``N`` rows are independent;
+with dependent rows, e.g. a periodic network, or more rows than unknowns, e.g. arc rows, the
+row count made ABIC fall without bound as mu -> 0). ABIC is bounded at both ends of
+(0, inf); it is minimised over ``log10 mu`` (a grid of 2 decades over the whole range, then
+bounded Brent to 0.002 decades). ``log det`` comes from the diagonal of the sparse LU factor;
+``r`` from the slope of ``log det`` at mu -> 0 (``ForceResult.rank``, ``nullity``;
+:func:`tension_null_space` gives the undetermined tension patterns). If ABIC is lowest at the
+lower end of the range, the estimate is the mu -> 0 limit of the normalised mode: the exactly
+balanced solution closest to the prior mean if the rows have a null space, else the
+least-squares balance with mean tension 1 (a warning either way); at the upper end, the mode
+there, with a warning that the prior dominates. A constant pressure on a connected set of
+cells leaves every row unchanged (each row holds pressure differences only), so one pressure
+per connected component is pinned (this changes ``log det`` by a constant); pressures are
+reported with mean 0 per component.
 
 Units
 -----
@@ -59,7 +69,8 @@ Coordinates are y up (docs/data_model.md).
 Hard cases
 ----------
 * Four-fold vertices: a vertex with four junctions has one balance like any other.
-  Junctions whose chord is at most ``merge_length`` (default 0.1 x the median chord) are
+  Junctions whose chord is at most ``merge_length`` (default 0: only junctions of zero
+  length, e.g. the paired vertices of a four-fold vertex in an exact tessellation) are
   contracted: their two end vertices become one balanced vertex (if both were balanced) with
   the union of the other junctions, each keeping its measured direction; the contracted
   junction gets no tension (NaN) and its tiny pressure load is dropped.
@@ -84,13 +95,12 @@ import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.optimize import minimize_scalar
 from scipy.sparse import coo_matrix, diags
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import LinearOperator, onenormest, splu
+from scipy.sparse.linalg import LinearOperator, onenormest
 
 from tissuestress.junctions.graph import JunctionGraph
+from tissuestress.stress import abic
 from tissuestress.stress import significance as _significance
 from tissuestress.stress.defaults import N_SURROGATES, SEED
 
@@ -101,6 +111,7 @@ __all__ = [
     "network",
     "infer",
     "abic_curve",
+    "tension_null_space",
     "batchelor_stress",
     "series_correlation",
     "UNITS",
@@ -375,6 +386,17 @@ class ForceResult:
     message : str
         Why everything is NaN ('' otherwise).
     warnings : tuple of str
+    rank : int
+        Rank of the balance rows (independent rows; the ABIC's noise degrees of freedom are
+        ``rank + n_tensions - unknowns``).
+    nullity : int
+        Dimension of the null space of the rows: exactly balanced force patterns the rows
+        cannot tell apart (the prior decides between them); 0 means the rows alone fix the
+        tensions up to their scale only if the data are balanced (see
+        :func:`tension_null_space` for the patterns).
+    abic_edge : str
+        '' (interior ABIC minimum), 'lower' (ABIC lowest at the lower end of the range: the
+        mu -> 0 limit was returned) or 'upper' (the prior dominates).
     """
 
     tension: np.ndarray
@@ -397,6 +419,9 @@ class ForceResult:
     abic_grid: np.ndarray
     message: str = ""
     warnings: tuple = field(default_factory=tuple)
+    rank: int = 0
+    nullity: int = 0
+    abic_edge: str = ""
 
     @property
     def ok(self) -> bool:
@@ -428,7 +453,9 @@ class ForceResult:
             "ill_conditioned": bool(self.ill_conditioned), "n_rows": int(self.n_rows),
             "n_balanced": int(self.n_balanced), "n_tensions": int(self.n_tensions),
             "n_pressures": int(self.n_pressures), "n_merged": int(self.n_merged),
-            "message": self.message, "warnings": list(self.warnings),
+            "rank": int(self.rank), "nullity": int(self.nullity),
+            "abic_edge": self.abic_edge, "message": self.message,
+            "warnings": list(self.warnings),
         }
 
 
@@ -566,102 +593,6 @@ def assemble(net: Network, merge_length: float):
 # ----------------------------------------------------------------------------- ABIC
 
 
-class Posterior:
-    """Factorisations of H(mu) = A^T A + mu B^T B (+ ridge on pressures) and the ABIC.
-
-    The fill-reducing ordering (SuperLU's minimum degree on H + H^T) is computed once, by the
-    first factorisation; later ones factor the permuted matrix in its natural order with
-    diagonal pivots (H is symmetric positive definite), which skips the ordering.
-    """
-
-    def __init__(self, A, n_t, ridge=0.0):
-
-        self.N, self.M = A.shape
-        self.K = n_t
-        AtA = (A.T @ A).tocsc()
-        diag = AtA.diagonal()
-        rd = ridge * (diag[n_t:].mean() if self.M > n_t else 0.0)
-        # explicit diagonal so that every H(mu) has the same pattern
-        self.base = (AtA + sp.diags(np.r_[np.zeros(n_t), np.full(self.M - n_t, rd)])
-                     + sp.diags(np.full(self.M, 0.0))).tocsc()
-        self.base.sort_indices()
-        self.is_t = np.r_[np.ones(n_t, bool), np.zeros(self.M - n_t, bool)]
-        self.b = self.is_t.astype(np.float64)
-        self.perm = None
-        self.cache = {}
-
-    def _h(self, mu):
-
-        return (self.base + sp.diags(mu * self.b)).tocsc()
-
-    def factor(self, mu):
-        """(H, lu) at this mu; ``lu`` works on the permuted system (use :meth:`solve`)."""
-
-        H = self._h(mu)
-        if self.perm is None:
-            first = splu(H, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                         options=dict(SymmetricMode=True))
-            self.perm = np.argsort(first.perm_c)
-            self.base_p = self.base[self.perm][:, self.perm].tocsc()
-            self.base_p.sort_indices()
-            self.b_p = self.b[self.perm]
-
-        Hp = (self.base_p + sp.diags(mu * self.b_p)).tocsc()
-        lu = splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=16, panel_size=4,
-                  options=dict(SymmetricMode=True))
-        return H, lu
-
-    def solve(self, lu, rhs):
-        p = self.perm
-        out = np.empty(self.M)
-        out[p] = lu.solve(np.asarray(rhs, dtype=np.float64)[p])
-        return out
-
-    def evaluate(self, log_mu):
-        log_mu = round(float(log_mu), 12)
-        if log_mu in self.cache:
-            return self.cache[log_mu]
-        mu = 10.0 ** log_mu
-        H, lu = self.factor(mu)
-        x = mu * self.solve(lu, self.b)
-        S = mu * (self.K - float(self.b @ x))  # |A x|^2 + mu |B x - 1|^2 at the mode
-        S = max(S, 1e-300)
-        logdet = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
-        dof = self.N + self.K - self.M
-        abic = dof * math.log(S) - self.K * math.log(mu) + logdet
-        out = (abic, x, S, H, lu)
-        self.cache[log_mu] = out
-        return out
-
-
-def _minimise_abic(post: Posterior, lo, hi, step=2.0, xatol=0.05):
-    """Bracket the ABIC minimum in log10 mu by steps of ``step`` decades from 0, then
-    bounded Brent to ``xatol`` decades. Returns (log10 mu, 'lower' / 'upper' / '')."""
-
-    f = lambda z: post.evaluate(min(max(z, lo), hi))[0]  # noqa: E731
-    z0 = min(max(0.0, lo), hi)
-    pts = [z0]
-    down = f(max(z0 - step, lo)) < f(z0)
-    if down or z0 >= hi:
-        z = z0
-        while z > lo and f(max(z - step, lo)) < f(z):
-            z = max(z - step, lo)
-            pts.append(z)
-        if z <= lo:
-            return lo, "lower"
-        a, b, c = max(z - step, lo), z, min(z + step, hi)
-    else:
-        z = z0
-        while z < hi and f(min(z + step, hi)) < f(z):
-            z = min(z + step, hi)
-        if z >= hi:
-            return hi, "upper"
-        a, b, c = max(z - step, lo), z, min(z + step, hi)
-    r = minimize_scalar(f, bounds=(a, c), method="bounded", options=dict(xatol=xatol))
-    best = float(r.x) if r.fun <= f(b) else b
-    return best, ""
-
-
 def abic_curve(source, log10_mu, *, merge_length=None) -> np.ndarray:
     """ABIC (up to a constant) of a frame at the given hyper-parameters.
 
@@ -682,8 +613,40 @@ def abic_curve(source, log10_mu, *, merge_length=None) -> np.ndarray:
     net = _as_network(source)
     ml = _merge_length(net, merge_length)
     sysm = assemble(net, ml)
-    post = Posterior(sysm.A, sysm.n_t)
-    return np.array([post.evaluate(float(z))[0] for z in np.atleast_1d(log10_mu)])
+    post = abic.Posterior(sysm.A, sysm.n_t)
+    return np.array([post.abic(float(z)) for z in np.atleast_1d(log10_mu)])
+
+
+def tension_null_space(source, *, merge_length=None, max_dim: int = 200):
+    """Tension patterns that the balance rows of a frame cannot tell apart.
+
+    Parameters
+    ----------
+    source : JunctionGraph or Network
+        As for :func:`infer`.
+    merge_length : float, optional
+        As for :func:`infer`.
+    max_dim : int
+        Largest null-space dimension for which the basis is computed.
+
+    Returns
+    -------
+    (E, k) float64 or None
+        Orthonormal basis (columns) of the tension part of the null space of the rows,
+        aligned with the input's edges (NaN rows: junctions without a tension unknown);
+        ``k = 0`` when the rows determine every tension pattern; None above ``max_dim``.
+        Any combination of the columns can be added to the tensions (with matching
+        pressures) without changing the force balance.
+    """
+    net = _as_network(source)
+    sysm = assemble(net, _merge_length(net, merge_length))
+    post = abic.Posterior(sysm.A, sysm.n_t)
+    basis = post.tension_null_space(max_dim=max_dim)
+    if basis is None:
+        return None
+    out = np.full((net.n_edges, basis.shape[1]), np.nan)
+    out[sysm.t_edges] = basis
+    return out
 
 
 # ----------------------------------------------------------------------------- stress
@@ -760,8 +723,7 @@ def _as_network(source, cell_area=None) -> Network:
 
 def _merge_length(net, merge_length):
     if merge_length is None:
-        lng = net.length
-        return 0.1 * float(np.median(lng)) if lng.size else 0.0
+        return 0.0
     ml = float(merge_length)
     if not (math.isfinite(ml) and ml >= 0):
         raise ValueError(f"merge_length must be a finite number >= 0, got {merge_length}")
@@ -778,6 +740,7 @@ def infer(
     mu_range: tuple[float, float] = MU_RANGE,
     cond_max: float = COND_MAX,
     warn: bool = True,
+    start_mu: float | None = None,
 ) -> ForceResult:
     """Bayesian force inference on one frame (see the module docstring for the method).
 
@@ -792,7 +755,8 @@ def infer(
         tensions) instead of minimising the ABIC.
     merge_length : float, optional
         Junctions with a chord at most this long (graph length units) are contracted into a
-        four-fold (or higher) vertex and get no tension. Default: 0.1 x the median chord.
+        four-fold (or higher) vertex and get no tension. Default 0: only zero-length
+        junctions (merging real short junctions changes the tensions around them).
     cell_area : dict or array, optional
         Cell areas by label for the stress (see :func:`network`).
     min_vertices : int
@@ -803,6 +767,9 @@ def infer(
         Condition number above which the system is called ill-conditioned.
     warn : bool
         Also issue :class:`ForceWarning` for every entry of ``result.warnings``.
+    start_mu : float, optional
+        Warm start of the ABIC search (e.g. the previous frame's mu): the grid points next to
+        it are tried first, the whole grid only if the minimum is not between them.
 
     Returns
     -------
@@ -833,8 +800,7 @@ def infer(
 
     if ne == 0:
         return _nan_result(0, net.cell_ids, "no junctions")
-    ml = _merge_length(net, merge_length)
-    sysm = assemble(net, ml)
+    sysm = assemble(net, _merge_length(net, merge_length))
     nb = sysm.n_balanced
     if nb < min_vertices:
         return _nan_result(ne, net.cell_ids, f"{nb} balanced vertice(s) (surrounded by cells "
@@ -844,62 +810,93 @@ def infer(
     if N <= n_p:
         return _nan_result(ne, net.cell_ids, f"{N} balance rows for {n_p} free pressures: too "
                            f"few cells with balanced vertices", sysm.n_merged, nb)
-
-    lo, hi = math.log10(mu_range[0]), math.log10(mu_range[1])
-    ill = False
-    pressures_ok = True
-    for ridge in (0.0, 1e-8):
-        post = Posterior(sysm.A, sysm.n_t, ridge=ridge)
-        try:
-            # conditioning at unit prior weight: the tensions are regularised by the prior for
-            # any mu > 0 (a small mu only makes the solution direction itself soft), so what
-            # can be undetermined are pressure combinations (flat prior)
-            _, _, _, H1, lu1 = post.evaluate(0.0)
-            cond = _condition(H1, lu1, post)
-            if cond <= cond_max:
-                if mu is None:
-                    best, edge = _minimise_abic(post, lo, hi)
-                else:
-                    best, edge = math.log10(mu), ""
-                abic, x, S, H, lu = post.evaluate(best)
-        except RuntimeError:  # exactly singular factor
-            best, edge, cond = float("nan"), "", float("inf")
-        if cond <= cond_max:
-            break
-        ill = True
-        pressures_ok = False
-    if not cond <= cond_max:
+    sol = _solve(sysm, mu, mu_range, cond_max, start_mu)
+    if sol.post is None:
         _warn(f"force inference: ill-conditioned even with a ridge on the pressures "
-              f"(condition {cond:.3g} > {cond_max:.3g}); no result")
+              f"(condition {sol.cond:.3g} > {cond_max:.3g}); no result")
         r = _nan_result(ne, net.cell_ids, "ill-conditioned system", sysm.n_merged, nb, warns)
-        return replace(r, ill_conditioned=True, condition=cond)
-    if ill:
-        _warn(f"force inference: the balance equations do not determine the pressures "
-              f"(condition number above {cond_max:.3g} without a ridge, e.g. a pressure pattern "
-              f"that exerts no force on any vertex); pressures set to NaN, tensions kept")
-    if edge == "lower":
-        # the ABIC still falls at the smallest mu: the empirical-Bayes estimate is the limit
-        # mu -> 0, the exactly balanced solution closest to the prior mean (iterated Tikhonov
-        # x <- mu H^-1 D x with the same factor; each step shrinks the non-balanced part by
-        # mu / (s_k^2 + mu) for every singular value s_k of A)
-        mu_p = 10.0 ** best * 1e-4  # a smaller mu for the refinement: faster, same limit
-        _, lu_p = post.factor(mu_p)
-        x, n_it = _limit(post, lu_p, x, mu_p)
-        S = max(float(np.sum((sysm.A @ x) ** 2)), 1e-300)
-        _warn(f"force inference: ABIC minimum at the lower end mu = {mu_range[0]:.3g} of the "
-              f"search range: the junctions are (nearly) exactly force-balanced; the mu -> 0 "
-              f"limit is returned ({n_it} refinement steps)")
-    elif edge == "upper":
-        _warn(f"force inference: ABIC minimum at the upper end mu = {mu_range[1]:.3g}: the "
-              f"prior dominates, the geometry carries little force information")
+        return replace(r, ill_conditioned=True, condition=sol.cond)
+    for msg in _solution_messages(sol, mu_range, cond_max):
+        _warn(msg)
+    return _package(net, sysm, sol, warns, _warn)
 
-    # normalise: tensions to mean 1, pressures to mean 0 per component
+
+@dataclass
+class _Solution:
+    post: object          # abic.Posterior (None: no usable factor)
+    x: np.ndarray         # mode (or the mu -> 0 limit), tensions then pinned pressures
+    S: float              # |A x|^2 + mu |T - 1|^2 at x
+    lu: object            # factor used for the posterior covariance
+    log_mu: float
+    edge: str             # '', 'lower', 'upper' (ABIC minimum at that end of the range)
+    cond: float
+    ill: bool             # pressures not determined (solved with a ridge)
+
+
+def _solve(sysm, mu, mu_range, cond_max, start_mu=None) -> _Solution:
+    """Factor, check the conditioning, choose mu (ABIC) and the estimate (module docstring)."""
+    lo, hi = math.log10(mu_range[0]), math.log10(mu_range[1])
+    cond = float("inf")
+    for ridge in (0.0, 1e-8):
+        try:
+            post = abic.Posterior(sysm.A, sysm.n_t, ridge=ridge)
+            # conditioning at unit prior weight: the tensions are regularised by the prior
+            # for any mu > 0, so what can be undetermined are pressure combinations
+            _, _, lu1 = post.mode(0.0)
+            cond = _condition(post.matrix(1.0), lu1, post)
+        except RuntimeError:  # exactly singular factor
+            cond = float("inf")
+            continue
+        if cond > cond_max:
+            continue
+        if mu is not None:
+            best, edge = math.log10(mu), ""
+        else:
+            start = None if start_mu is None else math.log10(start_mu)
+            best, edge = abic.search(post, lo, hi, start=start)
+        if edge == "lower":
+            x = post.limit()
+            lu = post.mode(lo)[2]  # posterior covariance at the end of the range
+            S = float(np.sum((sysm.A @ x) ** 2))
+        else:
+            x, S, lu = post.mode(best)
+        return _Solution(post, x, S, lu, best, edge, cond, ridge > 0)
+    return _Solution(None, np.zeros(0), float("nan"), None, float("nan"), "", cond, True)
+
+
+def _solution_messages(sol, mu_range, cond_max):
+    post = sol.post
+    if sol.ill:
+        yield (f"force inference: the balance equations do not determine the pressures "
+               f"(condition number above {cond_max:.3g} without a ridge, e.g. a pressure "
+               f"pattern that exerts no force on any vertex); pressures set to NaN, tensions "
+               f"kept")
+    if sol.edge == "lower":
+        what = (f"the {post.nullity} exactly balanced pattern(s) closest to the prior mean"
+                if post.nullity else "the least-squares balance with mean tension 1")
+        yield (f"force inference: ABIC is lowest at the lower end mu = {mu_range[0]:.3g} of "
+               f"the search range (monotone there: the balance is better than any prior "
+               f"width); the mu -> 0 limit is returned, {what}")
+    elif sol.edge == "upper":
+        yield (f"force inference: ABIC is lowest at the upper end mu = {mu_range[1]:.3g} of "
+               f"the search range: the prior dominates, tensions are close to uniform and "
+               f"the geometry carries little force information")
+    if abs(post.nullity_slope - post.nullity) > 0.1:
+        yield (f"force inference: the balance rows are nearly rank-deficient (null-space "
+               f"count {post.nullity_slope:.2f} is not an integer): some tension patterns are "
+               f"barely determined")
+
+
+def _package(net, sysm, sol, warns, _warn) -> ForceResult:
+    """Normalise the estimate and compute the stresses (module docstring, Units)."""
+    ne = net.n_edges
+    x, post = sol.x, sol.post
+    N = sysm.A.shape[0]
     t = x[:sysm.n_t]
     tmean = float(t.mean())
     if not (np.isfinite(tmean) and tmean > 0):
-        r = _nan_result(ne, net.cell_ids, "mean inferred tension is not positive",
-                        sysm.n_merged, nb, warns)
-        return r
+        return _nan_result(ne, net.cell_ids, "mean inferred tension is not positive",
+                           sysm.n_merged, sysm.n_balanced, warns)
     tension = np.full(ne, np.nan)
     tension[sysm.t_edges] = t / tmean
     p_all = np.zeros(sysm.p_cells.size)
@@ -908,42 +905,28 @@ def infer(
     cnt = np.bincount(sysm.p_comp)
     p_all -= (np.bincount(sysm.p_comp, weights=p_all) / np.maximum(cnt, 1))[sysm.p_comp]
     pressure = np.full(net.cell_ids.size, np.nan)
-    if pressures_ok:
+    if not sol.ill:
         pressure[sysm.p_cells] = p_all / sysm.scale / tmean
     residual = float(np.linalg.norm(sysm.A @ (x / tmean)) / math.sqrt(N))
     neg = int((t < 0).sum())
     if neg:
         _warn(f"force inference: {neg} of {t.size} inferred tensions are negative")
     cs, st, area = batchelor_stress(net, tension, pressure)
-    st_std = _stress_std(net, sysm, post, lu, x, S, tmean, cs)
-    if not pressures_ok:  # the deviatoric part needs no pressure; the isotropic part does
+    st_std = _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs)
+    if sol.ill:  # the deviatoric part needs no pressure; the isotropic part does
         cs, st, area = batchelor_stress(net, tension, np.where(
             np.isin(np.arange(net.cell_ids.size), sysm.p_cells), 0.0, np.nan))
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
         st[0, 0] = st[1, 1] = np.nan
     return ForceResult(
         tension=tension, pressure=pressure, cell_ids=net.cell_ids.copy(), stress=st,
-        stress_std=st_std, cell_stress=cs, stress_area=area, mu=10.0 ** best, abic=abic,
-        residual=residual, condition=cond, ill_conditioned=ill, n_rows=N, n_balanced=nb,
-        n_tensions=sysm.n_t, n_pressures=int(np.isfinite(pressure).sum()),
-        n_merged=sysm.n_merged, abic_grid=np.array(sorted(
-            (k, v[0]) for k, v in post.cache.items())), message="", warnings=tuple(warns),
+        stress_std=st_std, cell_stress=cs, stress_area=area, mu=10.0 ** sol.log_mu,
+        abic=post.abic(sol.log_mu), residual=residual, condition=sol.cond,
+        ill_conditioned=sol.ill, n_rows=N, n_balanced=sysm.n_balanced, n_tensions=sysm.n_t,
+        n_pressures=int(np.isfinite(pressure).sum()), n_merged=sysm.n_merged,
+        abic_grid=post.grid(), message="", warnings=tuple(warns), rank=post.rank,
+        nullity=post.nullity, abic_edge=sol.edge,
     )
-
-
-def _limit(post, lu, x, mu, tol=1e-15, max_iter=200):
-    """Iterated Tikhonov to the mu -> 0 limit of the posterior mode (see :func:`infer`)."""
-    d = np.zeros(post.M)
-    d[:post.K] = 1.0
-    prev = np.inf
-    for k in range(1, max_iter + 1):
-        x_new = mu * post.solve(lu, d * x)
-        step = float(np.abs(x_new - x).max())
-        x = x_new
-        if step <= tol * float(np.abs(x).max()) or (k > 3 and step >= 0.9 * prev):
-            return x, k  # converged, or stalled at the round-off floor
-        prev = step
-    return x, max_iter
 
 
 def _condition(H, lu, post):
@@ -988,7 +971,7 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
         w_edge[ok] += 0.5 * mask[side[ok]]
     w_edge = np.where(lng > 0, w_edge / np.where(lng > 0, lng, 1.0), 0.0) / area
     te = sysm.t_edges
-    s2 = S / max(post.N + post.K - post.M, 1)
+    s2 = S / max(post.n_data, 1)
     t = x[:sysm.n_t]
     for (i, j), dd in {(0, 1): d[:, 0] * d[:, 1], (0, 0): d[:, 0] ** 2,
                        (1, 1): d[:, 1] ** 2}.items():

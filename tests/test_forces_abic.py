@@ -1,0 +1,178 @@
+"""The marginal likelihood behind ABIC (tissuestress.stress.abic) against brute-force
+numerical integration, its rank and null space against dense linear algebra, and its ends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from _force_networks import balanced_periodic
+
+from tissuestress.stress import abic, forces
+
+
+def _brute_neg2_log_marginal(A, K, mu, s2, n=41, half_width=9.0):
+    """-2 log of the integral over x = (T, P) of the likelihood of the rank(A) independent
+    row combinations (rows projected on an orthonormal basis of range(A), from numpy's SVD)
+    times the prior N(T; 1, s2 / mu) and a flat prior on P, by the tensor-product
+    trapezoid rule in quadrature coordinates x = x0 + L u (L a Cholesky factor of a
+    covariance, u on a box of +-half_width; Jacobian det L), spectrally accurate for this
+    smooth, fast-decaying integrand. The integrand is the literal product of densities."""
+    A = np.asarray(A, float)
+    N, M = A.shape
+    u, sv, _ = np.linalg.svd(A, full_matrices=False)
+    r = int(np.sum(sv > 1e-10 * sv[0]))
+    QA = u[:, :r].T @ A
+    w2 = s2 / mu
+    b = np.r_[np.ones(K), np.zeros(M - K)]
+    H = A.T @ A + mu * np.diag(b)
+    x0 = np.linalg.solve(H, mu * b)
+    L = np.linalg.cholesky(s2 * np.linalg.inv(H))
+    g = np.linspace(-half_width, half_width, n)
+    U = np.stack(np.meshgrid(*[g] * M, indexing="ij"), axis=-1).reshape(-1, M)
+    X = x0 + U @ L.T
+    e = X @ QA.T
+    log_f = (-np.sum(e * e, axis=1) / (2 * s2) - np.sum((X[:, :K] - 1) ** 2, axis=1) / (2 * w2)
+             - r / 2 * math.log(2 * math.pi * s2) - K / 2 * math.log(2 * math.pi * w2))
+    wts = np.prod(np.where(np.isclose(np.abs(U), half_width), 0.5, 1.0), axis=1)
+    vol = (g[1] - g[0]) ** M * abs(np.linalg.det(L))
+    mx = log_f.max()
+    return -2 * (mx + math.log(np.sum(wts * np.exp(log_f - mx)) * vol)), r
+
+
+def _systems():
+    rs = np.random.default_rng(1)
+    a1 = rs.standard_normal((2, 3))
+    return {
+        "more rows than unknowns": rs.standard_normal((5, 3)),
+        "fewer rows than unknowns": rs.standard_normal((2, 3)),
+        "dependent rows": np.vstack([a1, rs.standard_normal((2, 2)) @ a1]),
+        # arc-like rows: two vertex rows plus a row that holds one tension and the pressure
+        "vertex and arc rows": np.vstack([rs.standard_normal((2, 3)), [0.0, 0.7, -1.3]]),
+    }
+
+
+@pytest.mark.parametrize("name", list(_systems()))
+def test_marginal_likelihood_matches_brute_force_integration(name):
+    """The closed form -2 log p(0 | s^2, mu) = (r + K - M) log(2 pi s^2) - K log mu +
+    log det H + S / s^2 equals a brute-force integral over the unknowns (2 tensions with the
+    Gaussian prior, 1 pressure with a flat prior), for N > M, N < M, dependent rows and arc
+    rows, at two (mu, s^2)."""
+    A = _systems()[name]
+    for mu, s2 in ((0.3, 0.5), (2.0, 0.1)):
+        bf, r = _brute_neg2_log_marginal(A, 2, mu, s2)
+        cf = abic.neg2_log_marginal(A, 2, mu, s2)
+        assert cf == pytest.approx(bf, abs=1e-7), (name, mu, s2)
+
+
+@pytest.mark.parametrize("name", list(_systems()))
+def test_sparse_abic_is_the_profiled_marginal_likelihood(name):
+    """Posterior.abic(mu) equals the brute-force -2 log marginal likelihood minimised over s^2
+    numerically, plus 2 x 2 hyper-parameters; and its rank (from the slope of log det H)
+    equals numpy's."""
+    from scipy.optimize import minimize_scalar
+
+    A = _systems()[name]
+    post = abic.Posterior(sp.csr_matrix(A), 2)
+    assert post.rank == np.linalg.matrix_rank(A)
+    for log_mu in (-1.0, 0.3):
+        mu = 10.0 ** log_mu
+        res = minimize_scalar(lambda ls: _brute_neg2_log_marginal(A, 2, mu, math.exp(ls))[0],
+                              bounds=(-12.0, 5.0), method="bounded",
+                              options=dict(xatol=1e-7))
+        assert post.abic(log_mu) == pytest.approx(res.fun + 4.0, abs=1e-5), name
+
+
+def test_abic_is_bounded_where_the_row_count_runs_away():
+    """More independent rows than unknowns (full-rank A): with the row count N in place of
+    rank(A), ABIC falls by (N - M) ln 10 per decade as mu -> 0 (the old failure: all tensions
+    -> 0); with the rank it tends to a constant."""
+    A = _systems()["more rows than unknowns"]
+    N, M = A.shape
+    post = abic.Posterior(sp.csr_matrix(A), 2)
+    lo = [post.abic(z) for z in (-12.0, -10.0, -8.0)]
+    assert max(lo) - min(lo) < 1e-6
+    slope = [abic.neg2_log_marginal(A, 2, 10.0 ** z, 1.0, rank=N) for z in (-10.0, -9.0)]
+    # at fixed s^2 the row-count version is flat too; profiled over s^2 it is not:
+    prof = []
+    for z in (-10.0, -9.0):
+        mu = 10.0 ** z
+        b = np.r_[1.0, 1.0, 0.0]
+        x = np.linalg.solve(A.T @ A + mu * np.diag(b), mu * b)
+        S = np.sum((A @ x) ** 2) + mu * np.sum((x[:2] - 1) ** 2)
+        logdet = np.linalg.slogdet(A.T @ A + mu * np.diag(b))[1]
+        prof.append(abic.abic_from_parts(S, z, logdet, N + 2 - M, 2))
+    assert prof[1] - prof[0] == pytest.approx((N - M) * math.log(10.0), rel=1e-3)
+    assert np.isfinite(slope).all()
+
+
+def test_rank_and_null_space_match_dense_linear_algebra():
+    """On a periodic balanced network (2 dependent rows: the total force) with holes cut in
+    it, the rank from the determinant slope and the tension null space from block inverse
+    iteration equal numpy's SVD (rank; the span of the tension rows of the null vectors)."""
+    topo, r, T, P, res = balanced_periodic(4, 0)
+    net0 = topo.network(r)
+    for holes in ((), (0, 5)):
+        bal = np.ones(net0.n_vertices, bool)
+        for c in holes:
+            bal[topo.ring[topo.ptr[c]:topo.ptr[c + 1]]] = False
+        net = forces.Network(**{**net0.__dict__, "balanced": bal, "periodic": not holes})
+        sysm = forces.assemble(net, 0.0)
+        Ad = sysm.A.toarray()
+        post = abic.Posterior(sysm.A, sysm.n_t)
+        rank = np.linalg.matrix_rank(Ad)
+        assert post.rank == rank
+        _, sv, vt = np.linalg.svd(Ad)
+        null = vt[rank:].T
+        basis = forces.tension_null_space(net)
+        got = basis[sysm.t_edges]
+        u, s, _ = np.linalg.svd(null[:sysm.n_t], full_matrices=False)
+        want = u[:, s > 1e-8]
+        assert got.shape == want.shape
+        # same subspace: the projector difference vanishes
+        np.testing.assert_allclose(got @ got.T, want @ want.T, atol=1e-8)
+        fr = forces.infer(net, warn=False)
+        assert (fr.rank, fr.nullity) == (rank, Ad.shape[1] - rank)
+
+
+def _arc_network(topo, r, Tp, P, frac=0.35, seed=3, angle_noise=0.0):
+    """A third of the junctions of a balanced polygon network made circular arcs with the
+    same end forces (T = sqrt(T'^2 + (dP l / 2)^2), tangents rotated by the Laplace angle),
+    then every end tangent rotated by N(0, angle_noise) radians. Returns (net, T)."""
+    net0 = topo.network(r)
+    rng = np.random.default_rng(seed)
+    arc = rng.random(net0.n_edges) < frac
+    d = net0.edge_vector
+    lng = np.hypot(d[:, 0], d[:, 1])
+    c = d / lng[:, None]
+    jn = np.column_stack([c[:, 1], -c[:, 0]])
+    half = 0.5 * (P[net0.left] - P[net0.right]) * lng
+    T = np.where(arc, np.hypot(Tp, half), Tp)
+    t0 = np.where(arc[:, None], (Tp[:, None] * c + half[:, None] * jn) / T[:, None], c)
+    t1 = np.where(arc[:, None], (-Tp[:, None] * c + half[:, None] * jn) / T[:, None], -c)
+    tang = np.stack([t0, t1], axis=1)
+    a = rng.normal(0.0, angle_noise, tang.shape[:2])
+    cs, sn = np.cos(a), np.sin(a)
+    tang = np.stack([cs * tang[..., 0] - sn * tang[..., 1],
+                     sn * tang[..., 0] + cs * tang[..., 1]], axis=-1)
+    return topo.network(r, curved=arc, tangents=tang), T
+
+
+def test_overdetermined_arc_rows_give_tensions_not_nan():
+    """Curved junctions add rows: a balanced periodic network with a third of its junctions
+    made arcs has more rows than unknowns; with 1 degree of noise on every end direction
+    the rows have full column rank (nullity 0), where the row-count ABIC has no lower bound
+    (its global minimum is mu -> 0 with all tensions -> 0). The bounded ABIC gives tensions
+    close to the truth, and exact arcs (nullity 1: the truth) come back exactly."""
+    topo, r, Tp, P, res = balanced_periodic(4, 0)
+    net, T = _arc_network(topo, r, Tp, P)
+    fr = forces.infer(net, warn=False)
+    np.testing.assert_allclose(fr.tension, T / T.mean(), atol=1e-8)
+    net, T = _arc_network(topo, r, Tp, P, angle_noise=np.radians(1.0))
+    sysm = forces.assemble(net, 0.0)
+    assert sysm.A.shape[0] > sysm.A.shape[1]
+    fr = forces.infer(net, warn=False)
+    assert fr.ok and np.isfinite(fr.tension).all() and fr.nullity == 0
+    assert np.corrcoef(fr.tension, T)[0, 1] > 0.9

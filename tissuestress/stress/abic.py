@@ -1,0 +1,302 @@
+"""Empirical-Bayes machinery of force inference: the marginal likelihood, its ABIC, the
+search for its minimum and the identifiability of the tensions.
+
+Model
+-----
+Rows ``A x = eps`` with ``x = (T, P)`` (``K`` tensions, then ``M - K`` pressures with one
+pressure per connected set of cells pinned: the gauge), ``eps ~ N(0, s^2 I)``; prior
+``T ~ N(1, w^2 I_K)``, flat on the pressures; ``mu = s^2 / w^2``.
+
+Marginal likelihood
+-------------------
+Only the ``r = rank(A)`` combinations of rows in the range of ``A`` carry information (a
+combination of rows that vanishes identically, e.g. the total force of a periodic network,
+is observed as 0 whatever the noise; counting it as data makes the likelihood diverge as
+s -> 0). Project the rows on an orthonormal basis Q of range(A) (``|Q^T A x| = |A x|``).
+With ``H(mu) = A^T A + mu B^T B`` (B picks the tensions) positive definite and
+``S(mu) = min_x |A x|^2 + mu |B x - 1|^2`` at the posterior mode ``x_mu``,
+
+    -2 log p(0 | s^2, mu) = (r + K - M) log(2 pi s^2) - K log mu + log det H(mu) + S / s^2,
+
+(Gaussian integral over x: ``(2 pi s^2)^(M/2) det(H)^(-1/2)``), the same formula for N > M and
+N < M. At its maximum ``s^2 = S / (r + K - M)``; with two hyper-parameters,
+
+    ABIC(mu) = n_d log(2 pi S / n_d) + n_d - K log mu + log det H(mu) + 4,   n_d = r + K - M,
+
+which is Ishihara & Sugimura's ABIC with ``r`` in place of the row count (the published code's
+``NKM``; the two agree when the rows are independent, ``r = N``).
+
+Ends of the range. With the nullity ``d = M - r`` of A, as mu -> 0: ``S ~ c mu`` and ``log det
+H ~ d log mu``, so ABIC -> const (slope ``(r + K - M) - K + d = 0``); with ``N`` in place of
+``r`` the slope is ``(N - r) ln 10`` per decade and ABIC falls without bound whenever rows are
+dependent or more numerous than unknowns with a full-rank A. As mu -> infinity, ABIC ->
+const too. ABIC is therefore bounded on (0, inf), and its minimum can sit at either end:
+
+* lower end (the data are balanced better than the prior says): the estimate is the limit
+  mu -> 0 of the normalised mode, i.e. the tensions that minimise |A x|^2 with their mean
+  fixed (exactly balanced solutions closest to the prior mean when A has a null space;
+  constrained least squares, as CellFIT, when it has none);
+* upper end (the prior dominates): the mode at the upper end of the range, tensions close to
+  uniform.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import minimize_scalar
+from scipy.sparse.linalg import splu
+
+__all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
+           "ABIC_TOL"]
+
+#: log10 of the two hyper-parameters (relative to the mean tension diagonal of A^T A) at
+#: which the slope of log det H(mu) counts the null directions of A.
+NULLITY_PROBE = (-10.0, -9.0)
+#: ABIC difference below which an interior minimum is not preferred to the lower end.
+ABIC_TOL = 1.0
+
+
+def abic_from_parts(S, log_mu, logdet, n_data, n_t):
+    """ABIC from its parts (module docstring): ``n_d log(2 pi S / n_d) + n_d - K log mu +
+    log det H + 4`` with ``n_d = n_data`` (``r + K - M``) and ``K = n_t``. Natural logs."""
+    nd = max(int(n_data), 1)
+    mu_ln = log_mu * math.log(10.0)
+    return nd * math.log(2.0 * math.pi * max(S, 1e-300) / nd) + nd - n_t * mu_ln + logdet + 4.0
+
+
+def neg2_log_marginal(A, n_t, mu, s2, rank=None):
+    """Closed-form ``-2 log p(0 | s^2, w^2 = s^2 / mu)`` of the model (dense; for tests and
+    small systems).
+
+    Parameters
+    ----------
+    A : (N, M) array_like
+        Rows (tension columns first, gauge already pinned).
+    n_t : int
+        Number of tension columns K.
+    mu, s2 : float
+        Hyper-parameter and noise variance.
+    rank : int, optional
+        Number of independent rows r (default: numpy's rank of A).
+
+    Returns
+    -------
+    float
+    """
+    A = np.asarray(A, dtype=np.float64)
+    M = A.shape[1]
+    r = np.linalg.matrix_rank(A) if rank is None else int(rank)
+    b = np.r_[np.ones(n_t), np.zeros(M - n_t)]
+    H = A.T @ A + mu * np.diag(b)
+    x = np.linalg.solve(H, mu * b)
+    S = float(np.sum((A @ x) ** 2) + mu * np.sum((x[:n_t] - 1.0) ** 2))
+    _, logdet = np.linalg.slogdet(H)
+    return ((r + n_t - M) * math.log(2 * math.pi * s2) - n_t * math.log(mu) + logdet
+            + S / s2)
+
+
+class Posterior:
+    """Factorisations of ``H(mu) = A^T A + mu B^T B (+ ridge on pressures)``, the ABIC, and
+    what the rows determine.
+
+    Parameters
+    ----------
+    A : (N, M) sparse matrix
+        Rows, tension columns first (gauge pinned).
+    n_t : int
+        Number of tension columns K.
+    ridge : float
+        Ridge on the pressure columns, relative to their mean diagonal (0: none).
+
+    Attributes
+    ----------
+    nullity : int
+        Dimension d of the null space of A: ``log det H(mu) ~ d log mu`` as mu -> 0 (a
+        direction A does not see has an eigenvalue proportional to mu), measured from two
+        factors at ``NULLITY_PROBE``; exact to round-off for an integer slope.
+    nullity_slope : float
+        The measured slope (far from an integer: directions A barely sees).
+    rank : int
+        ``M - nullity``: the number of independent rows.
+
+    The fill-reducing ordering (SuperLU's minimum degree on H + H^T) is computed once, by the
+    first factorisation; later ones factor the permuted matrix in natural order with diagonal
+    pivots (H is symmetric positive definite).
+    """
+
+    def __init__(self, A, n_t, ridge=0.0):
+        self.A = A.tocsr()
+        self.N, self.M = A.shape
+        self.K = int(n_t)
+        AtA = (A.T @ A).tocsc()
+        diag = AtA.diagonal()
+        rd = ridge * (diag[n_t:].mean() if self.M > n_t else 0.0)
+        self.base = (AtA + sp.diags(np.r_[np.zeros(n_t), np.full(self.M - n_t, rd)])
+                     + sp.diags(np.full(self.M, 0.0))).tocsc()
+        self.base.sort_indices()
+        self.b = np.r_[np.ones(n_t), np.zeros(self.M - n_t)]
+        self.mu_ref = float(diag[:n_t].mean()) if n_t else 1.0
+        self.perm = None
+        self.cache: dict[float, tuple] = {}
+        z0, z1 = NULLITY_PROBE
+        e0, e1 = self._parts(z0), self._parts(z1)
+        self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
+        self.nullity = int(min(max(round(self.nullity_slope), 0), self.M))
+        self.rank = self.M - self.nullity
+
+    @property
+    def n_data(self) -> int:
+        """Degrees of freedom of the noise, ``r + K - M``."""
+        return self.rank + self.K - self.M
+
+    def matrix(self, mu):
+        """``H(mu)``, (M, M) csc."""
+        return (self.base + sp.diags(mu * self.b)).tocsc()
+
+    def factor(self, mu):
+        """SuperLU factor of ``H(mu)`` on the fill-reducing permutation (use :meth:`solve`)."""
+        if self.perm is None:
+            first = splu(self.matrix(mu), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                         options=dict(SymmetricMode=True))
+            self.perm = np.argsort(first.perm_c)
+            self.base_p = self.base[self.perm][:, self.perm].tocsc()
+            self.base_p.sort_indices()
+            self.b_p = self.b[self.perm]
+        Hp = (self.base_p + sp.diags(mu * self.b_p)).tocsc()
+        return splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=16, panel_size=4,
+                    options=dict(SymmetricMode=True))
+
+    def solve(self, lu, rhs):
+        """``H^-1 rhs`` for a factor of :meth:`factor`; rhs (M,) or (M, k)."""
+        p = self.perm
+        rhs = np.asarray(rhs, dtype=np.float64)
+        out = np.empty_like(rhs)
+        out[p] = lu.solve(rhs[p])
+        return out
+
+    def _parts(self, z):
+        """(x, S, log det H, lu) at mu = mu_ref 10**z (cached by z)."""
+        z = round(float(z), 12)
+        if z not in self.cache:
+            mu = self.mu_ref * 10.0 ** z
+            lu = self.factor(mu)
+            x = mu * self.solve(lu, self.b)
+            S = max(mu * (self.K - float(self.b @ x)), 0.0)  # |Ax|^2 + mu|Bx - 1|^2 at x
+            logdet = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+            self.cache[z] = (x, S, logdet, lu)
+        return self.cache[z]
+
+    def abic(self, log_mu) -> float:
+        """ABIC at ``mu = 10**log_mu`` (natural logs, with its constants)."""
+        z = float(log_mu) - math.log10(self.mu_ref)
+        _, S, logdet, _ = self._parts(z)
+        return abic_from_parts(S, float(log_mu), logdet, self.n_data, self.K)
+
+    def mode(self, log_mu):
+        """(x, S, lu): posterior mode (M,), ``S`` and the factor at ``mu = 10**log_mu``."""
+        x, S, _, lu = self._parts(float(log_mu) - math.log10(self.mu_ref))
+        return x, S, lu
+
+    def grid(self) -> np.ndarray:
+        """(G, 2) ``(log10 mu, ABIC)`` of every evaluation so far, sorted by mu."""
+        zr = math.log10(self.mu_ref)
+        return np.array(sorted((z + zr, self.abic(z + zr)) for z in self.cache)).reshape(-1, 2)
+
+    def limit(self, max_iter=50):
+        """The mu -> 0 limit of the mode normalised to mean tension 1, (M,).
+
+        With a null space (``nullity = d > 0``) it is the exactly balanced pattern closest to
+        the prior mean, ``Z z`` with ``Z`` an orthonormal basis (M, d) of the null space of A
+        (:meth:`null_space`) and ``z`` the least-squares solution of ``Z_T z = 1`` (``Z_T``
+        its tension rows): round-off of the nearly singular factor only mixes null
+        directions, which the least squares undoes. Without one it is the least-squares
+        balance with fixed mean tension, ``(A^T A)^-1 B^T 1``, by iterative refinement
+        ``y <- y + H^-1 (B^T 1 - A^T A y)`` with the factor at the smallest probe (rate
+        ``mu / lambda_min`` per step).
+        """
+        if self.nullity:
+            Z = self.null_space()
+            z = np.linalg.lstsq(Z[:self.K], np.ones(self.K), rcond=None)[0]
+            y = Z @ z
+        else:
+            lu = self._parts(NULLITY_PROBE[0])[3]
+            y = np.zeros(self.M)
+            prev = np.inf
+            for k in range(max_iter):
+                step = self.solve(lu, self.b - self.base @ y)
+                y += step
+                size = float(np.abs(step).max())
+                if size <= 1e-14 * float(np.abs(y).max()) or (k > 3 and size >= 0.9 * prev):
+                    break
+                prev = size
+        return y / y[:self.K].mean()
+
+    def null_space(self, seed=0):
+        """Orthonormal basis (M, d) of the null space of A: three steps of block inverse
+        iteration with the factor at the smallest probe (null directions have eigenvalues
+        ~mu, the others >= the smallest non-zero eigenvalue of A^T A), then one projection
+        step ``Z <- Z - H^-1 A^T A Z`` against the exact product."""
+        lu = self._parts(NULLITY_PROBE[0])[3]
+        Z = np.random.default_rng(seed).standard_normal((self.M, self.nullity))
+        for _ in range(3):
+            Z, _ = np.linalg.qr(self.solve(lu, Z))
+        Z, _ = np.linalg.qr(Z - self.solve(lu, self.base @ Z))
+        return Z
+
+    def tension_null_space(self, max_dim=200):
+        """Orthonormal basis (K, k) of the tension part of the null space of A (k <=
+        nullity); None above ``max_dim``."""
+        if self.nullity == 0:
+            return np.zeros((self.K, 0))
+        if self.nullity > max_dim:
+            return None
+        u, sv, _ = np.linalg.svd(self.null_space()[:self.K], full_matrices=False)
+        return u[:, sv > 1e-8 * max(float(sv.max()), 1e-300)]
+
+def search(post: Posterior, lo: float, hi: float, *, step: float = 2.0, xatol: float = 0.002,
+           start: float | None = None, tol: float = ABIC_TOL):
+    """Global minimum of ABIC over ``log10 mu`` in [lo, hi].
+
+    A grid of ``step`` decades over the whole range (ABIC can have several local minima), then
+    bounded Brent to ``xatol`` decades between the neighbours of the best grid point. With a
+    ``start`` (warm start, e.g. the previous frame's mu) only the three grid points around it
+    are tried first and the full grid is used only if the best of them is at their edge.
+    An interior minimum less than ``tol`` below ABIC at the lower end is no evidence against
+    the lower end (ABIC tends to a constant as mu -> 0, module docstring): the lower end is
+    returned.
+
+    Returns
+    -------
+    (log10 mu, edge)
+        ``edge`` is 'lower' or 'upper' when the minimum is at that end of the range
+        (ABIC monotone or flat there: the module docstring's rules apply), '' otherwise.
+    """
+    n = max(int(math.ceil((hi - lo) / step)), 1)
+    zs = np.linspace(lo, hi, n + 1)
+    if start is not None:
+        i0 = int(np.clip(np.searchsorted(zs, start), 1, n - 1)) if n >= 2 else 0
+        near = zs[max(i0 - 1, 0):i0 + 2]
+        f = np.array([post.abic(z) for z in near])
+        k = int(np.argmin(f))
+        if 0 < k < near.size - 1:
+            z = _brent(post, near[k - 1], near[k], near[k + 1], xatol)
+            if post.abic(lo) - post.abic(z) >= tol:
+                return z, ""
+    f = np.array([post.abic(z) for z in zs])
+    i = int(np.argmin(f))
+    if i == 0:
+        return float(lo), "lower"
+    if i == n:
+        return float(hi), "upper"
+    z = _brent(post, zs[i - 1], zs[i], zs[i + 1], xatol)
+    if f[0] - post.abic(z) < tol:
+        return float(lo), "lower"
+    return z, ""
+
+
+def _brent(post, a, b, c, xatol):
+    r = minimize_scalar(post.abic, bounds=(a, c), method="bounded", options=dict(xatol=xatol))
+    return float(r.x) if r.fun <= post.abic(b) else float(b)
