@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import doctest
+
 import numpy as np
 import pytest
 from _force_networks import PeriodicTopology, balanced_periodic
@@ -329,3 +331,14 @@ def test_exact_voronoi_geometry_gives_the_maxwell_cremona_self_stress():
     want = dist[keep] / dist[keep].mean()
     np.testing.assert_allclose(fr.tension, want, rtol=1e-7)
     np.testing.assert_allclose(fr.pressure, 0.0, atol=1e-7)
+
+
+def test_infer_docstring_example_runs():
+    """The Examples section of forces.infer runs and gives what it shows."""
+    finder = doctest.DocTestFinder()
+    tests = [t for t in finder.find(forces.infer, "infer", globs={}) if t.examples]
+    assert tests
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    for t in tests:
+        runner.run(t)
+    assert runner.summarize(verbose=False).failed == 0

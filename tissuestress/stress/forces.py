@@ -782,6 +782,22 @@ def infer(
     ------
     ValueError
         A source of the wrong type, or invalid parameters.
+
+    Examples
+    --------
+    A regular hexagonal tissue (exact periodic geometry from the simulator): every tension is
+    the mean, every pressure the same; the 2 x 16 balance rows leave 16 balanced patterns
+    that the prior (tensions close to uniform) decides between.
+
+    >>> import numpy as np
+    >>> from tissuestress import sim
+    >>> from tissuestress.stress import forces
+    >>> net = sim.force_network(sim.hexagonal_lattice(4, 4))
+    >>> fr = forces.infer(net, warn=False)
+    >>> fr.n_tensions, bool(np.allclose(fr.tension, 1.0)), bool(np.allclose(fr.pressure, 0.0))
+    (48, True, True)
+    >>> fr.rank, fr.nullity, fr.abic_edge
+    (47, 16, 'upper')
     """
     net = _as_network(source, cell_area=cell_area)
     if not (len(mu_range) == 2 and 0 < mu_range[0] < mu_range[1] < np.inf):
