@@ -99,6 +99,7 @@ from scipy.sparse import coo_matrix, diags
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import LinearOperator, onenormest
 
+from tissuestress.io.bfi import VDat
 from tissuestress.junctions.graph import JunctionGraph
 from tissuestress.stress import abic
 from tissuestress.stress import significance as _significance
@@ -113,6 +114,8 @@ __all__ = [
     "abic_curve",
     "tension_null_space",
     "batchelor_stress",
+    "published_stress",
+    "network_from_vdat",
     "series_correlation",
     "UNITS",
 ]
@@ -337,6 +340,98 @@ def _polygon_area(v, e, left, right, nc):
     return area
 
 
+
+
+def network_from_vdat(vdat: VDat) -> Network:
+    """The force-inference network of a published Bayesian-force-inference vertex graph
+    (:func:`tissuestress.io.bfi.read_vdat`), with the same rows as the published code.
+
+    Vertices flagged ``Ext`` have no balance; every junction is straight (chords); the side
+    of each junction comes from the counter-clockwise cell loops; cell areas are the loops'
+    shoelace areas (open ``Ext`` cells closed by their chord, as the published loader does,
+    but not ``cell_closed``).
+
+    Parameters
+    ----------
+    vdat : tissuestress.io.bfi.VDat
+
+    Returns
+    -------
+    Network
+        ``cell_ids`` are the VDat cell ids, edges in VDat order.
+
+    Raises
+    ------
+    ValueError
+        A cell loop step that is no junction of the graph.
+    """
+    e = vdat.edges
+    ne = e.shape[0]
+    key = {(int(a), int(b)): i for i, (a, b) in enumerate(e)}
+    left = np.full(ne, -1, np.int64)
+    right = np.full(ne, -1, np.int64)
+    for c, loop in enumerate(vdat.cells):
+        steps = list(zip(loop[:-1], loop[1:], strict=True))
+        if not vdat.cell_ext[c]:
+            steps.append((loop[-1], loop[0]))
+        for a, b in steps:
+            if (a, b) in key:
+                left[key[(a, b)]] = c
+            elif (b, a) in key:
+                right[key[(b, a)]] = c
+            else:
+                raise ValueError(f"network_from_vdat: cell {c} steps from vertex {a} to {b}, "
+                                 f"which no edge joins")
+    v = vdat.vertices
+    d = v[e[:, 1]] - v[e[:, 0]]
+    u = _unit(d)
+    return Network(
+        vertices=v, edges=e, edge_vector=d, end_tangents=np.stack([u, -u], axis=1),
+        curved=np.zeros(ne, dtype=bool), left=left, right=right, balanced=~vdat.vertex_ext,
+        cell_ids=np.arange(len(vdat.cells), dtype=np.int64), cell_area=vdat.cell_area,
+        cell_closed=~vdat.cell_ext, periodic=False,
+    )
+
+
+def published_stress(net: Network, tension, pressure) -> np.ndarray:
+    """The tissue stress in the published notebook's convention (beside
+    :func:`batchelor_stress`): every junction with a tension counted in full and every cell
+    with an area and a pressure (open border cells included),
+    ``sigma = (1/sum_c A_c) [sum_e T_e d_e (x) d_e / |d_e| - sum_c P_c A_c I]``.
+
+    Ours counts only cells enclosed by junctions with all their tensions known, and a
+    junction on the edge of that region half (each cell carries half of each of its
+    junctions), so it is the area-weighted mean of per-cell stresses. The published sum
+    puts the full tension of border junctions on an area that includes open border cells
+    (closed by a chord), so the two differ by the border's share: of order (border
+    junctions / all junctions) of the deviatoric part.
+
+    Parameters
+    ----------
+    net : Network
+    tension : (E,) float64
+        Aligned with ``net.edges`` (NaN: left out).
+    pressure : (C,) float64
+        Aligned with ``net.cell_ids`` (NaN: left out).
+
+    Returns
+    -------
+    (2, 2) float64
+        Mean tension per length unit (y up); NaN if no cell has an area and a pressure.
+    """
+    t = np.asarray(tension, dtype=np.float64)
+    p = np.asarray(pressure, dtype=np.float64)
+    d = net.edge_vector
+    lng = net.length
+    ok = np.isfinite(t) & (lng > 0)
+    w = t[ok] / lng[ok]
+    tsum = np.einsum("e,ei,ej->ij", w, d[ok], d[ok])
+    a = net.cell_area
+    cells = np.isfinite(a) & np.isfinite(p)
+    if not cells.any():
+        return np.full((2, 2), np.nan)
+    area = float(np.abs(a[cells]).sum())
+    return (tsum - float(np.sum(p[cells] * a[cells])) * np.eye(2)) / area
 
 
 # ----------------------------------------------------------------------------- the result
