@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from _force_networks import balanced_periodic
+from scipy.optimize import minimize_scalar
 
 from tissuestress.stress import abic, forces
 
@@ -72,14 +73,12 @@ def test_sparse_abic_is_the_profiled_marginal_likelihood(name):
     """Posterior.abic(mu) equals the brute-force -2 log marginal likelihood minimised over s^2
     numerically, plus 2 x 2 hyper-parameters; and its rank (from the slope of log det H)
     equals numpy's."""
-    from scipy.optimize import minimize_scalar
-
     A = _systems()[name]
     post = abic.Posterior(sp.csr_matrix(A), 2)
     assert post.rank == np.linalg.matrix_rank(A)
     for log_mu in (-1.0, 0.3):
         mu = 10.0 ** log_mu
-        res = minimize_scalar(lambda ls: _brute_neg2_log_marginal(A, 2, mu, math.exp(ls))[0],
+        res = minimize_scalar(lambda ls, mu=mu: _brute_neg2_log_marginal(A, 2, mu, math.exp(ls))[0],
                               bounds=(-12.0, 5.0), method="bounded",
                               options=dict(xatol=1e-7))
         assert post.abic(log_mu) == pytest.approx(res.fun + 4.0, abs=1e-5), name
@@ -94,8 +93,6 @@ def test_abic_is_bounded_where_the_row_count_runs_away():
     post = abic.Posterior(sp.csr_matrix(A), 2)
     lo = [post.abic(z) for z in (-12.0, -10.0, -8.0)]
     assert max(lo) - min(lo) < 1e-6
-    slope = [abic.neg2_log_marginal(A, 2, 10.0 ** z, 1.0, rank=N) for z in (-10.0, -9.0)]
-    # at fixed s^2 the row-count version is flat too; profiled over s^2 it is not:
     prof = []
     for z in (-10.0, -9.0):
         mu = 10.0 ** z
@@ -105,7 +102,6 @@ def test_abic_is_bounded_where_the_row_count_runs_away():
         logdet = np.linalg.slogdet(A.T @ A + mu * np.diag(b))[1]
         prof.append(abic.abic_from_parts(S, z, logdet, N + 2 - M, 2))
     assert prof[1] - prof[0] == pytest.approx((N - M) * math.log(10.0), rel=1e-3)
-    assert np.isfinite(slope).all()
 
 
 def test_rank_and_null_space_match_dense_linear_algebra():

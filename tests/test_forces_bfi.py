@@ -11,7 +11,6 @@ from tissuestress.io import bfi
 from tissuestress.stress import forces
 
 
-
 @pytest.fixture(scope="module")
 def sample(real_data):
     d = real_data / "ishihara_bfi_sample"
