@@ -69,13 +69,14 @@ import pandas as pd
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from tissuestress.io.movies import skeleton_to_labels
 from tissuestress.junctions import graph_kernels as K
 from tissuestress.junctions.defaults import MAX_LINE_WIDTH, MERGE_DISTANCE, POLISH, REFINE
 from tissuestress.util.jit import will_compile
 from tissuestress.util.progress import progress_bar
 
 __all__ = ["JunctionGraph", "extract", "iter_graphs", "edge_table", "to_table", "tables_concat",
-           "TABLE_COLUMNS"]
+           "TABLE_COLUMNS", "SkeletonTrace", "trace_skeleton", "fit_arcs", "skeleton_graph"]
 
 TABLE_COLUMNS = (
     "frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle", "interior",
@@ -775,3 +776,353 @@ def tables_concat(parts, pixel_size: float = 1.0):
     if not parts:
         return to_table(_empty_graph(0, ""), frame=0, pixel_size=pixel_size)
     return pd.concat(parts, ignore_index=True)
+
+
+# ----------------------------------------------------------------------------- skeletons
+
+#: 8-neighbour offsets (dr, dc) in circular order (N, NE, E, SE, S, SW, W, NW).
+_RING = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
+
+
+@dataclass(frozen=True, eq=False)
+class SkeletonTrace:
+    """The lines of a 1-px skeleton as a graph of pixels (:func:`trace_skeleton`).
+
+    Attributes
+    ----------
+    nodes : (V, 2) int64
+        ``(row, col)`` of every vertex pixel: a line pixel of crossing number >= 3 (three or
+        more separate runs of line pixels around it) or a line end on the image border.
+    edges : (E, 2) int64
+        End nodes of each junction (``v0 < v1``).
+    paths : tuple of (n_k, 2) int64 arrays
+        The line pixels of each junction from ``nodes[edges[k, 0]]`` to
+        ``nodes[edges[k, 1]]``, ends included (8-connected steps).
+    edge_cells : (E, 2) int64
+        Labels of the cells on its two sides (``labels``), smaller first.
+    labels : (H, W) int32
+        Cells (:func:`tissuestress.io.skeleton_to_labels`), 0 on lines and outside.
+    node_border, node_background : (V,) bool
+        The node is on the image border / next to the outside (label 0 off the lines).
+    n_pruned : int
+        Spurs removed (line ends inside the image) and junctions whose two sides could not
+        be told apart.
+    """
+
+    nodes: np.ndarray
+    edges: np.ndarray
+    paths: tuple
+    edge_cells: np.ndarray
+    labels: np.ndarray
+    node_border: np.ndarray
+    node_background: np.ndarray
+    n_pruned: int
+
+
+def _ring_stack(sk):
+    p = np.pad(sk, 1)
+    h, w = sk.shape
+    return np.stack([p[1 + dr:1 + dr + h, 1 + dc:1 + dc + w] for dr, dc in _RING])
+
+
+def _walk(start, first, sk, is_node, shape):
+    """Follow line pixels from node ``start`` through ``first`` to the next node."""
+    path = [start, first]
+    seen = {start, first}
+    cur, prev = first, start
+    h, w = shape
+    while not is_node[cur]:
+        cand = []
+        for dr, dc in _RING:
+            q = (cur[0] + dr, cur[1] + dc)
+            if 0 <= q[0] < h and 0 <= q[1] < w and sk[q] and q not in seen:
+                cand.append(q)
+        if not cand:
+            return None  # a loop or a dead end without a node
+        nodes = [q for q in cand if is_node[q]]
+        if nodes:
+            nxt = min(nodes, key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
+        else:
+            far = [q for q in cand if max(abs(q[0] - prev[0]), abs(q[1] - prev[1])) > 1]
+            pool = far or cand
+            nxt = min(pool, key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
+        path.append(nxt)
+        seen.add(nxt)
+        prev, cur = cur, nxt
+    return path
+
+
+def _sides(path, labels):
+    """Majority label on the left and on the right of a pixel path (y up), -1 if none."""
+    p = np.asarray(path)
+    h, w = labels.shape
+    votes = ({}, {})
+    n = len(p)
+    idx = range(n) if n <= 3 else range(1, n - 1)
+    for k in idx:
+        t = p[min(k + 1, n - 1)] - p[max(k - 1, 0)]
+        tx, ty = t[1], -t[0]
+        for dr, dc in _RING[::2]:
+            r, c = p[k, 0] + dr, p[k, 1] + dc
+            if not (0 <= r < h and 0 <= c < w):
+                continue
+            lab = int(labels[r, c])
+            cr = tx * (-dr) - ty * dc
+            if cr == 0:
+                continue
+            side = votes[0] if cr > 0 else votes[1]
+            side[lab] = side.get(lab, 0) + 1
+    out = []
+    for v in votes:
+        v = {k: c for k, c in v.items() if k > 0} or v
+        out.append(max(v, key=v.get) if v else -1)
+    return out
+
+
+def trace_skeleton(skeleton) -> SkeletonTrace:
+    """Vertices and junctions of a 1-px skeleton where the image puts them.
+
+    Vertices are the line pixels of crossing number >= 3 (the published force inference's
+    vertex rule; two adjacent such pixels are two vertices joined by a 1-px junction) and
+    line ends on the image border; junctions are traced along the line pixels between them.
+    Spurs (line ends inside the image) are removed, a vertex left with two junctions joins
+    them. The cells on the two sides of each junction come from the 4-connected regions
+    between the lines.
+
+    Parameters
+    ----------
+    skeleton : (H, W) array
+        Non-zero on junction lines (1 px wide, 8-connected).
+
+    Returns
+    -------
+    SkeletonTrace
+    """
+    sk = np.asarray(skeleton) != 0
+    if sk.ndim != 2:
+        raise ValueError(f"trace_skeleton expects one 2-D frame, got shape {sk.shape}")
+    labels = skeleton_to_labels(sk)
+    ring = _ring_stack(sk)
+    cn = np.sum(~ring & np.roll(ring, -1, axis=0), axis=0)
+    nb = ring.sum(axis=0)
+    h, w = sk.shape
+    edge_px = np.zeros_like(sk)
+    edge_px[[0, -1], :] = True
+    edge_px[:, [0, -1]] = True
+    is_node = sk & ((cn >= 3) | ((nb <= 1) & edge_px))
+    spur = sk & (nb <= 1) & ~edge_px
+    is_node |= spur
+    rc = np.argwhere(is_node)
+    index = {tuple(p): i for i, p in enumerate(rc)}
+    done = set()
+    edges, paths = [], []
+    for i, p in enumerate(map(tuple, rc)):
+        for dr, dc in _RING:
+            q = (p[0] + dr, p[1] + dc)
+            if not (0 <= q[0] < h and 0 <= q[1] < w and sk[q]) or (p, q) in done:
+                continue
+            path = _walk(p, q, sk, is_node, (h, w))
+            if path is None:
+                continue
+            done.add((p, q))
+            done.add((path[-1], path[-2]))
+            j = index[path[-1]]
+            if j == i:
+                continue
+            edges.append((i, j))
+            paths.append(path)
+    return _finish_trace(rc, edges, paths, labels, sk, spur, edge_px)
+
+
+def _finish_trace(rc, edges, paths, labels, sk, spur, edge_px):
+    """Drop spurs, join vertices left with two junctions, find the cells of each side."""
+    nv = rc.shape[0]
+    alive = [True] * len(edges)
+    is_spur = spur[rc[:, 0], rc[:, 1]] if nv else np.zeros(0, bool)
+    n_pruned = 0
+    for k, (a, b) in enumerate(edges):
+        if is_spur[a] or is_spur[b]:
+            alive[k] = False
+            n_pruned += 1
+    edges, paths = _join_degree_two(nv, [e for e, a in zip(edges, alive, strict=True) if a],
+                                    [p for p, a in zip(paths, alive, strict=True) if a])
+    cells, keep = [], []
+    for k, path in enumerate(paths):
+        left, right = _sides(path, labels)
+        if left == right or left <= 0 or right <= 0:  # 0: the outside, not a cell
+            n_pruned += 1
+            continue
+        keep.append(k)
+        cells.append(sorted((left, right)))
+    edges = [edges[k] for k in keep]
+    paths = [paths[k] for k in keep]
+    used = np.unique(np.asarray(edges, np.int64).reshape(-1))
+    remap = np.full(nv, -1, np.int64)
+    remap[used] = np.arange(used.size)
+    e = remap[np.asarray(edges, np.int64).reshape(-1, 2)]
+    flip = e[:, 0] > e[:, 1]
+    e[flip] = e[flip][:, ::-1]
+    paths = tuple(np.asarray(p[::-1] if f else p, np.int64) for p, f in zip(paths, flip, strict=True))
+    nodes = rc[used]
+    bg = np.zeros(used.size, bool)
+    for i, (r, c) in enumerate(nodes):
+        win = labels[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2]
+        bg[i] = bool(((win == 0) & ~sk[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2]).any())
+    return SkeletonTrace(nodes=nodes, edges=e, paths=paths,
+                         edge_cells=np.asarray(cells, np.int64).reshape(-1, 2), labels=labels,
+                         node_border=edge_px[nodes[:, 0], nodes[:, 1]] if used.size
+                         else np.zeros(0, bool), node_background=bg, n_pruned=n_pruned)
+
+
+def _join_degree_two(nv, edges, paths):
+    """Join the two junctions of every vertex with exactly two (after spur removal)."""
+    edges = [list(e) for e in edges]
+    paths = [list(p) for p in paths]
+    while True:
+        deg = np.bincount(np.asarray(edges, np.int64).reshape(-1), minlength=nv)
+        two = np.flatnonzero(deg == 2)
+        if not two.size:
+            return [tuple(e) for e in edges], paths
+        v = int(two[0])
+        k1, k2 = [k for k, e in enumerate(edges) if v in e][:2]
+        if k1 == k2 or set(edges[k1]) == set(edges[k2]):
+            return [tuple(e) for e in edges], paths  # a closed loop: leave it
+        p1 = paths[k1] if edges[k1][1] == v else paths[k1][::-1]
+        a = edges[k1][0] if edges[k1][1] == v else edges[k1][1]
+        p2 = paths[k2] if edges[k2][0] == v else paths[k2][::-1]
+        b = edges[k2][1] if edges[k2][0] == v else edges[k2][0]
+        edges[k1] = [a, b]
+        paths[k1] = p1 + p2[1:]
+        del edges[k2], paths[k2]
+
+
+def fit_arcs(trace: SkeletonTrace, *, min_pixels: int = 4):
+    """Circular arc through the two end vertices of every junction, fitted to its pixels.
+
+    The arc's signed curvature ``kappa`` (centre on the left of the chord v0 -> v1, y up,
+    for kappa > 0) minimises the squared distances of the junction's pixel centres to the
+    circle through both ends (a parabola start, then Gauss-Newton on the exact distances).
+    The arc is kept only where the pixels give evidence for it: the drop ``D`` of the summed
+    squared distance from the chord to the arc must exceed what digitisation alone gives a
+    straight line. The staircase of a digital line is not independent noise (a plain BIC
+    test calls half of all digital straight lines curved), so the null distribution of ``D``
+    was simulated on 2,000 digital straight lines of random angle and offset: its 99th
+    percentile is about ``n / 4`` px^2 for ``n`` pixels off the ends (19, 40, 72, 141 / 12
+    px^2 for n in 4-10, 10-20, 20-40, 40-80), and the test is ``D > (n + 2) / 4``. Arcs
+    with a sagitta of 1 px pass it for n >= 9 (90 % of them), of 0.5 px mostly not (the
+    digitisation limit).
+
+    Parameters
+    ----------
+    trace : SkeletonTrace
+    min_pixels : int
+        Junctions with fewer pixels off their ends stay straight.
+
+    Returns
+    -------
+    curvature : (E,) float64
+        Signed curvature (1/px) of the fitted arc (0 for straight junctions).
+    end_tangents : (E, 2, 2) float64
+        Unit directions at v0 and v1 pointing into the junction (the arc's tangents; the
+        chord for straight junctions).
+    curved : (E,) bool
+        The arc was kept.
+    rms : (E,) float64
+        Root-mean-square distance (px) of the pixels to the kept model.
+    """
+    ne = trace.edges.shape[0]
+    kap = np.zeros(ne)
+    curved = np.zeros(ne, bool)
+    rms = np.zeros(ne)
+    tang = np.zeros((ne, 2, 2))
+    for k, path in enumerate(trace.paths):
+        xy = np.column_stack([path[:, 1], -path[:, 0]]).astype(np.float64)
+        a, b = xy[0], xy[-1]
+        d = b - a
+        L = float(np.hypot(*d))
+        u = d / L
+        nl = np.array([-u[1], u[0]])
+        q = xy[1:-1] - 0.5 * (a + b)
+        x, y = q @ u, q @ nl
+        rss0 = float(np.sum(y * y))
+        kk, rss1 = _arc_curvature(x, y, L) if x.size >= min_pixels else (0.0, rss0)
+        n = max(x.size, 1)
+        if x.size >= min_pixels and rss0 - rss1 > (n + 2) / 4.0:
+            kap[k], curved[k], rms[k] = kk, True, np.sqrt(rss1 / n)
+            phi = np.arcsin(np.clip(kk * L / 2.0, -1.0, 1.0))
+        else:
+            rms[k] = np.sqrt(rss0 / n)
+            phi = 0.0
+        c, s = np.cos(phi), np.sin(phi)
+        tang[k, 0] = c * u - s * nl      # R(-phi) u
+        tang[k, 1] = -(c * u + s * nl)   # R(+phi) (-u)
+    return kap, tang, curved, rms
+
+
+def _arc_curvature(x, y, L, iters=3):
+    """Signed curvature of the circle through (-L/2, 0), (L/2, 0) nearest (least squares of
+    the distances) to the points (x, y); returns (kappa, residual sum of squares)."""
+    g = 0.5 * (0.25 * L * L - x * x)  # y of the arc ~ -kappa g (centre on the left: y < 0)
+    kk = -float(np.sum(y * g) / max(float(np.sum(g * g)), 1e-300))
+    lim = 1.999 / L
+
+    def res(kv):
+        if abs(kv) < 1e-12:
+            return y.copy()
+        s = np.sign(kv) * np.sqrt(max(1.0 / kv ** 2 - 0.25 * L * L, 0.0))
+        return np.hypot(x, y - s) - 1.0 / abs(kv)
+
+    kk = float(np.clip(kk, -lim, lim))
+    for _ in range(iters):
+        r = res(kk)
+        h = 1e-6 * max(abs(kk), 1.0 / L)
+        jac = (res(kk + h) - r) / h
+        den = float(jac @ jac)
+        if den <= 0:
+            break
+        kk = float(np.clip(kk - float(jac @ r) / den, -lim, lim))
+    r = res(kk)
+    return kk, float(r @ r)
+
+
+def skeleton_graph(skeleton, *, arcs: bool = False) -> JunctionGraph:
+    """The junction graph of a 1-px skeleton with vertices on its branch pixels and junctions
+    traced along its lines (:func:`trace_skeleton`), with arcs fitted where the pixels ask for
+    them (:func:`fit_arcs`).
+
+    Parameters
+    ----------
+    skeleton : (H, W) array
+        Non-zero on junction lines.
+    arcs : bool
+        Fit arcs (``curved``, ``end_tangents`` from the arcs); without (the default, as the
+        published force inference), every junction is its chord.
+
+    Returns
+    -------
+    JunctionGraph
+        Vertices at pixel centres (x = column, y = -row); ``contour_length`` the length of
+        the traced pixel path (8-connected steps); ``refined`` True when arcs were fitted.
+    """
+    tr = trace_skeleton(skeleton)
+    sk = np.asarray(skeleton) != 0
+    n_cells = int(tr.labels.max())
+    if tr.edges.shape[0] == 0:
+        return _empty_graph(n_cells, "no junctions traced in the skeleton", int(sk.sum()))
+    v = np.column_stack([tr.nodes[:, 1], -tr.nodes[:, 0]]).astype(np.float64)
+    e = tr.edges
+    deg = np.bincount(e.ravel(), minlength=v.shape[0]).astype(np.int64)
+    border = tr.node_border[e].any(axis=1)
+    background = tr.node_background[e].any(axis=1)
+    steps = [np.hypot(*np.diff(p, axis=0).T).sum() for p in tr.paths]
+    curved = tangents = None
+    if arcs:
+        _, tangents, curved, _ = fit_arcs(tr)
+    return JunctionGraph(
+        vertices=v, vertex_degree=deg, vertex_border=tr.node_border,
+        vertex_background=tr.node_background, edges=e, edge_cells=tr.edge_cells,
+        border=border, background=background, interior=~(border | background),
+        contour_length=np.asarray(steps, np.float64), n_cells=n_cells, n_merged=0,
+        n_line_pixels=int(sk.sum()), n_background_pixels=int(((tr.labels == 0) & ~sk).sum()),
+        refined=bool(arcs), message="", curved=curved, end_tangents=tangents,
+    )
