@@ -12,11 +12,16 @@ as the minimum process CPU time over repeats on one core:
   force inference runs on by default in ``tissuestress infer`` only if it costs less);
 * ``forces.infer`` on that graph (assembly, the ABIC search with one sparse LU per
   evaluation, the condition estimate, the stress and its posterior standard deviation);
+* ``forces.infer`` on that graph warm-started at its own mu (``start_mu``, as a tracked
+  movie's next frame would be: three ABIC evaluations and Brent instead of the whole grid);
 * ``forces.infer`` on the exact periodic geometry (``sim.force_network``; every vertex
   balanced, so the ABIC runs to its lower end and the mu -> 0 limit is refined).
 
-It prints a table and writes ``benchmarks/results/forces.json``. The target is a
-1,000-cell frame in at most 0.2 s including the hyper-parameter choice.
+With ``--bfi PATH`` (a VDat graph of the published Bayesian force inference, e.g.
+``../shared/data/real/ishihara_bfi_sample/VDat_sample.txt``) it also times that graph.
+
+It prints a table and writes ``benchmarks/results/forces.json``. The target is a 1,000-cell
+frame in at most 50 ms including the hyper-parameter choice.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tissuestress import sim
+from tissuestress.io import bfi
 from tissuestress.junctions import graph
 from tissuestress.stress import forces
 
@@ -52,6 +58,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="fewer repeats, no N = 3000")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "forces.json"))
+    p.add_argument("--bfi", default=None, help="also time this VDat graph")
     a = p.parse_args(argv)
     repeats = 2 if a.quick else 5
     sizes = (100, 300, 1000) if a.quick else (100, 300, 1000, 3000)
@@ -64,10 +71,12 @@ def main(argv=None):
         img = sim.render(st, px_per_cell=20)
         t_graph, g = best_cpu(lambda img=img: graph.extract(img), repeats)
         t_img, r_img = best_cpu(lambda g=g: forces.infer(g), repeats)
+        t_warm, _ = best_cpu(lambda g=g, m=r_img.mu: forces.infer(g, start_mu=m), repeats)
         net = sim.force_network(st)
         t_exact, r_ex = best_cpu(lambda net=net: forces.infer(net), repeats)
         row = {"n_cells": n, "image": list(img.shape), "graph_s": t_graph,
-               "forces_image_s": t_img, "forces_exact_s": t_exact,
+               "forces_image_s": t_img, "forces_image_warm_s": t_warm,
+               "forces_exact_s": t_exact,
                "image_unknowns": int(r_img.n_tensions + r_img.n_pressures),
                "image_rows": int(r_img.n_rows), "image_abic_evaluations": len(r_img.abic_grid),
                "image_mu": r_img.mu, "exact_unknowns": int(r_ex.n_tensions + r_ex.n_pressures),
@@ -75,7 +84,16 @@ def main(argv=None):
         rows.append(row)
         print(f"N={n:5d}  graph {1e3 * t_graph:7.1f} ms   forces(image) {1e3 * t_img:7.1f} ms "
               f"({row['image_unknowns']} unknowns, {row['image_abic_evaluations']} ABIC evals)"
-              f"   forces(exact) {1e3 * t_exact:7.1f} ms", flush=True)
+              f"  warm {1e3 * t_warm:7.1f} ms   forces(exact) {1e3 * t_exact:7.1f} ms",
+              flush=True)
+    if a.bfi:
+        vd = bfi.read_vdat(a.bfi)
+        net = forces.network_from_vdat(vd)
+        t_bfi, r_bfi = best_cpu(lambda: forces.infer(net), repeats)
+        rows.append({"n_cells": len(vd.cells), "bfi_graph": str(a.bfi), "forces_exact_s": t_bfi,
+                     "exact_abic_evaluations": len(r_bfi.abic_grid), "mu": r_bfi.mu})
+        print(f"published graph {a.bfi}: {len(vd.cells)} cells, forces {1e3 * t_bfi:.1f} ms "
+              f"({len(r_bfi.abic_grid)} ABIC evals, mu {r_bfi.mu:.4g})")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     res = {"rows": rows, "repeats": repeats, "load_average_1min": load,
            "machine": platform.platform(), "python": platform.python_version(),
@@ -83,11 +101,14 @@ def main(argv=None):
            "note": "minimum process CPU time over repeats, one core; the machine was shared"}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1))
-    print("\n| cells | graph (ms) | forces, image graph (ms) | forces, exact geometry (ms) | "
-          "ABIC evaluations |\n|---|---|---|---|---|")
+    print("\n| cells | graph (ms) | forces, image graph (ms) | warm-started (ms) | forces, exact "
+          "geometry (ms) | ABIC evaluations |\n|---|---|---|---|---|---|")
     for r in rows:
+        if "graph_s" not in r:
+            continue
         print(f"| {r['n_cells']} | {1e3 * r['graph_s']:.1f} | {1e3 * r['forces_image_s']:.1f} "
-              f"| {1e3 * r['forces_exact_s']:.1f} | {r['image_abic_evaluations']} |")
+              f"| {1e3 * r['forces_image_warm_s']:.1f} | {1e3 * r['forces_exact_s']:.1f} "
+              f"| {r['image_abic_evaluations']} |")
     print(f"(load average {load:.1f}; written {a.out})")
 
 
