@@ -9,9 +9,10 @@ forces and both stress measures (:mod:`.energy`), FIRE (:mod:`.fire`), the shear
 (:mod:`.rigidity`), soft modes (:mod:`.soft_modes`), ensembles (:mod:`.sweep`), replays of
 avalanches (:mod:`.replay`), the propagation field (:mod:`.propagation`), the statistics of an
 ensemble (:mod:`.mechanics`), the paper's reproduction from a sweep's run folders
-(:mod:`.reproduction`), and the adapters of the simulator's truth into the image side's data model
-(:mod:`.truth`). It may import every layer below it (util, theory, io, junctions, stress); none of
-those imports it.
+(:mod:`.reproduction`), the adapters of the simulator's truth into the image side's data model
+(:mod:`.truth`), and tissues in exact force balance with prescribed tensions, the known-tension
+benchmark of force inference (:mod:`.known_tension`). It may import every layer below it (util,
+theory, io, junctions, stress); none of those imports it.
 
 Example::
 
@@ -32,6 +33,7 @@ from tissuestress.sim import (
     fire,
     geometry,
     imaging,
+    known_tension,
     lattice,
     mechanics,
     modulus,
@@ -124,6 +126,7 @@ __all__ = [
     "soft_modes",
     "sweep",
     "truth",
+    "known_tension",
     "fire",
     "geometry",
     "lattice",

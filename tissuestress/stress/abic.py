@@ -120,7 +120,8 @@ class Posterior:
     nullity_slope : float
         The measured slope (far from an integer: directions A barely sees).
     rank : int
-        ``M - nullity``: the number of independent rows.
+        ``M - nullity`` (at most N): the number of independent rows. With a ridge on the
+        pressures, pressure-only null directions are not counted.
 
     The fill-reducing ordering (SuperLU's minimum degree on H + H^T) is computed once, by the
     first factorisation; later ones factor the permuted matrix in natural order with diagonal
@@ -145,7 +146,7 @@ class Posterior:
         e0, e1 = self._parts(z0), self._parts(z1)
         self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
         self.nullity = int(min(max(round(self.nullity_slope), 0), self.M))
-        self.rank = self.M - self.nullity
+        self.rank = min(self.M - self.nullity, self.N)
 
     @property
     def n_data(self) -> int:

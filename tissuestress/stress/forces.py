@@ -83,9 +83,9 @@ Hard cases
 * Ill-conditioned systems (the 1-norm condition number of the scaled posterior precision
   above ``cond_max``, e.g. a checkerboard pressure on a square lattice, which exerts no force
   on any vertex): a warning, ``ill_conditioned`` set, pressures and the diagonal of the
-  stress NaN, and the tensions (and ``sigma_xy``) kept from a weak ridge on the pressures
-  (tensions are regularised by the prior); if even that is ill-conditioned, everything is
-  NaN.
+  stress NaN, and the tensions (and ``sigma_xy``) kept from a ridge on the pressures (1e-8 of
+  their mean diagonal, else 1e-4; tensions are regularised by the prior); if even that is
+  ill-conditioned, everything is NaN.
 """
 
 from __future__ import annotations
@@ -948,7 +948,7 @@ def _solve(sysm, mu, mu_range, cond_max, start_mu=None) -> _Solution:
     """Factor, check the conditioning, choose mu (ABIC) and the estimate (module docstring)."""
     lo, hi = math.log10(mu_range[0]), math.log10(mu_range[1])
     cond = float("inf")
-    for ridge in (0.0, 1e-8):
+    for ridge in (0.0, 1e-8, 1e-4):
         try:
             post = abic.Posterior(sysm.A, sysm.n_t, ridge=ridge)
             # conditioning at unit prior weight: the tensions are regularised by the prior

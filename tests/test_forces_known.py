@@ -1,0 +1,63 @@
+"""The known-tension generator (tissuestress.sim.known_tension) and force inference on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tissuestress.sim import known_tension as kt
+from tissuestress.stress import forces
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["straight", "curved"])
+def tissue(request):
+    return kt.known_tissue(4, 0, curved=request.param)
+
+
+def test_truth_satisfies_the_force_inference_rows(tissue):
+    """The generator balances vertices cell by cell; the edge-by-edge rows of force inference
+    (an independent assembly, with Young-Laplace rows for the arcs) vanish on the truth."""
+    net = tissue.network
+    assert tissue.residual < 1e-10
+    sysm = forces.assemble(net, 0.0)
+    x = np.zeros(sysm.A.shape[1])
+    x[:sysm.n_t] = tissue.tension[sysm.t_edges]
+    p = tissue.pressure[sysm.p_cells]
+    free = sysm.p_col >= 0
+    pinned = p[~free][0]  # one pinned cell (one connected set)
+    x[sysm.p_col[free]] = (p[free] - pinned) * sysm.scale
+    assert np.abs(sysm.A @ x).max() < 1e-9
+    if net.curved.any():  # Young-Laplace: kappa = dP / T on every arc
+        dp = tissue.pressure[net.left] - tissue.pressure[net.right]
+        np.testing.assert_allclose(tissue.curvature, dp / tissue.tension, atol=1e-12)
+
+
+def test_exact_geometry_recovers_the_tensions(tissue):
+    fr = forces.infer(tissue.network, warn=False)
+    sc = kt.score(tissue, fr.tension)
+    assert sc["n"] == tissue.network.n_edges
+    assert sc["r"] >= 0.98
+
+
+def test_render_labels_areas_and_score_matching(tissue):
+    """Each cell is one label with its area (the rendered area at 40 px per cell within 3 %
+    of the polygon-with-arcs area x 40^2); the true tensions on the true cell pairs score
+    r = 1."""
+    px = 40
+    lab = kt.render_labels(tissue, px)
+    net = tissue.network
+    assert set(np.unique(lab)) == set(range(1, net.cell_ids.size + 1))
+    area = np.bincount(lab.ravel(), minlength=net.cell_ids.size + 1)[1:] / px ** 2
+    # polygon area plus the circular segments of the arcs: an arc with kappa > 0 bulges to
+    # the right of v0 -> v1, so its left cell (the higher pressure) gains the segment
+    seg = np.zeros(net.cell_ids.size)
+    k, L = tissue.curvature, net.length
+    with np.errstate(invalid="ignore", divide="ignore"):
+        th = 2 * np.arcsin(np.clip(np.abs(k) * L / 2, 0, 1))
+        a_seg = np.where(np.abs(k) > 1e-12, (th - np.sin(th)) / (2 * k * k), 0.0)
+    np.add.at(seg, net.left, np.sign(k) * a_seg)
+    np.add.at(seg, net.right, -np.sign(k) * a_seg)
+    np.testing.assert_allclose(area, net.cell_area + seg, rtol=0.03)
+    ec = np.column_stack([net.left + 1, net.right + 1])
+    sc = kt.score(tissue, tissue.tension * 3.0, ec)
+    assert sc["r"] == pytest.approx(1.0) and sc["rel_rms"] == pytest.approx(0.0, abs=1e-12)
