@@ -149,6 +149,9 @@ class _Topology:
             r = z.reshape(-1, 2)
             return self.vertex_forces(r, T, -2.0 * K * (self.areas(r) - A0)).ravel()
 
+        if not np.isfinite(fun(z)).all():  # a junction collapsed: reject this draw
+            r = z.reshape(-1, 2)
+            return r, np.full(self.n_cells, np.nan), float("inf")
         sol = least_squares(fun, z, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
                             max_nfev=100)
         r = sol.x.reshape(-1, 2)
@@ -203,7 +206,7 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
         A0 *= a.sum() / A0.sum()
         r, P, res = topo.relax(T, A0)
         shortest = float(np.hypot(*topo.chords(r).T).min())
-        if res < 1e-10 and shortest > 0.05:
+        if res < 1e-10 and shortest > 0.05:  # res is inf for a collapsed junction
             break
     else:
         raise RuntimeError(f"known_tissue: no balanced tissue without a collapsing junction in "
