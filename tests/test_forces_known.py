@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tissuestress.junctions import graph
 from tissuestress.sim import known_tension as kt
 from tissuestress.stress import forces
 
@@ -61,3 +62,34 @@ def test_render_labels_areas_and_score_matching(tissue):
     ec = np.column_stack([net.left + 1, net.right + 1])
     sc = kt.score(tissue, tissue.tension * 3.0, ec)
     assert sc["r"] == pytest.approx(1.0) and sc["rel_rms"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_prior_tension_is_the_prior_mean():
+    """With the prior dominating (large mu) the tensions are the prior mean scaled to mean 1;
+    carry_tensions matches junctions by cell pair (NaN for new pairs)."""
+    t = kt.known_tissue(4, 1)
+    net = t.network
+    fr = forces.infer(net, mu=1e6, prior_tension=t.tension * 2.0, warn=False)
+    np.testing.assert_allclose(fr.tension, t.tension / t.tension.mean(), atol=1e-4)
+    cells = np.column_stack([net.left, net.right])
+    carried = forces.carry_tensions(cells[::-1], t.tension[::-1], np.vstack([cells, [[90, 91]]]))
+    np.testing.assert_allclose(carried[:-1], t.tension)
+    assert np.isnan(carried[-1])
+    with pytest.raises(ValueError, match="prior_tension"):
+        forces.infer(net, prior_tension=np.ones(3))
+
+
+def test_time_prior_beats_single_frames_in_the_worst_case():
+    """A tracked 6-frame movie of a balanced 36-cell tissue with drifting tensions (known_series),
+    rendered at 25 px per cell: the previous frame's tensions as the prior raise the worst
+    frame's r and the mean r over frames 1-5 above the single-frame results."""
+    single, prior, prev = [], [], None
+    for t in kt.known_series(6, 0, 6, drift=0.03):
+        g = graph.extract(kt.render_labels(t, 25))
+        single.append(kt.score(t, forces.infer(g, warn=False).tension, g.edge_cells)["r"])
+        pt = None if prev is None else forces.carry_tensions(*prev, g.edge_cells)
+        f2 = forces.infer(g, warn=False, prior_tension=pt)
+        prior.append(kt.score(t, f2.tension, g.edge_cells)["r"])
+        prev = (g.edge_cells, f2.tension)
+    assert min(prior[1:]) > min(single[1:])
+    assert np.mean(prior[1:]) > np.mean(single[1:])

@@ -31,7 +31,7 @@ from tissuestress.sim.lattice import hexagonal_lattice
 from tissuestress.sim.state import State
 from tissuestress.stress.forces import Network
 
-__all__ = ["KnownTissue", "known_tissue", "render_labels", "score"]
+__all__ = ["KnownTissue", "known_tissue", "known_series", "render_labels", "score"]
 
 
 def _j(d):
@@ -132,8 +132,9 @@ class _Topology:
         np.add.at(f, self.ring, P[self.cell][:, None] * 0.5 * _j(dr + dr[self.prv]))
         return f
 
-    def relax(self, T, A0, K=1.0):
-        """Positions minimising U = sum T |d| + K sum (A - A0)^2; (r, P, max |force|)."""
+    def relax(self, T, A0, K=1.0, start=None):
+        """Positions minimising U = sum T |d| + K sum (A - A0)^2 from ``start`` (default the
+        Voronoi vertices); (r, P, max |force|)."""
 
         def energy(z):
             r = z.reshape(-1, 2)
@@ -142,7 +143,8 @@ class _Topology:
             u = float(np.sum(T * np.hypot(d[:, 0], d[:, 1])) + K * np.sum((a - A0) ** 2))
             return u, -self.vertex_forces(r, T, -2.0 * K * (a - A0)).ravel()
 
-        z = minimize(energy, self.r0.ravel(), jac=True, method="L-BFGS-B",
+        z0 = (self.r0 if start is None else np.asarray(start, np.float64)).ravel()
+        z = minimize(energy, z0, jac=True, method="L-BFGS-B",
                      options=dict(maxiter=20000, gtol=1e-11, ftol=1e-16)).x
 
         def fun(z):
@@ -211,6 +213,11 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     else:
         raise RuntimeError(f"known_tissue: no balanced tissue without a collapsing junction in "
                            f"{max_attempts} attempts from seed {seed}; lower t_spread")
+    return _tissue(topo, r, T, P, res, curved, used)
+
+
+def _tissue(topo, r, T, P, res, curved, used) -> KnownTissue:
+    """The KnownTissue of relaxed positions (arcs if ``curved``)."""
     d = topo.chords(r)
     lng = np.hypot(d[:, 0], d[:, 1])
     c = d / lng[:, None]
@@ -232,6 +239,57 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     return KnownTissue(network=net, tension=T, pressure=P, curvature=kappa, box=topo.box,
                        ring=topo.ring, ring_shift=topo.shift, ring_ptr=topo.ptr, residual=res,
                        seed=used)
+
+
+def known_series(n: int = 6, seed: int = 0, frames: int = 10, *, drift: float = 0.05,
+                 t_spread: float = 0.3, a_spread: float = 0.2, jitter: float = 0.2,
+                 curved: bool = False) -> list:
+    """A movie of balanced tissues with slowly changing tensions (same cells and junctions).
+
+    Frame 0 is :func:`known_tissue`; each next frame adds ``N(0, drift^2)`` to every tension
+    (a draw whose relaxation collapses a junction is drawn again, up to 10 times)
+    (kept in [0.3, 2]) and is relaxed from the previous positions (every junction stays
+    longer than 0.01).
+
+    Parameters
+    ----------
+    n, seed, t_spread, a_spread, jitter, curved
+        As for :func:`known_tissue`.
+    frames : int
+        Number of frames (>= 1).
+    drift : float
+        Standard deviation of the change of each tension per frame.
+
+    Returns
+    -------
+    list of KnownTissue
+
+    Raises
+    ------
+    RuntimeError
+        Ten draws of a frame collapsed a junction (lower ``drift``).
+    """
+    first = known_tissue(n, seed, t_spread=t_spread, a_spread=a_spread, jitter=jitter)
+    topo = _Topology(n, first.seed, jitter)
+    rng = np.random.default_rng(first.seed + 200)
+    T = first.tension.copy()
+    a = topo.areas(topo.r0)
+    A0 = a.mean() * (1.0 + a_spread * np.random.default_rng(first.seed + 100).uniform(
+        -1, 1, topo.n_cells))
+    A0 *= a.sum() / A0.sum()
+    r = first.network.vertices
+    out = [_tissue(topo, r, T, first.pressure, first.residual, curved, first.seed)]
+    for k in range(1, frames):
+        for _ in range(10):  # a draw that collapses a junction is drawn again
+            Tk = np.clip(T + drift * rng.standard_normal(T.size), 0.3, 2.0)
+            rk, P, res = topo.relax(Tk, A0, start=r)
+            if res < 1e-10 and np.hypot(*topo.chords(rk).T).min() > 0.01:
+                break
+        else:
+            raise RuntimeError(f"known_series: frame {k} did not relax in 10 draws")
+        T, r = Tk, rk
+        out.append(_tissue(topo, r, T, P, res, curved, first.seed))
+    return out
 
 
 def _cell_outline(t: KnownTissue, c: int, step: float):

@@ -5,7 +5,8 @@ Model
 -----
 Rows ``A x = eps`` with ``x = (T, P)`` (``K`` tensions, then ``M - K`` pressures with one
 pressure per connected set of cells pinned: the gauge), ``eps ~ N(0, s^2 I)``; prior
-``T ~ N(1, w^2 I_K)``, flat on the pressures; ``mu = s^2 / w^2``.
+``T ~ N(m, w^2 I_K)`` (``m = 1``: tensions around a common mean; or a previous frame's
+tensions), flat on the pressures; ``mu = s^2 / w^2``.
 
 Marginal likelihood
 -------------------
@@ -14,7 +15,7 @@ combination of rows that vanishes identically, e.g. the total force of a periodi
 is observed as 0 whatever the noise; counting it as data makes the likelihood diverge as
 s -> 0). Project the rows on an orthonormal basis Q of range(A) (``|Q^T A x| = |A x|``).
 With ``H(mu) = A^T A + mu B^T B`` (B picks the tensions) positive definite and
-``S(mu) = min_x |A x|^2 + mu |B x - 1|^2`` at the posterior mode ``x_mu``,
+``S(mu) = min_x |A x|^2 + mu |B x - m|^2`` at the posterior mode ``x_mu``,
 
     -2 log p(0 | s^2, mu) = (r + K - M) log(2 pi s^2) - K log mu + log det H(mu) + S / s^2,
 
@@ -110,6 +111,9 @@ class Posterior:
         Number of tension columns K.
     ridge : float
         Ridge on the pressure columns, relative to their mean diagonal (0: none).
+    prior_mean : (K,) array_like, optional
+        Prior mean of each tension (default 1: tensions around a common mean; a previous
+        frame's tensions in a tracked movie).
 
     Attributes
     ----------
@@ -128,7 +132,7 @@ class Posterior:
     pivots (H is symmetric positive definite).
     """
 
-    def __init__(self, A, n_t, ridge=0.0):
+    def __init__(self, A, n_t, ridge=0.0, prior_mean=None):
         self.A = A.tocsr()
         self.N, self.M = A.shape
         self.K = int(n_t)
@@ -139,6 +143,10 @@ class Posterior:
                      + sp.diags(np.full(self.M, 0.0))).tocsc()
         self.base.sort_indices()
         self.b = np.r_[np.ones(n_t), np.zeros(self.M - n_t)]
+        pm = np.ones(n_t) if prior_mean is None else np.asarray(prior_mean, np.float64)
+        if pm.shape != (n_t,) or not np.isfinite(pm).all():
+            raise ValueError(f"prior_mean must be {n_t} finite tensions, got shape {pm.shape}")
+        self.m = np.r_[pm, np.zeros(self.M - n_t)]  # B^T (prior mean)
         self.mu_ref = float(diag[:n_t].mean()) if n_t else 1.0
         self.perm = None
         self.cache: dict[float, tuple] = {}
@@ -184,8 +192,9 @@ class Posterior:
         if z not in self.cache:
             mu = self.mu_ref * 10.0 ** z
             lu = self.factor(mu)
-            x = mu * self.solve(lu, self.b)
-            S = max(mu * (self.K - float(self.b @ x)), 0.0)  # |Ax|^2 + mu|Bx - 1|^2 at x
+            x = mu * self.solve(lu, self.m)
+            # |Ax|^2 + mu |Bx - m|^2 at the mode
+            S = max(mu * (float(self.m @ self.m) - float(self.m @ x)), 0.0)
             logdet = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
             self.cache[z] = (x, S, logdet, lu)
         return self.cache[z]
@@ -211,23 +220,23 @@ class Posterior:
 
         With a null space (``nullity = d > 0``) it is the exactly balanced pattern closest to
         the prior mean, ``Z z`` with ``Z`` an orthonormal basis (M, d) of the null space of A
-        (:meth:`null_space`) and ``z`` the least-squares solution of ``Z_T z = 1`` (``Z_T``
+        (:meth:`null_space`) and ``z`` the least-squares solution of ``Z_T z = m`` (``Z_T``
         its tension rows): round-off of the nearly singular factor only mixes null
         directions, which the least squares undoes. Without one it is the least-squares
-        balance with fixed mean tension, ``(A^T A)^-1 B^T 1``, by iterative refinement
-        ``y <- y + H^-1 (B^T 1 - A^T A y)`` with the factor at the smallest probe (rate
+        balance with fixed mean tension, ``(A^T A)^-1 B^T m``, by iterative refinement
+        ``y <- y + H^-1 (B^T m - A^T A y)`` with the factor at the smallest probe (rate
         ``mu / lambda_min`` per step).
         """
         if self.nullity:
             Z = self.null_space()
-            z = np.linalg.lstsq(Z[:self.K], np.ones(self.K), rcond=None)[0]
+            z = np.linalg.lstsq(Z[:self.K], self.m[:self.K], rcond=None)[0]
             y = Z @ z
         else:
             lu = self._parts(NULLITY_PROBE[0])[3]
             y = np.zeros(self.M)
             prev = np.inf
             for k in range(max_iter):
-                step = self.solve(lu, self.b - self.base @ y)
+                step = self.solve(lu, self.m - self.base @ y)
                 y += step
                 size = float(np.abs(step).max())
                 if size <= 1e-14 * float(np.abs(y).max()) or (k > 3 and size >= 0.9 * prev):

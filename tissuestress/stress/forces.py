@@ -113,6 +113,7 @@ __all__ = [
     "infer",
     "abic_curve",
     "tension_null_space",
+    "carry_tensions",
     "batchelor_stress",
     "published_stress",
     "network_from_vdat",
@@ -712,6 +713,38 @@ def abic_curve(source, log10_mu, *, merge_length=None) -> np.ndarray:
     return np.array([post.abic(float(z)) for z in np.atleast_1d(log10_mu)])
 
 
+def carry_tensions(prev_cells, prev_tension, cells) -> np.ndarray:
+    """A previous frame's tensions on this frame's junctions, matched by their pair of cells
+    (the prior of :func:`infer` in a tracked movie).
+
+    Parameters
+    ----------
+    prev_cells : (E0, 2) array_like
+        The two cell ids of each junction of the previous frame (tracked ids, e.g.
+        ``JunctionGraph.edge_cells`` of a tracked label movie).
+    prev_tension : (E0,) array_like
+        Its inferred tensions.
+    cells : (E, 2) array_like
+        The two cell ids of each junction of this frame.
+
+    Returns
+    -------
+    (E,) float64
+        The previous tension of the junction with the same cell pair (the mean if several),
+        NaN for new junctions (after a T1, a division, a cell entering the view).
+    """
+    a = np.sort(np.asarray(prev_cells, np.int64).reshape(-1, 2), axis=1)
+    t = np.asarray(prev_tension, np.float64)
+    if t.shape != (a.shape[0],):
+        raise ValueError(f"prev_tension must be ({a.shape[0]},) like prev_cells, got {t.shape}")
+    acc: dict[tuple, list] = {}
+    for (i, j), v in zip(map(tuple, a), t, strict=True):
+        if np.isfinite(v):
+            acc.setdefault((i, j), []).append(v)
+    b = np.sort(np.asarray(cells, np.int64).reshape(-1, 2), axis=1)
+    return np.array([np.mean(acc[k]) if k in acc else np.nan for k in map(tuple, b)])
+
+
 def tension_null_space(source, *, merge_length=None, max_dim: int = 200):
     """Tension patterns that the balance rows of a frame cannot tell apart.
 
@@ -836,6 +869,7 @@ def infer(
     cond_max: float = COND_MAX,
     warn: bool = True,
     start_mu: float | None = None,
+    prior_tension=None,
 ) -> ForceResult:
     """Bayesian force inference on one frame (see the module docstring for the method).
 
@@ -865,6 +899,11 @@ def infer(
     start_mu : float, optional
         Warm start of the ABIC search (e.g. the previous frame's mu): the grid points next to
         it are tried first, the whole grid only if the minimum is not between them.
+    prior_tension : (E,) array_like, optional
+        Prior mean of each junction's tension, aligned with the input's edges (e.g. the
+        previous frame's result carried over by :func:`carry_tensions`); scaled to mean 1
+        over the finite positive entries, NaN entries get the default prior mean 1. The prior
+        width is still chosen by ABIC.
 
     Returns
     -------
@@ -921,7 +960,8 @@ def infer(
     if N <= n_p:
         return _nan_result(ne, net.cell_ids, f"{N} balance rows for {n_p} free pressures: too "
                            f"few cells with balanced vertices", sysm.n_merged, nb)
-    sol = _solve(sysm, mu, mu_range, cond_max, start_mu)
+    sol = _solve(sysm, mu, mu_range, cond_max, start_mu,
+                 _prior_mean(prior_tension, ne, sysm.t_edges))
     if sol.post is None:
         _warn(f"force inference: ill-conditioned even with a ridge on the pressures "
               f"(condition {sol.cond:.3g} > {cond_max:.3g}); no result")
@@ -944,13 +984,29 @@ class _Solution:
     ill: bool             # pressures not determined (solved with a ridge)
 
 
-def _solve(sysm, mu, mu_range, cond_max, start_mu=None) -> _Solution:
+def _prior_mean(prior_tension, ne, t_edges):
+    """Prior mean of each tension unknown: the given tensions scaled to mean 1 where finite,
+    1 elsewhere (None: all 1)."""
+    if prior_tension is None:
+        return None
+    pt = np.asarray(prior_tension, dtype=np.float64)
+    if pt.shape != (ne,):
+        raise ValueError(f"prior_tension must hold one tension per edge ({ne},), got shape "
+                         f"{pt.shape}")
+    m = pt[t_edges]
+    ok = np.isfinite(m) & (m > 0)
+    if not ok.any():
+        return None
+    return np.where(ok, m / m[ok].mean(), 1.0)
+
+
+def _solve(sysm, mu, mu_range, cond_max, start_mu=None, prior_mean=None) -> _Solution:
     """Factor, check the conditioning, choose mu (ABIC) and the estimate (module docstring)."""
     lo, hi = math.log10(mu_range[0]), math.log10(mu_range[1])
     cond = float("inf")
     for ridge in (0.0, 1e-8, 1e-4):
         try:
-            post = abic.Posterior(sysm.A, sysm.n_t, ridge=ridge)
+            post = abic.Posterior(sysm.A, sysm.n_t, ridge=ridge, prior_mean=prior_mean)
             # conditioning at unit prior weight: the tensions are regularised by the prior
             # for any mu > 0, so what can be undetermined are pressure combinations
             _, _, lu1 = post.mode(0.0)
