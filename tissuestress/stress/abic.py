@@ -53,8 +53,9 @@ from scipy.sparse.linalg import splu
 __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
            "ABIC_TOL"]
 
-#: log10 of the two hyper-parameters (relative to the mean tension diagonal of A^T A) at
-#: which the slope of log det H(mu) counts the null directions of A.
+#: log10 of the two hyper-parameters at which the slope of log det H(mu) counts the null
+#: directions of A (far below the smallest non-zero eigenvalue of A^T A, whose tension
+#: diagonal is 1-2).
 NULLITY_PROBE = (-10.0, -9.0)
 #: ABIC difference below which an interior minimum is not preferred to the lower end.
 ABIC_TOL = 1.0
@@ -147,7 +148,9 @@ class Posterior:
         if pm.shape != (n_t,) or not np.isfinite(pm).all():
             raise ValueError(f"prior_mean must be {n_t} finite tensions, got shape {pm.shape}")
         self.m = np.r_[pm, np.zeros(self.M - n_t)]  # B^T (prior mean)
-        self.mu_ref = float(diag[:n_t].mean()) if n_t else 1.0
+        # scale of mu: the tension columns hold unit vectors (diagonal 1-2), so mu itself;
+        # the probes then coincide with the search grid's lowest point
+        self.mu_ref = 1.0
         self.perm = None
         self.cache: dict[float, tuple] = {}
         z0, z1 = NULLITY_PROBE
@@ -175,7 +178,7 @@ class Posterior:
             self.base_p.sort_indices()
             self.b_p = self.b[self.perm]
         Hp = (self.base_p + sp.diags(mu * self.b_p)).tocsc()
-        return splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=16, panel_size=4,
+        return splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=1, panel_size=1,
                     options=dict(SymmetricMode=True))
 
     def solve(self, lu, rhs):
