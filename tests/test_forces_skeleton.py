@@ -114,3 +114,24 @@ def test_skeleton_graph_reproduces_the_published_graph_and_tensions(wing):
     t = fr.tension[emap]
     assert np.isfinite(t).all()
     assert np.corrcoef(t, tp.tension[inner])[0, 1] >= 0.96
+
+
+def test_free_edges_balance_the_colony_boundary():
+    """A '+' in a square drawn in a large empty image is a 4-cell colony in a medium. With
+    free_edges the 4 cell-medium junctions are kept (cell 0), the T vertices on the boundary
+    are balanced, every tension is inferred, and the 4-fold symmetry holds: the spokes share
+    one tension, the boundary junctions another; the medium is never a closed cell."""
+    sk = np.zeros((200, 200), np.uint8)
+    sk[80, 80:121] = sk[120, 80:121] = sk[80:121, 80] = sk[80:121, 120] = 255
+    sk[100, 80:121] = sk[80:121, 100] = 255
+    g0 = graph.skeleton_graph(sk)
+    assert g0.n_edges == 4 and not (g0.edge_cells == 0).any()
+    g = graph.skeleton_graph(sk, free_edges=True)
+    medium = (g.edge_cells == 0).any(axis=1)
+    assert g.n_edges == 8 and medium.sum() == 4
+    net = forces.network(g)
+    assert net.balanced.sum() == 5 and not net.cell_closed[net.cell_ids == 0].any()
+    fr = forces.infer(g, warn=False)
+    assert np.isfinite(fr.tension).all()
+    np.testing.assert_allclose(fr.tension[~medium], fr.tension[~medium][0], rtol=1e-6)
+    np.testing.assert_allclose(fr.tension[medium], fr.tension[medium][0], rtol=1e-6)

@@ -879,7 +879,7 @@ def _sides(path, labels):
     return out
 
 
-def trace_skeleton(skeleton) -> SkeletonTrace:
+def trace_skeleton(skeleton, *, free_edges: bool = False) -> SkeletonTrace:
     """Vertices and junctions of a 1-px skeleton where the image puts them.
 
     Vertices are the line pixels of crossing number >= 3 (the published force inference's
@@ -893,6 +893,9 @@ def trace_skeleton(skeleton) -> SkeletonTrace:
     ----------
     skeleton : (H, W) array
         Non-zero on junction lines (1 px wide, 8-connected).
+    free_edges : bool
+        Keep the junctions between a cell and the outside (label 0, the medium around a
+        colony) as junctions with ``edge_cells`` ``(0, c)``; by default they are dropped.
 
     Returns
     -------
@@ -931,10 +934,10 @@ def trace_skeleton(skeleton) -> SkeletonTrace:
                 continue
             edges.append((i, j))
             paths.append(path)
-    return _finish_trace(rc, edges, paths, labels, sk, spur, edge_px)
+    return _finish_trace(rc, edges, paths, labels, sk, spur, edge_px, free_edges)
 
 
-def _finish_trace(rc, edges, paths, labels, sk, spur, edge_px):
+def _finish_trace(rc, edges, paths, labels, sk, spur, edge_px, free_edges=False):
     """Drop spurs, join vertices left with two junctions, find the cells of each side."""
     nv = rc.shape[0]
     alive = [True] * len(edges)
@@ -949,7 +952,8 @@ def _finish_trace(rc, edges, paths, labels, sk, spur, edge_px):
     cells, keep = [], []
     for k, path in enumerate(paths):
         left, right = _sides(path, labels)
-        if left == right or left <= 0 or right <= 0:  # 0: the outside, not a cell
+        low = -1 if free_edges else 0  # 0: the outside (a cell only as the medium)
+        if left == right or left <= low or right <= low:
             n_pruned += 1
             continue
         keep.append(k)
@@ -1085,7 +1089,7 @@ def _arc_curvature(x, y, L, iters=3):
     return kk, float(r @ r)
 
 
-def skeleton_graph(skeleton, *, arcs: bool = False) -> JunctionGraph:
+def skeleton_graph(skeleton, *, arcs: bool = False, free_edges: bool = False) -> JunctionGraph:
     """The junction graph of a 1-px skeleton with vertices on its branch pixels and junctions
     traced along its lines (:func:`trace_skeleton`), with arcs fitted where the pixels ask for
     them (:func:`fit_arcs`).
@@ -1097,6 +1101,10 @@ def skeleton_graph(skeleton, *, arcs: bool = False) -> JunctionGraph:
     arcs : bool
         Fit arcs (``curved``, ``end_tangents`` from the arcs); without (the default, as the
         published force inference), every junction is its chord.
+    free_edges : bool
+        A colony's free edge: junctions between a cell and the outside are kept (cell 0 is
+        the medium) and their vertices are not flagged ``vertex_background``, so force
+        inference balances them with one tension per boundary junction.
 
     Returns
     -------
@@ -1104,7 +1112,7 @@ def skeleton_graph(skeleton, *, arcs: bool = False) -> JunctionGraph:
         Vertices at pixel centres (x = column, y = -row); ``contour_length`` the length of
         the traced pixel path (8-connected steps); ``refined`` True when arcs were fitted.
     """
-    tr = trace_skeleton(skeleton)
+    tr = trace_skeleton(skeleton, free_edges=free_edges)
     sk = np.asarray(skeleton) != 0
     n_cells = int(tr.labels.max())
     if tr.edges.shape[0] == 0:
@@ -1113,14 +1121,15 @@ def skeleton_graph(skeleton, *, arcs: bool = False) -> JunctionGraph:
     e = tr.edges
     deg = np.bincount(e.ravel(), minlength=v.shape[0]).astype(np.int64)
     border = tr.node_border[e].any(axis=1)
-    background = tr.node_background[e].any(axis=1)
+    background = tr.node_background[e].any(axis=1) & ~free_edges
     steps = [np.hypot(*np.diff(p, axis=0).T).sum() for p in tr.paths]
     curved = tangents = None
     if arcs:
         _, tangents, curved, _ = fit_arcs(tr)
     return JunctionGraph(
         vertices=v, vertex_degree=deg, vertex_border=tr.node_border,
-        vertex_background=tr.node_background, edges=e, edge_cells=tr.edge_cells,
+        vertex_background=tr.node_background & ~free_edges, edges=e,
+        edge_cells=tr.edge_cells,
         border=border, background=background, interior=~(border | background),
         contour_length=np.asarray(steps, np.float64), n_cells=n_cells, n_merged=0,
         n_line_pixels=int(sk.sum()), n_background_pixels=int(((tr.labels == 0) & ~sk).sum()),

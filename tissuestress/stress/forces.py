@@ -295,7 +295,7 @@ def network(graph, *, cell_area=None) -> Network:
     bad = np.zeros(nc, dtype=bool)
     bad[(uk[kc != 2] // nv)] = True
     bad[uk[deg[uk % nv] < 3] // nv] = True  # a cell with an open end (vertex of degree < 3)
-    closed = ~bad & (np.bincount(cidx.ravel(), minlength=nc) >= 3)
+    closed = ~bad & (np.bincount(cidx.ravel(), minlength=nc) >= 3) & (ids > 0)  # 0: medium
     # a vertex on the image border or background makes the cell open there
     touch = np.concatenate([cidx[vb[e[:, 0]] | vb[e[:, 1]], 0],
                             cidx[vb[e[:, 0]] | vb[e[:, 1]], 1]])
