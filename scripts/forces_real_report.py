@@ -22,6 +22,7 @@ Writes ``benchmarks/results/forces_real.json``, ``docs/forces_exp1.png`` and
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 import warnings
@@ -33,7 +34,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-REAL = ROOT.parent / "shared" / "data" / "real"
+REAL = Path(os.environ.get("TISSUESTRESS_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
 
 from tissuestress import io
 from tissuestress.junctions import graph
