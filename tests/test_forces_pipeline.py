@@ -129,7 +129,7 @@ def test_graph_end_tangents_of_a_circular_arc():
 def test_forsys_exp1_agreement(real_data):
     """ForSys 1.1.6's 30 inferred tensions of exp_1 (matched by end-vertex position, see
     scripts/forsys_exp1_positions.py): every one is found within 6 px, and the tensions
-    correlate (measured r = 0.64; 0.34 with chords only, so the end tangents matter)."""
+    correlate (measured r = 0.60; 0.34 with chords only, so the end tangents matter)."""
     import json
     from dataclasses import replace
     from pathlib import Path
