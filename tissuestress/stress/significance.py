@@ -224,22 +224,38 @@ def _surrogate_params(T: int, n: int, method: str, rng, block):
 
 def _apply_surrogates(Z: np.ndarray, params: np.ndarray, method: str) -> np.ndarray:
     """Surrogates (n, T, m) of Z from :func:`_surrogate_params` output."""
-    if method == "phase":
-        spec = np.fft.rfft(Z, axis=0)                                  # (K, m)
-        return np.fft.irfft(spec[None, :, :] * params[:, :, None], n=Z.shape[0], axis=1)
-    if method == "aaft":
+    ZT = np.ascontiguousarray(np.asarray(Z, dtype=np.float64).T)
+    return np.ascontiguousarray(_surrogate_maker(ZT, method)(params).transpose(0, 2, 1))
 
-        T = Z.shape[0]
-        ranks = np.argsort(np.argsort(Z, axis=0, kind="stable"), axis=0, kind="stable")
+
+def _surrogate_maker(ZT: np.ndarray, method: str):
+    """A function ``params -> (b, m, T)`` surrogates of the (m, T) series ``ZT``.
+
+    The work that does not depend on the random part (the spectrum, the ranks and sorted
+    values of AAFT) is done once, here. Frames run along the last, contiguous axis, so the
+    FFTs, sorts and the later differencing and matrix products stream through memory.
+    """
+    m, T = ZT.shape
+    if method == "phase":
+        spec = np.fft.rfft(ZT, axis=1)                                 # (m, K)
+        return lambda p: np.fft.irfft(spec[None, :, :] * p[:, None, :], n=T, axis=2)
+    if method == "aaft":
+        ranks = np.argsort(np.argsort(ZT, axis=1, kind="stable"), axis=1, kind="stable")
         gauss = ndtri((ranks + 1.0) / (T + 1.0))        # Gaussian series with Z's ranks
-        spec = np.fft.rfft(gauss, axis=0)
-        ys = np.fft.irfft(spec[None, :, :] * params[:, :, None], n=T, axis=1)
-        # the k-th smallest value of Z goes where the surrogate has its k-th smallest value
-        out = np.empty_like(ys)
-        np.put_along_axis(out, np.argsort(ys, axis=1),
-                          np.broadcast_to(np.sort(Z, axis=0), ys.shape), axis=1)
-        return out
-    return Z[params]
+        spec = np.fft.rfft(gauss, axis=1)
+        srt = np.sort(ZT, axis=1)
+
+        def aaft(p):
+            ys = np.fft.irfft(spec[None, :, :] * p[:, None, :], n=T, axis=2)   # (b, m, T)
+            # the k-th smallest value of Z goes where the surrogate has its k-th smallest
+            order = np.argsort(ys, axis=2).reshape(-1, T)
+            order += (np.arange(order.shape[0]) * T)[:, None]
+            out = np.empty_like(ys)
+            out.reshape(-1)[order.reshape(-1)] = np.broadcast_to(srt, ys.shape).reshape(-1)
+            return out
+
+        return aaft
+    return lambda p: np.ascontiguousarray(ZT[:, p].transpose(1, 0, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -310,7 +326,7 @@ class SignificanceResult:
 
 
 def null_maxima(Zc: np.ndarray, S_source: np.ndarray, n: int, method: str, rng,
-                 block, Q=None, diff: bool = False) -> np.ndarray:
+                block, Q=None, diff: bool = False) -> np.ndarray:
     """Max over the grid of Zc^T S_b for n surrogates S_b of S_source, in chunks.
 
     With a trend basis Q (T, d) the surrogates are projected onto the complement of the trend
@@ -318,26 +334,49 @@ def null_maxima(Zc: np.ndarray, S_source: np.ndarray, n: int, method: str, rng,
     same degrees of freedom as the observed residuals. With ``diff`` the source holds the
     series *before* differencing (T + 1 frames): every surrogate is differenced and
     re-standardised, so that it shares the end effects of the observed differences.
+
+    Parameters
+    ----------
+    Zc : ndarray, shape (T, n_c)
+        The fixed standardised series.
+    S_source : ndarray, shape (T_s, m)
+        The series the surrogates are made of (T_s = T, or T + 1 with ``diff``).
+    n : int
+        Number of surrogates.
+    method : str
+        One of :data:`SURROGATES`.
+    rng : numpy.random.Generator
+    block : int or None
+        Block length of ``"block"``.
+    Q : ndarray, shape (T, d), optional
+        Orthonormal trend basis (:func:`trend_basis`).
+    diff : bool
+        Difference the surrogates (see above).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The largest entry of each surrogate's (n_c, m) correlation map.
     """
     Tn, m = S_source.shape
-    ZcT = np.ascontiguousarray(Zc.T)
-    T = ZcT.shape[1]
+    Zc = np.ascontiguousarray(Zc, dtype=np.float64)
     out = np.empty(n)
     params = _surrogate_params(Tn, n, method, rng, block)
+    make = _surrogate_maker(np.ascontiguousarray(np.asarray(S_source, np.float64).T), method)
     for start in range(0, n, _CHUNK):
         b = min(_CHUNK, n - start)
-        S = _apply_surrogates(S_source, params[start:start + b], method)   # (b, Tn, m)
+        S = make(params[start:start + b])                             # (b, m, Tn)
         if diff:
-            S = np.diff(S, axis=1)
+            S = np.diff(S, axis=2)
         if Q is not None:
-            S -= np.einsum("td,bdm->btm", Q, np.einsum("td,btm->bdm", Q, S))
+            S -= (S @ Q) @ Q.T
         if Q is not None or diff:
-            S -= S.mean(axis=1, keepdims=True)
-            nrm = np.sqrt((S * S).sum(axis=1, keepdims=True))
+            S -= S.mean(axis=2, keepdims=True)
+            nrm = np.sqrt(np.einsum("bmt,bmt->bm", S, S))[:, :, None]
             S /= np.where(nrm > 0, nrm, 1.0)
-        # one GEMM for the chunk: (n_c, T) @ (T, b*m)
-        R = ZcT @ np.ascontiguousarray(S.transpose(1, 0, 2)).reshape(T, b * m)
-        out[start:start + b] = R.reshape(ZcT.shape[0], b, m).max(axis=(0, 2))
+        # one GEMM for the chunk: (b*m, T) @ (T, n_c), then the maximum of each map
+        R = S.reshape(b * m, S.shape[2]) @ Zc
+        out[start:start + b] = R.reshape(b, -1).max(axis=1)
     return out
 
 
