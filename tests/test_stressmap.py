@@ -313,3 +313,32 @@ def test_pipeline_without_room_for_a_window_warns_and_goes_on(tissue):
     res = pipeline.run(movie, pipeline.Options(n_boot=0, map_window=50.0, figures=False))
     assert res.local is None and np.isfinite(res.inference.l_star)
     assert any("no stress map" in w and "does not fit" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("size", [0.3, 1.0, 2.5, 3.0])
+def test_gaussian_window_pairs_match_every_centre_by_distance(size):
+    """The grid search finds exactly the (edge, window) pairs within CUTOFF * s of a brute
+    force over all centres: midpoints on window borders and centres, beyond the grid on every
+    side, far outside, at a distance of exactly the cutoff, NaN, and window sizes that make
+    the cutoff radius 0.3 to 3.4 windows."""
+    win = sm.make_windows(None, size, kind="gaussian", cell_size=1.0, bounds=(-1, 9, 2, 8))
+    rng = np.random.default_rng(3)
+    pts = [rng.uniform(-4, 13, (400, 2)) * [1, 0.8] + [0, 1],
+           np.array([[win.x0, win.y0], [win.x0 + win.size, win.y0 + 0.5 * win.size],
+                     [win.x0 + 0.5 * win.size, win.y0 + 0.5 * win.size],  # a centre
+                     [win.x0 + 0.5 * win.size + sm.CUTOFF * win.sigma,      # exactly at
+                      win.y0 + 0.5 * win.size],                             # the cutoff
+                     [1e6, 0.0], [np.nan, 3.0], [3.0, np.inf]])]
+    mid = np.concatenate(pts)
+    e, k, w = sm.window_pairs(win, mid)
+    cen = win.centres()
+    d2 = ((mid[:, None, :] - cen[None, :, :]) ** 2).sum(axis=2)
+    with np.errstate(invalid="ignore"):
+        want = np.argwhere(d2 <= (sm.CUTOFF * win.sigma) ** 2)
+    got = np.column_stack([e, k])
+    got = got[np.lexsort((got[:, 1], got[:, 0]))]
+    np.testing.assert_array_equal(got, want)  # argwhere: sorted by edge, then window
+    order = np.lexsort((k, e))
+    np.testing.assert_allclose(w[order], np.exp(-0.5 * d2[want[:, 0], want[:, 1]]
+                                                / win.sigma ** 2), rtol=1e-12)
+    assert np.all(np.diff(e) >= 0)  # grouped by edge

@@ -47,8 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
-from scipy.stats import norm
+from scipy.special import ndtri
 
 from tissuestress.junctions import edges as _edges
 from tissuestress.stress.defaults import MAP_KIND, MAP_WINDOW, MIN_EDGES
@@ -70,6 +69,8 @@ KINDS = MAP_KIND.choices
 NORMALISE = ("frame", "window")
 #: Gaussian weights beyond this many standard deviations are dropped.
 CUTOFF = 4.0
+#: Edges per block of the window search of :func:`window_pairs` (bounds its temporaries).
+_PAIR_BLOCK = 1 << 16
 
 
 class StressMapWarning(UserWarning):
@@ -295,23 +296,58 @@ def _midpoints(table: pd.DataFrame, rows: np.ndarray) -> np.ndarray:
 
 
 def window_pairs(win: Windows, mid: np.ndarray):
-    """(edge, window, weight) triples of every edge with a window; arrays of equal length."""
+    """(edge, window, weight) triples of every edge with a window; arrays of equal length.
+
+    Parameters
+    ----------
+    win : Windows
+    mid : ndarray, shape (E, 2)
+        Edge midpoints (table units); rows with a non-finite coordinate get no window.
+
+    Returns
+    -------
+    e, k : ndarray of int64, shape (P,)
+        Row of ``mid`` and window index of every pair, grouped by edge.
+    w : ndarray of float64, shape (P,)
+        Weight: 1 for square windows (the one window holding the midpoint); for Gaussian
+        windows ``exp(-d^2 / 2 s^2)`` for every window centre within ``CUTOFF * s`` of the
+        midpoint (d its distance).
+
+    Notes
+    -----
+    The windows are a regular grid, so the centres near a midpoint are found by arithmetic:
+    in grid units (window side 1) a centre within ``rho = CUTOFF * s / a`` lies at most
+    ``floor(rho)`` windows before and ``floor(rho) + 1`` after the window below-left of the
+    midpoint, per axis; those candidates are tested by distance, ``2**16`` edges at a time.
+    """
     if win.kind == "square":
         k = win.locate(mid[:, 0], mid[:, 1])
         e = np.flatnonzero(k >= 0)
         return e, k[e], np.ones(e.size)
-
-    s = win.sigma
-    cen = win.centres()
-    ok = np.all(np.isfinite(mid), axis=1)
-    idx = np.flatnonzero(ok)
-    tree = cKDTree(cen)
-    hits = tree.query_ball_point(mid[ok], CUTOFF * s)
-    lens = np.fromiter((len(h) for h in hits), np.int64, count=len(hits))
-    e = np.repeat(idx, lens)
-    k = np.fromiter((j for h in hits for j in h), np.int64, count=int(lens.sum()))
-    d2 = ((mid[e] - cen[k]) ** 2).sum(axis=1)
-    return e, k, np.exp(-0.5 * d2 / (s * s))
+    a = win.size
+    rho = CUTOFF * win.sigma / a
+    idx = np.flatnonzero(np.all(np.isfinite(mid), axis=1))
+    # candidate offsets per axis (a superset: round-off only adds candidates tested below)
+    off = np.arange(-math.floor(rho + 1e-9), math.floor(1.0 + rho + 1e-9) + 1)
+    es, ks, ds = [], [], []
+    for b0 in range(0, idx.size, _PAIR_BLOCK):
+        rows = idx[b0:b0 + _PAIR_BLOCK]
+        gx = (mid[rows, 0] - win.x0) / a - 0.5      # grid units: centre of window i at i
+        gy = (mid[rows, 1] - win.y0) / a - 0.5
+        ix = np.floor(gx).astype(np.int64)[:, None] + off                  # (n, o)
+        iy = np.floor(gy).astype(np.int64)[:, None] + off
+        d2 = (gy[:, None] - iy)[:, :, None] ** 2 + (gx[:, None] - ix)[:, None, :] ** 2
+        hit = ((d2 <= rho * rho) & ((iy >= 0) & (iy < win.ny))[:, :, None]
+               & ((ix >= 0) & (ix < win.nx))[:, None, :])
+        r, j, i = np.nonzero(hit)
+        es.append(rows[r])
+        ks.append(iy[r, j] * win.nx + ix[r, i])
+        ds.append(d2[r, j, i])
+    if not es:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    d2 = np.concatenate(ds) * (a * a)
+    return (np.concatenate(es), np.concatenate(ks),
+            np.exp(-0.5 * d2 / (win.sigma * win.sigma)))
 
 
 def _wilson(p, n, z):
@@ -474,7 +510,7 @@ def local_c_star(table: pd.DataFrame, l_star: float, *, window=MAP_WINDOW.defaul
         n = np.where(sw2 > 0, sw * sw / sw2, 0.0)
     used = n >= int(min_edges)
     c[~used] = np.nan
-    lo, hi = _wilson(c, n, float(norm.ppf(0.5 + ci / 2)))
+    lo, hi = _wilson(c, n, float(ndtri(0.5 + ci / 2)))
     cen = win.centres()
     kk = np.tile(np.arange(W), T)
     out = pd.DataFrame({
