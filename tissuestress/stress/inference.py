@@ -63,9 +63,12 @@ __all__ = [
     "load_calibration",
     "interval",
     "INTERVAL_METHODS",
+    "weighted_map_maxima",
 ]
 
 MIN_FRAMES = 3
+#: Elements of the weighted series per matrix product of :func:`weighted_map_maxima`.
+_MAP_CHUNK = 1 << 20
 #: Default detrending of the significance test (docs/inference.md, "Trends").
 DEFAULT_DETREND = DETREND.default
 #: Default surrogate construction of the significance test (docs/inference.md).
@@ -157,77 +160,12 @@ def argmax_finite(R: np.ndarray):
     return None if not np.isfinite(flat[k]) else np.unravel_index(k, R.shape)
 
 
-@njit(cache=True)
-def _boot_map_kernel(Cc, Fc, W, tol_c, tol_f):
-    """Argmax of the weighted Pearson map for every row of weights W (B, T).
-
-    Cc (T, n_l), Fc (T, n_w): series centred by their full-sample means (correlation is
-    shift invariant; centring keeps the raw-moment formulas well conditioned). Frames with
-    zero weight are skipped. Returns (i_l, i_w, r), -1 / NaN where the map is undefined.
-    """
-    B, T = W.shape
-    n_l = Cc.shape[1]
-    n_w = Fc.shape[1]
-    bi = np.full(B, -1, np.int64)
-    bj = np.full(B, -1, np.int64)
-    br = np.full(B, np.nan)
-    S = np.empty((n_l, n_w))
-    mc = np.empty(n_l)
-    vc = np.empty(n_l)
-    mf = np.empty(n_w)
-    vf = np.empty(n_w)
-    for b in range(B):
-        S[:] = 0.0
-        mc[:] = 0.0
-        vc[:] = 0.0
-        mf[:] = 0.0
-        vf[:] = 0.0
-        for t in range(T):
-            w = W[b, t]
-            if w == 0.0:
-                continue
-            for i in range(n_l):
-                c = Cc[t, i]
-                mc[i] += w * c
-                vc[i] += w * c * c
-            for j in range(n_w):
-                f = Fc[t, j]
-                mf[j] += w * f
-                vf[j] += w * f * f
-            for i in range(n_l):
-                a = w * Cc[t, i]
-                for j in range(n_w):
-                    S[i, j] += a * Fc[t, j]
-        best = -np.inf
-        ki = -1
-        kj = -1
-        for i in range(n_l):
-            v1 = vc[i] - mc[i] * mc[i]
-            if not v1 > tol_c[i]:
-                continue
-            for j in range(n_w):
-                v2 = vf[j] - mf[j] * mf[j]
-                if not v2 > tol_f[j]:
-                    continue
-                r = (S[i, j] - mc[i] * mf[j]) / np.sqrt(v1 * v2)
-                if r > best:
-                    best = r
-                    ki = i
-                    kj = j
-        if ki >= 0:
-            bi[b] = ki
-            bj[b] = kj
-            br[b] = min(best, 1.0)
-    return bi, bj, br
-
-
 def boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     """Maximiser of the R map for ``n_boot`` resamples of the frames (with replacement).
 
-    Resampling frames is a weighted Pearson correlation with multinomial weights w (Σw = T);
-    the numba kernel accumulates the weighted moments and cross-products per resample and
-    keeps only the argmax (no (B, n_l, n_ω) array). Ties go to the first (smallest l, then ω)
-    grid point, as in :func:`infer`.
+    Resampling frames is a weighted Pearson correlation with multinomial weights w (Σw = T):
+    :func:`weighted_map_maxima` keeps only each map's argmax (no (B, n_l, n_ω) array). Ties
+    go to the first (smallest l, then ω) grid point, as in :func:`infer`.
 
     Returns
     -------
@@ -239,22 +177,79 @@ def boot_frame_maps(C: np.ndarray, F: np.ndarray, n_boot: int, rng):
     picks = rng.integers(0, T, size=(n_boot, T))
     rows = np.repeat(np.arange(n_boot), T) * T
     W = np.bincount(rows + picks.ravel(), minlength=n_boot * T).reshape(n_boot, T) / T
-    return _weighted_map_maxima(C, F, W)
+    return weighted_map_maxima(C, F, W)
 
 
 def jackknife_maps(C: np.ndarray, F: np.ndarray):
     """Maximiser of the R map with each frame left out in turn (T leave-one-out maps)."""
     T = C.shape[0]
-    return _weighted_map_maxima(C, F, (1.0 - np.eye(T)) / (T - 1))
+    return weighted_map_maxima(C, F, (1.0 - np.eye(T)) / (T - 1))
 
 
-def _weighted_map_maxima(C: np.ndarray, F: np.ndarray, W: np.ndarray):
-    """Maximiser of the weighted R map for every row of frame weights W (n, T), Σw = 1."""
-    Cc = np.ascontiguousarray(C - C.mean(0), dtype=np.float64)
-    Fc = np.ascontiguousarray(F - F.mean(0), dtype=np.float64)
+def weighted_map_maxima(C: np.ndarray, F: np.ndarray, W: np.ndarray):
+    """Maximiser of the weighted R_{C,F} map for every row of frame weights W.
+
+    Row b of W weighs the frames; its map is the weighted Pearson correlation
+    ``R_b[i, j] = cov_w(C[:, i], F[:, j]) / sqrt(var_w(C[:, i]) var_w(F[:, j]))``. A frame
+    bootstrap is multinomial weights (a frame drawn k times has weight k / T), a jackknife
+    ``(1 - I) / (T - 1)``. Only the maximum of each map is kept (no (B, n_l, n_ω) array): the
+    weighted cross-products of a chunk of rows are one matrix product
+    ``[w_1 Cc^T; …; w_b Cc^T] @ Fc`` of shape (b n_l, n_ω).
+
+    Parameters
+    ----------
+    C : ndarray, shape (T, n_l)
+        C(l, t) (fractions).
+    F : ndarray, shape (T, n_ω)
+        F(ω, t) (fractions).
+    W : ndarray, shape (B, T)
+        Non-negative frame weights, every row summing to 1.
+
+    Returns
+    -------
+    i_l, i_w : ndarray of int64, shape (B,)
+        Grid indices of each map's maximum, ties to the first (smallest l, then ω); -1 where
+        the whole map is undefined (a zero weighted variance of every C or F column).
+    r : ndarray of float64, shape (B,)
+        The maximum (at most 1), NaN where undefined.
+    """
+    C = np.asarray(C, dtype=np.float64)
+    F = np.asarray(F, dtype=np.float64)
+    W = np.asarray(W, dtype=np.float64)
+    # centred by the full-sample means (correlation is shift invariant; centring keeps the
+    # raw-moment formulas well conditioned)
+    Cc = C - C.mean(0)
+    Fc = np.ascontiguousarray(F - F.mean(0))
     tol_c = 1e-20 * (np.abs(C).max(0, initial=0.0) ** 2 + 1e-300)
     tol_f = 1e-20 * (np.abs(F).max(0, initial=0.0) ** 2 + 1e-300)
-    return _boot_map_kernel(Cc, Fc, np.ascontiguousarray(W), tol_c, tol_f)
+    B, T = W.shape
+    n_l, n_w = Cc.shape[1], Fc.shape[1]
+    mc, mf = W @ Cc, W @ Fc
+    vc = W @ (Cc * Cc) - mc * mc                        # (B, n_l) weighted variances
+    vf = W @ (Fc * Fc) - mf * mf
+    CcT = np.ascontiguousarray(Cc.T)
+    bi = np.full(B, -1, np.int64)
+    bj = np.full(B, -1, np.int64)
+    br = np.full(B, np.nan)
+    step = max(1, _MAP_CHUNK // max(1, n_l * T))
+    for s0 in range(0, B, step):
+        s1 = min(B, s0 + step)
+        n = s1 - s0
+        A = (W[s0:s1, None, :] * CcT[None, :, :]).reshape(n * n_l, T)
+        S = (A @ Fc).reshape(n, n_l, n_w)
+        S -= mc[s0:s1, :, None] * mf[s0:s1, None, :]
+        okc, okf = vc[s0:s1] > tol_c, vf[s0:s1] > tol_f
+        S /= np.sqrt(np.where(okc, vc[s0:s1], 1.0)[:, :, None]
+                     * np.where(okf, vf[s0:s1], 1.0)[:, None, :])
+        S[~(okc[:, :, None] & okf[:, None, :]) | np.isnan(S)] = -np.inf
+        flat = S.reshape(n, n_l * n_w)
+        k = flat.argmax(axis=1)
+        best = flat[np.arange(n), k]
+        good = best > -np.inf
+        bi[s0:s1] = np.where(good, k // n_w, -1)
+        bj[s0:s1] = np.where(good, k % n_w, -1)
+        br[s0:s1] = np.where(good, np.minimum(best, 1.0), np.nan)
+    return bi, bj, br
 
 
 def interval(boot, estimate: float, ci: float = 0.95, method: str = "bca", jackknife=None,
