@@ -225,26 +225,28 @@ def test_long_movie_names_are_printed_in_full(tmp_path, capsys):
 
 def test_progress_bar_off_a_terminal_writes_a_line_per_10_s_at_most(monkeypatch):
     """Frames of a movie through graph.edge_table(progress=True) with stderr a file (not a
-    terminal) and a clock that runs 1,000 times fast: at most one update per 10 s of it."""
+    terminal) and a clock that runs 1,000 times fast: at most one line per 10 s of it, and
+    no carriage returns."""
     import io as _io
     import sys
-    import time
 
-    import tqdm.std
+    from tissuestress.util import progress
 
-    start = time.time()
-    fake = {"now": start}
+    class Clock:  # each call advances the fake clock: the run "lasts" many minutes
+        now = 0.0
 
-    def clock():  # each call advances the fake clock: the run "lasts" many minutes
-        fake["now"] += 2.0
-        return fake["now"]
+        def monotonic(self):
+            self.now += 2.0
+            return self.now
 
-    monkeypatch.setattr(tqdm.std, "time", clock)
+    clock = Clock()
+    monkeypatch.setattr(progress, "time", clock)
     err = _io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
     movie = np.repeat(label_movie(T=1, size=24, n=6), 120, axis=0)
     graph.edge_table(movie, progress=True, refine=False)
-    fake_seconds = fake["now"] - start
-    updates = err.getvalue().count("\r") + err.getvalue().count("\n")
+    fake_seconds = clock.now
+    assert "\r" not in err.getvalue()
+    updates = err.getvalue().count("junction graph")
     assert fake_seconds > 100  # the test means something: many would-be refreshes
     assert 1 <= updates <= fake_seconds / 10 + 3, (updates, fake_seconds)
