@@ -229,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     report = batch.run_batch(
         specs, opts, jobs=args.jobs, resume=args.resume, force=args.force,
-        progress=not quiet and serial, on_done=on_done, scheduler=args.scheduler,
+        progress=not quiet, on_done=on_done, scheduler=args.scheduler,
         chunk_frames=args.chunk_frames)
     print_summary(report.results, report.failed, report.skipped, outdir,
                   time.perf_counter() - t0, report=report, words=words_of(args))

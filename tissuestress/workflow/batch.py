@@ -58,6 +58,7 @@ from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
 from tissuestress.io.formats import is_zarr
+from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
 
 __all__ = ["MovieSpec", "BatchReport", "OutputExists", "classify_folder", "discover",
@@ -607,7 +608,8 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
         Overwrite existing result folders. Without ``resume`` or ``force`` an existing one
         is refused (:class:`OutputExists`) before anything runs.
     progress : bool
-        Progress bars (serial runs only).
+        Progress: serial runs show each movie's frames; parallel and farmed runs one bar
+        over the movies (a live bar on a terminal, a line about every 10 s otherwise).
     on_done : callable, optional
         ``on_done(spec, summary, error)`` as each movie finishes (in completion order).
     scheduler : str, optional
@@ -663,11 +665,16 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
             on_done(spec, summary, err)
 
     finished: set[str] = set()
+    parallel = scheduler is not None or not (jobs == 1 or len(todo) <= 1)
+    bar = progress_bar(None, total=len(todo), desc="movies", unit="movie") if (
+        progress and parallel) else None
 
     def collect_once(item):
         if item[0].name not in finished:  # news of a movie can come twice after Ctrl-C
             finished.add(item[0].name)
             collect(item)
+            if bar is not None:
+                bar.update(1)
 
     try:
         if scheduler is not None:
@@ -691,6 +698,8 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
             if s.name not in finished and result_status(s, provs[s.name])[0] == "done":
                 summary = json.loads((Path(s.outdir) / "summary.json").read_text())
                 collect_once((s, summary, None))
+    if bar is not None:
+        bar.close()
     report.not_run = [s for s in todo if s.name not in finished]
     order = {s.name: i for i, s in enumerate(specs)}
     report.results.sort(key=lambda s: order.get(s["name"], 0))
