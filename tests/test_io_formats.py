@@ -483,7 +483,7 @@ def test_frames_in_threads_give_the_serial_edge_table(tmp_path):
     from tissuestress.junctions import graph
     from tissuestress.junctions import graph_kernels as K
 
-    for kernel in (K.fill_lines, K.find_corners, K.trace_edges):
+    for kernel in (K.fill_lines, K.find_corners, K.trace_paths):
         assert kernel.targetoptions.get("nogil") is True, kernel
     frames = np.stack([render_voronoi(150, 10, seed=s).labels for s in range(6)])
     tifffile.imwrite(tmp_path / "m.tif", frames.astype(np.uint16), compression="zlib")

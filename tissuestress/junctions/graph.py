@@ -707,7 +707,7 @@ def iter_graphs(frames, *, refine: bool = REFINE.default, progress: bool = False
         return
 
 
-    if will_compile(K.find_corners, K.trace_edges):
+    if will_compile(K.find_corners, K.trace_paths):
         print("tissuestress: compiling the junction-graph kernels (first run after "
               "installation only; a few seconds)", file=sys.stderr)
     # the first frame (which may compile) runs before the bar starts, so its ETA is honest

@@ -339,6 +339,171 @@ def _checker_partner(tl, tr, d_in):
 
 
 @njit(cache=True, nogil=True)
+def trace_paths(lab, gi, gj, want_mids, window):
+    """Follow every cell-cell crack path from one vertex grid point to the next.
+
+    Parameters
+    ----------
+    lab : (H, W) int64, filled label image
+    gi, gj : (V,) int64, vertex grid points from :func:`find_corners` (raster order)
+    want_mids : bool
+        Also list every crack midpoint (``coff``, ``mids``); otherwise they come back empty.
+    window : int
+        Number of cracks at each end of a path summed separately in ``head`` / ``tail``.
+
+    Returns
+    -------
+    ints : (cap, 6) int64
+        Rows ``0 .. ne - 1``: start and end vertex index, the two cells (smaller id first),
+        number of cracks and of direction changes of each path (see :func:`trace_edges`).
+    flt : (cap, 15) float64
+        Rows ``0 .. ne - 1``: ``sums``, ``head`` and ``tail`` of :func:`trace_edges`, five
+        columns each.
+    coff : (cap + 1, 1) int64
+        Rows ``0 .. ne``: crack-midpoint offsets.
+    mids : (mcap, 2) float64
+        Rows ``0 .. nmid - 1``: crack midpoints.
+    ne, nmid : int
+        Numbers of paths and of midpoints.
+
+    Notes
+    -----
+    Two packed arrays instead of nine: each distinct array allocation, slice and copy is a
+    separate specialisation for numba to compile, and this is the largest kernel of a run
+    (its compile time is measured by ``benchmarks/bench_pipeline.py``).
+    """
+    H, W = lab.shape
+    nv = gi.shape[0]
+    keys = gi * (W + 1) + gj
+    cap = 2 * nv + 16
+    ints = np.zeros((cap, 6), dtype=np.int64)      # ev (2), ecell (2), nsteps, nturns
+    flt = np.zeros((cap, 15), dtype=np.float64)    # sums (5), head (5), tail (5)
+    if window < 1:
+        window = 1
+    rb = np.zeros((window, 2), dtype=np.float64)
+    coff = np.zeros((cap + 1, 1), dtype=np.int64)
+    mcap = 32 * nv + 64 if want_mids else 1
+    mids = np.zeros((mcap, 2), dtype=np.float64)
+    nmid = 0
+    max_steps = 2 * (H + 1) * (W + 1) + 8
+    done = np.zeros((4 * nv, 1), dtype=np.int64)
+    ne = 0
+    for v in range(nv):
+        i0 = gi[v]
+        j0 = gj[v]
+        tl, tr, bl, br = _window(lab, i0, j0)
+        for d0 in range(4):
+            if done[v * 4 + d0, 0]:
+                continue  # this path was traced from its other end
+            p, q = _crack(tl, tr, bl, br, d0)
+            if p <= 0 or q <= 0 or p == q:
+                continue
+            i = i0
+            j = j0
+            d = d0
+            steps = 0
+            turns = 0
+            sx = 0.0
+            sy = 0.0
+            sxx = 0.0
+            sxy = 0.0
+            syy = 0.0
+            end = -1
+            start_mid = nmid
+            while steps < max_steps:
+                # midpoint of the crack from (i, j) in direction d, relative to the start
+                mx = (j - j0) + 0.5 * _DJ[d]
+                my = -((i - i0) + 0.5 * _DI[d])
+                if want_mids:
+                    if nmid == mcap:
+                        mcap *= 2
+                        grown = np.zeros((mcap, 2), dtype=np.float64)
+                        for k in range(nmid):  # element copy (see find_corners)
+                            grown[k, 0] = mids[k, 0]
+                            grown[k, 1] = mids[k, 1]
+                        mids = grown
+                    mids[nmid, 0] = mx + (j0 - 0.5)
+                    mids[nmid, 1] = my + (0.5 - i0)
+                    nmid += 1
+                sx += mx
+                sy += my
+                sxx += mx * mx
+                sxy += mx * my
+                syy += my * my
+                if steps < window:
+                    flt[ne, 5] += mx
+                    flt[ne, 6] += my
+                    flt[ne, 7] += mx * mx
+                    flt[ne, 8] += mx * my
+                    flt[ne, 9] += my * my
+                rb[steps % window, 0] = mx
+                rb[steps % window, 1] = my
+                steps += 1
+                i += _DI[d]
+                j += _DJ[d]
+                a, b, c, e = _window(lab, i, j)
+                if _n_distinct(a, b, c, e) >= 3:
+                    end = _lookup(keys, i * (W + 1) + j)
+                    break
+                d_in = (d + 2) % 4  # the crack we arrived along, seen from here
+                nd = -1
+                ncr = 0
+                for dd in range(4):
+                    if dd == d_in:
+                        continue
+                    x, y = _crack(a, b, c, e, dd)
+                    if x != y:
+                        ncr += 1
+                        nd = dd
+                if ncr == 3:
+                    nd = _checker_partner(a, b, d_in)
+                if nd < 0:  # cannot happen in a valid window; stop safely
+                    break
+                if nd != d:
+                    turns += 1
+                d = nd
+            if end < 0:
+                nmid = start_mid
+                for k in range(5, 10):
+                    flt[ne, k] = 0.0
+                continue
+            d_back = (d + 2) % 4
+            done[end * 4 + d_back, 0] = 1  # do not trace it back from the other end
+            ints[ne, 0] = v
+            ints[ne, 1] = end
+            if p < q:
+                ints[ne, 2] = p
+                ints[ne, 3] = q
+            else:
+                ints[ne, 2] = q
+                ints[ne, 3] = p
+            ints[ne, 4] = steps
+            ints[ne, 5] = turns
+            flt[ne, 0] = sx
+            flt[ne, 1] = sy
+            flt[ne, 2] = sxx
+            flt[ne, 3] = sxy
+            flt[ne, 4] = syy
+            nt = steps if steps < window else window
+            for t in range(nt):
+                bx = rb[t, 0]
+                by = rb[t, 1]
+                flt[ne, 10] += bx
+                flt[ne, 11] += by
+                flt[ne, 12] += bx * bx
+                flt[ne, 13] += bx * by
+                flt[ne, 14] += by * by
+            ne += 1
+            coff[ne, 0] = nmid
+            if ne == cap:  # cannot happen (each vertex has at most 4 cracks)
+                break
+        if ne == cap:
+            break
+    return ints, flt, coff, mids, ne, nmid
+
+
+
+
 def trace_edges(lab, gi, gj, want_mids, window):
     """Follow every cell-cell crack path from one vertex grid point to the next.
 
@@ -373,137 +538,10 @@ def trace_edges(lab, gi, gj, want_mids, window):
         The same sums as ``sums`` over the first / last ``min(nsteps, window)`` cracks (the
         local boundary direction at the start / end vertex of a curved edge).
     """
-    H, W = lab.shape
-    nv = gi.shape[0]
-    keys = gi * (W + 1) + gj
-    cap = 2 * nv + 16
-    ev = np.empty((cap, 2), dtype=np.int64)
-    ecell = np.empty((cap, 2), dtype=np.int64)
-    nsteps = np.empty(cap, dtype=np.int64)
-    nturns = np.empty(cap, dtype=np.int64)
-    sums = np.empty((cap, 5), dtype=np.float64)
-    head = np.zeros((cap, 5), dtype=np.float64)
-    tail = np.zeros((cap, 5), dtype=np.float64)
-    window = max(window, 1)
-    rbx = np.empty(window, dtype=np.float64)
-    rby = np.empty(window, dtype=np.float64)
-    coff = np.zeros(cap + 1, dtype=np.int64)
-    mcap = 32 * nv + 64 if want_mids else 1
-    mids = np.empty((mcap, 2), dtype=np.float64)
-    nmid = 0
-    max_steps = 2 * (H + 1) * (W + 1) + 8
-    done = np.zeros(4 * nv, dtype=np.bool_)
-    ne = 0
-    for v in range(nv):
-        i0 = gi[v]
-        j0 = gj[v]
-        tl, tr, bl, br = _window(lab, i0, j0)
-        for d0 in range(4):
-            if done[v * 4 + d0]:
-                continue  # this path was traced from its other end
-            p, q = _crack(tl, tr, bl, br, d0)
-            if p <= 0 or q <= 0 or p == q:
-                continue
-            i = i0
-            j = j0
-            d = d0
-            steps = 0
-            turns = 0
-            sx = 0.0
-            sy = 0.0
-            sxx = 0.0
-            sxy = 0.0
-            syy = 0.0
-            end = -1
-            start_mid = nmid
-            while steps < max_steps:
-                # midpoint of the crack from (i, j) in direction d, relative to the start
-                mx = (j - j0) + 0.5 * _DJ[d]
-                my = -((i - i0) + 0.5 * _DI[d])
-                if want_mids:
-                    if nmid == mcap:
-                        mcap *= 2
-                        grown = np.empty((mcap, 2), dtype=np.float64)
-                        for k in range(nmid):  # element copy (see find_corners)
-                            grown[k, 0] = mids[k, 0]
-                            grown[k, 1] = mids[k, 1]
-                        mids = grown
-                    mids[nmid, 0] = mx + (j0 - 0.5)
-                    mids[nmid, 1] = my + (0.5 - i0)
-                    nmid += 1
-                sx += mx
-                sy += my
-                sxx += mx * mx
-                sxy += mx * my
-                syy += my * my
-                if steps < window:
-                    head[ne, 0] += mx
-                    head[ne, 1] += my
-                    head[ne, 2] += mx * mx
-                    head[ne, 3] += mx * my
-                    head[ne, 4] += my * my
-                rbx[steps % window] = mx
-                rby[steps % window] = my
-                steps += 1
-                i += _DI[d]
-                j += _DJ[d]
-                a, b, c, e = _window(lab, i, j)
-                if _n_distinct(a, b, c, e) >= 3:
-                    end = _lookup(keys, i * (W + 1) + j)
-                    break
-                d_in = (d + 2) % 4  # the crack we arrived along, seen from here
-                nd = -1
-                ncr = 0
-                for dd in range(4):
-                    if dd == d_in:
-                        continue
-                    x, y = _crack(a, b, c, e, dd)
-                    if x != y:
-                        ncr += 1
-                        nd = dd
-                if ncr == 3:
-                    nd = _checker_partner(a, b, d_in)
-                if nd < 0:  # cannot happen in a valid window; stop safely
-                    break
-                if nd != d:
-                    turns += 1
-                d = nd
-            if end < 0:
-                nmid = start_mid
-                head[ne, :] = 0.0
-                continue
-            d_back = (d + 2) % 4
-            done[end * 4 + d_back] = True  # do not trace it back from the other end
-            ev[ne, 0] = v
-            ev[ne, 1] = end
-            if p < q:
-                ecell[ne, 0] = p
-                ecell[ne, 1] = q
-            else:
-                ecell[ne, 0] = q
-                ecell[ne, 1] = p
-            nsteps[ne] = steps
-            nturns[ne] = turns
-            sums[ne, 0] = sx
-            sums[ne, 1] = sy
-            sums[ne, 2] = sxx
-            sums[ne, 3] = sxy
-            sums[ne, 4] = syy
-            for t in range(min(steps, window)):
-                tail[ne, 0] += rbx[t]
-                tail[ne, 1] += rby[t]
-                tail[ne, 2] += rbx[t] * rbx[t]
-                tail[ne, 3] += rbx[t] * rby[t]
-                tail[ne, 4] += rby[t] * rby[t]
-            ne += 1
-            coff[ne] = nmid
-            if ne == cap:  # cannot happen (each vertex has at most 4 cracks)
-                break
-        if ne == cap:
-            break
-    return ev[:ne].copy(), ecell[:ne].copy(), nsteps[:ne].copy(), nturns[:ne].copy(), \
-        sums[:ne].copy(), coff[:ne + 1].copy(), mids[:nmid].copy(), head[:ne].copy(), \
-        tail[:ne].copy()
+    ints, flt, coff, mids, ne, nmid = trace_paths(lab, gi, gj, want_mids, window)
+    return (ints[:ne, 0:2].copy(), ints[:ne, 2:4].copy(), ints[:ne, 4].copy(),
+            ints[:ne, 5].copy(), flt[:ne, 0:5].copy(), coff[:ne + 1, 0].copy(),
+            mids[:nmid].copy(), flt[:ne, 5:10].copy(), flt[:ne, 10:15].copy())
 
 
 # ----------------------------------------------------------------------------- polishing
