@@ -1,0 +1,472 @@
+"""Speed against error, stage by stage: ``python -m benchmarks`` writes docs/performance.md.
+
+Run from the repository root::
+
+    python -m benchmarks            # every stage, about 5 CPU minutes on 2 shared cores
+    python -m benchmarks --quick    # smaller cases (a smoke run, ~2 minutes)
+    python -m benchmarks --stages graph inference
+
+Each stage is measured on data whose answer is known, its cost and its error side by side:
+
+* **graphs**: Voronoi tissues rendered at 8-40 pixels per cell (``tests/_helpers.py``);
+  CPU ms per frame of ``graph.edge_table`` against the median relative length error and the
+  median angle error of the matched edges. Peer: skan (``find_boundaries`` + ``Skeleton`` +
+  ``summarize``) on the same frames, time only (its branches are not cell-cell edges);
+* **inference**: the sample movie (simulated shear with its true stress), its first 10, 20,
+  40 and all 76 frames: CPU ms of ``inference.infer`` (defaults: 200 bootstraps, 999
+  surrogates) against the error of l* (distance to the stress-based l* of the whole movie) and
+  the p-value;
+* **forces**: force-balanced vertex-model networks with known tensions at 20 px per cell and
+  0-1 px of vertex noise (``tests/_force_networks.py``), and rendered Voronoi frames
+  (``scripts/forces_sim_report.py``): CPU ms of ``forces.infer`` against the Pearson r of the
+  tensions. The published Bayesian force inference is not a package here: not measured;
+* **tracking**: rendered shear movies with scrambled label ids (``scripts/tracking_accuracy.py``):
+  CPU ms per frame of ``tracking.track`` against T1 recall and against the fraction of true
+  cell links kept (the same cell in consecutive frames has one track id). Peer: laptrack
+  (centroid linking, the same link score), when it imports;
+* **simulator**: quasi-static shear at several FIRE force tolerances (``benchmarks/bench_sim.py``):
+  µs per FIRE iteration against the stress error relative to the tightest tolerance.
+
+Times are CPU seconds of this process (``time.process_time``) on a shared machine: upper
+bounds. Writes ``benchmarks/results/performance.json``, ``docs/performance.md`` and
+``docs/performance.png``; the whole-movie table comes from ``benchmarks/bench_pipeline.py``
+(``benchmarks/results/pipeline.json``) when it has been run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+for _p in (ROOT, ROOT / "scripts", ROOT / "benchmarks", ROOT / "tests"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import bench_pipeline  # noqa: E402
+from tests._helpers import angle_error, match_edges, render_voronoi  # noqa: E402
+from tissuestress import __version__, io, sim  # noqa: E402
+from tissuestress.junctions import graph, tracking  # noqa: E402
+from tissuestress.stress import inference  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results" / "performance.json"
+DOC = ROOT / "docs" / "performance.md"
+FIG = ROOT / "docs" / "performance.png"
+STAGES = ("graph", "inference", "forces", "tracking", "simulator")
+
+
+def best_cpu(fn, repeats: int):
+    """Least CPU seconds of ``fn()`` over ``repeats`` calls, and its last result."""
+    best, out = np.inf, None
+    for _ in range(max(1, repeats)):
+        c = time.process_time()
+        out = fn()
+        best = min(best, time.process_time() - c)
+    return best, out
+
+
+def stage_graph(quick: bool) -> list[dict]:
+    """Junction graphs at 8-40 px per cell: ms per frame vs length and angle errors; skan."""
+    rows = []
+    seeds = (0,) if quick else (0, 1)
+    for px in (8, 10, 20, 40):
+        n_cells = 200 if px <= 20 else 100
+        Rs = [render_voronoi(n_cells, px, seed=s) for s in seeds]
+        graph.edge_table(Rs[0].labels)  # compiled / loaded before timing
+        rel, ang, ms = [], [], []
+        for R in Rs:
+            t, table = best_cpu(lambda R=R: graph.edge_table(R.labels), 2 if quick else 3)
+            m = match_edges(R, table, min_length=2.0)
+            f = m["found"]
+            rel.append(np.median(np.abs(m["length"][f] / m["true_length"][f] - 1)))
+            l5 = f & (m["true_length"] >= 5)
+            ang.append(np.median(angle_error(m["angle"][l5], m["true_angle"][l5])))
+            ms.append(1e3 * t)
+        rows.append({"tool": "tissuestress", "px_per_cell": px, "cells": n_cells,
+                     "image": "x".join(map(str, Rs[0].labels.shape)),
+                     "ms_per_frame": float(np.mean(ms)), "rel_length_error": float(np.mean(rel)),
+                     "angle_error_deg": float(np.mean(ang))})
+        rows.extend(_skan_row(Rs[0], px, n_cells))
+    return rows
+
+
+def _skan_row(R, px, n_cells) -> list[dict]:
+    """skan's skeleton analysis of the same frame (time only), or nothing without skan."""
+    try:
+        import skan
+        from skimage.segmentation import find_boundaries
+    except ImportError:
+        return []
+
+    def run():
+        return skan.summarize(skan.Skeleton(find_boundaries(R.labels)), separator="_")
+
+    run()  # compile skan's numba code
+    t, _ = best_cpu(run, 2)
+    return [{"tool": f"skan {skan.__version__}", "px_per_cell": px, "cells": n_cells,
+             "image": "x".join(map(str, R.labels.shape)), "ms_per_frame": 1e3 * t,
+             "rel_length_error": np.nan, "angle_error_deg": np.nan}]
+
+
+def stage_inference(quick: bool) -> list[dict]:
+    """infer on the first T frames of the sample movie: ms vs l* error and p."""
+    movie = io.read_frames(ROOT / "sample_data" / "movie.tif")
+    stress = io.read_stress(ROOT / "sample_data" / "stress.csv")
+    table = graph.edge_table(movie)
+    sig = stress.drop(columns=["gamma"], errors="ignore")
+    ref = inference.infer(table, stress=sig, n_boot=0, n_surrogates=0)
+    l_true = float(ref.stress["sigma_xy"].l_star)  # the l whose C(l) follows the stress best
+    rows = []
+    for T in ((20, 76) if quick else (10, 20, 40, 76)):
+        sub = table[table["frame"] < T]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t, res = best_cpu(lambda sub=sub: inference.infer(sub), 1 if quick else 2)
+        lo, hi = res.l_star_interval
+        rows.append({"frames": T, "edges_per_frame": float(len(sub) / T), "ms": 1e3 * t,
+                     "l_star": res.l_star, "l_star_stress": l_true,
+                     "l_star_error": abs(res.l_star - l_true), "l_star_ci_width": hi - lo,
+                     "p_value": res.p_value})
+    return rows
+
+
+def stage_forces(quick: bool) -> list[dict]:
+    """Force inference where tensions are known: ms per network vs tension r.
+
+    Balanced vertex-model networks (``tests/_force_networks.py``: fixed random tensions and
+    area elasticity relaxed to round-off, 36 cells) at 20 px per cell with Gaussian vertex
+    noise of s pixels (a segmentation error); and, for contrast, rendered Voronoi frames,
+    whose model tensions are not balanced at the vertices (r near 0, docs/forces.md).
+    """
+    from _force_networks import balanced_periodic
+
+    from tissuestress.stress import forces
+
+    rows = []
+    nets = []
+    for seed in range(3, 16):  # seeds whose relaxation converges to round-off, in order
+        topo, r, T, _, res = balanced_periodic(6, seed, t_spread=0.2, a_spread=0.2, jitter=0.2)
+        if res <= 1e-9:
+            nets.append((topo, r, T / T.mean(), np.random.default_rng(seed)))
+        if len(nets) == (2 if quick else 4):
+            break
+    for s in (0.0, 0.25, 0.5, 1.0):
+        rs, ms = [], []
+        for topo, r, tn, rng in nets:
+            net = topo.network(r + rng.standard_normal(r.shape) * s / 20.0)
+            t, fr = best_cpu(lambda net=net: forces.infer(net, merge_length=0, warn=False), 2)
+            rs.append(np.corrcoef(fr.tension, tn)[0, 1])
+            ms.append(1e3 * t)
+        rows.append({"tool": "tissuestress", "case": f"balanced, noise {s:g} px",
+                     "noise_px": s, "cells": 36, "networks": len(nets),
+                     "ms_per_frame": float(np.mean(ms)), "tension_r": float(np.mean(rs))})
+    if not quick:
+        import forces_sim_report as fsr
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            out, _ = fsr.run_movie(n=200, p0=3.75, seed=101, gamma_max=0.2, dgamma=0.01,
+                                   every=4, px=20)
+        rows.append({"tool": "tissuestress", "case": "Voronoi render, 20 px/cell",
+                     "noise_px": np.nan, "cells": out["n_cells"], "networks": out["n_frames"],
+                     "ms_per_frame": out["cpu_per_frame_ms"]["forces_image"],
+                     "tension_r": out["tension_image_pearson"]})
+    return rows
+
+
+def stage_tracking(quick: bool) -> list[dict]:
+    """Tracking of scrambled-id renders: ms per frame vs T1 recall and link recall; laptrack."""
+    import tracking_accuracy as ta
+
+    a = ta.parse_args(["--n-cells", "100" if quick else "200", "--gamma-max",
+                       "0.3" if quick else "0.6", "--dgamma", "2e-3", "--every", "5"])
+    with tempfile.TemporaryDirectory(prefix="ts_perf_") as tmp:
+        pos, steps = ta.shear_run(a, Path(tmp))
+    idx = np.arange(0, len(steps), a.every)
+    box = (float(np.sqrt(a.n_cells)),) * 2
+    states = [sim.State(pos[k], box, float(steps["gamma"].iloc[k])) for k in idx]
+    rows = []
+    for px in ((12,) if quick else (8, 12, 20)):
+        truth_t1 = sim.simulated_t1(states, px)
+        rng = np.random.default_rng(1000 + px)
+        movie = sim.render_movie(states, px, jitter=0.5, seed=rng)
+        scr, truth = ta.scramble_components(movie, rng)
+        t, (tr, pairs) = best_cpu(lambda: _track(scr), 1)
+        det = tracking.t1_events(tr, pairs=pairs)
+        h, w = movie.shape[1:]
+        sc = ta.score(ta.to_true_ids(det, tr, truth), truth_t1, set(), h, w, px, 0.5, 2, 10,
+                      t, a)[-1]
+        tk = tr.tracks
+        links = _link_recall(tk["frame"].to_numpy(), tk["label"].to_numpy(),
+                             tk["id"].to_numpy(), truth, tk["index"].to_numpy())
+        rows.append({"tool": "tissuestress", "px_per_cell": px, "frames": len(states),
+                     "cells": a.n_cells, "ms_per_frame": 1e3 * t / len(states),
+                     "t1_recall": sc["recall"], "t1_precision": sc["precision"],
+                     "n_true_t1": sc["n_true"], "link_recall": links})
+        rows.extend(_laptrack_row(scr, truth, px, a.n_cells))
+    return rows
+
+
+def _track(movie):
+    tr = tracking.track(movie)
+    return tr, tracking.neighbour_pairs(tr)
+
+
+def _link_recall(frame_index, labels, ids, truth, index=None) -> float:
+    """Fraction of true cells present in consecutive frames that keep one track id."""
+    index = frame_index if index is None else index
+    true = np.array([truth[i][lab] for i, lab in zip(index, labels, strict=True)])
+    df = pd.DataFrame({"t": index, "true": true, "id": ids})
+    # a cell cut by the image border is several pieces: only cells seen whole count
+    df = df[~df.duplicated(["t", "true"], keep=False) & (df["true"] > 0)]
+    nxt = df.assign(t=df["t"] - 1)
+    m = df.merge(nxt, on=["t", "true"], suffixes=("", "_next"))
+    return float((m["id"] == m["id_next"]).mean()) if len(m) else float("nan")
+
+
+def _laptrack_row(movie, truth, px, n_cells) -> list[dict]:
+    """laptrack's centroid linking of the same movie: ms per frame and link recall."""
+    try:
+        import laptrack
+        from laptrack import LapTrack
+    except ImportError:
+        return []
+    from scipy import ndimage
+
+    def run():
+        parts = []
+        for t, f in enumerate(movie):
+            lab = np.unique(f[f > 0])
+            cy, cx = np.array(ndimage.center_of_mass(np.ones_like(f), f, lab)).T
+            parts.append(pd.DataFrame({"frame": t, "label": lab, "y": cy, "x": cx}))
+        df = pd.concat(parts, ignore_index=True)
+        lt = LapTrack(cutoff=(0.6 * px) ** 2, splitting_cutoff=False, merging_cutoff=False,
+                      gap_closing_cutoff=False)
+        track_df, _, _ = lt.predict_dataframe(df, ["y", "x"], only_coordinate_cols=False)
+        return track_df
+
+    t, tdf = best_cpu(run, 1)
+    links = _link_recall(tdf["frame"].to_numpy(), tdf["label"].to_numpy(),
+                         tdf["track_id"].to_numpy(), truth)
+    return [{"tool": f"laptrack {laptrack.__version__}", "px_per_cell": px,
+             "frames": len(movie), "cells": n_cells, "ms_per_frame": 1e3 * t / len(movie),
+             "t1_recall": np.nan, "t1_precision": np.nan, "n_true_t1": np.nan,
+             "link_recall": links}]
+
+
+def stage_simulator(quick: bool) -> list[dict]:
+    """FIRE at several force tolerances: µs per iteration vs stress error."""
+    import bench_sim
+
+    tols = (1e-6, 1e-8, 1e-10, 1e-12) if quick else (1e-6, 1e-8, 1e-10, 1e-12, 1e-14)
+    n, gamma, dg = (64, 0.1, 2e-3) if quick else (100, 0.3, 2e-3)
+    out = bench_sim.bench_grid(n, gamma, 3.7, f_tols=tols, dgammas=(dg,))
+    n_steps = int(round(gamma / dg))
+    rows = []
+    for r in out["rows"]:
+        iters = r["mean_iter"] * n_steps
+        rows.append({"cells": n, "f_tol": r["f_tol"], "us_per_iteration": 1e6 * r["cpu_s"] / iters,
+                     "mean_iterations_per_step": r["mean_iter"], "cpu_s": r["cpu_s"],
+                     "rms_sigma_error": r["rms_sigma_on_grid"],
+                     "t1_minus_reference": r["t1_minus_ref"]})
+    return rows
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def figure(res: dict, path: Path) -> None:
+    """Cost against error, one panel per stage (log cost axis); peers as open markers."""
+    panels = [
+        ("graph", "ms_per_frame", "rel_length_error", "ms per frame", "median rel. length error",
+         "px_per_cell", "{:g} px"),
+        ("inference", "ms", "l_star_error", "ms per movie", "|l* - l*_σ|", "frames", "{:d} fr"),
+        ("forces", "ms_per_frame", "tension_r", "ms per network", "tension r (higher is better)",
+         "noise_px", "{:g} px"),
+        ("tracking", "ms_per_frame", "link_recall", "ms per frame",
+         "cell links kept (higher is better)", "px_per_cell", "{:g} px"),
+        ("simulator", "us_per_iteration", "rms_sigma_error", "µs per FIRE iteration",
+         "rms σ_xy error", "f_tol", "{:.0e}"),
+    ]
+    panels = [p for p in panels if res.get(p[0])]
+    if not panels:
+        return
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.2),
+                             layout="constrained", squeeze=False)
+    for ax, (stage, xc, yc, xl, yl, lab, fmt) in zip(axes[0], panels, strict=True):
+        df = pd.DataFrame(res[stage])
+        tools = df["tool"].unique() if "tool" in df else ["tissuestress"]
+        for tool in tools:
+            d = df[df["tool"] == tool] if "tool" in df else df
+            own = tool == "tissuestress"
+            y = d[yc].to_numpy(float)
+            if not np.isfinite(y).any():  # a peer measured for time only
+                for x in d[xc]:
+                    ax.axvline(x, color="0.6", ls=":", lw=1)
+                ax.plot([], [], color="0.6", ls=":", label=f"{tool} (time only)")
+                continue
+            ax.plot(d[xc], y, "o-" if own else "s--", mfc=None if own else "none",
+                    label=tool)
+            if own:
+                for x, yy, v in zip(d[xc], y, d[lab], strict=True):
+                    ax.annotate(fmt.format(v), (x, yy), fontsize=7, xytext=(3, 3),
+                                textcoords="offset points")
+        x = df[xc].to_numpy(float)
+        if np.nanmax(x) > 20 * np.nanmin(x):  # log only where the costs span decades
+            ax.set_xscale("log")
+        yv = df[yc].to_numpy(float)
+        yv = yv[np.isfinite(yv) & (yv > 0)]
+        if stage in ("graph", "simulator") and yv.size and yv.max() > 20 * yv.min():
+            ax.set_yscale("log")
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.set_title(stage)
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _md(df: pd.DataFrame, cols: dict) -> list[str]:
+    """A markdown table of ``df``'s columns ``cols`` (name -> (header, format))."""
+    heads = [h for h, _ in cols.values()]
+    out = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for _, r in df.iterrows():
+        cells = []
+        for c, (_, f) in cols.items():
+            v = r.get(c)
+            cells.append("–" if v is None or (isinstance(v, float) and not np.isfinite(v))
+                         else f.format(v))
+        out.append("| " + " | ".join(cells) + " |")
+    return out
+
+
+def _pipeline_lines() -> list[str]:
+    """The whole-movie table of bench_pipeline.py (before / after when both were run)."""
+    base = ROOT / "benchmarks" / "results"
+    runs = {k: base / f for k, f in (("before", "pipeline_before.json"),
+                                     ("now", "pipeline.json"))}
+    runs = {k: json.loads(p.read_text()) for k, p in runs.items() if p.exists()}
+    if not runs:
+        return ["Not measured in this run: `python benchmarks/bench_pipeline.py` makes it."]
+    lines = ["| run | graph CPU s | infer CPU s | infer / graph | infer --forces CPU s | "
+             "forces / graph | peak RSS infer (MB) | cold start CPU s (wall) | warm CPU s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for k, r in runs.items():
+        w, c = r.get("wt3"), r["cold_start"]
+        if w:
+            g, i, f = (w[x]["cpu_s"] for x in ("graph", "infer", "infer_forces"))
+            wt3 = (f"{g:.2f} | {i:.2f} | {i / g:.2f} | {f:.2f} | {f / g:.2f} | "
+                   f"{w['infer']['peak_rss_mb']:.0f}")
+        else:
+            wt3 = "– | – | – | – | – | –"
+        lines.append(f"| {k} ({r['machine']['date']}, load {r['machine']['load_avg_1min']:.1f})"
+                     f" | {wt3} | {c['cold']['cpu_s']:.2f} ({c['cold']['wall_s']:.1f}) | "
+                     f"{c['warm']['cpu_s']:.2f} |")
+    lines += ["", "Stage CPU seconds inside one `infer` on WT3 (in-process, "
+              "`bench_pipeline.py` `stages_cpu`):", ""]
+    for k, r in runs.items():
+        st = (r.get("wt3") or {}).get("stages_cpu")
+        if st:
+            lines.append(f"* {k}: " + ", ".join(f"{n} {v:.2f} s" for n, v in st.items()))
+    return lines
+
+
+def write_doc(res: dict, path: Path) -> None:
+    """docs/performance.md from the results of this run (and bench_pipeline's, if any)."""
+    m = res["machine"]
+    L = ["# Performance: speed against error", "",
+         f"Made by `python -m benchmarks` ({'quick' if res['quick'] else 'full'} run) on "
+         f"{m['date']}: tissuestress {res['version']}, Python {m['python']}, "
+         f"{m.get('cpu', 'unknown CPU')} ({m['cpus']} cores shared with other jobs; 1-min "
+         f"load {m['load_avg_1min']:.1f} at the start). Times are CPU time of the measuring "
+         "process (`time.process_time`), the best of the repeats: upper bounds on a busy "
+         "machine. Every stage is measured on data with a known answer; the error columns "
+         "are that answer's.", "", "![cost against error](performance.png)", "",
+         "## The whole movie (WT3, 102 frames, ~3,600 edges per frame)", ""]
+    L += _pipeline_lines()
+    sections = {
+        "graph": ("Junction graphs (rendered Voronoi tissues)", {
+            "tool": ("tool", "{}"), "px_per_cell": ("px per cell", "{:g}"),
+            "image": ("image", "{}"), "ms_per_frame": ("ms per frame", "{:.1f}"),
+            "rel_length_error": ("median rel. length error", "{:.3f}"),
+            "angle_error_deg": ("median angle error (°)", "{:.2f}")}),
+        "inference": ("Inference (sample movie, true stress known)", {
+            "frames": ("frames", "{:.0f}"), "edges_per_frame": ("edges per frame", "{:.0f}"),
+            "ms": ("ms", "{:.0f}"), "l_star": ("l*", "{:.3f}"),
+            "l_star_stress": ("l*_σ (whole movie)", "{:.3f}"),
+            "l_star_error": ("l* error", "{:.3f}"), "l_star_ci_width": ("l* CI width", "{:.3f}"),
+            "p_value": ("p", "{:.3f}")}),
+        "forces": ("Force inference (tensions known)", {
+            "case": ("case", "{}"), "cells": ("cells", "{:.0f}"),
+            "networks": ("networks / frames", "{:.0f}"),
+            "ms_per_frame": ("ms per network", "{:.1f}"), "tension_r": ("tension r", "{:.3f}")}),
+        "tracking": ("Tracking (rendered shear movies, scrambled ids)", {
+            "tool": ("tool", "{}"), "px_per_cell": ("px per cell", "{:g}"),
+            "cells": ("cells", "{:.0f}"), "frames": ("frames", "{:.0f}"),
+            "ms_per_frame": ("ms per frame", "{:.1f}"), "link_recall": ("links kept", "{:.3f}"),
+            "t1_recall": ("T1 recall", "{:.2f}"), "t1_precision": ("T1 precision", "{:.2f}"),
+            "n_true_t1": ("true T1s", "{:.0f}")}),
+        "simulator": ("Simulator (quasi-static shear, FIRE)", {
+            "cells": ("cells", "{:.0f}"), "f_tol": ("force tolerance", "{:.0e}"),
+            "us_per_iteration": ("µs per iteration", "{:.1f}"),
+            "mean_iterations_per_step": ("iterations per step", "{:.0f}"),
+            "rms_sigma_error": ("rms σ_xy error", "{:.2e}"),
+            "t1_minus_reference": ("T1s − reference", "{:+.0f}")}),
+    }
+    for k, (title, cols) in sections.items():
+        if res.get(k):
+            L += ["", f"## {title}", ""] + _md(pd.DataFrame(res[k]), cols)
+    L += ["", "## Notes", "",
+          "* Peers: skan is timed on the same frames (`find_boundaries` + `Skeleton` + "
+          "`summarize`); its branches are pixel paths, not cell-cell edges, so it has no "
+          "error column. laptrack links the cell centroids (no gap closing, no splitting) "
+          "and is scored by the same link criterion; T1s need the cell-cell contacts, which "
+          "it does not give. The published Bayesian force inference is not installable here "
+          "and was not measured.",
+          "* The inference error is the distance of l* to the stress-based l* of the whole "
+          "movie (the l whose C(l, t) correlates best with the true σ_xy(t)); p is the "
+          "significance of R_max against autocorrelation-keeping surrogates.",
+          "* The simulator's error is the rms difference of σ_xy over the strain grid from "
+          "the run at the tightest tolerance (`benchmarks/bench_sim.py` `bench_grid`).",
+          "* Floors stay here, never in timed tests. Raw numbers: "
+          "`benchmarks/results/performance.json`."]
+    path.write_text("\n".join(L) + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller cases")
+    ap.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES))
+    args = ap.parse_args(argv)
+    res = {"machine": bench_pipeline.machine(), "version": __version__, "quick": args.quick}
+    funcs = {"graph": stage_graph, "inference": stage_inference, "forces": stage_forces,
+             "tracking": stage_tracking, "simulator": stage_simulator}
+    for st in args.stages:
+        c = time.process_time()
+        print(f"{st} ...", flush=True)
+        res[st] = funcs[st](args.quick)
+        print(pd.DataFrame(res[st]).to_string(index=False), flush=True)
+        print(f"  ({time.process_time() - c:.0f} CPU s)", flush=True)
+    io.write_json(res, RESULTS)
+    figure(res, FIG)
+    write_doc(res, DOC)
+    print(f"wrote {RESULTS}, {DOC}, {FIG}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
