@@ -36,7 +36,10 @@ from tissuestress.cli.inputs import (
     output_folder,
     words_of,
 )
+from tissuestress.junctions import tracking_kernels
 from tissuestress.report.html import INDEX, write_report
+from tissuestress.stress import kernels as stress_kernels
+from tissuestress.util import jit
 from tissuestress.workflow import batch
 from tissuestress.workflow.options import Options
 
@@ -202,6 +205,26 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
 # ----------------------------------------------------------------------------- entry point
 
 
+#: Kernels a run needs after its junction graphs, with the signatures it calls them with:
+#: on a first run they compile in a second process meanwhile
+#: (:func:`tissuestress.util.jit.precompile_in_background`).
+TRACKING_KERNELS = (
+    (tracking_kernels.cell_moments, "(int32[:, ::1], int64)"),
+    (tracking_kernels.overlap_runs,
+     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], boolean[::1], int64)"),
+    (tracking_kernels.inside_counts, "(int32[:, ::1], int64[::1], int64[::1], int64)"),
+    (tracking_kernels.apply_lut, "(int32[:, ::1], int32[::1])"),
+)
+
+
+def later_kernels(opts: Options) -> list:
+    """(kernel, signature) pairs that a run with these options calls after the graphs."""
+    out = list(TRACKING_KERNELS) if opts.track else []
+    if int(opts.n_boot):
+        out.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``tissuestress infer`` with the parsed flags; returns the exit code (0 = success)."""
 
@@ -221,6 +244,8 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     quiet = args.quiet
     serial = args.jobs == 1 and args.scheduler is None
+    if serial:  # first run: the later kernels compile on the second core meanwhile
+        jit.precompile_in_background(later_kernels(opts))
 
     def on_done(spec, summary, err):
         if not quiet and not serial:

@@ -11,6 +11,6 @@ simulator: simulator states reach it as edge tables or networks made in :mod:`ti
 
 from __future__ import annotations
 
-from tissuestress.stress import abic, defaults, forces, inference, significance, stressmap
+from tissuestress.stress import abic, defaults, forces, inference, kernels, significance, stressmap
 
-__all__ = ["abic", "defaults", "forces", "inference", "significance", "stressmap"]
+__all__ = ["abic", "defaults", "forces", "inference", "kernels", "significance", "stressmap"]

@@ -32,13 +32,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from numba import njit
 from scipy.optimize import minimize_scalar
 from scipy.special import ndtr, ndtri
 
 from tissuestress.io import write_json
 from tissuestress.junctions import edges as _edges
 from tissuestress.junctions.defaults import DELTA_OMEGA
+from tissuestress.stress import kernels
 from tissuestress.stress import significance as _sig
 from tissuestress.stress.defaults import (
     DETREND,
@@ -332,65 +332,6 @@ def interval(boot, estimate: float, ci: float = 0.95, method: str = "bca", jackk
 # ----------------------------------------------------------------------------- C* bootstrap
 
 
-@njit(cache=True, inline="always")
-def _splitmix64(state):
-    state = state + np.uint64(0x9E3779B97F4A7C15)
-    z = state
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return state, z ^ (z >> np.uint64(31))
-
-
-@njit(cache=True)
-def _boot_cstar_kernel(lengths, offsets, l_star, n_boot, seed):
-    """C(l*) of ``n_boot`` within-frame resamples of the edges of every frame.
-
-    lengths : (E,) float64, grouped by frame (any order within a frame)
-    offsets : (T + 1,) int64, frame t is lengths[offsets[t]:offsets[t + 1]]
-    Returns (T, n_boot) float64. Each frame has its own random stream (seed, t), so a frame's
-    interval does not depend on the other frames.
-    """
-    T = offsets.size - 1
-    out = np.empty((T, n_boot))
-    m32 = np.uint64(0xFFFFFFFF)
-    s32 = np.uint64(32)
-    for t in range(T):
-        s = offsets[t]
-        n = offsets[t + 1] - s
-        un = np.uint64(n)
-        state = np.uint64(seed) * np.uint64(0x2545F4914F6CDD1D) + np.uint64(t + 1)
-        state, _ = _splitmix64(state)
-        buf = np.empty(n + 1)
-        half = n // 2
-        for b in range(n_boot):
-            tot0 = 0.0
-            tot1 = 0.0
-            for k in range(half):
-                # two indices in [0, n) from one 64-bit draw (multiply-shift, n < 2**32)
-                state, z = _splitmix64(state)
-                v0 = lengths[s + np.int64(((z & m32) * un) >> s32)]
-                v1 = lengths[s + np.int64(((z >> s32) * un) >> s32)]
-                buf[2 * k] = v0
-                buf[2 * k + 1] = v1
-                tot0 += v0
-                tot1 += v1
-            if n % 2:
-                state, z = _splitmix64(state)
-                v0 = lengths[s + np.int64(((z & m32) * un) >> s32)]
-                buf[n - 1] = v0
-                tot0 += v0
-            mean = (tot0 + tot1) / n
-            if not mean > 0.0:
-                out[t, b] = np.nan
-                continue
-            cnt = 0
-            for k in range(n):  # the resample's own normalisation: l = L / mean_b
-                if buf[k] / mean <= l_star:
-                    cnt += 1
-            out[t, b] = cnt / n
-    return out
-
-
 def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = N_BOOT.default,
                      seed: int = SEED.default):
     """Within-frame edge bootstrap of C(l*, t).
@@ -426,7 +367,7 @@ def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = N_BOOT.
         lengths = ea.length
     offsets = np.zeros(ea.n_frames + 1, np.int64)
     np.cumsum(ea.n_edges, out=offsets[1:])
-    return _boot_cstar_kernel(np.ascontiguousarray(lengths, dtype=np.float64), offsets,
+    return kernels.boot_cstar_kernel(np.ascontiguousarray(lengths, dtype=np.float64), offsets,
                               float(l_star), int(n_boot), int(seed))
 
 

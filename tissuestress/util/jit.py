@@ -1,15 +1,26 @@
-"""Numba's on-disk cache: tell whether the first call of a kernel will compile it.
+"""Numba's on-disk cache: tell whether the first call of a kernel will compile it, and fill
+the cache in a second process while the first one works.
 
 Every kernel is ``@njit(cache=True)``: its first call after installation compiles it (seconds)
 and stores the machine code beside the source (``__pycache__``); later runs load it. Progress
 bars use :func:`will_compile` to say so instead of showing a first frame that looks stuck.
+:func:`precompile_in_background` starts a second Python process on the kernels a run will
+need later (tracking, bootstraps): on a first run they compile on the second core
+while the first one imports, reads and extracts the junction graphs, and the run then loads
+them from the cache (``benchmarks/bench_pipeline.py`` measures the cold start).
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import os
+import subprocess
+import sys
 
-__all__ = ["will_compile"]
+from numba.core import sigutils
+
+__all__ = ["will_compile", "precompile_in_background", "compile_kernels"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -37,3 +48,72 @@ def will_compile(*dispatchers) -> bool:
         if not os.path.exists(index):
             return True
     return False
+
+
+def precompile_in_background(kernels):
+    """Compile the uncached ones of ``kernels`` into numba's on-disk cache, in a new process.
+
+    The process loads each kernel's module from its file, without the package (kernel
+    modules import only numpy and numba), so that it starts compiling within a second.
+
+    Parameters
+    ----------
+    kernels : sequence of (dispatcher, signature)
+        numba ``@njit(cache=True)`` dispatchers and the signature each will be called with,
+        as numba writes it (``"(int32[:, ::1], int64)"``), in the order they will be needed.
+
+    Returns
+    -------
+    subprocess.Popen or None
+        The compiling process (its output discarded; it exits when done), or None when every
+        kernel is cached already. A kernel the run reaches before the process has cached it
+        compiles in the run as it would have anyway: numba writes its cache atomically.
+    """
+    todo = [_spec(d, sig) for d, sig in kernels if will_compile(d)]
+    if not todo:
+        return None
+    # this file's own code, run as a script: compile_kernels without importing the package
+    code = ("import sys; exec(compile(open(sys.argv[1]).read(), sys.argv[1], 'exec')); "
+            "sys.exit(1 if compile_kernels(sys.argv[2:]) else 0)")
+    return subprocess.Popen([sys.executable, "-c", code, __file__, *todo],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _spec(dispatcher, signature: str) -> str:
+    """``module|file|function|signature`` of a dispatcher, for :func:`compile_kernels`."""
+    f = dispatcher.py_func
+    return "|".join([f.__module__, f.__code__.co_filename, f.__qualname__, signature])
+
+
+def compile_kernels(specs) -> list[str]:
+    """Compile kernels given as ``"module|file|function|signature"`` (cached on disk).
+
+    A module not imported yet is loaded from its file under its own name (so that numba's
+    cache entries are those the package will look up) without importing its package.
+
+    Parameters
+    ----------
+    specs : sequence of str
+        E.g. ``"pkg.kernels|/path/pkg/kernels.py|cell_moments|(int32[:, ::1], int64)"``.
+
+    Returns
+    -------
+    list of str
+        The specs that failed to compile (bad module, name or signature), with the reason.
+    """
+    failed = []
+    for spec in specs:
+        try:
+            mod, path, name, sig = spec.split("|", 3)
+            if mod not in sys.modules:
+                loader = importlib.util.spec_from_file_location(mod, path)
+                module = importlib.util.module_from_spec(loader)
+                sys.modules[mod] = module
+                loader.loader.exec_module(module)
+            # the cache is keyed by the signature as passed: a tuple of types, as a call does
+            args, _ = sigutils.normalize_signature(sig)
+            getattr(sys.modules[mod], name).compile(tuple(args))
+        except Exception as exc:  # noqa: BLE001 - a background helper: report, go on
+            failed.append(f"{spec}: {type(exc).__name__}: {exc}")
+    return failed

@@ -1,0 +1,65 @@
+"""numba's on-disk cache: filled by a second process, then loaded (not compiled) here."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import textwrap
+
+import numpy as np
+
+from tissuestress.util import jit
+
+KERNEL = textwrap.dedent('''
+    import numpy as np
+    from numba import njit
+
+
+    @njit(cache=True, nogil=True)
+    def weighted_sum(a, w):
+        s = 0.0
+        for i in range(a.shape[0]):
+            s += a[i] * w
+        return s
+''')
+
+
+def _load(path, name):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_background_compile_fills_the_cache_that_the_call_then_loads(tmp_path, monkeypatch):
+    path = tmp_path / "ts_jit_probe.py"
+    path.write_text(KERNEL)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = _load(path, "ts_jit_probe")
+    try:
+        k = mod.weighted_sum
+        assert jit.will_compile(k)
+        proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
+        assert proc is not None and proc.wait(timeout=300) == 0
+        assert not jit.will_compile(k)
+        assert k(np.arange(4.0), 0.5) == 3.0
+        st = k.stats
+        assert sum(st.cache_hits.values()) == 1 and not st.cache_misses  # loaded, not compiled
+        # everything cached: no process
+        assert jit.precompile_in_background([(k, "(float64[::1], float64)")]) is None
+    finally:
+        sys.modules.pop("ts_jit_probe", None)
+
+
+def test_compile_kernels_reports_bad_specs(tmp_path):
+    path = tmp_path / "ts_jit_probe2.py"
+    path.write_text(KERNEL)
+    bad = [f"ts_jit_probe2|{path}|no_such_kernel|(float64[::1], float64)",
+           f"ts_jit_probe2|{path}|weighted_sum|(not a type)"]
+    try:
+        failed = jit.compile_kernels(bad)
+    finally:
+        sys.modules.pop("ts_jit_probe2", None)
+    assert len(failed) == 2
+    assert "no_such_kernel" in failed[0] and "AttributeError" in failed[0]
