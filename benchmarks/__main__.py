@@ -451,7 +451,15 @@ def main(argv=None) -> int:
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller cases")
     ap.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES))
+    ap.add_argument("--from-results", action="store_true",
+                    help="rewrite the doc and figure from the last results, measuring nothing")
     args = ap.parse_args(argv)
+    if args.from_results:
+        res = json.loads(RESULTS.read_text())
+        figure(res, FIG)
+        write_doc(res, DOC)
+        print(f"wrote {DOC}, {FIG} from {RESULTS}")
+        return 0
     res = {"machine": bench_pipeline.machine(), "version": __version__, "quick": args.quick}
     funcs = {"graph": stage_graph, "inference": stage_inference, "forces": stage_forces,
              "tracking": stage_tracking, "simulator": stage_simulator}

@@ -102,6 +102,53 @@ def fresh_copy(tree: Path, dest: Path) -> Path:
     return dest
 
 
+#: What the child of :func:`kernel_compile_costs` runs: numba's one-time set-up (a trivial
+#: kernel), then each kernel of an ``infer`` run with the signature the run calls it with.
+_COMPILE_SCRIPT = """
+import json, sys, time
+c = time.process_time()
+import numpy as np
+from numba import njit
+from numba.core import sigutils
+out = {"import numba": time.process_time() - c}
+c = time.process_time()
+njit(lambda x: x + 1)(1)
+out["numba set-up (first compile)"] = time.process_time() - c
+from tissuestress.junctions import graph_kernels as G
+from tissuestress.cli import infer
+from tissuestress.stress import kernels as S
+todo = [(G.find_corners, "(int32[:, ::1],)"),
+        (G.trace_paths, "(int32[:, ::1], int64[::1], int64[::1], boolean, int64)")]
+todo += list(infer.TRACKING_KERNELS) + [(S.boot_cstar_kernel, S.BOOT_CSTAR_SIGNATURE),
+                                        (G.fill_lines, "(int32[:, ::1], int64)")]
+for d, sig in todo:
+    c = time.process_time()
+    d.compile(tuple(sigutils.normalize_signature(sig)[0]))
+    out[d.py_func.__module__.split(".")[-1] + "." + d.py_func.__name__] = \
+        time.process_time() - c
+print(json.dumps(out))
+"""
+
+
+def kernel_compile_costs(tree: Path) -> dict:
+    """CPU seconds to compile each numba kernel of an ``infer`` run, from an empty cache.
+
+    In order, in one fresh process: importing numba, numba's one-time set-up, then every
+    kernel (``fill_lines``, last, is for skeleton and line inputs only; helpers called by a
+    kernel are counted in the first kernel that calls them).
+    """
+    with tempfile.TemporaryDirectory(prefix="ts_kc_") as tmp:
+        copy = fresh_copy(tree, Path(tmp) / "tree")
+        env = dict(os.environ, PYTHONPATH=str(copy), NUMBA_CACHE_DIR=str(Path(tmp) / "nc"))
+        p = subprocess.run([sys.executable, "-c", _COMPILE_SCRIPT], env=env, cwd=copy,
+                           capture_output=True, text=True)
+    if p.returncode:
+        return {"error": p.stderr[-1000:]}
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    print("  compile CPU s: " + ", ".join(f"{k} {v:.2f}" for k, v in out.items()), flush=True)
+    return out
+
+
 def movie_runs(tree: Path, movie: Path, repeats: int) -> dict:
     """graph / infer / infer --forces on one movie: warm-up, then the best of ``repeats``."""
     out = {}
@@ -175,6 +222,8 @@ def main(argv=None):
     res = {"machine": machine(), "tree": str(tree)}
     print(f"tree {tree}", flush=True)
     res["cold_start"] = cold_start(tree)
+    if (tree / "tissuestress" / "junctions").is_dir():  # the layered package
+        res["kernel_compile_cpu_s"] = kernel_compile_costs(tree)
     if not args.quick and WT3.exists():
         print(f"WT3 ({WT3.name})", flush=True)
         res["wt3"] = movie_runs(tree, WT3, args.repeats)

@@ -84,7 +84,7 @@ def _box_any(mask, w):
     a per-column count of the rows inside the window.
     """
     H, W = mask.shape
-    rows = np.zeros((H, W), dtype=np.uint8)
+    rows = np.zeros((H, W), dtype=np.bool_)
     for r in range(H):
         run = 0
         for c in range(min(w, W)):
@@ -94,7 +94,7 @@ def _box_any(mask, w):
                 run += mask[r, c + w]
             if c - w - 1 >= 0:
                 run -= mask[r, c - w - 1]
-            rows[r, c] = 1 if run > 0 else 0
+            rows[r, c] = run > 0
     out = np.zeros((H, W), dtype=np.bool_)
     cnt = np.zeros(W, dtype=np.int64)
     for r in range(min(w, H)):
@@ -140,21 +140,30 @@ def fill_lines(lab, max_width):
     H, W = lab.shape
     filled = lab.copy()
     zero = np.empty((H, W), dtype=np.bool_)
+    mask = np.empty((H, W), dtype=np.bool_)  # labelled pixels, then the core
     nz = 0
     for r in range(H):
         for c in range(W):
-            zero[r, c] = lab[r, c] == 0
-            nz += zero[r, c]
+            z = lab[r, c] == 0
+            zero[r, c] = z
+            mask[r, c] = not z
+            if z:
+                nz += 1
     if nz == 0:
         return filled, 0, 0
     # core: 0-pixels whose (2w+1)-square holds no labelled pixel; background: the 0-pixels
-    # whose (2w+1)-square holds a core pixel (opening of the 0-set by the square)
-    near_cell = _box_any(~zero, max_width)
-    core = zero & ~near_cell
-    if core.any():
-        bg = zero & _box_any(core, max_width)
-    else:  # only thin lines: no background at all
-        bg = core
+    # whose (2w+1)-square holds a core pixel (opening of the 0-set by the square). Element
+    # loops, not array expressions: each of those is a kernel of its own for numba to compile
+    near_cell = _box_any(mask, max_width)
+    n_core = 0
+    for r in range(H):
+        for c in range(W):
+            k = zero[r, c] and not near_cell[r, c]
+            mask[r, c] = k
+            if k:
+                n_core += 1
+    # only thin lines (no core): no background at all (mask is all False then)
+    bg = _box_any(mask, max_width) if n_core > 0 else mask
     n_bg = 0
     zr = np.empty(nz, dtype=np.int64)
     zc = np.empty(nz, dtype=np.int64)
@@ -168,9 +177,11 @@ def fill_lines(lab, max_width):
                     zr[npend] = r
                     zc[npend] = c
                     npend += 1
-    pending = np.arange(npend)
+    pending = np.empty(npend, dtype=np.int64)
+    for q in range(npend):
+        pending[q] = q
     # propagation rounds into line pixels
-    done = np.zeros((H, W), dtype=np.int16)  # round in which a pixel got its label; 0 = cell
+    done = np.zeros((H, W), dtype=np.int64)  # round in which a pixel got its label; 0 = cell
     for q in range(npend):
         done[zr[q], zc[q]] = -1
     n_line = npend
