@@ -375,13 +375,76 @@ def _pipeline_lines() -> list[str]:
         lines.append(f"| {k} ({r['machine']['date']}, load {r['machine']['load_avg_1min']:.1f})"
                      f" | {wt3} | {c['cold']['cpu_s']:.2f} ({c['cold']['wall_s']:.1f}) | "
                      f"{c['warm']['cpu_s']:.2f} |")
-    lines += ["", "Stage CPU seconds inside one `infer` on WT3 (in-process, "
-              "`bench_pipeline.py` `stages_cpu`):", ""]
+    lines += ["", "Stage CPU seconds inside one `infer` on WT3 (the pipeline's own timings "
+              "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; the rest of a "
+              "command is imports, figures, the HTML report and writing):", "",
+              "| run | graph | track | infer (R map, bootstraps, significance) | stress map |"
+              " total | with --forces: graph + forces |", "|---|---|---|---|---|---|---|"]
     for k, r in runs.items():
-        st = (r.get("wt3") or {}).get("stages_cpu")
+        st, sf = ((r.get("wt3") or {}).get(n) for n in ("stages_cpu", "stages_cpu_forces"))
         if st:
-            lines.append(f"* {k}: " + ", ".join(f"{n} {v:.2f} s" for n, v in st.items()))
+            lines.append(f"| {k} | {st['graph_s']:.2f} | {st.get('track_s', 0):.2f} | "
+                         f"{st['infer_s']:.2f} | {st.get('map_s', 0):.2f} | "
+                         f"{st['total_s']:.2f} | {sf['graph_s'] if sf else float('nan'):.2f} |")
+    lines += _floor_lines(runs.get("now"))
+    lines += _cold_lines(runs)
     return lines
+
+
+def _floor_lines(r: dict | None) -> list[str]:
+    """The main job's floors against this run's numbers: met or not."""
+    w = (r or {}).get("wt3")
+    if not w:
+        return []
+    st, g = w["stages_cpu"], w["graph"]["cpu_s"]
+    cold = r["cold_start"]["cold"]
+    rows = [("infer ≤ 1.5 × graph (CPU, WT3)", w["infer"]["cpu_s"] / g, 1.5, "{:.2f} ×"),
+            ("infer --forces ≤ 2 × graph (CPU, WT3)", w["infer_forces"]["cpu_s"] / g, 2.0,
+             "{:.2f} ×"),
+            ("R map + bootstraps + significance < 1 s (WT3)", st["infer_s"], 1.0, "{:.2f} s"),
+            ("stress map < 0.5 s (WT3)", st.get("map_s", float("nan")), 0.5, "{:.2f} s"),
+            ("peak memory < 300 MB (infer, WT3)", w["infer"]["peak_rss_mb"], 300, "{:.0f} MB"),
+            ("cold start ≤ 5 s (wall, sample_data)", cold["wall_s"], 5.0, "{:.1f} s"),
+            ("cold start ≤ 5 s (CPU of the main process)", cold["cpu_s"], 5.0, "{:.1f} s")]
+    out = ["", "### Floors", "", "| floor | now | met |", "|---|---|---|"]
+    for name, v, lim, f in rows:
+        out.append(f"| {name} | {f.format(v)} | {'yes' if v <= lim else 'no'} |")
+    return out
+
+
+def _cold_lines(runs: dict) -> list[str]:
+    """Import floor and per-kernel compile cost (bench_pipeline.py ``import`` and
+    ``kernel_compile_cpu_s``)."""
+    out = []
+    for k, r in runs.items():
+        if "import" in r:
+            out.append(f"* {k}: `import tissuestress.cli` takes {r['import']['cpu_s']:.2f} CPU s "
+                       f"and {r['import']['rss_mb']:.0f} MB resident.")
+    now = runs.get("now", {}).get("kernel_compile_cpu_s")
+    if now and "error" not in now:
+        out = ["", "### Cold start", "",
+               "CPU seconds to compile each numba kernel of an `infer` run from an empty "
+               "cache, in order, in one process (`bench_pipeline.py` "
+               "`kernel_compile_cpu_s`; a kernel's helpers count in the first kernel that "
+               "calls them). The tracking and bootstrap kernels compile in a second process "
+               "while the first one extracts the graphs (`util.jit.precompile_in_background`)."
+               , "", "| step | CPU s |", "|---|---|"] + [
+            f"| {n} | {v:.2f} |" for n, v in now.items()] + [""] + out
+        imp = runs.get("now", {}).get("import", {})
+        main_path = sum(v for n, v in now.items() if n.startswith(("import numba", "numba set",
+                                                                     "graph_kernels"))
+                        and n != "graph_kernels.fill_lines")
+        out += ["", "What stands between a first run and 5 s, measured above: the package's "
+                f"import ({imp.get('cpu_s', float('nan')):.1f} CPU s, every subpackage "
+                "imported at the top), numba's set-up and the junction-graph kernels on the "
+                f"main path ({main_path:.1f} CPU s, and {now.get('graph_kernels.fill_lines', 0):.1f} s "
+                "more for `fill_lines` on skeleton and line inputs), then the run itself (the "
+                "warm column). Reaching it would take "
+                "importing each layer only when a command uses it (matplotlib and "
+                "scipy.stats are not needed before the figures), and compiling the graph "
+                "kernels ahead of time at installation (numba's AOT compiler is deprecated; "
+                "a build step would be needed) or shipping them as compiled code."]
+    return out
 
 
 def write_doc(res: dict, path: Path) -> None:
@@ -441,6 +504,10 @@ def write_doc(res: dict, path: Path) -> None:
           "significance of R_max against autocorrelation-keeping surrogates.",
           "* The simulator's error is the rms difference of σ_xy over the strain grid from "
           "the run at the tightest tolerance (`benchmarks/bench_sim.py` `bench_grid`).",
+          "* Every command's CPU includes the package import (see *Cold start*): the "
+          "layered package imports all its subpackages at the top, the earlier one imported "
+          "each command's modules when it ran, so `graph` costs more now and the ratios "
+          "infer / graph of the two runs are not measured against the same base.",
           "* Floors stay here, never in timed tests. Raw numbers: "
           "`benchmarks/results/performance.json`."]
     path.write_text("\n".join(L) + "\n")

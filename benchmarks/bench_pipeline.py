@@ -130,6 +130,24 @@ print(json.dumps(out))
 """
 
 
+def import_cost(tree: Path) -> dict:
+    """CPU seconds and resident memory (MB) of ``import tissuestress.cli`` in a new process:
+    the floor under every command's time and peak memory."""
+    code = ("import time, resource, json; c = time.process_time(); import tissuestress.cli; "
+            "print(json.dumps({'cpu_s': time.process_time() - c, 'rss_mb': "
+            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]))
+    best = None
+    for _ in range(3):
+        p = subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, capture_output=True,
+                           text=True, check=True)
+        r = json.loads(p.stdout.strip().splitlines()[-1])
+        best = r if best is None or r["cpu_s"] < best["cpu_s"] else best
+    print(f"  import tissuestress.cli: {best['cpu_s']:.2f} CPU s, {best['rss_mb']:.0f} MB",
+          flush=True)
+    return best
+
+
 def kernel_compile_costs(tree: Path) -> dict:
     """CPU seconds to compile each numba kernel of an ``infer`` run, from an empty cache.
 
@@ -221,6 +239,7 @@ def main(argv=None):
     tree = args.tree.resolve()
     res = {"machine": machine(), "tree": str(tree)}
     print(f"tree {tree}", flush=True)
+    res["import"] = import_cost(tree)
     res["cold_start"] = cold_start(tree)
     if (tree / "tissuestress" / "junctions").is_dir():  # the layered package
         res["kernel_compile_cpu_s"] = kernel_compile_costs(tree)
