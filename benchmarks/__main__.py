@@ -54,9 +54,9 @@ for _p in (ROOT, ROOT / "scripts", ROOT / "benchmarks", ROOT / "tests"):
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+import bench_pipeline  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 
-import bench_pipeline  # noqa: E402
 from tests._helpers import angle_error, match_edges, render_voronoi  # noqa: E402
 from tissuestress import __version__, io, sim  # noqa: E402
 from tissuestress.junctions import graph, tracking  # noqa: E402
@@ -204,7 +204,7 @@ def stage_tracking(quick: bool) -> list[dict]:
         rng = np.random.default_rng(1000 + px)
         movie = sim.render_movie(states, px, jitter=0.5, seed=rng)
         scr, truth = ta.scramble_components(movie, rng)
-        t, (tr, pairs) = best_cpu(lambda: _track(scr), 1)
+        t, (tr, pairs) = best_cpu(lambda scr=scr: _track(scr), 1)
         det = tracking.t1_events(tr, pairs=pairs)
         h, w = movie.shape[1:]
         sc = ta.score(ta.to_true_ids(det, tr, truth), truth_t1, set(), h, w, px, 0.5, 2, 10,

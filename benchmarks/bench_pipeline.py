@@ -28,13 +28,12 @@ import argparse
 import json
 import os
 import platform
-import resource
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -216,7 +215,7 @@ def cold_start(tree: Path) -> dict:
 
 def machine() -> dict:
     """Where and when: CPU, cores, load, Python and package versions, UTC date."""
-    info = {"date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    info = {"date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "python": platform.python_version(), "platform": platform.platform(),
             "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]}
     try:
