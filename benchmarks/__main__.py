@@ -375,7 +375,12 @@ def _pipeline_lines() -> list[str]:
         lines.append(f"| {k} ({r['machine']['date']}, load {r['machine']['load_avg_1min']:.1f})"
                      f" | {wt3} | {c['cold']['cpu_s']:.2f} ({c['cold']['wall_s']:.1f}) | "
                      f"{c['warm']['cpu_s']:.2f} |")
-    lines += ["", "Stage CPU seconds inside one `infer` on WT3 (the pipeline's own timings "
+    lines += ["", "The cold start is `tissuestress infer sample_data/ -o OUT` from a fresh copy "
+              "of the package with empty Python and numba caches; its CPU column is the main "
+              "process only (the background compile of the later kernels, about 1.5 CPU s on "
+              "the second core, is not in it). Wall times on this shared machine are several "
+              "times the CPU times: read the CPU columns.",
+              "", "Stage CPU seconds inside one `infer` on WT3 (the pipeline's own timings "
               "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; the rest of a "
               "command is imports, figures, the HTML report and writing):", "",
               "| run | graph | track | infer (R map, bootstraps, significance) | stress map |"
