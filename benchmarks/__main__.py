@@ -297,7 +297,7 @@ def figure(res: dict, path: Path) -> None:
         ("forces", "ms_per_frame", "tension_r", "ms per network", "tension r (higher is better)",
          "noise_px", "{:g} px"),
         ("tracking", "ms_per_frame", "link_recall", "ms per frame",
-         "cell links kept (higher is better)", "px_per_cell", "{:g} px"),
+         "links kept, T1 recall (higher is better)", "px_per_cell", "{:g} px"),
         ("simulator", "us_per_iteration", "rms_sigma_error", "µs per FIRE iteration",
          "rms σ_xy error", "f_tol", "{:.0e}"),
     ]
@@ -308,6 +308,17 @@ def figure(res: dict, path: Path) -> None:
                              layout="constrained", squeeze=False)
     for ax, (stage, xc, yc, xl, yl, lab, fmt) in zip(axes[0], panels, strict=True):
         df = pd.DataFrame(res[stage])
+        if stage == "forces" and "noise_px" in df:  # the Voronoi renders: a point of their own
+            vor = df[~np.isfinite(df["noise_px"].to_numpy(float))]
+            df = df[np.isfinite(df["noise_px"].to_numpy(float))]
+            ax.plot(vor[xc], vor[yc], "kx", label="Voronoi renders (unbalanced)")
+        if stage == "tracking" and "t1_recall" in df:  # T1 recall: ours only, labelled
+            own = df[df["tool"] == "tissuestress"]
+            ax.plot(own[xc], own["t1_recall"], "^-", color="C2", label="T1 recall")
+            for x, yy, v in zip(own[xc], own["t1_recall"], own[lab], strict=True):
+                ax.annotate(fmt.format(v), (x, yy), fontsize=7, xytext=(3, -9),
+                            textcoords="offset points")
+            lab = None
         tools = df["tool"].unique() if "tool" in df else ["tissuestress"]
         for tool in tools:
             d = df[df["tool"] == tool] if "tool" in df else df
@@ -319,8 +330,8 @@ def figure(res: dict, path: Path) -> None:
                 ax.plot([], [], color="0.6", ls=":", label=f"{tool} (time only)")
                 continue
             ax.plot(d[xc], y, "o-" if own else "s--", mfc=None if own else "none",
-                    label=tool)
-            if own:
+                    label=tool if stage != "tracking" else f"{tool}: links kept")
+            if own and lab is not None:
                 for x, yy, v in zip(d[xc], y, d[lab], strict=True):
                     ax.annotate(fmt.format(v), (x, yy), fontsize=7, xytext=(3, 3),
                                 textcoords="offset points")
