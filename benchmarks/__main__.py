@@ -5,6 +5,10 @@ Run from the repository root::
     python -m benchmarks            # every stage, about 5 CPU minutes on 2 shared cores
     python -m benchmarks --quick    # smaller cases (a smoke run, ~2 minutes)
     python -m benchmarks --stages graph inference
+    python -m benchmarks --from-results   # rewrite the page from the last results
+
+The peers (skan, laptrack) come with ``pip install -e ".[bench]"``; a peer that does not
+import is left out of the tables.
 
 Each stage is measured on data whose answer is known, its cost and its error side by side:
 
