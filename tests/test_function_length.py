@@ -26,7 +26,6 @@ ALLOWED = {
     "tissuestress/junctions/tracking.py::t1_events": "tracking rewrite",
     "tissuestress/junctions/tracking.py::bursts": "tracking rewrite",
     "tissuestress/sim/shear.py::shear": "shear takes a config object",
-    "tissuestress/stress/forces.py::infer": "forces.infer rewrite",
 }
 
 
