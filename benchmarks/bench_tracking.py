@@ -1,27 +1,41 @@
-"""Speed of cell tracking and T1 detection on a 102-frame movie of 1,500 cells.
+"""Cell tracking and T1 detection on rendered simulator movies: accuracy and cost.
 
 Run from the repository root::
 
-    python benchmarks/bench_tracking.py            # synthetic + real movie, 3 repeats
-    python benchmarks/bench_tracking.py --quick    # one repeat, synthetic only
+    python benchmarks/bench_tracking.py --cache /work/scratch/tracking    # 15 seeds + noise + 1024²
+    python benchmarks/bench_tracking.py --quick                         # 3 seeds, no noise run
 
-The synthetic movie: 1,680 random Voronoi seeds over a 440 x 1084 field of view and a 30 px
-margin, so that about 1,500 cells are in view (the size and
-density of the real WT3 movie's last frame, ~300 px per cell), rendered by nearest seed for
-102 frames while the seeds follow a smooth flow (a shear of 0.3 px per frame per 100 px plus
-a uniform drift of 2 px per frame) and a random walk of 0.3 px; label ids are scrambled in
-every frame. The real movie: ``../shared/data/real/ishihara_wt3`` (102 frames, 870 -> 1,500
-cells, skeletons converted to labels first, not timed). Times are CPU seconds
-(``time.process_time``) of one process, minimum over repeats, for
+**Movies.** ``sim.shear`` of N = 100 cells at p0 = 3.72 from γ = 0 to 1 (Δγ = 2·10⁻³: 501
+states), every state rendered (``sim.render``, 16 px per cell diameter: 160 × 160 px, one frame
+per strain step); each frame is split into connected components (the periodic box wraps cells
+across the image border: the image is a field of view) and its label ids are scrambled. The
+imaging-noise run adds smooth boundary jitter (``sim.imaging.warp_boundaries`` through
+``render(warp=0.5, warp_correlation=3)``: 0.5 px r.m.s. over 3 px) to every frame. Simulations
+and renders are cached in ``--cache`` (default ``benchmarks/cache``, ignored by git).
 
-* ``track``: :func:`tissuestress.junctions.tracking.track`;
-* ``t1 (graphs)``: :func:`tissuestress.junctions.tracking.t1_events` including the junction graphs of
-  every frame (standalone use);
-* ``t1 (edge table)``: the same from an edge table already made by the pipeline
-  (``edges=``), as ``tissuestress infer`` runs it.
+**Truth and scoring.** The simulator's T1 list between consecutive states
+(``sim.simulated_t1``: Delaunay neighbour exchanges, cells named by render label). Detected
+T1s (``tracking.t1_events`` on ``tracking.track``) are renamed to simulator cells and matched to
+the true ones with ``tracking.match_t1(tolerance=2)`` (same lost and gained pairs, the true
+step within 2 frames of the detected four-fold phase ``frame_lost .. frame``) over the whole
+image; recall counts the true T1s whose site lies at least one cell diameter inside the image,
+precision the detections whose site does. *Avalanche frames*: steps with more than 10
+simulator T1s. When the detector marks T1s ``uncertain`` (frames where the link confidence
+collapsed), recall and precision are also given on the certain ones (truth in flagged frames
+left out of that recall).
 
-Prints a table and writes ``benchmarks/results/tracking_speed.json``. The machine is shared
-(2 cores, many users): the numbers are upper bounds.
+**Identity breaks.** Between consecutive frames, a true cell that does not touch the image
+border in either frame and is one component in both, whose track id changes (a lost link or a
+swap), or a track id that passes to another true cell. Counted overall and in avalanche frames.
+
+**Cost.** CPU seconds (``time.process_time``, one process) of ``track`` and of the junction
+graphs (``graph.edge_table``) of the same frames, in ms per frame, on the simulator movies and
+on a 1024 × 1024 synthetic movie of about 2,000 cells (nearest-seed Voronoi over seeds that
+follow a shear flow of 0.3 px per frame per 100 px, a drift of 2 px per frame and a random walk
+of 0.3 px; ids scrambled per frame; 30 frames). The machine is shared (2 cores, many users):
+timings are upper bounds, and only their ratio within one run is meaningful.
+
+Prints a table and writes ``benchmarks/results/tracking.json``.
 """
 
 from __future__ import annotations
@@ -35,19 +49,183 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+from skimage.measure import label as connected
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tissuestress import io
-from tissuestress.junctions import graph, tracking
+from tissuestress import io, sim  # noqa: E402
+from tissuestress.junctions import graph, tracking  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "data" / "real"
+N_CELLS, P0, GAMMA, DGAMMA, PX, BIG = 100, 3.72, 1.0, 2e-3, 16, 10
 
 
-def synthetic_movie(n_cells=1680, shape=(440, 1084), n_frames=102, seed=0):
-    from scipy.spatial import cKDTree
+def simulate(seed: int, cache: Path):
+    """The cached shear run of one seed (positions of every step)."""
+    d = cache / "sims" / f"n{N_CELLS}_p{round(P0 * 100)}_s{seed}"
+    if not (d / "done").exists():
+        st = sim.random_state(N_CELLS, seed=seed, p0=P0)
+        res = sim.shear(st, P0, gamma_max=GAMMA, dgamma=DGAMMA, record_positions=True)
+        res.save(d)
+        (d / "done").write_text("ok\n")
+    return sim.load_run(d)
 
+
+def scramble_components(movie, rng):
+    """Per frame: connected components with random ids; (movie, true label of each id)."""
+    out = np.zeros(movie.shape, np.int32)
+    truth = []
+    for t, f in enumerate(movie):
+        cc = connected(f, background=0, connectivity=1)
+        n = int(cc.max())
+        perm = rng.permutation(n) + 1
+        out[t] = np.r_[0, perm][cc]
+        true_of_cc = np.zeros(n + 1, np.int64)
+        true_of_cc[cc.ravel()] = f.ravel()
+        inv = np.zeros(n + 1, np.int64)
+        inv[perm] = true_of_cc[1:]
+        truth.append(inv)
+    return out, truth
+
+
+def movie_of(seed: int, cache: Path, noise: bool):
+    """(scrambled movie, per-frame true label of each id, true T1 table) of one seed."""
+    f = cache / "renders" / f"s{seed}_px{PX}{'_noise' if noise else ''}.npz"
+    truth_file = cache / "renders" / f"s{seed}_t1.parquet"
+    if f.exists() and truth_file.exists():
+        z = np.load(f, allow_pickle=True)
+        return z["movie"], list(z["truth_cc"]), pd.read_parquet(truth_file)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    states = simulate(seed, cache).states()
+    kw = {"warp": 0.5, "warp_correlation": 3.0} if noise else {}
+    movie = sim.render_movie(states, PX, seed=seed, **kw)
+    scr, truth = scramble_components(movie, np.random.default_rng(seed + 777))
+    t1 = sim.simulated_t1(states, PX)
+    t1.to_parquet(truth_file)
+    arr = np.empty(len(truth), object)
+    arr[:] = truth
+    np.savez_compressed(f, movie=scr, truth_cc=arr)
+    return scr, truth, t1
+
+
+def true_names(t1, tr, truth):
+    """Detected T1s with track ids replaced by simulator labels (ids at ``frame_before``)."""
+    tk = tr.tracks
+    key = pd.Series([truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)],
+                    index=pd.MultiIndex.from_arrays([tk["frame"], tk["id"]]))
+    out = t1.copy()
+    for c in ("lost_i", "lost_j", "gained_i", "gained_j"):
+        out[c] = key.reindex(pd.MultiIndex.from_arrays([out["frame_before"], out[c]])).to_numpy()
+    return out
+
+
+def identity_breaks(tr, truth, big):
+    """(breaks, breaks in avalanche frames) as defined in the module docstring."""
+    tk = tr.tracks[["index", "id", "label", "border"]].copy()
+    tk["true"] = [truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)]
+    single = ~tk.duplicated(["index", "true"], keep=False)
+    inner = tk[single & ~tk["border"]]
+    by_t = {t: g.set_index("true")["id"] for t, g in inner.groupby("index")}
+    owner = {t: g.groupby("id")["true"].first() for t, g in tk.groupby("index")}
+    n = n_big = 0
+    for t in range(1, int(tk["index"].max()) + 1):
+        a, b = by_t.get(t - 1), by_t.get(t)
+        if a is None or b is None:
+            continue
+        common = a.index.intersection(b.index)
+        lost = int((a.loc[common].to_numpy() != b.loc[common].to_numpy()).sum())
+        ob, oa = owner[t], owner[t - 1]
+        ids = ob.index.intersection(oa.index)
+        swap = int((ob.loc[ids].to_numpy() != oa.loc[ids].to_numpy()).sum())
+        n += lost + swap
+        n_big += (lost + swap) * (t in big)
+    return n, n_big
+
+
+def score(det, truth_t1, shape, big):
+    """Counts (true, detected, found, matched) overall, in avalanche frames and on the
+    certain T1s (when the detector marks ``uncertain`` ones)."""
+    h, w = shape
+
+    def inside(df):
+        return ((df["x"] > PX) & (df["x"] < w - PX) & (-df["y"] > PX)
+                & (-df["y"] < h - PX)).to_numpy()
+
+    r = tracking.match_t1(det, truth_t1, tolerance=2)
+    ti, di = inside(truth_t1), inside(det)
+    tb, db = truth_t1["frame"].isin(big).to_numpy(), det["frame"].isin(big).to_numpy()
+    unc = det["uncertain"].to_numpy(bool) if "uncertain" in det else np.zeros(len(det), bool)
+    flagged = set(det.attrs.get("uncertain_frames", ()))
+    tf = truth_t1["frame"].isin(flagged).to_numpy()
+    out = {}
+    for part, ts, ds in (("all", ti, di), ("avalanche", ti & tb, di & db),
+                         ("certain", ti & ~tf, di & ~unc),
+                         ("certain_avalanche", ti & tb & ~tf, di & db & ~unc)):
+        out[part] = np.array([ts.sum(), ds.sum(), r["found"][ts].sum(), r["matched"][ds].sum()])
+    out["uncertain"] = np.array([int((unc & di).sum()), int((unc & di & r["matched"]).sum()),
+                                 int((ti & tf).sum()), 0])
+    return out
+
+
+def cpu(fn):
+    t0 = time.process_time()
+    out = fn()
+    return time.process_time() - t0, out
+
+
+def run_seed(seed, cache, noise):
+    movie, truth, truth_t1 = movie_of(seed, cache, noise)
+    n_step = truth_t1.groupby("frame").size()
+    big = set(n_step.index[n_step > BIG].tolist())
+    t_track, tr = cpu(lambda: tracking.track(movie))
+    t_graph, table = cpu(lambda: graph.edge_table(movie))
+    t_t1, t1 = cpu(lambda: tracking.t1_events(tr, edges=table))
+    det = true_names(t1, tr, truth)
+    det.attrs.update(t1.attrs)
+    sc = score(det, truth_t1, movie.shape[1:], big)
+    br, br_big = identity_breaks(tr, truth, big)
+    return sc, {"seed": seed, "frames": len(movie), "avalanche_frames": len(big),
+                "breaks": br, "breaks_avalanche": br_big, "track_s": t_track,
+                "graphs_s": t_graph, "t1_s": t_t1}
+
+
+def rates(counts):
+    nt, nd, nf, nm = (int(v) for v in counts)
+    return {"n_true": nt, "n_detected": nd, "recall": nf / nt if nt else float("nan"),
+            "precision": nm / nd if nd else float("nan")}
+
+
+def accuracy(seeds, cache, noise):
+    tot: dict = {}
+    rows = []
+    for s in seeds:
+        sc, row = run_seed(s, cache, noise)
+        rows.append(row)
+        for k, v in sc.items():
+            tot[k] = tot.get(k, 0) + v
+        print(f"  seed {s:3d}: true {sc['all'][0]:3d} found {sc['all'][2]:3d} detected "
+              f"{sc['all'][1]:3d} matched {sc['all'][3]:3d}  breaks {row['breaks']:3d}",
+              flush=True)
+    frames = sum(r["frames"] for r in rows)
+    res = {k: rates(tot[k]) for k in ("all", "avalanche", "certain", "certain_avalanche")}
+    res["uncertain"] = {"n_detected": int(tot["uncertain"][0]),
+                        "n_matched": int(tot["uncertain"][1]),
+                        "n_true_in_flagged_frames": int(tot["uncertain"][2])}
+    res.update({
+        "noise": noise, "seeds": list(seeds), "frames": frames,
+        "avalanche_frames": sum(r["avalanche_frames"] for r in rows),
+        "identity_breaks": sum(r["breaks"] for r in rows),
+        "identity_breaks_avalanche": sum(r["breaks_avalanche"] for r in rows),
+        "track_ms_per_frame": 1e3 * sum(r["track_s"] for r in rows) / frames,
+        "graphs_ms_per_frame": 1e3 * sum(r["graphs_s"] for r in rows) / frames,
+        "t1_ms_per_frame": 1e3 * sum(r["t1_s"] for r in rows) / frames, "per_seed": rows})
+    return res
+
+
+def synthetic_movie(n_cells=2300, shape=(1024, 1024), n_frames=30, seed=0):
+    """Nearest-seed Voronoi movie of seeds in a flow (module docstring), ids scrambled."""
     rng = np.random.default_rng(seed)
     h, w = shape
     pad = 30.0
@@ -58,60 +236,71 @@ def synthetic_movie(n_cells=1680, shape=(440, 1084), n_frames=102, seed=0):
     movie = np.zeros((n_frames, h, w), np.int32)
     for t in range(n_frames):
         _, idx = cKDTree(pts).query(pix)
-        lab = (idx + 1).reshape(shape)
-        perm = rng.permutation(n_cells) + 1
-        movie[t] = perm[lab - 1]
+        movie[t] = (rng.permutation(n_cells) + 1)[idx.reshape(shape)]
         pts[:, 1] += 2.0 + 0.003 * (pts[:, 0] - h / 2)
         pts += rng.normal(0, 0.3, pts.shape)
-        pts[:, 1] = np.mod(pts[:, 1] + pad, w + 2 * pad) - pad  # recycle cells that left
+        pts[:, 1] = np.mod(pts[:, 1] + pad, w + 2 * pad) - pad
     return movie
 
 
-def cpu(fn, repeats):
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.process_time()
-        out = fn()
-        best = min(best, time.process_time() - t0)
-    return best, out
-
-
-def bench(name, movie, repeats):
+def cost_large():
+    movie = synthetic_movie()
     tracking.track(movie[:3])  # compile
-    t_track, tr = cpu(lambda: tracking.track(movie), repeats)
-    t_t1g, t1 = cpu(lambda: tracking.t1_events(tr), repeats)
-    table = graph.edge_table(movie)
-    t_t1e, _ = cpu(lambda: tracking.t1_events(tr, edges=table), repeats)
-    cells = [int(len(np.unique(f))) - int((f == 0).any()) for f in movie[[0, -1]]]
-    return {"movie": name, "frames": int(len(movie)), "shape": list(movie.shape[1:]),
-            "cells_first_last": cells, "track_s": t_track, "t1_with_graphs_s": t_t1g,
-            "t1_from_edge_table_s": t_t1e, "track_plus_t1_s": t_track + t_t1g,
-            "n_tracks": tr.n_tracks, "n_t1": int(len(t1)),
-            "links": tr.to_dict()["links"]}
+    graph.edge_table(movie[:1])
+    t_track, tr = cpu(lambda: tracking.track(movie))
+    t_graph, _ = cpu(lambda: graph.edge_table(movie))
+    cells = int(np.median([len(np.unique(f)) for f in movie[:3]]))
+    return {"frames": len(movie), "shape": list(movie.shape[1:]), "cells": cells,
+            "track_ms_per_frame": 1e3 * t_track / len(movie),
+            "graphs_ms_per_frame": 1e3 * t_graph / len(movie), "n_tracks": tr.n_tracks}
+
+
+def print_table(name, r):
+    print(f"\n{name}: {len(r['seeds'])} seeds, {r['frames']} frames, "
+          f"{r['avalanche_frames']} avalanche frames")
+    print(f"  {'frames':22s} {'true':>5s} {'detected':>8s} {'recall':>7s} {'precision':>9s}")
+    for k in ("all", "avalanche", "certain", "certain_avalanche"):
+        v = r[k]
+        print(f"  {k:22s} {v['n_true']:5d} {v['n_detected']:8d} {v['recall']:7.3f} "
+              f"{v['precision']:9.3f}")
+    u = r["uncertain"]
+    print(f"  uncertain T1s: {u['n_detected']} ({u['n_matched']} of them true); true T1s in "
+          f"flagged frames: {u['n_true_in_flagged_frames']}")
+    print(f"  identity breaks: {r['identity_breaks']} ({r['identity_breaks_avalanche']} in "
+          f"avalanche frames)")
+    print(f"  CPU ms per frame: track {r['track_ms_per_frame']:.1f}, junction graphs "
+          f"{r['graphs_ms_per_frame']:.1f}, T1s from the edge table {r['t1_ms_per_frame']:.1f}")
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--seeds", type=int, default=15, help="seeds 1..SEEDS (at least 12)")
+    p.add_argument("--noise-seeds", type=int, default=12)
+    p.add_argument("--cache", type=Path, default=ROOT / "benchmarks" / "cache" / "tracking")
+    p.add_argument("--quick", action="store_true", help="3 seeds, no noise run")
+    p.add_argument("--no-noise", action="store_true", help="skip the imaging-noise run")
+    p.add_argument("--no-large", action="store_true", help="skip the 1024² cost run")
+    p.add_argument("-o", "--out", type=Path, default=ROOT / "benchmarks" / "results" /
+                   "tracking.json")
     a = p.parse_args(argv)
-    repeats = 1 if a.quick else 3
-    rows = [bench("synthetic 1500 cells", synthetic_movie(), repeats)]
-    wt3 = REAL / "ishihara_wt3" / "skeleton_wt3.tif"
-    if wt3.exists() and not a.quick:
-        rows.append(bench("ishihara_wt3 (real)", io.read_frames(wt3), repeats))
-    print(f"{'movie':24s} {'frames':>6s} {'cells':>11s} {'track':>7s} {'T1+graphs':>10s} "
-          f"{'T1 (table)':>10s} {'total':>7s}   (CPU s, min of {repeats})")
-    for r in rows:
-        c = r["cells_first_last"]
-        print(f"{r['movie']:24s} {r['frames']:6d} {c[0]:5d}-{c[1]:5d} {r['track_s']:7.2f} "
-              f"{r['t1_with_graphs_s']:10.2f} {r['t1_from_edge_table_s']:10.2f} "
-              f"{r['track_plus_t1_s']:7.2f}")
-    out = ROOT / "benchmarks" / "results" / "tracking_speed.json"
-    out.write_text(json.dumps({
-        "rows": rows, "repeats": repeats, "machine": platform.processor() or platform.machine(),
-        "load_average": os.getloadavg(), "python": platform.python_version(),
-    }, indent=1) + "\n")
-    print(f"wrote {out.relative_to(ROOT)}")
+    if a.seeds < 1:
+        p.error("--seeds must be >= 1")
+    n = 3 if a.quick else a.seeds
+    out = {"clean": accuracy(range(1, n + 1), a.cache, False)}
+    print_table("clean renders", out["clean"])
+    if not (a.quick or a.no_noise):
+        out["noise"] = accuracy(range(1, a.noise_seeds + 1), a.cache, True)
+        print_table("boundary jitter 0.5 px", out["noise"])
+    if not a.no_large:
+        out["large"] = cost_large()
+        g = out["large"]
+        print(f"\n1024² synthetic, {g['cells']} cells, {g['frames']} frames: CPU ms per frame "
+              f"track {g['track_ms_per_frame']:.1f}, junction graphs "
+              f"{g['graphs_ms_per_frame']:.1f}")
+    out.update({"machine": platform.processor() or platform.machine(),
+                "load_average": os.getloadavg(), "python": platform.python_version()})
+    io.write_json(out, a.out)
+    print(f"wrote {a.out}")
     return 0
 
 
