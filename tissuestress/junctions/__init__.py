@@ -16,11 +16,12 @@ from tissuestress.junctions import (
     edges,
     graph,
     graph_kernels,
+    t1_rules,
     tracking,
     tracking_kernels,
 )
 from tissuestress.junctions.graph import JunctionGraph, edge_table, extract, iter_graphs
 from tissuestress.junctions.tracking import track
 
-__all__ = ["defaults", "edges", "graph", "graph_kernels", "tracking", "tracking_kernels",
-           "JunctionGraph", "edge_table", "extract", "iter_graphs", "track"]
+__all__ = ["defaults", "edges", "graph", "graph_kernels", "t1_rules", "tracking",
+           "tracking_kernels", "JunctionGraph", "edge_table", "extract", "iter_graphs", "track"]

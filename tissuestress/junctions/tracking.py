@@ -49,27 +49,17 @@ track enters on the other (split the render's labels into connected components f
 
 T1 transitions
 --------------
-For consecutive observed frames ``u - 1, u`` the neighbour pairs (cells sharing at least one
-junction of :func:`tissuestress.junctions.graph.extract`) are compared after mapping daughters born at
-``u`` to their mother, so a division neither hides nor fakes a T1. A contact ``(i, j)`` is
-*lost* at ``u`` when both cells exist at ``u`` but no longer touch; ``(k, l)`` is *gained* when
-they newly touch.
-
-**Flicker rule** (a debounced contact history): a contact changes state only when the new
-state lasts ``persist`` consecutive observed frames (default 2) while both cells exist, and
-only from a settled old state (the most recent run of ``persist`` equal observations before
-``u``, or the first observation). So a contact that disappears for one frame and comes back is
-neither lost nor regained, and a contact that appears for one frame is neither gained nor lost:
-neither makes a T1.
-
-A T1 pairs a lost contact ``(i, j)`` at ``u`` with a gained ``(k, l)`` at ``u + d``,
-``0 <= d <= max_delay`` (default 10: in images a junction shorter than about a pixel is not seen,
-so a four-fold vertex may last several frames; on the simulator renders the old junction is
-invisible up to 8 frames before the exchange at Δγ = 0.02 per frame), such that ``k`` and ``l``
-both touched ``i`` and ``j`` before (at ``u - 1``), ``i`` and ``j`` both touch ``k`` and ``l``
-after (at ``u + d``) and ``i``, ``j`` do not touch then: the four cells of a neighbour exchange.
-The smallest delay wins; each gained contact serves one T1. The site ``(x, y)`` is the midpoint
-of the new junction (image coordinates of ``docs/data_model.md``: x = column, y = -row, pixels).
+Neighbour pairs (cells sharing at least one junction of
+:func:`tissuestress.junctions.graph.extract`) of every frame, in track ids, go through the rules
+of :mod:`tissuestress.junctions.t1_rules`: a *settled loss* of a contact ``(i, j)`` is paired
+with the next *settled gain* of ``(k, l)`` (it lasts ``persist`` = 3 frames and its junction
+reaches ``min_length`` = 1.5 px) within ``max_delay`` = 60 frames, while at least 3 of the 4
+flank contacts ``i-k, i-l, j-k, j-l`` hold in every frame between (a four-fold vertex may last
+tens of frames in an image; a *compound* T1 has lost one flank contact to a neighbouring
+exchange); one T1 per exchange unless the reverse happened in between. Daughters born
+meanwhile are named by their mother, so a division neither hides nor fakes a T1. The site
+``(x, y)`` is the midpoint of the new junction (image coordinates of ``docs/data_model.md``:
+x = column, y = -row, pixels).
 
 Bursts
 ------
@@ -93,7 +83,7 @@ from tqdm.auto import tqdm
 
 from tissuestress import io
 from tissuestress.io.defaults import KIND
-from tissuestress.junctions import graph
+from tissuestress.junctions import graph, t1_rules
 from tissuestress.junctions import tracking_kernels as K
 
 __all__ = [
@@ -119,7 +109,7 @@ TRACK_COLUMNS = (
 #: columns of :func:`t1_events`
 T1_COLUMNS = (
     "frame", "lost_i", "lost_j", "gained_i", "gained_j", "x", "y", "frame_lost", "frame_before",
-    "angle_lost", "angle_gained", "interior",
+    "angle_lost", "angle_gained", "interior", "compound", "uncertain",
 )  # fmt: skip
 #: columns of :func:`divisions`
 DIVISION_COLUMNS = (
@@ -174,6 +164,10 @@ class Tracked:
     params : dict
         Parameters of the call.
     warnings : tuple of str
+    frame_quality : DataFrame or None
+        One row per movie frame: ``index``, ``frame``, ``confidence`` (median link confidence
+        of the interior cells, in [0, 1]), ``n_interior``, ``flagged`` (the confidence
+        collapsed: T1s across this frame are marked ``uncertain``); None when not measured.
     """
 
     labels: np.ndarray
@@ -183,6 +177,7 @@ class Tracked:
     division_events: pd.DataFrame
     params: dict = field(default_factory=dict)
     warnings: tuple = ()
+    frame_quality: pd.DataFrame | None = None
 
     @property
     def n_tracks(self) -> int:
@@ -858,166 +853,19 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
                               "interior"]]
 
 
-class _PairFrames:
-    """Neighbour pairs per movie index with ancestor mapping (daughters -> mother)."""
-
-    def __init__(self, pairs: pd.DataFrame, tracks: pd.DataFrame, n_index: int):
-        self.n_index = n_index
-        max_id = int(max(tracks["id"].max() if len(tracks) else 0,
-                         pairs[["cell_i", "cell_j"]].to_numpy().max() if len(pairs) else 0))
-        self.K = max_id + 1
-        lin = tracks.groupby("id")
-        self.first = np.full(self.K, np.iinfo(np.int64).max, dtype=np.int64)
-        self.parent = np.zeros(self.K, dtype=np.int64)
-        f = lin["index"].min()
-        self.first[f.index.to_numpy()] = f.to_numpy()
-        p = lin["parent"].first()
-        self.parent[p.index.to_numpy()] = p.to_numpy()
-        ti = tracks["index"].to_numpy(np.int64)
-        tid = tracks["id"].to_numpy(np.int64)
-        o = np.argsort(ti, kind="stable")
-        cuts = np.searchsorted(ti[o], np.arange(n_index + 1))
-        self.ids = [np.sort(tid[o][cuts[u]:cuts[u + 1]]) for u in range(n_index)]
-        pi = pairs["index"].to_numpy(np.int64)
-        cuts = np.searchsorted(pi, np.arange(n_index + 1))
-        self.code, self.geo = [], []
-        ci = pairs["cell_i"].to_numpy(np.int64)
-        cj = pairs["cell_j"].to_numpy(np.int64)
-        geo = pairs[["x", "y", "angle", "length", "interior"]].to_numpy(float)
-        for u in range(n_index):
-            s = slice(cuts[u], cuts[u + 1])
-            c = ci[s] * self.K + cj[s]
-            o = np.argsort(c)
-            self.code.append(c[o])
-            self.geo.append(geo[s][o])
-        self._cache: dict = {}
-
-    def ancestor(self, ids: np.ndarray, ref: int) -> np.ndarray:
-        """Ids mapped to their ancestor alive at index ``ref`` (0 when there is none)."""
-        out = ids.copy()
-        for _ in range(64):
-            late = (out > 0) & (self.first[out] > ref)
-            if not late.any():
-                break
-            out[late] = self.parent[out[late]]
-        return out
-
-    def alive(self, u: int, ref: int) -> np.ndarray:
-        """Sorted ids at ``ref`` whose lineage is present at ``u``."""
-        a = self.ancestor(self.ids[u], ref)
-        return np.unique(a[a > 0])
-
-    def mapped(self, u: int, ref: int):
-        """(sorted codes, geometry) of the pairs of ``u`` in the ids of ``ref``."""
-        key = (u, ref)
-        if key in self._cache:
-            return self._cache[key]
-        c, g = self.code[u], self.geo[u]
-        if u == ref:
-            res = (c, g)
-        else:
-            i = self.ancestor(c // self.K, ref)
-            j = self.ancestor(c % self.K, ref)
-            ok = (i > 0) & (j > 0) & (i != j)
-            i, j, g = i[ok], j[ok], g[ok]
-            cc = np.minimum(i, j) * self.K + np.maximum(i, j)
-            o = np.lexsort((-g[:, 3], cc))  # longest junction first within a code
-            cc, g = cc[o], g[o]
-            first = np.r_[True, cc[1:] != cc[:-1]] if cc.size else np.zeros(0, bool)
-            res = (cc[first], g[first])
-        self._remember(key, res)
-        return res
-
-    def has(self, u: int, ref: int, codes: np.ndarray) -> np.ndarray:
-        """Which pair ``codes`` (in the ids of ``ref``) are in contact at ``u``."""
-        return _isin_sorted(codes, self.mapped(u, ref)[0])
-
-    def neighbours(self, u: int, ref: int, cell: int) -> np.ndarray:
-        """Neighbours of ``cell`` at ``u``, in the ids of ``ref``."""
-        key = ("adj", u, ref)
-        adj = self._cache.get(key)
-        if adj is None:
-            c, _ = self.mapped(u, ref)
-            i, j = c // self.K, c % self.K
-            src = np.concatenate([i, j])
-            dst = np.concatenate([j, i])
-            o = np.argsort(src, kind="stable")
-            indptr = np.searchsorted(src[o], np.arange(self.K + 1))
-            adj = (indptr, dst[o])
-            self._remember(key, adj)
-        indptr, dst = adj
-        return dst[indptr[cell]:indptr[cell + 1]]
-
-    def _remember(self, key, value):
-        self._cache[key] = value
-
-    def forget_before(self, ref: int) -> None:
-        """Drop cached mappings to reference frames before ``ref`` (never asked again)."""
-        for key in [k for k in self._cache if k[-1] < ref]:
-            del self._cache[key]
-
-
-def _isin_sorted(values: np.ndarray, sorted_arr: np.ndarray) -> np.ndarray:
-    if sorted_arr.size == 0:
-        return np.zeros(values.size, bool)
-    p = np.minimum(np.searchsorted(sorted_arr, values), sorted_arr.size - 1)
-    return sorted_arr[p] == values
-
-
-# ----------------------------------------------------------------------------- T1 events
-
-
-def _settled_before(pf: _PairFrames, codes: np.ndarray, ref: int, persist: int,
-                    max_back: int = 50) -> np.ndarray:
-    """Debounced contact state at ``ref`` of pairs given in the ids of ``ref``.
-
-    Walking back from ``ref``, the state is the value of the most recent run of ``persist``
-    equal observations (present / absent); a pair whose history is shorter (its cells appear,
-    or the movie starts) takes its earliest observed value. True = in contact.
-    """
-    n = codes.size
-    out = np.zeros(n, dtype=bool)
-    if n == 0:
-        return out
-    K = pf.K
-    i0, j0 = codes // K, codes % K
-    run_val = pf.has(ref, ref, codes)
-    run_len = np.ones(n, dtype=np.int64)
-    todo = np.ones(n, dtype=bool)
-    for v in range(ref - 1, max(-1, ref - 1 - max_back), -1):
-        idx = np.flatnonzero(todo)
-        if idx.size == 0:
-            break
-        i = pf.ancestor(i0[idx], v)
-        j = pf.ancestor(j0[idx], v)
-        ids_v = pf.ids[v]
-        exists = (i > 0) & (j > 0) & (i != j) & _isin_sorted(i, ids_v) & _isin_sorted(j, ids_v)
-        # history starts here: the earliest observed value stands
-        stop = idx[~exists]
-        out[stop] = run_val[stop]
-        todo[stop] = False
-        idx, i, j = idx[exists], i[exists], j[exists]
-        x = pf.has(v, v, np.minimum(i, j) * K + np.maximum(i, j))
-        same = x == run_val[idx]
-        run_len[idx] = np.where(same, run_len[idx] + 1, 1)
-        run_val[idx] = x
-        done = idx[run_len[idx] >= persist]
-        out[done] = run_val[done]
-        todo[done] = False
-    out[todo] = run_val[todo]
-    return out
-
-
 def t1_events(
     tracked,
     *,
     edges: pd.DataFrame | None = None,
     pairs: pd.DataFrame | None = None,
-    persist: int = 2,
-    max_delay: int = 10,
+    persist: int = 3,
+    max_delay: int = 60,
+    min_length: float = 1.5,
+    min_flanks: int = 3,
     **extract_kwargs,
 ) -> pd.DataFrame:
-    """T1 transitions (neighbour exchanges) of a tracked movie (method: module docstring).
+    """T1 transitions (neighbour exchanges) of a tracked movie (rules:
+    :mod:`tissuestress.junctions.t1_rules`).
 
     Parameters
     ----------
@@ -1030,13 +878,19 @@ def t1_events(
     pairs : DataFrame, optional
         Output of :func:`neighbour_pairs` (overrides ``edges``).
     persist : int
-        Observed frames a lost contact must stay lost, and a gained contact present, to count
-        (the flicker rule; 1 accepts every change).
+        Frames a new contact must last to count (and a lost one must be back to cancel the
+        loss): the flicker rule (1 accepts every change).
     max_delay : int
-        Largest number of observed frames between the loss of the old contact and the gain of
-        the new one (a four-fold vertex lasting ``max_delay`` frames).
+        Largest number of movie frames between the loss of the old contact and the gain of
+        the new one (a four-fold vertex lasting that long).
+    min_length : float
+        Length (pixels) the new junction must reach in its first 30 frames.
+    min_flanks : int
+        Flank contacts (of the four ``i-k, i-l, j-k, j-l``) that must hold from the loss to
+        the gain: 3 accepts compound T1s, 4 only plain ones.
     **extract_kwargs
-        Passed to :func:`tissuestress.junctions.graph.edge_table` when the graphs are extracted here.
+        Passed to :func:`tissuestress.junctions.graph.edge_table` when the graphs are
+        extracted here.
 
     Returns
     -------
@@ -1048,111 +902,60 @@ def t1_events(
         the old contact), ``frame_before`` (last frame with it), ``angle_lost``,
         ``angle_gained`` (orientation of the old junction at ``frame_before`` and of the new
         one at ``frame``, degrees in [0, 180), counter-clockwise, y up), ``interior`` (both
-        junctions touch neither the image border nor background). Cells are named by their
-        ids at ``frame_before`` (a daughter born meanwhile by its mother). ``attrs``:
-        ``n_lost``, ``n_gained`` (persistent contact changes), ``n_unpaired_lost``.
+        junctions touch neither the image border nor background), ``compound`` (only three
+        flank contacts held), ``uncertain`` (a frame of ``frame_before + 1 .. frame`` has
+        collapsed link confidence: ``Tracked.frame_quality``). Cells are named by their ids
+        at ``frame_before`` (a daughter born meanwhile by its mother). ``attrs``:
+        ``n_gained`` (settled gains), the rule parameters and
+        ``uncertain_frames`` (frame numbers).
     """
-    if int(persist) != persist or persist < 1:
-        raise ValueError(f"persist must be an integer >= 1, got {persist}")
-    if int(max_delay) != max_delay or max_delay < 0:
-        raise ValueError(f"max_delay must be an integer >= 0, got {max_delay}")
+    for name, v, lo in (("persist", persist, 1), ("max_delay", max_delay, 0),
+                        ("min_flanks", min_flanks, 3)):
+        if int(v) != v or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v}")
+    if min_flanks > 4:
+        raise ValueError(f"min_flanks must be 3 or 4, got {min_flanks}")
+    if not (np.isfinite(min_length) and min_length >= 0):
+        raise ValueError(f"min_length must be a number of pixels >= 0, got {min_length}")
     if not isinstance(tracked, Tracked):
         tracked = track(tracked)
     if pairs is None:
         pairs = neighbour_pairs(tracked, edges=edges, **extract_kwargs)
-    T = len(tracked.frames)
     fr = tracked.frames
-    pf = _PairFrames(pairs, tracked.tracks, T)
-    K = pf.K
-    lost_at: list[np.ndarray] = [np.zeros(0, np.int64)] * T
-    gained_at: list[np.ndarray] = [np.zeros(0, np.int64)] * T
-    n_lost = n_gained = 0
-    for u in range(1, T):
-        ref = u - 1
-        pf.forget_before(ref)
-        prev_c, _ = pf.mapped(ref, ref)
-        cur_c, _ = pf.mapped(u, ref)
-        alive_u = pf.alive(u, ref)
-        lost = prev_c[~_isin_sorted(prev_c, cur_c)]
-        lost = lost[_isin_sorted(lost // K, alive_u) & _isin_sorted(lost % K, alive_u)]
-        gained = cur_c[~_isin_sorted(cur_c, prev_c)]
-        ids_ref = pf.ids[ref]
-        gained = gained[_isin_sorted(gained // K, ids_ref) & _isin_sorted(gained % K, ids_ref)]
-        for u2 in range(u + 1, min(u + persist, T)):
-            al = pf.alive(u2, ref)
-            keep = ~pf.has(u2, ref, lost) & _isin_sorted(lost // K, al) & \
-                _isin_sorted(lost % K, al)
-            lost = lost[keep]
-            gained = gained[pf.has(u2, ref, gained)]
-        if persist > 1:
-            # ... and the contact had settled in its old state before (debounced history)
-            lost = lost[_settled_before(pf, lost, ref, persist)]
-            gained = gained[~_settled_before(pf, gained, ref, persist)]
-        lost_at[u], gained_at[u] = lost, gained
-        n_lost += lost.size
-        n_gained += gained.size
+    cf = t1_rules.ContactFrames(pairs, tracked.tracks, len(fr))
+    ev = t1_rules.exchanges(cf, persist=int(persist), max_delay=int(max_delay),
+                            min_length=float(min_length), min_flanks=int(min_flanks))
+    flagged = np.zeros(len(fr), bool)
+    if tracked.frame_quality is not None and len(tracked.frame_quality):
+        flagged = tracked.frame_quality["flagged"].to_numpy(bool)
+    out = _t1_table(cf, ev, fr, flagged)
+    out.attrs.update(n_gained=ev.attrs["n_gained"], persist=int(persist), max_delay=int(max_delay),
+                     min_length=float(min_length), min_flanks=int(min_flanks),
+                     uncertain_frames=[int(f) for f in fr[flagged]])
+    return out
 
+
+def _t1_table(cf, ev, fr, flagged) -> pd.DataFrame:
+    """The T1 table (:data:`T1_COLUMNS`) of the exchanges ``ev`` (movie indices, ids)."""
+    K = cf.K
+    cum = np.r_[0, np.cumsum(flagged)]
     rows = []
-    used = [np.zeros(g.size, bool) for g in gained_at]
-    pf._cache.clear()
-    for u in range(1, T):
+    for u, v, i, j, k, m, nf in ev[list(t1_rules.EXCHANGE_COLUMNS)].itertuples(index=False):
         ref = u - 1
-        pf.forget_before(ref)
-        if lost_at[u].size == 0:
-            continue
-        prev_c, prev_g = pf.mapped(ref, ref)
-        for code in lost_at[u]:
-            i, j = int(code // K), int(code % K)
-            code_arr = np.array([code])
-            flank = set(pf.neighbours(ref, ref, i).tolist()) & \
-                set(pf.neighbours(ref, ref, j).tolist())
-            if len(flank) < 2:
-                continue
-            hit = None
-            for d in range(0, max_delay + 1):
-                u2 = u + d
-                if u2 >= T:
-                    break
-                if gained_at[u2].size == 0:
-                    continue
-                gkey = ("gained", u2, ref)
-                gij = pf._cache.get(gkey)
-                if gij is None:
-                    g = gained_at[u2]
-                    gij = (pf.ancestor(g // K, ref).tolist(), pf.ancestor(g % K, ref).tolist())
-                    pf._remember(gkey, gij)
-                gi, gj = gij
-                for c in range(len(gi)):
-                    k, m = gi[c], gj[c]
-                    if used[u2][c] or k not in flank or m not in flank:
-                        continue
-                    quartet = np.array([min(i, k) * K + max(i, k), min(i, m) * K + max(i, m),
-                                        min(j, k) * K + max(j, k), min(j, m) * K + max(j, m)])
-                    if pf.has(u2, ref, quartet).all() and not pf.has(u2, ref, code_arr)[0]:
-                        hit = (u2, c, min(k, m), max(k, m))
-                        break
-                if hit is not None:
-                    break
-            if hit is None:
-                continue
-            u2, c, k, m = hit
-            used[u2][c] = True
-            gc, gg = pf.mapped(u2, ref)
-            pos = np.searchsorted(gc, k * K + m)
-            newg = gg[pos]
-            old = prev_g[np.searchsorted(prev_c, code)]
-            rows.append((int(fr[u2]), i, j, k, m, newg[0], newg[1], int(fr[u]), int(fr[ref]),
-                         old[2], newg[2], bool(old[4] > 0.5 and newg[4] > 0.5)))
+        gc, gg = cf.mapped(v, ref)
+        new = gg[np.searchsorted(gc, k * K + m)]
+        pc, pg = cf.mapped(ref, ref)
+        old = pg[np.searchsorted(pc, i * K + j)]
+        rows.append((int(fr[v]), i, j, k, m, new[0], new[1], int(fr[u]), int(fr[ref]),
+                     old[2], new[2], bool(old[4] > 0.5 and new[4] > 0.5), nf < 4,
+                     bool(cum[v + 1] > cum[ref + 1])))
     out = pd.DataFrame(rows, columns=list(T1_COLUMNS))
     out = out.astype({"frame": np.int64, "lost_i": np.int64, "lost_j": np.int64,
                       "gained_i": np.int64, "gained_j": np.int64, "x": float, "y": float,
                       "frame_lost": np.int64, "frame_before": np.int64, "angle_lost": float,
-                      "angle_gained": float, "interior": bool})
-    out = out.sort_values(["frame", "lost_i", "lost_j"], kind="stable").reset_index(drop=True)
-    out.attrs.update(n_lost=int(n_lost), n_gained=int(n_gained),
-                     n_unpaired_lost=int(n_lost - len(out)), persist=int(persist),
-                     max_delay=int(max_delay))
-    return out
+                      "angle_gained": float, "interior": bool, "compound": bool,
+                      "uncertain": bool})
+    return out.sort_values(["frame", "lost_i", "lost_j"], kind="stable").reset_index(drop=True)
 
 
 def t1_per_frame(t1: pd.DataFrame, frames) -> np.ndarray:
