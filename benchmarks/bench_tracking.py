@@ -41,7 +41,6 @@ Prints a table and writes ``benchmarks/results/tracking.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys

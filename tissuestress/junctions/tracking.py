@@ -104,7 +104,7 @@ __all__ = [
 
 #: columns of :attr:`Tracked.tracks`
 TRACK_COLUMNS = (
-    "frame", "index", "id", "parent", "label", "x", "y", "area", "border", "link",
+    "frame", "index", "id", "parent", "label", "x", "y", "area", "border", "link", "confidence",
 )  # fmt: skip
 #: columns of :func:`t1_events`
 T1_COLUMNS = (
@@ -123,6 +123,8 @@ BURST_COLUMNS = (
     "frame_last", "x", "y", "extent", "n_cells",
 )  # fmt: skip
 
+#: cells of the current frame a previous cell may overlap (more: its smallest are dropped)
+_SLOTS = 32
 #: most overlap passes per frame (each with the drift measured by the previous one)
 _MAX_PASSES = 3
 
@@ -149,7 +151,9 @@ class Tracked:
         track id for a daughter of a division, else 0; constant along a track), ``label`` (the
         cell's id in the input frame), ``x``, ``y`` (centroid, pixels, x = column, y = -row),
         ``area`` (pixels), ``border`` (the cell touches the image border), ``link`` (how the
-        cell was linked to its previous frame: one of :data:`LINKS`).
+        cell was linked to its previous frame: one of :data:`LINKS`), ``confidence`` (of that
+        link, in [0, 1]: the field-of-view IoU of an overlap link, 1/2 for a gap closing, 0 for
+        a far move or a new track, NaN for a daughter and in the first frame).
     lineage : DataFrame
         One row per track: ``id, parent, first_frame, last_frame, n_frames, origin, fate``.
         ``origin``: ``"start"`` (in the first frame), ``"division"``, ``"entered"`` (first seen
@@ -166,8 +170,10 @@ class Tracked:
     warnings : tuple of str
     frame_quality : DataFrame or None
         One row per movie frame: ``index``, ``frame``, ``confidence`` (median link confidence
-        of the interior cells, in [0, 1]), ``n_interior``, ``flagged`` (the confidence
-        collapsed: T1s across this frame are marked ``uncertain``); None when not measured.
+        of the interior cells, i.e. those not touching the image border, in [0, 1]),
+        ``unsure`` (fraction of them with confidence < 1/2), ``n_interior``, ``flagged``
+        (``unsure > max_unsure``: the linking collapsed, T1s across this frame are marked
+        ``uncertain``); NaN confidences in the first frame. None when not measured.
     """
 
     labels: np.ndarray
@@ -266,26 +272,22 @@ def frame_numbers_arg(frames, n: int) -> np.ndarray:
 
 
 def _densify(frame):
-    """Dense relabelling: (dense int32 frame 1..n, raw ids (n+1,) with raw[0] = 0)."""
-
+    """Dense relabelling: (LUT-able int frame, lut from its values to 1..n, raw ids (n+1,)
+    with raw[0] = 0)."""
+    frame = np.ascontiguousarray(frame)
     hi = int(frame.max()) if frame.size else 0
-    if hi <= 4 * frame.size + 1024:
-        present = np.zeros(hi + 1, dtype=bool)
-        present[frame.ravel()] = True
-        present[0] = False
-        raw = np.flatnonzero(present)
-        lut = np.zeros(hi + 1, dtype=np.int32)
-        lut[raw] = np.arange(1, raw.size + 1, dtype=np.int32)
-        dense = K.apply_lut(np.ascontiguousarray(frame), lut)
+    if hi <= 4 * frame.size + 1024 and (frame.min() if frame.size else 0) >= 0:
+        lut, raw = K.label_lut(frame, hi)
+        return frame, lut, raw
+    u, inv = np.unique(frame, return_inverse=True)
+    if u[0] == 0:
+        dense = inv.reshape(frame.shape).astype(np.int32)
+        raw = u[1:]
     else:
-        u, inv = np.unique(frame, return_inverse=True)
-        if u[0] == 0:
-            dense = inv.reshape(frame.shape).astype(np.int32)
-            raw = u[1:]
-        else:
-            dense = (inv.reshape(frame.shape) + 1).astype(np.int32)
-            raw = u
-    return np.ascontiguousarray(dense), np.concatenate([[0], raw]).astype(np.int64)
+        dense = (inv.reshape(frame.shape) + 1).astype(np.int32)
+        raw = u
+    lut = np.arange(raw.size + 1, dtype=np.int32)
+    return np.ascontiguousarray(dense), lut, np.concatenate([[0], raw]).astype(np.int64)
 
 
 @dataclass
@@ -299,6 +301,8 @@ class _Frame:
     c: np.ndarray  # centroid column
     border: np.ndarray
     tid: np.ndarray | None = None  # (n+1,) track id of each dense label
+    knn: np.ndarray | None = None  # (n, k) nearest cells of each cell (itself first)
+    box: np.ndarray | None = None  # (4, n+1) bounding boxes (cell_boxes), when needed
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
     rate: float = 1.0  # frames between this and the previous observed frame
 
@@ -307,13 +311,12 @@ class _Frame:
         return self.area.size - 1
 
 
-def _frame_state(dense_raw, index, frame) -> _Frame:
-
-    dense, raw = dense_raw
+def _frame_state(densified, index, frame) -> _Frame:
+    values, lut, raw = densified
     n = raw.size - 1
-    area, sr, sc, border = K.cell_moments(dense, n)
+    dense, area, sr, sc, border, box = K.dense_moments(values, lut, n)
     a = np.maximum(area, 1)
-    return _Frame(index, frame, dense, raw, area, sr / a, sc / a, border)
+    return _Frame(index, frame, dense, raw, area, sr / a, sc / a, border, box=box)
 
 
 def _local_drift(st: _Frame, k: int = 7) -> np.ndarray:
@@ -328,17 +331,37 @@ def _local_drift(st: _Frame, k: int = 7) -> np.ndarray:
     return _median_field(st, ok, st.disp[ok], k) / max(st.rate, 1.0)
 
 
-def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7) -> np.ndarray:
-    """(n+1, 2): for every cell of ``st``, the median of the displacements ``d`` measured at
-    cells ``where``, over the k nearest of them (a cell measured is its own nearest)."""
+def _knn(st: _Frame, k: int) -> np.ndarray:
+    """(n, k) dense labels of the k nearest cells of every cell 1..n (itself first), cached."""
+    if st.knn is None or st.knn.shape[1] < min(k, st.n):
+        pts = np.column_stack([st.r[1:], st.c[1:]])
+        kk = min(k, st.n)
+        _, idx = cKDTree(pts).query(pts, k=kk)
+        st.knn = np.asarray(idx, dtype=np.int64).reshape(st.n, kk) + 1
+    return st.knn[:, :k]
 
+
+def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
+                  cells: np.ndarray | None = None) -> np.ndarray:
+    """(n+1, 2): for every cell of ``st`` (or only the dense labels ``cells``; zero for the
+    others), the median of the displacements ``d`` measured at cells ``where`` among its k
+    nearest cells (itself included); a cell with none of them measured takes the median over
+    the k nearest measured cells."""
     out = np.zeros((st.n + 1, 2))
-    kk = min(k, where.size)
-    tree = cKDTree(np.column_stack([st.r[where], st.c[where]]))
-    pts = np.column_stack([st.r[1:], st.c[1:]])
-    _, idx = tree.query(pts, k=kk)
-    idx = np.asarray(idx).reshape(pts.shape[0], kk)
-    out[1:] = np.median(d[idx], axis=1)
+    if st.n == 0 or where.size == 0:
+        return out
+    cells = np.arange(1, st.n + 1) if cells is None else cells
+    values = np.zeros((st.n + 1, 2))
+    values[where] = d
+    valid = np.zeros(st.n + 1, dtype=bool)
+    valid[where] = True
+    out[cells], cnt = K.masked_median(_knn(st, k)[cells - 1], values, valid)
+    far = cells[cnt == 0]
+    if far.size:
+        kk = min(k, where.size)
+        tree = cKDTree(np.column_stack([st.r[where], st.c[where]]))
+        _, idx = tree.query(np.column_stack([st.r[far], st.c[far]]), k=kk)
+        out[far] = np.median(d[np.asarray(idx).reshape(far.size, kk)], axis=1)
     return out
 
 
@@ -354,11 +377,25 @@ def _union_max(p, q, nb):
 
 
 def _overlap_links(a, b, iou, min_iou):
-    """Overlap links chosen by max-weight assignment on IoU >= min_iou: (a, b, iou)."""
+    """Overlap links chosen by max-weight assignment on IoU >= min_iou: (a, b, iou).
+
+    A pair with IoU > 1/2 is linked outright (each of its cells then has no other candidate
+    above 1/2); the solver runs on the candidates left between the other cells."""
     cand = iou >= min_iou
     a, b, iou = a[cand], b[cand], iou[cand]
-    chosen = max_weight_links(a, b, iou)
-    return a[chosen], b[chosen], iou[chosen]
+    sure = iou > 0.5
+    if not sure.any():
+        chosen = max_weight_links(a, b, iou)
+        return a[chosen], b[chosen], iou[chosen]
+    hi = int(max(a.max(), b.max())) + 1
+    taken_a = np.zeros(hi, bool)
+    taken_b = np.zeros(hi, bool)
+    taken_a[a[sure]] = True
+    taken_b[b[sure]] = True
+    rest = np.flatnonzero(~taken_a[a] & ~taken_b[b])
+    chosen = rest[max_weight_links(a[rest], b[rest], iou[rest])]
+    keep = np.concatenate([np.flatnonzero(sure), chosen])
+    return a[keep], b[keep], iou[keep]
 
 
 def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
@@ -375,20 +412,31 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
     sc = np.rint(shift[:, 1]).astype(np.int64)
     if active is None:
         active = np.ones(prev.n + 1, dtype=bool)
-    code, count = K.overlap_runs(prev.dense, cur.dense, sr, sc, active, cur.n)
-    if code.size == 0:
+    cells = np.flatnonzero(active[1:]) + 1
+    outside = None
+    if cells.size < prev.n // 8:  # a few cells: visit their bounding boxes only
+        if prev.box is None:
+            prev.box = K.cell_boxes(prev.dense, prev.n)
+        code, count = K.overlap_cells(prev.dense, cur.dense, sr, sc, cells, prev.box, cur.n)
+        u, inv = np.unique(code, return_inverse=True)
+        ov = np.bincount(inv, weights=count).astype(np.int64)
+        a, b = u // (cur.n + 1), u % (cur.n + 1)
+    else:
+        a, b, ov, outside = K.overlap_table(prev.dense, cur.dense, sr, sc, active, cur.n,
+                                            _SLOTS)
+    if a.size == 0:
         z = np.zeros(0, np.int64)
         return z, z, z, np.zeros(0)
-    u, inv = np.unique(code, return_inverse=True)
-    ov = np.bincount(inv, weights=count).astype(np.int64)
-    a, b = u // (cur.n + 1), u % (cur.n + 1)
     if sr.any() or sc.any():
-        ina = K.inside_counts(prev.dense, sr, sc, prev.n)
+        margin = int(max(np.abs(sr).max(), np.abs(sc).max())) + 1
+        if outside is None:
+            outside = K.outside_counts(prev.dense, sr, sc, prev.n, margin)
+        ina = prev.area - outside
         # each current cell moved back by the shift of its largest overlap
         o = np.lexsort((ov, b))
         best = np.zeros(cur.n + 1, dtype=np.int64)
         best[b[o]] = a[o]  # the last (largest) overlap of each b wins
-        inb = K.inside_counts(cur.dense, -sr[best], -sc[best], cur.n)
+        inb = cur.area - K.outside_counts(cur.dense, -sr[best], -sc[best], cur.n, margin)
         inb[best == 0] = cur.area[best == 0]
         ea, eb = ina[a], inb[b]
     else:
@@ -444,19 +492,18 @@ def track(
     detect_divisions: bool = True,
     progress: bool = False,
     keep_labels: bool = True,
+    max_unsure: float = 0.15,
 ) -> Tracked:
     """Follow every cell of a label movie from frame to frame (method: module docstring).
 
     Parameters
     ----------
     movie : (T, H, W) array or tissuestress.io.Movie
-        Label movie (ids need not agree between frames), or a binary skeleton movie (turned
-        into labels first, as :func:`tissuestress.io.as_label_movie` does); a lazy
-        :class:`tissuestress.io.Movie` is read one frame at a time.
+        Label movie (ids need not agree between frames) or binary skeleton movie
+        (:func:`tissuestress.io.as_label_movie`); a lazy Movie is read frame by frame.
     frames : (T,) array of int, optional
-        Frame number of each movie frame, strictly increasing; a jump (``0, 1, 3``) is a
-        missing frame (see :func:`frame_numbers` for numbers from file names). Default
-        ``0 .. T-1``.
+        Frame number of each frame, strictly increasing (``0, 1, 3``: frame 2 is missing;
+        :func:`frame_numbers` reads them from file names). Default ``0 .. T-1``.
     kind : {"auto", "labels", "skeleton"}
         How to read pixel values (see :func:`tissuestress.io.as_label_movie`).
     min_iou : float
@@ -473,9 +520,13 @@ def track(
     progress : bool
         Show a tqdm progress bar.
     keep_labels : bool
-        Keep the relabelled movie (``Tracked.labels``, T x H x W int32: 16.8 GB for 1,000
-        frames of 2048²). False: ``labels`` is None; T1s from an edge table
-        (``t1_events(tracked, edges=...)``) and divisions still work.
+        Keep the relabelled movie (``Tracked.labels``, T x H x W int32). False: ``labels``
+        is None; T1s from an edge table (``t1_events(tracked, edges=...)``) still work.
+    max_unsure : float
+        A frame is flagged (``Tracked.frame_quality``; its T1s ``uncertain``) when more than
+        this fraction of its interior cells (not touching the image border) have a link
+        confidence below 1/2, in (0, 1). On the simulator benchmark (docs/tracking.md) quiet
+        frames have at most 1.4 % such cells, system-spanning avalanches 6 - 76 %.
 
     Returns
     -------
@@ -486,176 +537,236 @@ def track(
     ValueError
         Not a movie, bad ``frames``, or parameters out of range.
     """
+    _check_track_args(min_iou, max_gap, max_distance, max_unsure)
+    labels_in = _as_movie(movie, kind)
+    T = labels_in.shape[0]
+    fr = frame_numbers_arg(frames, T)
+    run = _Run(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
+               predict=predict, detect_divisions=detect_divisions)
+    out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
+    for t in tqdm(range(T), desc="tracking", unit="frame", disable=not progress):
+        cur = _frame_state(_densify(labels_in[t]), t, int(fr[t]))
+        _step(run, cur)
+        if out is not None:
+            out[t] = K.apply_lut(cur.dense, cur.tid.astype(np.int32)) if cur.n else 0
+    tracks = _tracks_table(run.rows, run.parent_of)
+    quality = _frame_quality(tracks, max_unsure)
+    params = dict(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
+                  predict=predict, detect_divisions=detect_divisions, kind=kind,
+                  max_unsure=max_unsure)
+    return Tracked(labels=out, tracks=tracks, lineage=_lineage(tracks, run.parent_of,
+                                                               run.div_rows, fr),
+                   frames=fr, division_events=pd.DataFrame(run.div_rows, columns=[
+                       "index", "frame", "mother", "daughter_1", "daughter_2"]),
+                   params=params, warnings=_track_messages(tracks, quality, max_unsure),
+                   frame_quality=quality)
 
+
+def _track_messages(tracks, quality, max_unsure) -> tuple:
+    msgs = []
+    if len(tracks) and (tracks["link"] == "distance").mean() > 0.05:
+        msgs.append(
+            f"{(tracks['link'] == 'distance').mean():.0%} of links are by centroid distance: "
+            "cells move far between frames (or the segmentation changes much); check the "
+            "frame interval"
+        )
+    if quality["flagged"].any():
+        msgs.append(f"link confidence collapsed in {int(quality['flagged'].sum())} frame(s) "
+                    f"(more than {max_unsure:.0%} of the interior cells linked with "
+                    "confidence < 1/2): their T1s are marked uncertain")
+    return tuple(msgs)
+
+
+def _check_track_args(min_iou, max_gap, max_distance, max_unsure):
     if not 0 < min_iou < 1:
         raise ValueError(f"min_iou must be in (0, 1), got {min_iou}")
     if int(max_gap) != max_gap or max_gap < 0:
         raise ValueError(f"max_gap must be an integer >= 0, got {max_gap}")
     if max_distance is not None and not (np.isfinite(max_distance) and max_distance > 0):
         raise ValueError(f"max_distance must be a positive number of pixels, got {max_distance}")
-    labels_in = _as_movie(movie, kind)
-    T = labels_in.shape[0]
-    fr = frame_numbers_arg(frames, T)
-    msgs: list[str] = []
+    if not 0 < max_unsure < 1:
+        raise ValueError(f"max_unsure must be in (0, 1), got {max_unsure}")
 
-    out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
-    rows: list[tuple] = []  # per frame: arrays for the tracks table
-    parent_of: dict[int, int] = {}
-    div_rows: list[tuple] = []
-    next_id = 1
-    history: list[_Frame] = []  # previous frames, most recent last
-    lost: dict[int, tuple[int, int]] = {}  # track id -> (history position, dense label)
 
-    it = range(T)
-    if progress:
+@dataclass
+class _Run:
+    """State of a tracking run carried from frame to frame."""
 
-        it = tqdm(it, desc="tracking", unit="frame")
-    for t in it:
-        cur = _frame_state(_densify(labels_in[t]), t, int(fr[t]))
-        n = cur.n
-        tid = np.zeros(n + 1, dtype=np.int64)
-        link = np.zeros(n + 1, dtype=np.int8)
-        disp = np.full((n + 1, 2), np.nan)
-        if history and n > 0:
-            prev = history[-1]
-            cur.rate = float(fr[t] - prev.frame)
-            zero = np.zeros((prev.n + 1, 2))
-            # pass 1: every cell moved by the local drift of the previous step (or not moved)
-            drift = _local_drift(prev) * cur.rate if predict else zero
-            a, b, ov, iou = _overlaps(prev, cur, drift)
-            la, lb, liou = _overlap_links(a, b, iou, min_iou)
-            if predict:
-                # passes 2, 3: the cells without a confident link (IoU >= 0.5) are moved by
-                # the local drift of this step, measured on the confident links
-                cands = (a, b, ov, iou)
-                for _ in range(_MAX_PASSES - 1):
-                    conf = liou >= 0.5
-                    active = np.ones(prev.n + 1, dtype=bool)
-                    active[la[conf]] = False
-                    active[0] = False
-                    if not conf.any() or not active.any():
-                        break
-                    d = np.column_stack([cur.r[lb[conf]] - prev.r[la[conf]],
-                                         cur.c[lb[conf]] - prev.c[la[conf]]])
-                    drift = _median_field(prev, la[conf], d)
-                    new = _overlaps(prev, cur, drift, active)
-                    # divisions look at each cell's overlaps under its last drift
-                    keep = ~active[a]
-                    a, b, ov = (np.concatenate([a[keep], new[0]]),
-                                np.concatenate([b[keep], new[1]]),
-                                np.concatenate([ov[keep], new[2]]))
-                    cands = _union_max(cands, new, cur.n)
-                    n_before = int(conf.sum())
-                    la, lb, liou = _overlap_links(cands[0], cands[1], cands[3], min_iou)
-                    if int((liou >= 0.5).sum()) <= n_before:
-                        break
-            matched_prev = np.zeros(prev.n + 1, dtype=bool)
-            matched_prev[la] = True
-            tid[lb] = prev.tid[la]
-            link[lb] = _OVERLAP
+    min_iou: float
+    max_distance: float | None
+    max_gap: int
+    predict: bool
+    detect_divisions: bool
+    rows: list = field(default_factory=list)  # per frame: arrays for the tracks table
+    parent_of: dict = field(default_factory=dict)
+    div_rows: list = field(default_factory=list)
+    next_id: int = 1
+    history: list = field(default_factory=list)  # previous _Frame's, most recent last
+    lost: dict = field(default_factory=dict)  # track id -> (history position, dense label)
 
-            # --- gap closing against tracks lost in the last max_gap frames
-            if lost and max_gap > 0:
-                _close_gaps(history, lost, cur, tid, link, fr[t], min_iou, predict)
 
-            # --- divisions
-            if detect_divisions:
-                inside = ov / np.maximum(cur.area[b], 1)
-                cover = ov / np.maximum(prev.area[a], 1)
-                okd = (inside >= 0.5) & (cover >= 0.2)
-                free = (tid[b] == 0) | (tid[b] == prev.tid[a])
-                okd &= free
-                if okd.any():
-                    da, db, dov = a[okd], b[okd], ov[okd]
-                    order = np.lexsort((-dov, da))
-                    da, db, dov = da[order], db[order], dov[order]
-                    first = np.r_[True, da[1:] != da[:-1]]
-                    starts = np.flatnonzero(first)
-                    counts = np.diff(np.r_[starts, da.size])
-                    used_b = np.zeros(n + 1, dtype=bool)
-                    for s in starts[counts >= 2]:
-                        m, b1, b2 = da[s], db[s], db[s + 1]
-                        if used_b[b1] or used_b[b2]:
-                            continue
-                        am = prev.area[m]
-                        if dov[s] + dov[s + 1] < 0.6 * am:
-                            continue
-                        ratio = (cur.area[b1] + cur.area[b2]) / am
-                        if not 0.6 <= ratio <= 1.6:
-                            continue
-                        mother = int(prev.tid[m])
-                        # the mother's own link (to a daughter) is undone
-                        for bb in (b1, b2):
-                            tid[bb] = next_id
-                            parent_of[next_id] = mother
-                            link[bb] = _DIVISION
-                            next_id += 1
-                            used_b[bb] = True
-                        matched_prev[m] = True
-                        div_rows.append((t, int(fr[t]), mother, int(tid[b1]), int(tid[b2])))
-            # --- far moves by centroid distance
-            free_prev = np.flatnonzero(~matched_prev)
-            free_prev = free_prev[(free_prev > 0) & (prev.area[free_prev] > 0)]
-            free_prev = free_prev[~np.isin(prev.tid[free_prev], tid)]
-            free_cur = np.flatnonzero(tid == 0)
-            free_cur = free_cur[(free_cur > 0) & (cur.area[free_cur] > 0)]
-            if free_prev.size and free_cur.size:
-                dmax = max_distance
-                if dmax is None:
-                    dmax = 2.0 * np.sqrt(np.median(prev.area[1:]) / np.pi)
-                _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax)
-            # displacement of the linked cells (per observed interval)
-            linked = np.flatnonzero((tid > 0) & (link != _DIVISION))
-            # previous position of each linked cell (from its last frame)
-            pos = _last_positions(history, tid[linked])
-            disp[linked, 0] = cur.r[linked] - pos[:, 0]
-            disp[linked, 1] = cur.c[linked] - pos[:, 1]
-            # tracks that lost their link this frame
-            alive = set(tid[tid > 0].tolist())
-            divided = {r[2] for r in div_rows if r[0] == t}
-            for d in np.flatnonzero(~matched_prev)[1:] if prev.n else []:
-                pid = int(prev.tid[d])
-                if pid and pid not in alive and pid not in divided:
-                    lost[pid] = (len(history) - 1, int(d))
-            for pid in list(lost):
-                if pid in alive or pid in divided:
-                    del lost[pid]
-        # new tracks
-        new = np.flatnonzero(tid == 0)[1:] if n else np.zeros(0, np.int64)
-        new = new[cur.area[new] > 0]
-        tid[new] = np.arange(next_id, next_id + new.size)
-        next_id += new.size
-        link[new] = _NEW
-        cur.tid = tid
-        cur.disp = disp
-        if out is not None:
-            out[t] = K.apply_lut(cur.dense, tid.astype(np.int32)) if n else 0
-        k = np.arange(1, n + 1)
-        rows.append((
-            np.full(n, fr[t]), np.full(n, t), tid[k], cur.raw[k], cur.c[k], -cur.r[k],
-            cur.area[k], cur.border[k], link[k],
-        ))
-        history.append(cur)
-        # keep only what gap closing and the previous-position lookup need
-        keep_from = max(0, len(history) - (max_gap + 2))
-        if keep_from:
-            history = history[keep_from:]
-            lost = {p: (h - keep_from, d) for p, (h, d) in lost.items() if h - keep_from >= 0}
-        lost = {p: v for p, v in lost.items() if len(history) - 1 - v[0] <= max_gap}
+def _step(run: _Run, cur: _Frame) -> None:
+    """Link frame ``cur`` to the run's previous frames; fills ``cur.tid``, ``cur.disp`` and
+    appends its rows to the tracks table."""
+    n = cur.n
+    tid = np.zeros(n + 1, dtype=np.int64)
+    link = np.zeros(n + 1, dtype=np.int8)
+    conf = np.zeros(n + 1)
+    cur.disp = np.full((n + 1, 2), np.nan)
+    if run.history and n > 0:
+        prev = run.history[-1]
+        cur.rate = float(cur.frame - prev.frame)
+        a, b, ov, drift, (la, lb, liou) = _overlap_stage(run, prev, cur)
+        matched_prev = np.zeros(prev.n + 1, dtype=bool)
+        matched_prev[la] = True
+        tid[lb], link[lb], conf[lb] = prev.tid[la], _OVERLAP, liou
+        if run.lost and run.max_gap > 0:
+            _close_gaps(run.history, run.lost, cur, tid, link, cur.frame, run.min_iou,
+                        run.predict)
+        divided = _divisions_here(run, prev, cur, (a, b, ov), tid, link, matched_prev) \
+            if run.detect_divisions else set()
+        _far_moves(run, prev, cur, drift, matched_prev, tid, link)
+        conf[link == _GAP] = 0.5
+        conf[link == _DIVISION] = np.nan
+        conf[link == _DISTANCE] = 0.0
+        linked = np.flatnonzero((tid > 0) & (link != _DIVISION))
+        pos = _last_positions(run.history, tid[linked])
+        cur.disp[linked] = np.column_stack([cur.r[linked], cur.c[linked]]) - pos
+        _remember_lost(run, prev, tid, matched_prev, divided)
+    new = np.flatnonzero(tid == 0)[1:] if n else np.zeros(0, np.int64)
+    new = new[cur.area[new] > 0]
+    tid[new] = np.arange(run.next_id, run.next_id + new.size)
+    run.next_id += new.size
+    link[new] = _NEW
+    cur.tid = tid
+    k = np.arange(1, n + 1)
+    first = not run.history
+    run.rows.append((
+        np.full(n, cur.frame), np.full(n, cur.index), tid[k], cur.raw[k], cur.c[k], -cur.r[k],
+        cur.area[k], cur.border[k], link[k], np.full(n, np.nan) if first else conf[k],
+    ))
+    run.history.append(cur)
+    # keep only what gap closing and the previous-position lookup need
+    keep_from = max(0, len(run.history) - (run.max_gap + 2))
+    if keep_from:
+        run.history = run.history[keep_from:]
+        run.lost = {p: (h - keep_from, d) for p, (h, d) in run.lost.items()
+                    if h - keep_from >= 0}
+    run.lost = {p: v for p, v in run.lost.items()
+                if len(run.history) - 1 - v[0] <= run.max_gap}
 
-    tracks = _tracks_table(rows, parent_of)
-    lineage = _lineage(tracks, parent_of, div_rows, fr)
-    div = pd.DataFrame(div_rows, columns=["index", "frame", "mother", "daughter_1", "daughter_2"])
-    if (tracks["link"] == "distance").mean() > 0.05 if len(tracks) else False:
-        msgs.append(
-            f"{(tracks['link'] == 'distance').mean():.0%} of links are by centroid distance: "
-            "cells move far between frames (or the segmentation changes much); check the "
-            "frame interval"
-        )
-    params = dict(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
-                  predict=predict, detect_divisions=detect_divisions, kind=kind)
-    return Tracked(labels=out, tracks=tracks, lineage=lineage, frames=fr, division_events=div,
-                   params=params, warnings=tuple(msgs))
+
+def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
+    """Overlap candidates and links (module docstring, steps 1-2): ``(a, b, ov, drift,
+    (la, lb, liou))``. Refinement passes run only while some interior cell (not touching
+    the image border) of ``prev`` lacks a confident link."""
+    drift = _local_drift(prev) * cur.rate if run.predict else np.zeros((prev.n + 1, 2))
+    a, b, ov, iou = _overlaps(prev, cur, drift)
+    la, lb, liou = _overlap_links(a, b, iou, run.min_iou)
+    if not run.predict:
+        return a, b, ov, drift, (la, lb, liou)
+    cands = (a, b, ov, iou)
+    for _ in range(_MAX_PASSES - 1):
+        conf = liou >= 0.5
+        active = np.ones(prev.n + 1, dtype=bool)
+        active[la[conf]] = False
+        active[0] = False
+        active &= prev.area > 0
+        if not conf.any() or not active.any():
+            break
+        d = np.column_stack([cur.r[lb[conf]] - prev.r[la[conf]],
+                             cur.c[lb[conf]] - prev.c[la[conf]]])
+        drift = _median_field(prev, la[conf], d, cells=np.flatnonzero(active))
+        new = _overlaps(prev, cur, drift, active)
+        keep = ~active[a]  # divisions look at each cell's overlaps under its last drift
+        a, b, ov = (np.concatenate([a[keep], new[0]]), np.concatenate([b[keep], new[1]]),
+                    np.concatenate([ov[keep], new[2]]))
+        redo = active[cands[0]]  # candidates of the cells moved again
+        cands = tuple(np.concatenate([x[~redo], y]) for x, y in
+                      zip(cands, _union_max(tuple(x[redo] for x in cands), new, cur.n),
+                          strict=True))
+        n_before = int(conf.sum())
+        la, lb, liou = _overlap_links(cands[0], cands[1], cands[3], run.min_iou)
+        if int((liou >= 0.5).sum()) <= n_before:
+            break
+    return a, b, ov, drift, (la, lb, liou)
+
+
+def _divisions_here(run, prev, cur, cand, tid, link, matched_prev) -> set:
+    """Divisions between ``prev`` and ``cur`` (module docstring, step 4), in place; returns
+    the mothers' track ids."""
+    a, b, ov = cand
+    inside = ov / np.maximum(cur.area[b], 1)
+    cover = ov / np.maximum(prev.area[a], 1)
+    okd = (inside >= 0.5) & (cover >= 0.2) & ((tid[b] == 0) | (tid[b] == prev.tid[a]))
+    mothers: set = set()
+    if not okd.any():
+        return mothers
+    da, db, dov = a[okd], b[okd], ov[okd]
+    order = np.lexsort((-dov, da))
+    da, db, dov = da[order], db[order], dov[order]
+    starts = np.flatnonzero(np.r_[True, da[1:] != da[:-1]])
+    counts = np.diff(np.r_[starts, da.size])
+    used_b = np.zeros(cur.n + 1, dtype=bool)
+    for s in starts[counts >= 2]:
+        m, b1, b2 = da[s], db[s], db[s + 1]
+        am = prev.area[m]
+        if used_b[b1] or used_b[b2] or dov[s] + dov[s + 1] < 0.6 * am:
+            continue
+        if not 0.6 <= (cur.area[b1] + cur.area[b2]) / am <= 1.6:
+            continue
+        mother = int(prev.tid[m])
+        for bb in (b1, b2):  # the mother's own link (to a daughter) is undone
+            tid[bb] = run.next_id
+            run.parent_of[run.next_id] = mother
+            link[bb] = _DIVISION
+            run.next_id += 1
+            used_b[bb] = True
+        matched_prev[m] = True
+        mothers.add(mother)
+        run.div_rows.append((cur.index, cur.frame, mother, int(tid[b1]), int(tid[b2])))
+    return mothers
+
+
+def _far_moves(run, prev, cur, drift, matched_prev, tid, link) -> None:
+    """Remaining cells linked by centroid distance (module docstring, step 5), in place."""
+    free_prev = np.flatnonzero(~matched_prev)
+    free_prev = free_prev[(free_prev > 0) & (prev.area[free_prev] > 0)]
+    free_prev = free_prev[~np.isin(prev.tid[free_prev], tid)]
+    free_cur = np.flatnonzero(tid == 0)
+    free_cur = free_cur[(free_cur > 0) & (cur.area[free_cur] > 0)]
+    if free_prev.size and free_cur.size:
+        dmax = run.max_distance
+        if dmax is None:
+            dmax = 2.0 * np.sqrt(np.median(prev.area[1:]) / np.pi)
+        _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax)
+
+
+def _remember_lost(run, prev, tid, matched_prev, divided) -> None:
+    """Tracks of ``prev`` without a link this frame wait for gap closing."""
+    alive = set(tid[tid > 0].tolist())
+    for d in np.flatnonzero(~matched_prev)[1:] if prev.n else []:
+        pid = int(prev.tid[d])
+        if pid and pid not in alive and pid not in divided:
+            run.lost[pid] = (len(run.history) - 1, int(d))
+    for pid in list(run.lost):
+        if pid in alive or pid in divided:
+            del run.lost[pid]
+
+
+def _frame_quality(tracks: pd.DataFrame, max_unsure: float) -> pd.DataFrame:
+    """Per movie index: link confidence of the interior cells and the collapse flag."""
+    cols = ["index", "frame", "confidence", "unsure", "n_interior", "flagged"]
+    idx = np.unique(tracks["index"].to_numpy(np.int64))
+    inner = tracks[~tracks["border"].to_numpy(bool) & tracks["confidence"].notna()]
+    g = inner.assign(low=inner["confidence"] < 0.5).groupby("index")
+    fr = tracks.groupby("index")["frame"].first().reindex(idx).to_numpy(np.int64)
+    med = g["confidence"].median().reindex(idx).to_numpy(float)
+    unsure = g["low"].mean().reindex(idx).to_numpy(float)
+    n_in = g.size().reindex(idx, fill_value=0).to_numpy(np.int64)
+    flagged = np.isfinite(unsure) & (unsure > max_unsure)
+    return pd.DataFrame({"index": idx, "frame": fr, "confidence": med, "unsure": unsure,
+                         "n_interior": n_in, "flagged": flagged}, columns=cols)
 
 
 def _last_positions(history: list[_Frame], ids: np.ndarray) -> np.ndarray:
@@ -728,18 +839,18 @@ def _link_by_distance(prev, cur, drift, free_prev, free_cur, tid, link, dmax):
 
 def _tracks_table(rows, parent_of) -> pd.DataFrame:
     if rows:
-        cols = [np.concatenate([r[k] for r in rows]) for k in range(9)]
+        cols = [np.concatenate([r[k] for r in rows]) for k in range(10)]
     else:
-        cols = [np.zeros(0)] * 9
+        cols = [np.zeros(0)] * 10
     ids = cols[2].astype(np.int64)
-    par = np.array([parent_of.get(int(i), 0) for i in ids], dtype=np.int64) if ids.size else \
-        np.zeros(0, np.int64)
+    par = pd.Series(parent_of, dtype=np.int64).reindex(ids).fillna(0).to_numpy(np.int64)
     df = pd.DataFrame({
         "frame": cols[0].astype(np.int64), "index": cols[1].astype(np.int64), "id": ids,
         "parent": par, "label": cols[3].astype(np.int64), "x": cols[4].astype(float),
         "y": cols[5].astype(float), "area": cols[6].astype(np.int64),
         "border": cols[7].astype(bool),
         "link": pd.Categorical.from_codes(cols[8].astype(np.int8), categories=list(LINKS)),
+        "confidence": cols[9].astype(float),
     }, columns=list(TRACK_COLUMNS))
     return df
 

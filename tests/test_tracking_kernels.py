@@ -1,0 +1,94 @@
+"""The numba kernels of the tracker against direct numpy computations on random label
+images (tissuestress.junctions.tracking_kernels)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests._tracking_movies import lattice, render
+from tissuestress.junctions import tracking_kernels as K
+
+
+@pytest.fixture(scope="module")
+def frames():
+    rng = np.random.default_rng(5)
+    a = render(lattice(jitter=2.0, seed=1))
+    b = render(lattice(jitter=2.0, seed=2))
+    a[rng.random(a.shape) < 0.02] = 0  # some background pixels
+    return a.astype(np.int32), b.astype(np.int32)
+
+
+def pairs_direct(prev, cur, sr, sc, active):
+    """{(a, b): pixels} and outside counts by moving every pixel one at a time."""
+    h, w = prev.shape
+    rr, cc = np.nonzero(prev > 0)
+    a = prev[rr, cc]
+    keep = active[a]
+    rr, cc, a = rr[keep], cc[keep], a[keep]
+    r2, c2 = rr + sr[a], cc + sc[a]
+    ins = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+    out = np.bincount(a[~ins], minlength=active.size)
+    b = cur[r2[ins], c2[ins]]
+    a = a[ins]
+    a, b = a[b > 0], b[b > 0]
+    u, cnt = np.unique(a * 100000 + b, return_counts=True)
+    keys = zip((u // 100000).tolist(), (u % 100000).tolist(), strict=True)
+    return dict(zip(keys, cnt.tolist(), strict=True)), out
+
+
+def test_dense_moments_equals_separate_passes(frames):
+    f, _ = frames
+    raw = np.unique(f[f > 0])
+    lut = np.zeros(f.max() + 1, np.int32)
+    lut[raw] = np.arange(1, raw.size + 1)
+    lut2, raw2 = K.label_lut(f, int(f.max()))
+    assert np.array_equal(lut2, lut) and np.array_equal(raw2[1:], raw)
+    dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size)
+    assert np.array_equal(dense, lut[f])
+    a2, r2, c2, b2 = K.cell_moments(dense, raw.size)
+    assert np.array_equal(area, a2) and np.allclose(sr, r2) and np.allclose(sc, c2)
+    assert np.array_equal(border, b2)
+    assert np.array_equal(box, K.cell_boxes(dense, raw.size))
+    k = 7
+    rows, cols = np.nonzero(dense == k)
+    assert box[:, k].tolist() == [rows.min(), rows.max(), cols.min(), cols.max()]
+
+
+@pytest.mark.parametrize("max_shift", [0, 3, 12])
+def test_overlap_table_and_cells_equal_pixel_by_pixel(frames, max_shift):
+    prev, cur = frames
+    n = int(prev.max())
+    rng = np.random.default_rng(max_shift)
+    sr = rng.integers(-max_shift, max_shift + 1, n + 1)
+    sc = rng.integers(-max_shift, max_shift + 1, n + 1)
+    active = rng.random(n + 1) < 0.7
+    active[0] = False
+    want, out_want = pairs_direct(prev, cur, sr, sc, active)
+    a, b, c, out = K.overlap_table(prev, cur, sr, sc, active, int(cur.max()), 32)
+    assert dict(zip(zip(a.tolist(), b.tolist(), strict=True), c.tolist(), strict=True)) == want
+    assert np.array_equal(out[active], out_want[active])
+    margin = max_shift + 1
+    assert np.array_equal(K.outside_counts(prev, sr, sc, n, margin)[active], out_want[active])
+    cells = np.flatnonzero(active)
+    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, K.cell_boxes(prev, n), int(cur.max()))
+    got: dict = {}
+    for k, m in zip(code.tolist(), cnt.tolist(), strict=True):
+        key = (k // (int(cur.max()) + 1), k % (int(cur.max()) + 1))
+        got[key] = got.get(key, 0) + m
+    assert got == want
+
+
+def test_masked_median_equals_numpy():
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(50, 2))
+    valid = rng.random(50) < 0.6
+    nbr = rng.integers(0, 50, (200, 7))
+    med, cnt = K.masked_median(nbr, values, valid)
+    for i in range(200):
+        v = values[nbr[i][valid[nbr[i]]]]
+        assert cnt[i] == len(v)
+        if len(v):
+            assert np.allclose(med[i], np.median(v, axis=0))
+        else:
+            assert np.all(med[i] == 0)
