@@ -31,6 +31,10 @@ def test_pipeline_writes_t1_and_counts(tmp_path):
     tab = res.table[res.table["frame"] == t]
     assert tab["x0"].min() <= res.t1["x"].iloc[0] <= tab["x0"].max()
     assert res.summary["tracking"]["n_t1"] == 1
+    # a quiet movie: no frame loses its link confidence, no T1 is uncertain
+    assert res.summary["tracking"]["n_t1_uncertain"] == 0
+    assert res.summary["tracking"]["frames_uncertain"] == 0
+    assert not res.t1["uncertain"].any() and "compound" in res.t1.columns
     files = {p.name for p in res.save(tmp_path)}
     assert {"t1.parquet", "divisions.parquet", "t1.png"} <= files
     back = pipeline.MovieResult.load(tmp_path)

@@ -286,7 +286,10 @@ def _track(movie, table: pd.DataFrame):
         **{k: v for k, v in tracked.to_dict().items() if k != "warnings"},
         "n_t1": int(len(t1)), "n_t1_interior": int(t1["interior"].sum()),
         "n_divisions": int(len(div)),
-        "t1_rule": {k: t1.attrs.get(k) for k in ("persist", "max_delay")},
+        "n_t1_uncertain": int(t1["uncertain"].sum()),
+        "frames_uncertain": int(tracked.frame_quality["flagged"].sum()),
+        "t1_rule": {k: t1.attrs.get(k) for k in ("persist", "max_delay", "min_length",
+                                                 "min_flanks")},
         "gaps": None if numbers is None or np.all(np.diff(numbers) == 1)
         else [int(v) for v in numbers],
     }
