@@ -32,7 +32,8 @@ swap), or a track id that passes to another true cell. Counted overall and in av
 graphs (``graph.edge_table``) of the same frames, in ms per frame, on the simulator movies and
 on a 1024 × 1024 synthetic movie of about 2,000 cells (nearest-seed Voronoi over seeds that
 follow a shear flow of 0.3 px per frame per 100 px, a drift of 2 px per frame and a random walk
-of 0.3 px; ids scrambled per frame; 30 frames). The machine is shared (2 cores, many users):
+of 0.3 px; ids scrambled per frame; 30 frames; ``track(keep_labels=False)`` as ``infer`` runs
+it, and with the relabelled movie kept; minimum of 3 interleaved runs). The machine is shared (2 cores, many users):
 timings are upper bounds, and only their ratio within one run is meaningful.
 
 Prints a table and writes ``benchmarks/results/tracking.json``.
@@ -242,16 +243,26 @@ def synthetic_movie(n_cells=2300, shape=(1024, 1024), n_frames=30, seed=0):
     return movie
 
 
-def cost_large():
+def cost_large(repeats=3):
+    """CPU ms per frame of ``track`` (as ``infer`` runs it: ``keep_labels=False``; and with
+    the relabelled movie kept) and of the junction graphs on the 1024² movie; the minimum
+    over ``repeats`` interleaved runs (the machine is shared)."""
     movie = synthetic_movie()
     tracking.track(movie[:3])  # compile
     graph.edge_table(movie[:1])
-    t_track, tr = cpu(lambda: tracking.track(movie))
-    t_graph, _ = cpu(lambda: graph.edge_table(movie))
+    best = {"track": np.inf, "track_keep_labels": np.inf, "graphs": np.inf}
+    for _ in range(repeats):
+        t, tr = cpu(lambda: tracking.track(movie, keep_labels=False))
+        best["track"] = min(best["track"], t)
+        best["track_keep_labels"] = min(best["track_keep_labels"],
+                                        cpu(lambda: tracking.track(movie))[0])
+        best["graphs"] = min(best["graphs"], cpu(lambda: graph.edge_table(movie))[0])
     cells = int(np.median([len(np.unique(f)) for f in movie[:3]]))
-    return {"frames": len(movie), "shape": list(movie.shape[1:]), "cells": cells,
-            "track_ms_per_frame": 1e3 * t_track / len(movie),
-            "graphs_ms_per_frame": 1e3 * t_graph / len(movie), "n_tracks": tr.n_tracks}
+    n = len(movie)
+    return {"frames": n, "shape": list(movie.shape[1:]), "cells": cells, "repeats": repeats,
+            "track_ms_per_frame": 1e3 * best["track"] / n,
+            "track_keep_labels_ms_per_frame": 1e3 * best["track_keep_labels"] / n,
+            "graphs_ms_per_frame": 1e3 * best["graphs"] / n, "n_tracks": tr.n_tracks}
 
 
 def print_table(name, r):
@@ -294,7 +305,8 @@ def main(argv=None):
         out["large"] = cost_large()
         g = out["large"]
         print(f"\n1024² synthetic, {g['cells']} cells, {g['frames']} frames: CPU ms per frame "
-              f"track {g['track_ms_per_frame']:.1f}, junction graphs "
+              f"(min of {g['repeats']}) track {g['track_ms_per_frame']:.1f} (keeping the "
+              f"relabelled movie {g['track_keep_labels_ms_per_frame']:.1f}), junction graphs "
               f"{g['graphs_ms_per_frame']:.1f}")
     out.update({"machine": platform.processor() or platform.machine(),
                 "load_average": os.getloadavg(), "python": platform.python_version()})

@@ -95,6 +95,9 @@ class ContactFrames:
         born = self.first[(self.parent > 0) & (self.first < n_index)]
         np.add.at(births, born + 1, 1)
         self._births = np.cumsum(births)  # [v + 1] - [ref + 1]: daughters born in (ref, v]
+        self._split_at = np.full(self.K, np.iinfo(np.int64).max, dtype=np.int64)
+        d = np.flatnonzero(self.parent > 0)  # daughters: the mother splits at the first
+        np.minimum.at(self._split_at, self.parent[d], self.first[d])
         ti = tracks["index"].to_numpy(np.int64)
         tid = tracks["id"].to_numpy(np.int64)
         o = np.argsort(ti, kind="stable")
@@ -128,12 +131,17 @@ class ContactFrames:
             out[late] = self.parent[out[late]]
         return out
 
+    def _divided(self, u: int, ref: int, ids: np.ndarray) -> np.ndarray:
+        """Which cells (ids of ``ref``) divided in ``(ref, u]`` (their first daughter was born
+        then)."""
+        if self.plain(u, ref):
+            return np.zeros(ids.size, bool)
+        t = self._split_at[ids]
+        return (t > ref) & (t <= u)
+
     def present(self, u: int, ref: int, ids: np.ndarray) -> np.ndarray:
         """Which cells (ids of ``ref``) have their lineage present at ``u``."""
-        if self.plain(u, ref):
-            return isin_sorted(ids, self.ids[u])
-        a = self.ancestor(self.ids[u], ref)
-        return isin_sorted(ids, np.unique(a[a > 0]))
+        return isin_sorted(ids, self.ids[u]) | self._divided(u, ref, ids)
 
     def mapped(self, u: int, ref: int):
         """(sorted codes, (n, 5) geometry ``x, y, angle, length, interior``) of the pairs of
@@ -143,21 +151,48 @@ class ContactFrames:
         key = (u, ref)
         if key not in self._cache:
             c, g = self.code[u], self.geo[u]
-            i = self.ancestor(c // self.K, ref)
-            j = self.ancestor(c % self.K, ref)
-            ok = (i > 0) & (j > 0) & (i != j)
-            cc, g = _codes(i[ok], j[ok], self.K), g[ok]
-            o = np.lexsort((-g[:, 3], cc))  # longest junction first within a code
-            cc, g = cc[o], g[o]
-            first = np.r_[True, cc[1:] != cc[:-1]] if cc.size else np.zeros(0, bool)
+            i, j = c // self.K, c % self.K
+            late = (self.first[i] > ref) | (self.first[j] > ref)  # a cell born after ref
+            if not late.any():
+                res = (c, g)
+            else:
+                li, lj = self.ancestor(i[late], ref), self.ancestor(j[late], ref)
+                ok = (li > 0) & (lj > 0) & (li != lj)
+                lc, lg = _codes(li[ok], lj[ok], self.K), g[late][ok]
+                o = np.lexsort((-lg[:, 3], lc))  # longest junction first within a code
+                lc, lg = lc[o], lg[o]
+                first = np.r_[True, lc[1:] != lc[:-1]] if lc.size else np.zeros(0, bool)
+                # the ancestors are absent at u: their codes never meet the others'
+                cc = np.concatenate([c[~late], lc[first]])
+                o = np.argsort(cc, kind="stable")
+                res = (cc[o], np.concatenate([g[~late], lg[first]])[o])
             if len(self._cache) > 4096:
                 self._cache.clear()
-            self._cache[key] = (cc[first], g[first])
+            self._cache[key] = res
+        return self._cache[key]
+
+    def late_codes(self, u: int, ref: int) -> np.ndarray:
+        """Sorted codes, in the ids of ``ref``, of the pairs of ``u`` that involve a cell born
+        after ``ref`` (each such cell named by its ancestor alive at ``ref``)."""
+        key = ("late", u, ref)
+        if key not in self._cache:
+            c = self.code[u]
+            i, j = c // self.K, c % self.K
+            late = (self.first[i] > ref) | (self.first[j] > ref)
+            li, lj = self.ancestor(i[late], ref), self.ancestor(j[late], ref)
+            ok = (li > 0) & (lj > 0) & (li != lj)
+            if len(self._cache) > 20000:
+                self._cache.clear()
+            self._cache[key] = np.unique(_codes(li[ok], lj[ok], self.K))
         return self._cache[key]
 
     def has(self, u: int, ref: int, codes: np.ndarray) -> np.ndarray:
-        """Which pair ``codes`` (in the ids of ``ref``) are in contact at ``u``."""
-        return isin_sorted(codes, self.mapped(u, ref)[0])
+        """Which pair ``codes`` (in the ids of ``ref``) are in contact at ``u`` (a cell that
+        divided meanwhile touches through any of its descendants)."""
+        out = isin_sorted(codes, self.code[u])
+        if not self.plain(u, ref) and codes.size:
+            out |= isin_sorted(codes, self.late_codes(u, ref))
+        return out
 
     def neighbours(self, u: int, cell: int) -> np.ndarray:
         """Neighbours of ``cell`` at ``u`` (ids of ``u``)."""
@@ -183,11 +218,11 @@ def settled_gains(cf: ContactFrames, *, persist: int = 3, min_length: float = 1.
         for v2 in range(v + 1, min(v + _LENGTH_HORIZON, cf.n_index)):
             if not run.any():
                 break
-            c2, g2 = cf.mapped(v2, ref)
+            run &= cf.has(v2, ref, g)
+            c2, g2 = cf.code[v2], cf.geo[v2]  # lengths of the pairs whose cells are unchanged
             p = np.minimum(np.searchsorted(c2, g), max(c2.size - 1, 0))
-            run &= (c2[p] == g) if c2.size else False
             if c2.size:
-                longest = np.where(run, np.maximum(longest, g2[p, 3]), longest)
+                longest = np.where(run & (c2[p] == g), np.maximum(longest, g2[p, 3]), longest)
             n_run += run
         to_end = v + n_run >= cf.n_index
         keep = ((n_run >= persist) | to_end) & ((longest >= min_length) | to_end)
