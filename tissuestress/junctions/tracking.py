@@ -414,7 +414,7 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
         active = np.ones(prev.n + 1, dtype=bool)
     cells = np.flatnonzero(active[1:]) + 1
     outside = None
-    if cells.size < prev.n // 8:  # a few cells: visit their bounding boxes only
+    if cells.size < prev.n // 3:  # a few cells: visit their bounding boxes only
         if prev.box is None:
             prev.box = K.cell_boxes(prev.dense, prev.n)
         code, count = K.overlap_cells(prev.dense, cur.dense, sr, sc, cells, prev.box, cur.n)
