@@ -171,15 +171,26 @@ class ContactFrames:
             self._cache[key] = res
         return self._cache[key]
 
+    def _by_birth(self, u: int):
+        """The pairs of ``u`` ordered by the later first frame of their two cells, latest
+        first: (that frame, descending; cell i; cell j), cached."""
+        key = ("birth", u)
+        if key not in self._cache:
+            c = self.code[u]
+            i, j = c // self.K, c % self.K
+            born = np.maximum(self.first[i], self.first[j])
+            o = np.argsort(-born, kind="stable")
+            self._cache[key] = (-born[o], i[o], j[o])
+        return self._cache[key]
+
     def late_codes(self, u: int, ref: int) -> np.ndarray:
         """Sorted codes, in the ids of ``ref``, of the pairs of ``u`` that involve a cell born
         after ``ref`` (each such cell named by its ancestor alive at ``ref``)."""
         key = ("late", u, ref)
         if key not in self._cache:
-            c = self.code[u]
-            i, j = c // self.K, c % self.K
-            late = (self.first[i] > ref) | (self.first[j] > ref)
-            li, lj = self.ancestor(i[late], ref), self.ancestor(j[late], ref)
+            neg_born, i, j = self._by_birth(u)
+            n = np.searchsorted(neg_born, -ref, side="left")  # the pairs born after ref
+            li, lj = self.ancestor(i[:n], ref), self.ancestor(j[:n], ref)
             ok = (li > 0) & (lj > 0) & (li != lj)
             if len(self._cache) > 20000:
                 self._cache.clear()
@@ -196,9 +207,15 @@ class ContactFrames:
 
     def neighbours(self, u: int, cell: int) -> np.ndarray:
         """Neighbours of ``cell`` at ``u`` (ids of ``u``)."""
-        c = self.code[u]
-        i, j = c // self.K, c % self.K
-        return np.concatenate([j[i == cell], i[j == cell]])
+        key = ("adj", u)
+        if key not in self._cache:
+            c = self.code[u]
+            src = np.concatenate([c // self.K, c % self.K])
+            dst = np.concatenate([c % self.K, c // self.K])
+            o = np.argsort(src, kind="stable")
+            self._cache[key] = (np.searchsorted(src[o], np.arange(self.K + 1)), dst[o])
+        indptr, dst = self._cache[key]
+        return dst[indptr[cell]:indptr[cell + 1]]
 
 
 def settled_gains(cf: ContactFrames, *, persist: int = 3, min_length: float = 1.5) -> list:
