@@ -22,7 +22,6 @@ KERNEL_DECORATORS = ("njit", "jit", "vectorize", "guvectorize", "stencil", "cfun
 
 #: "path::qualified name" -> the work that shortens it (remove the entry when it is done)
 ALLOWED = {
-    "tissuestress/junctions/tracking.py::bursts": "tracking rewrite",
     "tissuestress/sim/shear.py::shear": "shear takes a config object",
 }
 

@@ -1217,26 +1217,7 @@ def bursts(
     fb = t1["frame_before"].to_numpy(np.int64) if "frame_before" in t1 else f - 1
     x = t1["x"].to_numpy(float)
     y = t1["y"].to_numpy(float)
-    n = f.size
-    if frames is None:
-        frames_arr = None
-    else:
-        frames_arr = np.asarray(frames, dtype=np.int64)
-    if n:
-        if np.isfinite(r):
-            pts = np.column_stack([x / r, y / r, f / (window if window > 0 else 1e-6)])
-            pr = cKDTree(pts).query_pairs(np.sqrt(2.0) + 1e-9, output_type="ndarray")
-        else:
-            tpts = (f / (window if window > 0 else 1e-6))[:, None]
-            pr = cKDTree(tpts).query_pairs(1.0 + 1e-9, output_type="ndarray")
-        if pr.size:
-            dd = np.hypot(x[pr[:, 0]] - x[pr[:, 1]], y[pr[:, 0]] - y[pr[:, 1]])
-            ok = (dd <= r) & (np.abs(f[pr[:, 0]] - f[pr[:, 1]]) <= window)
-            pr = pr[ok]
-        g = coo_matrix((np.ones(len(pr)), (pr[:, 0], pr[:, 1])), shape=(n, n))
-        _, comp = connected_components(g, directed=False)
-    else:
-        comp = np.zeros(0, np.int64)
+    comp = _burst_components(f, x, y, r, int(window))
     df = pd.DataFrame({"c": comp, "f": f, "fb": fb, "x": x, "y": y})
     g = df.groupby("c")
     first, last, before = g["f"].min(), g["f"].max(), g["fb"].min()
@@ -1252,24 +1233,12 @@ def bursts(
     else:
         n_cells = pd.Series(0, index=size.index)
     order = np.lexsort((mx.to_numpy(), first.to_numpy()))
-
-    def to_index(v):
-        v = np.asarray(v, dtype=np.int64)
-        if frames_arr is None:
-            return v
-        return np.searchsorted(frames_arr, v)
-
-    sb = to_index(before.to_numpy()[order])
-    sa = to_index(last.to_numpy()[order])
-    sig_b = sig_a = np.full(sb.size, np.nan)
-    if c_star is not None:
-        cs = np.asarray(c_star, dtype=float)
-        okb = (sb >= 0) & (sb < cs.size)
-        oka = (sa >= 0) & (sa < cs.size)
-        sig_b = np.where(okb, cs[np.clip(sb, 0, max(cs.size - 1, 0))], np.nan)
-        sig_a = np.where(oka, cs[np.clip(sa, 0, max(cs.size - 1, 0))], np.nan)
+    sb, sa = (v.to_numpy()[order] if frames is None else
+              np.searchsorted(np.asarray(frames, dtype=np.int64), v.to_numpy()[order])
+              for v in (before, last))
+    sig_b, sig_a = (_at(c_star, v) for v in (sb, sa))
     nan = np.full(sb.size, np.nan)
-    out = pd.DataFrame({
+    return pd.DataFrame({
         "event": np.arange(sb.size, dtype=np.int64), "step_before": sb, "step_after": sa,
         "gamma_before": nan, "gamma_after": nan, "sigma_before": sig_b, "sigma_after": sig_a,
         "drop": sig_b - sig_a, "size": pd.array(size.to_numpy()[order], dtype="Int64"),
@@ -1280,7 +1249,33 @@ def bursts(
         "extent": extent.to_numpy()[order],
         "n_cells": n_cells.reindex(size.index).fillna(0).to_numpy(np.int64)[order],
     }, columns=list(BURST_COLUMNS))
-    return out
+
+
+def _at(series, idx) -> np.ndarray:
+    """``series[idx]`` (NaN out of range, or everywhere without a series)."""
+    if series is None:
+        return np.full(len(idx), np.nan)
+    cs = np.asarray(series, dtype=float)
+    ok = (idx >= 0) & (idx < cs.size)
+    return np.where(ok, cs[np.clip(idx, 0, max(cs.size - 1, 0))], np.nan)
+
+
+def _burst_components(f, x, y, r, window) -> np.ndarray:
+    """Connected groups of T1s linked when at most ``r`` apart and ``window`` frames."""
+    n = f.size
+    if n == 0:
+        return np.zeros(0, np.int64)
+    if np.isfinite(r):
+        pts = np.column_stack([x / r, y / r, f / (window if window > 0 else 1e-6)])
+        pr = cKDTree(pts).query_pairs(np.sqrt(2.0) + 1e-9, output_type="ndarray")
+    else:
+        tpts = (f / (window if window > 0 else 1e-6))[:, None]
+        pr = cKDTree(tpts).query_pairs(1.0 + 1e-9, output_type="ndarray")
+    if pr.size:
+        dd = np.hypot(x[pr[:, 0]] - x[pr[:, 1]], y[pr[:, 0]] - y[pr[:, 1]])
+        pr = pr[(dd <= r) & (np.abs(f[pr[:, 0]] - f[pr[:, 1]]) <= window)]
+    g = coo_matrix((np.ones(len(pr)), (pr[:, 0], pr[:, 1])), shape=(n, n))
+    return connected_components(g, directed=False)[1]
 
 
 # ----------------------------------------------------------------------------- scoring
