@@ -17,16 +17,16 @@ Tracking (frame ``t - 1`` -> frame ``t``)
    field of view* (a cell counts only its pixels that stay inside the image under the move, so
    a cell entering or leaving through the border keeps a high IoU); pairs with
    ``IoU >= min_iou`` are candidates.
-2. **Assignment, then refinement.** The links maximising the summed IoU (each cell linked at
-   most once, or not at all) are chosen by scipy's sparse assignment solver
-   (:func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching` on the augmented
-   "no-link" problem; one solver call per assignment). The cells without a confident link
-   (``IoU < 0.5``) are then moved by the local drift *of this step*, measured on the confident
-   links, and compared again (at most two such passes); the assignment is solved again on all
-   candidates. This follows smooth flows: the affine drift of a sheared simulator box (cells
-   near the top and bottom of the image move far between frames), a tissue drifting through the
-   field of view; not the jumps of a system-spanning avalanche (docs/tracking.md: recall about
-   one half in those frames).
+2. **Assignment, then refinement.** A pair with ``IoU > 1/2`` is linked outright (neither
+   cell can have another candidate above 1/2); the other links, maximising the summed IoU
+   (each cell linked at most once, or not at all), are chosen by scipy's sparse assignment
+   solver (:func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching` on the augmented
+   "no-link" problem). The cells without a confident link (``IoU < 0.5``) are then moved by
+   the local drift *of this step*, measured on the confident links, and compared again (at
+   most two such passes, each visiting only those cells' bounding boxes); the assignment is
+   solved again. This follows smooth flows: the affine drift of a sheared simulator box, a
+   tissue drifting through the field of view; not the irregular jumps of a system-spanning
+   avalanche (docs/tracking.md).
 3. **Gap closing.** Cells of frame ``t`` still unlinked are compared in the same way with the
    cells last seen ``2 .. max_gap + 1`` frames earlier that lost their link (a cell merged with
    a neighbour or missed by the segmentation for up to ``max_gap`` frames keeps its id).
@@ -41,6 +41,10 @@ Tracking (frame ``t - 1`` -> frame ``t``)
 6. Everything else ends a track (the cell left the field of view when it touched the image
    border in its last frame, else it vanished: extrusion, or a segmentation loss longer than
    ``max_gap``) or starts one (entered through the border, or appeared).
+7. **Confidence.** Each cell's link gets a confidence (the IoU of an overlap link, 1/2 for a
+   gap closing, 0 for a far move or a new track); a frame in which more than ``max_unsure``
+   of the interior cells have confidence < 1/2 is flagged (``Tracked.frame_quality``) and the
+   T1s across it are ``uncertain``.
 
 The image is a field of view: nothing is periodic. In a simulator render the periodic box
 wraps cells across the image border; a cell crossing the border leaves on one side and a new
