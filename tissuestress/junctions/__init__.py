@@ -4,7 +4,8 @@ This layer owns the front end of the data model: the junction graph of a labelle
 (vertices where three or more cells meet, junctions shared by two cells; :mod:`.graph` with its
 numba kernels in :mod:`.graph_kernels`), the edge table and its per-frame statistics C(l), F(ω),
 polar histograms and θ (:mod:`.edges`), and tracking of cells through a movie with T1s, divisions
-and bursts (:mod:`.tracking`, kernels in :mod:`.tracking_kernels`); their parameters are
+and bursts (:mod:`.tracking`, kernels in :mod:`.tracking_kernels`, the T1 rules in
+:mod:`.t1_rules`); their parameters are
 stated once in :mod:`.defaults`. It imports :mod:`tissuestress.io`, :mod:`tissuestress.theory`
 (the paper's Δω) and :mod:`tissuestress.util`, never the stress layer or the simulator.
 """
