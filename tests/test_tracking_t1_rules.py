@@ -198,3 +198,13 @@ def t1_movie_at(base, n_frames=8):
         p[l] -= 0.3 * D * s * v
         frames.append(p)
     return frames, (i + 1, j + 1, k + 1, l + 1)
+
+
+def test_frame_quality_has_a_row_for_an_empty_frame():
+    movie = np.stack([render(lattice())] * 4)
+    movie[2] = 0  # a frame without cells (a failed segmentation)
+    tr = tracking.track(movie)
+    q = tr.frame_quality
+    assert q["index"].tolist() == [0, 1, 2, 3] and q["n_interior"].iloc[2] == 0
+    assert not q["flagged"].iloc[2] and np.isnan(q["confidence"].iloc[2])
+    assert len(tracking.t1_events(tr)) == 0

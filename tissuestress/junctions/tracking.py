@@ -554,7 +554,7 @@ def track(
         if out is not None:
             out[t] = K.apply_lut(cur.dense, cur.tid.astype(np.int32)) if cur.n else 0
     tracks = _tracks_table(run.rows, run.parent_of)
-    quality = _frame_quality(tracks, max_unsure)
+    quality = _frame_quality(tracks, fr, max_unsure)
     params = dict(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
                   predict=predict, detect_divisions=detect_divisions, kind=kind,
                   max_unsure=max_unsure)
@@ -758,19 +758,20 @@ def _remember_lost(run, prev, tid, matched_prev, divided) -> None:
             del run.lost[pid]
 
 
-def _frame_quality(tracks: pd.DataFrame, max_unsure: float) -> pd.DataFrame:
-    """Per movie index: link confidence of the interior cells and the collapse flag."""
+def _frame_quality(tracks: pd.DataFrame, fr: np.ndarray, max_unsure: float) -> pd.DataFrame:
+    """Per movie index (frame numbers ``fr``): link confidence of the interior cells and the
+    collapse flag (a frame without cells has NaN confidence and is not flagged)."""
     cols = ["index", "frame", "confidence", "unsure", "n_interior", "flagged"]
-    idx = np.unique(tracks["index"].to_numpy(np.int64))
+    idx = np.arange(len(fr))
     inner = tracks[~tracks["border"].to_numpy(bool) & tracks["confidence"].notna()]
     g = inner.assign(low=inner["confidence"] < 0.5).groupby("index")
-    fr = tracks.groupby("index")["frame"].first().reindex(idx).to_numpy(np.int64)
     med = g["confidence"].median().reindex(idx).to_numpy(float)
     unsure = g["low"].mean().reindex(idx).to_numpy(float)
     n_in = g.size().reindex(idx, fill_value=0).to_numpy(np.int64)
     flagged = np.isfinite(unsure) & (unsure > max_unsure)
-    return pd.DataFrame({"index": idx, "frame": fr, "confidence": med, "unsure": unsure,
-                         "n_interior": n_in, "flagged": flagged}, columns=cols)
+    return pd.DataFrame({"index": idx, "frame": np.asarray(fr, np.int64), "confidence": med,
+                         "unsure": unsure, "n_interior": n_in, "flagged": flagged},
+                        columns=cols)
 
 
 def _last_positions(history: list[_Frame], ids: np.ndarray) -> np.ndarray:
