@@ -209,11 +209,14 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
 #: on a first run they compile in a second process meanwhile
 #: (:func:`tissuestress.util.jit.precompile_in_background`).
 TRACKING_KERNELS = (
-    (tracking_kernels.cell_moments, "(int32[:, ::1], int64)"),
-    (tracking_kernels.overlap_runs,
-     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], boolean[::1], int64)"),
-    (tracking_kernels.inside_counts, "(int32[:, ::1], int64[::1], int64[::1], int64)"),
-    (tracking_kernels.apply_lut, "(int32[:, ::1], int32[::1])"),
+    (tracking_kernels.label_lut, "(int32[:, ::1], int64)"),
+    (tracking_kernels.dense_moments, "(int32[:, ::1], int32[::1], int64)"),
+    (tracking_kernels.overlap_table,
+     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], boolean[::1], int64, int64)"),
+    (tracking_kernels.overlap_cells,
+     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], int64[::1], int64[:, ::1], int64)"),
+    (tracking_kernels.outside_counts, "(int32[:, ::1], int64[::1], int64[::1], int64, int64)"),
+    (tracking_kernels.masked_median, "(int64[:, ::1], float64[:, ::1], boolean[::1])"),
 )
 
 
