@@ -388,8 +388,9 @@ def test_junctions_current_frame_matches_extract(make_napari_viewer_proxy, qtbot
     # colour by tension: junctions with an inferred tension get magma colours
     widget.color_combo.value = "tension"
     has = np.isfinite(feats["tension"].to_numpy())
-    np.testing.assert_allclose(vectors.edge_color[~has], [_core.BORDER_RGBA] * (~has).sum())
-    assert not np.allclose(vectors.edge_color[has], _core.BORDER_RGBA)
+    grey = np.tile(_core.BORDER_RGBA, ((~has).sum(), 1))  # (0, 4) when every tension is inferred
+    np.testing.assert_allclose(vectors.edge_color[~has].reshape(-1, 4), grey)
+    assert has.any() and not np.allclose(vectors.edge_color[has], _core.BORDER_RGBA)
     assert errors["error"] == []
 
 
