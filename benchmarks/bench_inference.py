@@ -226,7 +226,8 @@ def _shear_cached(sim, args, seed):
         run = sim.load_run(folder)
         return run.steps, run.states()
     st = sim.random_state(args.n_cells, seed=seed, p0=args.p0)
-    sh = sim.shear(st, args.p0, gamma_max=args.gamma_max, record_positions=True)
+    sh = sim.shear(st, sim.ShearConfig(p0=args.p0, gamma_max=args.gamma_max,
+                                    record_positions=True))
     if folder is not None:
         sh.save(folder)
     return sh.steps, sh.states()

@@ -147,7 +147,7 @@ def make_shear_runs(n_cells: int, seeds, log=print) -> None:
         def cb(k, state, row, parts=parts):
             parts.append(_lean(sim.edges(state), k, False))
 
-        res = sim.shear(st, p0=P0, gamma_max=SHEAR_GAMMA, callback=cb)
+        res = sim.shear(st, sim.ShearConfig(p0=P0, gamma_max=SHEAR_GAMMA), callback=cb)
         _write(pd.concat(parts, ignore_index=True), path)
         steps = res.steps.copy()
         steps.insert(0, "frame", steps["step"])
@@ -182,7 +182,7 @@ def make_strained_pool(n_runs: int, n_cells: int = 100, gamma_max: float = 0.3,
             rows.append({"frame": r * 1000 + k, "run": r, "step": k, "gamma": row["gamma"],
                          "sigma_xy": row["sigma_xy"]})
 
-        sim.shear(st, p0=P0, gamma_max=gamma_max, callback=cb)
+        sim.shear(st, sim.ShearConfig(p0=P0, gamma_max=gamma_max), callback=cb)
     _write(pd.concat(parts, ignore_index=True), path)
     pd.DataFrame(rows).to_csv(path.with_suffix(".stress.csv"), index=False)
     log(f"strained pool {path.name}: {time.process_time() - t0:.0f} s CPU")

@@ -77,7 +77,7 @@ def bench_force(n, repeats):
             ev.evaluate(pos, vecs, check=False)
         best_stress = min(best_stress, _since(t)[0] / 200)
     # inside FIRE: one strain step from a relaxed state, topology carried (no re-triangulation)
-    cur = sim.shear(st, 3.7, gamma_max=0.01).final
+    cur = sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.01)).final
     best_fire, iters = np.inf, 0
     topo = sim.triangulate(cur)
     from tissuestress.sim.geometry import carry_topology
@@ -143,8 +143,9 @@ def bench_fire(n, n_steps, p0s=(3.7, 3.85), dt0s=(0.01, 0.02, 0.03, 0.04), algs=
         for alg in algs:
             for dt0 in dt0s:
                 t = _timer()
-                res = sim.shear(st0, p0, gamma_max=n_steps * 2e-3, dgamma=2e-3, algorithm=alg,
-                                dt0=dt0)
+                res = sim.shear(st0, sim.ShearConfig(
+                    p0=p0, gamma_max=n_steps * 2e-3, dgamma=2e-3,
+                    fire=sim.FireOptions(algorithm=alg, dt0=dt0)))
                 cpu, wall = _since(t)
                 s = res.steps.iloc[1:]
                 rows.append(
@@ -171,8 +172,8 @@ def bench_fire(n, n_steps, p0s=(3.7, 3.85), dt0s=(0.01, 0.02, 0.03, 0.04), algs=
         runs = {}
         for pred in (False, True):
             t = _timer()
-            runs[pred] = sim.shear(st0, p0, gamma_max=n_steps * 2e-3, dgamma=2e-3,
-                                   predictor=pred)
+            runs[pred] = sim.shear(st0, sim.ShearConfig(
+                p0=p0, gamma_max=n_steps * 2e-3, dgamma=2e-3, predictor=pred))
             cpu, wall = _since(t)
             s = runs[pred].steps.iloc[1:]
             rows.append(
@@ -205,7 +206,8 @@ def bench_full(n, gamma, p0=3.7, dt0=None, algorithm="fire2"):
     st0 = sim.random_state(n, seed=0, p0=p0)
     kw = {"dt0": DT0 if dt0 is None else dt0}
     t = _timer()
-    res = sim.shear(st0, p0, gamma_max=gamma, dgamma=2e-3, algorithm=algorithm, **kw)
+    res = sim.shear(st0, sim.ShearConfig(p0=p0, gamma_max=gamma, dgamma=2e-3,
+                                         fire=sim.FireOptions(algorithm=algorithm, **kw)))
     cpu, wall = _since(t)
     s = res.steps.iloc[1:]
     return dict(
@@ -224,7 +226,8 @@ def bench_grid(n, gamma, p0, f_tols=(1e-8, 1e-10, 1e-12, 1e-14), dgammas=(1e-2, 
     for dg in dgammas:
         for ft in f_tols:
             t = _timer()
-            res = sim.shear(st0, p0, gamma_max=gamma, dgamma=dg, f_tol=ft)
+            res = sim.shear(st0, sim.ShearConfig(p0=p0, gamma_max=gamma, dgamma=dg,
+                                             fire=sim.FireOptions(f_tol=ft)))
             cpu, wall = _since(t)
             runs[(ft, dg)] = (res, cpu, wall)
             s = res.steps
@@ -284,7 +287,7 @@ def bench_reference_step(n, p0=3.7):
 
     from tissuestress.sim.fire import DT0
 
-    st = sim.shear(sim.random_state(n, seed=0, p0=p0), p0, gamma_max=0.01).final
+    st = sim.shear(sim.random_state(n, seed=0, p0=p0), sim.ShearConfig(p0=p0, gamma_max=0.01)).final
     t = _timer()
     _, info_core = sim.minimize(st.sheared(2e-3), p0)
     core_cpu, core_wall = _since(t)

@@ -110,8 +110,8 @@ def simulate(spec: SimSpec, seed: int, cache: Path | None) -> dict:
     raw = sim.random_state(spec.n, seed=int(seed))
     p0 = cell_p0(spec, seed, raw.positions, raw.box.lx)
     t0 = time.process_time()
-    res = sim.shear(raw, p0, gamma_max=spec.gamma_max, dgamma=spec.dgamma,
-                    kappa_a=spec.kappa_a, record_positions=True)
+    res = sim.shear(raw, sim.ShearConfig(p0=p0, gamma_max=spec.gamma_max, dgamma=spec.dgamma,
+                                         kappa_a=spec.kappa_a, record_positions=True))
     cpu = time.process_time() - t0
     st = res.steps
     keep = np.arange(0, len(st), spec.every)

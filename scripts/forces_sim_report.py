@@ -74,7 +74,8 @@ def true_tension_map(state, p0):
 def run_movie(n, p0, seed, gamma_max, dgamma, every, px):
     st = sim.random_state(n, seed=seed, p0=p0, pre_p0=3.0)
     t0 = time.process_time()
-    res = sim.shear(st, p0, gamma_max=gamma_max, dgamma=dgamma, record_positions=True)
+    res = sim.shear(st, sim.ShearConfig(p0=p0, gamma_max=gamma_max, dgamma=dgamma,
+                                      record_positions=True))
     t_sim = time.process_time() - t0
     steps = res.steps
     box = (res.final.box.lx, res.final.box.ly)

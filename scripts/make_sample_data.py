@@ -55,10 +55,9 @@ def run_numba(a):
     from tissuestress import sim
 
     st = sim.random_state(a.n_cells, seed=a.seed)
-    res = sim.shear(
-        st, a.p0, a.kappa_a, gamma_max=a.gamma_max, dgamma=a.dgamma, f_tol=a.f_tol,
-        record_positions=True, progress=sys.stderr.isatty(),
-    )  # fmt: skip
+    cfg = sim.ShearConfig(p0=a.p0, kappa_a=a.kappa_a, gamma_max=a.gamma_max, dgamma=a.dgamma,
+                          fire=sim.FireOptions(f_tol=a.f_tol), record_positions=True)
+    res = sim.shear(st, cfg, progress=sys.stderr.isatty())
     steps = res.steps.copy()
     box = (res.final.box.lx, res.final.box.ly)
     return steps, res.positions, box

@@ -252,8 +252,8 @@ def main(argv=None):
     for p0, seed in [(p, s) for p in a.p0 for s in a.seeds]:
         t0 = time.process_time()
         st = sim.random_state(a.n_cells, seed=seed, p0=p0)
-        coarse = sim.shear(st, p0, gamma_max=a.gamma_max, dgamma=a.dgamma,
-                           record_positions=True)
+        coarse = sim.shear(st, sim.ShearConfig(p0=p0, gamma_max=a.gamma_max, dgamma=a.dgamma,
+                                             record_positions=True))
         t_coarse = time.process_time() - t0
         on = sm.find_onsets(coarse, max_events=a.per_seed, skip_first=5)
         on = on[~on["follows_event"]]

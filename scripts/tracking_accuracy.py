@@ -62,7 +62,8 @@ def shear_run(a, cache: Path):
         steps = pd.read_parquet(cache / "steps.parquet")
         return pos, steps
     st = sim.random_state(a.n_cells, seed=a.seed, p0=a.p0)
-    res = sim.shear(st, a.p0, gamma_max=a.gamma_max, dgamma=a.dgamma, record_positions=True)
+    res = sim.shear(st, sim.ShearConfig(p0=a.p0, gamma_max=a.gamma_max, dgamma=a.dgamma,
+                                     record_positions=True))
     res.save(cache)
     return res.positions, res.steps
 

@@ -71,7 +71,13 @@ def test_shear_refuses_an_absurd_plan_before_minimising(monkeypatch):
 
     monkeypatch.setattr(shear_module, "minimize", boom)
     with pytest.raises(ValueError, match=r"5e\+08 steps, more than max_steps"):
-        sim.shear(st, 3.8, gamma_max=1e6)
+        sim.ShearConfig(p0=3.8, gamma_max=1e6)
+    # a plan within max_steps but beyond the time limit: refused by shear before it minimises
+    long = sim.ShearConfig(p0=3.8, gamma_max=1e3, max_steps=10**6, max_hours=0.1)
+    est = long.estimate(st.n)["seconds"] / 3600
+    assert est > 0.1
+    with pytest.raises(ValueError, match=f"about {est:.3g} h of CPU, more than max_hours = 0.1"):
+        sim.shear(st, long)
     from tissuestress.sim.shear import plan_steps
 
     assert plan_steps(1e6, 2e-3, max_steps=10**9) == 500_000_000  # on request

@@ -13,7 +13,7 @@ from tissuestress.sim import replay
 def loaded():
     """A 25-cell tissue sheared until its first stress drop: (pre-yield state, run)."""
     st = sim.random_state(25, seed=1, p0=3.72)
-    run = sim.shear(st, 3.72, gamma_max=1.0, dgamma=1e-2, record_positions=True)
+    run = sim.shear(st, sim.ShearConfig(p0=3.72, gamma_max=1.0, dgamma=1e-2, record_positions=True))
     s = run.steps["sigma_xy"].to_numpy()
     k = int(np.flatnonzero((s[:-1] - s[1:]) > 1e-9)[0])
     return run.states()[k], run, k

@@ -15,15 +15,16 @@ def start():
 
 
 def test_backtracking_off_or_without_room_is_the_fixed_step_protocol(start):
-    fixed = sim.shear(start, 3.72, gamma_max=0.4, dgamma=1e-2)
-    same = sim.shear(start, 3.72, gamma_max=0.4, dgamma=1e-2, dgamma_min=1e-2)  # cannot halve
+    fixed = sim.shear(start, sim.ShearConfig(p0=3.72, gamma_max=0.4, dgamma=1e-2))
+    same = sim.shear(start, sim.ShearConfig(p0=3.72, gamma_max=0.4, dgamma=1e-2,
+                                             dgamma_min=1e-2))  # cannot halve
     np.testing.assert_array_equal(fixed.steps["sigma_xy"], same.steps["sigma_xy"])
     np.testing.assert_array_equal(fixed.final.positions, same.final.positions)
 
 
 def test_backtracked_steps_approach_flips_without_the_affine_move_flipping(start):
-    bt = sim.shear(start, 3.72, gamma_max=1.0, dgamma=1e-2, dgamma_min=1e-2 / 64,
-                   record_positions=True)
+    bt = sim.shear(start, sim.ShearConfig(p0=3.72, gamma_max=1.0, dgamma=1e-2,
+                                       dgamma_min=1e-2 / 64, record_positions=True))
     g = bt.steps["gamma"].to_numpy()
     assert np.all(np.diff(g) > 0) and g[-1] == pytest.approx(1.0, abs=1e-12)
     grid = np.round(np.arange(0, 1.0 + 1e-9, 1e-2), 12)
@@ -39,7 +40,7 @@ def test_backtracked_steps_approach_flips_without_the_affine_move_flipping(start
             checked += 1
     assert checked > 10
     with pytest.raises(ValueError, match="dgamma_min"):
-        sim.shear(start, 3.72, gamma_max=0.1, dgamma=1e-2, dgamma_min=2e-2)
+        sim.ShearConfig(p0=3.72, gamma_max=0.1, dgamma=1e-2, dgamma_min=2e-2)
 
 
 def _affine_keeps_topology(state, dg) -> bool:

@@ -307,7 +307,8 @@ def test_core_shear_step_matches_reference_shear_step():
     pos, box = jittered_hex(6, 6, 0.2, 22)
     st, info = sim.minimize(sim.State(pos, box, 0.0), 3.7, f_tol=1e-12)
     assert info.converged
-    res = sim.shear(st, 3.7, gamma_max=0.01, dgamma=0.01, f_tol=1e-12, record_positions=True)
+    res = sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.01, dgamma=0.01, record_positions=True,
+                                        fire=sim.FireOptions(f_tol=1e-12)))
     new, g, rinfo = ref.shear_step(st, 3.7, 0.01, f_tol=1e-12, dt0=0.02)
     assert rinfo["converged"] and res.steps["converged"].all()
     assert g == pytest.approx(res.steps["gamma"].iloc[1])

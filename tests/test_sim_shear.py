@@ -48,9 +48,8 @@ def test_t1_detection_on_a_constructed_four_cell_swap():
 @pytest.fixture(scope="module")
 def short_run():
     st = sim.random_state(36, seed=0, p0=3.7)
-    return sim.shear(
-        st, 3.7, gamma_max=0.6, dgamma=1e-2, record_positions=True, record_intra_t1=True
-    )
+    return sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.6, dgamma=1e-2,
+                                         record_positions=True, record_intra_t1=True))
 
 
 def test_shear_table_and_protocol(short_run):
@@ -150,22 +149,28 @@ def test_load_run_errors(short_run, tmp_path):
 
 def test_callback_can_stop_early():
     st = sim.random_state(16, seed=3, p0=3.7)
-    res = sim.shear(st, 3.7, gamma_max=0.1, dgamma=1e-2, callback=lambda k, s, row: k >= 3)
+    res = sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2),
+                    callback=lambda k, s, row: k >= 3)
     assert len(res.steps) == 4 and res.final.gamma == pytest.approx(0.03)
 
 
 def test_shear_validation():
     st = sim.random_state(16, seed=3)
     with pytest.raises(ValueError, match="gamma_max"):
-        sim.shear(st, 3.7, gamma_max=-1.0)
+        sim.ShearConfig(p0=3.7, gamma_max=-1.0)
     with pytest.raises(ValueError, match="dgamma"):
-        sim.shear(st, 3.7, gamma_max=0.1, dgamma=0.0)
+        sim.ShearConfig(p0=3.7, gamma_max=0.1, dgamma=0.0)
+    with pytest.raises(ValueError, match="ShearConfig"):
+        sim.shear(st, 3.7)
+    with pytest.raises(ValueError, match="2 values for 16 cells"):
+        sim.shear(st, sim.ShearConfig(p0=[3.7, 3.8], gamma_max=0.1))
 
 
 def test_large_strain_to_gamma_six():
     """N = 64 to gamma = 6 with coarse steps: tilt stays in range, invariance, finite output."""
     st = sim.random_state(64, seed=11, p0=3.75, f_tol=1e-10)
-    res = sim.shear(st, 3.75, gamma_max=6.0, dgamma=0.05, f_tol=1e-10)
+    res = sim.shear(st, sim.ShearConfig(p0=3.75, gamma_max=6.0, dgamma=0.05,
+                                         fire=sim.FireOptions(f_tol=1e-10)))
     steps = res.steps
     assert res.final.gamma == pytest.approx(6.0, abs=1e-12)
     assert steps.gamma_box.between(-0.5, 0.5).all()

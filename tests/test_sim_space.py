@@ -132,10 +132,11 @@ def test_fire_options_object_and_keywords_give_the_same_minimisation():
     np.testing.assert_array_equal(a.positions, c.positions)
     assert ia.n_iter == ib.n_iter == ic.n_iter and ia.converged
     # shear records the options it used (stall detection off for strain steps)
-    res = sim.shear(a, 3.7, gamma_max=0.004, fire=fire)
+    cfg = sim.ShearConfig(p0=3.7, gamma_max=0.004, fire=fire)
+    res = sim.shear(a, cfg)
     assert res.params["fire"] == {**fire.to_dict(), "stall_window": None}
-    with pytest.raises(ValueError, match="unknown FIRE option"):
-        sim.shear(a, 3.7, gamma_max=0.004, ftol=1e-9)
+    with pytest.raises(ValueError, match="unknown shear option"):
+        cfg.replace(ftol=1e-9)
 
 
 def test_cli_fire_flags_match_fire_options():

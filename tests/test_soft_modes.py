@@ -16,7 +16,7 @@ P0 = 3.7
 @pytest.fixture(scope="module")
 def coarse():
     st = sim.random_state(64, seed=1, p0=P0)
-    return sim.shear(st, P0, gamma_max=0.24, dgamma=2e-3, record_positions=True)
+    return sim.shear(st, sim.ShearConfig(p0=P0, gamma_max=0.24, dgamma=2e-3, record_positions=True))
 
 
 @pytest.fixture(scope="module")

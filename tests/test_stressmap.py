@@ -266,7 +266,8 @@ def test_per_cell_p0_shear_truth_is_consistent():
     # stresses of a window tiling add up to it
     raw = sim.random_state(36, seed=2)
     p0 = np.where(raw.positions[:, 0] < 3.0, 3.7, 3.9)
-    res = sim.shear(raw, p0, gamma_max=0.01, dgamma=5e-3, record_positions=True)
+    res = sim.shear(raw, sim.ShearConfig(p0=p0, gamma_max=0.01, dgamma=5e-3,
+                                         record_positions=True))
     states = res.states()
     L = raw.box.lx
     win = sm.make_windows(None, L / 2, cell_size=1.0, bounds=(0, L, 0, L))

@@ -129,7 +129,8 @@ def test_stored_run_equals_a_direct_simulation(serial_sweep):
     run = sim.load_run(out / sweep.run_id(p))
     st, info = sim.minimize(sim.random_state(36, seed=2), 3.70, f_tol=p["f_tol"])
     assert info.converged
-    res = sim.shear(st, 3.70, gamma_max=0.06, dgamma=2e-3, f_tol=p["f_tol"], modulus_every=10)
+    res = sim.shear(st, sim.ShearConfig(p0=3.70, gamma_max=0.06, dgamma=2e-3, modulus_every=10,
+                                        fire=sim.FireOptions(f_tol=p["f_tol"])))
     for col in ("gamma", "energy", "sigma_xy", "sigma_e_xy", "n_t1"):
         np.testing.assert_array_equal(run.steps[col].to_numpy(), res.steps[col].to_numpy())
     np.testing.assert_allclose(run.meta["results"]["G0"], sim.shear_modulus(st, 3.70),
@@ -178,12 +179,12 @@ def test_resume_recomputes_a_run_whose_record_does_not_match(tmp_path, monkeypat
 
 def test_a_failed_run_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
     grid = {"p0": [3.7, 3.9], "seed": 1, "n_cells": 16, "gamma_max": 0.01}
-    real_shear = sim.shear
+    real_shear = sweep.sim_shear
 
-    def flaky(state, p0, *a, **k):
-        if p0 == 3.9:
+    def flaky(state, cfg, **k):
+        if cfg.p0 == 3.9:
             raise RuntimeError("simulated crash")
-        return real_shear(state, p0, *a, **k)
+        return real_shear(state, cfg, **k)
 
     monkeypatch.setattr(sweep, "sim_shear", flaky)
     t = sweep.run_sweep(grid, tmp_path, backend="serial", progress=False)

@@ -26,7 +26,7 @@ from tissuestress import sim
 from tissuestress.cli.fire_flags import add_fire_arguments, fire_options
 from tissuestress.io import atomic_dir, atomic_path, write_table
 from tissuestress.sim.rendering import pixel_size
-from tissuestress.sim.shear import plan_steps
+from tissuestress.sim.shear import MAX_HOURS, MAX_STEPS, MAX_UNCONVERGED, ShearConfig
 
 HELP = "quasi-static shear of a Voronoi tissue -> stress/strain table, T1 events"
 
@@ -75,6 +75,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--max-steps", type=int, default=None, metavar="N",
                         help="refuse plans of more strain steps than N (default 10^6)")
+    parser.add_argument("--max-unconverged", type=int, default=MAX_UNCONVERGED, metavar="K",
+                        help="stop (exit 1) after K minimisations in a row that do not "
+                             f"converge ({MAX_UNCONVERGED}); 0: never stop")
+    parser.add_argument("--max-memory-gb", type=float, default=None, metavar="GB",
+                        help="refuse a run estimated to need more memory (default: this "
+                             "machine's)")
+    parser.add_argument("--max-hours", type=float, default=MAX_HOURS, metavar="H",
+                        help=f"refuse a run estimated to take more CPU hours ({MAX_HOURS:g})")
+    parser.add_argument("--force-run", action="store_true",
+                        help="run even beyond --max-memory-gb / --max-hours or at p0 above "
+                             "the range where the model relaxes")
     parser.add_argument("-o", "--output", required=True, metavar="OUTPUT",
                         help="output folder (written whole; an earlier run in it is "
                              "replaced only with --force)")  # fmt: skip
@@ -100,19 +111,33 @@ def _check_output(out, *, force: bool):
     return out
 
 
-def _check_plan(args, sim) -> None:
-    """Refuse, before anything runs, every option that can only fail later."""
+def shear_config(args: argparse.Namespace) -> ShearConfig:
+    """The :class:`~tissuestress.sim.ShearConfig` of the flags; bad values raise ValueError in
+    the command line's words."""
+    try:
+        return ShearConfig(
+            p0=args.p0, kappa_a=args.kappa_a, gamma_max=args.gamma_max, dgamma=args.dgamma,
+            fire=fire_options(args), dgamma_min=args.dgamma_min,
+            modulus_every=args.modulus_every, record_intra_t1=args.intra_t1,
+            record_positions=args.save_positions or args.render is not None,
+            max_steps=MAX_STEPS if args.max_steps is None else args.max_steps,
+            max_unconverged=args.max_unconverged or None, max_memory_gb=args.max_memory_gb,
+            max_hours=args.max_hours, force=args.force_run)
+    except ValueError as exc:  # force=True is --force-run here (--force replaces OUTPUT)
+        raise ValueError(str(exc).replace("force=True", "--force-run")) from None
 
 
+def check_plan(args: argparse.Namespace, cfg: ShearConfig) -> dict:
+    """Refuse, before anything runs, every option that can only fail later; returns the
+    run's estimate (:meth:`ShearConfig.estimate`)."""
     if args.n_cells < 4:
         raise ValueError(f"--n-cells must be >= 4, got {args.n_cells}")
-    if not (np.isfinite(args.p0) and args.p0 > 0):
-        raise ValueError(f"--p0 must be > 0 (the preferred shape index; the paper uses "
-                         f"3.7 - 3.9), got {args.p0}")
-    if not (np.isfinite(args.kappa_a) and args.kappa_a >= 0):
-        raise ValueError(f"--kappa-a must be >= 0, got {args.kappa_a}")
-    plan_steps(args.gamma_max, args.dgamma, modulus_every=args.modulus_every,
-               max_steps=args.max_steps)
+    if args.max_unconverged < 0:
+        raise ValueError(f"--max-unconverged must be >= 0, got {args.max_unconverged}")
+    try:
+        est = cfg.check_resources(args.n_cells)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("force=True", "--force-run")) from None
     if args.render_every < 1:
         raise ValueError(f"--render-every must be >= 1, got {args.render_every}")
     if args.render is not None:
@@ -122,17 +147,35 @@ def _check_plan(args, sim) -> None:
         except ValueError as exc:
             raise ValueError(f"--render {args.render:g}: {exc}".replace(
                 "px_per_cell", "PX")) from None
+    return est
+
+
+def write_run(res, out: Path, args: argparse.Namespace) -> None:
+    """The run folder, written whole (an earlier run in it is replaced as a whole: no stale
+    movie.tif or stress.csv of another run beside the new tables)."""
+    with atomic_dir(out) as tmp_dir:
+        res.save(tmp_dir, positions_every=1 if args.save_positions else None)
+        if args.render is not None:
+            every = args.render_every
+            movie = sim.render_movie(res.states()[::every], args.render)
+            with atomic_path(tmp_dir / "movie.tif") as tmp:
+                tifffile.imwrite(tmp, movie, compression="zlib")
+            # the ground truth of every rendered frame, read by `tissuestress infer OUTPUT/`
+            truth = res.steps.iloc[::every][["gamma", "sigma_xy", "sigma_e_xy"]]
+            truth.insert(0, "frame", np.arange(len(truth), dtype=np.int64))
+            write_table(truth.reset_index(drop=True), tmp_dir / "stress.csv")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``tissuestress simulate`` with the parsed flags; returns the exit code (0 = success)."""
-
-
-
+    """Run ``tissuestress simulate`` with the parsed flags; returns the exit code (0 = success,
+    1 = the run stopped because the tissue did not relax)."""
     out = _check_output(Path(args.output), force=args.force)
-    _check_plan(args, sim)
-    render = sim.render_movie if args.render is not None else None
-    fire = fire_options(args)
+    cfg = shear_config(args)
+    est = check_plan(args, cfg)
+    print(f"tissuestress simulate: {args.n_cells} cells, {cfg.n_steps} steps: about "
+          f"{est['memory_bytes'] / 1e6:.0f} MB and {est['seconds']:.3g} s of CPU",
+          file=sys.stderr)
+    fire = cfg.fire
     t0 = time.perf_counter()
     if args.pre_p0 is None:
         state = sim.random_state(args.n_cells, seed=args.seed)
@@ -143,34 +186,19 @@ def run(args: argparse.Namespace) -> int:
     if not info.converged:
         print(f"tissuestress simulate: warning: initial minimisation did not converge "
               f"(residual {info.residual:.2e} after {info.n_iter} iterations)", file=sys.stderr)  # fmt: skip
-    res = sim.shear(
-        state, args.p0, args.kappa_a, gamma_max=args.gamma_max, dgamma=args.dgamma, fire=fire,
-        modulus_every=args.modulus_every, record_intra_t1=args.intra_t1,
-        dgamma_min=args.dgamma_min,
-        record_positions=args.save_positions or render is not None,
-        progress=not args.no_progress,
-    )  # fmt: skip
+    res = sim.shear(state, cfg, progress=not args.no_progress)
     res.params.update(seed=args.seed, command="simulate", wall_seconds=time.perf_counter() - t0)
-
-    # the whole run folder appears at once, replacing an earlier run as a whole: no stale
-    # movie.tif or stress.csv of another run beside the new tables
-    with atomic_dir(out) as tmp_dir:
-        res.save(tmp_dir, positions_every=1 if args.save_positions else None)
-        if render is not None:
-
-            every = args.render_every
-            states = res.states()[::every]
-            movie = render(states, args.render)
-            with atomic_path(tmp_dir / "movie.tif") as tmp:
-                tifffile.imwrite(tmp, movie, compression="zlib")
-            # the ground truth of every rendered frame, read by `tissuestress infer OUTPUT/`
-            truth = res.steps.iloc[::every][["gamma", "sigma_xy", "sigma_e_xy"]]
-            truth.insert(0, "frame", np.arange(len(truth), dtype=np.int64))
-            write_table(truth.reset_index(drop=True), tmp_dir / "stress.csv")
+    write_run(res, out, args)
     steps = res.steps
     n_bad = int((~steps["converged"]).sum())
     print(f"{len(steps) - 1} steps to gamma = {steps['gamma'].iloc[-1]:.4g}: mean sigma_xy "
           f"{steps['sigma_xy'].mean():+.4g}, {int(steps['n_t1'].sum())} T1s, "
           f"{np.mean(steps['n_iter']):.0f} FIRE iterations per step, {n_bad} not converged; "
           f"wrote {out}/")  # fmt: skip
+    stopped = res.params.get("stopped")
+    if stopped:
+        print(f"tissuestress simulate: error: {stopped.replace('max_iter', '--max-iter')}; "
+              f"the steps so far are in {out}/ (--max-unconverged {args.max_unconverged})",
+              file=sys.stderr)
+        return 1
     return 0

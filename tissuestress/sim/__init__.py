@@ -18,7 +18,7 @@ Example::
 
     from tissuestress import sim
     st = sim.random_state(400, seed=0, p0=3.75)        # minimised random tissue
-    res = sim.shear(st, 3.75, gamma_max=1.0)            # quasi-static shear
+    res = sim.shear(st, sim.ShearConfig(p0=3.75, gamma_max=1.0))   # quasi-static shear
     res.steps                                          # per-step table (gamma, sigma_xy, ...)
     table = sim.edges(st)                              # edge table (docs/data_model.md)
     run = sim.load_run("run/")                         # a folder written by simulate/sweep
@@ -71,7 +71,7 @@ from tissuestress.sim.rendering import (
     to_image_coords,
 )
 from tissuestress.sim.runs import ShearResult, load_run
-from tissuestress.sim.shear import detect_t1, edges, shear
+from tissuestress.sim.shear import ShearConfig, detect_t1, edges, shear
 from tissuestress.sim.space import minimum_image, wrap
 from tissuestress.sim.state import Box, State
 from tissuestress.sim.truth import force_network, simulated_t1
@@ -98,6 +98,7 @@ __all__ = [
     "MinimizeInfo",
     "minimize",
     "ShearResult",
+    "ShearConfig",
     "shear",
     "load_run",
     "detect_t1",

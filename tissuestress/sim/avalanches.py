@@ -103,8 +103,8 @@ def find_avalanches(
         Shear modulus of each state (K_P), NaN where not computed. The event is type ``"I"``
         when the pre-yield state is fluid (:math:`G \le` ``solid_threshold``) and ``"II"`` (a
         tissue avalanche) when solid; NaN when ``G`` is not given or is NaN at the pre-yield
-        state (compute G at every pre-yield state: ``sim.shear(..., modulus_every=...)`` or
-        :func:`tissuestress.sim.reproduction.pre_yield_moduli`).
+        state (compute G at every pre-yield state: ``sim.ShearConfig(..., modulus_every=...)``
+        or :func:`tissuestress.sim.reproduction.pre_yield_moduli`).
     solid_threshold : float, optional
         Threshold :math:`G_c` between the fluid (numerical floor) and solid peaks; default
         :func:`tissuestress.sim.rigidity.modulus_threshold` of ``G`` (pass the threshold of a whole

@@ -25,6 +25,7 @@ only a faithful finite difference while :math:`l \gg h` (``h = 2e-6`` by default
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -35,8 +36,8 @@ from scipy.optimize import linear_sum_assignment
 from tissuestress.sim.energy import tension_stress
 from tissuestress.sim.fire import FireOptions, minimize
 from tissuestress.sim.modulus import DEFAULT_STEP, normal_modes
+from tissuestress.sim.shear import ShearConfig, shear
 from tissuestress.sim.shear import edges as sim_edges
-from tissuestress.sim.shear import shear
 from tissuestress.sim.state import State
 
 __all__ = [
@@ -477,10 +478,12 @@ def _fine_run(start, p0, kappa_a, *, k: int, h: float, dgamma: float, n_fine: in
             onset[0] = step
         return onset[0] is not None and step >= onset[0] + after
 
-    res = shear(
-        start, p0, kappa_a, gamma_max=n_fine * dgamma, dgamma=dgamma, fire=fire,
-        callback=callback, **shear_kw,
-    )  # fmt: skip
+    unknown = sorted(set(shear_kw) - {f.name for f in dataclasses.fields(ShearConfig)})
+    if unknown:
+        raise ValueError(f"approach: unknown shear option(s) {unknown}")
+    cfg = ShearConfig(p0=p0, kappa_a=kappa_a, gamma_max=n_fine * dgamma, dgamma=dgamma,
+                      fire=fire, **shear_kw)
+    res = shear(start, cfg, callback=callback)
     # step 0 (the re-minimised start) is not seen by the callback
     lam0, vec0 = normal_modes(start, p0, kappa_a, k=k, h=h)
     vals.insert(0, lam0)

@@ -43,7 +43,7 @@ from tissuestress import io
 from tissuestress.sim.fire import FireOptions, minimize
 from tissuestress.sim.lattice import random_state
 from tissuestress.sim.modulus import shear_modulus
-from tissuestress.sim.shear import plan_steps
+from tissuestress.sim.shear import ShearConfig
 from tissuestress.sim.shear import shear as sim_shear
 from tissuestress.util.optional import optional_import
 from tissuestress.util.progress import progress_bar
@@ -52,6 +52,7 @@ __all__ = [
     "DEFAULTS",
     "expand_grid",
     "normalise_params",
+    "shear_config",
     "run_id",
     "run_one",
     "run_sweep",
@@ -159,13 +160,20 @@ def normalise_params(params: Mapping) -> dict:
     for k in _OPT_INT_KEYS:
         if out[k] is not None and out[k] < 1:
             raise ValueError(f"{k} must be >= 1 or None, got {out[k]}")
-    if round(out["gamma_max"] / out["dgamma"]) < 1:
-        raise ValueError(f"gamma_max = {out['gamma_max']} is less than one step {out['dgamma']}")
+    out = {k: out[k] for k in DEFAULTS}
+    # the shear's own checks (p0 domain, strain plan, memory and time), before anything runs
+    shear_config(out, FireOptions(**{k: out[k] for k in FireOptions.fields()})).check_resources(
+        out["n_cells"])
+    return out
 
-    plan_steps(out["gamma_max"], out["dgamma"])  # refuses plans of absurdly many steps
-    if out["p0"] <= 0:
-        raise ValueError(f"p0 must be > 0 (the preferred shape index), got {out['p0']}")
-    return {k: out[k] for k in DEFAULTS}
+
+def shear_config(p: dict, fire: FireOptions) -> ShearConfig:
+    """The :class:`~tissuestress.sim.shear.ShearConfig` of a run's normalised parameters."""
+    return ShearConfig(p0=p["p0"], kappa_a=p["kappa_a"], gamma_max=p["gamma_max"],
+                       dgamma=p["dgamma"], fire=fire, modulus_every=p["modulus_every"],
+                       record_intra_t1=p["record_intra_t1"],
+                       record_positions=p["positions_every"] is not None,
+                       dgamma_min=p["dgamma_min"])
 
 
 def run_id(params: Mapping) -> str:
@@ -294,11 +302,7 @@ def run_one(params: Mapping, outdir) -> dict:
                                    kappa_a=p["kappa_a"], fire=fire)
         st, info0 = minimize(raw, p["p0"], p["kappa_a"], fire=fire)
         g0 = float(shear_modulus(st, p["p0"], kappa_a=p["kappa_a"]))
-        res = sim_shear(st, p["p0"], p["kappa_a"], gamma_max=p["gamma_max"], dgamma=p["dgamma"],
-                        fire=fire, modulus_every=p["modulus_every"],
-                        record_intra_t1=p["record_intra_t1"],
-                        record_positions=p["positions_every"] is not None,
-                        dgamma_min=p["dgamma_min"])
+        res = sim_shear(st, shear_config(p, fire))
         res.params["seed"] = p["seed"]
         steps = res.steps
         seconds = time.perf_counter() - t0
