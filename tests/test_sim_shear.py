@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import doctest
 import json
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from tissuestress import sim
-from tissuestress.sim.shear import STEP_COLUMNS, T1_COLUMNS
+from tissuestress.sim.shear import (
+    P0_MAX,
+    STEP_COLUMNS,
+    T1_COLUMNS,
+    ShearConfig,
+    machine_memory,
+    plan_steps,
+)
 
 
 def _common_neighbours(state, a, b):
@@ -232,3 +241,77 @@ def test_cli_simulate_render_then_infer_reports_r_sigma_c_star(tmp_path):
         assert r is not None and np.isfinite(r)
         direct = np.corrcoef(truth[name], frames["c_star"])[0, 1]
         assert r == pytest.approx(direct, abs=1e-9)
+
+
+def test_shear_docstring_example_runs():
+    """The Example of sim.shear is a doctest that passes (a 16-cell tissue, two steps)."""
+    module = sys.modules["tissuestress.sim.shear"]
+    runner = doctest.DocTestRunner()
+    for test in doctest.DocTestFinder().find(module.shear, "shear", globs={}):
+        runner.run(test)
+    res = runner.summarize(verbose=False)
+    assert res.attempted >= 4 and res.failed == 0
+
+
+def test_a_shear_that_does_not_relax_stops_after_max_unconverged_steps():
+    """FIRE capped at 5 iterations converges nowhere: the run stops after K such minimisations
+    (step 0 included) and says why; without the limit it runs every step."""
+    st = sim.random_state(16, seed=0)
+    cfg = ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2, fire=sim.FireOptions(max_iter=5),
+                      max_unconverged=3)
+    res = sim.shear(st, cfg)
+    assert len(res.steps) == 3 and not res.steps["converged"].any()
+    assert "3 minimisations in a row did not converge" in res.params["stopped"]
+    assert "p0 = 3.7" in res.params["stopped"]
+    full = sim.shear(st, cfg.replace(max_unconverged=None))
+    assert len(full.steps) == 11 and "stopped" not in full.params
+    # a converging run is never stopped, and its steps equal the unlimited run's
+    ok = sim.shear(st, ShearConfig(p0=3.7, gamma_max=0.03, dgamma=1e-2, max_unconverged=1))
+    assert ok.steps["converged"].all() and "stopped" not in ok.params
+
+
+def test_shear_config_domain():
+    """p0 above P0_MAX is refused unless forced; strain plans are bounded before int()."""
+    with pytest.raises(ValueError, match="does not relax"):
+        ShearConfig(p0=4.5, gamma_max=0.1)
+    with pytest.raises(ValueError, match="does not relax"):
+        ShearConfig(p0=np.r_[3.7, P0_MAX + 0.1], gamma_max=0.1)
+    assert ShearConfig(p0=4.5, gamma_max=0.1, force=True).p0 == 4.5
+    for bad in (float("nan"), float("inf"), -1.0, 0.0, "3.7", None, [[3.7]]):
+        with pytest.raises(ValueError, match="p0"):
+            ShearConfig(p0=bad, gamma_max=0.1)
+    with pytest.raises(ValueError, match="more than 1e308 steps"):
+        plan_steps(1e308, 1e-300)
+    with pytest.raises(ValueError, match="more than max_steps"):
+        ShearConfig(p0=3.7, gamma_max=1e308)
+    with pytest.raises(ValueError, match="dgamma must be in"):
+        ShearConfig(p0=3.7, gamma_max=1.0, dgamma=0.6)
+    with pytest.raises(ValueError, match="max_unconverged must be >= 1"):
+        ShearConfig(p0=3.7, gamma_max=0.1, max_unconverged=0)
+    with pytest.raises(ValueError, match="record_positions must be True or False"):
+        ShearConfig(p0=3.7, gamma_max=0.1, record_positions="yes")
+    with pytest.raises(ValueError, match="unknown shear option"):
+        ShearConfig(p0=3.7, gamma_max=0.1).replace(f_tol=1e-9)
+    cfg = ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2)
+    with pytest.raises(AttributeError):
+        cfg.p0 = 3.8  # frozen
+
+
+def test_shear_estimate_scales_and_refuses_beyond_the_machine():
+    """Memory grows linearly in N (quadratically with the modulus), time as N x steps; a run
+    beyond the machine's memory is refused before it starts, unless forced."""
+    cfg = ShearConfig(p0=3.7, gamma_max=1.0)
+    a, b = cfg.estimate(1000), cfg.estimate(2000)
+    assert b["seconds"] == pytest.approx(2 * a["seconds"])
+    per_cell = (b["memory_bytes"] - a["memory_bytes"]) / 1000
+    assert 1e3 < per_cell < 1e5
+    g = cfg.replace(modulus_every=1)
+    assert g.estimate(2000)["memory_bytes"] - b["memory_bytes"] > 3 * 8 * 4000**2 - 1
+    machine = machine_memory()
+    if machine is not None:
+        n = int(2 * machine / 4096)
+        with pytest.raises(ValueError, match="this machine's memory"):
+            cfg.replace(max_hours=None).check_resources(n)
+        assert cfg.replace(force=True).check_resources(n)["memory_bytes"] > machine
+    with pytest.raises(ValueError, match="more than max_memory_gb"):
+        cfg.replace(max_memory_gb=0.01).check_resources(100)

@@ -368,6 +368,8 @@ class ShearConfig:
 def _check_p0(p0, force: bool):
     """p0 as a float or a read-only float array; ValueError outside the model's domain."""
     try:
+        if isinstance(p0, str | bytes):
+            raise TypeError(p0)
         arr = np.array(p0, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"p0 must be a number or an array of numbers, got {p0!r}") from None
