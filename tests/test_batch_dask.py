@@ -72,12 +72,9 @@ def test_chunk_parts_are_reused_by_a_later_run(cluster, data, tmp_path):
     assert not first.exists()  # cleaned up with the others once the result is written
 
 
-def test_unreachable_scheduler_is_a_clear_error(data, tmp_path, capsys, monkeypatch):
-    from tissuestress.workflow import farm
-
-    monkeypatch.setattr(farm, "CONNECT_TIMEOUT", "1s")
+def test_unreachable_scheduler_is_a_clear_error(data, tmp_path, capsys):
     assert infer(data / "data" / "m00.parquet", "-o", tmp_path / "out", *FAST,
-                 "--scheduler", "tcp://127.0.0.1:9") == 2
+                 "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", "1") == 2
     err = capsys.readouterr().err
     assert "--scheduler tcp://127.0.0.1:9: no dask scheduler answers there" in err
 

@@ -40,6 +40,7 @@ from tissuestress.junctions import tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
 from tissuestress.util import jit
+from tissuestress.util.scheduler import CONNECT_TIMEOUT
 from tissuestress.workflow import batch
 from tissuestress.workflow.options import Options
 
@@ -64,6 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="farm the movies (and chunks of frames of long movies) to the "
                              "workers of a dask scheduler, e.g. tcp://host:8786; OUTDIR must "
                              "be on a filesystem the workers share")
+    parser.add_argument("--scheduler-timeout", type=float, default=CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="with --scheduler: give up when the scheduler has not answered "
+                             f"within SECONDS ({CONNECT_TIMEOUT:g})")
     parser.add_argument("--chunk-frames", type=int, default=None, metavar="K",
                         help="with --scheduler: split movies longer than K frames into "
                              "chunks of K frames (default 16)")
@@ -255,6 +260,7 @@ def run(args: argparse.Namespace) -> int:
     report = batch.run_batch(
         specs, opts, jobs=args.jobs, resume=args.resume, force=args.force,
         progress=not quiet, on_done=on_done, scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
         chunk_frames=args.chunk_frames)
     print_summary(report.results, report.failed, report.skipped, outdir,
                   time.perf_counter() - t0, report=report, words=words_of(args))

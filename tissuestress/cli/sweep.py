@@ -17,6 +17,7 @@ import argparse
 
 from tissuestress.cli.fire_flags import add_fire_arguments, fire_options
 from tissuestress.sim.sweep import parse_seeds, run_sweep
+from tissuestress.util.scheduler import CONNECT_TIMEOUT
 
 HELP = "ensemble of shear runs over p0 x seeds (dask or serial), resumable"
 
@@ -45,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--outdir", required=True, help="sweep folder")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="dask scheduler address, e.g. tcp://host:8786")
+    parser.add_argument("--scheduler-timeout", type=float, default=CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="give up when the scheduler has not answered within SECONDS "
+                             f"({CONNECT_TIMEOUT:g})")
     parser.add_argument("--workers", type=int, default=None,
                         help="LocalCluster processes (default: CPU count)")
     parser.add_argument("--serial", action="store_true", help="no dask: run in this process")
@@ -82,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         n_workers=args.workers,
         progress=not args.no_progress,
         resume=not args.no_resume,
+        scheduler_timeout=args.scheduler_timeout,
     )
     counts = table["status"].value_counts().to_dict()
     print(f"{len(table)} runs in {args.outdir}: "

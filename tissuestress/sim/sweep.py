@@ -45,6 +45,7 @@ from tissuestress.sim.lattice import random_state
 from tissuestress.sim.modulus import shear_modulus
 from tissuestress.sim.shear import ShearConfig
 from tissuestress.sim.shear import shear as sim_shear
+from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.optional import optional_import
 from tissuestress.util.progress import progress_bar
 
@@ -343,6 +344,7 @@ def run_sweep(
     threads_per_worker: int = 1,
     progress: bool = True,
     resume: bool = True,
+    scheduler_timeout: float = dask_scheduler.CONNECT_TIMEOUT,
 ) -> pd.DataFrame:
     """Run an ensemble of shear simulations, each stored as it finishes.
 
@@ -369,6 +371,9 @@ def run_sweep(
     resume : bool
         Skip runs whose ``params.json`` exists with the same parameters (default). With
         ``False`` every run is recomputed.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler at ``scheduler`` to answer; then a ValueError names
+        it (:func:`tissuestress.util.scheduler.connect`).
 
     Returns
     -------
@@ -380,6 +385,8 @@ def run_sweep(
         raise ValueError(f"backend must be 'dask' or 'serial', got {backend!r}")
     if scheduler is not None:
         backend = "dask"
+        dask_scheduler.check_address(scheduler, "a sweep on dask")
+        dask_scheduler.check_timeout(scheduler_timeout)
     runs = expand_grid(params_grid)
     if not runs:
         raise ValueError("the sweep has no runs")
@@ -410,7 +417,8 @@ def run_sweep(
             for p in todo:
                 _tick(run_one(p, outdir))
         elif todo:
-            _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, _tick)
+            _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, _tick,
+                      scheduler_timeout)
     finally:
         if bar is not None:
             bar.close()
@@ -422,14 +430,16 @@ def run_sweep(
     return out.sort_values("run_id", key=lambda s: s.map(order)).reset_index(drop=True)
 
 
-def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick):
+def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick,
+              scheduler_timeout=dask_scheduler.CONNECT_TIMEOUT):
     distributed = optional_import("dask.distributed", "the dask backend (or use backend='serial')")
     Client, LocalCluster, as_completed = (distributed.Client, distributed.LocalCluster,
                                           distributed.as_completed)
 
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler, set_as_default=False)  # leave the caller's dask config
+        # within a deadline, and not made the default (leave the caller's dask config)
+        client = dask_scheduler.connect(scheduler, scheduler_timeout, "a sweep on dask")
     else:
         nw = int(n_workers) if n_workers else min(os.cpu_count() or 1, len(todo))
         if nw < 1:

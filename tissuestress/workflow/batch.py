@@ -58,6 +58,7 @@ from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
 from tissuestress.io.formats import is_zarr
+from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
 
@@ -588,7 +589,8 @@ class BatchReport:
 def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = False,
               force: bool = False, progress: bool = False, on_done: Callable | None = None,
               scheduler: str | None = None, chunk_frames: int | None = None,
-              mp_context: str | None = None) -> BatchReport:
+              mp_context: str | None = None,
+              scheduler_timeout: float | None = None) -> BatchReport:
     """Run every movie of a batch (serially, in processes, or on dask.distributed).
 
     Parameters
@@ -623,6 +625,9 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
     mp_context : str, optional
         multiprocessing start method of the worker processes (``jobs > 1``; default
         :data:`MP_CONTEXT`).
+    scheduler_timeout : float, optional
+        Seconds to wait for the scheduler to answer (default
+        :data:`tissuestress.workflow.farm.CONNECT_TIMEOUT`); then a ValueError names it.
 
     Returns
     -------
@@ -638,6 +643,10 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
         return report
     outdir = Path(specs[0].outdir).parent
     check_output(outdir, specs, resume=resume, force=force)
+    if isinstance(scheduler, str):  # a bad address is refused before anything is written
+        dask_scheduler.check_address(scheduler)
+    if scheduler_timeout is not None:
+        dask_scheduler.check_timeout(scheduler_timeout)
     outdir.mkdir(parents=True, exist_ok=True)
     marker = outdir / MARKER
     if not marker.exists():
@@ -680,7 +689,7 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
         if scheduler is not None:
 
             farm.run_movies(todo, options, provs, scheduler, collect_once,
-                            chunk_frames=chunk_frames)
+                            chunk_frames=chunk_frames, connect_timeout=scheduler_timeout)
         elif jobs == 1 or len(todo) <= 1:
             if jobs > 1 and int(options.threads) == 1:  # one movie: its frames in threads
                 options = replace(options, threads=jobs)

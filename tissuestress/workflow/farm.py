@@ -38,6 +38,7 @@ import pandas as pd
 from tissuestress import io
 from tissuestress.io.edgefile import EdgeFile, EdgeWriter
 from tissuestress.junctions import graph
+from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.optional import optional_import
 from tissuestress.workflow import pipeline, runner
 
@@ -45,8 +46,8 @@ __all__ = ["CHUNK_FRAMES", "plan", "graph_chunk", "finish_chunks", "run_movies"]
 
 #: Default length of a chunk of frames (a movie with more frames is split).
 CHUNK_FRAMES = 16
-#: How long to wait for the scheduler to answer.
-CONNECT_TIMEOUT = "20s"
+#: Seconds to wait for the scheduler to answer (connect and handshake) by default.
+CONNECT_TIMEOUT = dask_scheduler.CONNECT_TIMEOUT
 
 
 def _parts_dir(spec, prov: dict) -> Path:
@@ -189,19 +190,8 @@ def _join_tables(paths, options, spill_dir):
                                pixel_size=options.length_scale)
 
 
-def _client(scheduler: str):
-    Client = optional_import("dask.distributed", "farming to a dask scheduler").Client
-    try:
-        # not the global default: dask's config would be left set to a closed client when
-        # another client (the caller's) opened and closed around this one
-        return Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"scheduler={scheduler}: no dask scheduler answers there ({exc})") \
-            from None
-
-
 def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
-               chunk_frames: int | None = None) -> None:
+               chunk_frames: int | None = None, connect_timeout: float | None = None) -> None:
     """Farm movies to a dask scheduler; ``collect((spec, summary, error))`` as each ends.
 
     Parameters
@@ -215,6 +205,9 @@ def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
     collect : callable
     chunk_frames : int, optional
         Default :data:`CHUNK_FRAMES`.
+    connect_timeout : float, optional
+        Seconds to wait for the scheduler at an address to answer (default
+        :data:`CONNECT_TIMEOUT`); then a ValueError names the address.
 
     Notes
     -----
@@ -229,7 +222,8 @@ def run_movies(todo, options, provs: dict, scheduler, collect: Callable, *,
     if chunk < 1:
         raise ValueError(f"chunk_frames must be >= 1, got {chunk_frames}")
     own = isinstance(scheduler, str)
-    client = _client(scheduler) if own else scheduler
+    timeout = CONNECT_TIMEOUT if connect_timeout is None else connect_timeout
+    client = dask_scheduler.connect(scheduler, timeout) if own else scheduler
     futures: dict = {}
     try:
         for s in todo:
