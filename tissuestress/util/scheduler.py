@@ -83,7 +83,7 @@ def probe(address: str, timeout: float = CONNECT_TIMEOUT,
         fut = ex.submit(asyncio.run, _handshake(comm, address, timeout))
         try:
             fut.result()
-        except (asyncio.TimeoutError, TimeoutError):
+        except TimeoutError:
             raise ValueError(
                 f"scheduler={address}: no dask scheduler answered within {timeout:g} s "
                 "(something accepts connections there but does not speak the dask protocol, "
