@@ -72,24 +72,27 @@ def main(argv: list[str] | None = None) -> int:
     not a folder, no permission, disk full) are printed as one line in the command line's
     words (:func:`cli_words`) with exit code 2; Ctrl-C gives 130.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
-    if not getattr(args, "_run", None):
-        parser.print_help()
-        return 2
-    args._parser = subparser(parser, args.command)  # commands print in CLI words too
+    command = None
     try:
-        return int(args._run(args) or 0)
-    except (ValueError, OSError) as exc:
-        text = cli_words(_error_text(exc), subparser(parser, args.command))
-        print(f"tissuestress {args.command}: error: {text}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"tissuestress {args.command}: interrupted", file=sys.stderr)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
+        logging.basicConfig(
+            level=logging.INFO if args.verbose else logging.WARNING,
+            format="%(levelname)s %(name)s: %(message)s",
+        )
+        if not getattr(args, "_run", None):
+            parser.print_help()
+            return 2
+        args._parser = subparser(parser, args.command)  # commands print in CLI words too
+        try:
+            return int(args._run(args) or 0)
+        except (ValueError, OSError) as exc:
+            text = cli_words(_error_text(exc), subparser(parser, args.command))
+            print(f"tissuestress {args.command}: error: {text}", file=sys.stderr)
+            return 2
+    except KeyboardInterrupt:  # also while parsing, or a second Ctrl-C during clean-up
+        print(f"tissuestress{' ' + command if command else ''}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -744,9 +744,10 @@ def _run_processes(todo, options, provs, jobs, mp_context, collect) -> None:
             except Exception as exc:  # the worker process died (killed, out of memory)
                 collect(runner.save_failure(futs[f], exc, provs[futs[f].name]))
     except KeyboardInterrupt:
-        # cancel what has not started, stop what has: the workers ignore SIGINT
-        for f in futs:
-            f.cancel()
+        # stop every worker (they ignore SIGINT); the pool then fails what had not run. No
+        # Future.cancel() here: the pool's manager thread sets BrokenProcessPool on every
+        # pending future, and on a cancelled one that raised InvalidStateError in the thread
+        # (a thread traceback after "interrupted")
         for f in futs:
             if f.done() and not f.cancelled() and f.exception() is None:
                 collect(f.result())
