@@ -36,6 +36,7 @@ from tissuestress.cli.inputs import (
     output_folder,
     words_of,
 )
+from tissuestress.io import write_json
 from tissuestress.junctions import tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
@@ -241,7 +242,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--resume and --force exclude each other (--force redoes every movie)")
     opts = options_from_args(args)
     outdir = output_folder(args.output)
-    specs = find_movies(args, outdir)
+    inputs: list[dict] = []
+    specs = find_movies(args, outdir, inputs=inputs)
     if args.force:
         n = sum(Path(s.outdir).exists() for s in specs)
         if n:
@@ -262,6 +264,8 @@ def run(args: argparse.Namespace) -> int:
         progress=not quiet, on_done=on_done, scheduler=args.scheduler,
         scheduler_timeout=args.scheduler_timeout,
         chunk_frames=args.chunk_frames)
+    if outdir.is_dir():  # what became of every input, beside the results
+        write_json({"inputs": batch.inputs_report(inputs, report)}, outdir / "inputs.json")
     print_summary(report.results, report.failed, report.skipped, outdir,
                   time.perf_counter() - t0, report=report, words=words_of(args))
     try:

@@ -137,12 +137,20 @@ def output_folder(raw: str) -> Path:
     return out
 
 
-def find_movies(args: argparse.Namespace, outdir: Path, stream=None):
-    """The movies of the PATHs (:func:`tissuestress.workflow.batch.discover`); notes to ``stream``."""
+def find_movies(args: argparse.Namespace, outdir: Path, stream=None, inputs=None):
+    """The movies of the PATHs (:func:`tissuestress.workflow.batch.discover`).
 
+    One line per input to ``stream`` (stderr): what it is read as, or why it is skipped;
+    ``inputs`` (a list) receives the rows of ``inputs.json``.
+    """
     stream = sys.stderr if stream is None else stream
     notes: list[str] = []
-    specs = batch.discover(args.paths, outdir, one_movie=args.one_movie, notes=notes)
+    rows: list[dict] = [] if inputs is None else inputs
+    specs = batch.discover(args.paths, outdir, one_movie=args.one_movie, notes=notes,
+                           inputs=rows)
+    for row in rows:
+        if row["status"] == "read":
+            print(f"input: {row['path']}: {row['as']} -> {row['movie']}", file=stream)
     for n in notes:
         print(f"note: {n}", file=stream)
     if not specs:

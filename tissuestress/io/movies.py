@@ -64,6 +64,7 @@ __all__ = [
     "open_movie",
     "read_frames",
     "frame_files",
+    "skipped_files",
     "as_label_movie",
     "skeleton_to_labels",
     "detect_kind",
@@ -98,13 +99,42 @@ def _cellpose_stem(p: Path) -> str | None:
     return None
 
 
+def _image_files(folder: Path) -> list[Path]:
+    return [p for p in folder.iterdir()
+            if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES + ARRAY_SUFFIXES
+            and not p.name.startswith(".")]
+
+
+def _cellpose_masks(files: list[Path]) -> dict[str, Path]:
+    """Image name -> its Cellpose label file (``_cp_masks`` preferred to ``_seg.npy``)."""
+    by_stem: dict[str, Path] = {}
+    for p in sorted(files, key=lambda q: q.suffix.lower() != ".npy"):  # masks override seg
+        stem = _cellpose_stem(p)
+        if stem is not None:
+            by_stem[stem] = p
+    return by_stem
+
+
+def _why_skipped(p: Path, by_stem: dict[str, Path]) -> str | None:
+    """Why :func:`frame_files` leaves ``p`` out (None: it is a frame)."""
+    stem = _cellpose_stem(p)
+    if stem is not None and by_stem.get(stem) != p:
+        return f"Cellpose result of {stem}: its {by_stem[stem].name} is read instead"
+    if stem is None and p.stem in by_stem:
+        return f"the raw image of the Cellpose result {by_stem[p.stem].name}"
+    if is_cellpose_side_file(p):
+        return "Cellpose outlines or flows, not labels"
+    return None
+
+
 def frame_files(folder: str | os.PathLike) -> list[Path]:
     """The frame files of a folder, in natural order.
 
-    Image and array files (``.tif``, ``.png``, ``.npy``, ...; hidden files skipped). In a
-    folder holding Cellpose results (``*_cp_masks.png|tif`` or ``*_seg.npy``), only those are
-    frames, one per image: ``_cp_masks`` is preferred to ``_seg.npy`` of the same image, and the
-    raw images, outlines and flows beside them are skipped.
+    Image and array files (``.tif``, ``.png``, ``.npy``, ...; hidden files skipped). Beside
+    Cellpose results (``*_cp_masks.png|tif`` or ``*_seg.npy``) the raw image of each (same
+    name without the suffix), its outlines and flows are skipped, and ``_cp_masks`` is
+    preferred to ``_seg.npy`` of the same image; every other image file is kept.
+    :func:`skipped_files` says what was left out and why.
 
     Parameters
     ----------
@@ -114,24 +144,24 @@ def frame_files(folder: str | os.PathLike) -> list[Path]:
     -------
     list of Path
     """
+    files = _image_files(Path(folder))
+    by_stem = _cellpose_masks(files)
+    return sorted((p for p in files if _why_skipped(p, by_stem) is None), key=natural_key)
 
-    folder = Path(folder)
-    files = [
-        p
-        for p in folder.iterdir()
-        if p.is_file()
-        and p.suffix.lower() in IMAGE_SUFFIXES + ARRAY_SUFFIXES
-        and not p.name.startswith(".")
-    ]
-    by_stem: dict[str, Path] = {}
-    for p in sorted(files, key=lambda q: q.suffix.lower() != ".npy"):  # masks override seg
-        stem = _cellpose_stem(p)
-        if stem is not None:
-            by_stem[stem] = p
-    if by_stem:
-        return [by_stem[s] for s in sorted(by_stem, key=natural_key)]
-    files = [p for p in files if not is_cellpose_side_file(p)]
-    return sorted(files, key=natural_key)
+
+def skipped_files(folder: str | os.PathLike) -> list[tuple[Path, str]]:
+    """The image and array files of a folder that :func:`frame_files` leaves out, and why.
+
+    Returns
+    -------
+    list of (Path, str)
+        In natural order: Cellpose outlines and flows, the raw images beside Cellpose
+        results, and ``_seg.npy`` files whose ``_cp_masks`` is read instead.
+    """
+    files = _image_files(Path(folder))
+    by_stem = _cellpose_masks(files)
+    out = [(p, _why_skipped(p, by_stem)) for p in sorted(files, key=natural_key)]
+    return [(p, why) for p, why in out if why is not None]
 
 
 def _more_than_two_values(frame: np.ndarray) -> bool:

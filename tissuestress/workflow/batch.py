@@ -57,12 +57,13 @@ from PIL import Image
 from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
+from tissuestress.io.movies import skipped_files
 from tissuestress.io.formats import is_zarr
 from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
 
-__all__ = ["MovieSpec", "BatchReport", "OutputExists", "classify_folder", "discover",
+__all__ = ["MovieSpec", "BatchReport", "inputs_report", "OutputExists", "classify_folder", "discover",
            "is_result_folder", "spec_files", "fingerprint", "provenance", "result_status",
            "check_output", "run_batch", "MARKER",
            "IMAGE_SUFFIXES", "ARRAY_SUFFIXES", "TABLE_SUFFIXES"]
@@ -183,19 +184,26 @@ class _Scan:
     exclude: Path | None
     seen: set = field(default_factory=set)
     notes: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
+
+    def skip(self, p, reason: str) -> None:
+        """Record an entry left out: a note for the user and a row of inputs.json."""
+        self.notes.append(f"{p}: {reason}")
+        self.skipped.append({"path": str(p), "status": "skipped",
+                             "reason": reason.removeprefix("skipped, ")})
 
     def visit(self, p: Path) -> bool:
         """False (with a note) when ``p`` must not be read: seen, the output, a result."""
         r = p.resolve()
         if self.exclude is not None and r == self.exclude:
-            self.notes.append(f"{p}: the output folder, not read as input")
+            self.skip(p, "the output folder, not read as input")
             return False
         if r in self.seen:
             what = "link to a folder" if p.is_dir() else "file"
-            self.notes.append(f"{p}: skipped, a {what} already read ({r})")
+            self.skip(p, f"skipped, a {what} already read ({r})")
             return False
         if p.is_dir() and is_result_folder(p):
-            self.notes.append(f"{p}: a tissuestress result folder, not read as input")
+            self.skip(p, "a tissuestress result folder, not read as input")
             return False
         self.seen.add(r)
         return True
@@ -217,24 +225,26 @@ def classify_folder(folder: Path, *, _scan: _Scan | None = None) -> tuple[str, l
     for p in entries:
         r = p.resolve()
         if _scan is not None and r == _scan.exclude:
-            _scan.notes.append(f"{p}: the output folder, not read as input")
+            _scan.skip(p, "the output folder, not read as input")
         elif p.is_dir() and (r == here or r in here.parents):
             if _scan is not None:
-                _scan.notes.append(f"{p}: skipped, a link to {r}, which holds it (a loop)")
+                _scan.skip(p, f"skipped, a link to {r}, which holds it (a loop)")
         elif _scan is not None and p.is_dir() and r in _scan.seen:
-            _scan.notes.append(f"{p}: skipped, a link to a folder already read ({r})")
+            _scan.skip(p, f"skipped, a link to a folder already read ({r})")
         else:
             kept.append(p)
     entries = kept
     results = [p for p in entries if p.is_dir() and is_result_folder(p)]
     if _scan is not None:
-        _scan.notes.extend(f"{p}: a tissuestress result folder, not read as input"
-                           for p in results)
+        for p in results:
+            _scan.skip(p, "a tissuestress result folder, not read as input")
     subdirs = [p for p in entries if p.is_dir() and p not in results]
 
-    frame_like = set(frame_files(folder))  # in a Cellpose folder: its masks only
+    frame_like = set(frame_files(folder))  # beside Cellpose results: not their raw images
     files = [p for p in entries if p.is_file() and p in frame_like]
     tables = [p for p in entries if p.is_file() and _is_edge_table(p)]
+    if _scan is not None:
+        _note_unused(entries, set(files) | set(tables), folder, _scan)
     if subdirs or tables:
         return "movies", subdirs + files + tables
     if not files:
@@ -248,8 +258,45 @@ def classify_folder(folder: Path, *, _scan: _Scan | None = None) -> tuple[str, l
     return "movies", files
 
 
+def _note_unused(entries, used: set, folder: Path, scan: _Scan) -> None:
+    """Say why each file of a folder that is not read is left out."""
+    why = dict(skipped_files(folder))
+    for p in entries:
+        if not p.is_file() or p in used or _is_stress_file(p):
+            continue
+        scan.skip(p, "skipped, " + why.get(p, "not an image, array or edge-table file"))
+
+
+def _is_stress_file(p: Path) -> bool:
+    name = p.name.lower()
+    return name == "stress.csv" or name.endswith((".stress.csv", "_stress.csv"))
+
+
+def _describe(spec: MovieSpec) -> list[dict]:
+    """The rows of inputs.json of one spec: its source(s) and its ground truth."""
+    rows = []
+    for src in map(Path, spec.source):
+        if spec.kind == "table":
+            what = "edge table"
+        elif _is_zarr(src):
+            what = "Zarr store"
+        elif src.is_dir():
+            what = f"folder of frames ({len(frame_files(src))} files)"
+        elif len(spec.source) > 1:
+            what = "frame file"
+        elif is_seg_npy(src):
+            what = "Cellpose _seg.npy"
+        else:
+            what = f"movie file ({src.suffix.lower().lstrip('.') or 'no suffix'})"
+        rows.append({"path": str(src), "status": "read", "as": what, "movie": spec.name})
+    if spec.stress:
+        rows.append({"path": spec.stress, "status": "read", "as": "ground-truth stress",
+                     "movie": spec.name})
+    return rows
+
+
 def discover(paths, outdir, one_movie: bool = False, *,
-             notes: list | None = None) -> list[MovieSpec]:
+             notes: list | None = None, inputs: list | None = None) -> list[MovieSpec]:
     """Turn the command-line PATHs into movie specifications (see the module docstring).
 
     Parameters
@@ -262,7 +309,12 @@ def discover(paths, outdir, one_movie: bool = False, *,
         The paths are the frame files of one movie, in the order given.
     notes : list, optional
         Receives one sentence per entry left out (the output folder, result folders, links
-        to folders already scanned, files given twice).
+        to folders already scanned, files given twice, files that are not images, the raw
+        images and outlines beside Cellpose results).
+    inputs : list, optional
+        Receives one dict per input (``path``, ``status`` "read" with ``as`` (what it was
+        read as) and ``movie`` (its result name), or "skipped" with ``reason``), for
+        ``OUT/inputs.json``.
 
     Returns
     -------
@@ -300,7 +352,7 @@ def discover(paths, outdir, one_movie: bool = False, *,
                 raise ValueError(f"{p}: no such file or folder")
             r = p.resolve()
             if r in scan.seen:
-                scan.notes.append(f"{p}: given twice, read once")
+                scan.skip(p, "given twice, read once")
                 continue
             scan.seen.add(r)
             specs.extend(_specs_for(p, scan, top=True))
@@ -315,6 +367,9 @@ def discover(paths, outdir, one_movie: bool = False, *,
         seen[base] = n + 1
         s.name = base if n == 0 else f"{base}_{n + 1}"
         s.outdir = str(outdir / s.name)
+    if inputs is not None:
+        inputs.extend(row for s in specs for row in _describe(s))
+        inputs.extend(scan.skipped)
     return specs
 
 
@@ -338,14 +393,17 @@ def _specs_for(p: Path, scan: _Scan, top: bool = False) -> list[MovieSpec]:
         if not scan.visit(e):
             continue
         if e.is_dir() and not _is_zarr(e):
+            sub = _Scan(exclude=scan.exclude)
             try:
-                sub_kind, _ = classify_folder(e, _scan=_Scan(exclude=scan.exclude))
+                sub_kind, _ = classify_folder(e, _scan=sub)
             except ValueError as exc:  # an empty sub-folder: say so, go on
-                scan.notes.append(str(exc))
+                scan.skip(e, f"skipped, {str(exc).removeprefix(f'{e}: ')}")
                 continue
             if sub_kind == "movies":  # nested folder of movies
                 out.extend(_specs_for(e, scan))
                 continue
+            scan.notes.extend(sub.notes)  # what the frames folder leaves out
+            scan.skipped.extend(sub.skipped)
             st = e / "stress.csv"
             out.append(MovieSpec(e.name, [str(e)], "movie", str(st) if st.is_file() else None))
         else:
@@ -713,6 +771,31 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
     order = {s.name: i for i, s in enumerate(specs)}
     report.results.sort(key=lambda s: order.get(s["name"], 0))
     return report
+
+
+def inputs_report(inputs: list[dict], report: BatchReport) -> list[dict]:
+    """The rows of :func:`discover` (``inputs``) with what became of each movie: ``result``
+    ("done", "failed", "done earlier" with --resume, "not run" after Ctrl-C), ``read_as``
+    (labels, skeleton or table) and ``error``."""
+    done = {r["name"]: r for r in report.results}
+    failed = {s.name: err for s, err in report.failed}
+    earlier = {s.name for s in report.skipped}
+    not_run = {s.name for s in report.not_run}
+    out = []
+    for row in inputs:
+        row = dict(row)
+        name = row.get("movie")
+        if name in done:
+            read = done[name].get("read") or {}
+            row.update(result="done", read_as=read.get("kind", done[name].get("input")))
+        elif name in failed:
+            row.update(result="failed", error=failed[name])
+        elif name in earlier:
+            row["result"] = "done earlier"
+        elif name in not_run:
+            row["result"] = "not run"
+        out.append(row)
+    return out
 
 
 def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker processes
