@@ -57,8 +57,8 @@ from PIL import Image
 from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
-from tissuestress.io.movies import skipped_files
 from tissuestress.io.formats import is_zarr
+from tissuestress.io.movies import skipped_files
 from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
