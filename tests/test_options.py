@@ -191,7 +191,8 @@ def test_cli_errors_name_the_flag():
     for argv, flag in [(["--delta-omega", "120"], "--delta-omega must be"),
                        (["--no-tracking", "--min-edges", "0"], "--min-edges must be"),
                        (["--pixel-size", "-2"], "--pixel-size"),
-                       (["--max-table-mb", "-1"], "--max-table-mb must be")]:
+                       (["--max-table-mb", "-1"], "--max-table-mb must be"),
+                       (["--max-pixels", "0"], "--max-pixels must be")]:
         with pytest.raises(ValueError, match=flag):
             options_from_args(parser.parse_args(["x", "-o", "o", *argv]))
     assert options_from_args(parser.parse_args(["x", "-o", "o", "--max-table-mb", "inf"])
@@ -199,7 +200,7 @@ def test_cli_errors_name_the_flag():
     assert options_from_args(parser.parse_args(["x", "-o", "o", "--pixel-size", "200nm"])
                              ).pixel_size == pytest.approx(0.2)
     assert set(infer.INFER_OPTIONS) == {n for n, p in Options.params().items() if p.cli} - {
-        "kind", "pixel_size", "frame_interval"}
+        "kind", "pixel_size", "frame_interval", "max_pixels"}
 
 
 # ----------------------------------------------------------------------------- docs

@@ -55,7 +55,8 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
     prov = batch.provenance(spec, opts)
     src = spec.input
     movie = io.open_movie(src, kind=opts.kind, pixel_size=opts.pixel_size,
-                          frame_interval=opts.frame_interval)  # frames streamed
+                          frame_interval=opts.frame_interval,
+                          max_pixels=opts.max_pixels)  # frames streamed
     info = movie.info
     t0 = time.perf_counter()
     with movie:

@@ -50,7 +50,7 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
 # ----------------------------------------------------------------------------- option flags
 
 #: The options of reading a movie, taken by every command that reads movies.
-READ_OPTIONS = ("kind", "pixel_size", "frame_interval")
+READ_OPTIONS = ("kind", "pixel_size", "frame_interval", "max_pixels")
 #: The options of the junction graph (``tissuestress graph`` and ``tissuestress infer``).
 GRAPH_OPTIONS = ("refine", "polish", "merge_distance", "max_line_width")
 

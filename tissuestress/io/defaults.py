@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from tissuestress.util.params import Param
 
-__all__ = ["KIND", "PIXEL_SIZE", "FRAME_INTERVAL"]
+__all__ = ["KIND", "PIXEL_SIZE", "FRAME_INTERVAL", "MAX_PIXELS"]
 
 #: How pixel values are read (:func:`tissuestress.io.read_frames`).
 KIND = Param(
@@ -31,3 +31,11 @@ FRAME_INTERVAL = Param(
     none="the file's metadata, else time in frames", metavar="DT", quantity="time",
     doc="With a frame interval ``frames.csv`` gets a ``time_s`` column and the time plots a "
         "time axis.")
+#: Largest frame a reader accepts from a file.
+MAX_PIXELS = Param(
+    2**28, "refuse files whose frames have more pixels (H x W) than this, before reading them",
+    type=int, low=1, none="no limit", cli_none="inf", metavar="N", label="max pixels",
+    doc="2^28 = 268 M pixels, e.g. 16384 x 16384: 0.5 GB a frame as uint16 and several GB "
+        "through the junction graph. The check reads only the file's header; Cellpose "
+        "pickles and .npz members that claim far more memory than their file holds are "
+        "refused too. Not part of a result's provenance (it changes no number).")

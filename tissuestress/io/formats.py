@@ -39,6 +39,7 @@ import logging
 import math
 import threading
 import xml.etree.ElementTree as ET
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,14 +49,22 @@ import tifffile
 from PIL import Image
 
 from tissuestress.io import cellpose as io_cellpose
+from tissuestress.io import defaults
 from tissuestress.io.cellpose import _npy_header
 from tissuestress.util.optional import optional_import
 
-__all__ = ["Physical", "Source", "ArraySource", "open_source", "length_to_um",
-           "time_to_s", "parse_quantity"]
+__all__ = ["Physical", "Source", "ArraySource", "open_source", "open_file", "length_to_um",
+           "time_to_s", "parse_quantity", "check_frame_size", "check_max_pixels", "MAX_PIXELS",
+           "NPZ_EXPANSION", "tifffile_messages"]
 
 IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp")
 ARRAY_SUFFIXES = (".npy", ".npz")
+#: Largest frame (H x W pixels) the readers accept unless told otherwise (``max_pixels``,
+#: ``--max-pixels``; :data:`tissuestress.io.defaults.MAX_PIXELS`).
+MAX_PIXELS = defaults.MAX_PIXELS.default
+#: Largest ratio of the bytes a .npz member claims to its compressed size: deflate's own
+#: limit is about 1032, so only an archive whose header lies is refused.
+NPZ_EXPANSION = 1100
 
 # ----------------------------------------------------------------------------- units
 
@@ -330,6 +339,20 @@ class _TiffLog(logging.Handler):
         self.messages.append(record.getMessage())
 
 
+@contextmanager
+def tifffile_messages():
+    """Collect what tifffile logs inside the block (a list of str) instead of printing it."""
+    logger = logging.getLogger("tifffile")
+    handler = _TiffLog()
+    logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False
+    try:
+        yield handler.messages
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
 def _open_tiff(path: Path):
     """Open a TIFF and read the structure of series 0: ``(TiffFile, series0, messages)``.
 
@@ -341,6 +364,7 @@ def _open_tiff(path: Path):
     logger = logging.getLogger("tifffile")
     handler = _TiffLog()
     logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False  # collected, not printed
     try:
         try:
             tf = tifffile.TiffFile(path)
@@ -367,6 +391,7 @@ def _open_tiff(path: Path):
                              ) from exc
     finally:
         logger.removeHandler(handler)
+        logger.propagate = propagate
     return tf, series0, handler.messages
 
 
@@ -734,8 +759,83 @@ def _read_image(path: Path) -> np.ndarray:
     return np.asarray(skimage.io.imread(path))
 
 
-def open_file(path: Path, label: str | None = None) -> Source:
-    """Open one file (or Zarr store) as a :class:`Source`; ValueError names the problem."""
+def check_frame_size(shape, where: str, max_pixels: int | None = MAX_PIXELS) -> None:
+    """Refuse frames of more than ``max_pixels`` pixels (H x W), before they are read.
+
+    Parameters
+    ----------
+    shape : (H, W) or more
+        Frame shape in pixels (only the first two numbers count).
+    where : str
+        Name used in the message.
+    max_pixels : int or None
+        Largest H x W accepted (None: no limit).
+    """
+    if max_pixels is None:
+        return
+    h, w = (int(v) for v in tuple(shape)[:2])
+    if h * w > int(max_pixels):
+        raise ValueError(
+            f"{where}: frames of {h:,} x {w:,} = {h * w:,} pixels, more than max_pixels = "
+            f"{int(max_pixels):,} (reading one would take {h * w * 8 / 1e9:.3g} GB or more as "
+            "labels); raise max_pixels if the frames really are this large")
+
+
+def check_max_pixels(max_pixels) -> int | None:
+    """``max_pixels`` as a positive int (or None); ValueError otherwise."""
+    return defaults.MAX_PIXELS.check(max_pixels, "max_pixels")
+
+
+def _npz_array(path: Path, max_pixels: int | None) -> np.ndarray:
+    """The labels array of a .npz archive, its header checked before it is inflated."""
+    with np.load(path, allow_pickle=False) as z:
+        keys = list(z.keys())
+        if not keys:
+            raise ValueError(f"{path}: the .npz archive holds no array")
+        key = next((k for k in ("labels", "frames", "masks") if k in keys), keys[0])
+        info = z.zip.getinfo(key + ".npy")
+        with z.zip.open(info) as fh:
+            shape, _, dtype = _npy_header(fh, f"{path}[{key}]")
+        claim = math.prod(shape) * dtype.itemsize
+        if claim > NPZ_EXPANSION * info.compress_size + 2**20:
+            raise ValueError(
+                f"{path}: the array {key!r} claims {claim:,} bytes ({shape}, {dtype}) from "
+                f"{info.compress_size:,} compressed bytes, more than deflate can hold "
+                f"({NPZ_EXPANSION}x): the archive is damaged or forged")
+        if len(shape) >= 2:
+            check_frame_size(sorted(shape)[-2:], str(path), max_pixels)
+        return z[key]
+
+
+def _image_array(path: Path, max_pixels: int | None) -> np.ndarray:
+    """A PNG/JPEG/BMP image, its size checked from the header first."""
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+    except Exception:  # let the reader say what is wrong
+        w = h = 0
+    check_frame_size((h, w), str(path), max_pixels)
+    return _read_image(path)
+
+
+def open_file(path: Path, label: str | None = None, max_pixels: int | None = MAX_PIXELS
+              ) -> Source:
+    """Open one file (or Zarr store) as a :class:`Source`; ValueError names the problem.
+
+    Frames of more than ``max_pixels`` pixels are refused before any pixel is read
+    (:func:`check_frame_size`); a Cellpose pickle or a .npz member that claims far more
+    memory than its file could hold is refused before it is allocated.
+    """
+    src = _open_file(path, label, max_pixels)
+    try:
+        check_frame_size(src.frame_shape, str(path), max_pixels)
+    except ValueError:
+        src.close()
+        raise
+    return src
+
+
+def _open_file(path: Path, label: str | None, max_pixels: int | None) -> Source:
 
     if not path.exists():
         raise ValueError(f"{path}: no such file or folder")
@@ -752,20 +852,15 @@ def open_file(path: Path, label: str | None = None) -> Source:
             return src
         if suffix == ".npy":
             if io_cellpose.is_seg_npy(path) or _npy_is_object(path):
-                return ArraySource(io_cellpose.read_seg_npy(path), str(path), "cellpose-seg")
+                masks = io_cellpose.read_seg_npy(path, max_pixels=max_pixels)
+                return ArraySource(masks, str(path), "cellpose-seg")
             return ArraySource(np.load(path, mmap_mode="r", allow_pickle=False), str(path),
                                "npy")
         if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                keys = list(z.keys())
-                if not keys:
-                    raise ValueError(f"{path}: the .npz archive holds no array")
-                key = next((k for k in ("labels", "frames", "masks") if k in keys), keys[0])
-                arr = z[key]
-            return ArraySource(arr, str(path), "npz")
+            return ArraySource(_npz_array(path, max_pixels), str(path), "npz")
         if suffix in IMAGE_SUFFIXES:
             fmt = "cellpose-masks" if "_cp_masks" in path.name.lower() else "image"
-            return ArraySource(_read_image(path), str(path), fmt)
+            return ArraySource(_image_array(path, max_pixels), str(path), fmt)
     except ValueError as exc:
         if str(exc).startswith(str(path)):
             raise
@@ -814,8 +909,9 @@ class FilesSource(Source):
     open for the next read (a folder of stacks is read stack by stack).
     """
 
-    def __init__(self, files: list[Path], where: str):
+    def __init__(self, files: list[Path], where: str, max_pixels: int | None = MAX_PIXELS):
         super().__init__()
+        self._max_pixels = max_pixels
         if not files:
             raise ValueError(f"{where}: the list of frame files is empty")
         self.where = where
@@ -827,11 +923,12 @@ class FilesSource(Source):
         for p in files:
             header = _image_header(p) if first is not None else None
             if header is not None:  # a PNG/JPEG/BMP frame: its header is enough
+                check_frame_size(header[0], str(p), max_pixels)
                 counts.append(1)
                 shapes.append(header[0])
                 rgbs.append(header[1])
                 continue
-            src = open_file(p)
+            src = open_file(p, max_pixels=max_pixels)
             counts.append(src.n_frames)
             shapes.append(src.frame_shape)
             rgbs.append(src.rgb)
@@ -868,7 +965,7 @@ class FilesSource(Source):
             if idx != i or src is None:
                 if src is not None:
                     src.close()
-                src = open_file(self._paths[i])
+                src = open_file(self._paths[i], max_pixels=self._max_pixels)
                 self._open = (i, src)
             out = src.read(int(t - self._starts[i]))
         if tuple(out.shape[:2]) != tuple(self.frame_shape):
@@ -885,7 +982,8 @@ class FilesSource(Source):
             self._open = (0, None)
 
 
-def open_source(path, label: str | None = None, folder_files=None) -> Source:
+def open_source(path, label: str | None = None, folder_files=None,
+                max_pixels: int | None = MAX_PIXELS) -> Source:
     """Open a path, list of frame files or array-like as a :class:`Source`.
 
     Parameters
@@ -895,21 +993,24 @@ def open_source(path, label: str | None = None, folder_files=None) -> Source:
         For an OME-Zarr image with several label images: which one (default: the first).
     folder_files : callable, optional
         ``folder -> list of frame files`` (the folder rules of :mod:`tissuestress.io`).
+    max_pixels : int or None
+        Largest frame (H x W pixels) of a file accepted (:func:`check_frame_size`); None: no
+        limit. In-memory arrays are not checked (they are already allocated).
     """
     if isinstance(path, (list, tuple)):
         files = [Path(p) for p in path]
         if not files:
             raise ValueError("the list of frame files is empty")
         where = f"{files[0].parent}/[{len(files)} files]"
-        return FilesSource(files, where)
+        return FilesSource(files, where, max_pixels)
     if isinstance(path, (str, Path)) or hasattr(path, "__fspath__"):
         p = Path(path)
         if p.is_dir() and not is_zarr(p):
             files = folder_files(p) if folder_files is not None else []
             if not files:
                 raise ValueError(f"{p}: the folder holds no image or array files")
-            return FilesSource(files, str(p))
-        return open_file(p, label=label)
+            return FilesSource(files, str(p), max_pixels)
+        return open_file(p, label=label, max_pixels=max_pixels)
     if hasattr(path, "shape") and hasattr(path, "__getitem__") and hasattr(path, "dtype"):
         return ArraySource(path)
     return ArraySource(np.asarray(path))

@@ -50,7 +50,9 @@ from tissuestress.io.defaults import FRAME_INTERVAL, KIND, PIXEL_SIZE
 from tissuestress.io.formats import (
     ARRAY_SUFFIXES,
     IMAGE_SUFFIXES,
+    MAX_PIXELS,
     Source,
+    check_max_pixels,
     open_source,
     parse_quantity,
 )
@@ -629,6 +631,7 @@ def open_movie(
     frames: range | slice | None = None,
     label: str | None = None,
     where: str | None = None,
+    max_pixels: int | None = MAX_PIXELS,
 ) -> Movie:
     """Open a segmentation lazily as a :class:`Movie` (frames are read one at a time).
 
@@ -657,6 +660,11 @@ def open_movie(
         For an OME-Zarr image with several label images, which one (default: the first).
     where : str, optional
         Name used in messages for an in-memory array (default ``"array"``).
+    max_pixels : int or None
+        Refuse files whose frames have more pixels (H x W) than this, before any is read
+        (default :data:`~tissuestress.io.formats.MAX_PIXELS`; None: no limit). Cellpose
+        pickles and .npz members that claim far more memory than their file holds are
+        refused too.
 
     Returns
     -------
@@ -685,9 +693,10 @@ def open_movie(
     KIND.check(kind, "kind")
     ps = _check_positive(pixel_size, "pixel_size")
     fi = _check_positive(frame_interval, "frame_interval")
+    max_pixels = check_max_pixels(max_pixels)
     spec = {"path": path, "pixel_size": ps, "frame_interval": fi, "label": label,
-            "where": where}
-    source = open_source(path, label=label, folder_files=frame_files)
+            "where": where, "max_pixels": max_pixels}
+    source = open_source(path, label=label, folder_files=frame_files, max_pixels=max_pixels)
     if where is not None and source.format == "array":
         source.where = where
     name = source.where

@@ -57,7 +57,7 @@ from PIL import Image
 from tissuestress import __version__, io
 from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
-from tissuestress.io.formats import is_zarr
+from tissuestress.io.formats import is_zarr, tifffile_messages
 from tissuestress.io.movies import skipped_files
 from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
@@ -124,7 +124,7 @@ def _frame_shape(path: Path):
     try:
         if suffix in (".tif", ".tiff"):
 
-            with tifffile.TiffFile(path) as tf:
+            with tifffile_messages(), tifffile.TiffFile(path) as tf:  # the run reports damage
                 return tuple(tf.series[0].shape)
         if suffix == ".npy":
 
@@ -505,7 +505,7 @@ def provenance(spec: MovieSpec, options) -> dict:
 
 #: Options that change how a movie is computed, not its result (left out of the provenance,
 #: so that ``--resume`` with another ``--jobs`` keeps the finished movies).
-EXECUTION_OPTIONS = ("threads",)
+EXECUTION_OPTIONS = ("threads", "max_pixels")
 
 
 def _result_options(d: dict) -> dict:

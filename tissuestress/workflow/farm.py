@@ -59,7 +59,7 @@ def _open(spec, options):
 
     src = spec.input
     return io.open_movie(src, kind=options.kind, pixel_size=options.pixel_size,
-                         frame_interval=options.frame_interval)
+                         frame_interval=options.frame_interval, max_pixels=options.max_pixels)
 
 
 def plan(spec, options, chunk_frames: int = CHUNK_FRAMES):

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from tissuestress.io.atomic import atomic_path
-from tissuestress.io.defaults import FRAME_INTERVAL, KIND, PIXEL_SIZE
+from tissuestress.io.defaults import FRAME_INTERVAL, KIND, MAX_PIXELS, PIXEL_SIZE
 from tissuestress.junctions.defaults import (
     DELTA_OMEGA,
     MAX_LINE_WIDTH,
@@ -104,6 +104,7 @@ class Options:
     map_kind: str = MAP_KIND.field()
     track: bool = TRACK.field()
     max_table_mb: float | None = MAX_TABLE_MB.field()
+    max_pixels: int | None = MAX_PIXELS.field()
 
     def __post_init__(self):
         for name, p in option_params(type(self)).items():

@@ -530,6 +530,7 @@ def _movie(source, options: Options, frames=None):
         return
     movie = io.open_movie(source, kind=options.kind, pixel_size=options.pixel_size,
                           frame_interval=options.frame_interval, frames=frames,
+                          max_pixels=options.max_pixels,
                           where="array" if isinstance(source, np.ndarray) else None)
     try:
         yield movie
