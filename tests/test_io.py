@@ -106,7 +106,7 @@ def test_binary_single_cell_is_labels():
     "arr, match",
     [
         (np.full((10, 10), 0.5), "non-integer"),
-        (np.array([[np.nan, 1.0], [1.0, 1.0]]), "NaN"),
+        (np.array([[np.nan, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]), "NaN"),
         (-np.ones((10, 10), np.int16), "negative"),
         (np.zeros((2, 3, 10, 10, 2), np.uint8), "more dimensions"),
         (np.zeros((0, 10)), "empty"),

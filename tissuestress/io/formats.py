@@ -55,7 +55,8 @@ from tissuestress.util.optional import optional_import
 
 __all__ = ["Physical", "Source", "ArraySource", "open_source", "open_file", "length_to_um",
            "time_to_s", "parse_quantity", "check_frame_size", "check_max_pixels", "MAX_PIXELS",
-           "NPZ_EXPANSION", "tifffile_messages"]
+           "NPZ_EXPANSION", "MIN_FRAME_SIDE", "check_frame_side", "tifffile_messages",
+           "check_quantity", "QUANTITY_RANGE"]
 
 IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg", ".bmp")
 ARRAY_SUFFIXES = (".npy", ".npz")
@@ -145,6 +146,23 @@ def parse_quantity(text, kind: str) -> float:
         value = out
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{text!r} must be a finite number > 0")
+    return check_quantity(value, kind, text)
+
+
+#: Plausible range of a pixel size (µm: 1 fm to 1 m) and of a frame interval (s: 1 µs to
+#: ~30 years); outside it, lengths or times overflow or vanish in the products downstream.
+QUANTITY_RANGE = {"length": (1e-6, 1e6), "time": (1e-6, 1e9)}
+
+
+def check_quantity(value: float, kind: str, text=None) -> float:
+    """``value`` (µm for kind ``"length"``, s for ``"time"``) if it lies in
+    :data:`QUANTITY_RANGE`, else ValueError saying so in the unit of the kind."""
+    lo, hi = QUANTITY_RANGE[kind]
+    if not lo <= value <= hi:
+        unit, what = ("µm", "per pixel") if kind == "length" else ("s", "between frames")
+        given = f"{text!r} is " if text is not None and str(text) != str(value) else ""
+        raise ValueError(f"{given}{value:g} {unit} {what}, outside the plausible {lo:g} - "
+                         f"{hi:g} {unit}: lengths or times would overflow or vanish")
     return value
 
 
@@ -282,9 +300,7 @@ class ArraySource(Source):
         self.dtype = np.dtype(arr.dtype)
         if self.dtype == object:
             raise ValueError(f"{where}: object arrays are not images")
-        if min(self.frame_shape) < 2:
-            raise ValueError(f"{where}: frames of shape {self.frame_shape} are too small to "
-                             "segment")
+        check_frame_side(self.frame_shape, where)
 
     def read(self, t: int) -> np.ndarray:
         """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
@@ -489,9 +505,7 @@ class TiffSource(Source):
         self.frame_shape = (int(pshape["Y"]), int(pshape["X"]))
         self.rgb = pshape.get("S", 1) in (3, 4) and not self._planar
         self.dtype = np.dtype(page0.dtype)
-        if min(self.frame_shape) < 2:
-            raise ValueError(f"{path}: frames of shape {self.frame_shape} are too small to "
-                             "segment")
+        check_frame_side(self.frame_shape, str(path))
 
     def read(self, t: int) -> np.ndarray:
         """Frame ``t`` (0-based) as a 2-D array (H, W), or (H, W, C) for RGB."""
@@ -701,6 +715,12 @@ class ZarrSource(ArraySource):
                     raise ValueError(f"{path}: no label image {pick!r}; it has {names}")
                 if len(names) > 1:
                     notes.append(f"OME-Zarr label images {names}; read {pick!r}")
+                held = sorted(set(node["labels"].group_keys())
+                              | {n for n, _ in node["labels"].arrays()})
+                if pick not in held:
+                    raise ValueError(f"{path}: the OME-Zarr labels/ group lists the label "
+                                     f"image {pick!r}, but holds no such image (it holds "
+                                     f"{held or 'nothing'})")
                 node = node["labels"][pick]
                 meta = _ngff(node.attrs)
                 where = f"{path}/labels/{pick}"
@@ -716,6 +736,10 @@ class ZarrSource(ArraySource):
                 arr = node[level["path"]]
                 axes, _ = _ngff_axes(ms, len(arr.shape))
                 if "?" in axes:
+                    names = [a if isinstance(a, str) else a.get("name", "?")
+                             for a in ms.get("axes", [])]
+                    notes.append(f"its axes {names} are not named t, c, z, y, x: read by "
+                                 "their shape instead, as AXES")
                     axes = None
             else:
                 names = [n for n, _ in node.arrays()]
@@ -725,7 +749,7 @@ class ZarrSource(ArraySource):
                            names[0])
                 arr = node[key]
         super().__init__(arr, where=where, fmt=fmt, axes=axes)
-        self.notes.extend(notes)
+        self.notes.extend(n.replace("AXES", "".join(self._axes).lower()) for n in notes)
         self.labels_expected = no_labels
         if ms is not None:
             self._physical_from_ngff(ms, level, len(arr.shape))
@@ -757,6 +781,22 @@ class ZarrSource(ArraySource):
 def _read_image(path: Path) -> np.ndarray:
 
     return np.asarray(skimage.io.imread(path))
+
+
+#: Fewest pixels a frame has along each side: a border pixel, a cell, a border pixel (a
+#: thinner frame has no cell that does not touch its border, hence no interior edge).
+MIN_FRAME_SIDE = 3
+
+
+def check_frame_side(shape, where: str) -> None:
+    """Refuse frames (H, W) with fewer than :data:`MIN_FRAME_SIDE` pixels along a side, the
+    same way whichever side it is."""
+    h, w = (int(v) for v in tuple(shape)[:2])
+    if min(h, w) < MIN_FRAME_SIDE:
+        raise ValueError(
+            f"{where}: frames of {h} x {w} px are too small to segment: a frame needs at least "
+            f"{MIN_FRAME_SIDE} px along each side to hold a cell that does not touch its "
+            "border")
 
 
 def check_frame_size(shape, where: str, max_pixels: int | None = MAX_PIXELS) -> None:

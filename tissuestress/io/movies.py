@@ -53,6 +53,7 @@ from tissuestress.io.formats import (
     MAX_PIXELS,
     Source,
     check_max_pixels,
+    check_quantity,
     open_source,
     parse_quantity,
 )
@@ -609,7 +610,13 @@ def _check_positive(value, name: str):
     param = PIXEL_SIZE if name == "pixel_size" else FRAME_INTERVAL
     if isinstance(value, str):
         value = parse_quantity(value, param.quantity)
-    return param.check(value, name)
+    value = param.check(value, name)
+    if value is None:
+        return None
+    try:
+        return check_quantity(value, param.quantity)
+    except ValueError as exc:
+        raise ValueError(f"{name} = {value:g}: {exc}") from None
 
 
 def _given_or_file(given, value, value_from, unit: str, what: str, notes: list):
@@ -716,7 +723,7 @@ def open_movie(
                     f"{name}:"
                 raise ValueError(
                     f"{lead} {reason}. Segment it first (e.g. Cellpose, watershed), or pass "
-                    "kind='labels' (--kind labels) if it really is a label image."
+                    "kind='labels' if it really is a label image."
                 )
         else:
             reason = "requested"

@@ -55,12 +55,33 @@ def is_edge_table(path: str | os.PathLike) -> bool:
 
 
 def check_edge_table(table, where: str = "edge table") -> None:
-    """Raise a ValueError naming the missing columns when ``table`` is not an edge table."""
+    """Raise a ValueError naming the missing columns when ``table`` is not an edge table, or
+    the rows whose ``angle`` (degrees, [0, 180)) or ``length`` (finite, >= 0) cannot be."""
     missing = [c for c in EDGE_TABLE_REQUIRED if c not in table.columns]
     if missing:
         raise ValueError(
             f"{where}: not an edge table: missing column(s) {', '.join(missing)} (an edge "
             f"table needs at least {', '.join(EDGE_TABLE_REQUIRED)}; see docs/data_model.md)")
+    if not hasattr(table, "__getitem__") or isinstance(table, str | os.PathLike):
+        return  # a table on disk: its columns are checked as they are read
+    for col, ok, rule in _RANGES:
+        try:
+            v = np.asarray(table[col], dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: the {col} column is not numeric") from None
+        bad = ~np.isnan(v) & ~(np.isfinite(v) & ok(v))
+        if bad.any():
+            raise ValueError(f"{where}: {int(bad.sum()):,} of {v.size:,} rows have {rule} "
+                             f"(e.g. {v[bad][0]:g}; docs/data_model.md)")
+
+
+#: (column, valid values, what the message says of the others) of :func:`check_edge_table`
+_RANGES = (
+    ("angle", lambda a: (a >= 0) & (a < 180),
+     "an angle outside [0, 180) degrees: orientations are undirected, counter-clockwise "
+     "from +x; convert radians, or (-180, 180], first (angle % 180)"),
+    ("length", lambda v: v >= 0, "a negative or infinite length"),
+)
 
 
 def read_stress(source):
