@@ -41,7 +41,7 @@ from tissuestress.junctions import tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
 from tissuestress.util import jit
-from tissuestress.util.scheduler import CONNECT_TIMEOUT
+from tissuestress.util.scheduler import CONNECT_TIMEOUT, check_address, check_timeout
 from tissuestress.workflow import batch
 from tissuestress.workflow.options import Options
 
@@ -238,6 +238,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.chunk_frames is not None and args.chunk_frames < 1:
         raise ValueError(f"--chunk-frames must be >= 1, got {args.chunk_frames}")
+    if args.scheduler is not None:  # before the inputs are listed
+        check_address(args.scheduler)
+        check_timeout(args.scheduler_timeout)
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other (--force redoes every movie)")
     opts = options_from_args(args)

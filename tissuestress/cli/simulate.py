@@ -114,6 +114,9 @@ def _check_output(out, *, force: bool):
 def shear_config(args: argparse.Namespace) -> ShearConfig:
     """The :class:`~tissuestress.sim.ShearConfig` of the flags; bad values raise ValueError in
     the command line's words."""
+    if args.max_unconverged < 0:
+        raise ValueError(f"--max-unconverged must be >= 0 (0: never stop), got "
+                         f"{args.max_unconverged}")
     try:
         return ShearConfig(
             p0=args.p0, kappa_a=args.kappa_a, gamma_max=args.gamma_max, dgamma=args.dgamma,
@@ -132,8 +135,6 @@ def check_plan(args: argparse.Namespace, cfg: ShearConfig) -> dict:
     run's estimate (:meth:`ShearConfig.estimate`)."""
     if args.n_cells < 4:
         raise ValueError(f"--n-cells must be >= 4, got {args.n_cells}")
-    if args.max_unconverged < 0:
-        raise ValueError(f"--max-unconverged must be >= 0, got {args.max_unconverged}")
     try:
         est = cfg.check_resources(args.n_cells)
     except ValueError as exc:
@@ -197,8 +198,8 @@ def run(args: argparse.Namespace) -> int:
           f"wrote {out}/")  # fmt: skip
     stopped = res.params.get("stopped")
     if stopped:
-        print(f"tissuestress simulate: error: {stopped.replace('max_iter', '--max-iter')}; "
-              f"the steps so far are in {out}/ (--max-unconverged {args.max_unconverged})",
-              file=sys.stderr)
+        print(f"tissuestress simulate: error: {stopped.replace('f_tol =', '--f-tol')}; the "
+              f"steps so far are in {out}/ (--max-unconverged {args.max_unconverged}; if the "
+              "steps only need more iterations, raise --max-iter)", file=sys.stderr)
         return 1
     return 0

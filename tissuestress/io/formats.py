@@ -135,6 +135,10 @@ def parse_quantity(text, kind: str) -> float:
         i -= 1
     num, unit = s[:i].strip(), s[i:].strip()
     try:
+        num, unit = float(s), ""  # a bare number, also inf and nan
+    except ValueError:
+        pass
+    try:
         value = float(num)
     except ValueError:
         raise ValueError(f"{text!r} is not a number with an optional unit") from None
@@ -160,7 +164,7 @@ def check_quantity(value: float, kind: str, text=None) -> float:
     lo, hi = QUANTITY_RANGE[kind]
     if not lo <= value <= hi:
         unit, what = ("µm", "per pixel") if kind == "length" else ("s", "between frames")
-        given = f"{text!r} is " if text is not None and str(text) != str(value) else ""
+        given = f"{text!r} is " if text is not None else ""
         raise ValueError(f"{given}{value:g} {unit} {what}, outside the plausible {lo:g} - "
                          f"{hi:g} {unit}: lengths or times would overflow or vanish")
     return value
