@@ -24,6 +24,23 @@ CHILD_MEMORY = int(2.5 * 2**30)
 #: Default deadline of a child, seconds of wall time (generous: the machine is shared).
 CHILD_TIMEOUT = 120.0
 ROOT = Path(__file__).resolve().parents[1]
+#: A child that runs ``tissuestress.cli.main(argv)`` for each case of ``{cases}`` (a dict
+#: name -> argv) in turn and prints ``{name: [exit code, the end of stderr]}`` as JSON.
+CLI_LOOP = """
+    import contextlib, io, json, sys
+    from tissuestress import cli
+    cases = {cases!r}
+    out = {{}}
+    for name, argv in cases.items():
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = cli.main(argv)
+            except SystemExit as exc:  # argparse: a bad type or choice
+                rc = exc.code
+        out[name] = [rc, err.getvalue()[-600:]]
+    print(json.dumps(out))
+"""
 
 
 def _limit(mem: int):

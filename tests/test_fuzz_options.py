@@ -4,6 +4,9 @@ process with a memory limit and a deadline (tests/fuzzing.py)."""
 
 from __future__ import annotations
 
+import json
+import os
+import resource
 import signal
 import subprocess
 import sys
@@ -11,7 +14,9 @@ import time
 
 import numpy as np
 import pytest
-from fuzzing import CHILD_MEMORY, ROOT, assert_clean, run_child
+import tifffile
+from fuzzing import CHILD_MEMORY, CLI_LOOP, ROOT, assert_clean, run_child
+from test_fuzz_readers import label_movie
 
 UNITS_CHILD = """
     import json, math
@@ -87,22 +92,6 @@ def test_units_are_parsed_exactly_or_refused_with_the_input_named():
     assert got["n"]["ok"] > 10 and got["n"]["refused"] > 30, got
 
 
-CLI_CHILD = """
-    import contextlib, io, json, sys
-    from tissuestress import cli
-    cases = {cases!r}
-    out = {{}}
-    for name, argv in cases.items():
-        err = io.StringIO()
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            try:
-                rc = cli.main(argv)
-            except SystemExit as exc:  # argparse: a bad type or choice
-                rc = exc.code
-        out[name] = [rc, err.getvalue()[-600:]]
-    print(json.dumps(out))
-"""
-
 #: name: (argv after the command, the words of the clear error)
 CLI_CASES = {
     "jobs 0": (["infer", "{data}", "-o", "{out}/a", "--jobs", "0"], "--jobs must be >= 1"),
@@ -146,7 +135,7 @@ def test_cli_options_at_their_extremes_are_refused_before_any_work(tmp_path):
     np.save(data, np.kron(np.arange(1, 17).reshape(4, 4), np.ones((16, 16), int)))
     cases = {k: [a.format(data=data, out=tmp_path) for a in argv]
              for k, (argv, _) in CLI_CASES.items()}
-    res = run_child(CLI_CHILD.format(cases=cases), timeout=120)
+    res = run_child(CLI_LOOP.format(cases=cases), timeout=120)
     assert_clean(res)
     got = res["data"]
     assert got is not None, res["err"][-3000:]
@@ -227,8 +216,6 @@ def test_simulate_that_does_not_relax_stops_and_exits_non_zero(tmp_path):
     assert res["rc"] == 1, res["err"][-2000:]
     assert "2 minimisations in a row did not converge" in res["err"]
     assert "--max-iter" in res["err"] and "p0 = 3.7" in res["err"]
-    import json
-
     params = json.loads((out / "params.json").read_text())["params"]
     assert params["stopped"].startswith("stopped at step 1 of 10")
 
@@ -236,18 +223,12 @@ def test_simulate_that_does_not_relax_stops_and_exits_non_zero(tmp_path):
 def test_ctrl_c_during_a_jobs_batch_exits_130_without_a_traceback(tmp_path):
     """SIGINT while two worker processes run movies: exit 130, 'interrupted', no thread
     traceback (the pool's manager thread used to die with InvalidStateError)."""
-    from test_fuzz_readers import label_movie
-
-    import tifffile
-
     data = tmp_path / "data"
     data.mkdir()
     for i in range(12):
         tifffile.imwrite(data / f"m{i:02d}.tif", label_movie(t=6, size=96, n=40, seed=i))
     out = tmp_path / "out"
     env = {"PYTHONPATH": f"{ROOT}:{ROOT / 'plugins'}"}
-    import os
-    import resource
 
     def limits():
         resource.setrlimit(resource.RLIMIT_AS, (CHILD_MEMORY, CHILD_MEMORY))

@@ -8,12 +8,15 @@ import io as pyio
 import json
 import pickle
 import struct
+import zipfile
 
 import numpy as np
 import pytest
 import tifffile
 from fuzzing import assert_clean, run_child
 from scipy.spatial import cKDTree
+
+from tissuestress import io
 
 
 def label_movie(t=5, size=64, n=24, seed=0) -> np.ndarray:
@@ -62,8 +65,6 @@ def _lying_npz() -> bytes:
     """An .npz whose member header claims a (60000, 60000) array over a few bytes."""
     buf = pyio.BytesIO()
     np.savez_compressed(buf, labels=np.zeros((4, 4), np.uint8))
-    import zipfile
-
     src = zipfile.ZipFile(pyio.BytesIO(buf.getvalue()))
     member = bytearray(src.read("labels.npy"))
     head = pyio.BytesIO()
@@ -224,8 +225,6 @@ def test_a_folder_of_mixed_kinds_processes_every_input_and_says_so(tmp_path):
 
 @pytest.mark.parametrize("shape", [(100000, 2), (2, 100000), (100000, 1), (1, 100000)])
 def test_thin_frames_are_refused_alike_in_either_orientation(tmp_path, shape):
-    from tissuestress import io
-
     np.save(tmp_path / "thin.npy", np.arange(np.prod(shape)).reshape(shape) // 7 + 1)
     with pytest.raises(ValueError, match=r"too small to segment: a frame needs at least 3 px"):
         io.open_movie(tmp_path / "thin.npy")

@@ -92,6 +92,12 @@ def probe(address: str, timeout: float = CONNECT_TIMEOUT,
         except OSError as exc:
             raise ValueError(f"scheduler={address}: no dask scheduler answers there ({exc})") \
                 from None
+        except Exception as exc:  # e.g. an HTTP server's reply read as a frame length
+            why = ("a frame length of exabytes" if isinstance(exc, MemoryError)
+                   else f"{type(exc).__name__}: {str(exc)[:120]}")
+            raise ValueError(
+                f"scheduler={address}: no dask scheduler answers there: something else "
+                f"replied, not in the dask protocol ({why})") from None
 
 
 def connect(address: str, timeout: float = CONNECT_TIMEOUT,
