@@ -24,6 +24,7 @@ ENTRY_POINTS = {
     "tissuestress.stress.inference": ["infer"],
     "tissuestress.workflow.pipeline": ["run"],
     "tissuestress.theory.powerlaw": ["fit"],
+    "tissuestress.sim.shear": ["shear"],
 }
 CASES = [(m, f) for m, names in ENTRY_POINTS.items() for f in names]
 

@@ -25,7 +25,6 @@ ALLOWED = {
     "tissuestress/junctions/tracking.py::track": "tracking rewrite",
     "tissuestress/junctions/tracking.py::t1_events": "tracking rewrite",
     "tissuestress/junctions/tracking.py::bursts": "tracking rewrite",
-    "tissuestress/sim/shear.py::shear": "shear takes a config object",
 }
 
 

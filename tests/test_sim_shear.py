@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import doctest
 import json
-import sys
 
 import numpy as np
 import pandas as pd
@@ -241,16 +239,6 @@ def test_cli_simulate_render_then_infer_reports_r_sigma_c_star(tmp_path):
         assert r is not None and np.isfinite(r)
         direct = np.corrcoef(truth[name], frames["c_star"])[0, 1]
         assert r == pytest.approx(direct, abs=1e-9)
-
-
-def test_shear_docstring_example_runs():
-    """The Example of sim.shear is a doctest that passes (a 16-cell tissue, two steps)."""
-    module = sys.modules["tissuestress.sim.shear"]
-    runner = doctest.DocTestRunner()
-    for test in doctest.DocTestFinder().find(module.shear, "shear", globs={}):
-        runner.run(test)
-    res = runner.summarize(verbose=False)
-    assert res.attempted >= 4 and res.failed == 0
 
 
 def test_a_shear_that_does_not_relax_stops_after_max_unconverged_steps():
