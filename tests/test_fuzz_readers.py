@@ -77,6 +77,14 @@ def _lying_npz() -> bytes:
     return out.getvalue()
 
 
+def _npy_header_only(shape) -> bytes:
+    """A plain uint16 .npy whose header claims ``shape`` over 64 bytes of data."""
+    head = pyio.BytesIO()
+    np.lib.format.write_array_header_1_0(head, {"descr": "<u2", "fortran_order": False,
+                                                "shape": shape})
+    return head.getvalue() + bytes(64)
+
+
 BOMBS = {
     # name: (file bytes, words the refusal must contain)
     "bytearray_seg.npy": (lambda: _object_npy({"masks": np.ones((8, 8), np.uint16),
@@ -92,11 +100,12 @@ BOMBS = {
                        "not of arrays"),
     "liar.tif": (lambda: _liar_tiff(40000), "more than max_pixels"),
     "liar.npz": (_lying_npz, "more than deflate can hold"),
+    "liar.npy": (lambda: _npy_header_only((50000, 50000)), "but the file holds 64"),
 }
 
 
 def test_tiny_files_that_claim_gigabytes_are_refused_before_allocating(tmp_path):
-    """Six files of 0.2-250 KB that ask for 0.8-16 GB: each refused with a clear message, in
+    """Seven files of 0.2-250 KB that ask for 0.8-16 GB: each refused with a clear message, in
     a child limited to 2.5 GB of address space (an attempt would end in MemoryError)."""
     for name, (make, _) in BOMBS.items():
         (tmp_path / name).write_bytes(make())

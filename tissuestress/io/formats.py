@@ -851,6 +851,18 @@ def _npz_array(path: Path, max_pixels: int | None) -> np.ndarray:
         return z[key]
 
 
+def _check_npy_size(path: Path) -> None:
+    """ValueError when a plain .npy header claims more bytes than the file holds."""
+    with open(path, "rb") as fh:
+        shape, _, dtype = _npy_header(fh, str(path))
+        start = fh.tell()
+    claim = math.prod(shape) * dtype.itemsize
+    held = path.stat().st_size - start
+    if claim > held:
+        raise ValueError(f"{path}: the .npy header claims {claim:,} bytes ({shape}, {dtype}) but "
+                         f"the file holds {held:,}: it is truncated or damaged")
+
+
 def _image_array(path: Path, max_pixels: int | None) -> np.ndarray:
     """A PNG/JPEG/BMP image, its size checked from the header first."""
     try:
@@ -898,6 +910,7 @@ def _open_file(path: Path, label: str | None, max_pixels: int | None) -> Source:
             if io_cellpose.is_seg_npy(path) or _npy_is_object(path):
                 masks = io_cellpose.read_seg_npy(path, max_pixels=max_pixels)
                 return ArraySource(masks, str(path), "cellpose-seg")
+            _check_npy_size(path)
             return ArraySource(np.load(path, mmap_mode="r", allow_pickle=False), str(path),
                                "npy")
         if suffix == ".npz":
