@@ -31,6 +31,7 @@ import hashlib
 import itertools
 import json
 import os
+import re
 import time
 import traceback
 from collections.abc import Iterable, Mapping
@@ -162,9 +163,14 @@ def normalise_params(params: Mapping) -> dict:
         if out[k] is not None and out[k] < 1:
             raise ValueError(f"{k} must be >= 1 or None, got {out[k]}")
     out = {k: out[k] for k in DEFAULTS}
-    # the shear's own checks (p0 domain, strain plan, memory and time), before anything runs
-    shear_config(out, FireOptions(**{k: out[k] for k in FireOptions.fields()})).check_resources(
-        out["n_cells"])
+    # the shear's own checks (p0 domain, strain plan, memory and time), before anything runs;
+    # a sweep has no force=True, so its messages do not offer one
+    try:
+        shear_config(out, FireOptions(**{k: out[k] for k in FireOptions.fields()})
+                     ).check_resources(out["n_cells"])
+    except ValueError as exc:
+        raise ValueError(re.sub(r"[,.]? (?:[Pp]ass |or )?force=True[^.;]*", "", str(exc))) \
+            from None
     return out
 
 
