@@ -786,8 +786,10 @@ def inputs_report(inputs: list[dict], report: BatchReport) -> list[dict]:
         row = dict(row)
         name = row.get("movie")
         if name in done:
-            read = done[name].get("read") or {}
-            row.update(result="done", read_as=read.get("kind", done[name].get("input")))
+            row["result"] = "done"
+            if row.get("as") != "ground-truth stress":
+                read = done[name].get("read") or {}
+                row["read_as"] = read.get("kind", done[name].get("input"))
         elif name in failed:
             row.update(result="failed", error=failed[name])
         elif name in earlier:
