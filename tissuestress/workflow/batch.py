@@ -701,10 +701,7 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
         return report
     outdir = Path(specs[0].outdir).parent
     check_output(outdir, specs, resume=resume, force=force)
-    if isinstance(scheduler, str):  # a bad address is refused before anything is written
-        dask_scheduler.check_address(scheduler)
-    if scheduler_timeout is not None:
-        dask_scheduler.check_timeout(scheduler_timeout)
+    _check_scheduler(scheduler, scheduler_timeout)  # before anything is written
     outdir.mkdir(parents=True, exist_ok=True)
     marker = outdir / MARKER
     if not marker.exists():
@@ -798,6 +795,14 @@ def inputs_report(inputs: list[dict], report: BatchReport) -> list[dict]:
             row["result"] = "not run"
         out.append(row)
     return out
+
+
+def _check_scheduler(scheduler, timeout) -> None:
+    """ValueError for a scheduler address that cannot be one, or a timeout that is not > 0."""
+    if isinstance(scheduler, str):
+        dask_scheduler.check_address(scheduler)
+    if timeout is not None:
+        dask_scheduler.check_timeout(timeout)
 
 
 def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker processes
