@@ -21,9 +21,7 @@ MAX_LINES = 80
 KERNEL_DECORATORS = ("njit", "jit", "vectorize", "guvectorize", "stencil", "cfunc")
 
 #: "path::qualified name" -> the work that shortens it (remove the entry when it is done)
-ALLOWED = {
-    "tissuestress/sim/shear.py::shear": "shear takes a config object",
-}
+ALLOWED: dict[str, str] = {}
 
 
 def code_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:

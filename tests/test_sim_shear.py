@@ -9,7 +9,14 @@ import pandas as pd
 import pytest
 
 from tissuestress import sim
-from tissuestress.sim.shear import STEP_COLUMNS, T1_COLUMNS
+from tissuestress.sim.shear import (
+    P0_MAX,
+    STEP_COLUMNS,
+    T1_COLUMNS,
+    ShearConfig,
+    machine_memory,
+    plan_steps,
+)
 
 
 def _common_neighbours(state, a, b):
@@ -48,9 +55,8 @@ def test_t1_detection_on_a_constructed_four_cell_swap():
 @pytest.fixture(scope="module")
 def short_run():
     st = sim.random_state(36, seed=0, p0=3.7)
-    return sim.shear(
-        st, 3.7, gamma_max=0.6, dgamma=1e-2, record_positions=True, record_intra_t1=True
-    )
+    return sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.6, dgamma=1e-2,
+                                         record_positions=True, record_intra_t1=True))
 
 
 def test_shear_table_and_protocol(short_run):
@@ -150,22 +156,28 @@ def test_load_run_errors(short_run, tmp_path):
 
 def test_callback_can_stop_early():
     st = sim.random_state(16, seed=3, p0=3.7)
-    res = sim.shear(st, 3.7, gamma_max=0.1, dgamma=1e-2, callback=lambda k, s, row: k >= 3)
+    res = sim.shear(st, sim.ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2),
+                    callback=lambda k, s, row: k >= 3)
     assert len(res.steps) == 4 and res.final.gamma == pytest.approx(0.03)
 
 
 def test_shear_validation():
     st = sim.random_state(16, seed=3)
     with pytest.raises(ValueError, match="gamma_max"):
-        sim.shear(st, 3.7, gamma_max=-1.0)
+        sim.ShearConfig(p0=3.7, gamma_max=-1.0)
     with pytest.raises(ValueError, match="dgamma"):
-        sim.shear(st, 3.7, gamma_max=0.1, dgamma=0.0)
+        sim.ShearConfig(p0=3.7, gamma_max=0.1, dgamma=0.0)
+    with pytest.raises(ValueError, match="ShearConfig"):
+        sim.shear(st, 3.7)
+    with pytest.raises(ValueError, match="2 values for 16 cells"):
+        sim.shear(st, sim.ShearConfig(p0=[3.7, 3.8], gamma_max=0.1))
 
 
 def test_large_strain_to_gamma_six():
     """N = 64 to gamma = 6 with coarse steps: tilt stays in range, invariance, finite output."""
     st = sim.random_state(64, seed=11, p0=3.75, f_tol=1e-10)
-    res = sim.shear(st, 3.75, gamma_max=6.0, dgamma=0.05, f_tol=1e-10)
+    res = sim.shear(st, sim.ShearConfig(p0=3.75, gamma_max=6.0, dgamma=0.05,
+                                         fire=sim.FireOptions(f_tol=1e-10)))
     steps = res.steps
     assert res.final.gamma == pytest.approx(6.0, abs=1e-12)
     assert steps.gamma_box.between(-0.5, 0.5).all()
@@ -227,3 +239,67 @@ def test_cli_simulate_render_then_infer_reports_r_sigma_c_star(tmp_path):
         assert r is not None and np.isfinite(r)
         direct = np.corrcoef(truth[name], frames["c_star"])[0, 1]
         assert r == pytest.approx(direct, abs=1e-9)
+
+
+def test_a_shear_that_does_not_relax_stops_after_max_unconverged_steps():
+    """FIRE capped at 5 iterations converges nowhere: the run stops after K such minimisations
+    (step 0 included) and says why; without the limit it runs every step."""
+    st = sim.random_state(16, seed=0)
+    cfg = ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2, fire=sim.FireOptions(max_iter=5),
+                      max_unconverged=3)
+    res = sim.shear(st, cfg)
+    assert len(res.steps) == 3 and not res.steps["converged"].any()
+    assert "3 minimisations in a row did not converge" in res.params["stopped"]
+    assert "p0 = 3.7" in res.params["stopped"]
+    full = sim.shear(st, cfg.replace(max_unconverged=None))
+    assert len(full.steps) == 11 and "stopped" not in full.params
+    # a converging run is never stopped, and its steps equal the unlimited run's
+    ok = sim.shear(st, ShearConfig(p0=3.7, gamma_max=0.03, dgamma=1e-2, max_unconverged=1))
+    assert ok.steps["converged"].all() and "stopped" not in ok.params
+
+
+def test_shear_config_domain():
+    """p0 above P0_MAX is refused unless forced; strain plans are bounded before int()."""
+    with pytest.raises(ValueError, match="does not relax"):
+        ShearConfig(p0=4.5, gamma_max=0.1)
+    with pytest.raises(ValueError, match="does not relax"):
+        ShearConfig(p0=np.r_[3.7, P0_MAX + 0.1], gamma_max=0.1)
+    assert ShearConfig(p0=4.5, gamma_max=0.1, force=True).p0 == 4.5
+    for bad in (float("nan"), float("inf"), -1.0, 0.0, "3.7", None, [[3.7]]):
+        with pytest.raises(ValueError, match="p0"):
+            ShearConfig(p0=bad, gamma_max=0.1)
+    with pytest.raises(ValueError, match="more than 1e308 steps"):
+        plan_steps(1e308, 1e-300)
+    with pytest.raises(ValueError, match="more than max_steps"):
+        ShearConfig(p0=3.7, gamma_max=1e308)
+    with pytest.raises(ValueError, match="dgamma must be in"):
+        ShearConfig(p0=3.7, gamma_max=1.0, dgamma=0.6)
+    with pytest.raises(ValueError, match="max_unconverged must be >= 1"):
+        ShearConfig(p0=3.7, gamma_max=0.1, max_unconverged=0)
+    with pytest.raises(ValueError, match="record_positions must be True or False"):
+        ShearConfig(p0=3.7, gamma_max=0.1, record_positions="yes")
+    with pytest.raises(ValueError, match="unknown shear option"):
+        ShearConfig(p0=3.7, gamma_max=0.1).replace(f_tol=1e-9)
+    cfg = ShearConfig(p0=3.7, gamma_max=0.1, dgamma=1e-2)
+    with pytest.raises(AttributeError):
+        cfg.p0 = 3.8  # frozen
+
+
+def test_shear_estimate_scales_and_refuses_beyond_the_machine():
+    """Memory grows linearly in N (quadratically with the modulus), time as N x steps; a run
+    beyond the machine's memory is refused before it starts, unless forced."""
+    cfg = ShearConfig(p0=3.7, gamma_max=1.0)
+    a, b = cfg.estimate(1000), cfg.estimate(2000)
+    assert b["seconds"] == pytest.approx(2 * a["seconds"])
+    per_cell = (b["memory_bytes"] - a["memory_bytes"]) / 1000
+    assert 1e3 < per_cell < 1e5
+    g = cfg.replace(modulus_every=1)
+    assert g.estimate(2000)["memory_bytes"] - b["memory_bytes"] > 3 * 8 * 4000**2 - 1
+    machine = machine_memory()
+    if machine is not None:
+        n = int(2 * machine / 4096)
+        with pytest.raises(ValueError, match="this machine's memory"):
+            cfg.replace(max_hours=None).check_resources(n)
+        assert cfg.replace(force=True).check_resources(n)["memory_bytes"] > machine
+    with pytest.raises(ValueError, match="more than max_memory_gb"):
+        cfg.replace(max_memory_gb=0.01).check_resources(100)

@@ -36,10 +36,12 @@ from tissuestress.cli.inputs import (
     output_folder,
     words_of,
 )
+from tissuestress.io import write_json
 from tissuestress.junctions import tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
 from tissuestress.util import jit
+from tissuestress.util.scheduler import CONNECT_TIMEOUT, check_address, check_timeout
 from tissuestress.workflow import batch
 from tissuestress.workflow.options import Options
 
@@ -64,6 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="farm the movies (and chunks of frames of long movies) to the "
                              "workers of a dask scheduler, e.g. tcp://host:8786; OUTDIR must "
                              "be on a filesystem the workers share")
+    parser.add_argument("--scheduler-timeout", type=float, default=CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="with --scheduler: give up when the scheduler has not answered "
+                             f"within SECONDS ({CONNECT_TIMEOUT:g})")
     parser.add_argument("--chunk-frames", type=int, default=None, metavar="K",
                         help="with --scheduler: split movies longer than K frames into "
                              "chunks of K frames (default 16)")
@@ -235,11 +241,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.chunk_frames is not None and args.chunk_frames < 1:
         raise ValueError(f"--chunk-frames must be >= 1, got {args.chunk_frames}")
+    if args.scheduler is not None:  # before the inputs are listed
+        check_address(args.scheduler)
+        check_timeout(args.scheduler_timeout)
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other (--force redoes every movie)")
     opts = options_from_args(args)
     outdir = output_folder(args.output)
-    specs = find_movies(args, outdir)
+    inputs: list[dict] = []
+    specs = find_movies(args, outdir, inputs=inputs)
     if args.force:
         n = sum(Path(s.outdir).exists() for s in specs)
         if n:
@@ -258,7 +268,10 @@ def run(args: argparse.Namespace) -> int:
     report = batch.run_batch(
         specs, opts, jobs=args.jobs, resume=args.resume, force=args.force,
         progress=not quiet, on_done=on_done, scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
         chunk_frames=args.chunk_frames)
+    if outdir.is_dir():  # what became of every input, beside the results
+        write_json({"inputs": batch.inputs_report(inputs, report)}, outdir / "inputs.json")
     print_summary(report.results, report.failed, report.skipped, outdir,
                   time.perf_counter() - t0, report=report, words=words_of(args))
     try:

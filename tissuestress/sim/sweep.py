@@ -31,6 +31,7 @@ import hashlib
 import itertools
 import json
 import os
+import re
 import time
 import traceback
 from collections.abc import Iterable, Mapping
@@ -43,8 +44,9 @@ from tissuestress import io
 from tissuestress.sim.fire import FireOptions, minimize
 from tissuestress.sim.lattice import random_state
 from tissuestress.sim.modulus import shear_modulus
-from tissuestress.sim.shear import plan_steps
+from tissuestress.sim.shear import ShearConfig
 from tissuestress.sim.shear import shear as sim_shear
+from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.optional import optional_import
 from tissuestress.util.progress import progress_bar
 
@@ -52,6 +54,7 @@ __all__ = [
     "DEFAULTS",
     "expand_grid",
     "normalise_params",
+    "shear_config",
     "run_id",
     "run_one",
     "run_sweep",
@@ -159,13 +162,25 @@ def normalise_params(params: Mapping) -> dict:
     for k in _OPT_INT_KEYS:
         if out[k] is not None and out[k] < 1:
             raise ValueError(f"{k} must be >= 1 or None, got {out[k]}")
-    if round(out["gamma_max"] / out["dgamma"]) < 1:
-        raise ValueError(f"gamma_max = {out['gamma_max']} is less than one step {out['dgamma']}")
+    out = {k: out[k] for k in DEFAULTS}
+    # the shear's own checks (p0 domain, strain plan, memory and time), before anything runs;
+    # a sweep has no force=True, so its messages do not offer one
+    try:
+        shear_config(out, FireOptions(**{k: out[k] for k in FireOptions.fields()})
+                     ).check_resources(out["n_cells"])
+    except ValueError as exc:
+        raise ValueError(re.sub(r"[,.]? (?:[Pp]ass |or )?force=True[^.;]*", "", str(exc))) \
+            from None
+    return out
 
-    plan_steps(out["gamma_max"], out["dgamma"])  # refuses plans of absurdly many steps
-    if out["p0"] <= 0:
-        raise ValueError(f"p0 must be > 0 (the preferred shape index), got {out['p0']}")
-    return {k: out[k] for k in DEFAULTS}
+
+def shear_config(p: dict, fire: FireOptions) -> ShearConfig:
+    """The :class:`~tissuestress.sim.shear.ShearConfig` of a run's normalised parameters."""
+    return ShearConfig(p0=p["p0"], kappa_a=p["kappa_a"], gamma_max=p["gamma_max"],
+                       dgamma=p["dgamma"], fire=fire, modulus_every=p["modulus_every"],
+                       record_intra_t1=p["record_intra_t1"],
+                       record_positions=p["positions_every"] is not None,
+                       dgamma_min=p["dgamma_min"])
 
 
 def run_id(params: Mapping) -> str:
@@ -294,11 +309,7 @@ def run_one(params: Mapping, outdir) -> dict:
                                    kappa_a=p["kappa_a"], fire=fire)
         st, info0 = minimize(raw, p["p0"], p["kappa_a"], fire=fire)
         g0 = float(shear_modulus(st, p["p0"], kappa_a=p["kappa_a"]))
-        res = sim_shear(st, p["p0"], p["kappa_a"], gamma_max=p["gamma_max"], dgamma=p["dgamma"],
-                        fire=fire, modulus_every=p["modulus_every"],
-                        record_intra_t1=p["record_intra_t1"],
-                        record_positions=p["positions_every"] is not None,
-                        dgamma_min=p["dgamma_min"])
+        res = sim_shear(st, shear_config(p, fire))
         res.params["seed"] = p["seed"]
         steps = res.steps
         seconds = time.perf_counter() - t0
@@ -339,6 +350,7 @@ def run_sweep(
     threads_per_worker: int = 1,
     progress: bool = True,
     resume: bool = True,
+    scheduler_timeout: float = dask_scheduler.CONNECT_TIMEOUT,
 ) -> pd.DataFrame:
     """Run an ensemble of shear simulations, each stored as it finishes.
 
@@ -365,6 +377,9 @@ def run_sweep(
     resume : bool
         Skip runs whose ``params.json`` exists with the same parameters (default). With
         ``False`` every run is recomputed.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler at ``scheduler`` to answer; then a ValueError names
+        it (:func:`tissuestress.util.scheduler.connect`).
 
     Returns
     -------
@@ -376,6 +391,8 @@ def run_sweep(
         raise ValueError(f"backend must be 'dask' or 'serial', got {backend!r}")
     if scheduler is not None:
         backend = "dask"
+        dask_scheduler.check_address(scheduler, "a sweep on dask")
+        dask_scheduler.check_timeout(scheduler_timeout)
     runs = expand_grid(params_grid)
     if not runs:
         raise ValueError("the sweep has no runs")
@@ -406,7 +423,8 @@ def run_sweep(
             for p in todo:
                 _tick(run_one(p, outdir))
         elif todo:
-            _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, _tick)
+            _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, _tick,
+                      scheduler_timeout)
     finally:
         if bar is not None:
             bar.close()
@@ -418,14 +436,16 @@ def run_sweep(
     return out.sort_values("run_id", key=lambda s: s.map(order)).reset_index(drop=True)
 
 
-def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick):
+def _run_dask(todo, outdir, scheduler, n_workers, threads_per_worker, tick,
+              scheduler_timeout=dask_scheduler.CONNECT_TIMEOUT):
     distributed = optional_import("dask.distributed", "the dask backend (or use backend='serial')")
     Client, LocalCluster, as_completed = (distributed.Client, distributed.LocalCluster,
                                           distributed.as_completed)
 
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler, set_as_default=False)  # leave the caller's dask config
+        # within a deadline, and not made the default (leave the caller's dask config)
+        client = dask_scheduler.connect(scheduler, scheduler_timeout, "a sweep on dask")
     else:
         nw = int(n_workers) if n_workers else min(os.cpu_count() or 1, len(todo))
         if nw < 1:
