@@ -207,7 +207,7 @@ def stage_tracking(quick: bool) -> list[dict]:
         truth_t1 = sim.simulated_t1(states, px)
         rng = np.random.default_rng(1000 + px)
         movie = sim.render_movie(states, px, jitter=0.5, seed=rng)
-        scr, truth = ta.scramble_components(movie, rng)
+        scr, truth = sim.scrambled_ids(movie, rng)
         t, (tr, pairs) = best_cpu(lambda scr=scr: _track(scr), 1)
         det = tracking.t1_events(tr, pairs=pairs)
         h, w = movie.shape[1:]

@@ -51,7 +51,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
-from skimage.measure import label as connected
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -73,23 +72,6 @@ def simulate(seed: int, cache: Path):
     return sim.load_run(d)
 
 
-def scramble_components(movie, rng):
-    """Per frame: connected components with random ids; (movie, true label of each id)."""
-    out = np.zeros(movie.shape, np.int32)
-    truth = []
-    for t, f in enumerate(movie):
-        cc = connected(f, background=0, connectivity=1)
-        n = int(cc.max())
-        perm = rng.permutation(n) + 1
-        out[t] = np.r_[0, perm][cc]
-        true_of_cc = np.zeros(n + 1, np.int64)
-        true_of_cc[cc.ravel()] = f.ravel()
-        inv = np.zeros(n + 1, np.int64)
-        inv[perm] = true_of_cc[1:]
-        truth.append(inv)
-    return out, truth
-
-
 def movie_of(seed: int, cache: Path, noise: bool):
     """(scrambled movie, per-frame true label of each id, true T1 table) of one seed."""
     f = cache / "renders" / f"s{seed}_px{PX}{'_noise' if noise else ''}.npz"
@@ -101,7 +83,7 @@ def movie_of(seed: int, cache: Path, noise: bool):
     states = simulate(seed, cache).states()
     kw = {"warp": 0.5, "warp_correlation": 3.0} if noise else {}
     movie = sim.render_movie(states, PX, seed=seed, **kw)
-    scr, truth = scramble_components(movie, np.random.default_rng(seed + 777))
+    scr, truth = sim.scrambled_ids(movie, np.random.default_rng(seed + 777))
     t1 = sim.simulated_t1(states, PX)
     t1.to_parquet(truth_file)
     arr = np.empty(len(truth), object)

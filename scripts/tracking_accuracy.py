@@ -68,24 +68,6 @@ def shear_run(a, cache: Path):
     return res.positions, res.steps
 
 
-def scramble_components(movie, rng):
-    from skimage.measure import label
-
-    out = np.zeros(movie.shape, np.int32)
-    truth = []
-    for t, f in enumerate(movie):
-        cc = label(f, background=0, connectivity=1)
-        n = int(cc.max())
-        perm = rng.permutation(n) + 1
-        out[t] = np.r_[0, perm][cc]
-        true_of_cc = np.zeros(n + 1, np.int64)
-        true_of_cc[cc.ravel()] = f.ravel()
-        inv = np.zeros(n + 1, np.int64)
-        inv[perm] = true_of_cc[1:]
-        truth.append(inv)
-    return out, truth
-
-
 def to_true_ids(t1, tr, truth):
     tk = tr.tracks
     key = pd.Series([truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)],
@@ -122,7 +104,7 @@ def main(argv=None):
         for jit in a.jitter:
             rng = np.random.default_rng(1000 + int(px * 10) + int(jit * 100))
             movie = sim.render_movie(states, px, jitter=jit, seed=rng)
-            scr, truth = scramble_components(movie, rng)
+            scr, truth = sim.scrambled_ids(movie, rng)
             c0 = time.process_time()
             tr = tracking.track(scr)
             pairs = tracking.neighbour_pairs(tr)

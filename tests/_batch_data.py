@@ -42,19 +42,23 @@ def write_tables(folder: Path, n: int, seed0: int = 0, **kw) -> list[str]:
     return names
 
 
-def label_movie(T: int = 3, size: int = 48, n: int = 25, seed: int = 0) -> np.ndarray:
-    """A (T, size, size) int32 Voronoi label movie of ``n`` jittered centres under shear."""
+def label_movie(T: int = 3, size: int = 48, n: int = 25, seed: int = 0, *,
+                width: int | None = None, shear: float = 0.05) -> np.ndarray:
+    """A (T, size, width) int32 Voronoi label movie of ``n`` random centres under simple shear
+    (frame t moves each centre by ``shear * t`` times its height above the middle, px);
+    ``width`` defaults to ``size``."""
     from scipy.spatial import cKDTree
 
+    h, w = size, size if width is None else width
     rng = np.random.default_rng(seed)
-    pts0 = rng.uniform(0, size, (n, 2))
-    rr, cc = np.mgrid[0:size, 0:size]
+    pts0 = rng.uniform(0, 1, (n, 2)) * [w, h]
+    rr, cc = np.mgrid[0:h, 0:w]
     pix = np.column_stack([cc.ravel() + 0.5, rr.ravel() + 0.5])
-    out = np.empty((T, size, size), np.int32)
+    out = np.empty((T, h, w), np.int32)
     for t in range(T):
         pts = pts0.copy()
-        pts[:, 0] += 0.05 * t * (pts[:, 1] - size / 2)
-        out[t] = (cKDTree(pts).query(pix)[1] + 1).reshape(size, size)
+        pts[:, 0] += shear * t * (pts[:, 1] - h / 2)
+        out[t] = (cKDTree(pts).query(pix)[1] + 1).reshape(h, w)
     return out
 
 

@@ -3,9 +3,8 @@
 A function's length is its lines from ``def`` to its last line minus its docstring (the
 docstrings are long on purpose: units, shapes, parameters). Numba kernels (decorated with
 ``njit``, ``jit``, ``vectorize``, ...) are exempt: splitting a kernel costs calls that numba may
-not inline, and they are measured by the benchmarks instead. The allow-list names the functions
-still over the limit, each with who is shortening it; a new long function fails, and so does an
-allow-listed one that has become short (so the list only shrinks).
+not inline, and they are measured by the benchmarks instead. No function is over the limit now
+(the last eight were split this stop), so there is no allow-list: any long function fails.
 """
 
 from __future__ import annotations
@@ -13,15 +12,10 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = (ROOT / "tissuestress", ROOT / "plugins" / "napari_tissuestress")
 MAX_LINES = 80
 KERNEL_DECORATORS = ("njit", "jit", "vectorize", "guvectorize", "stencil", "cfunc")
-
-#: "path::qualified name" -> the work that shortens it (remove the entry when it is done)
-ALLOWED: dict[str, str] = {}
 
 
 def code_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
@@ -81,21 +75,20 @@ def test_kernels_are_recognised():
     assert is_kernel(tree.body[0]) and not is_kernel(tree.body[1])
 
 
-def test_no_new_long_function():
-    new = {k: v for k, v in long_functions().items() if k not in ALLOWED}
-    assert not new, f"functions over {MAX_LINES} lines (split them into named steps): {new}"
+def test_no_long_function():
+    long = long_functions()
+    assert not long, f"functions over {MAX_LINES} lines (split them into named steps): {long}"
 
 
-@pytest.mark.parametrize("name", sorted(ALLOWED))
-def test_allow_list_holds_only_long_functions(name):
-    path, qual = name.split("::")
-    assert (ROOT / path).is_file(), f"{path} does not exist: remove {name} from ALLOWED"
-    lengths = {n: code_lines(fn) for n, fn in functions(ROOT / path)}
-    assert qual in lengths, f"{name} does not exist: remove it from ALLOWED"
-    assert lengths[qual] > MAX_LINES, (f"{name} is {lengths[qual]} lines now: remove it from "
-                                       "ALLOWED")
+def test_the_rule_sees_a_long_function(tmp_path):
+    """The counting is live: an 81-line function is found, the same as a kernel is not."""
+    body = "".join(f"    x{i} = {i}\n" for i in range(80))
+    src = tmp_path / "m.py"
+    src.write_text(f"def long():\n{body}\n\n@njit\ndef kernel():\n{body}")
+    lengths = {n: code_lines(fn) for n, fn in functions(src) if not is_kernel(fn)}
+    assert lengths == {"long": 81}
 
 
 if __name__ == "__main__":  # list them: python tests/test_function_length.py
     for where, n in sorted(long_functions().items(), key=lambda kv: -kv[1]):
-        print(f"{n:5d}  {where}{'' if where not in ALLOWED else '  (' + ALLOWED[where] + ')'}")
+        print(f"{n:5d}  {where}")

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from scipy.spatial import cKDTree
 
+from tests._batch_data import label_movie
 from tissuestress import cli
 from tissuestress.report import html as H
 
@@ -25,27 +25,13 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-backg
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
-def label_movie(T: int, seed: int, h: int = 56, w: int = 120, n: int = 50) -> np.ndarray:
-    """A (T, h, w) Voronoi label movie under shear."""
-    rng = np.random.default_rng(seed)
-    pts0 = rng.uniform(0, 1, (n, 2)) * [w, h]
-    rr, cc = np.mgrid[0:h, 0:w]
-    pix = np.column_stack([cc.ravel() + 0.5, rr.ravel() + 0.5])
-    out = np.empty((T, h, w), np.int32)
-    for t in range(T):
-        pts = pts0.copy()
-        pts[:, 0] += 0.04 * t * (pts[:, 1] - h / 2)
-        out[t] = (cKDTree(pts).query(pix)[1] + 1).reshape(h, w)
-    return out
-
-
 @pytest.fixture(scope="module")
 def batch_out(tmp_path_factory):
     """`tissuestress infer` on a folder of two movies (one with a known stress) and a file
     that is not a movie: the output folder."""
     inp = tmp_path_factory.mktemp("movies")
-    np.save(inp / "alpha.npy", label_movie(12, seed=1))
-    np.save(inp / "beta.npy", label_movie(14, seed=2))
+    np.save(inp / "alpha.npy", label_movie(12, size=56, width=120, n=50, seed=1, shear=0.04))
+    np.save(inp / "beta.npy", label_movie(14, size=56, width=120, n=50, seed=2, shear=0.04))
     pd.DataFrame({"frame": np.arange(12), "sigma_xy": np.linspace(0, 1, 12) ** 2}).to_csv(
         inp / "alpha.stress.csv", index=False)
     (inp / "broken.tif").write_bytes(b"this is not a TIFF file" * 8)

@@ -11,32 +11,18 @@ import matplotlib.colors as mcolors
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from scipy.spatial import cKDTree
 
+from tests._batch_data import label_movie
 from tissuestress.report import figures
 from tissuestress.stress import significance
 from tissuestress.workflow import pipeline
-
-
-def wide_label_movie(T: int = 12, h: int = 48, w: int = 150, n: int = 60, seed: int = 3):
-    """A (T, h, w) Voronoi label movie, three times wider than high (like WT3), under shear."""
-    rng = np.random.default_rng(seed)
-    pts0 = rng.uniform(0, 1, (n, 2)) * [w, h]
-    rr, cc = np.mgrid[0:h, 0:w]
-    pix = np.column_stack([cc.ravel() + 0.5, rr.ravel() + 0.5])
-    out = np.empty((T, h, w), np.int32)
-    for t in range(T):
-        pts = pts0.copy()
-        pts[:, 0] += 0.05 * t * (pts[:, 1] - h / 2)
-        out[t] = (cKDTree(pts).query(pix)[1] + 1).reshape(h, w)
-    return out
 
 
 @pytest.fixture(scope="module")
 def result():
     """A small tracked, force-inferred pipeline result with a stress map (pixels) of a field
     of view three times wider than high."""
-    movie = wide_label_movie()
+    movie = label_movie(12, size=48, width=150, n=60, seed=3)  # wide, like WT3
     opts = pipeline.Options(n_boot=20, n_surrogates=99, forces=True, figures=False,
                             map_window=3.0)
     with warnings.catch_warnings():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from skimage.measure import label as connected_components
 
 from tissuestress.junctions.tracking import frame_numbers_arg
 from tissuestress.sim.geometry import tessellate
@@ -20,7 +21,7 @@ from tissuestress.sim.space import wrap
 from tissuestress.sim.state import State
 from tissuestress.stress.forces import Network
 
-__all__ = ["simulated_t1", "force_network"]
+__all__ = ["simulated_t1", "force_network", "scrambled_ids"]
 
 
 def simulated_t1(states, px_per_cell: float = 20, frames=None) -> pd.DataFrame:
@@ -117,3 +118,43 @@ def force_network(state: State) -> Network:
         cell_area=np.asarray(tess.areas, dtype=np.float64), cell_closed=np.ones(n, bool),
         periodic=True,
     )
+
+
+def scrambled_ids(movie: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, list]:
+    """A rendered movie as a segmentation would give it: every frame's cells renumbered at random.
+
+    Each frame is split into its 4-connected components (a render of the periodic box can cut a
+    cell in two at the border: each piece becomes its own label, as in a real segmentation) and
+    the components get a random permutation of ``1..n`` as ids, so that no id carries over from
+    one frame to the next.
+
+    Parameters
+    ----------
+    movie : (T, H, W) int array
+        Label frames with the simulator's ids (cell index + 1, 0 = no cell).
+    rng : numpy.random.Generator
+        The source of the permutations.
+
+    Returns
+    -------
+    scrambled : (T, H, W) int32 array
+    truth : list of T int64 arrays
+        ``truth[t][k]`` is the simulator id of scrambled label ``k`` in frame ``t``
+        (``truth[t][0] == 0``).
+    """
+    movie = np.asarray(movie)
+    if movie.ndim != 3:
+        raise ValueError(f"movie must be a (T, H, W) label array, got shape {movie.shape}")
+    out = np.zeros(movie.shape, np.int32)
+    truth = []
+    for t, frame in enumerate(movie):
+        cc = connected_components(frame, background=0, connectivity=1)
+        n = int(cc.max())
+        perm = rng.permutation(n) + 1
+        out[t] = np.r_[0, perm][cc]
+        true_of_cc = np.zeros(n + 1, np.int64)
+        true_of_cc[cc.ravel()] = frame.ravel()
+        inv = np.zeros(n + 1, np.int64)
+        inv[perm] = true_of_cc[1:]
+        truth.append(inv)
+    return out, truth
