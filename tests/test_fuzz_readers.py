@@ -237,3 +237,26 @@ def test_thin_frames_are_refused_alike_in_either_orientation(tmp_path, shape):
     np.save(tmp_path / "thin.npy", np.arange(np.prod(shape)).reshape(shape) // 7 + 1)
     with pytest.raises(ValueError, match=r"too small to segment: a frame needs at least 3 px"):
         io.open_movie(tmp_path / "thin.npy")
+
+
+def test_graph_on_a_mixed_folder_writes_inputs_json_too(tmp_path):
+    """``tissuestress graph`` says what became of each input as ``infer`` does: one good and one
+    truncated TIFF movie and a text file; exit 1 (one failed), OUT/inputs.json lists each."""
+    data = tmp_path / "mixed"
+    data.mkdir()
+    movie = label_movie()
+    tifffile.imwrite(data / "good.tif", movie)
+    buf = pyio.BytesIO()
+    tifffile.imwrite(buf, movie)
+    (data / "trunc.tif").write_bytes(buf.getvalue()[: len(buf.getvalue()) // 2])
+    (data / "notes.txt").write_text("not an image")
+    out = tmp_path / "out"
+    res = run_child(argv=["graph", data, "-o", out, "--quiet"], timeout=150)
+    assert_clean(res)
+    assert res["rc"] == 1, res["err"][-2000:]
+    rows = json.loads((out / "inputs.json").read_text())["inputs"]
+    result = {r["path"].split("/")[-1]: r.get("result") for r in rows}
+    assert result == {"good.tif": "done", "trunc.tif": "failed", "notes.txt": None}, rows
+    (failed,) = [r for r in rows if r.get("result") == "failed"]
+    assert "truncated" in failed["error"] or "damaged" in failed["error"], failed
+    assert (out / "good.parquet").is_file() and not (out / "trunc.parquet").exists()
