@@ -172,3 +172,45 @@ def test_overdetermined_arc_rows_give_tensions_not_nan():
     fr = forces.infer(net, warn=False)
     assert fr.ok and np.isfinite(fr.tension).all() and fr.nullity == 0
     assert np.corrcoef(fr.tension, T)[0, 1] > 0.9
+
+
+class _Curve:
+    """Stands in for a Posterior: ABIC(z) given analytically, evaluations counted."""
+
+    def __init__(self, f):
+        self.f, self.calls = f, 0
+
+    def abic(self, z):
+        self.calls += 1
+        return self.f(z)
+
+
+def test_search_finds_the_global_minimum_of_an_asymmetric_curve_to_xatol():
+    # a steep wall on the left, a shallow rise on the right (the shape on image graphs),
+    # plus a second, shallower local minimum near z = 3: the search must pick the deeper
+    # one and the parabolic refinement land within xatol of the exact minimiser
+    z0 = -1.183
+
+    def f(z):
+        return (400.0 * math.log1p(math.exp(-3.0 * (z - z0))) + 40.0 * (z - z0)
+                - 80.0 * math.exp(-((z - 3.0) / 0.4) ** 2))
+
+    zmin = minimize_scalar(f, bounds=(-4, 2), method="bounded", options=dict(xatol=1e-9)).x
+    zloc = minimize_scalar(f, bounds=(2.5, 3.5), method="bounded", options=dict(xatol=1e-9)).x
+    assert 2.5 < zloc < 3.5 and f(zmin) < f(zloc) < f(3.5)  # the curve has both minima
+    c = _Curve(f)
+    z, edge = abic.search(c, -10.0, 4.0)
+    assert edge == ""
+    assert abs(z - zmin) < 0.004
+    # the warm start from a nearby value finds the same minimum
+    c2 = _Curve(f)
+    z2, edge2 = abic.search(c2, -10.0, 4.0, start=zmin + 0.3)
+    assert edge2 == "" and abs(z2 - zmin) < 0.004
+
+
+def test_search_end_rules_on_monotone_curves():
+    assert abic.search(_Curve(lambda z: z), -10.0, 4.0) == (-10.0, "lower")
+    assert abic.search(_Curve(lambda z: -z), -10.0, 4.0) == (4.0, "upper")
+    # an interior dip shallower than tol below the lower end: the lower end
+    z, edge = abic.search(_Curve(lambda z: -0.5 * math.exp(-(z + 3.0) ** 2)), -10.0, 4.0)
+    assert edge == "lower"

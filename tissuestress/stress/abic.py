@@ -47,7 +47,6 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import minimize_scalar
 from scipy.sparse.linalg import splu
 
 __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
@@ -55,7 +54,7 @@ __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLI
 
 #: log10 of the two hyper-parameters at which the slope of log det H(mu) counts the null
 #: directions of A (far below the smallest non-zero eigenvalue of A^T A, whose tension
-#: diagonal is 1-2).
+#: diagonal is 1-2); both are points of the search grid.
 NULLITY_PROBE = (-10.0, -9.0)
 #: ABIC difference below which an interior minimum is not preferred to the lower end.
 ABIC_TOL = 1.0
@@ -98,6 +97,24 @@ def neg2_log_marginal(A, n_t, mu, s2, rank=None):
     _, logdet = np.linalg.slogdet(H)
     return ((r + n_t - M) * math.log(2 * math.pi * s2) - n_t * math.log(mu) + logdet
             + S / s2)
+
+
+class _Factor:
+    """A SuperLU factor of H or of H permuted by ``perm`` (None: not permuted)."""
+
+    def __init__(self, lu, perm):
+        self.lu, self.perm = lu, perm
+
+    def solve(self, rhs):
+        rhs = np.asarray(rhs, dtype=np.float64)
+        if self.perm is None:
+            return self.lu.solve(rhs)
+        out = np.empty_like(rhs)
+        out[self.perm] = self.lu.solve(rhs[self.perm])
+        return out
+
+    def logdet(self) -> float:
+        return float(np.sum(np.log(np.abs(self.lu.U.diagonal()))))
 
 
 class Posterior:
@@ -169,25 +186,36 @@ class Posterior:
         return (self.base + sp.diags(mu * self.b)).tocsc()
 
     def factor(self, mu):
-        """SuperLU factor of ``H(mu)`` on the fill-reducing permutation (use :meth:`solve`)."""
+        """SuperLU factor of ``H(mu)`` (use :meth:`solve`).
+
+        The first factor computes the fill-reducing ordering (SuperLU's minimum degree on
+        H + H^T) and is used as it is; later ones factor ``H(mu)`` permuted by that ordering
+        in natural order with diagonal pivots (H is symmetric positive definite), its values
+        written into the permuted pattern without sparse arithmetic."""
         if self.perm is None:
             first = splu(self.matrix(mu), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                         options=dict(SymmetricMode=True))
+                         relax=1, panel_size=1, options=dict(SymmetricMode=True))
             self.perm = np.argsort(first.perm_c)
-            self.base_p = self.base[self.perm][:, self.perm].tocsc()
+            self.base_p = (self.base[self.perm][:, self.perm]).tocsc()
             self.base_p.sort_indices()
-            self.b_p = self.b[self.perm]
-        Hp = (self.base_p + sp.diags(mu * self.b_p)).tocsc()
-        return splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=1, panel_size=1,
-                    options=dict(SymmetricMode=True))
+            bp = self.b[self.perm]
+            ip, ix = self.base_p.indptr, self.base_p.indices
+            cols = np.repeat(np.arange(self.M), np.diff(ip))
+            pos = np.flatnonzero(ix == cols)  # the explicit diagonal of every column
+            self.diag_pos = pos[bp[cols[pos]] > 0]
+            if self.diag_pos.size != self.K:
+                raise ValueError("every tension column of A^T A needs a diagonal entry")
+            return _Factor(first, None)
+        data = self.base_p.data.copy()
+        data[self.diag_pos] += mu
+        Hp = sp.csc_matrix((data, self.base_p.indices, self.base_p.indptr),
+                           shape=(self.M, self.M))
+        return _Factor(splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=1,
+                            panel_size=1, options=dict(SymmetricMode=True)), self.perm)
 
     def solve(self, lu, rhs):
         """``H^-1 rhs`` for a factor of :meth:`factor`; rhs (M,) or (M, k)."""
-        p = self.perm
-        rhs = np.asarray(rhs, dtype=np.float64)
-        out = np.empty_like(rhs)
-        out[p] = lu.solve(rhs[p])
-        return out
+        return lu.solve(rhs)
 
     def _parts(self, z):
         """(x, S, log det H, lu) at mu = mu_ref 10**z (cached by z)."""
@@ -198,7 +226,7 @@ class Posterior:
             x = mu * self.solve(lu, self.m)
             # |Ax|^2 + mu |Bx - m|^2 at the mode
             S = max(mu * (float(self.m @ self.m) - float(self.m @ x)), 0.0)
-            logdet = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+            logdet = lu.logdet()
             self.cache[z] = (x, S, logdet, lu)
         return self.cache[z]
 
@@ -269,17 +297,19 @@ class Posterior:
         u, sv, _ = np.linalg.svd(self.null_space()[:self.K], full_matrices=False)
         return u[:, sv > 1e-8 * max(float(sv.max()), 1e-300)]
 
-def search(post: Posterior, lo: float, hi: float, *, step: float = 2.0, xatol: float = 0.002,
+def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: float = 0.002,
            start: float | None = None, tol: float = ABIC_TOL):
     """Global minimum of ABIC over ``log10 mu`` in [lo, hi].
 
-    A grid of ``step`` decades over the whole range (ABIC can have several local minima), then
-    bounded Brent to ``xatol`` decades between the neighbours of the best grid point. With a
-    ``start`` (warm start, e.g. the previous frame's mu) only the three grid points around it
-    are tried first and the full grid is used only if the best of them is at their edge.
-    An interior minimum less than ``tol`` below ABIC at the lower end is no evidence against
-    the lower end (ABIC tends to a constant as mu -> 0, module docstring): the lower end is
-    returned.
+    A grid of ``step`` decades over the whole range (ABIC can have several local minima),
+    through mu = 1 (factored anyway for the condition number) and both ends, then successive
+    parabolic interpolation through the best point and its bracketing neighbours, each new
+    point kept inside the bracket, until a step is below ``xatol`` decades. With a ``start``
+    (warm start, e.g. the previous frame's mu) the points at ``start`` and ``start`` +- 0.5
+    are tried first, and the whole grid only if they do not bracket a minimum at least
+    ``tol`` below the lower end. An interior minimum less than ``tol`` below ABIC at the lower
+    end is no evidence against the lower end (ABIC tends to a constant as mu -> 0, module
+    docstring): the lower end is returned.
 
     Returns
     -------
@@ -287,29 +317,54 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 2.0, xatol: f
         ``edge`` is 'lower' or 'upper' when the minimum is at that end of the range
         (ABIC monotone or flat there: the module docstring's rules apply), '' otherwise.
     """
-    n = max(int(math.ceil((hi - lo) / step)), 1)
-    zs = np.linspace(lo, hi, n + 1)
     if start is not None:
-        i0 = int(np.clip(np.searchsorted(zs, start), 1, n - 1)) if n >= 2 else 0
-        near = zs[max(i0 - 1, 0):i0 + 2]
+        near = np.clip(float(start) + np.array([-0.5, 0.0, 0.5]), lo, hi)
         f = np.array([post.abic(z) for z in near])
-        k = int(np.argmin(f))
-        if 0 < k < near.size - 1:
-            z = _brent(post, near[k - 1], near[k], near[k + 1], xatol)
+        if f[1] < f[0] and f[1] < f[2]:
+            z = _refine(post, near, f, xatol)
             if post.abic(lo) - post.abic(z) >= tol:
                 return z, ""
+    zs = np.arange(math.ceil(lo / step), math.floor(hi / step) + 1) * step  # holds mu = 1
+    zs = np.unique(np.r_[lo, hi, zs[(zs > lo) & (zs < hi)]])
     f = np.array([post.abic(z) for z in zs])
     i = int(np.argmin(f))
     if i == 0:
         return float(lo), "lower"
-    if i == n:
+    if i == zs.size - 1:
         return float(hi), "upper"
-    z = _brent(post, zs[i - 1], zs[i], zs[i + 1], xatol)
+    z = _refine(post, zs[i - 1:i + 2], f[i - 1:i + 2], xatol)
     if f[0] - post.abic(z) < tol:
         return float(lo), "lower"
     return z, ""
 
 
-def _brent(post, a, b, c, xatol):
-    r = minimize_scalar(post.abic, bounds=(a, c), method="bounded", options=dict(xatol=xatol))
-    return float(r.x) if r.fun <= post.abic(b) else float(b)
+def _refine(post, z3, f3, xatol, max_iter=20):
+    """Successive parabolic interpolation from a bracket ``z3[0] < z3[1] < z3[2]`` with
+    ``f3[1]`` below both ends; a step that the parabola cannot give, or that lands within
+    a tenth of the bracket of its ends, is a golden-section step into the larger side.
+    Returns the best evaluated point."""
+    a, b, c = (float(v) for v in z3)
+    fa, fb, fc = (float(v) for v in f3)
+    for _ in range(max_iter):
+        num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
+        den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
+        u = b - 0.5 * num / den if den != 0 else math.nan
+        margin = 0.1 * (c - a)
+        if not (a + margin < u < c - margin):
+            u = b + 0.381966 * ((c - b) if c - b > b - a else (a - b))
+        if abs(u - b) < xatol:
+            break
+        fu = post.abic(u)
+        if fu < fb:
+            if u < b:
+                c, fc = b, fb
+            else:
+                a, fa = b, fb
+            b, fb = u, fu
+        elif u < b:
+            a, fa = u, fu
+        else:
+            c, fc = u, fu
+        if c - a < 2 * xatol:
+            break
+    return b
