@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from tissuestress import sim
 from tissuestress.junctions import graph
+from tissuestress.sim import known_tension
 from tissuestress.stress import forces
 from tissuestress.workflow import pipeline
 
@@ -23,9 +26,15 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
     res = pipeline.run(movie, opts, name="m")
     t = res.table
     assert "tension" in t.columns
+    prev = None
     for f in range(len(movie)):
         g = graph.extract(movie[f])
-        fr = forces.infer(g, warn=False)
+        # a tracked movie: the previous frame's tensions are the prior, its mu the start
+        pt = None if prev is None else forces.carry_tensions(prev[0].edge_cells,
+                                                             prev[1].tension, g.edge_cells)
+        fr = forces.infer(g, warn=False, prior_tension=pt,
+                          start_mu=None if prev is None else prev[1].mu)
+        prev = (g, fr)
         np.testing.assert_allclose(t.loc[t["frame"] == f, "tension"].to_numpy(), fr.tension)
         row = res.frames.set_index("frame").loc[f]
         # pixel size 0.5: stress in mean tension per unit length = per-pixel value / 0.5
@@ -158,3 +167,24 @@ def test_forsys_exp1_agreement(real_data):
     chords = replace(g, end_tangents=None, curved=None)
     r_chord = np.corrcoef(forces.infer(chords, warn=False).tension[idx], ref)[0, 1]
     assert r_tan > 0.45 and r_tan > r_chord
+
+
+def test_pipeline_carries_tensions_over_a_tracked_movie():
+    """In the pipeline with forces on, each frame's prior is the previous frame's tensions: on
+    a tracked known-tension movie (drifting tensions, 25 px per cell) the worst frame after
+    the first beats the worst single-frame result, frame 0 equals the single-frame result,
+    and the threaded pipeline gives the same tensions."""
+    series = known_tension.known_series(6, 0, 6, drift=0.03)
+    movie = np.stack([known_tension.render_labels(t, 25) for t in series])
+    opts = pipeline.Options(forces=True)
+    frs = list(pipeline.iter_frames(movie, opts))
+    single = [pipeline.process_frame(fr.frame, fr.graph, opts).forces for fr in frs]
+    r_pipe = [known_tension.score(t, fr.forces.tension, fr.graph.edge_cells)["r"]
+              for t, fr in zip(series, frs, strict=True)]
+    r_single = [known_tension.score(t, f.tension, fr.graph.edge_cells)["r"]
+                for t, f, fr in zip(series, single, frs, strict=True)]
+    np.testing.assert_allclose(frs[0].forces.tension, single[0].tension)
+    assert min(r_pipe[1:]) > min(r_single[1:])
+    threaded = list(pipeline.iter_frames(movie, replace(opts, threads=2)))
+    for a, b in zip(frs, threaded, strict=True):
+        np.testing.assert_allclose(a.forces.tension, b.forces.tension, rtol=1e-9)

@@ -98,7 +98,7 @@ FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std",
                  "fi_residual", "fi_n_tensions", "fi_message")
 
 
-def process_frame(t: int, graph, options: Options) -> FrameResult:
+def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult:
     """The per-frame stage: numbers of one frame's junction graph (one row of ``frames.csv``).
 
     Parameters
@@ -108,6 +108,11 @@ def process_frame(t: int, graph, options: Options) -> FrameResult:
     graph : tissuestress.junctions.graph.JunctionGraph
         Output of :func:`tissuestress.junctions.graph.extract` for frame ``t``.
     options : Options
+    previous : FrameResult, optional
+        The previous frame's result. With force inference on, its tensions, carried to this
+        frame's junctions by cell pair (:func:`tissuestress.stress.forces.carry_tensions`),
+        are the prior mean, and its mu the warm start, when at least half of this frame's
+        junctions have a cell pair of the previous frame (a tracked movie).
 
     Returns
     -------
@@ -122,7 +127,9 @@ def process_frame(t: int, graph, options: Options) -> FrameResult:
     fres = None
     if options.forces:
 
-        fres = _forces.infer(graph, warn=False) if graph.n_edges else None
+        prior, start = _time_prior(graph, previous)
+        fres = (_forces.infer(graph, warn=False, prior_tension=prior, start_mu=start)
+                if graph.n_edges else None)
         ps = float(options.length_scale)  # stress: mean tension per length unit
         st = fres.stress / ps if fres is not None else np.full((2, 2), np.nan)
         sd = fres.stress_std / ps if fres is not None else np.full((2, 2), np.nan)
@@ -137,6 +144,17 @@ def process_frame(t: int, graph, options: Options) -> FrameResult:
                                                  else ["no junctions"])),
         })
     return FrameResult(frame=int(t), graph=graph, record=record, forces=fres)
+
+
+def _time_prior(graph, previous):
+    """(prior tensions or None, start mu or None) from the previous frame's forces."""
+    pf = None if previous is None else previous.forces
+    if pf is None or not graph.n_edges or not np.isfinite(pf.tension).any():
+        return None, None
+    prior = _forces.carry_tensions(previous.graph.edge_cells, pf.tension, graph.edge_cells)
+    if np.isfinite(prior).sum() < 0.5 * graph.n_edges:  # not a tracked movie
+        return None, None
+    return prior, (float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None)
 
 
 #: Columns of the per-frame graph records (:attr:`FrameResult.record`).
@@ -169,14 +187,17 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     if int(options.threads) > 1:
         yield from _iter_frames_threaded(movie, options, progress, which, numbers)
         return
+    prev = None
     for t, g in _graph.iter_graphs(movie, progress=progress, which=which,
                                    **options.extract_kwargs()):
-        yield process_frame(t if numbers is None else int(numbers[t]), g, options)
+        prev = process_frame(t if numbers is None else int(numbers[t]), g, options, prev)
+        yield prev
 
 
 def _iter_frames_threaded(movie, options: Options, progress: bool, which, numbers):
     """:func:`iter_frames` with ``options.threads`` worker threads: frames are read and their
-    graphs extracted concurrently, at most ``2 * threads`` ahead, and yielded in order."""
+    graphs extracted concurrently, at most ``2 * threads`` ahead, and yielded in order (with
+    force inference on, it runs in frame order, each frame's prior from the previous one)."""
     seq = _graph.frame_sequence(movie)
     order = range(len(seq)) if which is None else [int(t) for t in which]
     bad = [t for t in order if not 0 <= t < len(seq)]
@@ -188,7 +209,19 @@ def _iter_frames_threaded(movie, options: Options, progress: bool, which, number
 
     def work(t):
         g = _graph.extract(seq[t], **kw)
+        if options.forces:  # in frame order below: each frame's prior is the last frame
+            return t, g
         return process_frame(t if numbers is None else int(numbers[t]), g, options)
+
+    prev = None
+
+    def done(res):
+        nonlocal prev
+        if options.forces:
+            t, g = res
+            res = prev = process_frame(t if numbers is None else int(numbers[t]), g, options,
+                                       prev)
+        return res
 
     n = int(options.threads)
     with ThreadPoolExecutor(n, thread_name_prefix="tissuestress-frame") as ex:
@@ -196,9 +229,9 @@ def _iter_frames_threaded(movie, options: Options, progress: bool, which, number
         for t in order:
             pending.append(ex.submit(work, t))
             if len(pending) >= 2 * n:
-                yield pending.popleft().result()
+                yield done(pending.popleft().result())
         while pending:
-            yield pending.popleft().result()
+            yield done(pending.popleft().result())
 
 
 def frame_table(fr: FrameResult, options: Options) -> pd.DataFrame:
