@@ -13,7 +13,8 @@ as the minimum process CPU time over repeats on one core:
 * ``forces.infer`` on that graph (assembly, the ABIC search with one sparse LU per
   evaluation, the condition estimate, the stress and its posterior standard deviation);
 * ``forces.infer`` on that graph warm-started at its own mu (``start_mu``, as a tracked
-  movie's next frame would be: three ABIC evaluations and Brent instead of the whole grid);
+  movie's next frame would be: three ABIC evaluations around it and the parabolic refinement
+  instead of the whole grid);
 * ``forces.infer`` on the exact periodic geometry (``sim.force_network``; every vertex
   balanced, so the ABIC runs to its lower end and the mu -> 0 limit is refined).
 

@@ -37,8 +37,8 @@ with ``K`` tensions, ``M`` unknowns, ``r = rank(A)`` and ``n_d = r + K - M`` the
 degrees of freedom (Ishihara & Sugimura's ``N + K - M`` when the ``N`` rows are independent;
 with dependent rows, e.g. a periodic network, or more rows than unknowns, e.g. arc rows, the
 row count made ABIC fall without bound as mu -> 0). ABIC is bounded at both ends of
-(0, inf); it is minimised over ``log10 mu`` (a grid of 2 decades over the whole range, then
-bounded Brent to 0.002 decades). ``log det`` comes from the diagonal of the sparse LU factor;
+(0, inf); it is minimised over ``log10 mu`` (a grid of 3.5 decades through mu = 1 over the
+whole range, then parabolic interpolation from the best point's bracket to 0.002 decades). ``log det`` comes from the diagonal of the sparse LU factor;
 ``r`` from the slope of ``log det`` at mu -> 0 (``ForceResult.rank``, ``nullity``;
 :func:`tension_null_space` gives the undetermined tension patterns). If ABIC is lowest at the
 lower end of the range, the estimate is the mu -> 0 limit of the normalised mode: the exactly
