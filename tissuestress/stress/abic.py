@@ -325,7 +325,8 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
             if post.abic(lo) - post.abic(z) >= tol:
                 return z, ""
     zs = np.arange(math.ceil(lo / step), math.floor(hi / step) + 1) * step  # holds mu = 1
-    zs = np.unique(np.r_[lo, hi, zs[(zs > lo) & (zs < hi)]])
+    # both ends; a grid point within a third of a step of an end adds nothing
+    zs = np.unique(np.r_[lo, hi, zs[(zs > lo + step / 3) & (zs < hi - step / 3)]])
     f = np.array([post.abic(z) for z in zs])
     i = int(np.argmin(f))
     if i == 0:
