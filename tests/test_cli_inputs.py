@@ -46,8 +46,10 @@ def test_graph_takes_several_paths_and_folders_of_movies(movies, tmp_path, capsy
     out = tmp_path / "edges"
     assert run_graph(movies / "stacks", movies / "frames", "-o", out, "--quiet") == 0
     names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
-    assert names == ["frames.parquet", "frames.parquet.json", "mov0.parquet",
+    assert names == ["frames.parquet", "frames.parquet.json", "inputs.json", "mov0.parquet",
                      "mov0.parquet.json", "mov1.parquet", "mov1.parquet.json"]
+    rows = json.loads((out / "inputs.json").read_text())["inputs"]
+    assert {r["movie"] for r in rows if r.get("result") == "done"} == {"frames", "mov0", "mov1"}
     # each table is the library's edge table of that movie
     import tifffile
 
