@@ -211,7 +211,7 @@ def stage_tracking(quick: bool) -> list[dict]:
         t, (tr, pairs) = best_cpu(lambda scr=scr: _track(scr), 1)
         det = tracking.t1_events(tr, pairs=pairs)
         h, w = movie.shape[1:]
-        sc = ta.score(ta.to_true_ids(det, tr, truth), truth_t1, set(), h, w, px, 0.5, 2, 10,
+        sc = ta.score(sim.t1_in_true_ids(det, tr, truth), truth_t1, set(), h, w, px, 0.5, 2, 10,
                       t, a)[-1]
         tk = tr.tracks
         links = _link_recall(tk["frame"].to_numpy(), tk["label"].to_numpy(),

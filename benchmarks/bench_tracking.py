@@ -92,17 +92,6 @@ def movie_of(seed: int, cache: Path, noise: bool):
     return scr, truth, t1
 
 
-def true_names(t1, tr, truth):
-    """Detected T1s with track ids replaced by simulator labels (ids at ``frame_before``)."""
-    tk = tr.tracks
-    key = pd.Series([truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)],
-                    index=pd.MultiIndex.from_arrays([tk["frame"], tk["id"]]))
-    out = t1.copy()
-    for c in ("lost_i", "lost_j", "gained_i", "gained_j"):
-        out[c] = key.reindex(pd.MultiIndex.from_arrays([out["frame_before"], out[c]])).to_numpy()
-    return out
-
-
 def identity_breaks(tr, truth, big):
     """(breaks, breaks in avalanche frames) as defined in the module docstring."""
     tk = tr.tracks[["index", "id", "label", "border"]].copy()
@@ -164,7 +153,7 @@ def run_seed(seed, cache, noise):
     t_track, tr = cpu(lambda: tracking.track(movie))
     t_graph, table = cpu(lambda: graph.edge_table(movie))
     t_t1, t1 = cpu(lambda: tracking.t1_events(tr, edges=table))
-    det = true_names(t1, tr, truth)
+    det = sim.t1_in_true_ids(t1, tr, truth)
     det.attrs.update(t1.attrs)
     sc = score(det, truth_t1, movie.shape[1:], big)
     br, br_big = identity_breaks(tr, truth, big)

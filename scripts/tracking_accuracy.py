@@ -68,16 +68,6 @@ def shear_run(a, cache: Path):
     return res.positions, res.steps
 
 
-def to_true_ids(t1, tr, truth):
-    tk = tr.tracks
-    key = pd.Series([truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)],
-                    index=pd.MultiIndex.from_arrays([tk["frame"], tk["id"]]))
-    out = t1.copy()
-    for c in ("lost_i", "lost_j", "gained_i", "gained_j"):
-        out[c] = key.reindex(pd.MultiIndex.from_arrays([out["frame_before"], out[c]])).to_numpy()
-    return out
-
-
 def main(argv=None):
     from tissuestress import io, sim
     from tissuestress.junctions import tracking
@@ -113,7 +103,7 @@ def main(argv=None):
             for persist in a.persist:
                 for delay in a.max_delay:
                     det = tracking.t1_events(tr, pairs=pairs, persist=persist, max_delay=delay)
-                    det_t = to_true_ids(det, tr, truth)
+                    det_t = sim.t1_in_true_ids(det, tr, truth)
                     rows.extend(score(det_t, truth_t1, big_frames, h, w, px, jit, persist,
                                       delay, cpu, a))
             print(pd.DataFrame(rows[-3 * len(a.persist) * len(a.max_delay):]).to_string(

@@ -60,10 +60,11 @@ def quartet(seeds, centre=(60.0, 80.0)):
     return i, j, k, l
 
 
-def t1_movie(n_frames=9, flip_at=(3, 6), shape=SHAPE):
+def t1_movie(n_frames=9, flip_at=(3, 6), shape=SHAPE, base=None):
     """Seeds with one T1 driven smoothly: i, j pulled apart along their edge and k, l pushed
-    together, linear in time between frames flip_at[0] and flip_at[1]."""
-    base = lattice(shape)
+    together, linear in time between frames flip_at[0] and flip_at[1]. ``base``: the seeds
+    to start from (default the lattice of ``shape``)."""
+    base = lattice(shape) if base is None else base
     i, j, k, l = quartet(base)
     frames = []
     for t in range(n_frames):

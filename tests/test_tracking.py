@@ -16,6 +16,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from tests._tracking_movies import D, lattice, render, scramble, t1_movie
+from tissuestress import sim
 from tissuestress.junctions import tracking
 from tissuestress.junctions.tracking import max_weight_links
 
@@ -168,8 +169,12 @@ def test_t1_found_with_scrambled_ids_matches_truth_neighbour_change():
     assert len(lost_frames) == 1 and len(gain_frames) == 1  # the truth has one clean T1
     scr, truth = scramble(movie, seed=6)
     tr = tracking.track(scr)
-    t1 = map_t1(tracking.t1_events(tr), tr, truth)
+    raw = tracking.t1_events(tr)
+    t1 = map_t1(raw, tr, truth)
     assert len(t1) == 1
+    ids = ["lost_i", "lost_j", "gained_i", "gained_j"]  # the library's mapping, same answer
+    np.testing.assert_array_equal(sim.t1_in_true_ids(raw, tr, truth)[ids].to_numpy(float),
+                                  t1[ids].to_numpy(float))
     r = t1.iloc[0]
     assert {r.lost_i, r.lost_j} == {i, j} and {r.gained_i, r.gained_j} == {k, l}
     assert r.frame == gain_frames[0] and r.frame_lost == lost_frames[0]
@@ -199,8 +204,12 @@ def test_four_fold_junction_resolving_over_two_frames():
     assert (3, 4) in pairs[4]  # four-fold at frame 3, resolved at frame 4
     scr, truth = scramble(movie, seed=7)
     tr = tracking.track(scr)
-    t1 = map_t1(tracking.t1_events(tr), tr, truth)
+    raw = tracking.t1_events(tr)
+    t1 = map_t1(raw, tr, truth)
     assert len(t1) == 1
+    ids = ["lost_i", "lost_j", "gained_i", "gained_j"]  # the library's mapping, same answer
+    np.testing.assert_array_equal(sim.t1_in_true_ids(raw, tr, truth)[ids].to_numpy(float),
+                                  t1[ids].to_numpy(float))
     r = t1.iloc[0]
     assert {r.lost_i, r.lost_j} == {1, 2} and {r.gained_i, r.gained_j} == {3, 4}
     assert (r.frame_before, r.frame_lost, r.frame) == (2, 3, 4)

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests._tracking_movies import D, lattice, quartet, render, scramble
+from tests._tracking_movies import D, lattice, render, scramble, t1_movie
 from tissuestress.junctions import t1_rules, tracking
 
 FLANKS = {(1, 3): 5.0, (1, 4): 5.0, (2, 3): 5.0, (2, 4): 5.0}
@@ -161,7 +161,7 @@ def test_link_confidence_collapse_flags_the_frame_and_marks_its_t1s_uncertain():
     shuffle no neighbour-based prediction can follow): frame 4 is flagged, a T1 completed
     across it is uncertain; the quiet frames around are not flagged."""
     base = lattice(jitter=0.3, seed=3)
-    frames, (i, j, k, l) = t1_movie_at(base)
+    frames, (i, j, k, l) = t1_movie(n_frames=8, flip_at=(2, 5), base=base)
     rng = np.random.default_rng(4)
     jump = rng.normal(0, 0.35 * D, base.shape)
     jump[[i - 1, j - 1, k - 1, l - 1]] = 0.0  # the quartet itself stays put
@@ -181,23 +181,6 @@ def test_link_confidence_collapse_flags_the_frame_and_marks_its_t1s_uncertain():
     assert across.any() and t1.loc[across, "uncertain"].all()
     assert not t1.loc[~across, "uncertain"].any()
     assert t1.attrs["uncertain_frames"] == [4]
-
-
-def t1_movie_at(base, n_frames=8):
-    """One T1 driven between frames 2 and 5 at the image centre (as _tracking_movies)."""
-    i, j, k, l = quartet(base)
-    frames = []
-    for t in range(n_frames):
-        s = np.clip((t - 2) / 3, 0, 1)
-        p = base.copy()
-        u = (p[j] - p[i]) / np.linalg.norm(p[j] - p[i])
-        v = (p[l] - p[k]) / np.linalg.norm(p[l] - p[k])
-        p[i] -= 0.25 * D * s * u
-        p[j] += 0.25 * D * s * u
-        p[k] += 0.3 * D * s * v
-        p[l] -= 0.3 * D * s * v
-        frames.append(p)
-    return frames, (i + 1, j + 1, k + 1, l + 1)
 
 
 def test_frame_quality_has_a_row_for_an_empty_frame():

@@ -74,7 +74,7 @@ from tissuestress.sim.runs import ShearResult, load_run
 from tissuestress.sim.shear import ShearConfig, detect_t1, edges, shear
 from tissuestress.sim.space import minimum_image, wrap
 from tissuestress.sim.state import Box, State
-from tissuestress.sim.truth import force_network, scrambled_ids, simulated_t1
+from tissuestress.sim.truth import force_network, scrambled_ids, simulated_t1, t1_in_true_ids
 
 __all__ = [
     "Box",
@@ -118,6 +118,7 @@ __all__ = [
     "force_network",
     "simulated_t1",
     "scrambled_ids",
+    "t1_in_true_ids",
     "avalanches",
     "imaging",
     "mechanics",

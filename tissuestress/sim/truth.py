@@ -21,7 +21,7 @@ from tissuestress.sim.space import wrap
 from tissuestress.sim.state import State
 from tissuestress.stress.forces import Network
 
-__all__ = ["simulated_t1", "force_network", "scrambled_ids"]
+__all__ = ["simulated_t1", "force_network", "scrambled_ids", "t1_in_true_ids"]
 
 
 def simulated_t1(states, px_per_cell: float = 20, frames=None) -> pd.DataFrame:
@@ -158,3 +158,32 @@ def scrambled_ids(movie: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarr
         inv[perm] = true_of_cc[1:]
         truth.append(inv)
     return out, truth
+
+
+def t1_in_true_ids(t1: pd.DataFrame, tracked, truth: list) -> pd.DataFrame:
+    """Detected T1s with their track ids replaced by the simulator's ids, for scoring.
+
+    Parameters
+    ----------
+    t1 : DataFrame
+        :func:`tissuestress.junctions.tracking.t1_events` of a movie made by
+        :func:`scrambled_ids` (columns ``frame_before``, ``lost_i``, ``lost_j``, ``gained_i``,
+        ``gained_j``: track ids).
+    tracked : tissuestress.junctions.tracking.Tracked
+        The tracking of that movie (its ``tracks`` table: frame, index, label, id).
+    truth : list of (n_t + 1,) int arrays
+        The second return value of :func:`scrambled_ids`.
+
+    Returns
+    -------
+    DataFrame
+        ``t1`` with the four id columns as simulator ids at ``frame_before`` (NaN where a
+        track has no cell then).
+    """
+    tk = tracked.tracks
+    key = pd.Series([truth[i][lab] for i, lab in zip(tk["index"], tk["label"], strict=True)],
+                    index=pd.MultiIndex.from_arrays([tk["frame"], tk["id"]]))
+    out = t1.copy()
+    for c in ("lost_i", "lost_j", "gained_i", "gained_j"):
+        out[c] = key.reindex(pd.MultiIndex.from_arrays([out["frame_before"], out[c]])).to_numpy()
+    return out
