@@ -154,6 +154,18 @@ class _LayerWidget(QWidget):
             return True
         return False
 
+    def _chosen_movie(self):
+        """``(layer, movie, is_2d)`` of the chosen layer, or None (busy, or not a labels movie:
+        the reason is shown)."""
+        if self._busy():
+            return None
+        layer = self.layer_combo.value
+        got = labels_movie(layer)
+        if isinstance(got, str):
+            self._fail(got)
+            return None
+        return (layer, *got)
+
     def _start(self, gen_func, total: int, desc: str, on_done, *args):
         self.progress.setRange(0, max(total, 1))
         self.progress.setValue(0)
@@ -223,14 +235,10 @@ class JunctionsWidget(_LayerWidget):
 
     def run(self, *_):
         """Extract the graph of the chosen frames in a worker thread; returns the worker."""
-        if self._busy():
+        chosen = self._chosen_movie()
+        if chosen is None:
             return None
-        layer = self.layer_combo.value
-        got = labels_movie(layer)
-        if isinstance(got, str):
-            self._fail(got)
-            return None
-        movie, is_2d = got
+        layer, movie, is_2d = chosen
         if is_2d or self.frames_combo.value == "current frame":
             t = 0 if is_2d else _core.frame_index(layer, self.viewer.dims.point, len(movie))
             frames = [t]
@@ -364,14 +372,10 @@ class StressWidget(_LayerWidget):
 
     def run(self, *_):
         """Run edge table + inference over the layer's frames in a worker; returns the worker."""
-        if self._busy():
+        chosen = self._chosen_movie()
+        if chosen is None:
             return None
-        layer = self.layer_combo.value
-        got = labels_movie(layer)
-        if isinstance(got, str):
-            self._fail(got)
-            return None
-        movie, _ = got
+        layer, movie, _ = chosen
 
         if len(movie) < MIN_FRAMES:
             self._fail(
