@@ -198,17 +198,23 @@ def test_damaged_files_give_a_clear_error_or_labels(tmp_path):
     assert got["counts"]["read"] > 10 and got["counts"]["refused"] > 10, got
 
 
-def test_a_folder_of_mixed_kinds_processes_every_input_and_says_so(tmp_path):
-    """The issue's folder: one good, one truncated and one all-zero TIFF movie beside a
-    Cellpose _seg.npy, its raw image and a text file. Every movie is run (exit 1: two fail),
-    one console line per input, and OUT/inputs.json lists what became of each."""
-    data = tmp_path / "mixed"
+def _good_and_truncated(data):
+    """A folder with a label movie ``good.tif`` and the first half of its file ``trunc.tif``;
+    returns (folder, movie)."""
     data.mkdir()
     movie = label_movie()
     tifffile.imwrite(data / "good.tif", movie)
     buf = pyio.BytesIO()
     tifffile.imwrite(buf, movie)
     (data / "trunc.tif").write_bytes(buf.getvalue()[: len(buf.getvalue()) // 2])
+    return data, movie
+
+
+def test_a_folder_of_mixed_kinds_processes_every_input_and_says_so(tmp_path):
+    """The issue's folder: one good, one truncated and one all-zero TIFF movie beside a
+    Cellpose _seg.npy, its raw image and a text file. Every movie is run (exit 1: two fail),
+    one console line per input, and OUT/inputs.json lists what became of each."""
+    data, movie = _good_and_truncated(tmp_path / "mixed")
     tifffile.imwrite(data / "zeros.tif", np.zeros_like(movie))
     (data / "img_seg.npy").write_bytes(_object_npy({"masks": movie[0]}))
     tifffile.imwrite(data / "img.tif", (movie[0] * 7).astype(np.uint16))  # its raw image
@@ -242,13 +248,7 @@ def test_thin_frames_are_refused_alike_in_either_orientation(tmp_path, shape):
 def test_graph_on_a_mixed_folder_writes_inputs_json_too(tmp_path):
     """``tissuestress graph`` says what became of each input as ``infer`` does: one good and one
     truncated TIFF movie and a text file; exit 1 (one failed), OUT/inputs.json lists each."""
-    data = tmp_path / "mixed"
-    data.mkdir()
-    movie = label_movie()
-    tifffile.imwrite(data / "good.tif", movie)
-    buf = pyio.BytesIO()
-    tifffile.imwrite(buf, movie)
-    (data / "trunc.tif").write_bytes(buf.getvalue()[: len(buf.getvalue()) // 2])
+    data, movie = _good_and_truncated(tmp_path / "mixed")
     (data / "notes.txt").write_text("not an image")
     out = tmp_path / "out"
     res = run_child(argv=["graph", data, "-o", out, "--quiet"], timeout=150)
