@@ -408,3 +408,20 @@ def test_bad_input_errors():
         tracking.t1_events(np.ones((2, 8, 8), int), persist=0)
     with pytest.raises(ValueError, match="radius"):
         tracking.bursts(pd.DataFrame({"frame": [1], "x": [0.0], "y": [0.0]}), radius=0)
+
+
+def test_overlap_links_stay_one_to_one_when_two_pairs_exceed_one_half():
+    """Candidates merged from two shifts can put two previous cells above IoU 1/2 on one current
+    cell (seen in refinement passes of jumpy movies: cell 55 with 28 at 0.59 and 87 at 0.55):
+    the links stay one-to-one and equal the solver's on all candidates; a one-to-one sure set is
+    still linked outright."""
+    a = np.array([28, 87, 87, 3])
+    b = np.array([55, 55, 60, 9])
+    iou = np.array([0.59, 0.55, 0.40, 0.8])
+    la, lb, _ = tracking.overlap_links(a, b, iou, 0.1)
+    assert len(set(la)) == la.size and len(set(lb)) == lb.size
+    ch = max_weight_links(a, b, iou)
+    assert sorted(zip(la, lb, strict=True)) == sorted(zip(a[ch], b[ch], strict=True))
+    assert sorted(zip(la, lb, strict=True)) == [(3, 9), (28, 55), (87, 60)]
+    la, lb, _ = tracking.overlap_links(a[[0, 2, 3]], b[[0, 2, 3]], iou[[0, 2, 3]], 0.1)
+    assert sorted(zip(la, lb, strict=True)) == [(3, 9), (28, 55), (87, 60)]

@@ -92,6 +92,7 @@ from tissuestress.junctions import tracking_kernels as K
 
 __all__ = [
     "Tracked",
+    "overlap_links",
     "track",
     "t1_events",
     "divisions",
@@ -380,15 +381,31 @@ def _union_max(p, q, nb):
     return code // (nb + 1), code % (nb + 1), ov, iou
 
 
-def _overlap_links(a, b, iou, min_iou):
+def overlap_links(a, b, iou, min_iou):
     """Overlap links chosen by max-weight assignment on IoU >= min_iou: (a, b, iou).
 
-    A pair with IoU > 1/2 is linked outright (each of its cells then has no other candidate
-    above 1/2); the solver runs on the candidates left between the other cells."""
+    Parameters
+    ----------
+    a, b : (K,) int arrays
+        Candidate pairs: previous-frame and current-frame cell indices.
+    iou : (K,) float array
+        Their intersection over union, in [0, 1].
+    min_iou : float
+        Candidates below it are not linked.
+
+    Returns
+    -------
+    a, b, iou : arrays of the chosen links, each cell in at most one link.
+
+    A pair with IoU > 1/2 is linked outright when those pairs are one-to-one (under one shift
+    each cell then has no other candidate above 1/2); the solver runs on the candidates left
+    between the other cells. Candidates merged from different shifts can give a cell two
+    pairs above 1/2: then the solver decides among all of them."""
     cand = iou >= min_iou
     a, b, iou = a[cand], b[cand], iou[cand]
     sure = iou > 0.5
-    if not sure.any():
+    one_to_one = (np.unique(a[sure]).size == np.unique(b[sure]).size == int(sure.sum()))
+    if not sure.any() or not one_to_one:
         chosen = max_weight_links(a, b, iou)
         return a[chosen], b[chosen], iou[chosen]
     hi = int(max(a.max(), b.max())) + 1
@@ -666,7 +683,7 @@ def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
     the image border) of ``prev`` lacks a confident link."""
     drift = _local_drift(prev) * cur.rate if run.predict else np.zeros((prev.n + 1, 2))
     a, b, ov, iou = _overlaps(prev, cur, drift)
-    la, lb, liou = _overlap_links(a, b, iou, run.min_iou)
+    la, lb, liou = overlap_links(a, b, iou, run.min_iou)
     if not run.predict:
         return a, b, ov, drift, (la, lb, liou)
     cands = (a, b, ov, iou)
@@ -690,7 +707,7 @@ def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
                       zip(cands, _union_max(tuple(x[redo] for x in cands), new, cur.n),
                           strict=True))
         n_before = int(conf.sum())
-        la, lb, liou = _overlap_links(cands[0], cands[1], cands[3], run.min_iou)
+        la, lb, liou = overlap_links(cands[0], cands[1], cands[3], run.min_iou)
         if int((liou >= 0.5).sum()) <= n_before:
             break
     return a, b, ov, drift, (la, lb, liou)
@@ -812,7 +829,7 @@ def _close_gaps(history, lost, cur, tid, link, frame_now, min_iou, predict):
         free_b = np.zeros(cur.n + 1, dtype=bool)
         free_b[free] = True
         sel = free_b[b]
-        la, lb, _ = _overlap_links(a[sel], b[sel], iou[sel], max(min_iou, 0.3))
+        la, lb, _ = overlap_links(a[sel], b[sel], iou[sel], max(min_iou, 0.3))
         tid[lb] = old.tid[la]
         link[lb] = _GAP
 
