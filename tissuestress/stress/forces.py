@@ -737,12 +737,24 @@ def carry_tensions(prev_cells, prev_tension, cells) -> np.ndarray:
     t = np.asarray(prev_tension, np.float64)
     if t.shape != (a.shape[0],):
         raise ValueError(f"prev_tension must be ({a.shape[0]},) like prev_cells, got {t.shape}")
-    acc: dict[tuple, list] = {}
-    for (i, j), v in zip(map(tuple, a), t, strict=True):
-        if np.isfinite(v):
-            acc.setdefault((i, j), []).append(v)
     b = np.sort(np.asarray(cells, np.int64).reshape(-1, 2), axis=1)
-    return np.array([np.mean(acc[k]) if k in acc else np.nan for k in map(tuple, b)])
+    ok = np.isfinite(t)
+    pairs, inv = np.unique(a[ok], axis=0, return_inverse=True)
+    mean = (np.bincount(inv.ravel(), t[ok], len(pairs))
+            / np.maximum(np.bincount(inv.ravel(), minlength=len(pairs)), 1))
+    out = np.full(b.shape[0], np.nan)
+    if len(pairs) and len(b):  # look each pair up among the sorted unique previous pairs
+        pos = np.minimum(np.searchsorted(_pair_keys(pairs), _pair_keys(b)), len(pairs) - 1)
+        hit = np.all(pairs[pos] == b, axis=1)
+        out[hit] = mean[pos[hit]]
+    return out
+
+
+def _pair_keys(pairs: np.ndarray) -> np.ndarray:
+    """Sortable keys of (n, 2) int pairs in the row order of np.unique(axis=0): a structured
+    view, so that no pair of ids can collide."""
+    p = np.ascontiguousarray(pairs, np.int64)
+    return p.view([("i", np.int64), ("j", np.int64)]).ravel()
 
 
 def tension_null_space(source, *, merge_length=None, max_dim: int = 200):
