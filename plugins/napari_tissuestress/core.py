@@ -329,7 +329,6 @@ def ground_truth_stress(truth):
         none.
     """
 
-
     if not isinstance(truth, pd.DataFrame) or len(truth) == 0:
         return None
     try:
@@ -372,7 +371,6 @@ def stress_map_labels(movie: np.ndarray, table, local, cmap: str = "viridis"):
     C* from vmin to vmax and 0 on boundaries and cells without a value; ``colors`` the
     ``(L + 1, 4)`` RGBA rows of a cyclic label colormap (row 0 transparent, row k level k).
     """
-
 
     img = stressmap.cell_image(movie, stressmap.cell_values(table, local))
     ok = np.isfinite(img)

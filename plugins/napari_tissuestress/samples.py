@@ -74,14 +74,12 @@ def simulated_movie() -> list[tuple]:
     meta = {"source": str(folder / MOVIE)}
     kwargs = {"name": "simulated tissue", "metadata": meta}
     if (folder / PARAMS).is_file():
-
         params = json.loads((folder / PARAMS).read_text())
         meta["params"] = params
         size = params.get("pixel_size")
         if isinstance(size, (int, float)) and size > 0:  # model units (sqrt(A0)) per pixel
             kwargs["scale"] = (1.0, float(size), float(size))
     if (folder / STRESS).is_file():
-
         meta["ground_truth"] = pd.read_csv(folder / STRESS)
         meta["ground_truth_path"] = str(folder / STRESS)
     return [(movie, kwargs, "labels")]

@@ -491,7 +491,6 @@ class StressWidget(_LayerWidget):
         if t != self._frame:
             self._frame = t
             try:
-
                 _plots.set_frame(self.axes, self.result, t)
                 # redraw with the layout frozen: only line data changed, and constrained layout
                 # (text extents of every tick label) is most of the cost of a draw

@@ -50,7 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
     """Junction graphs of one movie -> ``out`` (+ ``out.json``); returns the line to print."""
 
-
     out = Path(out)
     prov = batch.provenance(spec, opts)
     src = spec.input
@@ -82,7 +81,6 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``tissuestress graph`` with the parsed flags; returns the exit code (0 = success)."""
-
 
     out = Path(args.output)
     one_file = out.suffix.lower() in TABLE_SUFFIXES

@@ -517,7 +517,6 @@ class TiffSource(Source):
         if tf is None or tf.filehandle.closed:
             with self._lock:
                 if self._tf is None or self._tf.filehandle.closed:
-
                     self._tf = tifffile.TiffFile(self.path)
                     self._tf.filehandle.lock = True
                 tf = self._tf
@@ -782,11 +781,6 @@ class ZarrSource(ArraySource):
 # ----------------------------------------------------------------------------- one file
 
 
-def _read_image(path: Path) -> np.ndarray:
-
-    return np.asarray(skimage.io.imread(path))
-
-
 #: Fewest pixels a frame has along each side: a border pixel, a cell, a border pixel (a
 #: thinner frame has no cell that does not touch its border, hence no interior edge).
 MIN_FRAME_SIDE = 3
@@ -871,7 +865,7 @@ def _image_array(path: Path, max_pixels: int | None) -> np.ndarray:
     except Exception:  # let the reader say what is wrong
         w = h = 0
     check_frame_size((h, w), str(path), max_pixels)
-    return _read_image(path)
+    return np.asarray(skimage.io.imread(path))
 
 
 def open_file(path: Path, label: str | None = None, max_pixels: int | None = MAX_PIXELS
@@ -947,7 +941,6 @@ def _image_header(path: Path):
     if path.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp"):
         return None
     try:
-
         with Image.open(path) as im:
             if im.mode not in ("1", "L", "I", "I;16", "I;16B", "I;16L", "F", "RGB", "RGBA"):
                 return None  # palette or other modes: let the reader decide

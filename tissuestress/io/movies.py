@@ -337,17 +337,12 @@ def skeleton_to_labels(
         big = ring[areas[ring] > outside_factor * median]
         if big.size:
             labels[np.isin(labels, big)] = 0
-            labels, _, _ = _relabel(labels)
+            labels, _, _ = relabel_sequential(labels)
     return labels
 
 
 def _border_ids(labels: np.ndarray) -> np.ndarray:
     return np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-
-
-def _relabel(labels: np.ndarray):
-
-    return relabel_sequential(labels)
 
 
 def _int_dtype(arr: np.ndarray) -> np.ndarray:

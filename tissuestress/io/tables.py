@@ -34,7 +34,6 @@ def table_columns(path: str | os.PathLike) -> list[str]:
     """Column names of a Parquet or CSV table without reading its rows."""
     path = Path(path)
     if path.suffix.lower() == ".parquet":
-
         return list(pq.read_schema(path).names)
     if path.suffix.lower() == ".csv":
         return _csv_header(path)

@@ -706,7 +706,6 @@ def iter_graphs(frames, *, refine: bool = REFINE.default, progress: bool = False
             yield t, extract(seq[t], refine=refine, **extract_kwargs)
         return
 
-
     if will_compile(K.find_corners, K.trace_paths):
         print("tissuestress: compiling the junction-graph kernels (first run after "
               "installation only; a few seconds)", file=sys.stderr)

@@ -407,7 +407,6 @@ def propagation_section(prop) -> list[str]:
             "The paper: d_peaks grows faster than the FWHM (propagation along the shear "
             "direction, like a longitudinal wave)."]
     if ps["slope"] is not None and fw["slope"] is not None:
-
         diff = ps["slope"] - fw["slope"]
         se = math.hypot(ps["stderr"] or 0.0, fw["stderr"] or 0.0)
         verdict = ("faster than the FWHM's, as in the paper" if diff > 2 * se else

@@ -170,7 +170,6 @@ def find_avalanches(
     out["energy_drop"] = en[before] - en[after] if en is not None else np.nan
     if g is not None:
         if solid_threshold is None:
-
             thr = modulus_threshold(g)[0]
         else:
             thr = float(solid_threshold)

@@ -746,7 +746,6 @@ def calibration_by_p0(steps: pd.DataFrame, structure: dict, l_star: float, *,
         scale of the MSE).
     """
 
-
     grid = structure["l_grid"]
     j = int(np.argmin(np.abs(grid - l_star)))
     per_p0: dict = {}

@@ -161,7 +161,6 @@ def hessian_matrix(m, h, sparse, symmetrize=True):
         else:
             hm[:, k] = col
     if sparse:
-
         hs = coo_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n2, n2)
         ).tocsr()

@@ -105,7 +105,6 @@ def stress_inference(outdir, runs: pd.DataFrame, *, stress=("sigma_xy", "sigma_e
         ``(p0, stress) -> {"l_grid", "r_sigma_c" (runs x n_l), "omega_grid", "r_sigma_f"}``.
     """
 
-
     rows, curves = [], {}
     for _, r in runs.iterrows():
         run = load_run(Path(outdir) / r["run_id"])
@@ -185,7 +184,6 @@ def pre_yield_moduli(outdir, runs: pd.DataFrame, steps: pd.DataFrame, *,
         centres were stored).
     """
 
-
     check_steps(steps, ("run_id", "step", stress))
     out = steps.copy()
     out["G_pre_yield"] = np.nan
@@ -251,7 +249,6 @@ def state_structure(outdir, runs: pd.DataFrame, *, l_grid=None, theta_range=(0.0
         sample of states) and the key ``"l_grid"``.
     """
 
-
     grid = edges.DEFAULT_L_GRID if l_grid is None else np.asarray(l_grid, float)
     out = {"l_grid": grid}
     for rid in runs["run_id"]:
@@ -290,7 +287,6 @@ def state_structure(outdir, runs: pd.DataFrame, *, l_grid=None, theta_range=(0.0
         rec = {"step": np.asarray(run.position_steps, np.int64)[rows],
                "gamma": np.array([st.gamma for st in states], float), "c": c, "theta": theta}
         if cache:
-
             with atomic_path(cfile) as tmp:
                 with open(tmp, "wb") as fh:
                     np.savez(fh, l_grid=grid, theta_range=np.asarray(theta_range, float), **rec)
@@ -544,7 +540,6 @@ def propagation_summary(outdir, runs: pd.DataFrame, events: pd.DataFrame, *,
         ``n_avalanches``, ``n_t1``, ``slopes``); None without intra-minimisation T1s.
     """
 
-
     parts, box = [], None
     for rid in runs["run_id"]:
         run = load_run(Path(outdir) / rid)
@@ -617,7 +612,6 @@ def replay_summary(outdir, runs: pd.DataFrame, events: pd.DataFrame, *, n_sample
         ``event`` (run, step, size, p0), ``trace`` (table), ``n_affine``, ``n_iter``,
         ``triggers`` (table with ``state`` = steps before the failure), ``trigger_stats``.
     """
-
 
     ev = events[(events["type"] == "II") & events["run_id"].isin(set(runs["run_id"]))]
     ev = ev[ev["size"].notna()]

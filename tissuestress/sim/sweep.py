@@ -408,7 +408,6 @@ def run_sweep(
 
     bar = None
     if progress:
-
         bar = progress_bar(None, total=len(runs), initial=len(rows), desc="sweep", unit="run")
 
     def _tick(r):

@@ -113,27 +113,18 @@ class MovieSpec:
         return self.source if len(self.source) > 1 else self.source[0]
 
 
-def _natural_key(p: Path):
-
-    return natural_key(p)
-
-
 def _frame_shape(path: Path):
     """Cheap shape of an image/array file without reading its pixels (None if unknown)."""
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-
             with tifffile_messages(), tifffile.TiffFile(path) as tf:  # the run reports damage
                 return tuple(tf.series[0].shape)
         if suffix == ".npy":
-
-
             if is_seg_npy(path):  # Cellpose: a pickled dict, read without running code
                 return tuple(read_seg_npy(path).shape)
             return tuple(np.load(path, mmap_mode="r", allow_pickle=False).shape)
         if suffix in (".png", ".jpg", ".jpeg", ".bmp"):
-
             with Image.open(path) as im:
                 w, h = im.size
                 bands = len(im.getbands())
@@ -147,16 +138,6 @@ def _is_single_frame(shape) -> bool:
     if shape is None:
         return False
     return len(shape) == 2 or (len(shape) == 3 and shape[-1] in (3, 4) and shape[-2] > 4)
-
-
-def _is_zarr(p: Path) -> bool:
-
-    return is_zarr(p)
-
-
-def _is_edge_table(p: Path) -> bool:
-
-    return is_edge_table(p)
 
 
 def _stress_for_file(p: Path) -> str | None:
@@ -219,7 +200,7 @@ def classify_folder(folder: Path, *, _scan: _Scan | None = None) -> tuple[str, l
     """
     folder = Path(folder)
     entries = sorted((p for p in folder.iterdir() if not p.name.startswith(".")),
-                     key=_natural_key)
+                     key=natural_key)
     here = folder.resolve()
     kept = []
     for p in entries:
@@ -242,7 +223,7 @@ def classify_folder(folder: Path, *, _scan: _Scan | None = None) -> tuple[str, l
 
     frame_like = set(frame_files(folder))  # beside Cellpose results: not their raw images
     files = [p for p in entries if p.is_file() and p in frame_like]
-    tables = [p for p in entries if p.is_file() and _is_edge_table(p)]
+    tables = [p for p in entries if p.is_file() and is_edge_table(p)]
     if _scan is not None:
         _note_unused(entries, set(files) | set(tables), folder, _scan)
     if subdirs or tables:
@@ -278,7 +259,7 @@ def _describe(spec: MovieSpec) -> list[dict]:
     for src in map(Path, spec.source):
         if spec.kind == "table":
             what = "edge table"
-        elif _is_zarr(src):
+        elif is_zarr(src):
             what = "Zarr store"
         elif src.is_dir():
             what = f"folder of frames ({len(frame_files(src))} files)"
@@ -375,12 +356,12 @@ def discover(paths, outdir, one_movie: bool = False, *,
 
 def _specs_for(p: Path, scan: _Scan, top: bool = False) -> list[MovieSpec]:
     if p.is_file():
-        if _is_edge_table(p) or (top and p.suffix.lower() in TABLE_SUFFIXES):
+        if is_edge_table(p) or (top and p.suffix.lower() in TABLE_SUFFIXES):
             # a table named on the command line is meant as an edge table: if it is not
             # one, the run says which columns it lacks
             return [MovieSpec(p.stem, [str(p)], "table", _stress_for_file(p))]
         return [MovieSpec(p.stem, [str(p)], "movie", _stress_for_file(p))]
-    if _is_zarr(p):
+    if is_zarr(p):
         return [MovieSpec(p.stem, [str(p)], "movie", None)]
     kind, entries = classify_folder(p, _scan=scan)
     own_stress = p / "stress.csv"
@@ -392,7 +373,7 @@ def _specs_for(p: Path, scan: _Scan, top: bool = False) -> list[MovieSpec]:
     for e in entries:
         if not scan.visit(e):
             continue
-        if e.is_dir() and not _is_zarr(e):
+        if e.is_dir() and not is_zarr(e):
             sub = _Scan(exclude=scan.exclude)
             try:
                 sub_kind, _ = classify_folder(e, _scan=sub)
@@ -408,7 +389,7 @@ def _specs_for(p: Path, scan: _Scan, top: bool = False) -> list[MovieSpec]:
             out.append(MovieSpec(e.name, [str(e)], "movie", str(st) if st.is_file() else None))
         else:
             st = _stress_for_file(e) or (own if single else None)
-            out.append(MovieSpec(e.stem, [str(e)], "table" if _is_edge_table(e) else "movie",
+            out.append(MovieSpec(e.stem, [str(e)], "table" if is_edge_table(e) else "movie",
                                  st))
     return out
 
@@ -426,7 +407,7 @@ def spec_files(spec: MovieSpec) -> list[tuple[str, Path]]:
     out: list[tuple[str, Path]] = []
     for src in map(Path, spec.source):
         if src.is_dir():
-            if _is_zarr(src):
+            if is_zarr(src):
                 files = sorted(q for q in src.rglob("*") if q.is_file())
             else:
                 files = list(io.frame_files(src))
@@ -742,7 +723,6 @@ def run_batch(specs: list[MovieSpec], options, *, jobs: int = 1, resume: bool = 
 
     try:
         if scheduler is not None:
-
             farm.run_movies(todo, options, provs, scheduler, collect_once,
                             chunk_frames=chunk_frames, connect_timeout=scheduler_timeout)
         elif jobs == 1 or len(todo) <= 1:

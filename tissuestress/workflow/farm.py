@@ -138,7 +138,6 @@ def finish_chunks(spec, options, prov: dict, records: list[str]):
     (spec, summary or None, error or None)
     """
 
-
     try:
         t0 = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:

@@ -126,7 +126,6 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     }
     fres = None
     if options.forces:
-
         prior, start = _time_prior(graph, previous)
         fres = (_forces.infer(graph, warn=False, prior_tension=prior, start_mu=start)
                 if graph.n_edges else None)
