@@ -475,7 +475,7 @@ def write_doc(res: dict, path: Path) -> None:
          f"{m['date']}: tissuestress {res['version']}, Python {m['python']}, "
          f"{m.get('cpu', 'unknown CPU')} ({m['cpus']} cores shared with other jobs; 1-min "
          f"load {m['load_avg_1min']:.1f} at the start). Times are CPU time of the measuring "
-         "process (`time.process_time`), the best of the repeats: upper bounds on a busy "
+         "process (`time.process_time`), the best of the repeats (the whole-movie runs of `bench_pipeline.py`: the repeat with the least wall time): upper bounds on a busy "
          "machine. Every stage is measured on data with a known answer; the error columns "
          "are that answer's.", "", "![cost against error](performance.png)", "",
          "## The whole movie (WT3, 102 frames, ~3,600 edges per frame)", ""]
@@ -529,7 +529,8 @@ def write_doc(res: dict, path: Path) -> None:
           "each command's modules when it ran, so `graph` costs more now and the ratios "
           "infer / graph of the two runs are not measured against the same base.",
           "* Floors stay here, never in timed tests. Raw numbers: "
-          "`benchmarks/results/performance.json`."]
+          "`benchmarks/results/performance.json`; the whole-movie tables from "
+          "`benchmarks/results/pipeline.json` and `pipeline_before.json`."]
     path.write_text("\n".join(L) + "\n")
 
 
