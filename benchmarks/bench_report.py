@@ -47,7 +47,7 @@ from tissuestress.workflow import pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-ALPHA = 0.05
+ALPHA = significance.ALPHA
 
 
 def _save(name: str, payload: dict) -> Path:

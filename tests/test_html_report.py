@@ -118,7 +118,9 @@ def test_movie_pages_show_every_figure_the_frames_and_the_parameters(batch_out):
         assert sorted(Path(src).name for src in page.images) == pngs
         assert all((batch_out / src).is_file() for src in page.images)
         frames = pd.read_csv(batch_out / name / "frames.csv")
-        assert text.count("<tr>") >= len(frames) + 1
+        table = text.split('<div class="scroll">', 1)[1].split("</div>", 1)[0]
+        assert table.count("<tr") == len(frames) + 1  # the header and one row per frame
+        assert all(f"<th>{c}</th>" in table for c in frames.columns)
         s = json.loads((batch_out / name / "summary.json").read_text())
         for key in s["parameters"]:
             assert f"<th>{key}</th>" in text

@@ -28,8 +28,8 @@ __all__ = ["r_map", "c_star", "c_star_t1", "c_of_l", "polar", "stress_correlatio
 
 #: Colour of a curve or marker whose test is not significant.
 NOT_SIGNIFICANT = "0.55"
-#: Significance level of the figures' verdicts.
-ALPHA = 0.05
+#: Significance level of the figures' verdicts: the significance module's.
+ALPHA = _significance.ALPHA
 
 
 def is_significant(p) -> bool:

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from tissuestress.io import atomic_path
+from tissuestress.report.figures import is_significant
 
 __all__ = ["INDEX", "collect", "sparkline_svg", "t1_rate", "index_page", "movie_page",
            "page_name", "write_report"]
@@ -234,8 +235,7 @@ def _with_interval(s: dict, key: str, spec: str = ".2f") -> str:
 
 
 def _verdict_class(s: dict) -> str:
-    p = s.get("p_value")
-    if p is not None and p <= 0.05:
+    if is_significant(s.get("p_value")):
         return "sig"
     return "inc" if str(s.get("verdict", "")).startswith("inconclusive") else "ns"
 
