@@ -54,7 +54,8 @@ __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLI
 
 #: log10 of the two hyper-parameters at which the slope of log det H(mu) counts the null
 #: directions of A (far below the smallest non-zero eigenvalue of A^T A, whose tension
-#: diagonal is 1-2); both are points of the search grid.
+#: diagonal is 1-2); the lower one is the search grid's lowest point, the upper one an extra
+#: factorisation.
 NULLITY_PROBE = (-10.0, -9.0)
 #: ABIC difference below which an interior minimum is not preferred to the lower end.
 ABIC_TOL = 1.0
@@ -157,17 +158,13 @@ class Posterior:
         AtA = (A.T @ A).tocsc()
         diag = AtA.diagonal()
         rd = ridge * (diag[n_t:].mean() if self.M > n_t else 0.0)
-        self.base = (AtA + sp.diags(np.r_[np.zeros(n_t), np.full(self.M - n_t, rd)])
-                     + sp.diags(np.full(self.M, 0.0))).tocsc()
+        self.base = (AtA + sp.diags(np.r_[np.zeros(n_t), np.full(self.M - n_t, rd)])).tocsc()
         self.base.sort_indices()
         self.b = np.r_[np.ones(n_t), np.zeros(self.M - n_t)]
         pm = np.ones(n_t) if prior_mean is None else np.asarray(prior_mean, np.float64)
         if pm.shape != (n_t,) or not np.isfinite(pm).all():
             raise ValueError(f"prior_mean must be {n_t} finite tensions, got shape {pm.shape}")
         self.m = np.r_[pm, np.zeros(self.M - n_t)]  # B^T (prior mean)
-        # scale of mu: the tension columns hold unit vectors (diagonal 1-2), so mu itself;
-        # the probes then coincide with the search grid's lowest point
-        self.mu_ref = 1.0
         self.perm = None
         self.cache: dict[float, tuple] = {}
         z0, z1 = NULLITY_PROBE
@@ -218,10 +215,10 @@ class Posterior:
         return lu.solve(rhs)
 
     def _parts(self, z):
-        """(x, S, log det H, lu) at mu = mu_ref 10**z (cached by z)."""
+        """(x, S, log det H, lu) at mu = 10**z (cached by z)."""
         z = round(float(z), 12)
         if z not in self.cache:
-            mu = self.mu_ref * 10.0 ** z
+            mu = 10.0 ** z
             lu = self.factor(mu)
             x = mu * self.solve(lu, self.m)
             # |Ax|^2 + mu |Bx - m|^2 at the mode
@@ -232,19 +229,17 @@ class Posterior:
 
     def abic(self, log_mu) -> float:
         """ABIC at ``mu = 10**log_mu`` (natural logs, with its constants)."""
-        z = float(log_mu) - math.log10(self.mu_ref)
-        _, S, logdet, _ = self._parts(z)
+        _, S, logdet, _ = self._parts(float(log_mu))
         return abic_from_parts(S, float(log_mu), logdet, self.n_data, self.K)
 
     def mode(self, log_mu):
         """(x, S, lu): posterior mode (M,), ``S`` and the factor at ``mu = 10**log_mu``."""
-        x, S, _, lu = self._parts(float(log_mu) - math.log10(self.mu_ref))
+        x, S, _, lu = self._parts(float(log_mu))
         return x, S, lu
 
     def grid(self) -> np.ndarray:
         """(G, 2) ``(log10 mu, ABIC)`` of every evaluation so far, sorted by mu."""
-        zr = math.log10(self.mu_ref)
-        return np.array(sorted((z + zr, self.abic(z + zr)) for z in self.cache)).reshape(-1, 2)
+        return np.array(sorted((z, self.abic(z)) for z in self.cache)).reshape(-1, 2)
 
     def limit(self, max_iter=50):
         """The mu -> 0 limit of the mode normalised to mean tension 1, (M,).

@@ -142,7 +142,7 @@ class ForceWarning(UserWarning):
 @dataclass(frozen=True, eq=False)
 class Network:
     """The minimal geometry force inference needs (built by :func:`network` or
-    :func:`network_from_sim`, or by hand).
+    :func:`tissuestress.sim.force_network` for a simulator state, or by hand).
 
     Attributes
     ----------
@@ -888,9 +888,9 @@ def infer(
     Parameters
     ----------
     source : JunctionGraph or Network
-        A junction graph (pixels, y up; :func:`tissuestress.junctions.graph.extract`), a
-        :class:`Network`, or a simulator state (its exact periodic geometry,
-        :func:`network_from_sim`).
+        A junction graph (pixels, y up; :func:`tissuestress.junctions.graph.extract`) or a
+        :class:`Network` (a simulator state's exact periodic geometry:
+        :func:`tissuestress.sim.force_network`).
     mu : float, optional
         Fix the hyper-parameter mu = s^2 / w^2 (noise variance over prior variance of the
         tensions) instead of minimising the ABIC.
@@ -1134,7 +1134,7 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
 
     Linear in the unnormalised tensions t: sigma = (g . t) / mean(t); its gradient
     (g - sigma / K) / mean(t) is pushed through the posterior covariance s^2 H^-1 (one solve
-    per component, s^2 = S / (N + K - M)). ``cell_stress``: :func:`batchelor_stress` of the
+    per component, s^2 = S / (r + K - M), r the rank of A). ``cell_stress``: :func:`batchelor_stress` of the
     normalised tensions and the pressures (its defined cells are the ones averaged).
     """
     out = np.full((2, 2), np.nan)

@@ -713,7 +713,7 @@ def power_summary(result: SignificanceResult | None, power: float = POWER,
     -------
     dict
         ``min_detectable_r`` (:func:`min_detectable_r`; None when not tested), ``power``,
-        ``alpha``, ``statistic`` (what the correlation is of), ``inconclusive_below``
+        ``alpha``, ``statistic`` (what the correlation is of), ``inconclusive_above``
         (:data:`INCONCLUSIVE_R`).
     """
     r = min_detectable_r(result, power, alpha) if result is not None else float("nan")
