@@ -342,3 +342,15 @@ def test_infer_docstring_example_runs():
     for t in tests:
         runner.run(t)
     assert runner.summarize(verbose=False).failed == 0
+
+
+def test_ill_conditioned_frame_keeps_the_deviatoric_stress_and_its_sd():
+    """A square lattice leaves the pressures undetermined (ill-conditioned): the isotropic
+    stress and its s.d. are NaN, the shear stress sigma_xy is kept and so is its posterior
+    s.d. (it needs no pressure; it was NaN while sigma_xy was given)."""
+    res = forces.infer(sim.force_network(sim.square_lattice(6)), warn=False)
+    assert res.ill_conditioned
+    assert np.isfinite(res.stress[0, 1]) and np.isfinite(res.stress_std[0, 1])
+    assert res.stress_std[0, 1] >= 0
+    assert np.isnan(res.stress[[0, 1], [0, 1]]).all()
+    assert np.isnan(res.stress_std[[0, 1], [0, 1]]).all()

@@ -1090,13 +1090,15 @@ def _package(net, sysm, sol, warns, _warn) -> ForceResult:
     neg = int((t < 0).sum())
     if neg:
         _warn(f"force inference: {neg} of {t.size} inferred tensions are negative")
-    cs, st, area = batchelor_stress(net, tension, pressure)
-    st_std = _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs)
     if sol.ill:  # the deviatoric part needs no pressure; the isotropic part does
         cs, st, area = batchelor_stress(net, tension, np.where(
             np.isin(np.arange(net.cell_ids.size), sysm.p_cells), 0.0, np.nan))
+    else:
+        cs, st, area = batchelor_stress(net, tension, pressure)
+    st_std = _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs)
+    if sol.ill:
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
-        st[0, 0] = st[1, 1] = np.nan
+        st[0, 0] = st[1, 1] = st_std[0, 0] = st_std[1, 1] = np.nan
     return ForceResult(
         tension=tension, pressure=pressure, cell_ids=net.cell_ids.copy(), stress=st,
         stress_std=st_std, cell_stress=cs, stress_area=area, mu=10.0 ** sol.log_mu,
@@ -1134,8 +1136,9 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
 
     Linear in the unnormalised tensions t: sigma = (g . t) / mean(t); its gradient
     (g - sigma / K) / mean(t) is pushed through the posterior covariance s^2 H^-1 (one solve
-    per component, s^2 = S / (r + K - M), r the rank of A). ``cell_stress``: :func:`batchelor_stress` of the
-    normalised tensions and the pressures (its defined cells are the ones averaged).
+    per component, s^2 = S / (r + K - M), r the rank of A). ``cell_stress``:
+    :func:`batchelor_stress` of the normalised tensions and the pressures (its defined cells
+    are the ones averaged).
     """
     out = np.full((2, 2), np.nan)
     mask = np.isfinite(cell_stress[:, 0, 1])
