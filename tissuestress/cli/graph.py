@@ -52,10 +52,7 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
 
     out = Path(out)
     prov = batch.provenance(spec, opts)
-    src = spec.input
-    movie = io.open_movie(src, kind=opts.kind, pixel_size=opts.pixel_size,
-                          frame_interval=opts.frame_interval,
-                          max_pixels=opts.max_pixels)  # frames streamed
+    movie = pipeline.open_movie(spec.input, opts)  # frames streamed
     info = movie.info
     t0 = time.perf_counter()
     with movie:
@@ -68,7 +65,7 @@ def _graph_one(spec, opts, out, *, progress: bool, stream) -> str:
             print(f"warning: {spec.name}: frame {t}: no edges ({msg})", file=stream)
     io.write_table(table, out)
     io.write_json({
-        "command": "graph", "name": spec.name, "input": src, "kind": info.kind,
+        "command": "graph", "name": spec.name, "input": spec.input, "kind": info.kind,
         "reason": info.reason, "shape": list(movie.shape), "format": info.format,
         "units": info.units, "notes": list(info.notes), "parameters": opts.to_dict(),
         "provenance": prov, "seconds": seconds, "n_rows": len(table),

@@ -56,10 +56,7 @@ def _parts_dir(spec, prov: dict) -> Path:
 
 
 def _open(spec, options):
-
-    src = spec.input
-    return io.open_movie(src, kind=options.kind, pixel_size=options.pixel_size,
-                         frame_interval=options.frame_interval, max_pixels=options.max_pixels)
+    return pipeline.open_movie(spec.input, options)
 
 
 def plan(spec, options, chunk_frames: int = CHUNK_FRAMES):

@@ -61,8 +61,8 @@ from tissuestress.workflow.result import (
 )
 
 __all__ = [
-    "Options", "FrameResult", "MovieResult", "process_frame", "iter_frames", "frame_table",
-    "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
+    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "iter_frames",
+    "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
 ]
 
@@ -553,6 +553,28 @@ def messages(caught) -> list[str]:
     return [str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)]
 
 
+def open_movie(source, options: Options, frames=None) -> io.Movie:
+    """``io.open_movie`` with the reading options of ``options`` (kind, pixel size, frame
+    interval, max_pixels): the one place a run opens its movie.
+
+    Parameters
+    ----------
+    source : path, list of paths or (T, H, W) array
+    options : Options
+    frames : range or slice, optional
+        The frames to read (default all).
+
+    Returns
+    -------
+    io.Movie
+        Lazy and open: close it (or use it in a ``with``).
+    """
+    return io.open_movie(source, kind=options.kind, pixel_size=options.pixel_size,
+                         frame_interval=options.frame_interval, frames=frames,
+                         max_pixels=options.max_pixels,
+                         where="array" if isinstance(source, np.ndarray) else None)
+
+
 @contextmanager
 def _movie(source, options: Options, frames=None):
     """The source as a lazy :class:`tissuestress.io.Movie`, closed at the end if opened here
@@ -560,10 +582,7 @@ def _movie(source, options: Options, frames=None):
     if isinstance(source, io.Movie):
         yield source if frames is None else source._select(frames)
         return
-    movie = io.open_movie(source, kind=options.kind, pixel_size=options.pixel_size,
-                          frame_interval=options.frame_interval, frames=frames,
-                          max_pixels=options.max_pixels,
-                          where="array" if isinstance(source, np.ndarray) else None)
+    movie = open_movie(source, options, frames)
     try:
         yield movie
     finally:
