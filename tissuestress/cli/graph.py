@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         (out / batch.MARKER).touch()
     progress = not args.quiet
     n_failed = 0
-    outcome = {s.name: ("skipped", "already an edge table") for s in tables}
+    outcome = {s.name: {"result": "skipped", "reason": "already an edge table"} for s in tables}
     for spec, target in zip(specs, targets, strict=True):
         if progress and len(specs) > 1:
             print(f"{spec.name}: {spec.source[0]}{' …' if len(spec.source) > 1 else ''}",
@@ -122,11 +122,11 @@ def run(args: argparse.Namespace) -> int:
         try:
             print(_graph_one(spec, opts, target, progress=progress, stream=sys.stdout))
             target.with_name(target.stem + ".failed.json").unlink(missing_ok=True)
-            outcome[spec.name] = ("done", None)
+            outcome[spec.name] = {"result": "done"}
         except Exception as exc:  # one bad movie must not stop the others
             n_failed += 1
             msg = words_of(args)(runner.error_message(exc))
-            outcome[spec.name] = ("failed", msg)
+            outcome[spec.name] = {"result": "failed", "error": msg}
             print(f"FAILED {spec.name}: {msg}")
             try:
                 io.write_json({"name": spec.name, "source": spec.source, "error": msg,
@@ -135,21 +135,8 @@ def run(args: argparse.Namespace) -> int:
             except OSError:
                 pass
     if not one_file:  # what became of every input, beside the tables
-        io.write_json({"inputs": _inputs_report(rows, outcome)}, out / "inputs.json")
+        io.write_json({"inputs": batch.annotate_inputs(rows, outcome)}, out / "inputs.json")
     if n_failed:
         print(f"{n_failed} of {len(specs)} movie(s) failed; records in {out}/")
     return 1 if n_failed else 0
 
-
-def _inputs_report(rows: list[dict], outcome: dict) -> list[dict]:
-    """The rows of discover's inputs with ``result`` (done, failed, skipped) and ``error``."""
-    out = []
-    for row in rows:
-        row = dict(row)
-        result, why = outcome.get(row.get("movie"), (None, None))
-        if result is not None:
-            row["result"] = result
-            if why:
-                row["error" if result == "failed" else "reason"] = why
-        out.append(row)
-    return out

@@ -63,7 +63,8 @@ from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
 
-__all__ = ["MovieSpec", "BatchReport", "inputs_report", "OutputExists", "classify_folder", "discover",
+__all__ = ["MovieSpec", "BatchReport", "inputs_report", "annotate_inputs", "OutputExists",
+           "classify_folder", "discover",
            "is_result_folder", "spec_files", "fingerprint", "provenance", "result_status",
            "check_output", "run_batch", "MARKER",
            "IMAGE_SUFFIXES", "ARRAY_SUFFIXES", "TABLE_SUFFIXES"]
@@ -754,25 +755,26 @@ def inputs_report(inputs: list[dict], report: BatchReport) -> list[dict]:
     """The rows of :func:`discover` (``inputs``) with what became of each movie: ``result``
     ("done", "failed", "done earlier" with --resume, "not run" after Ctrl-C), ``read_as``
     (labels, skeleton or table) and ``error``."""
-    done = {r["name"]: r for r in report.results}
-    failed = {s.name: err for s, err in report.failed}
-    earlier = {s.name for s in report.skipped}
-    not_run = {s.name for s in report.not_run}
+    outcome = {s.name: {"result": "not run"} for s in report.not_run}
+    outcome.update({s.name: {"result": "done earlier"} for s in report.skipped})
+    outcome.update({s.name: {"result": "failed", "error": err} for s, err in report.failed})
+    for r in report.results:
+        read = r.get("read") or {}
+        outcome[r["name"]] = {"result": "done", "read_as": read.get("kind", r.get("input"))}
+    return annotate_inputs(inputs, outcome)
+
+
+def annotate_inputs(inputs: list[dict], outcome: dict) -> list[dict]:
+    """The rows of :func:`discover` (``inputs``), each updated with the fields that
+    ``outcome`` gives for its movie (``{movie: {"result": ..., "error": ...}}``); a
+    ground-truth stress file gets the result but not ``read_as``."""
     out = []
     for row in inputs:
         row = dict(row)
-        name = row.get("movie")
-        if name in done:
-            row["result"] = "done"
-            if row.get("as") != "ground-truth stress":
-                read = done[name].get("read") or {}
-                row["read_as"] = read.get("kind", done[name].get("input"))
-        elif name in failed:
-            row.update(result="failed", error=failed[name])
-        elif name in earlier:
-            row["result"] = "done earlier"
-        elif name in not_run:
-            row["result"] = "not run"
+        fields = dict(outcome.get(row.get("movie"), {}))
+        if row.get("as") == "ground-truth stress":
+            fields.pop("read_as", None)
+        row.update(fields)
         out.append(row)
     return out
 
