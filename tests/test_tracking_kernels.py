@@ -37,6 +37,32 @@ def pairs_direct(prev, cur, sr, sc, active):
     return dict(zip(keys, cnt.tolist(), strict=True)), out
 
 
+def moments_direct(dense, n):
+    """Area, row sum, column sum and border contact of cells 1..n, with numpy (the reference
+    of the fused dense_moments pass)."""
+    rr, cc = np.indices(dense.shape)
+    flat = dense.ravel()
+    area = np.bincount(flat, minlength=n + 1)
+    sum_r = np.bincount(flat, rr.ravel().astype(float), n + 1)
+    sum_c = np.bincount(flat, cc.ravel().astype(float), n + 1)
+    edge = np.r_[dense[0], dense[-1], dense[:, 0], dense[:, -1]]
+    border = np.bincount(edge, minlength=n + 1) > 0
+    for a in (area, sum_r, sum_c, border):
+        a[0] = 0  # index 0 (no cell) unused
+    return area, sum_r, sum_c, border
+
+
+def boxes_direct(dense, n):
+    """(4, n + 1) bounding boxes r0, r1, c0, c1 of cells 1..n (r0 > r1 for an absent one)."""
+    h, w = dense.shape
+    box = np.array([np.full(n + 1, h), np.full(n + 1, -1), np.full(n + 1, w), np.full(n + 1, -1)])
+    for k in range(1, n + 1):
+        rows, cols = np.nonzero(dense == k)
+        if rows.size:
+            box[:, k] = rows.min(), rows.max(), cols.min(), cols.max()
+    return box
+
+
 def test_dense_moments_equals_separate_passes(frames):
     f, _ = frames
     raw = np.unique(f[f > 0])
@@ -46,10 +72,10 @@ def test_dense_moments_equals_separate_passes(frames):
     assert np.array_equal(lut2, lut) and np.array_equal(raw2[1:], raw)
     dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size)
     assert np.array_equal(dense, lut[f])
-    a2, r2, c2, b2 = K.cell_moments(dense, raw.size)
+    a2, r2, c2, b2 = moments_direct(dense, raw.size)
     assert np.array_equal(area, a2) and np.allclose(sr, r2) and np.allclose(sc, c2)
     assert np.array_equal(border, b2)
-    assert np.array_equal(box, K.cell_boxes(dense, raw.size))
+    assert np.array_equal(box, boxes_direct(dense, raw.size))
     k = 7
     rows, cols = np.nonzero(dense == k)
     assert box[:, k].tolist() == [rows.min(), rows.max(), cols.min(), cols.max()]
@@ -71,7 +97,7 @@ def test_overlap_table_and_cells_equal_pixel_by_pixel(frames, max_shift):
     margin = max_shift + 1
     assert np.array_equal(K.outside_counts(prev, sr, sc, n, margin)[active], out_want[active])
     cells = np.flatnonzero(active)
-    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, K.cell_boxes(prev, n), int(cur.max()))
+    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), int(cur.max()))
     got: dict = {}
     for k, m in zip(code.tolist(), cnt.tolist(), strict=True):
         key = (k // (int(cur.max()) + 1), k % (int(cur.max()) + 1))

@@ -307,7 +307,7 @@ class _Frame:
     border: np.ndarray
     tid: np.ndarray | None = None  # (n+1,) track id of each dense label
     knn: np.ndarray | None = None  # (n, k) nearest cells of each cell (itself first)
-    box: np.ndarray | None = None  # (4, n+1) bounding boxes (cell_boxes), when needed
+    box: np.ndarray | None = None  # (4, n+1) bounding boxes r0, r1, c0, c1 (dense_moments)
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
     rate: float = 1.0  # frames between this and the previous observed frame
 
@@ -436,8 +436,6 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
     cells = np.flatnonzero(active[1:]) + 1
     outside = None
     if cells.size < prev.n // 3:  # a few cells: visit their bounding boxes only
-        if prev.box is None:
-            prev.box = K.cell_boxes(prev.dense, prev.n)
         code, count = K.overlap_cells(prev.dense, cur.dense, sr, sc, cells, prev.box, cur.n)
         u, inv = np.unique(code, return_inverse=True)
         ov = np.bincount(inv, weights=count).astype(np.int64)

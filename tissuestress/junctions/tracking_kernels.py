@@ -22,31 +22,6 @@ def apply_lut(frame, lut):
 
 
 @njit(cache=True)
-def cell_moments(frame, n):
-    """Area, sum of rows, sum of columns and border contact of cells ``1..n``.
-
-    Returns ``(area, sum_r, sum_c, border)``, each of length ``n + 1`` (index 0 unused);
-    ``border[k]`` is True when cell k has a pixel on the outermost row or column.
-    """
-    h, w = frame.shape
-    area = np.zeros(n + 1, dtype=np.int64)
-    sr = np.zeros(n + 1, dtype=np.float64)
-    sc = np.zeros(n + 1, dtype=np.float64)
-    border = np.zeros(n + 1, dtype=np.bool_)
-    for r in range(h):
-        edge_row = r == 0 or r == h - 1
-        for c in range(w):
-            k = frame[r, c]
-            if k > 0:
-                area[k] += 1
-                sr[k] += r
-                sc[k] += c
-                if edge_row or c == 0 or c == w - 1:
-                    border[k] = True
-    return area, sr, sc, border
-
-
-@njit(cache=True)
 def outside_counts(frame, shift_r, shift_c, n, margin):
     """Pixels of each cell ``1..n`` that leave the image when the cell is moved by its shift
     ``(shift_r[k], shift_c[k])``; only pixels within ``margin`` (>= the largest |shift|) of
@@ -101,34 +76,9 @@ def masked_median(nbr, values, valid):
 
 
 @njit(cache=True)
-def cell_boxes(frame, n):
-    """Bounding box of each cell ``1..n``: (4, n + 1) int64 rows ``r0, r1, c0, c1``
-    (inclusive; ``r0 > r1`` for an absent cell)."""
-    h, w = frame.shape
-    box = np.empty((4, n + 1), dtype=np.int64)
-    box[0, :] = h
-    box[1, :] = -1
-    box[2, :] = w
-    box[3, :] = -1
-    for r in range(h):
-        for c in range(w):
-            k = frame[r, c]
-            if k > 0:
-                if r < box[0, k]:
-                    box[0, k] = r
-                if r > box[1, k]:
-                    box[1, k] = r
-                if c < box[2, k]:
-                    box[2, k] = c
-                if c > box[3, k]:
-                    box[3, k] = c
-    return box
-
-
-@njit(cache=True)
 def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
     """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
-    visiting their bounding boxes ``box`` (from :func:`cell_boxes`) only.
+    visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
 
     Returns ``(code, count)``: ``a * (nb + 1) + b`` of each run of equal pairs along a row
     (both ``> 0``; a pair may appear in several runs) and the pixels in the run."""
@@ -239,7 +189,7 @@ def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
 def dense_moments(frame, lut, n):
     """One pass over a label frame: the dense frame ``lut[frame]`` (int32, cells ``1..n``)
     and, per dense cell, area, sum of rows, sum of columns, border contact and bounding box
-    (as :func:`cell_moments` and :func:`cell_boxes`). Runs of equal pixels along a row are
+    (area, row and column sums, border contact, bounding boxes). Runs of equal pixels along a row are
     summed first, so the per-cell arrays are touched once per run."""
     h, w = frame.shape
     dense = np.empty((h, w), dtype=np.int32)

@@ -95,7 +95,7 @@ def compile_kernels(specs) -> list[str]:
     Parameters
     ----------
     specs : sequence of str
-        E.g. ``"pkg.kernels|/path/pkg/kernels.py|cell_moments|(int32[:, ::1], int64)"``.
+        E.g. ``"pkg.kernels|/path/pkg/kernels.py|label_lut|(int32[:, ::1], int64)"``.
 
     Returns
     -------
