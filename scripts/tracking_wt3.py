@@ -79,8 +79,7 @@ def main():
            "links": tr.to_dict()["links"]}
     for name, part in (("certain", inner[~inner["uncertain"]]),
                        ("uncertain", inner[inner["uncertain"]])):
-        counts = np.bincount(np.searchsorted(tr.frames, part["frame"].to_numpy()),
-                             minlength=T).astype(float)[1:]
+        counts = tracking.t1_per_frame(part, tr.frames).astype(float)[1:]
         rate, ci = block_bootstrap_rate(counts, cells[1:])
         out[f"t1_{name}"] = {"n": int(len(part)), "rate_per_cell_per_frame": rate,
                              "interval_95": ci}

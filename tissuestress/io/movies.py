@@ -1,7 +1,5 @@
-"""Reading segmented movies, lazily and in physical units, and writing result files.
+"""Reading segmented movies, lazily and in physical units.
 
-Reading
--------
 :func:`open_movie` opens any of the usual containers of a segmentation as a :class:`Movie`, a
 lazy sequence of 2-D integer label frames: ``len(movie)``, ``movie.shape == (T, H, W)``,
 ``movie[t]`` / iteration read and convert ONE frame at a time, so memory does not grow with the
@@ -25,11 +23,7 @@ Units: the pixel size (µm) and the frame interval (s) are taken from the file w
 them (ImageJ, OME-TIFF, OME-Zarr metadata) and can be overridden (``pixel_size=``,
 ``frame_interval=``); :attr:`MovieInfo.units` says what was used and where it came from.
 
-Writing
--------
-Every writer here is atomic: the file is written next to its destination under a temporary
-name and moved into place with :func:`os.replace`, so a crashed or interrupted batch job never
-leaves a half-written result that ``--resume`` would mistake for a finished one.
+Result files are written by :mod:`tissuestress.io.atomic` (every writer atomic).
 """
 
 from __future__ import annotations

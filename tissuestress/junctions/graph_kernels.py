@@ -518,14 +518,7 @@ def trace_paths(lab, gi, gj, want_mids, window):
 def trace_edges(lab, gi, gj, want_mids, window):
     """Follow every cell-cell crack path from one vertex grid point to the next.
 
-    Parameters
-    ----------
-    lab : (H, W) int64, filled label image
-    gi, gj : (V,) int64, vertex grid points from :func:`find_corners` (raster order)
-    want_mids : bool
-        Also list every crack midpoint (``coff``, ``mids``); otherwise they come back empty.
-    window : int
-        Number of cracks at each end of a path summed separately in ``head`` / ``tail``.
+    Parameters: as :func:`trace_paths`.
 
     Returns
     -------

@@ -128,7 +128,8 @@ BURST_COLUMNS = (
     "frame_last", "x", "y", "extent", "n_cells",
 )  # fmt: skip
 
-#: cells of the current frame a previous cell may overlap (more: its smallest are dropped)
+#: cells of the current frame a previous cell may overlap (more: the ones met later in raster
+#: order are dropped, whatever their size)
 _SLOTS = 32
 #: most overlap passes per frame (each with the drift measured by the previous one)
 _MAX_PASSES = 3

@@ -123,7 +123,8 @@ def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
     """Pixel overlaps of the ``active`` previous cells moved by their shifts with the cells of
     ``cur`` (pixel ``(r, c)`` of ``a`` against ``(r + shift_r[a], c + shift_c[a])``),
     summed per pair in a per-cell table of ``slots``
-    entries (a cell overlapping more cells than that loses its smallest later ones).
+    entries (a cell overlapping more cells than that loses the ones met later in raster order,
+    whatever their overlap).
 
     Returns ``(a, b, count, outside)``: the pairs and their pixel counts, and per previous
     cell the pixels moved outside the image ((n + 1,) int64).
