@@ -47,7 +47,7 @@ def test_stress_widget_runs_with_the_values_shown(make_napari_viewer_proxy):
     widget = widgets.StressWidget(viewer)
     widget.delta_omega.value = 12.0
     widget.n_boot.value = 50
-    got = Options(pixel_size=1.0, kind="labels",
-                  **{w.name: w.value for w in widget.option_controls})
-    assert (got.delta_omega, got.n_boot) == (12.0, 50)
+    widget.pixel_size.value = 0.25
+    got = widget.options()  # what run() passes to the pipeline
+    assert (got.delta_omega, got.n_boot, got.pixel_size) == (12.0, 50, 0.25)
     assert got.n_surrogates == Options().n_surrogates

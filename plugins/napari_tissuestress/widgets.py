@@ -370,6 +370,18 @@ class StressWidget(_LayerWidget):
             if sx == sy and sx > 0:
                 self.pixel_size.value = sx
 
+
+    def options(self) -> Options:
+        """The Options of a run: the controls' values, the pixel size shown, labels input.
+
+        Raises
+        ------
+        ValueError
+            A control's value is outside its parameter's range.
+        """
+        return Options(pixel_size=float(self.pixel_size.value), kind="labels",
+                       **{w.name: w.value for w in self.option_controls})
+
     def run(self, *_):
         """Run edge table + inference over the layer's frames in a worker; returns the worker."""
         chosen = self._chosen_movie()
@@ -390,8 +402,7 @@ class StressWidget(_LayerWidget):
         self._n_frames = len(movie)
         self._pixel_size = float(self.pixel_size.value)
         try:
-            options = Options(pixel_size=self._pixel_size, kind="labels",
-                              **{w.name: w.value for w in self.option_controls})
+            options = self.options()
         except ValueError as exc:
             self._fail(str(exc))
             return None
