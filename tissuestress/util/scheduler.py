@@ -60,6 +60,15 @@ def check_timeout(timeout) -> float:
 
 
 async def _handshake(comm, address: str, timeout: float) -> None:
+    # A plain TCP connect first: a refused port raises at once. dask's connect retries a
+    # refused port until its own timeout, which then raced the wait below and was reported
+    # as a listener that does not speak the dask protocol.
+    scheme, loc = comm.parse_address(address)
+    if scheme == "tcp":
+        host, port = comm.parse_host_port(loc)
+        _, writer = await asyncio.wait_for(asyncio.open_connection(host, port), timeout)
+        writer.close()
+        await writer.wait_closed()
     c = await asyncio.wait_for(comm.connect(address, timeout=timeout), timeout)
     await c.close()
 
