@@ -28,14 +28,16 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from tissuestress.stress.significance import wilson_interval  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "benchmarks" / "results" / "protocol.json"
 
 
-def wilson_interval(k, n):
-
-    p, lo, hi = wilson_interval(np.array([k]), np.array([n]), 0.95)
-    return float(p[0]), float(lo[0]), float(hi[0])
+def proportion(k, n):
+    """k / n with its 95 % Wilson interval, as three floats."""
+    lo, hi = wilson_interval(k, n, 0.95)
+    return k / n, float(lo), float(hi)
 
 
 def prerelax(seeds: int, seeds_400: int) -> list[dict]:
@@ -60,7 +62,7 @@ def prerelax(seeds: int, seeds_400: int) -> list[dict]:
                         else:
                             capped += 1
                 bad = stalled + capped
-                p, lo, hi = wilson_interval(bad, ns)
+                p, lo, hi = proportion(bad, ns)
                 rows.append({"n_cells": n, "p0": p0, "start": kind, "seeds": ns,
                              "not_converged": bad, "stalled_t1": stalled, "max_iter": capped,
                              "fraction": p, "fraction_lo": lo, "fraction_hi": hi,

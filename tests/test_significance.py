@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.stats import binomtest
 
 from tissuestress.stress import significance as S
 
@@ -396,3 +397,15 @@ def test_series_correlation_reports_the_trend_robust_p():
     assert d["min_detectable_r"] == pytest.approx(ref.min_detectable_r)
     assert d["interval"][0] <= d["r"] <= d["interval"][1]
     json.dumps(d, allow_nan=False)
+
+
+def test_wilson_interval_against_scipy_binomtest():
+    # the shared Wilson interval equals scipy's (integer counts), and is NaN where n = 0
+    for k, n in [(0, 10), (3, 10), (10, 10), (17, 250), (1, 1)]:
+        lo, hi = S.wilson_interval(k, n, 0.9)
+        ref = binomtest(k, n).proportion_ci(confidence_level=0.9, method="wilson")
+        assert (float(lo), float(hi)) == pytest.approx((ref.low, ref.high), abs=1e-12)
+    lo, hi = S.wilson_interval(np.array([0.0, 2.5]), np.array([0.0, 5.0]))
+    assert np.isnan(lo[0]) and np.isnan(hi[0]) and 0 < lo[1] < 0.5 < hi[1] < 1
+    with pytest.raises(ValueError, match="confidence"):
+        S.wilson_interval(1, 2, 95)

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from tissuestress.junctions.edges import edge_arrays
 from tissuestress.sim.rigidity import modulus_threshold
+from tissuestress.stress.significance import wilson_interval
 
 __all__ = [
     "EVENT_COLUMNS",
@@ -340,16 +340,6 @@ def _bin_edges(value, name: str) -> np.ndarray:
     return e
 
 
-def wilson_interval(k: np.ndarray, n: np.ndarray, confidence: float):
-    z = stats.norm.ppf(0.5 + confidence / 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = k / n
-        den = 1 + z * z / n
-        centre = (p + z * z / (2 * n)) / den
-        half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return p, centre - half, centre + half
-
-
 def p_large_given_cstar(
     c_star, next_size, s_min: int = 25, bins=5, *, confidence: float = 0.95
 ) -> pd.DataFrame:
@@ -391,7 +381,9 @@ def p_large_given_cstar(
     inside = (c >= edges[0]) & (c <= edges[-1])
     n = np.bincount(k[inside], minlength=edges.size - 1).astype(float)
     big = np.bincount(k[inside], weights=(s[inside] >= s_min), minlength=edges.size - 1)
-    p, p_lo, p_hi = wilson_interval(big, n, confidence)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = big / n
+    p_lo, p_hi = wilson_interval(big, n, confidence)
     return pd.DataFrame(
         {
             "c_lo": edges[:-1],

@@ -53,10 +53,7 @@ import warnings as _w
 import numpy as np
 import pandas as pd
 
-from tissuestress.sim.avalanches import (
-    find_avalanches,
-    wilson_interval,
-)
+from tissuestress.sim.avalanches import find_avalanches
 from tissuestress.sim.rigidity import (
     FIXED_THRESHOLD,
     FLOOR,
@@ -64,6 +61,7 @@ from tissuestress.sim.rigidity import (
     modulus_threshold,
 )
 from tissuestress.stress.inference import InferenceWarning, fit_exponential, fit_power_law
+from tissuestress.stress.significance import wilson_interval
 from tissuestress.theory import powerlaw, sgr
 from tissuestress.theory.paper import PAPER
 
@@ -716,12 +714,13 @@ def theta_statistics(steps: pd.DataFrame, events: pd.DataFrame, structure: dict,
         sel = k == b
         y = size[sel] >= s_min
         n, ny = int(sel.sum()), int(y.sum())
-        p, lo, hi = wilson_interval(np.array([ny]), np.array([n]), 0.95)
+        p = ny / n if n else np.nan
+        lo, hi = wilson_interval(ny, n, 0.95)
         sy = size[sel][y]
         rows.append({"theta_lo": edges[b], "theta_hi": edges[b + 1],
                      "theta_mid": float(np.median(theta[sel])) if n else np.nan,
-                     "n_states": n, "n_yield": ny, "p_yield": float(p[0]), "p_lo": float(lo[0]),
-                     "p_hi": float(hi[0]), "S_mean": float(sy.mean()) if ny else np.nan,
+                     "n_states": n, "n_yield": ny, "p_yield": float(p), "p_lo": float(lo),
+                     "p_hi": float(hi), "S_mean": float(sy.mean()) if ny else np.nan,
                      "S_sem": float(sy.std(ddof=1) / np.sqrt(ny)) if ny > 1 else np.nan})
     return pd.DataFrame(rows)
 

@@ -88,6 +88,7 @@ __all__ = [
     "min_detectable_r",
     "power_summary",
     "verdict_text",
+    "wilson_interval",
 ]
 
 #: Detrending variants (see the module docstring).
@@ -849,3 +850,34 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float:
     xc, yc = x - x.mean(), y - y.mean()
     den = np.sqrt((xc * xc).sum() * (yc * yc).sum())
     return float(np.clip((xc * yc).sum() / den, -1.0, 1.0)) if den > 0 else float("nan")
+
+
+def wilson_interval(k, n, confidence: float = 0.95):
+    r"""Wilson score interval of a binomial proportion, element-wise.
+
+    Parameters
+    ----------
+    k : array_like
+        Successes; may be fractional (an effective count :math:`p\,n_{eff}` of weighted data).
+    n : array_like, broadcastable with ``k``
+        Trials (or the effective sample size). Where ``n == 0`` the interval is NaN.
+    confidence : float, default 0.95
+        Two-sided level, in (0, 1).
+
+    Returns
+    -------
+    lo, hi : ndarray
+        Interval bounds of :math:`k / n`, clipped to [0, 1]; the shape of ``k`` and ``n``
+        broadcast together.
+    """
+    if not 0 < float(confidence) < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    z = float(ndtri(0.5 + float(confidence) / 2))
+    k = np.asarray(k, dtype=float)
+    n = np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = k / n
+        den = 1.0 + z * z / n
+        centre = (p + z * z / (2 * n)) / den
+        half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)

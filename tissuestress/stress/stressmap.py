@@ -47,10 +47,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.special import ndtri
 
 from tissuestress.junctions import edges as _edges
 from tissuestress.stress.defaults import MAP_KIND, MAP_WINDOW, MIN_EDGES
+from tissuestress.stress.significance import wilson_interval
 
 __all__ = [
     "Windows",
@@ -350,14 +350,6 @@ def window_pairs(win: Windows, mid: np.ndarray):
             np.exp(-0.5 * d2 / (win.sigma * win.sigma)))
 
 
-def _wilson(p, n, z):
-    with np.errstate(invalid="ignore", divide="ignore"):
-        den = 1.0 + z * z / n
-        c = (p + z * z / (2 * n)) / den
-        h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return np.clip(c - h, 0, 1), np.clip(c + h, 0, 1)
-
-
 # ----------------------------------------------------------------------------- local C*
 
 
@@ -510,7 +502,7 @@ def local_c_star(table: pd.DataFrame, l_star: float, *, window=MAP_WINDOW.defaul
         n = np.where(sw2 > 0, sw * sw / sw2, 0.0)
     used = n >= int(min_edges)
     c[~used] = np.nan
-    lo, hi = _wilson(c, n, float(ndtri(0.5 + ci / 2)))
+    lo, hi = wilson_interval(c * n, n, ci)
     cen = win.centres()
     kk = np.tile(np.arange(W), T)
     out = pd.DataFrame({
