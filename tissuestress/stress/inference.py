@@ -357,8 +357,7 @@ def bootstrap_c_star(ea: _edges.EdgeArrays, l_star: float, n_boot: int = N_BOOT.
         raise ValueError(f"l_star must be finite, got {l_star!r}")
     if int(n_boot) < 1:
         raise ValueError(f"n_boot must be >= 1, got {n_boot!r}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {seed!r}")
+    seed = SEED.check(seed, "seed")
     idx = ea.index
     if idx.size > 1 and np.any(idx[1:] < idx[:-1]):
         order = np.argsort(idx, kind="stable")

@@ -435,8 +435,7 @@ def max_correlation_test(C, F, *, detrend: str = DETREND.default,
     n_surrogates = int(n_surrogates)
     if n_surrogates < 1:
         raise ValueError(f"n_surrogates must be >= 1, got {n_surrogates}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+    seed = SEED.check(seed, "seed")
     C = np.asarray(C, dtype=np.float64)
     F = np.asarray(F, dtype=np.float64)
     if C.ndim == 1:
@@ -807,8 +806,7 @@ def pair_correlation_test(a, b, *, n_surrogates: int = N_SURROGATES.default,
     n_surrogates = int(n_surrogates)
     if n_surrogates < 1:
         raise ValueError(f"n_surrogates must be >= 1, got {n_surrogates}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+    seed = SEED.check(seed, "seed")
     x = np.asarray(a, dtype=np.float64).ravel()
     y = np.asarray(b, dtype=np.float64).ravel()
     if x.shape != y.shape:
