@@ -1,12 +1,15 @@
 """The numba kernels of the tracker against direct numpy computations on random label
-images (tissuestress.junctions.tracking_kernels)."""
+images and against the numpy contact histories of t1_rules
+(tissuestress.junctions.tracking_kernels)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from tests._tracking_movies import lattice, render
+from tissuestress.junctions import t1_rules
 from tissuestress.junctions import tracking_kernels as K
 
 
@@ -118,3 +121,56 @@ def test_masked_median_equals_numpy():
             assert np.allclose(med[i], np.median(v, axis=0))
         else:
             assert np.all(med[i] == 0)
+
+
+def random_history(seed=0, n_frames=12):
+    """A contact history with three generations of divisions (3 -> 31, 32 at index 4;
+    31 -> 33, 34 at 7; 10 -> 35, 36 at 5; a mother is absent once divided) and random
+    contacts among the cells present: (ContactFrames, cells present per index)."""
+    rng = np.random.default_rng(seed)
+    births = {31: (3, 4), 32: (3, 4), 33: (31, 7), 34: (31, 7), 35: (10, 5), 36: (10, 5)}
+    ends = {3: 4, 31: 7, 10: 5}
+    rows, tr, cells_at = [], [], []
+    for u in range(n_frames):
+        cells = [c for c in range(1, 37) if births.get(c, (0, 0))[1] <= u < ends.get(c, 99)]
+        cells_at.append(cells)
+        tr.extend((u, c, births.get(c, (0, 0))[0]) for c in cells)
+        for a in cells:
+            for b in cells:
+                if a < b and rng.random() < 0.3:
+                    rows.append((u, a, b, rng.random(), rng.random(), 0.0,
+                                 float(rng.integers(1, 4)), True))
+    pairs = pd.DataFrame(rows, columns=["index", "cell_i", "cell_j", "x", "y", "angle",
+                                        "length", "interior"])
+    tracks = pd.DataFrame(tr, columns=["index", "id", "parent"])
+    return t1_rules.ContactFrames(pairs, tracks, n_frames), cells_at
+
+
+def test_lineage_contacts_match_the_numpy_contact_frames():
+    """touch / present / pair_index (lineages walked down through the daughters) against
+    ContactFrames.has / present / mapped (pairs mapped up to their ancestors)."""
+    cf, cells_at = random_history()
+    rng = np.random.default_rng(1)
+    bufa, bufb = np.empty(K.LINEAGE_CAP, np.int64), np.empty(K.LINEAGE_CAP, np.int64)
+    n_lineage = 0
+    for _ in range(3000):
+        ref = int(rng.integers(0, cf.n_index - 1))
+        v = int(rng.integers(ref, cf.n_index))
+        a, b = rng.choice(cells_at[ref], 2, replace=False)
+        code = np.array([min(a, b) * cf.K + max(a, b)])
+        lo, hi = cf.ptr[v], cf.ptr[v + 1]
+        got = K.touch(cf.codes_flat, lo, hi, a, b, ref, cf.first, cf.cptr, cf.cidx, cf.K,
+                      bufa, bufb)
+        assert got == cf.has(v, ref, code)[0]
+        assert K.present(cf.ids_flat, cf.iptr, v, ref, a, cf.split_at) == \
+            cf.present(v, ref, np.array([a]))[0]
+        row = K.pair_index(cf.codes_flat, lo, hi, cf.lens_flat, a, b, ref, cf.first, cf.cptr,
+                           cf.cidx, cf.K, bufa, bufb)
+        mc, mg = cf.mapped(v, ref)
+        p = np.searchsorted(mc, code[0])
+        if p < mc.size and mc[p] == code[0]:
+            np.testing.assert_array_equal(cf.geo_flat[row], mg[p])
+            n_lineage += not cf.plain(v, ref) and cf.codes_flat[row] != code[0]
+        else:
+            assert row == -1 and not got
+    assert n_lineage > 20  # contacts made only through a daughter were among the queries

@@ -28,7 +28,8 @@ Output: one row per exchange, found by these rules (``persist`` = 3, ``min_lengt
 
   Each loss and each gain serve at most one T1: losses are taken in time order, each with its
   earliest gain (the pair opposite the old junction, i.e. with all four flank contacts at
-  ``u - 1``, first). The delay limit is long because a four-fold vertex can last tens of
+  ``u - 1``, first; then more flanks held; then the lower ids ``k`` common to both cells,
+  then ``l``). The delay limit is long because a four-fold vertex can last tens of
   frames in an image (a junction shorter than a pixel is not seen).
 * **One T1 per exchange.** A T1 of the same four cells in the same direction as the previous
   one reported for them is dropped, unless the reverse exchange was reported in between.
@@ -38,6 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+
+from tissuestress.junctions import tracking_kernels as TK
 
 __all__ = ["ContactFrames", "isin_sorted", "settled_gains", "exchanges", "EXCHANGE_COLUMNS"]
 
@@ -76,7 +79,13 @@ class ContactFrames:
 
     A pair is coded ``min * K + max`` of its two ids; :meth:`mapped` gives the pairs of frame
     ``u`` in the ids of an earlier frame ``ref`` (a daughter born after ``ref`` named by her
-    ancestor alive at ``ref``), :meth:`has` tests contacts in those ids.
+    ancestor alive at ``ref``), :meth:`has` tests contacts in those ids. The same histories
+    flattened for the numba kernels of :mod:`tissuestress.junctions.tracking_kernels` (which
+    walk down from a cell of ``ref`` to its daughters instead of up from the daughters):
+    ``codes_flat[ptr[u]:ptr[u + 1]]`` (sorted codes of ``u``) with ``geo_flat`` /
+    ``lens_flat`` (their geometry, junction lengths), ``ids_flat[iptr[u]:iptr[u + 1]]`` (sorted
+    ids present at ``u``), ``first``, ``parent``, ``split_at`` (first index of a daughter,
+    int64 max when none) per id, and the daughters of ``x`` ``cidx[cptr[x]:cptr[x + 1]]``.
     """
 
     def __init__(self, pairs: pd.DataFrame, tracks: pd.DataFrame, n_index: int):
@@ -95,26 +104,29 @@ class ContactFrames:
         born = self.first[(self.parent > 0) & (self.first < n_index)]
         np.add.at(births, born + 1, 1)
         self._births = np.cumsum(births)  # [v + 1] - [ref + 1]: daughters born in (ref, v]
-        self._split_at = np.full(self.K, np.iinfo(np.int64).max, dtype=np.int64)
+        self.split_at = np.full(self.K, np.iinfo(np.int64).max, dtype=np.int64)
         d = np.flatnonzero(self.parent > 0)  # daughters: the mother splits at the first
-        np.minimum.at(self._split_at, self.parent[d], self.first[d])
+        np.minimum.at(self.split_at, self.parent[d], self.first[d])
         ti = tracks["index"].to_numpy(np.int64)
         tid = tracks["id"].to_numpy(np.int64)
-        o = np.argsort(ti, kind="stable")
-        cuts = np.searchsorted(ti[o], np.arange(n_index + 1))
-        self.ids = [np.sort(tid[o][cuts[u]:cuts[u + 1]]) for u in range(n_index)]
+        o = np.lexsort((tid, ti))
+        self.iptr = np.searchsorted(ti[o], np.arange(n_index + 1))
+        self.ids_flat = np.ascontiguousarray(tid[o])
+        self.ids = [self.ids_flat[self.iptr[u]:self.iptr[u + 1]] for u in range(n_index)]
         pi = pairs["index"].to_numpy(np.int64)
-        cuts = np.searchsorted(pi, np.arange(n_index + 1))
         ci = pairs["cell_i"].to_numpy(np.int64)
         cj = pairs["cell_j"].to_numpy(np.int64)
-        geo = pairs[["x", "y", "angle", "length", "interior"]].to_numpy(float)
-        self.code, self.geo = [], []
-        for u in range(n_index):
-            s = slice(cuts[u], cuts[u + 1])
-            c = ci[s] * self.K + cj[s]
-            o = np.argsort(c)
-            self.code.append(c[o])
-            self.geo.append(geo[s][o])
+        o = np.lexsort((ci * self.K + cj, pi))  # by index, then code
+        self.ptr = np.searchsorted(pi[o], np.arange(n_index + 1))
+        self.codes_flat = np.ascontiguousarray((ci * self.K + cj)[o])
+        self.geo_flat = pairs[["x", "y", "angle", "length", "interior"]].to_numpy(float)[o]
+        self.lens_flat = np.ascontiguousarray(self.geo_flat[:, 3])
+        self.code = [self.codes_flat[self.ptr[u]:self.ptr[u + 1]] for u in range(n_index)]
+        self.geo = [self.geo_flat[self.ptr[u]:self.ptr[u + 1]] for u in range(n_index)]
+        kids = np.flatnonzero(self.parent > 0)
+        kids = kids[np.argsort(self.parent[kids], kind="stable")]
+        self.cptr = np.searchsorted(self.parent[kids], np.arange(self.K + 1))
+        self.cidx = kids
         self._cache: dict = {}
 
     def plain(self, u: int, ref: int) -> bool:
@@ -136,7 +148,7 @@ class ContactFrames:
         then)."""
         if self.plain(u, ref):
             return np.zeros(ids.size, bool)
-        t = self._split_at[ids]
+        t = self.split_at[ids]
         return (t > ref) & (t <= u)
 
     def present(self, u: int, ref: int, ids: np.ndarray) -> np.ndarray:
@@ -205,124 +217,52 @@ class ContactFrames:
             out |= isin_sorted(codes, self.late_codes(u, ref))
         return out
 
-    def neighbours(self, u: int, cell: int) -> np.ndarray:
-        """Neighbours of ``cell`` at ``u`` (ids of ``u``)."""
-        key = ("adj", u)
-        if key not in self._cache:
-            c = self.code[u]
-            src = np.concatenate([c // self.K, c % self.K])
-            dst = np.concatenate([c % self.K, c // self.K])
-            o = np.argsort(src, kind="stable")
-            self._cache[key] = (np.searchsorted(src[o], np.arange(self.K + 1)), dst[o])
-        indptr, dst = self._cache[key]
-        return dst[indptr[cell]:indptr[cell + 1]]
-
 
 def settled_gains(cf: ContactFrames, *, persist: int = 3, min_length: float = 1.5) -> list:
     """Per movie index ``v``: the sorted codes (ids of ``v - 1``) of the contacts gained at
     ``v`` that settle (module docstring); ``min_length`` in pixels."""
-    out = [np.zeros(0, np.int64)] * cf.n_index
     K = cf.K
+    g_all, v_all, len_all = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)], [np.zeros(0)]
     for v in range(1, cf.n_index):
         ref = v - 1
         cur_c, cur_g = cf.mapped(v, ref)
         new = ~isin_sorted(cur_c, cf.code[ref])
         g, longest = cur_c[new], cur_g[new, 3]
         ok = isin_sorted(g // K, cf.ids[ref]) & isin_sorted(g % K, cf.ids[ref])
-        g, longest = g[ok], longest[ok]
-        run = np.ones(g.size, bool)
-        n_run = np.ones(g.size, np.int64)
-        for v2 in range(v + 1, min(v + _LENGTH_HORIZON, cf.n_index)):
-            if not run.any():
-                break
-            run &= cf.has(v2, ref, g)
-            c2, g2 = cf.code[v2], cf.geo[v2]  # lengths of the pairs whose cells are unchanged
-            p = np.minimum(np.searchsorted(c2, g), max(c2.size - 1, 0))
-            if c2.size:
-                longest = np.where(run & (c2[p] == g), np.maximum(longest, g2[p, 3]), longest)
-            n_run += run
-        to_end = v + n_run >= cf.n_index
-        keep = ((n_run >= persist) | to_end) & ((longest >= min_length) | to_end)
-        out[v] = np.sort(g[keep])
-    return out
-
-
-def _was_settled(cf: ContactFrames, codes: np.ndarray, ref: int, persist: int) -> np.ndarray:
-    """Which contacts (present at ``ref``, ids of ``ref``) had lasted ``persist`` frames up to
-    ``ref``, or since their history starts (movie start, a cell's first frame)."""
-    K = cf.K
-    ok = np.ones(codes.size, bool)
-    todo = np.ones(codes.size, bool)
-    for w in range(ref - 1, max(-1, ref - persist), -1):
-        i = cf.ancestor(codes // K, w)
-        j = cf.ancestor(codes % K, w)
-        start = (i == 0) | (j == 0) | (i == j) | ~isin_sorted(i, cf.ids[w]) | \
-            ~isin_sorted(j, cf.ids[w])
-        todo &= ~start
-        ok &= ~todo | cf.has(w, w, _codes(i, j, K))
-        todo &= ok
-    return ok
-
-
-def _candidates(cf: ContactFrames, u: int, lost: np.ndarray, min_flanks: int):
-    """Rows (i, j, k, l) for the losses at ``u``: k a common neighbour of i and j at
-    ``u - 1``, l any other neighbour of either, with ``min_flanks`` flank contacts then and
-    (k, l) not touching then."""
-    ref, K = u - 1, cf.K
-    rows = []
-    for code in lost:
-        i, j = int(code // K), int(code % K)
-        ni = set(cf.neighbours(ref, i).tolist())
-        nj = set(cf.neighbours(ref, j).tolist())
-        common = (ni & nj) - {i, j}
-        other = (ni | nj) - {i, j}
-        rows.extend((i, j, k, m) for k in common for m in other
-                    if m != k and not (m in common and m < k))
-    R = np.array(rows, np.int64).reshape(-1, 4)
-    i, j, k, m = R.T
-    flanks = np.column_stack([_codes(i, k, K), _codes(i, m, K), _codes(j, k, K),
-                              _codes(j, m, K)])
-    hold = cf.has(ref, ref, flanks.ravel()).reshape(flanks.shape)
-    ok = (hold.sum(1) >= min_flanks) & ~cf.has(ref, ref, _codes(k, m, K))
-    return R[ok], flanks[ok], hold[ok]
+        g_all.append(g[ok])
+        len_all.append(longest[ok])
+        v_all.append(np.full(int(ok.sum()), v, np.int64))
+    g, gv, longest = np.concatenate(g_all), np.concatenate(v_all), np.concatenate(len_all)
+    n_run, longest = TK.gain_runs(g, gv, longest, _LENGTH_HORIZON, cf.n_index, cf.codes_flat,
+                                  cf.ptr, cf.lens_flat, cf.first, cf.cptr, cf.cidx, K)
+    to_end = gv + n_run >= cf.n_index
+    keep = ((n_run >= persist) | to_end) & ((longest >= min_length) | to_end)
+    cuts = np.searchsorted(gv, np.arange(cf.n_index + 1))
+    return [np.sort(g[cuts[v]:cuts[v + 1]][keep[cuts[v]:cuts[v + 1]]])
+            for v in range(cf.n_index)]
 
 
 def _pair_losses(cf, u, gains, *, persist, max_delay, min_flanks):
-    """All (row, gain index) candidates of the losses at ``u``: list of tuples."""
+    """All (row, gain index) candidates of the losses at ``u``: list of tuples
+    ``(u, v, i, j, k, m, flanks held, opposite)``, in order of ``v``, then row."""
     ref, K = u - 1, cf.K
     prev_c = cf.code[ref]
     lost = prev_c[~cf.has(u, ref, prev_c)]
     lost = lost[cf.present(u, ref, lost // K) & cf.present(u, ref, lost % K)]
-    lost = lost[_was_settled(cf, lost, ref, persist)]
+    lost = lost[TK.was_settled(lost, ref, persist, cf.codes_flat, cf.ptr, cf.ids_flat, cf.iptr,
+                               cf.first, cf.parent, K)]
     if lost.size == 0:
         return []
-    R, flanks, hold = _candidates(cf, u, lost, min_flanks)
+    R, flanks, hold = TK.loss_candidates(lost, ref, cf.codes_flat, cf.ptr, K, min_flanks)
     if R.size == 0:
         return []
     opposite = hold.all(1)
-    ij, kl = _codes(R[:, 0], R[:, 1], K), _codes(R[:, 2], R[:, 3], K)
-    live = np.ones(len(R), bool)
-    back = np.zeros(len(R), np.int64)  # consecutive frames with (i, j) back
-    found = []
-    for v in range(u, min(u + max_delay + 1, cf.n_index)):
-        idx = np.flatnonzero(live)
-        if idx.size == 0:
-            break
-        alive = cf.present(v, ref, R[idx].T.ravel()).reshape(4, idx.size).all(0)
-        hold[idx] &= cf.has(v, ref, flanks[idx].ravel()).reshape(idx.size, 4)
-        hij = cf.has(v, ref, ij[idx])
-        back[idx] = np.where(hij, back[idx] + 1, 0)
-        live[idx] = alive & (hold[idx].sum(1) >= min_flanks) & (back[idx] < persist)
-        idx = idx[live[idx] & ~hij]
-        if idx.size and gains[v].size:
-            g = gains[v]
-            gk = g if cf.plain(v - 1, ref) else _codes(cf.ancestor(g // K, ref),
-                                                       cf.ancestor(g % K, ref), K)
-            hit = idx[isin_sorted(kl[idx], np.sort(gk))]
-            live[hit] = False
-            found.extend((u, v, *R[r].tolist(), int(hold[r].sum()), bool(opposite[r]))
-                         for r in hit)
-    return found
+    hit, nf = TK.scan_losses(R, flanks, hold, u, cf.n_index, max_delay, persist, min_flanks,
+                             cf.codes_flat, cf.ptr, cf.ids_flat, cf.iptr, *gains,
+                             cf.first, cf.split_at, cf.cptr, cf.cidx, K)
+    rows = np.flatnonzero(hit >= 0)
+    rows = rows[np.argsort(hit[rows], kind="stable")]
+    return [(u, int(hit[r]), *R[r].tolist(), int(nf[r]), bool(opposite[r])) for r in rows]
 
 
 def exchanges(cf: ContactFrames, *, persist: int = 3, max_delay: int = 60,
@@ -350,9 +290,13 @@ def exchanges(cf: ContactFrames, *, persist: int = 3, max_delay: int = 60,
         ``attrs["n_gained"]``: number of settled gains.
     """
     gains = settled_gains(cf, persist=persist, min_length=min_length)
+    g = np.concatenate([np.zeros(0, np.int64), *gains])
+    gv = np.repeat(np.arange(cf.n_index, dtype=np.int64), [a.size for a in gains])
+    o = np.lexsort((gv, g))
+    flat = (g, np.r_[0, np.cumsum([a.size for a in gains])].astype(np.int64), g[o], gv[o])
     cand = []
     for u in range(1, cf.n_index):
-        cand.extend(_pair_losses(cf, u, gains, persist=persist, max_delay=max_delay,
+        cand.extend(_pair_losses(cf, u, flat, persist=persist, max_delay=max_delay,
                                  min_flanks=min_flanks))
     # earliest loss first; per loss its earliest gain, the opposite pair before the others
     cand.sort(key=lambda c: (c[0], c[1], not c[7], -c[6]))

@@ -1069,19 +1069,18 @@ def t1_events(
 
 def _t1_table(cf, ev, fr, flagged) -> pd.DataFrame:
     """The T1 table (:data:`T1_COLUMNS`) of the exchanges ``ev`` (movie indices, ids)."""
-    K = cf.K
     cum = np.r_[0, np.cumsum(flagged)]
-    rows = []
-    for u, v, i, j, k, m, nf in ev[list(t1_rules.EXCHANGE_COLUMNS)].itertuples(index=False):
-        ref = u - 1
-        gc, gg = cf.mapped(v, ref)
-        new = gg[np.searchsorted(gc, k * K + m)]
-        pc, pg = cf.mapped(ref, ref)
-        old = pg[np.searchsorted(pc, i * K + j)]
-        rows.append((int(fr[v]), i, j, k, m, new[0], new[1], int(fr[u]), int(fr[ref]),
-                     old[2], new[2], bool(old[4] > 0.5 and new[4] > 0.5), nf < 4,
-                     bool(cum[v + 1] > cum[ref + 1])))
-    out = pd.DataFrame(rows, columns=list(T1_COLUMNS))
+    e = ev[list(t1_rules.EXCHANGE_COLUMNS)].to_numpy(np.int64).reshape(-1, 7)
+    io_, in_ = K.exchange_rows(np.ascontiguousarray(e[:, :6]), cf.codes_flat, cf.ptr,
+                               cf.lens_flat, cf.first, cf.cptr, cf.cidx, cf.K)
+    old, new = cf.geo_flat[io_].reshape(-1, 5), cf.geo_flat[in_].reshape(-1, 5)
+    u, v = e[:, 0], e[:, 1]
+    out = pd.DataFrame({
+        "frame": fr[v], "lost_i": e[:, 2], "lost_j": e[:, 3], "gained_i": e[:, 4],
+        "gained_j": e[:, 5], "x": new[:, 0], "y": new[:, 1], "frame_lost": fr[u],
+        "frame_before": fr[u - 1], "angle_lost": old[:, 2], "angle_gained": new[:, 2],
+        "interior": (old[:, 4] > 0.5) & (new[:, 4] > 0.5), "compound": e[:, 6] < 4,
+        "uncertain": cum[v + 1] > cum[u]}, columns=list(T1_COLUMNS))
     out = out.astype({"frame": np.int64, "lost_i": np.int64, "lost_j": np.int64,
                       "gained_i": np.int64, "gained_j": np.int64, "x": float, "y": float,
                       "frame_lost": np.int64, "frame_before": np.int64, "angle_lost": float,

@@ -258,3 +258,314 @@ def label_lut(frame, hi):
         if present[v]:
             raw[lut[v]] = v
     return lut, raw
+
+
+# ----------------------------------------------------------------------------- T1 rules
+#
+# Contact histories (:class:`tissuestress.junctions.t1_rules.ContactFrames`) flattened: the
+# sorted pair codes ``min * K + max`` of movie index ``u`` are ``codes[ptr[u]:ptr[u + 1]]``,
+# the sorted ids present at ``u`` are ``ids[iptr[u]:iptr[u + 1]]``; ``first[x]`` is the first
+# index of id ``x``, ``split[x]`` the first index of a daughter of ``x`` (int64 max when
+# none), and the daughters of ``x`` are ``cidx[cptr[x]:cptr[x + 1]]``. A cell of index
+# ``ref`` stands for itself and every descendant born after ``ref`` (its *lineage at ref*).
+
+#: most cells a lineage may hold (as the 64 generations of ``ContactFrames.ancestor``)
+LINEAGE_CAP = 64
+
+
+@njit(cache=True)
+def in_sorted(arr, lo, hi, x):
+    """Whether ``x`` is in the sorted slice ``arr[lo:hi]`` (binary search)."""
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if arr[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < end and arr[lo] == x
+
+
+@njit(cache=True)
+def lineage(a, ref, first, cptr, cidx, out):
+    """Fill ``out`` with ``a`` and its descendants born after ``ref`` (breadth first);
+    returns how many (at most ``out.size``)."""
+    out[0] = a
+    n = 1
+    i = 0
+    while i < n:
+        x = out[i]
+        i += 1
+        for p in range(cptr[x], cptr[x + 1]):
+            c = cidx[p]
+            if first[c] > ref and n < out.size:
+                out[n] = c
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def pair_index(codes, lo, hi, lens, a, b, ref, first, cptr, cidx, K, bufa, bufb):
+    """Row (in ``codes``) of the contact of cells ``a != b`` (ids of ``ref``) among the sorted
+    pair codes ``codes[lo:hi]``: the pair itself when there, else the longest (``lens``;
+    ties: the smaller code) of the pairs between their lineages at ``ref``; -1 when none."""
+    x, y = min(a, b), max(a, b)
+    if in_sorted(codes, lo, hi, x * K + y):
+        p, q = lo, hi
+        while p < q:
+            mid = (p + q) >> 1
+            if codes[mid] < x * K + y:
+                p = mid + 1
+            else:
+                q = mid
+        return p
+    if cptr[a + 1] == cptr[a] and cptr[b + 1] == cptr[b]:
+        return -1
+    na = lineage(a, ref, first, cptr, cidx, bufa)
+    nb = lineage(b, ref, first, cptr, cidx, bufb)
+    best = -1
+    for s in range(na):
+        for t in range(nb):
+            if s == 0 and t == 0:
+                continue
+            da, db = bufa[s], bufb[t]
+            c = min(da, db) * K + max(da, db)
+            p, q = lo, hi
+            while p < q:
+                mid = (p + q) >> 1
+                if codes[mid] < c:
+                    p = mid + 1
+                else:
+                    q = mid
+            if p < hi and codes[p] == c:
+                if best < 0 or lens[p] > lens[best] or (lens[p] == lens[best]
+                                                        and codes[p] < codes[best]):
+                    best = p
+    return best
+
+
+@njit(cache=True)
+def touch(codes, lo, hi, a, b, ref, first, cptr, cidx, K, bufa, bufb):
+    """Whether cells ``a != b`` (ids of ``ref``) touch, through their lineages at ``ref``,
+    in the sorted pair codes ``codes[lo:hi]``."""
+    x, y = min(a, b), max(a, b)
+    if in_sorted(codes, lo, hi, x * K + y):
+        return True
+    if cptr[a + 1] == cptr[a] and cptr[b + 1] == cptr[b]:
+        return False
+    na = lineage(a, ref, first, cptr, cidx, bufa)
+    nb = lineage(b, ref, first, cptr, cidx, bufb)
+    for s in range(na):
+        for t in range(nb):
+            if s == 0 and t == 0:
+                continue
+            da, db = bufa[s], bufb[t]
+            if in_sorted(codes, lo, hi, min(da, db) * K + max(da, db)):
+                return True
+    return False
+
+
+@njit(cache=True)
+def present(ids, iptr, v, ref, x, split):
+    """Whether the lineage of cell ``x`` (an id of ``ref``) is present at index ``v``: ``x``
+    itself, or ``x`` divided in ``(ref, v]``."""
+    return in_sorted(ids, iptr[v], iptr[v + 1], x) or (split[x] > ref and split[x] <= v)
+
+
+@njit(cache=True)
+def ancestor_at(x, ref, first, parent):
+    """The ancestor of id ``x`` alive at index ``ref`` (``x`` itself when born by then;
+    0 when it has none)."""
+    for _ in range(LINEAGE_CAP):
+        if x <= 0 or first[x] <= ref:
+            return x
+        x = parent[x]
+    return x
+
+
+@njit(cache=True)
+def was_settled(lost, ref, persist, codes, ptr, ids, iptr, first, parent, K):
+    """Which contact codes ``lost`` (ids of ``ref``, present at ``ref``) had held for the
+    ``persist`` frames up to ``ref``, or since their history starts (movie start, a cell's
+    first frame: its ancestor at ``w`` missing, the same or absent)."""
+    out = np.ones(lost.size, np.bool_)
+    for r in range(lost.size):
+        a, b = lost[r] // K, lost[r] % K
+        for w in range(ref - 1, max(-1, ref - persist), -1):
+            i = ancestor_at(a, w, first, parent)
+            j = ancestor_at(b, w, first, parent)
+            if i == 0 or j == 0 or i == j or not in_sorted(ids, iptr[w], iptr[w + 1], i) \
+                    or not in_sorted(ids, iptr[w], iptr[w + 1], j):
+                break
+            if not in_sorted(codes, ptr[w], ptr[w + 1], min(i, j) * K + max(i, j)):
+                out[r] = False
+                break
+    return out
+
+
+@njit(cache=True)
+def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
+    """Rows ``(i, j, k, m)`` for the lost contacts ``lost`` (codes present at ``ref``): ``k``
+    a common neighbour of ``i`` and ``j`` at ``ref``, ``m`` any other neighbour of either,
+    ``(k, m)`` not touching at ``ref`` and at least ``min_flanks`` of the flank contacts
+    ``i-k, i-m, j-k, j-m`` holding then. Rows in order of ``lost``, then ``k``, then ``m``
+    ascending (a common ``m`` only above ``k``). Returns (rows (n, 4), flank codes (n, 4),
+    flanks holding at ``ref`` (n, 4) bool)."""
+    lo, hi = ptr[ref], ptr[ref + 1]
+    adj = np.empty(2 * (hi - lo), np.int64)  # adjacency of frame ref: cell * K + nbr, sorted
+    for p in range(lo, hi):
+        c = codes[p]
+        adj[2 * (p - lo)] = c
+        adj[2 * (p - lo) + 1] = (c % K) * K + c // K
+    adj.sort()
+    cap = 8 * lost.size + 16
+    R = np.empty((cap, 4), np.int64)
+    n = 0
+    for r in range(lost.size):
+        i, j = lost[r] // K, lost[r] % K
+        ni = adj[np.searchsorted(adj, i * K):np.searchsorted(adj, (i + 1) * K)] % K
+        nj = adj[np.searchsorted(adj, j * K):np.searchsorted(adj, (j + 1) * K)] % K
+        other = np.union1d(ni, nj)
+        for k in ni:
+            if k == i or k == j or not in_sorted(nj, 0, nj.size, k):
+                continue
+            for m in other:
+                if m == i or m == j or m == k:
+                    continue
+                mi, mj = in_sorted(ni, 0, ni.size, m), in_sorted(nj, 0, nj.size, m)
+                if (m < k and mi and mj) or 2 + mi + mj < min_flanks:
+                    continue
+                if in_sorted(codes, lo, hi, min(k, m) * K + max(k, m)):
+                    continue
+                if n == cap:
+                    R2 = np.empty((2 * cap, 4), np.int64)
+                    R2[:n] = R[:n]
+                    R, cap = R2, 2 * cap
+                R[n, 0], R[n, 1], R[n, 2], R[n, 3] = i, j, k, m
+                n += 1
+    R = R[:n].copy()
+    F = np.empty((n, 4), np.int64)
+    H = np.empty((n, 4), np.bool_)
+    for r in range(n):
+        i, j, k, m = R[r, 0], R[r, 1], R[r, 2], R[r, 3]
+        F[r, 0], F[r, 1] = min(i, k) * K + max(i, k), min(i, m) * K + max(i, m)
+        F[r, 2], F[r, 3] = min(j, k) * K + max(j, k), min(j, m) * K + max(j, m)
+        for q in range(4):
+            H[r, q] = in_sorted(codes, lo, hi, F[r, q])
+    return R, F, H
+
+
+@njit(cache=True)
+def scan_losses(R, F, H, u, n_index, max_delay, persist, min_flanks, codes, ptr, ids, iptr,
+                gains, gptr, gsort, gsort_v, first, split, cptr, cidx, K):
+    """Follow each candidate row ``(i, j, k, m)`` of the losses at ``u`` (ids of ``u - 1``)
+    through ``v = u .. u + max_delay``: the row dies when a cell's lineage is absent, fewer
+    than ``min_flanks`` flank contacts (codes ``F``; ``H`` holding so far, updated in place)
+    have held in every frame, or ``(i, j)`` is back ``persist`` frames in a row; it ends
+    found at the first ``v`` where ``(i, j)`` is absent and ``(k, m)`` is among the settled
+    gains of ``v`` (``gains[gptr[v]:gptr[v + 1]]``, ids of ``v - 1``; the same sorted by code
+    then index: ``gsort``, their indices ``gsort_v``). A row is followed only up to the last
+    frame where its new pair could be gained. Returns (that ``v`` or -1, the flank contacts
+    held then) per row."""
+    ref = u - 1
+    n = R.shape[0]
+    hit = np.full(n, -1, np.int64)
+    nf = np.zeros(n, np.int64)
+    bufa = np.empty(LINEAGE_CAP, np.int64)
+    bufb = np.empty(LINEAGE_CAP, np.int64)
+    for r in range(n):
+        i, j, k, m = R[r, 0], R[r, 1], R[r, 2], R[r, 3]
+        v_end = last_gain(k, m, ref, u, u + max_delay, gsort, gsort_v, first, cptr, cidx, K,
+                          bufa, bufb)
+        back = 0
+        for v in range(u, min(v_end + 1, n_index)):
+            lo, hi = ptr[v], ptr[v + 1]
+            alive = present(ids, iptr, v, ref, i, split) and present(ids, iptr, v, ref, j, split) \
+                and present(ids, iptr, v, ref, k, split) and present(ids, iptr, v, ref, m, split)
+            cnt = 0
+            for q in range(4):
+                if H[r, q] and not touch(codes, lo, hi, F[r, q] // K, F[r, q] % K, ref, first,
+                                         cptr, cidx, K, bufa, bufb):
+                    H[r, q] = False
+                cnt += H[r, q]
+            hij = touch(codes, lo, hi, i, j, ref, first, cptr, cidx, K, bufa, bufb)
+            back = back + 1 if hij else 0
+            if not (alive and cnt >= min_flanks and back < persist):
+                break
+            if not hij and gptr[v + 1] > gptr[v] and touch(gains, gptr[v], gptr[v + 1], k, m, ref,
+                                                            first, cptr, cidx, K, bufa, bufb):
+                hit[r] = v
+                nf[r] = cnt
+                break
+    return hit, nf
+
+
+@njit(cache=True)
+def last_gain(k, m, ref, v0, v1, gsort, gsort_v, first, cptr, cidx, K, bufa, bufb):
+    """The last index in ``v0 .. v1`` at which cells ``k, m`` (ids of ``ref``) gain a contact,
+    through their lineages at ``ref`` (gains: codes ``gsort`` sorted by code then index,
+    indices ``gsort_v``); -1 when none."""
+    nk = lineage(k, ref, first, cptr, cidx, bufa)
+    nm = lineage(m, ref, first, cptr, cidx, bufb)
+    best = -1
+    for s in range(nk):
+        for t in range(nm):
+            a, b = bufa[s], bufb[t]
+            c = min(a, b) * K + max(a, b)
+            p = np.searchsorted(gsort, c, side="right") - 1  # the last gain of c
+            while p >= 0 and gsort[p] == c and gsort_v[p] > v1:
+                p -= 1
+            if p >= 0 and gsort[p] == c and gsort_v[p] >= v0 and gsort_v[p] > best:
+                best = gsort_v[p]
+    return best
+
+
+@njit(cache=True)
+def gain_runs(g, gv, longest, horizon, n_index, codes, ptr, lens, first, cptr, cidx, K):
+    """For new contacts ``g`` (codes in ids of ``gv - 1``, gained at ``gv``, junction length
+    ``longest`` there): the number of consecutive frames from ``gv`` they hold (looking
+    ``horizon - 1`` frames ahead at most) and their longest junction over that run (lengths
+    read where the pair itself, unchanged ids, is in contact). Returns (n_run, longest)."""
+    n = g.size
+    n_run = np.ones(n, np.int64)
+    best = longest.copy()
+    bufa = np.empty(LINEAGE_CAP, np.int64)
+    bufb = np.empty(LINEAGE_CAP, np.int64)
+    for r in range(n):
+        v, a, b = gv[r], g[r] // K, g[r] % K
+        ref = v - 1
+        for v2 in range(v + 1, min(v + horizon, n_index)):
+            lo, hi = ptr[v2], ptr[v2 + 1]
+            if not touch(codes, lo, hi, a, b, ref, first, cptr, cidx, K, bufa, bufb):
+                break
+            n_run[r] += 1
+            p, q = lo, hi
+            while p < q:
+                mid = (p + q) >> 1
+                if codes[mid] < g[r]:
+                    p = mid + 1
+                else:
+                    q = mid
+            if p < hi and codes[p] == g[r] and lens[p] > best[r]:
+                best[r] = lens[p]
+    return n_run, best
+
+
+@njit(cache=True)
+def exchange_rows(ev, codes, ptr, lens, first, cptr, cidx, K):
+    """Rows (in ``codes``) of the old junction ``(i, j)`` at ``u - 1`` and of the new one
+    ``(k, m)`` at ``v`` of each exchange ``ev`` (columns ``u, v, i, j, k, m``, ids of
+    ``u - 1``), as :func:`pair_index`. Returns two (n,) int64 arrays (-1: not found)."""
+    n = ev.shape[0]
+    old = np.empty(n, np.int64)
+    new = np.empty(n, np.int64)
+    bufa = np.empty(LINEAGE_CAP, np.int64)
+    bufb = np.empty(LINEAGE_CAP, np.int64)
+    for r in range(n):
+        u, v = ev[r, 0], ev[r, 1]
+        ref = u - 1
+        old[r] = pair_index(codes, ptr[ref], ptr[ref + 1], lens, ev[r, 2], ev[r, 3], ref, first,
+                            cptr, cidx, K, bufa, bufb)
+        new[r] = pair_index(codes, ptr[v], ptr[v + 1], lens, ev[r, 4], ev[r, 5], ref, first,
+                            cptr, cidx, K, bufa, bufb)
+    return old, new
