@@ -258,8 +258,9 @@ def _as_movie(movie, kind: str):
     arr = np.asarray(movie)
     if arr.ndim == 2:
         raise ValueError(f"track needs a (T, H, W) movie, got one frame of shape {arr.shape}")
-    out, _ = io.as_label_movie(arr, kind=kind, where="movie")
-    return out
+    if arr.dtype == object:
+        raise ValueError("movie: object arrays are not images")
+    return io.open_movie(arr, kind=kind, where="movie")  # frames validated one at a time
 
 
 def frame_numbers_arg(frames, n: int) -> np.ndarray:
@@ -310,6 +311,7 @@ class _Frame:
     knn: np.ndarray | None = None  # (n, k) nearest cells of each cell (itself first)
     box: np.ndarray | None = None  # (4, n+1) bounding boxes r0, r1, c0, c1 (dense_moments)
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
+    drift: np.ndarray | None = None  # (n+1, 2) _local_drift of this frame, cached
     rate: float = 1.0  # frames between this and the previous observed frame
 
     @property
@@ -325,16 +327,19 @@ def _frame_state(densified, index, frame) -> _Frame:
     return _Frame(index, frame, dense, raw, area, sr / a, sc / a, border, box=box)
 
 
-def _local_drift(st: _Frame, k: int = 7) -> np.ndarray:
-    """(n+1, 2) per-cell predicted displacement per frame: the median over the k nearest cells
-    (itself included) with a displacement measured at the last step; zero without any."""
-    if st.disp is None:
-        return np.zeros((st.n + 1, 2))
-    ok = np.flatnonzero(np.isfinite(st.disp[:, 0]))
-    ok = ok[ok > 0]
-    if ok.size == 0:
-        return np.zeros((st.n + 1, 2))
-    return _median_field(st, ok, st.disp[ok], k) / max(st.rate, 1.0)
+def _local_drift(st: _Frame) -> np.ndarray:
+    """(n+1, 2) per-cell predicted displacement per frame: the median over the 7 nearest cells
+    (itself included) with a displacement measured at the last step; zero without any.
+    Cached on ``st`` (its ``disp`` is final once the next frame asks)."""
+    if st.drift is not None:
+        return st.drift
+    st.drift = np.zeros((st.n + 1, 2))
+    if st.disp is not None:
+        ok = np.flatnonzero(np.isfinite(st.disp[:, 0]))
+        ok = ok[ok > 0]
+        if ok.size:
+            st.drift = _median_field(st, ok, st.disp[ok], 7) / max(st.rate, 1.0)
+    return st.drift
 
 
 def _knn(st: _Frame, k: int) -> np.ndarray:
@@ -973,16 +978,39 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
     ln = edges["length"].to_numpy(float)
     ang = edges["angle"].to_numpy(float)
     ok = (ci > 0) & (cj > 0) & (ci != cj)
-    df = pd.DataFrame({"index": idx[ok], "cell_i": ci[ok], "cell_j": cj[ok], "x": mx[ok],
-                       "y": my[ok], "angle": ang[ok], "length": ln[ok], "interior": inter[ok]})
-    df = df.sort_values(["index", "cell_i", "cell_j", "length"], ascending=[True, True, True,
-                                                                          False], kind="stable")
-    g = df.groupby(["index", "cell_i", "cell_j"], sort=False)
-    out = g.first()
-    out["length"] = g["length"].sum()
-    out["interior"] = g["interior"].all()
-    return out.reset_index()[["index", "cell_i", "cell_j", "x", "y", "angle", "length",
-                              "interior"]]
+    return _pairs_table(idx[ok], ci[ok], cj[ok], mx[ok], my[ok], ang[ok], ln[ok], inter[ok])
+
+
+def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:
+    """One row per (index, cell_i, cell_j) of the junction rows given: the longest junction's
+    midpoint and angle (the first of equally long ones), the summed length, all interior."""
+    kk = int(max(ci.max(), cj.max())) + 1 if ci.size else 1
+    code = ci * kk + cj
+    o = np.lexsort((-ln, code, idx))  # longest first within a pair (NaN lengths last)
+    idx, code = idx[o], code[o]
+    start = np.flatnonzero(np.r_[True, (idx[1:] != idx[:-1]) | (code[1:] != code[:-1])]) \
+        if idx.size else np.zeros(0, np.int64)
+    lo = ln[o]
+    return pd.DataFrame({
+        "index": idx[start], "cell_i": code[start] // kk, "cell_j": code[start] % kk,
+        "x": _first_valid(mx[o], start), "y": _first_valid(my[o], start),
+        "angle": _first_valid(ang[o], start),
+        "length": np.add.reduceat(np.nan_to_num(lo), start) if start.size else lo[:0],
+        "interior": np.logical_and.reduceat(inter[o], start) if start.size else inter[:0]})
+
+
+def _first_valid(values, start):
+    """Per group (rows ``start[g] ..`` up to the next start): its first non-NaN value (NaN
+    when none), as pandas' ``groupby.first``."""
+    out = values[start].copy() if start.size else values[:0].copy()
+    bad = np.flatnonzero(np.isnan(out))
+    ends = np.r_[start[1:], values.size] if start.size else start
+    for g in bad:
+        seg = values[start[g]:ends[g]]
+        ok = np.flatnonzero(~np.isnan(seg))
+        if ok.size:
+            out[g] = seg[ok[0]]
+    return out
 
 
 def t1_events(
