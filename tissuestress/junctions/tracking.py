@@ -482,9 +482,21 @@ def max_weight_links(a, b, w):
     the chosen candidates.
     """
 
-    m = a.size
-    if m == 0:
+    if a.size == 0:
         return np.zeros(0, np.int64)
+    ua, ia, ca = np.unique(a, return_inverse=True, return_counts=True)
+    ub, ib, cb = np.unique(b, return_inverse=True, return_counts=True)
+    alone = (ca[ia] == 1) & (cb[ib] == 1)  # a pair with no other candidate is always linked
+    if alone.all():
+        return np.arange(a.size)
+    rest = np.flatnonzero(~alone)
+    return np.sort(np.concatenate([np.flatnonzero(alone),
+                                   rest[_solve_links(a[rest], b[rest], w[rest])]]))
+
+
+def _solve_links(a, b, w):
+    """:func:`max_weight_links` by the sparse solver."""
+    m = a.size
     ua, ia = np.unique(a, return_inverse=True)
     ub, ib = np.unique(b, return_inverse=True)
     na, nb = ua.size, ub.size
