@@ -4,6 +4,8 @@ Run from the repository root::
 
     python benchmarks/bench_tracking.py --cache /work/scratch/tracking    # 15 seeds + noise + 1024²
     python benchmarks/bench_tracking.py --quick                         # 3 seeds, no noise run
+    python benchmarks/bench_tracking.py --cache ... --first-seed 16 --seeds 5 --no-noise \
+        --no-large -o benchmarks/results/tracking_fresh.json             # fresh seeds
 
 **Movies.** ``sim.shear`` of N = 100 cells at p0 = 3.72 from γ = 0 to 1 (Δγ = 2·10⁻³: 501
 states), every state rendered (``sim.render``, 16 px per cell diameter: 160 × 160 px, one frame
@@ -66,7 +68,8 @@ def simulate(seed: int, cache: Path):
     d = cache / "sims" / f"n{N_CELLS}_p{round(P0 * 100)}_s{seed}"
     if not (d / "done").exists():
         st = sim.random_state(N_CELLS, seed=seed, p0=P0)
-        res = sim.shear(st, P0, gamma_max=GAMMA, dgamma=DGAMMA, record_positions=True)
+        res = sim.shear(st, sim.ShearConfig(p0=P0, gamma_max=GAMMA, dgamma=DGAMMA,
+                                            record_positions=True))
         res.save(d)
         (d / "done").write_text("ok\n")
     return sim.load_run(d)
@@ -191,7 +194,9 @@ def accuracy(seeds, cache, noise):
         "identity_breaks_avalanche": sum(r["breaks_avalanche"] for r in rows),
         "track_ms_per_frame": 1e3 * sum(r["track_s"] for r in rows) / frames,
         "graphs_ms_per_frame": 1e3 * sum(r["graphs_s"] for r in rows) / frames,
-        "t1_ms_per_frame": 1e3 * sum(r["t1_s"] for r in rows) / frames, "per_seed": rows})
+        "t1_ms_per_frame": 1e3 * sum(r["t1_s"] for r in rows) / frames,
+        "stage_over_graphs": sum(r["track_s"] + r["t1_s"] for r in rows)
+        / sum(r["graphs_s"] for r in rows), "per_seed": rows})
     return res
 
 
@@ -250,12 +255,16 @@ def print_table(name, r):
     print(f"  identity breaks: {r['identity_breaks']} ({r['identity_breaks_avalanche']} in "
           f"avalanche frames)")
     print(f"  CPU ms per frame: track {r['track_ms_per_frame']:.1f}, junction graphs "
-          f"{r['graphs_ms_per_frame']:.1f}, T1s from the edge table {r['t1_ms_per_frame']:.1f}")
+          f"{r['graphs_ms_per_frame']:.1f}, T1s from the edge table {r['t1_ms_per_frame']:.1f} "
+          f"(tracking stage / graphs: {r['stage_over_graphs']:.2f})")
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--seeds", type=int, default=15, help="seeds 1..SEEDS (at least 12)")
+    p.add_argument("--seeds", type=int, default=15, help="number of seeds (at least 12)")
+    p.add_argument("--first-seed", type=int, default=1,
+                   help="seeds FIRST..FIRST+SEEDS-1 (16 and up: fresh seeds, not used while "
+                        "the rules and the tracker were tuned)")
     p.add_argument("--noise-seeds", type=int, default=12)
     p.add_argument("--cache", type=Path, default=ROOT / "benchmarks" / "cache" / "tracking")
     p.add_argument("--quick", action="store_true", help="3 seeds, no noise run")
@@ -267,10 +276,11 @@ def main(argv=None):
     if a.seeds < 1:
         p.error("--seeds must be >= 1")
     n = 3 if a.quick else a.seeds
-    out = {"clean": accuracy(range(1, n + 1), a.cache, False)}
+    out = {"clean": accuracy(range(a.first_seed, a.first_seed + n), a.cache, False)}
     print_table("clean renders", out["clean"])
     if not (a.quick or a.no_noise):
-        out["noise"] = accuracy(range(1, a.noise_seeds + 1), a.cache, True)
+        out["noise"] = accuracy(range(a.first_seed, a.first_seed + a.noise_seeds), a.cache,
+                                True)
         print_table("boundary jitter 0.5 px", out["noise"])
     if not a.no_large:
         out["large"] = cost_large()

@@ -26,8 +26,10 @@ by the tracker (a T1 needs all four).
 
 Usage::
 
-    python scripts/tracking_ambiguity.py --cache /work/scratch/tracking   # ~1 CPU minute
+    python scripts/tracking_ambiguity.py --cache /work/scratch/tracking   # ~10 CPU seconds
     # writes benchmarks/results/tracking_ambiguity.json and prints the tables
+    python scripts/tracking_ambiguity.py --cache ... --first-seed 16 --seeds 5 \
+        -o benchmarks/results/tracking_ambiguity_fresh.json              # fresh seeds
 """
 
 from __future__ import annotations
@@ -189,12 +191,13 @@ def frame_study(A, B, tr, t):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--cache", type=Path, default=ROOT / "benchmarks" / "cache" / "tracking")
-    p.add_argument("--seeds", type=int, default=15)
+    p.add_argument("--seeds", type=int, default=15, help="number of seeds")
+    p.add_argument("--first-seed", type=int, default=1, help="seeds FIRST..FIRST+SEEDS-1")
     p.add_argument("-o", "--out", type=Path,
                    default=ROOT / "benchmarks" / "results" / "tracking_ambiguity.json")
     a = p.parse_args(argv)
     frames, t1s = [], []
-    for seed in range(1, a.seeds + 1):
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
         movie, truth, truth_t1 = movie_of(seed, a.cache, False)
         n = truth_t1.groupby("frame").size()
         big = n.index[n > BIG].tolist()

@@ -10,7 +10,8 @@ image border) divided by the cell-frames they could occur in (cells of frames 1 
 the counts are autocorrelated in time). T1s marked ``uncertain`` (completed across a frame
 whose linking collapsed) are counted apart. CPU time of ``track`` (``keep_labels=False``, as
 ``infer`` runs it), of the graphs and of ``t1_events`` from the edge table
-(``time.process_time``, minimum of 3 interleaved runs; the machine is shared: upper bounds).
+(``time.process_time``, minimum of 3 interleaved runs; the machine is shared: upper bounds),
+and the tracking stage (track + T1s) over the graphs.
 
 Usage::
 
@@ -73,7 +74,8 @@ def main():
     inner = t1[t1["interior"]]
     out = {"frames": T, "cells_first_last": [int(cells[0]), int(cells[-1])],
            "track_ms_per_frame": 1e3 * best[0] / T, "graphs_ms_per_frame": 1e3 * best[1] / T,
-           "t1_ms_per_frame": 1e3 * best[2] / T, "n_t1": int(len(t1)),
+           "t1_ms_per_frame": 1e3 * best[2] / T,
+           "stage_over_graphs": (best[0] + best[2]) / best[1], "n_t1": int(len(t1)),
            "n_t1_interior": int(len(inner)), "n_compound": int(inner["compound"].sum()),
            "frames_flagged": int(tr.frame_quality["flagged"].sum()),
            "links": tr.to_dict()["links"]}

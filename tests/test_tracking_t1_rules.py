@@ -78,6 +78,21 @@ def test_two_flank_contacts_lost_is_no_t1():
     assert len(run(frames)) == 0
 
 
+def test_two_equal_compound_gains_of_one_loss_the_lower_ids_win():
+    """Loss of 1-2 (common neighbour 3; 5 touches 1 only, 6 touches 2 only); after two
+    four-fold frames 3-5 and 3-6 appear together, each with three flank contacts: one loss
+    serves one T1, the tie goes to the lower ids (3, 5); 3-6 stays a plain gain."""
+    base = {(1, 3): 5.0, (2, 3): 5.0, (1, 5): 5.0, (2, 6): 5.0}
+    frames = [{**base, (1, 2): 4.0}] * 3 + [dict(base)] * 2 + \
+        [{**base, (3, 5): 4.0, (3, 6): 4.0}] * 4
+    ev = run(frames)
+    assert len(ev) == 1
+    e = ev.iloc[0]
+    assert (e.lost_i, e.lost_j, e.gained_i, e.gained_j) == (1, 2, 3, 5)
+    assert (e.index_lost, e.index_gained, e.n_flanks) == (3, 5, 3)
+    assert ev.attrs["n_gained"] == 2
+
+
 def test_sub_pixel_flicker_of_the_new_contact_is_no_gain():
     # the new contact shows for two frames at 0.5 px, then for good: one T1 at the real gain,
     # its four-fold phase counted from the first loss
