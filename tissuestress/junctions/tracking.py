@@ -695,8 +695,8 @@ def _step(run: _Run, cur: _Frame) -> None:
 
 def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
     """Overlap candidates and links (module docstring, steps 1-2): ``(a, b, ov, drift,
-    (la, lb, liou))``. Refinement passes run only while some interior cell (not touching
-    the image border) of ``prev`` lacks a confident link."""
+    (la, lb, liou))``. Refinement passes run while some cell of ``prev`` lacks a confident
+    link and the last pass added confident links."""
     drift = _local_drift(prev) * cur.rate if run.predict else np.zeros((prev.n + 1, 2))
     a, b, ov, iou = _overlaps(prev, cur, drift)
     la, lb, liou = overlap_links(a, b, iou, run.min_iou)

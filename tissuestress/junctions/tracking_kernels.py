@@ -1,4 +1,4 @@
-"""numba kernels for :mod:`tissuestress.junctions.tracking` (private; call them through ``tracking``).
+"""numba kernels of `tracking` and `t1_rules` (private; call them through ``tracking``).
 
 Label frames reaching these kernels are *dense*: C-contiguous ``(H, W)`` int32 arrays whose
 cells are numbered ``1..n`` (``0`` is background or a boundary line).
