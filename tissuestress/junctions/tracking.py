@@ -16,7 +16,14 @@ Tracking (frame ``t - 1`` -> frame ``t``)
    is a candidate link weighted by its intersection over union ``IoU`` *within the common
    field of view* (a cell counts only its pixels that stay inside the image under the move, so
    a cell entering or leaving through the border keeps a high IoU); pairs with
-   ``IoU >= min_iou`` are candidates.
+   ``IoU >= min_iou`` are candidates. When this leaves more than half of the interior cells
+   without a confident link (``IoU < 1/2``), the whole field may have jumped: the frame pair
+   is registered by phase correlation of the two cell-boundary maps
+   (:func:`skimage.registration.phase_cross_correlation`), and if that one shift for all cells
+   is under 0.45 median cell diameters and gives more confident links, it replaces the local
+   drift. (A tissue is nearly periodic: a shift of about a cell diameter registers it onto
+   itself shifted by one cell, hence the limit; a jump by a whole lattice vector cannot be
+   told from no motion in the images.)
 2. **Assignment, then refinement.** A pair with ``IoU > 1/2`` is linked outright (neither
    cell can have another candidate above 1/2); the other links, maximising the summed IoU
    (each cell linked at most once, or not at all), are chosen by scipy's sparse assignment
@@ -83,6 +90,7 @@ import pandas as pd
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components, min_weight_full_bipartite_matching
 from scipy.spatial import cKDTree
+from skimage.registration import phase_cross_correlation
 from tqdm.auto import tqdm
 
 from tissuestress import io
@@ -133,6 +141,11 @@ BURST_COLUMNS = (
 _SLOTS = 32
 #: most overlap passes per frame (each with the drift measured by the previous one)
 _MAX_PASSES = 3
+#: a frame whose first pass leaves more than this fraction of the interior cells without a
+#: confident link is tried again with one shift for all cells (the whole pattern's, from phase
+#: correlation), when that shift is under _JUMP_MAX cell diameters
+_JUMP_UNSURE = 0.5
+_JUMP_MAX = 0.45
 
 LINKS = ("new", "overlap", "gap", "division", "distance")
 _NEW, _OVERLAP, _GAP, _DIVISION, _DISTANCE = range(5)
@@ -702,6 +715,14 @@ def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
     la, lb, liou = overlap_links(a, b, iou, run.min_iou)
     if not run.predict:
         return a, b, ov, drift, (la, lb, liou)
+    if _unsure_fraction(prev, la, liou) > _JUMP_UNSURE:  # a jump of the whole field?
+        g = _global_shift(prev, cur)
+        if np.hypot(*g) <= _JUMP_MAX * 2.0 * np.sqrt(np.median(prev.area[1:]) / np.pi):
+            drift2 = np.broadcast_to(g, drift.shape).copy()
+            a2, b2, ov2, iou2 = _overlaps(prev, cur, drift2)
+            l2 = overlap_links(a2, b2, iou2, run.min_iou)
+            if (l2[2] >= 0.5).sum() > (liou >= 0.5).sum():
+                a, b, ov, iou, drift, (la, lb, liou) = a2, b2, ov2, iou2, drift2, l2
     cands = (a, b, ov, iou)
     for _ in range(_MAX_PASSES - 1):
         conf = liou >= 0.5
@@ -727,6 +748,31 @@ def _overlap_stage(run: _Run, prev: _Frame, cur: _Frame):
         if int((liou >= 0.5).sum()) <= n_before:
             break
     return a, b, ov, drift, (la, lb, liou)
+
+
+def _unsure_fraction(prev: _Frame, la, liou) -> float:
+    """Fraction of the interior cells of ``prev`` without a confident link (IoU >= 1/2)."""
+    inner = (prev.area > 0) & ~prev.border
+    inner[0] = False
+    sure = np.zeros(prev.n + 1, bool)
+    sure[la[liou >= 0.5]] = True
+    n = int(inner.sum())
+    return float((inner & ~sure).sum() / n) if n else 0.0
+
+
+def _global_shift(prev: _Frame, cur: _Frame) -> np.ndarray:
+    """(2,) displacement (rows, columns) of the whole pattern from ``prev`` to ``cur``: phase
+    correlation of their cell-boundary maps (scikit-image), whole pixels."""
+    ea, eb = _edges(prev.dense), _edges(cur.dense)
+    shift, _, _ = phase_cross_correlation(ea, eb, normalization=None)
+    return -np.asarray(shift, float)
+
+
+def _edges(dense):
+    e = np.zeros(dense.shape, np.float32)
+    e[:, 1:] += dense[:, 1:] != dense[:, :-1]
+    e[1:, :] += dense[1:, :] != dense[:-1, :]
+    return e
 
 
 def _divisions_here(run, prev, cur, cand, tid, link, matched_prev) -> set:
