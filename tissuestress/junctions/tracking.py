@@ -769,6 +769,7 @@ def _global_shift(prev: _Frame, cur: _Frame) -> np.ndarray:
 
 
 def _edges(dense):
+    """(H, W) float32: 1 or 2 where a pixel differs from its left / upper neighbour."""
     e = np.zeros(dense.shape, np.float32)
     e[:, 1:] += dense[:, 1:] != dense[:, :-1]
     e[1:, :] += dense[1:, :] != dense[:-1, :]
