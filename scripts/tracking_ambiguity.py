@@ -55,6 +55,7 @@ from tissuestress.junctions import tracking  # noqa: E402
 
 D = float(PX)
 GATE = 1.6
+NO_LINK = 2.0  # cost of leaving a cell unlinked (squared diameters)
 
 
 def cells(frame, truth):
@@ -78,11 +79,15 @@ def cells(frame, truth):
 
 
 def assign(cost, d2):
-    """Min-cost assignment with links beyond the gate forbidden: (n_a,) index or -1."""
+    """Min-cost assignment, links beyond the gate forbidden, each cell free to stay unlinked
+    at cost NO_LINK (a forced assignment cascades: a border fragment with no partner of its
+    size pushes its neighbours off theirs): (n_a,) index or -1."""
     c = np.where(d2 > GATE ** 2, 1e6, cost)
-    r, k = linear_sum_assignment(c)
-    out = np.full(cost.shape[0], -1)
-    ok = c[r, k] < 1e5
+    n = c.shape[0]
+    full = np.hstack([c, np.where(np.eye(n, dtype=bool), NO_LINK, 1e6)])
+    r, k = linear_sum_assignment(full)
+    out = np.full(n, -1)
+    ok = (k < c.shape[1]) & (full[r, k] < 1e5)
     out[r[ok]] = k[ok]
     return out
 
@@ -169,22 +174,23 @@ def frame_study(A, B, tr, t):
     X = np.column_stack([A["com"][sel], np.ones(sel.size)])
     aff = X @ np.linalg.lstsq(X, disp, rcond=None)[0]
     init, conf = tracker_links(tr, t, A, B)
-    row = {"cells": int(sel.size), "tracker": int((init[sel] == tb).sum())}
+    right = {"tracker": init[sel] == tb}
     for name, pred in (("zero", 0 * disp), ("affine_oracle", aff), ("local_oracle", loo),
                        ("exact", disp)):
         d2 = d2_of(A["com"][sel] + pred, B["com"])
-        row[name] = int((assign(d2, d2) == tb).sum())
+        right[name] = assign(d2, d2) == tb
     for name, link in (("free_relink", relink_free(A, B, init, conf)),
                        ("free_relink_graph", relink_free(A, B, init, conf, beta=1.0)),
+                       ("relink", relink_area(A, B, init, conf, lam=0.0)),
                        ("relink_area", relink_area(A, B, init, conf))):
-        row[name] = int((link[sel] == tb).sum())
+        right[name] = link[sel] == tb
+    row = {"cells": int(sel.size), **{k: int(v.sum()) for k, v in right.items()}}
     tn = {v: {A["true"][x] for x in A["nbrs"][i]} for i, v in enumerate(A["true"])}
     tm = {v: {B["true"][x] for x in B["nbrs"][i]} for i, v in enumerate(B["true"])}
     row["neighbours_kept"] = float(np.mean([tn[A["true"][i]] == tm[A["true"][i]] for i in sel]))
-    d2 = d2_of(A["com"][sel] + loo, B["com"])
-    oracle_ok = assign(d2, d2) == tb
-    per_cell = {A["true"][i]: (float(np.hypot(*disp[q]) / D), bool(oracle_ok[q]),
-                               bool(init[i] == tb[q])) for q, i in enumerate(sel)}
+    per_cell = {A["true"][i]: (float(np.hypot(*disp[q]) / D),
+                               {k: bool(v[q]) for k, v in right.items()})
+                for q, i in enumerate(sel)}
     return row, per_cell
 
 
@@ -216,22 +222,21 @@ def main(argv=None):
                 t1s.append({"seed": seed, "step": int(t), "measured": None not in q,
                             **({} if None in q else {
                                 "max_move": max(x[0] for x in q),
-                                "oracle_all_right": all(x[1] for x in q),
-                                "tracker_all_right": all(x[2] for x in q)})})
+                                **{k: all(x[1][k] for x in q) for k in q[0][1]}})})
     f, e = pd.DataFrame(frames), pd.DataFrame(t1s)
-    m = e[e["measured"]].merge(f[["seed", "step", "cells", "local_oracle"]], on=["seed", "step"])
+    m = e[e["measured"]].merge(f[["seed", "step", "cells", "local_oracle"]].rename(
+        columns={"local_oracle": "local_oracle_links"}), on=["seed", "step"])
     cols = ["tracker", "zero", "affine_oracle", "local_oracle", "exact", "free_relink",
-            "free_relink_graph", "relink_area"]
+            "free_relink_graph", "relink", "relink_area"]
     out = {
         "frames": f.to_dict("records"),
         "links_right": {c: int(f[c].sum()) for c in cols} | {"cells": int(f["cells"].sum())},
         "t1": {"interior": int(len(e)), "all_four_measured": int(len(m)),
                "max_move_over_1D": float((m["max_move"] > 1).mean()),
                "max_move_over_half_D": float((m["max_move"] > 0.5).mean()),
-               "local_oracle_all_four_right": float(m["oracle_all_right"].mean()),
-               "tracker_all_four_right": float(m["tracker_all_right"].mean()),
+               "all_four_right": {c: float(m[c].mean()) for c in cols},
                "in_frames_local_oracle_below_90pct": float(
-                   (m["local_oracle"] < 0.9 * m["cells"]).mean())},
+                   (m["local_oracle_links"] < 0.9 * m["cells"]).mean())},
     }
     pd.set_option("display.width", 200)
     print(f.to_string(index=False))
