@@ -62,7 +62,7 @@ from __future__ import annotations
 import sys
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -76,7 +76,7 @@ from tissuestress.util.jit import will_compile
 from tissuestress.util.progress import progress_bar
 
 __all__ = ["JunctionGraph", "extract", "iter_graphs", "edge_table", "to_table", "tables_concat",
-           "TABLE_COLUMNS", "SkeletonTrace", "trace_skeleton", "fit_arcs", "skeleton_graph"]
+           "TABLE_COLUMNS", "SkeletonTrace", "trace_skeleton", "fit_arcs", "fit_arc", "skeleton_graph"]
 
 TABLE_COLUMNS = (
     "frame", "cell_i", "cell_j", "x0", "y0", "x1", "y1", "length", "angle", "interior",
@@ -272,6 +272,8 @@ def extract(
     max_line_width: int = MAX_LINE_WIDTH.default,
     max_shift: float = 2.0,
     polish: bool = POLISH.default,
+    free_edges: bool = False,
+    arcs: bool = False,
 ) -> JunctionGraph:
     """Junction graph of one 2-D label frame.
 
@@ -305,6 +307,19 @@ def extract(
         Gauss-Seidel sweeps of Gauss-Newton steps). About 3 % smaller length errors and a
         closer C(l) on Voronoi tessellations for roughly 50 % more time; off by default.
         It assumes straight edges: on curved junctions it moves vertices off them.
+    free_edges : bool
+        A colony's free edge: the boundaries between a cell and the background (the
+        0-pixels that are not boundary lines: the medium around a colony, or a hole) are
+        traced as junctions with ``edge_cells`` ``(0, c)`` (flagged ``background``), and
+        their vertices are not flagged ``vertex_background``, so that force inference
+        balances them with one tension per free-edge junction (all background is one
+        medium, one pressure). Vertices on the image border stay unbalanced. By default
+        those boundaries are not junctions and their vertices are flagged.
+    arcs : bool
+        Decide each junction's shape by :func:`fit_arc` on its crack midpoints between its
+        final vertices (a circular arc where the evidence test keeps it, with the arc's end
+        tangents; the chord otherwise) instead of the end-corner test of refinement
+        (``curved`` and ``end_tangents`` replaced; needs ``refine``).
 
     Returns
     -------
@@ -339,19 +354,39 @@ def extract(
     if lo == 0:
         lab, n_line, n_bg = K.fill_lines(lab, int(max_line_width))
         n_line, n_bg = int(n_line), int(n_bg)
+    medium = 0
+    if free_edges and n_bg:  # the background as one more cell while tracing
+        medium = int(hi) + 1
+        lab = np.where(lab == 0, medium, lab)
     gi, gj, _nlab, flags = K.find_corners(lab)
     if gi.size == 0:
         return _empty_graph(n_cells, "no vertex: no pixel corner where three labels meet",
                             n_line, n_bg)
     raw = np.column_stack([gj - 0.5, 0.5 - gi]).astype(np.float64)
-    tr = _trace(lab, gi, gj, raw, refine, polish)
+    tr = _trace(lab, gi, gj, raw, refine, polish or (arcs and refine))
     if merge_distance is None:
         merge_distance = 0.5 if refine else 1.0
     pos, vb, vg, n_merged = _merge_vertices(raw, flags, tr, refine, merge_distance, max_shift)
     if tr.e.shape[0] == 0:
         return _empty_graph(n_cells, "no cell-cell edge between two vertices", n_line, n_bg)
-    return _assemble(lab, pos, vb, vg, tr, refine, polish, max_shift, n_cells, n_merged,
-                     n_line, n_bg)
+    if medium:
+        tr.ecell = np.sort(np.where(tr.ecell == medium, 0, tr.ecell), axis=1)
+    g = _assemble(lab, pos, vb, vg, tr, refine, polish, max_shift, n_cells, n_merged,
+                  n_line, n_bg)
+    return _label_arcs(g, tr) if arcs and refine else g
+
+
+def _label_arcs(g: JunctionGraph, tr: _Traced) -> JunctionGraph:
+    """``g`` with every junction's shape from :func:`fit_arc` on its crack midpoints."""
+    ne = g.n_edges
+    curved = np.zeros(ne, bool)
+    tang = np.zeros((ne, 2, 2))
+    for k in range(ne):
+        i = tr.eidx[k]
+        pts = tr.mids[tr.coff[i]:tr.coff[i + 1]]
+        _, tang[k], curved[k], _ = fit_arc(pts, g.vertices[g.edges[k, 0]],
+                                           g.vertices[g.edges[k, 1]])
+    return replace(g, curved=curved, end_tangents=tang)
 
 
 def _check_extract_arguments(merge_distance, max_line_width, max_shift) -> None:
@@ -393,10 +428,11 @@ class _Traced:
             self.ends = tuple(x[mask] for x in self.ends)
 
 
-def _trace(lab, gi, gj, raw, refine: bool, polish: bool) -> _Traced:
-    """Trace the edges between the corners ``(gi, gj)`` (raw positions ``raw`` (V, 2), px)."""
+def _trace(lab, gi, gj, raw, refine: bool, want_mids: bool) -> _Traced:
+    """Trace the edges between the corners ``(gi, gj)`` (raw positions ``raw`` (V, 2), px),
+    with their crack midpoints if ``refine and want_mids``."""
     ev, ecell, nsteps, nturns, sums, coff, mids, head, tail = K.trace_edges(
-        lab, gi, gj, bool(refine and polish), _END_WINDOW)
+        lab, gi, gj, bool(refine and want_mids), _END_WINDOW)
     lines = ends = None
     if refine:
         lines, ends = _edge_lines(nsteps, sums, head, tail, raw[ev[:, 0]], raw[ev[:, 1]])
@@ -459,7 +495,7 @@ def _assemble(lab, pos, vb, vg, tr: _Traced, refine: bool, polish: bool, max_shi
         pos[:, 1] = np.clip(pos[:, 1], -(h - 0.5), 0.5)
 
     border = vb[e[:, 0]] | vb[e[:, 1]]
-    background = vg[e[:, 0]] | vg[e[:, 1]]
+    background = vg[e[:, 0]] | vg[e[:, 1]] | (tr.ecell[:, 0] == 0)  # 0: a free edge's medium
     contour = (tr.nsteps - tr.nturns * (1.0 - np.sqrt(0.5))) / _CONTOUR_BIAS
     tangents = None
     if refine:  # straight edges: the chord of the final vertices
@@ -1040,26 +1076,52 @@ def fit_arcs(trace: SkeletonTrace, *, min_pixels: int = 4):
     tang = np.zeros((ne, 2, 2))
     for k, path in enumerate(trace.paths):
         xy = np.column_stack([path[:, 1], -path[:, 0]]).astype(np.float64)
-        a, b = xy[0], xy[-1]
-        d = b - a
-        L = float(np.hypot(*d))
-        u = d / L
-        nl = np.array([-u[1], u[0]])
-        q = xy[1:-1] - 0.5 * (a + b)
-        x, y = q @ u, q @ nl
-        rss0 = float(np.sum(y * y))
-        kk, rss1 = _arc_curvature(x, y, L) if x.size >= min_pixels else (0.0, rss0)
-        n = max(x.size, 1)
-        if x.size >= min_pixels and rss0 - rss1 > (n + 2) / 4.0:
-            kap[k], curved[k], rms[k] = kk, True, np.sqrt(rss1 / n)
-            phi = np.arcsin(np.clip(kk * L / 2.0, -1.0, 1.0))
-        else:
-            rms[k] = np.sqrt(rss0 / n)
-            phi = 0.0
-        c, s = np.cos(phi), np.sin(phi)
-        tang[k, 0] = c * u - s * nl      # R(-phi) u
-        tang[k, 1] = -(c * u + s * nl)   # R(+phi) (-u)
+        kap[k], tang[k], curved[k], rms[k] = fit_arc(xy[1:-1], xy[0], xy[-1],
+                                                     min_pixels=min_pixels)
     return kap, tang, curved, rms
+
+
+def fit_arc(points, a, b, *, min_pixels: int = 4):
+    """The circular arc through ``a`` and ``b`` nearest to ``points``, kept by evidence.
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+        Boundary samples between the two ends (pixel centres of a skeleton line, or crack
+        midpoints of a label boundary), graph units (px, y up).
+    a, b : (2,) float64
+        The junction's two end vertices.
+    min_pixels : int
+        Fewer samples keep the chord.
+
+    Returns
+    -------
+    kappa : float
+        Signed curvature (1/px; centre on the left of a -> b for > 0), 0 when the chord is
+        kept.
+    tangents : (2, 2) float64
+        Unit directions at ``a`` and at ``b`` pointing into the junction.
+    curved : bool
+        The arc was kept: the drop of the summed squared distance from the chord to the arc
+        exceeds ``(n + 2) / 4`` px^2 (:func:`fit_arcs`).
+    rms : float
+        Root-mean-square distance (px) of the samples to the kept model.
+    """
+    d = np.asarray(b, np.float64) - np.asarray(a, np.float64)
+    L = float(np.hypot(*d))
+    u = d / max(L, 1e-300)
+    nl = np.array([-u[1], u[0]])
+    q = np.asarray(points, np.float64).reshape(-1, 2) - 0.5 * (np.asarray(a) + np.asarray(b))
+    x, y = q @ u, q @ nl
+    rss0 = float(np.sum(y * y))
+    kk, rss1 = _arc_curvature(x, y, L) if x.size >= min_pixels and L > 0 else (0.0, rss0)
+    n = max(x.size, 1)
+    keep = bool(x.size >= min_pixels and L > 0 and rss0 - rss1 > (n + 2) / 4.0)
+    phi = float(np.arcsin(np.clip(kk * L / 2.0, -1.0, 1.0))) if keep else 0.0
+    c, s = np.cos(phi), np.sin(phi)
+    tang = np.stack([c * u - s * nl,       # R(-phi) u
+                     -(c * u + s * nl)])   # R(+phi) (-u)
+    return (kk if keep else 0.0), tang, keep, float(np.sqrt((rss1 if keep else rss0) / n))
 
 
 def _arc_curvature(x, y, L, iters=3):

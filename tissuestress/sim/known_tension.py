@@ -22,16 +22,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares, minimize
+from scipy.optimize import minimize
+from scipy.sparse import coo_matrix, identity
+from scipy.sparse.linalg import spsolve
 from scipy.stats import spearmanr
+from skimage.draw import line as draw_line
 from skimage.draw import polygon as fill_polygon
+from skimage.morphology import skeletonize
 
 from tissuestress.sim.geometry import tessellate
 from tissuestress.sim.lattice import hexagonal_lattice
 from tissuestress.sim.state import State
 from tissuestress.stress.forces import Network
 
-__all__ = ["KnownTissue", "known_tissue", "known_series", "render_labels", "score"]
+__all__ = ["KnownTissue", "known_tissue", "known_colony", "known_series", "render_labels",
+           "render_skeleton", "score"]
 
 
 def _j(d):
@@ -63,6 +68,9 @@ class KnownTissue:
         Largest vertex force of the relaxed straight tissue (round-off when balanced).
     seed : int
         The seed of the accepted draw.
+    medium : int
+        Index of the medium around a colony among the network's cells (pressure 0, label 0
+        in :func:`render_labels`); -1 for a confluent periodic tissue.
     """
 
     network: Network
@@ -75,6 +83,16 @@ class KnownTissue:
     ring_ptr: np.ndarray
     residual: float
     seed: int = 0
+    medium: int = -1
+
+    @property
+    def labels(self) -> np.ndarray:
+        """(C,) int64 label of each network cell in :func:`render_labels` (cell index + 1;
+        0 for the medium of a colony)."""
+        lab = np.arange(self.network.cell_ids.size, dtype=np.int64) + 1
+        if self.medium >= 0:
+            lab[self.medium] = 0
+        return lab
 
 
 class _Topology:
@@ -132,9 +150,43 @@ class _Topology:
         np.add.at(f, self.ring, P[self.cell][:, None] * 0.5 * _j(dr + dr[self.prv]))
         return f
 
+    def jacobian(self, r, T, A0, K):
+        """Sparse (2V, 2V) derivative of :meth:`vertex_forces` with ``P = -2 K (A - A0)``
+        with respect to the positions (minus the Hessian of U)."""
+        nv = r.shape[0]
+        d = self.chords(r)
+        lng = np.hypot(d[:, 0], d[:, 1])
+        u = d / lng[:, None]
+        m = (np.eye(2)[None] - u[:, :, None] * u[:, None, :]) * (T / lng)[:, None, None]
+        a, b = self.edges[:, 0], self.edges[:, 1]
+        blocks = [(a, a, -m), (a, b, m), (b, a, m), (b, b, -m)]
+        P = -2.0 * K * (self.areas(r) - A0)
+        dr = self.ring_vectors(r)
+        g = 0.5 * _j(dr + dr[self.prv])                       # dA_c / dr_k
+        half_j = 0.5 * np.array([[0.0, 1.0], [-1.0, 0.0]])    # d J(x) / dx / 2
+        pj = P[self.cell][:, None, None] * half_j[None]
+        blocks += [(self.ring, self.ring[self.nxt], pj), (self.ring, self.ring[self.prv], -pj)]
+        cnt = np.diff(self.ptr)
+        k = np.repeat(np.arange(self.ptr[-1]), cnt[self.cell])          # ring entry k ...
+        off = np.arange(k.size) - np.repeat(np.cumsum(cnt[self.cell]) - cnt[self.cell],
+                                            cnt[self.cell])
+        mm = self.ptr[self.cell[k]] + off                                 # ... and m, same cell
+        blocks.append((self.ring[k], self.ring[mm],
+                       -2.0 * K * g[k][:, :, None] * g[mm][:, None, :]))
+        rows, cols, vals = [], [], []
+        for i, j, v in blocks:
+            for p in (0, 1):
+                for q in (0, 1):
+                    rows.append(2 * i + p)
+                    cols.append(2 * j + q)
+                    vals.append(v[:, p, q])
+        return coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(2 * nv, 2 * nv)).tocsc()
+
     def relax(self, T, A0, K=1.0, start=None):
         """Positions minimising U = sum T |d| + K sum (A - A0)^2 from ``start`` (default the
-        Voronoi vertices); (r, P, max |force|)."""
+        Voronoi vertices): L-BFGS, then Newton steps on the vertex forces with the analytic
+        sparse Jacobian; (r, P, max |force|), max |force| inf if a junction collapsed."""
 
         def energy(z):
             r = z.reshape(-1, 2)
@@ -143,26 +195,32 @@ class _Topology:
             u = float(np.sum(T * np.hypot(d[:, 0], d[:, 1])) + K * np.sum((a - A0) ** 2))
             return u, -self.vertex_forces(r, T, -2.0 * K * (a - A0)).ravel()
 
-        z0 = (self.r0 if start is None else np.asarray(start, np.float64)).ravel()
-        z = minimize(energy, z0, jac=True, method="L-BFGS-B",
-                     options=dict(maxiter=20000, gtol=1e-11, ftol=1e-16)).x
-
-        def fun(z):
-            r = z.reshape(-1, 2)
+        def fun(r):
             return self.vertex_forces(r, T, -2.0 * K * (self.areas(r) - A0)).ravel()
 
-        if not np.isfinite(fun(z)).all():  # a junction collapsed: reject this draw
-            r = z.reshape(-1, 2)
-            return r, np.full(self.n_cells, np.nan), float("inf")
-        sol = least_squares(fun, z, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            max_nfev=100)
-        r = sol.x.reshape(-1, 2)
-        return r, -2.0 * K * (self.areas(r) - A0), float(np.abs(fun(sol.x)).max())
+        z0 = (self.r0 if start is None else np.asarray(start, np.float64)).ravel()
+        r = minimize(energy, z0, jac=True, method="L-BFGS-B",
+                     options=dict(maxiter=20000, gtol=1e-11, ftol=1e-16)).x.reshape(-1, 2)
+        f = fun(r)
+        if not np.isfinite(f).all() or np.hypot(*self.chords(r).T).min() < 1e-6:
+            return r, np.full(self.n_cells, np.nan), float("inf")  # a junction collapsed
+        for _ in range(8):  # Newton on the forces (a tiny ridge for the rigid motions)
+            jac = self.jacobian(r, T, A0, K)
+            ridge = 1e-12 * float(np.abs(jac.diagonal()).mean())
+            step = spsolve((jac - ridge * identity(jac.shape[0], format="csc")).tocsc(), -f)
+            r_new = r + step.reshape(-1, 2)
+            f_new = fun(r_new)
+            if not np.isfinite(f_new).all() or np.abs(f_new).max() >= np.abs(f).max():
+                break
+            r, f = r_new, f_new
+            if np.abs(f).max() < 1e-14:
+                break
+        return r, -2.0 * K * (self.areas(r) - A0), float(np.abs(f).max())
 
 
 def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
                  a_spread: float = 0.2, jitter: float = 0.2, curved: bool = False,
-                 max_attempts: int = 20) -> KnownTissue:
+                 max_attempts: int = 20, soften: int = 12) -> KnownTissue:
     """A periodic tissue of ``n x n`` cells in exact force balance with prescribed tensions.
 
     Parameters
@@ -182,14 +240,20 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
         docstring); the tensions are then the arc tensions.
     max_attempts : int
         With fixed tensions a junction can collapse during relaxation (a T1 the fixed
-        topology cannot make); such draws are rejected and the next seed (``seed + 7919 k``)
-        is tried.
+        topology cannot make). The tension of every junction that ends shorter than 0.1
+        (cell spacing 1) is lowered by 0.1 (not below ``1 - t_spread``), those of the
+        junctions next to it raised by 0.05 (not above ``1 + t_spread``), and the tissue is
+        relaxed again from the start, up to ``soften`` times; a draw that still collapses
+        is rejected and the next seed (``seed + 7919 k``) is tried.
+    soften : int
+        Rounds of lowering the tensions of collapsing junctions (0: reject at once).
 
     Returns
     -------
     KnownTissue
-        Relaxed to a largest vertex force below 1e-10 with every junction longer than 0.05
-        (cell spacing 1); ``seed`` holds the seed used.
+        Relaxed to a largest vertex force below 1e-10 with every junction longer than 0.1
+        (cell spacing 1); ``seed`` holds the seed used. Its tensions are the drawn ones,
+        except those lowered to stop a collapse (all within ``1 +- t_spread``).
 
     Raises
     ------
@@ -201,14 +265,10 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     for attempt in range(max_attempts):
         used = seed + 7919 * attempt
         topo = _Topology(n, used, jitter)
-        rng = np.random.default_rng(used + 100)
-        T = 1.0 + t_spread * rng.uniform(-1, 1, topo.edges.shape[0])
-        a = topo.areas(topo.r0)
-        A0 = a.mean() * (1.0 + a_spread * rng.uniform(-1, 1, topo.n_cells))
-        A0 *= a.sum() / A0.sum()
-        r, P, res = topo.relax(T, A0)
-        shortest = float(np.hypot(*topo.chords(r).T).min())
-        if res < 1e-10 and shortest > 0.05:  # res is inf for a collapsed junction
+        T, A0 = _draw(topo, used, t_spread, a_spread)
+        r, P, res = _relax_softening(topo, T, A0, 1.0 - t_spread, soften,
+                                     t_range=2 * t_spread)
+        if res < 1e-10:
             break
     else:
         raise RuntimeError(f"known_tissue: no balanced tissue without a collapsing junction in "
@@ -216,8 +276,42 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     return _tissue(topo, r, T, P, res, curved, used)
 
 
+def _draw(topo, seed, t_spread, a_spread):
+    """Tensions uniform in 1 +- t_spread and target areas within +-a_spread of the mean."""
+    rng = np.random.default_rng(seed + 100)
+    T = 1.0 + t_spread * rng.uniform(-1, 1, topo.edges.shape[0])
+    a = topo.areas(topo.r0)
+    A0 = a.mean() * (1.0 + a_spread * rng.uniform(-1, 1, topo.n_cells))
+    A0 *= a.sum() / A0.sum()
+    return T, A0
+
+
+def _relax_softening(topo, T, A0, t_min, rounds, min_length=0.1, K=1.0, t_range=0.6):
+    """Relax; while junctions end shorter than ``min_length``, lower their tensions by 0.1
+    (not below ``t_min``, a scalar or per junction), raise those of the junctions sharing a
+    vertex with them by 0.05 (not above ``t_min + t_range``) and relax again. Returns
+    (r, P, residual), residual inf if it still collapses."""
+    t_min = np.broadcast_to(t_min, T.shape)
+    for _ in range(rounds + 1):
+        r, P, res = topo.relax(T, A0, K)
+        lng = np.hypot(*topo.chords(r).T)
+        short = ~np.isfinite(lng) | (lng < min_length)
+        if res < 1e-10 and not short.any():
+            return r, P, res
+        at_v = np.zeros(r.shape[0], bool)
+        at_v[topo.edges[short].ravel()] = True
+        nb = at_v[topo.edges].any(axis=1) & ~short
+        T[short] = np.maximum(T[short] - 0.1, t_min[short])
+        T[nb] = np.minimum(T[nb] + 0.05, t_min[nb] + t_range)
+    return r, P, float("inf")
+
+
 def _tissue(topo, r, T, P, res, curved, used) -> KnownTissue:
-    """The KnownTissue of relaxed positions (arcs if ``curved``)."""
+    """The KnownTissue of relaxed positions (arcs if ``curved``); a colony's medium is the
+    extra cell ``topo.n_cells`` at pressure 0."""
+    medium = getattr(topo, "medium", -1)
+    if medium >= 0:
+        P = np.append(P, 0.0)
     d = topo.chords(r)
     lng = np.hypot(d[:, 0], d[:, 1])
     c = d / lng[:, None]
@@ -231,14 +325,177 @@ def _tissue(topo, r, T, P, res, curved, used) -> KnownTissue:
                          (-T[:, None] * c + half[:, None] * jn) / Tc[:, None]], axis=1)
         kappa = (P[topo.left] - P[topo.right]) / Tc
         T = Tc
+    area, closed, ids = topo.areas(r), np.ones(topo.n_cells, bool), np.arange(topo.n_cells)
+    if medium >= 0:  # label ids as an image graph has them: cells 1..C, the medium 0
+        area, closed, ids = np.append(area, np.nan), np.append(closed, False), np.append(ids + 1, 0)
     net = Network(
         vertices=r, edges=topo.edges, edge_vector=d, end_tangents=tang,
         curved=np.full(lng.size, bool(curved)), left=topo.left, right=topo.right,
-        balanced=np.ones(r.shape[0], bool), cell_ids=np.arange(topo.n_cells),
-        cell_area=topo.areas(r), cell_closed=np.ones(topo.n_cells, bool), periodic=True)
+        balanced=np.ones(r.shape[0], bool), cell_ids=ids,
+        cell_area=area, cell_closed=closed, periodic=medium < 0)
     return KnownTissue(network=net, tension=T, pressure=P, curvature=kappa, box=topo.box,
                        ring=topo.ring, ring_shift=topo.shift, ring_ptr=topo.ptr, residual=res,
-                       seed=used)
+                       seed=used, medium=medium)
+
+
+class _Colony(_Topology):
+    """A cluster of the cells of a periodic :class:`_Topology` against a medium (the extra
+    cell ``n_cells``, pressure 0): vertices of at least two cluster cells, one junction per
+    stretch of a cell's outline against the medium, no periodic shifts.
+
+    Raises ValueError when the cluster's outline is not a clean free edge (a cell with fewer
+    than three vertices, a junction from a vertex to itself or two junctions on one pair of
+    vertices)."""
+
+    def __init__(self, topo: _Topology, members: np.ndarray, margin: float):
+        inside = np.zeros(topo.n_cells, bool)
+        inside[members] = True
+        if (np.abs(topo.shift[inside[topo.cell]]) > 1e-9).any():
+            raise ValueError("colony crosses the periodic box")
+        n_in = np.bincount(topo.ring[inside[topo.cell]], minlength=topo.r0.shape[0])
+        kept = n_in >= 2
+        new_id = np.cumsum(kept) - 1
+        cid = np.cumsum(inside) - 1
+        nc = int(inside.sum())
+        other = np.full(topo.ring.size, -1, np.int64)  # the cell across ring step k -> nxt
+        e_of = {}
+        for k in range(topo.ring.size):
+            e_of[(int(topo.ring[k]), int(topo.ring[topo.nxt[k]]))] = int(topo.cell[k])
+        for k in range(topo.ring.size):
+            other[k] = e_of.get((int(topo.ring[topo.nxt[k]]), int(topo.ring[k])), -1)
+        ring, ptr, edges, left, right = [], [0], [], [], []
+        for c in np.flatnonzero(inside):
+            ks = [k for k in range(topo.ptr[c], topo.ptr[c + 1]) if kept[topo.ring[k]]]
+            if len(ks) < 3:
+                raise ValueError("a colony cell with fewer than three vertices")
+            for i, k in enumerate(ks):
+                k2 = ks[(i + 1) % len(ks)]
+                a, b = int(new_id[topo.ring[k]]), int(new_id[topo.ring[k2]])
+                direct = topo.nxt[k] == k2
+                nb = other[k] if direct else -1
+                if nb >= 0 and inside[nb]:
+                    if c < nb:
+                        edges.append((a, b))
+                        left.append(cid[c])
+                        right.append(cid[nb])
+                else:  # against the medium
+                    edges.append((a, b))
+                    left.append(cid[c])
+                    right.append(nc)
+                ring.append(a)
+            ptr.append(len(ring))
+        self.edges = np.asarray(edges, np.int64)
+        key = np.sort(self.edges, axis=1)
+        if (key[:, 0] == key[:, 1]).any() or np.unique(key, axis=0).shape[0] < key.shape[0]:
+            raise ValueError("colony outline is not a clean free edge")
+        r0 = topo.r0[kept]
+        lo = r0.min(axis=0) - margin
+        self.r0 = r0 - lo
+        self.box = r0.max(axis=0) - lo + margin
+        self.n_cells, self.medium = nc, nc
+        self.ring, self.ptr = np.asarray(ring, np.int64), np.asarray(ptr, np.int64)
+        cnt = np.diff(self.ptr)
+        self.cell = np.repeat(np.arange(nc), cnt)
+        k = np.arange(self.ptr[-1]) - self.ptr[self.cell]
+        self.nxt = self.ptr[self.cell] + (k + 1) % cnt[self.cell]
+        self.prv = self.ptr[self.cell] + (k - 1) % cnt[self.cell]
+        self.shift = np.zeros((self.ring.size, 2))
+        self.left, self.right = np.asarray(left, np.int64), np.asarray(right, np.int64)
+        self.edge_shift = np.zeros((self.edges.shape[0], 2))
+
+
+def _cluster(topo: _Topology, n_cells: int) -> np.ndarray:
+    """The ``n_cells`` cells nearest the box centre, without holes or cells held by fewer
+    than two cluster neighbours."""
+    d = topo.ring_vectors(topo.r0)
+    cs = np.cumsum(d, axis=0)
+    start = np.repeat(cs[topo.ptr[:-1]] - d[topo.ptr[:-1]], np.diff(topo.ptr), axis=0)
+    pts = topo.r0[topo.ring[topo.ptr[topo.cell]]] + cs - start
+    centre = np.column_stack([np.bincount(topo.cell, pts[:, i]) for i in (0, 1)])
+    centre /= np.diff(topo.ptr)[:, None]
+    dist = np.hypot(*(centre - topo.box / 2).T)
+    inside = np.zeros(topo.n_cells, bool)
+    inside[np.argsort(dist)[:n_cells]] = True
+    a, b = topo.left, topo.right
+    for _ in range(20):
+        n_nb = np.bincount(a[inside[b]], minlength=topo.n_cells) + np.bincount(
+            b[inside[a]], minlength=topo.n_cells)
+        deg = np.bincount(a, minlength=topo.n_cells) + np.bincount(b, minlength=topo.n_cells)
+        new = (inside & (n_nb >= 2)) | (~inside & (n_nb == deg))
+        if (new == inside).all():
+            break
+        inside = new
+    return np.flatnonzero(inside)
+
+
+def known_colony(n_cells: int = 150, seed: int = 0, *, boundary_tension: float = 1.0,
+                 t_spread: float = 0.3, a_spread: float = 0.2, jitter: float = 0.2,
+                 curved: bool = False, max_attempts: int = 20, soften: int = 12,
+                 margin: float = 1.0, area_stiffness: float = 20.0) -> KnownTissue:
+    """A colony (a cluster of cells against a medium at pressure 0) in exact force balance
+    with prescribed tensions, one per junction, the free edge included.
+
+    The cells nearest the centre of a periodic Voronoi tessellation form the colony; each
+    stretch of a cell's outline against the outside becomes one junction with the medium.
+    Interior tensions are uniform in ``1 +- t_spread``, free-edge tensions in
+    ``boundary_tension +- t_spread``; the vertex model ``U = sum T |d| + sum (A - A0)^2`` is
+    relaxed as in :func:`known_tissue` (collapsing junctions softened the same way), with
+    ``U = sum T |d| + area_stiffness sum (A - A0)^2``: nothing outside holds a colony, so
+    the areas resist its tensions alone (cells about ``Per / (4 area_stiffness)`` below
+    their target area, pressures about ``Per / 2`` above the medium's). With
+    ``curved`` every junction, the free edge included, becomes its Young-Laplace arc.
+
+    Parameters
+    ----------
+    n_cells : int
+        Cells wanted (>= 7; holes filled and loosely held cells dropped, so the colony has
+        about this many).
+    seed, t_spread, a_spread, jitter, curved, max_attempts, soften
+        As for :func:`known_tissue`.
+    boundary_tension : float
+        Mean tension of the junctions against the medium (> t_spread).
+    margin : float
+        Medium around the colony in the rendered box (cell spacings).
+    area_stiffness : float
+        Area modulus of the cells (tension per length unit over area).
+
+    Returns
+    -------
+    KnownTissue
+        Non-periodic network, every vertex balanced (the free edge's vertices with the
+        medium as their third cell); ``medium`` the medium's cell index; ``box`` the extent
+        of the colony plus ``margin`` (vertices from ``margin`` on).
+
+    Raises
+    ------
+    ValueError
+        Invalid parameters.
+    RuntimeError
+        No draw converged with a clean free edge.
+    """
+    if not (0 <= t_spread < 1) or boundary_tension <= t_spread:
+        raise ValueError(f"need 0 <= t_spread < 1 and boundary_tension > t_spread, got "
+                         f"{t_spread}, {boundary_tension}")
+    if int(n_cells) != n_cells or n_cells < 7:
+        raise ValueError(f"n_cells must be an integer >= 7, got {n_cells}")
+    side = 2 * int(np.ceil(0.5 * (2.0 * np.sqrt(n_cells / np.pi) + 4)))
+    for attempt in range(max_attempts):
+        used = seed + 7919 * attempt
+        full = _Topology(side, used, jitter)
+        try:
+            topo = _Colony(full, _cluster(full, int(n_cells)), margin)
+        except ValueError:
+            continue
+        T, A0 = _draw(topo, used, t_spread, a_spread)
+        free = topo.right == topo.medium
+        T[free] += boundary_tension - 1.0
+        t_min = np.where(free, boundary_tension, 1.0) - t_spread
+        r, P, res = _relax_softening(topo, T, A0, t_min, soften, K=area_stiffness,
+                                     t_range=2 * t_spread)
+        if res < 1e-10:
+            return _tissue(topo, r, T, P, res, curved, used)
+    raise RuntimeError(f"known_colony: no balanced colony in {max_attempts} attempts from "
+                       f"seed {seed}; lower t_spread")
 
 
 def known_series(n: int = 6, seed: int = 0, frames: int = 10, *, drift: float = 0.05,
@@ -273,10 +530,7 @@ def known_series(n: int = 6, seed: int = 0, frames: int = 10, *, drift: float = 
     topo = _Topology(n, first.seed, jitter)
     rng = np.random.default_rng(first.seed + 200)
     T = first.tension.copy()
-    a = topo.areas(topo.r0)
-    A0 = a.mean() * (1.0 + a_spread * np.random.default_rng(first.seed + 100).uniform(
-        -1, 1, topo.n_cells))
-    A0 *= a.sum() / A0.sum()
+    A0 = _draw(topo, first.seed, t_spread, a_spread)[1]  # the first frame's target areas
     r = first.network.vertices
     out = [_tissue(topo, r, T, first.pressure, first.residual, curved, first.seed)]
     for k in range(1, frames):
@@ -332,8 +586,14 @@ def _arc_points(p, q, kappa, step):
     return line + h[:, None] * right
 
 
+def _shifts(t: KnownTissue):
+    """Periodic copies drawn into the box (one for a colony)."""
+    return [(0, 0)] if t.medium >= 0 else [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
+
+
 def render_labels(t: KnownTissue, px_per_cell: float) -> np.ndarray:
-    """Label image of the periodic box, cell ``c`` as label ``c + 1``, touching labels.
+    """Label image of the box, cell ``c`` as label ``c + 1``, touching labels (a periodic
+    tissue fills the box; a colony's medium is 0).
 
     ``px_per_cell`` is the square root of the mean cell area in pixels. Pixel ``(row, col)``
     covers ``x = col / s .. (col + 1) / s`` and ``y = box_y - (row + 1) / s .. box_y - row /
@@ -348,13 +608,40 @@ def render_labels(t: KnownTissue, px_per_cell: float) -> np.ndarray:
     out = np.zeros((H, W), np.int32)
     for c in range(t.ring_ptr.size - 1):
         o = _cell_outline(t, c, step=0.5 / s)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                x = (o[:, 0] + dx * t.box[0]) * s - 0.5
-                y = (t.box[1] - (o[:, 1] + dy * t.box[1])) * s - 0.5
-                rr, cc = fill_polygon(y, x, shape=(H, W))
-                out[rr, cc] = c + 1
+        for dx, dy in _shifts(t):
+            x = (o[:, 0] + dx * t.box[0]) * s - 0.5
+            y = (t.box[1] - (o[:, 1] + dy * t.box[1])) * s - 0.5
+            rr, cc = fill_polygon(y, x, shape=(H, W))
+            out[rr, cc] = c + 1
     return out
+
+
+def render_skeleton(t: KnownTissue, px_per_cell: float) -> np.ndarray:
+    """Skeleton image of the junctions (as drawn by a tracing tool): every junction's arc
+    drawn as 8-connected pixel lines, thinned to 1 px (``skimage.morphology.skeletonize``).
+
+    Same pixel geometry as :func:`render_labels`.
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    s = float(px_per_cell)
+    W, H = int(round(t.box[0] * s)), int(round(t.box[1] * s))
+    out = np.zeros((H, W), bool)
+    net = t.network
+    for e in range(net.n_edges):
+        p = net.vertices[net.edges[e, 0]]
+        pts = np.vstack([_arc_points(p, p + net.edge_vector[e], t.curvature[e], 0.5 / s),
+                         p + net.edge_vector[e]])
+        for dx, dy in _shifts(t):
+            x = np.round((pts[:, 0] + dx * t.box[0]) * s - 0.5).astype(np.int64)
+            y = np.round((t.box[1] - (pts[:, 1] + dy * t.box[1])) * s - 0.5).astype(np.int64)
+            for k in range(x.size - 1):
+                rr, cc = draw_line(y[k], x[k], y[k + 1], x[k + 1])
+                ok = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+                out[rr[ok], cc[ok]] = True
+    return skeletonize(out)
 
 
 def score(t: KnownTissue, tension, edge_cells=None) -> dict:
@@ -367,7 +654,8 @@ def score(t: KnownTissue, tension, edge_cells=None) -> dict:
         Inferred tensions (NaN: not inferred).
     edge_cells : (E', 2) array_like, optional
         The two cells of each inferred junction, as **labels** of :func:`render_labels`
-        (cell + 1); default: the junctions of ``t.network`` in order.
+        (``t.labels``: cell + 1, the medium 0); default: the junctions of ``t.network`` in
+        order.
 
     Returns
     -------
@@ -382,8 +670,9 @@ def score(t: KnownTissue, tension, edge_cells=None) -> dict:
         truth = t.tension
     else:
         pairs = {}
-        for k, (a, b) in enumerate(zip(net.left, net.right, strict=True)):
-            pairs.setdefault((min(a, b) + 1, max(a, b) + 1), []).append(k)
+        lab = t.labels
+        for k, (a, b) in enumerate(zip(lab[net.left], lab[net.right], strict=True)):
+            pairs.setdefault((min(a, b), max(a, b)), []).append(k)
         idx = np.full(x.size, -1)
         for k, (a, b) in enumerate(np.asarray(edge_cells)):
             hit = pairs.get((min(a, b), max(a, b)), [])
