@@ -1,0 +1,116 @@
+"""Known-tension colonies with a free edge (sim.known_tension.known_colony), the label front
+end's free edges (graph.extract(free_edges=True)) and per-junction arcs (graph.fit_arc)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tissuestress.junctions import graph
+from tissuestress.sim import known_tension as kt
+from tissuestress.stress import forces
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["straight", "curved"])
+def colony(request):
+    return kt.known_colony(100, 0, curved=request.param)
+
+
+def _truth_vector(t, sysm):
+    x = np.zeros(sysm.A.shape[1])
+    x[:sysm.n_t] = t.tension[sysm.t_edges]
+    p = t.pressure[sysm.p_cells]
+    free = sysm.p_col >= 0
+    x[sysm.p_col[free]] = (p[free] - p[~free][0]) * sysm.scale
+    return x
+
+
+def test_colony_is_balanced_at_every_vertex_including_the_free_edge(colony):
+    """Every vertex has a balance (the free edge's vertices with the medium as third cell),
+    and the edge-by-edge rows of force inference (independent of the generator's
+    cell-by-cell forces) vanish on the truth to round-off; arcs obey Young-Laplace with
+    the medium at pressure 0."""
+    net = colony.network
+    med = colony.medium
+    free = (net.left == med) | (net.right == med)
+    assert free.sum() >= 20 and colony.pressure[med] == 0.0
+    on_free = np.zeros(net.n_vertices, bool)
+    on_free[net.edges[free].ravel()] = True
+    assert net.balanced.all() and on_free.sum() >= 20
+    assert np.bincount(net.edges.ravel()).min() == 3  # every vertex three-fold
+    sysm = forces.assemble(net, 0.0)
+    assert sysm.n_balanced == net.n_vertices
+    res = sysm.A @ _truth_vector(colony, sysm)
+    assert np.abs(res).max() < 1e-10
+    if net.curved.any():
+        dp = colony.pressure[net.left] - colony.pressure[net.right]
+        np.testing.assert_allclose(colony.curvature, dp / colony.tension, atol=1e-12)
+        assert np.abs(colony.curvature[free]).min() > 0.1  # the free edge bulges
+
+
+def test_colony_exact_geometry_recovers_the_tensions(colony):
+    """Straight colonies leave three tension patterns free besides the scale (rigid-body
+    identities of a free network) and the prior picks them: r >= 0.98 with the defaults.
+    Curved ones are determined up to the scale (nullity 1; the arc rows): the mu -> 0
+    limit is the truth, and the ABIC choice stays above the worst-case floor 0.9 (it can
+    pick an interior mu on exact data)."""
+    fr = forces.infer(colony.network, warn=False)
+    sc = kt.score(colony, fr.tension)
+    assert sc["n"] == colony.network.n_edges
+    if colony.network.curved.any():
+        assert fr.nullity == 1 and sc["r"] >= 0.9
+        lim = forces.infer(colony.network, mu=1e-9, warn=False)
+        assert kt.score(colony, lim.tension)["r"] > 0.9999
+    else:
+        assert fr.nullity == 4 and sc["r"] >= 0.98
+
+
+def test_label_front_end_keeps_the_free_edge(colony):
+    """Rendered with background 0, extract(free_edges=True) traces one junction per free
+    junction of the truth (cell pair (0, c)), balances their vertices, and the tensions
+    inferred from 50 px per cell labels track the truth on them (r > 0.5) and overall
+    (r > 0.6; the benchmark has the numbers);
+    the default extract drops them and leaves those vertices unbalanced."""
+    lab = kt.render_labels(colony, 50)
+    assert (lab == 0).any()
+    net = colony.network
+    n_free = int(((net.left == colony.medium) | (net.right == colony.medium)).sum())
+    g = graph.extract(lab, free_edges=True, arcs=True)
+    free = g.edge_cells[:, 0] == 0
+    assert free.sum() == n_free
+    gnet = forces.network(g)
+    assert gnet.balanced[g.edges[free].ravel()].all()
+    fr = forces.infer(g, warn=False)
+    assert np.isfinite(fr.tension[free]).all()
+    assert kt.score(colony, np.where(free, fr.tension, np.nan), g.edge_cells)["r"] > 0.5
+    assert kt.score(colony, fr.tension, g.edge_cells)["r"] > 0.6
+    g0 = graph.extract(lab)
+    assert not (g0.edge_cells == 0).any()
+    assert not forces.network(g0).balanced[np.asarray(g0.vertex_background)].any()
+
+
+def test_fit_arc_recovers_a_circle_and_keeps_a_digital_line_straight():
+    """Crack-like samples of a 60-degree arc of radius 40 px give its curvature within 5 %
+    and its end tangents within 2 degrees; the staircase of a digital straight line at a
+    random angle is kept as the chord."""
+    R, th = 40.0, np.deg2rad(60)
+    phi = np.linspace(-th / 2, th / 2, 80)[1:-1]
+    pts = np.column_stack([R * np.sin(phi), R * np.cos(phi) - R * np.cos(th / 2)])
+    pts = np.round(pts * 2) / 2  # half-pixel quantisation, like crack midpoints
+    a = np.array([-R * np.sin(th / 2), 0.0])
+    b = np.array([R * np.sin(th / 2), 0.0])
+    kap, tang, curved, rms = graph.fit_arc(pts, a, b)
+    assert curved and abs(abs(kap) - 1 / R) < 0.05 / R and rms < 0.5
+    # the centre is below the chord a -> b (to its right): negative curvature
+    assert kap < 0
+    want0 = np.array([np.cos(th / 2), np.sin(th / 2)])
+    assert np.degrees(np.arccos(np.clip(tang[0] @ want0, -1, 1))) < 2.0
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        ang, off = rng.uniform(0, np.pi), rng.uniform(0, 1)
+        s = np.arange(1, 30)
+        line = np.column_stack([s * np.cos(ang), s * np.sin(ang) + off])
+        q = np.round(line)
+        k, t2, c2, _ = graph.fit_arc(q, np.array([0.0, off]),
+                                     np.array([30 * np.cos(ang), 30 * np.sin(ang) + off]))
+        assert not c2 and k == 0.0
