@@ -114,3 +114,46 @@ def test_fit_arc_recovers_a_circle_and_keeps_a_digital_line_straight():
         k, t2, c2, _ = graph.fit_arc(q, np.array([0.0, off]),
                                      np.array([30 * np.cos(ang), 30 * np.sin(ang) + off]))
         assert not c2 and k == 0.0
+
+
+def _vertex_errors(t, g, px):
+    """Distance (px) of every image vertex of three cells to the true vertex of the same
+    three cells (labels; the medium is 0)."""
+    net, lab = t.network, t.labels
+
+    def cell_sets(edges, cells, nv):
+        out = [set() for _ in range(nv)]
+        for (a, b), (c1, c2) in zip(edges, cells, strict=True):
+            out[a] |= {int(c1), int(c2)}
+            out[b] |= {int(c1), int(c2)}
+        return [frozenset(s) for s in out]
+
+    truth = {k: net.vertices[i] for i, k in enumerate(
+        cell_sets(net.edges, np.c_[lab[net.left], lab[net.right]], net.n_vertices))}
+    err = []
+    for i, k in enumerate(cell_sets(g.edges, g.edge_cells, g.n_vertices)):
+        if len(k) == 3 and k in truth:
+            x, y = truth[k]  # render_labels' pixel geometry, graph y = -row
+            err.append(np.hypot(*(g.vertices[i] - [x * px - 0.5, (y - t.box[1]) * px + 0.5])))
+    return np.array(err)
+
+
+def test_arcs_move_curved_vertices_to_where_the_boundaries_meet():
+    """On a curved colony at 50 px per cell, refinement's vertices are 0.3-0.4 px (median)
+    from the truth; with arcs=True the vertices of curved junctions move to the meeting
+    point of the circles fitted to their boundaries, at least 25 % closer, and the
+    tensions are closer to the truth. On a straight colony nothing moves."""
+    t = kt.known_colony(100, 0, curved=True)
+    lab = kt.render_labels(t, 50)
+    g0 = graph.extract(lab, free_edges=True)
+    g1 = graph.extract(lab, free_edges=True, arcs=True)
+    e0, e1 = np.median(_vertex_errors(t, g0, 50)), np.median(_vertex_errors(t, g1, 50))
+    assert e0 > 0.3 and e1 < 0.75 * e0
+    r0 = kt.score(t, forces.infer(g0, warn=False).tension, g0.edge_cells)["r"]
+    r1 = kt.score(t, forces.infer(g1, warn=False).tension, g1.edge_cells)["r"]
+    assert r1 > r0
+    s = kt.known_colony(100, 0)
+    ls = kt.render_labels(s, 25)
+    gs0, gs1 = graph.extract(ls, free_edges=True), graph.extract(ls, free_edges=True, arcs=True)
+    assert not gs1.curved.any()
+    np.testing.assert_array_equal(gs0.vertices, gs1.vertices)

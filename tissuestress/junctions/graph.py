@@ -319,7 +319,10 @@ def extract(
         Decide each junction's shape by :func:`fit_arc` on its crack midpoints between its
         final vertices (a circular arc where the evidence test keeps it, with the arc's end
         tangents; the chord otherwise) instead of the end-corner test of refinement
-        (``curved`` and ``end_tangents`` replaced; needs ``refine``).
+        (``curved`` and ``end_tangents`` replaced; needs ``refine``). The vertices of curved
+        junctions are first moved to where the circles (and lines) fitted to the
+        boundaries of their junctions meet (median error 0.23-0.24 px against 0.37-0.40 px
+        from refinement on curved colonies at 50 px per cell).
 
     Returns
     -------
@@ -373,20 +376,114 @@ def extract(
         tr.ecell = np.sort(np.where(tr.ecell == medium, 0, tr.ecell), axis=1)
     g = _assemble(lab, pos, vb, vg, tr, refine, polish, max_shift, n_cells, n_merged,
                   n_line, n_bg)
-    return _label_arcs(g, tr) if arcs and refine else g
+    return _label_arcs(g, tr, max_shift) if arcs and refine else g
 
 
-def _label_arcs(g: JunctionGraph, tr: _Traced) -> JunctionGraph:
-    """``g`` with every junction's shape from :func:`fit_arc` on its crack midpoints."""
+def _label_arcs(g: JunctionGraph, tr: _Traced, max_shift: float = 2.0,
+                rounds: int = 2) -> JunctionGraph:
+    """``g`` with every junction's shape from :func:`fit_arc` on its crack midpoints, and
+    the vertices of curved junctions moved to where the fitted boundaries meet.
+
+    Refinement's lines (whole-edge lines for junctions that pass its end-corner test,
+    10-crack end windows otherwise) put a vertex between curved junctions 0.3-0.4 px off
+    (known-tension curved colonies). Here each junction offers its vertices a model of its
+    whole boundary: the circle fitted freely to its crack midpoints where :func:`fit_arc`
+    keeps an arc or the circle beats the line by ``_MEET_BAR``, else its
+    total-least-squares line. A vertex with such a curved junction moves to the point
+    nearest to its junctions' models (least squares, weighted by samples; border vertices
+    and moves above ``max_shift`` px are not taken), and the arcs are fitted again through
+    the new vertices, ``rounds`` times in all. Vertices of straight junctions only keep
+    refinement's position.
+    """
     ne = g.n_edges
-    curved = np.zeros(ne, bool)
+    pts = [tr.mids[tr.coff[i]:tr.coff[i + 1]] for i in tr.eidx]
+    pos = np.array(g.vertices, np.float64)
+    fixed = np.asarray(g.vertex_border, bool)
+    models = [_boundary_model(p) for p in pts]
+    for _ in range(rounds):
+        curved = np.array([fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]])[2]
+                           for k in range(ne)], bool)
+        pos = _meet(pos, g.edges, models, curved, fixed, max_shift)
     tang = np.zeros((ne, 2, 2))
     for k in range(ne):
-        i = tr.eidx[k]
-        pts = tr.mids[tr.coff[i]:tr.coff[i + 1]]
-        _, tang[k], curved[k], _ = fit_arc(pts, g.vertices[g.edges[k, 0]],
-                                           g.vertices[g.edges[k, 1]])
-    return replace(g, curved=curved, end_tangents=tang)
+        _, tang[k], curved[k], _ = fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]])
+    return replace(g, vertices=pos, curved=curved, end_tangents=tang)
+
+
+#: Evidence bar of a circle over a line for moving a vertex (drop of the squared residual
+#: over n + 2 samples): a quarter of :func:`fit_arc`'s, because a circle that is nearly the
+#: line costs little there while a missed curvature puts the line 2/3 of the sagitta off
+#: the vertex. On 150-cell curved colonies at 25 px per cell, r = 0.854 / 0.828 (two seeds)
+#: with fit_arc's bar, 0.877 / 0.865 with this one; straight colonies are unchanged.
+_MEET_BAR = 1.0 / 16.0
+
+
+def _boundary_model(p):
+    """(normal, offset, centre, radius, n, evident) of the samples ``p`` (n, 2): the
+    total-least-squares line, the least-squares circle (algebraic fit, then Gauss-Newton on
+    the distances; centre None when there is none) and whether the circle beats the line by
+    ``_MEET_BAR * (n + 2)`` px^2."""
+    n = p.shape[0]
+    if n < 3:
+        return None
+    m = p.mean(axis=0)
+    q = p - m
+    w, v = np.linalg.eigh(q.T @ q)
+    normal = v[:, 0]
+    a = np.column_stack([q, np.ones(n)])
+    sol, *_ = np.linalg.lstsq(a, -(q * q).sum(axis=1), rcond=None)
+    c = -0.5 * sol[:2]
+    rad2 = c @ c - sol[2]
+    if not rad2 > 0:
+        return normal, float(normal @ m), None, np.inf, n, False
+    R = float(np.sqrt(rad2))
+    for _ in range(5):  # geometric fit: residuals |p - c| - R
+        d = q - c
+        dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-300)
+        jac = np.column_stack([-d / dist[:, None], -np.ones(n)])
+        step = np.linalg.lstsq(jac, R - dist, rcond=None)[0]
+        c, R = c + step[:2], R + float(step[2])
+    rss_line = float(w[0])
+    rss_circle = float(np.sum((np.hypot(*(q - c).T) - R) ** 2))
+    evident = bool(rss_line - rss_circle > _MEET_BAR * (n + 2))
+    return normal, float(normal @ m), c + m, R, n, evident
+
+
+def _meet(pos, edges, models, curved, fixed, max_shift, reg=0.1, iters=4):
+    """Move every vertex with a curved junction (``curved`` or an evident circle) to the
+    least-squares meeting point of its junctions' boundary models (circles for curved
+    junctions, lines for the others)."""
+    out = pos.copy()
+    inc = [[] for _ in range(pos.shape[0])]
+    for k, (a, b) in enumerate(edges):
+        inc[a].append(k)
+        inc[b].append(k)
+    curved = curved | np.array([m is not None and m[5] for m in models])
+    for v in np.flatnonzero(np.bincount(edges[curved].ravel(), minlength=pos.shape[0])):
+        ks = [k for k in inc[v] if models[k] is not None]
+        if fixed[v] or len(ks) < 2:
+            continue
+        p = pos[v].copy()
+        for _ in range(iters):
+            rows, res, wts = [], [], []
+            for k in ks:
+                normal, off, c, R, n, _ev = models[k]
+                if curved[k] and c is not None and np.isfinite(R):
+                    d = p - c
+                    dist = float(np.hypot(*d))
+                    rows.append(d / dist)
+                    res.append(dist - abs(R))
+                else:
+                    rows.append(normal)
+                    res.append(float(normal @ p) - off)
+                wts.append(n)
+            jac, r, w = np.array(rows), np.array(res), np.array(wts, float)
+            h = (jac * w[:, None]).T @ jac + reg * np.eye(2)
+            grad = (jac * w[:, None]).T @ r + reg * (p - pos[v])
+            p = p - np.linalg.solve(h, grad)
+        if np.hypot(*(p - pos[v])) <= max_shift and np.isfinite(p).all():
+            out[v] = p
+    return out
 
 
 def _check_extract_arguments(merge_distance, max_line_width, max_shift) -> None:
@@ -1081,7 +1178,7 @@ def fit_arcs(trace: SkeletonTrace, *, min_pixels: int = 4):
     return kap, tang, curved, rms
 
 
-def fit_arc(points, a, b, *, min_pixels: int = 4):
+def fit_arc(points, a, b, *, min_pixels: int = 4, bar: float = 0.25):
     """The circular arc through ``a`` and ``b`` nearest to ``points``, kept by evidence.
 
     Parameters
@@ -1093,6 +1190,10 @@ def fit_arc(points, a, b, *, min_pixels: int = 4):
         The junction's two end vertices.
     min_pixels : int
         Fewer samples keep the chord.
+    bar : float
+        The arc is kept when the drop of the summed squared distance from the chord to the
+        arc exceeds ``bar * (n + 2)`` px^2 (1/4: :func:`fit_arcs`' test, from simulated
+        digital straight lines).
 
     Returns
     -------
@@ -1102,8 +1203,7 @@ def fit_arc(points, a, b, *, min_pixels: int = 4):
     tangents : (2, 2) float64
         Unit directions at ``a`` and at ``b`` pointing into the junction.
     curved : bool
-        The arc was kept: the drop of the summed squared distance from the chord to the arc
-        exceeds ``(n + 2) / 4`` px^2 (:func:`fit_arcs`).
+        The arc was kept (``bar``).
     rms : float
         Root-mean-square distance (px) of the samples to the kept model.
     """
@@ -1116,7 +1216,7 @@ def fit_arc(points, a, b, *, min_pixels: int = 4):
     rss0 = float(np.sum(y * y))
     kk, rss1 = _arc_curvature(x, y, L) if x.size >= min_pixels and L > 0 else (0.0, rss0)
     n = max(x.size, 1)
-    keep = bool(x.size >= min_pixels and L > 0 and rss0 - rss1 > (n + 2) / 4.0)
+    keep = bool(x.size >= min_pixels and L > 0 and rss0 - rss1 > bar * (n + 2))
     phi = float(np.arcsin(np.clip(kk * L / 2.0, -1.0, 1.0))) if keep else 0.0
     c, s = np.cos(phi), np.sin(phi)
     tang = np.stack([c * u - s * nl,       # R(-phi) u
