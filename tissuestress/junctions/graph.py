@@ -401,12 +401,13 @@ def _label_arcs(g: JunctionGraph, tr: _Traced, max_shift: float = 2.0,
     fixed = np.asarray(g.vertex_border, bool)
     models = [_boundary_model(p) for p in pts]
     for _ in range(rounds):
-        curved = np.array([fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]])[2]
-                           for k in range(ne)], bool)
+        curved = np.array([fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]],
+                                   noise_scaled=True)[2] for k in range(ne)], bool)
         pos = _meet(pos, g.edges, models, curved, fixed, max_shift)
     tang = np.zeros((ne, 2, 2))
     for k in range(ne):
-        _, tang[k], curved[k], _ = fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]])
+        _, tang[k], curved[k], _ = fit_arc(pts[k], pos[g.edges[k, 0]], pos[g.edges[k, 1]],
+                                           noise_scaled=True)
     return replace(g, vertices=pos, curved=curved, end_tangents=tang)
 
 
@@ -416,6 +417,17 @@ def _label_arcs(g: JunctionGraph, tr: _Traced, max_shift: float = 2.0,
 #: the vertex. On 150-cell curved colonies at 25 px per cell, r = 0.854 / 0.828 (two seeds)
 #: with fit_arc's bar, 0.877 / 0.865 with this one; straight colonies are unchanged.
 _MEET_BAR = 1.0 / 16.0
+
+
+#: Variance (px^2) of the position of a digitised boundary about the true one (uniform
+#: quantisation over one pixel): the scale the evidence bars were set against.
+_DIGITISATION_VAR = 1.0 / 12.0
+
+
+def _noise_factor(rss, dof):
+    """How much noisier than digitisation the residual ``rss`` with ``dof`` degrees of
+    freedom is (at least 1): jittered boundaries raise the evidence bars with it."""
+    return max(1.0, rss / max(dof, 1) / _DIGITISATION_VAR)
 
 
 def _boundary_model(p):
@@ -445,7 +457,7 @@ def _boundary_model(p):
         c, R = c + step[:2], R + float(step[2])
     rss_line = float(w[0])
     rss_circle = float(np.sum((np.hypot(*(q - c).T) - R) ** 2))
-    evident = bool(rss_line - rss_circle > _MEET_BAR * (n + 2))
+    evident = bool(rss_line - rss_circle > _MEET_BAR * (n + 2) * _noise_factor(rss_circle, n - 3))
     return normal, float(normal @ m), c + m, R, n, evident
 
 
@@ -1178,7 +1190,8 @@ def fit_arcs(trace: SkeletonTrace, *, min_pixels: int = 4):
     return kap, tang, curved, rms
 
 
-def fit_arc(points, a, b, *, min_pixels: int = 4, bar: float = 0.25):
+def fit_arc(points, a, b, *, min_pixels: int = 4, bar: float = 0.25,
+            noise_scaled: bool = False):
     """The circular arc through ``a`` and ``b`` nearest to ``points``, kept by evidence.
 
     Parameters
@@ -1194,6 +1207,9 @@ def fit_arc(points, a, b, *, min_pixels: int = 4, bar: float = 0.25):
         The arc is kept when the drop of the summed squared distance from the chord to the
         arc exceeds ``bar * (n + 2)`` px^2 (1/4: :func:`fit_arcs`' test, from simulated
         digital straight lines).
+    noise_scaled : bool
+        Raise the bar by the arc residual's variance over that of digitisation (1/12 px^2)
+        where it is larger (jittered boundaries); off for :func:`fit_arcs`.
 
     Returns
     -------
@@ -1216,7 +1232,9 @@ def fit_arc(points, a, b, *, min_pixels: int = 4, bar: float = 0.25):
     rss0 = float(np.sum(y * y))
     kk, rss1 = _arc_curvature(x, y, L) if x.size >= min_pixels and L > 0 else (0.0, rss0)
     n = max(x.size, 1)
-    keep = bool(x.size >= min_pixels and L > 0 and rss0 - rss1 > bar * (n + 2))
+    keep = bool(x.size >= min_pixels and L > 0
+                and rss0 - rss1 > bar * (n + 2) * (_noise_factor(rss1, n - 1)
+                                                    if noise_scaled else 1.0))
     phi = float(np.arcsin(np.clip(kk * L / 2.0, -1.0, 1.0))) if keep else 0.0
     c, s = np.cos(phi), np.sin(phi)
     tang = np.stack([c * u - s * nl,       # R(-phi) u
