@@ -7,7 +7,8 @@ curved (Young-Laplace arcs), each as
 * a **confluent** periodic tissue of ``--n`` x ``--n`` cells rendered as one image (a crop:
   cells cut by the image border; scored on the junctions with both ends balanced), and
 * a **colony** of about ``--colony`` cells against a medium (label 0; inferred with
-  ``extract(free_edges=True)``, every junction scored, the free edge included).
+  ``extract(free_edges=True)``, every junction scored, the free edge included), with
+  free-edge tensions like the interior's (mean 1) and 1.5 times higher.
 
 For each it scores the tensions inferred
 
@@ -17,7 +18,9 @@ For each it scores the tensions inferred
 * from label images at 25 px per cell with boundary jitter (``sim.imaging.warp_boundaries``,
   0.5 and 1 px r.m.s., correlation 3 px), and
 * from skeleton images (``render_skeleton`` -> ``skeleton_graph``, chords and arcs) at 25
-  and 50 px per cell,
+  and 50 px per cell, and
+* for colonies, also with one prior mean per group (free edge / interior;
+  ``forces.infer_grouped``) on the exact geometry and the arc front end at 25-100 px,
 
 against the truth (Pearson r, Spearman, RMS difference over the truth's spread, junctions
 matched by cell pair), over ``--seeds`` seeds, with the nullity of the rows (tension
@@ -50,6 +53,9 @@ from tissuestress.stress import forces  # noqa: E402
 PX = (10, 25, 50, 100)
 NOISE = (0.5, 1.0)
 SKELETON_PX = (25, 50)
+#: Mean free-edge tension of the second pair of colonies (interior tensions have mean 1).
+FREE_EDGE_TENSION = 1.5
+GROUPED = ", free-edge prior"
 
 
 def tissues(n, n_colony, seed):
@@ -62,6 +68,10 @@ def tissues(n, n_colony, seed):
     out.insert(1, ("colony straight", col))
     out.append(("colony curved", kt.known_colony(n_colony, col.seed, curved=True,
                                                  max_attempts=1)))
+    hi = kt.known_colony(n_colony, seed, boundary_tension=FREE_EDGE_TENSION)
+    out.append(("colony straight, free edge 1.5", hi))
+    out.append(("colony curved, free edge 1.5", kt.known_colony(
+        n_colony, hi.seed, boundary_tension=FREE_EDGE_TENSION, curved=True, max_attempts=1)))
     return out
 
 
@@ -98,15 +108,20 @@ def run_tissue(name, t, seed):
     def add(inp, sc):
         rows.append({"tissue": name, "seed": int(seed), "input": inp, **sc})
 
-    fr = forces.infer(t.network, warn=False)
-    add("exact", {**kt.score(t, fr.tension), "mu": fr.mu, "abic_edge": fr.abic_edge,
-                  "nullity": fr.nullity, "rank": fr.rank})
+    for grouped in (False, True) if colony else (False,):
+        fr = (forces.infer_grouped if grouped else forces.infer)(t.network, warn=False)
+        add("exact" + GROUPED * grouped, {**kt.score(t, fr.tension), "mu": fr.mu,
+                                          "abic_edge": fr.abic_edge, "nullity": fr.nullity,
+                                          "rank": fr.rank})
     for px in PX:
         lab = kt.render_labels(t, px)
         for arcs in (False, True):
             g = graph.extract(lab, free_edges=colony, arcs=arcs)
             add(f"labels {px} px{', arcs' if arcs else ''}",
                 _scored(t, g, forces.infer(g, warn=False)))
+        if colony and px > 10:
+            add(f"labels {px} px, arcs{GROUPED}", _scored(t, g, forces.infer_grouped(
+                g, warn=False)))
         if px == 25:
             for amp in NOISE:
                 noisy = imaging.warp_boundaries(lab, amp, 3.0, seed=seed)

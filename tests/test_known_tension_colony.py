@@ -157,3 +157,25 @@ def test_arcs_move_curved_vertices_to_where_the_boundaries_meet():
     gs0, gs1 = graph.extract(ls, free_edges=True), graph.extract(ls, free_edges=True, arcs=True)
     assert not gs1.curved.any()
     np.testing.assert_array_equal(gs0.vertices, gs1.vertices)
+
+
+def test_one_prior_mean_per_group_recovers_a_stiffer_free_edge():
+    """A curved colony whose free edge pulls 1.5 times harder than the interior: the single
+    prior mean of infer pulls the two groups together (r < 0.95 on the exact geometry);
+    infer_grouped's free-edge / interior prior means recover the tensions (r >= 0.97, and
+    at least 0.15 more), and
+    free_edge_groups marks exactly the junctions against the medium."""
+    t = kt.known_colony(100, 0, boundary_tension=1.5, curved=True)
+    net = t.network
+    groups = forces.free_edge_groups(net)
+    np.testing.assert_array_equal(groups == 1, (net.left == t.medium) | (net.right == t.medium))
+    single = kt.score(t, forces.infer(net, warn=False).tension)["r"]
+    grouped = kt.score(t, forces.infer_grouped(net, warn=False).tension)["r"]
+    assert single < 0.95 and grouped >= 0.97 and grouped > single + 0.15
+    # one group: the same result as infer
+    same = forces.infer_grouped(net, np.zeros(net.n_edges, int), warn=False)
+    np.testing.assert_allclose(same.tension, forces.infer(net, warn=False).tension)
+    with pytest.raises(ValueError, match="prior_tension"):
+        forces.infer_grouped(net, prior_tension=np.ones(net.n_edges))
+    with pytest.raises(ValueError, match="one entry per junction"):
+        forces.infer_grouped(net, np.zeros(3, int))

@@ -114,6 +114,8 @@ __all__ = [
     "abic_curve",
     "tension_null_space",
     "carry_tensions",
+    "free_edge_groups",
+    "infer_grouped",
     "batchelor_stress",
     "published_stress",
     "network_from_vdat",
@@ -748,6 +750,80 @@ def carry_tensions(prev_cells, prev_tension, cells) -> np.ndarray:
         hit = np.all(pairs[pos] == b, axis=1)
         out[hit] = mean[pos[hit]]
     return out
+
+
+def free_edge_groups(source) -> np.ndarray:
+    """(E,) int64 group of every junction: 1 on a colony's free edge (one of its cells has
+    label id 0, the medium), 0 elsewhere.
+
+    Parameters
+    ----------
+    source : JunctionGraph or Network
+        As for :func:`infer` (a graph from ``extract(..., free_edges=True)``).
+    """
+    net = _as_network(source)
+    ids = net.cell_ids
+    med = [(side >= 0) & (ids[np.maximum(side, 0)] == 0) for side in (net.left, net.right)]
+    return (med[0] | med[1]).astype(np.int64)
+
+
+def infer_grouped(source, groups=None, *, rounds: int = 8, tol: float = 1e-3,
+                  **kwargs) -> ForceResult:
+    """Force inference with one prior mean per group of junctions (empirical Bayes).
+
+    :func:`infer`'s prior is ``T_e ~ N(1, w^2)`` for every junction. A colony's free edge
+    usually has a tension unlike the interior's, and one prior mean for both then pulls
+    the two groups together: on known-tension colonies with free-edge tensions 1.5 times
+    the interior's, exact curved geometry gives r = 0.81-0.85 against the truth. Here the
+    frame is inferred, each group's mean tension is taken as that group's prior mean
+    (``prior_tension``; ABIC still chooses the width), and the frame is inferred again,
+    until the ratios of the group means change by less than ``tol`` or ``rounds`` times;
+    the same colonies then give r = 0.97-0.99 (the iteration converges geometrically: on
+    a 100-cell curved colony r = 0.89, 0.94, 0.97, 0.98 after 1, 2, 4, 8 rounds).
+
+    Parameters
+    ----------
+    source : JunctionGraph or Network
+        As for :func:`infer`.
+    groups : (E,) array_like of int, optional
+        Group of each junction (aligned with the edges; negative: the default prior mean
+        1). Default :func:`free_edge_groups` (free edge / interior).
+    rounds : int
+        Most re-inferences with the group means (>= 0; 0 is :func:`infer`).
+    tol : float
+        Stop when no group's mean (relative to the overall mean) changes by more than this
+        fraction.
+    **kwargs
+        Passed to :func:`infer` (not ``prior_tension``).
+
+    Returns
+    -------
+    ForceResult
+        Of the last inference; tensions mean 1 as always.
+    """
+    if "prior_tension" in kwargs:
+        raise ValueError("infer_grouped sets prior_tension itself; use infer for a given prior")
+    if int(rounds) != rounds or rounds < 0:
+        raise ValueError(f"rounds must be an integer >= 0, got {rounds}")
+    g = free_edge_groups(source) if groups is None else np.asarray(groups, np.int64)
+    fr = infer(source, **kwargs)
+    if g.shape != fr.tension.shape:
+        raise ValueError(f"groups must have one entry per junction ({fr.tension.size}), got "
+                         f"shape {g.shape}")
+    last = None
+    for _ in range(int(rounds)):
+        prior = np.full(g.size, np.nan)
+        for k in np.unique(g[g >= 0]):
+            m = np.nanmean(fr.tension[g == k]) if np.isfinite(fr.tension[g == k]).any() else 0
+            if m > 0:
+                prior[g == k] = m
+        if np.isfinite(prior).sum() == 0 or np.unique(prior[np.isfinite(prior)]).size < 2:
+            break  # one group: the uniform prior already is its mean
+        prior /= np.nanmean(prior)
+        if last is not None and np.nanmax(np.abs(prior / last - 1.0)) < tol:
+            break
+        fr, last = infer(source, prior_tension=prior, **kwargs), prior
+    return fr
 
 
 def _pair_keys(pairs: np.ndarray) -> np.ndarray:
