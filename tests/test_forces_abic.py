@@ -214,3 +214,59 @@ def test_search_end_rules_on_monotone_curves():
     # an interior dip shallower than tol below the lower end: the lower end
     z, edge = abic.search(_Curve(lambda z: -0.5 * math.exp(-(z + 3.0) ** 2)), -10.0, 4.0)
     assert edge == "lower"
+
+
+def _ldl_cases():
+    """Symmetric matrices H = A^T A + mu B^T B (+ a tiny pressure-only eigenvalue): a balanced
+    periodic network at the lowest nullity probe (null directions: eigenvalues ~1e-10, cond
+    ~1e11), random sparse rows with fewer rows than unknowns (N < M), and the same with its
+    columns scaled over 8 decades (ill-conditioned)."""
+    topo, r, T, P, res = balanced_periodic(4, 0)
+    sysm = forces.assemble(topo.network(r), 0.0)
+    rng = np.random.default_rng(5)
+    A2 = (sp.random(60, 80, density=0.06, random_state=rng)
+          + sp.csr_matrix((rng.uniform(0.5, 1.0, 80), (np.arange(80) % 60, np.arange(80))),
+                          shape=(60, 80))).tocsr()  # no empty column
+    A3 = A2 @ sp.diags(10.0 ** rng.uniform(-4, 4, 80))
+    return {"periodic, mu = 1e-10": (sysm.A, sysm.n_t, 1e-10),
+            "N < M": (A2, 50, 0.3), "columns over 8 decades": (A3, 50, 1e-3)}
+
+
+@pytest.mark.parametrize("name", list(_ldl_cases()))
+def test_sparse_ldl_factor_matches_dense_linear_algebra(name):
+    """The Posterior's sparse LDL^T factor (numba kernels, fill-reducing ordering) gives numpy's
+    log det H and solves H x = b backward stably, on rank-deficient, N < M and badly scaled
+    systems; the pattern of L is the exact fill of the ordered matrix (a dense Cholesky of a
+    random SPD matrix with H's ordered pattern has its nonzeros where, and only where, the
+    symbolic factorisation put them)."""
+    A, K, mu = _ldl_cases()[name]
+    post = abic.Posterior(sp.csr_matrix(A), K)
+    H = post.matrix(mu).toarray()
+    lu = post.factor(mu)
+    sign, logdet = np.linalg.slogdet(H)
+    assert sign > 0
+    assert lu.logdet() == pytest.approx(logdet, abs=1e-7 * max(1.0, abs(logdet)))
+    b = np.random.default_rng(0).standard_normal((H.shape[0], 3))
+    x = post.solve(lu, b)
+    res = np.abs(H @ x - b).max() / (np.abs(H).sum(1).max() * np.abs(x).max())
+    assert res < 1e-13
+    # pattern: a random SPD matrix with the ordered pattern of H (diagonal dominance)
+    Hp = H[np.ix_(lu.perm, lu.perm)] != 0
+    R = np.where(Hp, np.random.default_rng(1).uniform(0.5, 1.0, Hp.shape), 0.0)
+    R = R + R.T + np.diag(2.0 * Hp.sum(1) + 1.0)
+    Ld = np.linalg.cholesky(R)
+    want = np.abs(Ld) > 1e-300
+    got = np.zeros_like(want)
+    for j in range(H.shape[0]):
+        got[lu.Li[lu.Lp[j]:lu.Lp[j + 1]], j] = True
+    assert np.array_equal(got, want)
+
+
+def test_sparse_ldl_factor_reports_an_exactly_singular_matrix():
+    """A pressure column that no row holds (an exactly singular H: no prior, no row) raises
+    RuntimeError, which forces.infer takes as an infinite condition number (as SuperLU's
+    exactly singular factor was); with that column held by a row it factors."""
+    with pytest.raises(RuntimeError, match="singular"):
+        abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.0]])), 2)
+    post = abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.3]])), 2)
+    assert np.isfinite(post.abic(0.0))

@@ -47,7 +47,9 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
+from scipy.sparse.linalg import spilu
+
+from tissuestress.stress import kernels
 
 __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
            "ABIC_TOL"]
@@ -101,21 +103,62 @@ def neg2_log_marginal(A, n_t, mu, s2, rank=None):
 
 
 class _Factor:
-    """A SuperLU factor of H or of H permuted by ``perm`` (None: not permuted)."""
+    """An LDL^T factor of H(mu) permuted by a fill-reducing ordering (``perm``: the original
+    index of each permuted row), from :func:`tissuestress.stress.kernels.ldl_numeric`."""
 
-    def __init__(self, lu, perm):
-        self.lu, self.perm = lu, perm
+    def __init__(self, Lp, Li, Lx, D, perm):
+        self.Lp, self.Li, self.Lx, self.D, self.perm = Lp, Li, Lx, D, perm
 
     def solve(self, rhs):
         rhs = np.asarray(rhs, dtype=np.float64)
-        if self.perm is None:
-            return self.lu.solve(rhs)
-        out = np.empty_like(rhs)
-        out[self.perm] = self.lu.solve(rhs[self.perm])
-        return out
+        B = np.ascontiguousarray(rhs[self.perm].reshape(rhs.shape[0], -1))
+        kernels.ldl_solve(self.Lp, self.Li, self.Lx, self.D, B)
+        out = np.empty_like(B)
+        out[self.perm] = B
+        return out.reshape(rhs.shape)
 
     def logdet(self) -> float:
-        return float(np.sum(np.log(np.abs(self.lu.U.diagonal()))))
+        return float(np.sum(np.log(np.abs(self.D))))
+
+
+def _ordering(H):
+    """Fill-reducing ordering of a symmetric sparse matrix: SuperLU's minimum degree on
+    H + H^T (the column permutation of its LU factorisation with symmetric mode), taken from
+    an incomplete factorisation of a diagonally dominant matrix with H's pattern that drops
+    every off-diagonal entry, so that only the ordering costs (it depends on the pattern
+    only). Returns ``perm``: the original index of each row of the permuted H."""
+    n = H.shape[0]
+    pattern = sp.csc_matrix((np.ones(H.nnz), H.indices, H.indptr), shape=H.shape)
+    pattern = (pattern + sp.identity(n, format="csc") * (n + 1.0)).tocsc()  # no zero pivot
+    ilu = spilu(pattern, drop_tol=1e300, fill_factor=1.0, permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=0.0, relax=1, panel_size=1,
+                options=dict(SymmetricMode=True))
+    return np.argsort(ilu.perm_c)
+
+
+def _permuted_pattern(base, tension_cols, perm):
+    """CSC arrays of ``base`` with an explicit diagonal entry in every ``tension_cols``,
+    rows and columns permuted by ``perm``, and where the values go.
+
+    Returns (indptr, indices, values of base in that pattern, positions of the tension
+    diagonal in it), all int64 / float64, rows sorted in each column.
+    """
+    n = base.shape[0]
+    bc = base.tocoo()
+    rows = np.r_[bc.row.astype(np.int64), tension_cols]
+    cols = np.r_[bc.col.astype(np.int64), tension_cols]
+    vals = np.r_[bc.data, np.zeros(tension_cols.size)]
+    inv = np.empty(n, np.int64)
+    inv[perm] = np.arange(n)
+    key = inv[cols] * n + inv[rows]
+    uk, where = np.unique(key, return_inverse=True)
+    data = np.zeros(uk.size)
+    np.add.at(data, where, vals)
+    pc, pr = uk // n, uk % n
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(pc, minlength=n), out=indptr[1:])
+    diag_pos = np.searchsorted(uk, inv[tension_cols] * (n + 1))
+    return indptr, pr.astype(np.int64), data, diag_pos
 
 
 class Posterior:
@@ -146,9 +189,9 @@ class Posterior:
         ``M - nullity`` (at most N): the number of independent rows. With a ridge on the
         pressures, pressure-only null directions are not counted.
 
-    The fill-reducing ordering (SuperLU's minimum degree on H + H^T) is computed once, by the
-    first factorisation; later ones factor the permuted matrix in natural order with diagonal
-    pivots (H is symmetric positive definite).
+    The fill-reducing ordering (SuperLU's minimum degree on H + H^T) and the pattern of the
+    factor are computed once, by the first factorisation; every factorisation is a sparse
+    LDL^T of the permuted matrix (:mod:`tissuestress.stress.kernels`).
     """
 
     def __init__(self, A, n_t, ridge=0.0, prior_mean=None):
@@ -183,32 +226,28 @@ class Posterior:
         return (self.base + sp.diags(mu * self.b)).tocsc()
 
     def factor(self, mu):
-        """SuperLU factor of ``H(mu)`` (use :meth:`solve`).
+        """LDL^T factor of ``H(mu)`` (use :meth:`solve`; :func:`kernels.ldl_numeric`).
 
-        The first factor computes the fill-reducing ordering (SuperLU's minimum degree on
-        H + H^T) and is used as it is; later ones factor ``H(mu)`` permuted by that ordering
-        in natural order with diagonal pivots (H is symmetric positive definite), its values
-        written into the permuted pattern without sparse arithmetic."""
+        The fill-reducing ordering (SuperLU's minimum degree on H + H^T) and the pattern of
+        the factor are computed once, by the first factor; every factor writes ``H(mu)``'s
+        values into the permuted pattern (only the tension diagonal depends on mu) and
+        factors it without pivoting (H is symmetric positive definite: the pivots of a
+        natural-order LU with diagonal pivots). Raises RuntimeError on a zero pivot (an
+        exactly singular H)."""
         if self.perm is None:
-            first = splu(self.matrix(mu), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                         relax=1, panel_size=1, options=dict(SymmetricMode=True))
-            self.perm = np.argsort(first.perm_c)
-            self.base_p = (self.base[self.perm][:, self.perm]).tocsc()
-            self.base_p.sort_indices()
-            bp = self.b[self.perm]
-            ip, ix = self.base_p.indptr, self.base_p.indices
-            cols = np.repeat(np.arange(self.M), np.diff(ip))
-            pos = np.flatnonzero(ix == cols)  # the explicit diagonal of every column
-            self.diag_pos = pos[bp[cols[pos]] > 0]
-            if self.diag_pos.size != self.K:
-                raise ValueError("every tension column of A^T A needs a diagonal entry")
-            return _Factor(first, None)
-        data = self.base_p.data.copy()
+            self.perm = _ordering(self.matrix(1.0))
+            self.Hp, self.Hi, self.Hx, self.diag_pos = _permuted_pattern(
+                self.base, np.arange(self.K, dtype=np.int64), self.perm)
+            self.Lp, self.Li = kernels.ldl_pattern(self.M, self.Hp, self.Hi)
+        data = self.Hx.copy()
         data[self.diag_pos] += mu
-        Hp = sp.csc_matrix((data, self.base_p.indices, self.base_p.indptr),
-                           shape=(self.M, self.M))
-        return _Factor(splu(Hp, permc_spec="NATURAL", diag_pivot_thresh=0.0, relax=1,
-                            panel_size=1, options=dict(SymmetricMode=True)), self.perm)
+        Lx = np.empty(self.Li.size)
+        D = np.empty(self.M)
+        bad = kernels.ldl_numeric(self.Hp, self.Hi, data, self.Lp, self.Li, Lx, D)
+        if bad >= 0:
+            raise RuntimeError(f"H(mu = {mu:.3g}) is singular: zero pivot at its row "
+                               f"{int(self.perm[bad])}")
+        return _Factor(self.Lp, self.Li, Lx, D, self.perm)
 
     def solve(self, lu, rhs):
         """``H^-1 rhs`` for a factor of :meth:`factor`; rhs (M,) or (M, k)."""

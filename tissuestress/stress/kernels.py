@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE"]
+__all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE", "ldl_pattern", "ldl_numeric", "ldl_solve"]
 
 #: The one signature :func:`tissuestress.stress.inference.bootstrap_c_star` calls
 #: :func:`boot_cstar_kernel` with.
@@ -72,3 +72,142 @@ def boot_cstar_kernel(lengths, offsets, l_star, n_boot, seed):
                     cnt += 1
             out[t, b] = cnt / n
     return out
+
+
+# ----------------------------------------------------------------------------- sparse LDL^T
+# A sparse symmetric matrix H (n, n) in CSC with sorted row indices (both triangles stored,
+# already permuted by a fill-reducing ordering) is factored as H = L D L^T with L unit lower
+# triangular and D diagonal, without pivoting (H symmetric positive definite or nearly so:
+# the same pivots as an LU factorisation in natural order with diagonal pivots). The pattern
+# of L depends only on the pattern of H (:func:`ldl_pattern`, once per pattern); the values
+# (:func:`ldl_numeric`) are recomputed for each new set of values in that pattern.
+
+
+@njit(cache=True, nogil=True)
+def ldl_pattern(n, Ap, Ai):
+    """Pattern of the factor L of a symmetric sparse matrix (symbolic factorisation).
+
+    n : int, the order; Ap : (n + 1,) int64, Ai : (nnz,) int64, CSC of the pattern of H
+    (both triangles, rows sorted within each column).
+    Returns (Lp (n + 1,) int64, Li (nnz(L),) int64): CSC of L's pattern, the diagonal first
+    in each column and rows ascending. The elimination tree is found with Liu's ancestor
+    links; row k of L is the union of the tree paths from each i < k with H[i, k] != 0 up to
+    k (row subtrees), so the cost is O(nnz(L)).
+    """
+    parent = np.full(n, -1, np.int64)
+    anc = np.full(n, -1, np.int64)
+    for k in range(n):
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            while i != -1 and i < k:
+                nxt = anc[i]
+                anc[i] = k
+                if nxt == -1:
+                    parent[i] = k
+                i = nxt
+    mark = np.full(n, -1, np.int64)
+    cnt = np.ones(n, np.int64)
+    for k in range(n):
+        mark[k] = k
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            while i < k and mark[i] != k:
+                cnt[i] += 1
+                mark[i] = k
+                i = parent[i]
+    Lp = np.zeros(n + 1, np.int64)
+    for j in range(n):
+        Lp[j + 1] = Lp[j] + cnt[j]
+    Li = np.empty(Lp[n], np.int64)
+    pos = Lp[:n].copy()
+    mark[:] = -1
+    for k in range(n):  # rows k in increasing order: each column's rows come out sorted
+        mark[k] = k
+        Li[pos[k]] = k
+        pos[k] += 1
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            while i < k and mark[i] != k:
+                Li[pos[i]] = k
+                pos[i] += 1
+                mark[i] = k
+                i = parent[i]
+    return Lp, Li
+
+
+@njit(cache=True, nogil=True)
+def ldl_numeric(Ap, Ai, Ax, Lp, Li, Lx, D):
+    """Values of H = L D L^T in the pattern of :func:`ldl_pattern` (left-looking, linked
+    lists of the columns that update each next column).
+
+    Ap, Ai, Ax : CSC of H (both triangles; only rows >= the column are read).
+    Lp, Li : the pattern of L. Lx : (nnz(L),) float64, out: L (unit diagonal stored).
+    D : (n,) float64, out: the pivots.
+    Returns -1, or the first column whose pivot is zero or not finite (the factor stops).
+    """
+    n = Lp.size - 1
+    w = np.zeros(n)
+    nxt = np.empty(n, np.int64)
+    head = np.full(n, -1, np.int64)
+    link = np.full(n, -1, np.int64)
+    for j in range(n):
+        for p in range(Ap[j], Ap[j + 1]):
+            i = Ai[p]
+            if i >= j:
+                w[i] += Ax[p]
+        k = head[j]
+        while k != -1:  # every column k < j with L[j, k] != 0
+            knext = link[k]
+            p = nxt[k]
+            f = Lx[p] * D[k]
+            for q in range(p, Lp[k + 1]):
+                w[Li[q]] -= f * Lx[q]
+            p += 1
+            nxt[k] = p
+            if p < Lp[k + 1]:
+                r = Li[p]
+                link[k] = head[r]
+                head[r] = k
+            k = knext
+        d = w[j]
+        w[j] = 0.0
+        if d == 0.0 or not np.isfinite(d):
+            return j
+        D[j] = d
+        Lx[Lp[j]] = 1.0
+        inv = 1.0 / d
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            i = Li[q]
+            Lx[q] = w[i] * inv
+            w[i] = 0.0
+        p = Lp[j] + 1
+        nxt[j] = p
+        if p < Lp[j + 1]:
+            r = Li[p]
+            link[j] = head[r]
+            head[r] = j
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def ldl_solve(Lp, Li, Lx, D, B):
+    """Solve L D L^T X = B in place; B (n, k) float64, C-contiguous (k right-hand sides)."""
+    n = Lp.size - 1
+    k = B.shape[1]
+    for j in range(n):
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            i = Li[q]
+            lij = Lx[q]
+            for c in range(k):
+                B[i, c] -= lij * B[j, c]
+    for j in range(n):
+        inv = 1.0 / D[j]
+        for c in range(k):
+            B[j, c] *= inv
+    for j in range(n - 1, -1, -1):
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            i = Li[q]
+            lij = Lx[q]
+            for c in range(k):
+                B[j, c] -= lij * B[i, c]
+    return B
