@@ -104,15 +104,16 @@ def neg2_log_marginal(A, n_t, mu, s2, rank=None):
 
 class _Factor:
     """An LDL^T factor of H(mu) permuted by a fill-reducing ordering (``perm``: the original
-    index of each permuted row), from :func:`tissuestress.stress.kernels.ldl_numeric`."""
+    index of each permuted row), from :func:`tissuestress.stress.kernels.ldl_numeric`; ``Lp,
+    Li`` the pattern of L (CSC), ``layout`` its supernodes (:func:`kernels.ldl_supernodes`)."""
 
-    def __init__(self, Lp, Li, Lx, D, perm):
-        self.Lp, self.Li, self.Lx, self.D, self.perm = Lp, Li, Lx, D, perm
+    def __init__(self, Lp, Li, layout, Lx, D, perm):
+        self.Lp, self.Li, self.layout, self.Lx, self.D, self.perm = Lp, Li, layout, Lx, D, perm
 
     def solve(self, rhs):
         rhs = np.asarray(rhs, dtype=np.float64)
         B = np.ascontiguousarray(rhs[self.perm].reshape(rhs.shape[0], -1))
-        kernels.ldl_solve(self.Lp, self.Li, self.Lx, self.D, B)
+        kernels.ldl_solve(*self.layout, self.Lx, self.D, B)
         out = np.empty_like(B)
         out[self.perm] = B
         return out.reshape(rhs.shape)
@@ -239,15 +240,16 @@ class Posterior:
             self.Hp, self.Hi, self.Hx, self.diag_pos = _permuted_pattern(
                 self.base, np.arange(self.K, dtype=np.int64), self.perm)
             self.Lp, self.Li = kernels.ldl_pattern(self.M, self.Hp, self.Hi)
+            self.layout = kernels.ldl_supernodes(self.Lp, self.Li)
         data = self.Hx.copy()
         data[self.diag_pos] += mu
-        Lx = np.empty(self.Li.size)
+        Lx = np.empty(int(self.layout[3][-1]))
         D = np.empty(self.M)
-        bad = kernels.ldl_numeric(self.Hp, self.Hi, data, self.Lp, self.Li, Lx, D)
+        bad = kernels.ldl_numeric(self.Hp, self.Hi, data, *self.layout, Lx, D)
         if bad >= 0:
             raise RuntimeError(f"H(mu = {mu:.3g}) is singular: zero pivot at its row "
                                f"{int(self.perm[bad])}")
-        return _Factor(self.Lp, self.Li, Lx, D, self.perm)
+        return _Factor(self.Lp, self.Li, self.layout, Lx, D, self.perm)
 
     def solve(self, lu, rhs):
         """``H^-1 rhs`` for a factor of :meth:`factor`; rhs (M,) or (M, k)."""

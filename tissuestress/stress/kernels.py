@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE", "ldl_pattern", "ldl_numeric", "ldl_solve"]
+__all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE", "ldl_pattern", "ldl_supernodes", "ldl_numeric",
+           "ldl_solve"]
 
 #: The one signature :func:`tissuestress.stress.inference.bootstrap_c_star` calls
 #: :func:`boot_cstar_kernel` with.
@@ -80,7 +81,8 @@ def boot_cstar_kernel(lengths, offsets, l_star, n_boot, seed):
 # triangular and D diagonal, without pivoting (H symmetric positive definite or nearly so:
 # the same pivots as an LU factorisation in natural order with diagonal pivots). The pattern
 # of L depends only on the pattern of H (:func:`ldl_pattern`, once per pattern); the values
-# (:func:`ldl_numeric`) are recomputed for each new set of values in that pattern.
+# (:func:`ldl_numeric`) are recomputed for each new set of values in that pattern, stored by
+# supernodes (:func:`ldl_supernodes`: columns that share their rows).
 
 
 @njit(cache=True, nogil=True)
@@ -136,78 +138,164 @@ def ldl_pattern(n, Ap, Ai):
 
 
 @njit(cache=True, nogil=True)
-def ldl_numeric(Ap, Ai, Ax, Lp, Li, Lx, D):
-    """Values of H = L D L^T in the pattern of :func:`ldl_pattern` (left-looking, linked
-    lists of the columns that update each next column).
+def ldl_supernodes(Lp, Li):
+    """Supernodes of a factor pattern (:func:`ldl_pattern`) and the layout of its values.
 
-    Ap, Ai, Ax : CSC of H (both triangles; only rows >= the column are read).
-    Lp, Li : the pattern of L. Lx : (nnz(L),) float64, out: L (unit diagonal stored).
-    D : (n,) float64, out: the pivots.
-    Returns -1, or the first column whose pivot is zero or not finite (the factor stops).
+    Consecutive columns j, j + 1 with L[j + 1, j] != 0 and the pattern of j + 1 that of j
+    without row j share their rows below the supernode. Returns (sn (S + 1,): first column
+    of each supernode; rp (S + 1,), Ri: the rows of each supernode (those of its first
+    column, ascending); bp (S + 1,): where each supernode's dense block (its rows x its
+    columns, row-major) starts in the values array of size bp[S]).
     """
     n = Lp.size - 1
+    start = [0]
+    for j in range(n - 1):
+        cj = Lp[j + 1] - Lp[j]
+        joins = cj > 1 and Li[Lp[j] + 1] == j + 1 and Lp[j + 2] - Lp[j + 1] == cj - 1
+        if not joins:
+            start.append(j + 1)
+    start.append(n)
+    ns = len(start) - 1
+    sn = np.empty(ns + 1, np.int64)
+    rp = np.empty(ns + 1, np.int64)
+    bp = np.empty(ns + 1, np.int64)
+    rp[0] = 0
+    bp[0] = 0
+    for s in range(ns + 1):
+        sn[s] = start[s]
+    for s in range(ns):
+        j0 = sn[s]
+        nr = Lp[j0 + 1] - Lp[j0]
+        rp[s + 1] = rp[s] + nr
+        bp[s + 1] = bp[s] + nr * (sn[s + 1] - j0)
+    Ri = np.empty(rp[ns], np.int64)
+    for s in range(ns):
+        j0 = sn[s]
+        Ri[rp[s]:rp[s + 1]] = Li[Lp[j0]:Lp[j0 + 1]]
+    return sn, rp, Ri, bp
+
+
+@njit(cache=True, nogil=True)
+def ldl_numeric(Ap, Ai, Ax, sn, rp, Ri, bp, Lx, D):
+    """Values of H = L D L^T in the supernodal layout of :func:`ldl_supernodes`.
+
+    Left-looking, one column at a time, each update from a finished supernode a dense
+    matrix-vector product over its columns (row-major blocks: contiguous inner loops);
+    linked lists keep, for each row, the supernodes whose next row it is.
+    Ap, Ai, Ax : CSC of H (both triangles; only rows >= the column are read).
+    Lx : (bp[S],) float64, out: L (unit diagonal stored). D : (n,) float64, out: the pivots.
+    Returns -1, or the first column whose pivot is zero or not finite (the factor stops).
+    """
+    n = Ap.size - 1
+    ns = sn.size - 1
     w = np.zeros(n)
-    nxt = np.empty(n, np.int64)
+    wmax = 1
+    for s in range(ns):
+        wmax = max(wmax, sn[s + 1] - sn[s])
+    g = np.empty(wmax)
     head = np.full(n, -1, np.int64)
-    link = np.full(n, -1, np.int64)
-    for j in range(n):
-        for p in range(Ap[j], Ap[j + 1]):
-            i = Ai[p]
-            if i >= j:
-                w[i] += Ax[p]
-        k = head[j]
-        while k != -1:  # every column k < j with L[j, k] != 0
-            knext = link[k]
-            p = nxt[k]
-            f = Lx[p] * D[k]
-            for q in range(p, Lp[k + 1]):
-                w[Li[q]] -= f * Lx[q]
-            p += 1
-            nxt[k] = p
-            if p < Lp[k + 1]:
-                r = Li[p]
-                link[k] = head[r]
-                head[r] = k
-            k = knext
-        d = w[j]
-        w[j] = 0.0
-        if d == 0.0 or not np.isfinite(d):
-            return j
-        D[j] = d
-        Lx[Lp[j]] = 1.0
-        inv = 1.0 / d
-        for q in range(Lp[j] + 1, Lp[j + 1]):
-            i = Li[q]
-            Lx[q] = w[i] * inv
-            w[i] = 0.0
-        p = Lp[j] + 1
-        nxt[j] = p
-        if p < Lp[j + 1]:
-            r = Li[p]
-            link[j] = head[r]
-            head[r] = j
+    link = np.full(ns, -1, np.int64)
+    nxt = np.zeros(ns, np.int64)
+    for J in range(ns):
+        j0 = sn[J]
+        nJ = sn[J + 1] - j0
+        r0 = rp[J]
+        nr = rp[J + 1] - r0
+        b0 = bp[J]
+        for cj in range(nJ):
+            j = j0 + cj
+            for p in range(Ap[j], Ap[j + 1]):
+                i = Ai[p]
+                if i >= j:
+                    w[i] += Ax[p]
+            K = head[j]
+            while K != -1:
+                Knext = link[K]
+                a = nxt[K]
+                k0 = sn[K]
+                nK = sn[K + 1] - k0
+                kr0 = rp[K]
+                knr = rp[K + 1] - kr0
+                kb = bp[K]
+                for c in range(nK):
+                    g[c] = Lx[kb + a * nK + c] * D[k0 + c]
+                for r in range(a, knr):
+                    s = 0.0
+                    base = kb + r * nK
+                    for c in range(nK):
+                        s += Lx[base + c] * g[c]
+                    w[Ri[kr0 + r]] -= s
+                a += 1
+                nxt[K] = a
+                if a < knr:
+                    row = Ri[kr0 + a]
+                    link[K] = head[row]
+                    head[row] = K
+                K = Knext
+            if cj > 0:
+                for c in range(cj):
+                    g[c] = Lx[b0 + cj * nJ + c] * D[j0 + c]
+                for r in range(cj, nr):
+                    s = 0.0
+                    base = b0 + r * nJ
+                    for c in range(cj):
+                        s += Lx[base + c] * g[c]
+                    w[Ri[r0 + r]] -= s
+            d = w[j]
+            w[j] = 0.0
+            if d == 0.0 or not np.isfinite(d):
+                return j
+            D[j] = d
+            inv = 1.0 / d
+            Lx[b0 + cj * nJ + cj] = 1.0
+            for c in range(cj + 1, nJ):
+                Lx[b0 + cj * nJ + c] = 0.0
+            for r in range(cj + 1, nr):
+                i = Ri[r0 + r]
+                Lx[b0 + r * nJ + cj] = w[i] * inv
+                w[i] = 0.0
+        if nr > nJ:
+            nxt[J] = nJ
+            row = Ri[r0 + nJ]
+            link[J] = head[row]
+            head[row] = J
     return -1
 
 
 @njit(cache=True, nogil=True)
-def ldl_solve(Lp, Li, Lx, D, B):
-    """Solve L D L^T X = B in place; B (n, k) float64, C-contiguous (k right-hand sides)."""
-    n = Lp.size - 1
+def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
+    """Solve L D L^T X = B in place for a factor of :func:`ldl_numeric`; B (n, k) float64,
+    C-contiguous (k right-hand sides)."""
+    ns = sn.size - 1
     k = B.shape[1]
-    for j in range(n):
-        for q in range(Lp[j] + 1, Lp[j + 1]):
-            i = Li[q]
-            lij = Lx[q]
-            for c in range(k):
-                B[i, c] -= lij * B[j, c]
-    for j in range(n):
+    for J in range(ns):
+        j0 = sn[J]
+        nJ = sn[J + 1] - j0
+        r0 = rp[J]
+        nr = rp[J + 1] - r0
+        b0 = bp[J]
+        for cj in range(nJ):
+            j = j0 + cj
+            for r in range(cj + 1, nr):
+                i = Ri[r0 + r]
+                l = Lx[b0 + r * nJ + cj]
+                for c in range(k):
+                    B[i, c] -= l * B[j, c]
+    for j in range(B.shape[0]):
         inv = 1.0 / D[j]
         for c in range(k):
             B[j, c] *= inv
-    for j in range(n - 1, -1, -1):
-        for q in range(Lp[j] + 1, Lp[j + 1]):
-            i = Li[q]
-            lij = Lx[q]
-            for c in range(k):
-                B[j, c] -= lij * B[i, c]
+    for J in range(ns - 1, -1, -1):
+        j0 = sn[J]
+        nJ = sn[J + 1] - j0
+        r0 = rp[J]
+        nr = rp[J + 1] - r0
+        b0 = bp[J]
+        for cj in range(nJ - 1, -1, -1):
+            j = j0 + cj
+            for r in range(cj + 1, nr):
+                i = Ri[r0 + r]
+                l = Lx[b0 + r * nJ + cj]
+                for c in range(k):
+                    B[j, c] -= l * B[i, c]
     return B
