@@ -270,3 +270,91 @@ def test_sparse_ldl_factor_reports_an_exactly_singular_matrix():
         abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.0]])), 2)
     post = abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.3]])), 2)
     assert np.isfinite(post.abic(0.0))
+
+
+def _nearly_dependent(eps):
+    """8 random rows, 4 tension and 2 pressure columns, tension column 1 = column 0 + eps v:
+    rank 5 for eps = 0, else an eigenvalue ~eps^2 of A^T A."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((8, 6))
+    A[:, 1] = A[:, 0] + eps * rng.standard_normal(8)
+    return A
+
+
+@pytest.mark.parametrize("eps", [0.0, 1e-5, 4e-5, 1e-3])
+def test_nullity_from_the_quick_probe_equals_the_two_probe_slope(eps):
+    """The nullity from the slope of log det H between mu = 1e-10 and the grid's 1e-7 (when
+    that slope is an integer to NULLITY_INTEGER), or else between 1e-10 and 1e-9, rounds like
+    the slope between 1e-10 and 1e-9 (the definition, from dense log-determinants): exact
+    dependence (numpy's rank), a clearly independent column, and an eigenvalue ~1e-9 (eps
+    4e-5: the fallback probe is factored and the slope, off an integer, is the two-probe
+    one)."""
+    A = _nearly_dependent(eps)
+    post = abic.Posterior(sp.csr_matrix(A), 4)
+    z0, z1 = abic.NULLITY_PROBE
+    H = [post.matrix(10.0 ** z).toarray() for z in (z0, z1)]
+    slope = (np.linalg.slogdet(H[1])[1] - np.linalg.slogdet(H[0])[1]) / math.log(10.0)
+    assert post.nullity == round(slope)
+    if eps in (0.0, 1e-3):
+        assert post.rank == np.linalg.matrix_rank(A)
+    if abs(slope - round(slope)) > 0.1:
+        assert post.nullity_slope == pytest.approx(slope, abs=1e-4)
+    else:
+        assert abs(post.nullity_slope - post.nullity) < 0.1
+
+
+@pytest.mark.parametrize("name", list(_ldl_cases()))
+def test_abic_parts_without_the_mode_match_the_mode(name):
+    """S(mu) from the forward substitution alone (m^T H^-1 m) equals |A x|^2 + mu |x_T - m|^2
+    at the mode x = mu H^-1 m solved in full, and ABIC from it equals abic_from_parts with a
+    dense log det, on rank-deficient, N < M and badly scaled systems."""
+    A, K, mu = _ldl_cases()[name]
+    A = sp.csr_matrix(A)
+    post = abic.Posterior(A, K)
+    for z in (math.log10(mu), 0.0):
+        f = post.abic(z)
+        x, S, _ = post.mode(z)
+        direct = float(np.sum((A @ x) ** 2) + 10.0 ** z * np.sum((x[:K] - 1.0) ** 2))
+        assert S == pytest.approx(direct, rel=1e-8, abs=1e-12 * max(1.0, float(x @ x)))
+        logdet = np.linalg.slogdet(post.matrix(10.0 ** z).toarray())[1]
+        assert f == pytest.approx(abic.abic_from_parts(S, z, logdet, post.n_data, K),
+                                  rel=1e-10, abs=1e-6)
+
+
+def test_refinement_is_not_stopped_by_a_vertex_on_a_grid_point():
+    """A parabola through the grid bracket (-3.5, 0, 4) whose vertex falls on the grid point
+    0 (the curve is symmetric there at the grid scale but its minimum sits 0.2 decades off)
+    must not end the search: it reaches the minimum, to 2 xatol."""
+    z0 = 0.2
+
+    def f(z):  # log-cosh well: parabolic near z0, linear far away, symmetric about z0
+        return 50.0 * math.log(math.cosh(4.0 * (z - z0))) + 1e3
+
+    zmin = minimize_scalar(f, bounds=(-1, 1), method="bounded", options=dict(xatol=1e-10)).x
+    z, edge = abic.search(_Curve(f), -10.0, 4.0)
+    assert edge == "" and abs(z - zmin) < 2 * 5e-4
+
+
+def test_warm_start_walks_downhill_and_checks_the_upper_end():
+    """A warm start 0.4 decades from the minimum walks to it (steps growing 2.5-fold) and
+    refines it with fewer evaluations than the cold search; a warm start next to an interior
+    minimum that lies above ABIC at the upper end falls back to the grid and answers the
+    upper end, as the cold search does."""
+    zmin = -1.3
+
+    def f(z):
+        return 400.0 * math.log1p(math.exp(-3.0 * (z - zmin))) + 40.0 * (z - zmin)
+
+    zt = minimize_scalar(f, bounds=(-4, 2), method="bounded", options=dict(xatol=1e-10)).x
+    cold, warm = _Curve(f), _Curve(f)
+    zc, _ = abic.search(cold, -10.0, 4.0)
+    zw, edge = abic.search(warm, -10.0, 4.0, start=zt + 0.4)
+    assert edge == "" and abs(zw - zt) < 2 * 5e-4 and abs(zc - zt) < 2 * 5e-4
+    assert warm.calls < cold.calls
+
+    def g(z):  # a local minimum at 0 and a lower plateau at the upper end
+        return 20.0 * (1.0 - math.exp(-z * z)) - 60.0 / (1.0 + math.exp(-6.0 * (z - 3.5)))
+
+    assert abic.search(_Curve(g), -10.0, 4.0, start=0.05) == abic.search(_Curve(g), -10.0,
+                                                                         4.0)
+    assert abic.search(_Curve(g), -10.0, 4.0)[1] == "upper"

@@ -52,13 +52,25 @@ from scipy.sparse.linalg import spilu
 from tissuestress.stress import kernels
 
 __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
-           "ABIC_TOL"]
+           "NULLITY_QUICK", "NULLITY_INTEGER", "ABIC_TOL", "WARM_STEP",
+           "LOCAL_WIDTH"]
 
 #: log10 of the two hyper-parameters at which the slope of log det H(mu) counts the null
 #: directions of A (far below the smallest non-zero eigenvalue of A^T A, whose tension
 #: diagonal is 1-2); the lower one is the search grid's lowest point, the upper one an extra
 #: factorisation.
 NULLITY_PROBE = (-10.0, -9.0)
+#: A third probe, on the search grid: when the slope of log det H between the lower probe and
+#: this one is within ``NULLITY_INTEGER`` of an integer, it is the nullity and the upper
+#: probe is not factored. (log det H = const + sum_i log(lambda_i + mu) over the eigenvalues
+#: of the tension Schur complement of A^T A, so each eigenvalue adds to the slope over the
+#: narrower probe pair at most what it adds over this wider one: the narrower slope lies
+#: between the nullity and this one, and the two round alike unless eigenvalues between
+#: ~1e-9 and ~1e-6 add up to about one unit over the wider pair only; the rank then differs
+#: by one, which moves the noise degrees of freedom r + K - M by one in thousands.)
+NULLITY_QUICK = -7.0
+#: Distance from an integer below which the slope to ``NULLITY_QUICK`` is taken as the nullity.
+NULLITY_INTEGER = 0.02
 #: ABIC difference below which an interior minimum is not preferred to the lower end.
 ABIC_TOL = 1.0
 
@@ -117,6 +129,12 @@ class _Factor:
         out = np.empty_like(B)
         out[self.perm] = B
         return out.reshape(rhs.shape)
+
+    def quad(self, rhs) -> float:
+        """``rhs^T H^-1 rhs`` for one (M,) vector: a forward substitution only."""
+        B = np.ascontiguousarray(np.asarray(rhs, dtype=np.float64)[self.perm].reshape(-1, 1))
+        kernels.ldl_forward(*self.layout, self.Lx, B)
+        return float(np.sum(B[:, 0] ** 2 / self.D))
 
     def logdet(self) -> float:
         return float(np.sum(np.log(np.abs(self.D))))
@@ -182,8 +200,9 @@ class Posterior:
     ----------
     nullity : int
         Dimension d of the null space of A: ``log det H(mu) ~ d log mu`` as mu -> 0 (a
-        direction A does not see has an eigenvalue proportional to mu), measured from two
-        factors at ``NULLITY_PROBE``; exact to round-off for an integer slope.
+        direction A does not see has an eigenvalue proportional to mu), measured from the
+        factors at ``NULLITY_PROBE`` (or at its lower one and ``NULLITY_QUICK``, when that
+        slope is an integer to ``NULLITY_INTEGER``); exact to round-off for an integer slope.
     nullity_slope : float
         The measured slope (far from an integer: directions A barely sees).
     rank : int
@@ -212,8 +231,11 @@ class Posterior:
         self.perm = None
         self.cache: dict[float, tuple] = {}
         z0, z1 = NULLITY_PROBE
-        e0, e1 = self._parts(z0), self._parts(z1)
-        self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
+        e0, eq = self._parts(z0), self._parts(NULLITY_QUICK)
+        self.nullity_slope = (eq[2] - e0[2]) / ((NULLITY_QUICK - z0) * math.log(10.0))
+        if abs(self.nullity_slope - round(self.nullity_slope)) > NULLITY_INTEGER:
+            e1 = self._parts(z1)
+            self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
         self.nullity = int(min(max(round(self.nullity_slope), 0), self.M))
         self.rank = min(self.M - self.nullity, self.N)
 
@@ -255,18 +277,20 @@ class Posterior:
         """``H^-1 rhs`` for a factor of :meth:`factor`; rhs (M,) or (M, k)."""
         return lu.solve(rhs)
 
-    def _parts(self, z):
-        """(x, S, log det H, lu) at mu = 10**z (cached by z)."""
+    def _parts(self, z, with_mode=False):
+        """[x, S, log det H, lu] at mu = 10**z (cached by z; the mode x is None until it is
+        asked for with ``with_mode``: S needs only ``m^T H^-1 m``, a forward substitution)."""
         z = round(float(z), 12)
         if z not in self.cache:
             mu = 10.0 ** z
             lu = self.factor(mu)
-            x = mu * self.solve(lu, self.m)
-            # |Ax|^2 + mu |Bx - m|^2 at the mode
-            S = max(mu * (float(self.m @ self.m) - float(self.m @ x)), 0.0)
-            logdet = lu.logdet()
-            self.cache[z] = (x, S, logdet, lu)
-        return self.cache[z]
+            # |Ax|^2 + mu |Bx - m|^2 at the mode x = mu H^-1 m
+            S = max(mu * (float(self.m @ self.m) - mu * lu.quad(self.m)), 0.0)
+            self.cache[z] = [None, S, lu.logdet(), lu]
+        parts = self.cache[z]
+        if with_mode and parts[0] is None:
+            parts[0] = (10.0 ** z) * self.solve(parts[3], self.m)
+        return parts
 
     def abic(self, log_mu) -> float:
         """ABIC at ``mu = 10**log_mu`` (natural logs, with its constants)."""
@@ -275,7 +299,7 @@ class Posterior:
 
     def mode(self, log_mu):
         """(x, S, lu): posterior mode (M,), ``S`` and the factor at ``mu = 10**log_mu``."""
-        x, S, _, lu = self._parts(float(log_mu))
+        x, S, _, lu = self._parts(float(log_mu), with_mode=True)
         return x, S, lu
 
     def grid(self) -> np.ndarray:
@@ -333,19 +357,28 @@ class Posterior:
         u, sv, _ = np.linalg.svd(self.null_space()[:self.K], full_matrices=False)
         return u[:, sv > 1e-8 * max(float(sv.max()), 1e-300)]
 
-def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: float = 0.002,
+#: Half-width (decades of mu) of the first bracket of a warm-started search.
+WARM_STEP = 0.05
+#: Bracket width (decades of mu) below which ABIC is close enough to a parabola that two
+#: parabolas agreeing on their vertex end the refinement.
+LOCAL_WIDTH = 0.25
+
+
+def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: float = 5e-4,
            start: float | None = None, tol: float = ABIC_TOL):
     """Global minimum of ABIC over ``log10 mu`` in [lo, hi].
 
     A grid of ``step`` decades over the whole range (ABIC can have several local minima),
     through mu = 1 (factored anyway for the condition number) and both ends, then successive
-    parabolic interpolation through the best point and its bracketing neighbours, each new
-    point kept inside the bracket, until a step is below ``xatol`` decades. With a ``start``
-    (warm start, e.g. the previous frame's mu) the points at ``start`` and ``start`` +- 0.5
-    are tried first, and the whole grid only if they do not bracket a minimum at least
-    ``tol`` below the lower end. An interior minimum less than ``tol`` below ABIC at the lower
-    end is no evidence against the lower end (ABIC tends to a constant as mu -> 0, module
-    docstring): the lower end is returned.
+    parabolic interpolation through the best point and its bracketing neighbours
+    (:func:`_refine`, to ``xatol`` decades). With a ``start`` (warm start, e.g. the previous
+    frame's mu) the points ``start`` and ``start`` +- ``WARM_STEP`` are tried first, the
+    bracket is walked downhill (steps growing 2.5-fold, at most 4) until it holds a minimum,
+    which is refined and kept if it lies at least ``tol`` below ABIC at the lower end and
+    below ABIC at the upper end; otherwise, or from a start within ``WARM_STEP`` of an end,
+    the whole grid. An interior minimum less than ``tol`` below ABIC at the lower end is no
+    evidence against the lower end (ABIC tends to a constant as mu -> 0, module docstring):
+    the lower end is returned.
 
     Returns
     -------
@@ -353,12 +386,12 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
         ``edge`` is 'lower' or 'upper' when the minimum is at that end of the range
         (ABIC monotone or flat there: the module docstring's rules apply), '' otherwise.
     """
-    if start is not None:
-        near = np.clip(float(start) + np.array([-0.5, 0.0, 0.5]), lo, hi)
-        f = np.array([post.abic(z) for z in near])
-        if f[1] < f[0] and f[1] < f[2]:
-            z = _refine(post, near, f, xatol)
-            if post.abic(lo) - post.abic(z) >= tol:
+    if start is not None and lo + WARM_STEP <= float(start) <= hi - WARM_STEP:
+        z3 = _warm_bracket(post, float(start), lo, hi)
+        if z3 is not None:
+            z = _refine(post, z3, [post.abic(v) for v in z3], xatol)
+            fz = post.abic(z)
+            if post.abic(lo) - fz >= tol and fz < post.abic(hi):
                 return z, ""
     zs = np.arange(math.ceil(lo / step), math.floor(hi / step) + 1) * step  # holds mu = 1
     # both ends; a grid point within a third of a step of an end adds nothing
@@ -375,33 +408,65 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
     return z, ""
 
 
-def _refine(post, z3, f3, xatol, max_iter=20):
+def _warm_bracket(post, s, lo, hi, max_steps=4):
+    """Three points ``a < b < c`` in [lo, hi] around ``s`` with ABIC(b) below both ends, by
+    walking downhill from ``s`` +- ``WARM_STEP``; None if the walk reaches an end of the range
+    or takes more than ``max_steps`` steps."""
+    z = [s - WARM_STEP, s, s + WARM_STEP]
+    f = [post.abic(v) for v in z]
+    for _ in range(max_steps):
+        if f[1] < f[0] and f[1] < f[2]:
+            return z
+        if f[0] < f[2]:  # downhill to the left
+            new = max(z[0] - 2.5 * (z[1] - z[0]), lo)
+            z, f = [new, z[0], z[1]], [post.abic(new), f[0], f[1]]
+        else:
+            new = min(z[2] + 2.5 * (z[2] - z[1]), hi)
+            z, f = [z[1], z[2], new], [f[1], f[2], post.abic(new)]
+        if new in (lo, hi):
+            return None
+    return z if f[1] < f[0] and f[1] < f[2] else None
+
+
+def _refine(post, z3, f3, xatol, max_iter=40):
     """Successive parabolic interpolation from a bracket ``z3[0] < z3[1] < z3[2]`` with
-    ``f3[1]`` below both ends; a step that the parabola cannot give, or that lands within
-    a tenth of the bracket of its ends, is a golden-section step into the larger side.
-    Returns the best evaluated point."""
+    ``f3[1]`` below both ends. A step that the parabola cannot give, or that lands within 2 %
+    of the bracket of its ends, is a golden-section step into the larger side; a step below
+    ``xatol`` in a bracket wider than 8 ``xatol`` becomes a step of 2 ``xatol`` into the
+    larger side, unless the best point is itself the vertex of an earlier parabola (the
+    vertices have converged) and the bracket narrower than ``LOCAL_WIDTH``; so a parabola
+    through distant points that happens to put its vertex on the best point cannot stop the
+    search in a wide bracket. Stops when a step below ``xatol`` is predicted
+    from a converged vertex or in a bracket narrower than 8 ``xatol``, or when the bracket is
+    narrower than 4 ``xatol``. Returns the best evaluated point."""
     a, b, c = (float(v) for v in z3)
     fa, fb, fc = (float(v) for v in f3)
+    b_vertex = False  # b is a vertex of an earlier parabola
     for _ in range(max_iter):
         num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
         den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
         u = b - 0.5 * num / den if den != 0 else math.nan
-        margin = 0.1 * (c - a)
-        if not (a + margin < u < c - margin):
-            u = b + 0.381966 * ((c - b) if c - b > b - a else (a - b))
+        width = c - a
+        wide_right = c - b > b - a
+        vertex = a + 0.02 * width < u < c - 0.02 * width
+        if not vertex:
+            u = b + 0.381966 * ((c - b) if wide_right else (a - b))
         if abs(u - b) < xatol:
-            break
+            if width < 8 * xatol or (vertex and b_vertex and width < LOCAL_WIDTH):
+                break
+            u = b + (2 * xatol if wide_right else -2 * xatol)
+            vertex = False
         fu = post.abic(u)
         if fu < fb:
             if u < b:
                 c, fc = b, fb
             else:
                 a, fa = b, fb
-            b, fb = u, fu
+            b, fb, b_vertex = u, fu, vertex
         elif u < b:
             a, fa = u, fu
         else:
             c, fc = u, fu
-        if c - a < 2 * xatol:
+        if c - a < 4 * xatol:
             break
     return b

@@ -3,7 +3,8 @@
 Bayesian force inference (Ishihara & Sugimura, J. Theor. Biol. 313, 201, 2012; Ishihara et
 al., Eur. Phys. J. E 36, 9859, 2013) on one junction graph, with the hyper-parameter chosen by
 minimising Akaike's Bayesian information criterion (ABIC, empirical Bayes). Everything is
-sparse linear algebra from scipy (SuperLU); no QR of a dense matrix.
+sparse linear algebra (a sparse LDL^T factor in numba, :mod:`tissuestress.stress.kernels`,
+ordered by SuperLU's minimum degree); no QR of a dense matrix.
 
 Model
 -----
@@ -38,7 +39,9 @@ degrees of freedom (Ishihara & Sugimura's ``N + K - M`` when the ``N`` rows are 
 with dependent rows, e.g. a periodic network, or more rows than unknowns, e.g. arc rows, the
 row count made ABIC fall without bound as mu -> 0). ABIC is bounded at both ends of
 (0, inf); it is minimised over ``log10 mu`` (a grid of 3.5 decades through mu = 1 over the
-whole range, then parabolic interpolation from the best point's bracket to 0.002 decades). ``log det`` comes from the diagonal of the sparse LU factor;
+whole range, then parabolic interpolation from the best point's bracket to 5e-4 decades;
+warm-started from a previous frame's mu, a bracket of +-0.05 decades walked downhill, with
+the grid as the fallback). ``log det`` comes from the pivots of the sparse LDL^T factor;
 ``r`` from the slope of ``log det`` at mu -> 0 (``ForceResult.rank``, ``nullity``;
 :func:`tension_null_space` gives the undetermined tension patterns). If ABIC is lowest at the
 lower end of the range, the estimate is the mu -> 0 limit of the normalised mode: the exactly
@@ -985,8 +988,11 @@ def infer(
     warn : bool
         Also issue :class:`ForceWarning` for every entry of ``result.warnings``.
     start_mu : float, optional
-        Warm start of the ABIC search (e.g. the previous frame's mu): the grid points next to
-        it are tried first, the whole grid only if the minimum is not between them.
+        Warm start of the ABIC search (e.g. the previous frame's mu): a bracket of +-0.05
+        decades around it is walked downhill to the nearest minimum, which is kept if ABIC
+        is lower there than at both ends of ``mu_range``; otherwise the whole grid
+        (:func:`tissuestress.stress.abic.search`). It need not come from a tracked movie:
+        any previous frame of the same tissue is a good start.
     prior_tension : (E,) array_like, optional
         Prior mean of each junction's tension, aligned with the input's edges (e.g. the
         previous frame's result carried over by :func:`carry_tensions`); scaled to mean 1

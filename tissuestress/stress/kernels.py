@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE", "ldl_pattern", "ldl_supernodes", "ldl_numeric",
-           "ldl_solve"]
+           "ldl_solve", "ldl_forward"]
 
 #: The one signature :func:`tissuestress.stress.inference.bootstrap_c_star` calls
 #: :func:`boot_cstar_kernel` with.
@@ -263,9 +263,9 @@ def ldl_numeric(Ap, Ai, Ax, sn, rp, Ri, bp, Lx, D):
 
 
 @njit(cache=True, nogil=True)
-def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
-    """Solve L D L^T X = B in place for a factor of :func:`ldl_numeric`; B (n, k) float64,
-    C-contiguous (k right-hand sides)."""
+def ldl_forward(sn, rp, Ri, bp, Lx, B):
+    """Solve L Y = B in place (forward substitution only; ``sum(Y**2 / D)`` is then
+    B^T H^-1 B); B (n, k) float64, C-contiguous."""
     ns = sn.size - 1
     k = B.shape[1]
     for J in range(ns):
@@ -278,9 +278,19 @@ def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
             j = j0 + cj
             for r in range(cj + 1, nr):
                 i = Ri[r0 + r]
-                l = Lx[b0 + r * nJ + cj]
+                lij = Lx[b0 + r * nJ + cj]
                 for c in range(k):
-                    B[i, c] -= l * B[j, c]
+                    B[i, c] -= lij * B[j, c]
+    return B
+
+
+@njit(cache=True, nogil=True)
+def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
+    """Solve L D L^T X = B in place for a factor of :func:`ldl_numeric`; B (n, k) float64,
+    C-contiguous (k right-hand sides)."""
+    ns = sn.size - 1
+    k = B.shape[1]
+    ldl_forward(sn, rp, Ri, bp, Lx, B)
     for j in range(B.shape[0]):
         inv = 1.0 / D[j]
         for c in range(k):
@@ -295,7 +305,7 @@ def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
             j = j0 + cj
             for r in range(cj + 1, nr):
                 i = Ri[r0 + r]
-                l = Lx[b0 + r * nJ + cj]
+                lij = Lx[b0 + r * nJ + cj]
                 for c in range(k):
-                    B[j, c] -= l * B[i, c]
+                    B[j, c] -= lij * B[i, c]
     return B
