@@ -220,7 +220,7 @@ def _ldl_cases():
     """Symmetric matrices H = A^T A + mu B^T B (+ a tiny pressure-only eigenvalue): a balanced
     periodic network at the lowest nullity probe (null directions: eigenvalues ~1e-10, cond
     ~1e11), random sparse rows with fewer rows than unknowns (N < M), and the same with its
-    columns scaled over 8 decades (ill-conditioned)."""
+    columns scaled over 8 decades (ill-conditioned), and rows that leave a tension out."""
     topo, r, T, P, res = balanced_periodic(4, 0)
     sysm = forces.assemble(topo.network(r), 0.0)
     rng = np.random.default_rng(5)
@@ -228,8 +228,11 @@ def _ldl_cases():
           + sp.csr_matrix((rng.uniform(0.5, 1.0, 80), (np.arange(80) % 60, np.arange(80))),
                           shape=(60, 80))).tocsr()  # no empty column
     A3 = A2 @ sp.diags(10.0 ** rng.uniform(-4, 4, 80))
+    A4 = rng.standard_normal((8, 6))
+    A4[:, 2] = 0.0  # a tension that no row holds: its diagonal is mu alone
     return {"periodic, mu = 1e-10": (sysm.A, sysm.n_t, 1e-10),
-            "N < M": (A2, 50, 0.3), "columns over 8 decades": (A3, 50, 1e-3)}
+            "N < M": (A2, 50, 0.3), "columns over 8 decades": (A3, 50, 1e-3),
+            "a tension column no row holds": (A4, 4, 1e-10)}
 
 
 @pytest.mark.parametrize("name", list(_ldl_cases()))
@@ -270,37 +273,6 @@ def test_sparse_ldl_factor_reports_an_exactly_singular_matrix():
         abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.0]])), 2)
     post = abic.Posterior(sp.csr_matrix(np.array([[1.0, 0.5, 0.0], [0.2, 1.0, 0.3]])), 2)
     assert np.isfinite(post.abic(0.0))
-
-
-def _nearly_dependent(eps):
-    """8 random rows, 4 tension and 2 pressure columns, tension column 1 = column 0 + eps v:
-    rank 5 for eps = 0, else an eigenvalue ~eps^2 of A^T A."""
-    rng = np.random.default_rng(3)
-    A = rng.standard_normal((8, 6))
-    A[:, 1] = A[:, 0] + eps * rng.standard_normal(8)
-    return A
-
-
-@pytest.mark.parametrize("eps", [0.0, 1e-5, 4e-5, 1e-3])
-def test_nullity_from_the_quick_probe_equals_the_two_probe_slope(eps):
-    """The nullity from the slope of log det H between mu = 1e-10 and the grid's 1e-7 (when
-    that slope is an integer to NULLITY_INTEGER), or else between 1e-10 and 1e-9, rounds like
-    the slope between 1e-10 and 1e-9 (the definition, from dense log-determinants): exact
-    dependence (numpy's rank), a clearly independent column, and an eigenvalue ~1e-9 (eps
-    4e-5: the fallback probe is factored and the slope, off an integer, is the two-probe
-    one)."""
-    A = _nearly_dependent(eps)
-    post = abic.Posterior(sp.csr_matrix(A), 4)
-    z0, z1 = abic.NULLITY_PROBE
-    H = [post.matrix(10.0 ** z).toarray() for z in (z0, z1)]
-    slope = (np.linalg.slogdet(H[1])[1] - np.linalg.slogdet(H[0])[1]) / math.log(10.0)
-    assert post.nullity == round(slope)
-    if eps in (0.0, 1e-3):
-        assert post.rank == np.linalg.matrix_rank(A)
-    if abs(slope - round(slope)) > 0.1:
-        assert post.nullity_slope == pytest.approx(slope, abs=1e-4)
-    else:
-        assert abs(post.nullity_slope - post.nullity) < 0.1
 
 
 @pytest.mark.parametrize("name", list(_ldl_cases()))

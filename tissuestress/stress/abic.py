@@ -52,7 +52,7 @@ from scipy.sparse.linalg import spilu
 from tissuestress.stress import kernels
 
 __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLITY_PROBE",
-           "NULLITY_QUICK", "NULLITY_INTEGER", "ABIC_TOL", "WARM_STEP",
+           "ABIC_TOL", "WARM_STEP",
            "LOCAL_WIDTH"]
 
 #: log10 of the two hyper-parameters at which the slope of log det H(mu) counts the null
@@ -60,17 +60,6 @@ __all__ = ["Posterior", "search", "neg2_log_marginal", "abic_from_parts", "NULLI
 #: diagonal is 1-2); the lower one is the search grid's lowest point, the upper one an extra
 #: factorisation.
 NULLITY_PROBE = (-10.0, -9.0)
-#: A third probe, on the search grid: when the slope of log det H between the lower probe and
-#: this one is within ``NULLITY_INTEGER`` of an integer, it is the nullity and the upper
-#: probe is not factored. (log det H = const + sum_i log(lambda_i + mu) over the eigenvalues
-#: of the tension Schur complement of A^T A, so each eigenvalue adds to the slope over the
-#: narrower probe pair at most what it adds over this wider one: the narrower slope lies
-#: between the nullity and this one, and the two round alike unless eigenvalues between
-#: ~1e-9 and ~1e-6 add up to about one unit over the wider pair only; the rank then differs
-#: by one, which moves the noise degrees of freedom r + K - M by one in thousands.)
-NULLITY_QUICK = -7.0
-#: Distance from an integer below which the slope to ``NULLITY_QUICK`` is taken as the nullity.
-NULLITY_INTEGER = 0.02
 #: ABIC difference below which an interior minimum is not preferred to the lower end.
 ABIC_TOL = 1.0
 
@@ -160,24 +149,26 @@ def _permuted_pattern(base, tension_cols, perm):
     rows and columns permuted by ``perm``, and where the values go.
 
     Returns (indptr, indices, values of base in that pattern, positions of the tension
-    diagonal in it), all int64 / float64, rows sorted in each column.
+    diagonal in it), int64 / float64, rows sorted in each column.
     """
     n = base.shape[0]
-    bc = base.tocoo()
-    rows = np.r_[bc.row.astype(np.int64), tension_cols]
-    cols = np.r_[bc.col.astype(np.int64), tension_cols]
-    vals = np.r_[bc.data, np.zeros(tension_cols.size)]
+    missing = tension_cols[base.diagonal()[tension_cols] == 0]
+    if missing.size:  # an explicit zero where the pattern lacks a tension diagonal
+        bc = base.tocoo()
+        base = sp.csc_matrix((np.r_[bc.data, np.full(missing.size, 1.0)],
+                              (np.r_[bc.row, missing], np.r_[bc.col, missing])), shape=(n, n))
+        base.data[np.isin(base.indices, missing)
+                  & (base.indices == np.repeat(np.arange(n), np.diff(base.indptr)))] = 0.0
+    Hp = base[perm][:, perm].tocsc()
+    Hp.sort_indices()
+    cols = np.repeat(np.arange(n), np.diff(Hp.indptr))
+    pos = np.flatnonzero(Hp.indices == cols)  # the diagonal of every column
     inv = np.empty(n, np.int64)
     inv[perm] = np.arange(n)
-    key = inv[cols] * n + inv[rows]
-    uk, where = np.unique(key, return_inverse=True)
-    data = np.zeros(uk.size)
-    np.add.at(data, where, vals)
-    pc, pr = uk // n, uk % n
-    indptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(pc, minlength=n), out=indptr[1:])
-    diag_pos = np.searchsorted(uk, inv[tension_cols] * (n + 1))
-    return indptr, pr.astype(np.int64), data, diag_pos
+    is_t = np.zeros(n, bool)
+    is_t[inv[tension_cols]] = True
+    return (Hp.indptr.astype(np.int64), Hp.indices.astype(np.int64), Hp.data.copy(),
+            pos[is_t[cols[pos]]])
 
 
 class Posterior:
@@ -200,9 +191,8 @@ class Posterior:
     ----------
     nullity : int
         Dimension d of the null space of A: ``log det H(mu) ~ d log mu`` as mu -> 0 (a
-        direction A does not see has an eigenvalue proportional to mu), measured from the
-        factors at ``NULLITY_PROBE`` (or at its lower one and ``NULLITY_QUICK``, when that
-        slope is an integer to ``NULLITY_INTEGER``); exact to round-off for an integer slope.
+        direction A does not see has an eigenvalue proportional to mu), measured from two
+        factors at ``NULLITY_PROBE``; exact to round-off for an integer slope.
     nullity_slope : float
         The measured slope (far from an integer: directions A barely sees).
     rank : int
@@ -231,11 +221,8 @@ class Posterior:
         self.perm = None
         self.cache: dict[float, tuple] = {}
         z0, z1 = NULLITY_PROBE
-        e0, eq = self._parts(z0), self._parts(NULLITY_QUICK)
-        self.nullity_slope = (eq[2] - e0[2]) / ((NULLITY_QUICK - z0) * math.log(10.0))
-        if abs(self.nullity_slope - round(self.nullity_slope)) > NULLITY_INTEGER:
-            e1 = self._parts(z1)
-            self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
+        e0, e1 = self._parts(z0), self._parts(z1)
+        self.nullity_slope = (e1[2] - e0[2]) / ((z1 - z0) * math.log(10.0))
         self.nullity = int(min(max(round(self.nullity_slope), 0), self.M))
         self.rank = min(self.M - self.nullity, self.N)
 

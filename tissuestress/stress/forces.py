@@ -1193,7 +1193,9 @@ def _package(net, sysm, sol, warns, _warn) -> ForceResult:
 
 
 def _condition(H, lu, post):
-    """1-norm condition estimate of the Jacobi-scaled H (Hager/Higham, scipy.onenormest)."""
+    """1-norm condition estimate of the Jacobi-scaled H: its 1-norm exactly (the largest
+    absolute column sum) times Hager/Higham's estimate of the 1-norm of its inverse
+    (scipy.onenormest, both columns of each step in one solve)."""
 
     dg = H.diagonal()
     if not np.all(dg > 0):
@@ -1202,14 +1204,17 @@ def _condition(H, lu, post):
     Hs = diags(s) @ H @ diags(s)
     n = H.shape[0]
 
-    def mv(v):
-        return s * post.solve(lu, s * np.asarray(v).ravel())
+    def mm(v):
+        v = np.asarray(v, dtype=np.float64)
+        return s.reshape((-1,) + (1,) * (v.ndim - 1)) * post.solve(
+            lu, s.reshape((-1,) + (1,) * (v.ndim - 1)) * v)
 
-    inv = LinearOperator((n, n), matvec=mv, rmatvec=mv, dtype=np.float64)
+    inv = LinearOperator((n, n), matvec=mm, rmatvec=mm, matmat=mm, rmatmat=mm,
+                         dtype=np.float64)
     if n <= 4:  # onenormest needs n > t = 2 columns; small systems exactly
         dense = Hs.toarray()
         return float(np.linalg.cond(dense, 1))
-    c = float(onenormest(Hs) * onenormest(inv))
+    c = float(abs(Hs).sum(axis=0).max() * onenormest(inv))
     return c if np.isfinite(c) else float("inf")
 
 
@@ -1237,14 +1242,15 @@ def _stress_std(net, sysm, post, lu, x, S, tmean, cell_stress):
     te = sysm.t_edges
     s2 = S / max(post.n_data, 1)
     t = x[:sysm.n_t]
-    for (i, j), dd in {(0, 1): d[:, 0] * d[:, 1], (0, 0): d[:, 0] ** 2,
-                       (1, 1): d[:, 1] ** 2}.items():
-        grad = np.zeros(post.M)
+    comps = {(0, 1): d[:, 0] * d[:, 1], (0, 0): d[:, 0] ** 2, (1, 1): d[:, 1] ** 2}
+    grad = np.zeros((post.M, len(comps)))
+    for k, dd in enumerate(comps.values()):
         g = (w_edge * dd)[te]
         sig = float(g @ t) / tmean
-        grad[:sysm.n_t] = (g - sig / sysm.n_t) / tmean
-        v = post.solve(lu, grad)
-        out[i, j] = math.sqrt(max(s2 * float(grad @ v), 0.0))
+        grad[:sysm.n_t, k] = (g - sig / sysm.n_t) / tmean
+    var = np.einsum("ik,ik->k", grad, post.solve(lu, grad))  # one solve, three columns
+    for k, (i, j) in enumerate(comps):
+        out[i, j] = math.sqrt(max(s2 * float(var[k]), 0.0))
     out[1, 0] = out[0, 1]
     return out
 
