@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from _force_networks import balanced_periodic
+from numba.core import sigutils
 from scipy.optimize import minimize_scalar
 
-from tissuestress.stress import abic, forces
+from tissuestress.stress import abic, forces, kernels
 
 
 def _brute_neg2_log_marginal(A, K, mu, s2, n=41, half_width=9.0):
@@ -330,3 +331,13 @@ def test_warm_start_walks_downhill_and_checks_the_upper_end():
     assert abic.search(_Curve(g), -10.0, 4.0, start=0.05) == abic.search(_Curve(g), -10.0,
                                                                          4.0)
     assert abic.search(_Curve(g), -10.0, 4.0)[1] == "upper"
+
+
+def test_ldl_kernel_signatures_are_the_ones_force_inference_calls():
+    """Each LDL^T kernel's declared signature (for precompiling on a second core) is the one
+    type specialisation that a Posterior's factor, solve and ABIC create."""
+    post = abic.Posterior(sp.csr_matrix(np.random.default_rng(0).standard_normal((8, 6))), 4)
+    post.mode(0.0)
+    post.solve(post.factor(1.0), np.ones((6, 2)))
+    for k, sig in kernels.LDL_KERNELS:
+        assert k.signatures == [sigutils.normalize_signature(sig)[0]], k.__name__

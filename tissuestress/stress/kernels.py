@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["boot_cstar_kernel", "BOOT_CSTAR_SIGNATURE", "ldl_pattern", "ldl_supernodes", "ldl_numeric",
-           "ldl_solve", "ldl_forward"]
+           "ldl_solve", "ldl_forward", "LDL_KERNELS"]
 
 #: The one signature :func:`tissuestress.stress.inference.bootstrap_c_star` calls
 #: :func:`boot_cstar_kernel` with.
@@ -309,3 +309,18 @@ def ldl_solve(sn, rp, Ri, bp, Lx, D, B):
                 for c in range(k):
                     B[j, c] -= lij * B[i, c]
     return B
+
+
+_I1 = "int64[::1]"
+_F1 = "float64[::1]"
+#: The sparse LDL^T kernels in the order force inference first calls them, each with the one
+#: signature :class:`tissuestress.stress.abic.Posterior` calls it with (for
+#: :func:`tissuestress.util.jit.precompile_in_background`: about 5 s of compiling on a first
+#: run with force inference).
+LDL_KERNELS = (
+    (ldl_pattern, f"(int64, {_I1}, {_I1})"),
+    (ldl_supernodes, f"({_I1}, {_I1})"),
+    (ldl_numeric, f"({_I1}, {_I1}, {_F1}, {_I1}, {_I1}, {_I1}, {_I1}, {_F1}, {_F1})"),
+    (ldl_forward, f"({_I1}, {_I1}, {_I1}, {_I1}, {_F1}, float64[:, ::1])"),
+    (ldl_solve, f"({_I1}, {_I1}, {_I1}, {_I1}, {_F1}, {_F1}, float64[:, ::1])"),
+)
