@@ -341,3 +341,21 @@ def test_ldl_kernel_signatures_are_the_ones_force_inference_calls():
     post.solve(post.factor(1.0), np.ones((6, 2)))
     for k, sig in kernels.LDL_KERNELS:
         assert k.signatures == [sigutils.normalize_signature(sig)[0]], k.__name__
+
+
+def test_a_minimum_between_the_last_grid_points_is_not_taken_for_the_end():
+    """ABIC(1) > ABIC(1e4) with the minimum at mu ~ 4 in between (the shape of some WT3
+    frames: a steep wall, a sharp minimum, a rise to a plateau at large mu): the search
+    refines that minimum instead of answering the upper end; a plateau that is lowest at the
+    end is still the upper end."""
+    zmin = 0.6
+
+    def f(z):  # WT3 frame 13: 3209 at mu = 1, 3125 at 1e4, 3055 at mu ~ 4
+        u = z - zmin
+        return 3055.0 + 70.0 * math.tanh(u) ** 2 + 400.0 * u * u / (1.0 + math.exp(8.0 * u))
+
+    assert f(0.0) > f(4.0) > f(2.0) > f(zmin)
+    zt = minimize_scalar(f, bounds=(0, 2), method="bounded", options=dict(xatol=1e-10)).x
+    z, edge = abic.search(_Curve(f), -10.0, 4.0)
+    assert edge == "" and abs(z - zt) < 2 * 5e-4
+    assert abic.search(_Curve(lambda z: -math.tanh(z)), -10.0, 4.0) == (4.0, "upper")

@@ -358,7 +358,11 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
     A grid of ``step`` decades over the whole range (ABIC can have several local minima),
     through mu = 1 (factored anyway for the condition number) and both ends, then successive
     parabolic interpolation through the best point and its bracketing neighbours
-    (:func:`_refine`, to ``xatol`` decades). With a ``start`` (warm start, e.g. the previous
+    (:func:`_refine`, to ``xatol`` decades). When the grid is lowest at an end, the midpoint
+    between the end and its neighbour is tried: a minimum narrower than the grid step lies
+    there if ABIC is lower at the midpoint than at the end (on WT3 frames an interior
+    minimum at mu ~ 3-4, 70-100 below ABIC at mu = 1e4, sat between the grid points 1 and
+    1e4 while ABIC(1) > ABIC(1e4)), and it is refined. With a ``start`` (warm start, e.g. the previous
     frame's mu) the points ``start`` and ``start`` +- ``WARM_STEP`` are tried first, the
     bracket is walked downhill (steps growing 2.5-fold, at most 4) until it holds a minimum,
     which is refined and kept if it lies at least ``tol`` below ABIC at the lower end and
@@ -385,11 +389,17 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
     zs = np.unique(np.r_[lo, hi, zs[(zs > lo + step / 3) & (zs < hi - step / 3)]])
     f = np.array([post.abic(z) for z in zs])
     i = int(np.argmin(f))
-    if i == 0:
-        return float(lo), "lower"
-    if i == zs.size - 1:
-        return float(hi), "upper"
-    z = _refine(post, zs[i - 1:i + 2], f[i - 1:i + 2], xatol)
+    if i in (0, zs.size - 1):  # a minimum between the end and its neighbour, or the end
+        j = 1 if i == 0 else zs.size - 2
+        mid = 0.5 * (zs[i] + zs[j])
+        fm = post.abic(mid)
+        if not fm < f[i]:
+            return (float(lo), "lower") if i == 0 else (float(hi), "upper")
+        z3, f3 = ([zs[0], mid, zs[1]], [f[0], fm, f[1]]) if i == 0 else (
+            [zs[-2], mid, zs[-1]], [f[-2], fm, f[-1]])
+    else:
+        z3, f3 = zs[i - 1:i + 2], f[i - 1:i + 2]
+    z = _refine(post, z3, f3, xatol)
     if f[0] - post.abic(z) < tol:
         return float(lo), "lower"
     return z, ""
