@@ -348,7 +348,7 @@ class Posterior:
 WARM_STEP = 0.05
 #: Bracket width (decades of mu) below which ABIC is close enough to a parabola that two
 #: parabolas agreeing on their vertex end the refinement.
-LOCAL_WIDTH = 0.25
+LOCAL_WIDTH = 0.08
 
 
 def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: float = 5e-4,
@@ -393,7 +393,7 @@ def search(post: Posterior, lo: float, hi: float, *, step: float = 3.5, xatol: f
         j = 1 if i == 0 else zs.size - 2
         mid = 0.5 * (zs[i] + zs[j])
         fm = post.abic(mid)
-        if not fm < f[i]:
+        if not fm < f[i] - (tol if i == 0 else 0.0):  # near the lower end: tol, as below
             return (float(lo), "lower") if i == 0 else (float(hi), "upper")
         z3, f3 = ([zs[0], mid, zs[1]], [f[0], fm, f[1]]) if i == 0 else (
             [zs[-2], mid, zs[-1]], [f[-2], fm, f[-1]])
