@@ -427,7 +427,9 @@ def _warm_bracket(post, s, lo, hi, max_steps=4):
 
 def _refine(post, z3, f3, xatol, max_iter=40):
     """Successive parabolic interpolation from a bracket ``z3[0] < z3[1] < z3[2]`` with
-    ``f3[1]`` below both ends. A step that the parabola cannot give, or that lands within 2 %
+    ``f3[1]`` below both ends (from a bracket whose both sides are wider than 10
+    ``LOCAL_WIDTH``, the grid's, the first point is a probe ``LOCAL_WIDTH`` from the middle
+    point into the larger side). A step that the parabola cannot give, or that lands within 2 %
     of the bracket of its ends, is a golden-section step into the larger side; a step below
     ``xatol`` in a bracket wider than 8 ``xatol`` becomes a step of 2 ``xatol`` into the
     larger side, unless the best point is itself the vertex of an earlier parabola (the
@@ -439,14 +441,20 @@ def _refine(post, z3, f3, xatol, max_iter=40):
     a, b, c = (float(v) for v in z3)
     fa, fb, fc = (float(v) for v in f3)
     b_vertex = False  # b is a vertex of an earlier parabola
-    for _ in range(max_iter):
+    for it in range(max_iter):
         num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
         den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
         u = b - 0.5 * num / den if den != 0 else math.nan
         width = c - a
         wide_right = c - b > b - a
         vertex = a + 0.02 * width < u < c - 0.02 * width
-        if not vertex:
+        if it == 0 and min(b - a, c - b) > 10 * LOCAL_WIDTH:
+            # a parabola through grid points a step apart is ruled by the ends' asymmetry (a
+            # steep wall on one side, a plateau on the other): a short probe next to b first,
+            # so that the next parabola holds the local slope at b
+            u = b + (LOCAL_WIDTH if wide_right else -LOCAL_WIDTH)
+            vertex = False
+        elif not vertex:
             u = b + 0.381966 * ((c - b) if wide_right else (a - b))
         if abs(u - b) < xatol:
             if width < 8 * xatol or (vertex and b_vertex and width < LOCAL_WIDTH):
