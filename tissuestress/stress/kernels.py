@@ -148,21 +148,24 @@ def ldl_supernodes(Lp, Li):
     columns, row-major) starts in the values array of size bp[S]).
     """
     n = Lp.size - 1
-    start = [0]
+    start = np.empty(n + 1, np.int64)
+    start[0] = 0
+    ns = 0
     for j in range(n - 1):
         cj = Lp[j + 1] - Lp[j]
         joins = cj > 1 and Li[Lp[j] + 1] == j + 1 and Lp[j + 2] - Lp[j + 1] == cj - 1
         if not joins:
-            start.append(j + 1)
-    start.append(n)
-    ns = len(start) - 1
+            ns += 1
+            start[ns] = j + 1
+    ns += 1
+    start[ns] = n
     sn = np.empty(ns + 1, np.int64)
+    for k in range(ns + 1):
+        sn[k] = start[k]
     rp = np.empty(ns + 1, np.int64)
     bp = np.empty(ns + 1, np.int64)
     rp[0] = 0
     bp[0] = 0
-    for s in range(ns + 1):
-        sn[s] = start[s]
     for s in range(ns):
         j0 = sn[s]
         nr = Lp[j0 + 1] - Lp[j0]
@@ -171,7 +174,8 @@ def ldl_supernodes(Lp, Li):
     Ri = np.empty(rp[ns], np.int64)
     for s in range(ns):
         j0 = sn[s]
-        Ri[rp[s]:rp[s + 1]] = Li[Lp[j0]:Lp[j0 + 1]]
+        for q in range(rp[s + 1] - rp[s]):
+            Ri[rp[s] + q] = Li[Lp[j0] + q]
     return sn, rp, Ri, bp
 
 
