@@ -319,7 +319,7 @@ _I1 = "int64[::1]"
 _F1 = "float64[::1]"
 #: The sparse LDL^T kernels in the order force inference first calls them, each with the one
 #: signature :class:`tissuestress.stress.abic.Posterior` calls it with (for
-#: :func:`tissuestress.util.jit.precompile_in_background`: about 5 s of compiling on a first
+#: :func:`tissuestress.util.jit.precompile_in_background`: about 3-4 s of compiling on a first
 #: run with force inference).
 LDL_KERNELS = (
     (ldl_pattern, f"(int64, {_I1}, {_I1})"),
