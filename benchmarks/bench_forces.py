@@ -139,7 +139,7 @@ def compare(source, fr, start=None):
     post = abic.Posterior(sysm.A, sysm.n_t)
     lo, hi = (math.log10(v) for v in forces.MU_RANGE)
     z_ref, e_ref = reference_search(post, lo, hi, start=start)
-    n_ref = len(post.cache) + 1  # + the factor at mu = 1 for the condition number
+    n_ref = len(set(post.cache) | {0.0})  # + the factor at mu = 1 for the condition number
     out = {"mu_ratio_reference": fr.mu / 10.0 ** z_ref, "edge_reference": e_ref,
            "reference_factorisations": n_ref}
     t_new = fr.tension[sysm.t_edges]
@@ -165,8 +165,8 @@ def speed_row(name, n_cells, source, repeats, start_shift=0.044, start=None):
     row = {"name": name, "n_cells": int(n_cells), "cold_ms": 1e3 * t_cold,
            "warm_ms": 1e3 * t_warm, "cold_ms_per_1000_cells": 1e6 * t_cold / n_cells,
            "warm_ms_per_1000_cells": 1e6 * t_warm / n_cells,
-           "cold_factorisations": len(r_cold.abic_grid) + 1,
-           "warm_factorisations": len(r_warm.abic_grid) + 1, "mu": r_cold.mu,
+           "cold_factorisations": len(r_cold.abic_grid),  # one per mu, mu = 1 included
+           "warm_factorisations": len(r_warm.abic_grid), "mu": r_cold.mu,
            "edge": r_cold.abic_edge, "unknowns": int(r_cold.n_tensions + r_cold.n_pressures)}
     row.update({f"cold_{k}": v for k, v in compare(source, r_cold).items()})
     row.update({f"warm_{k}": v for k, v in compare(source, r_warm,
@@ -215,8 +215,8 @@ def speed_section(a, sims):
            "machine": platform.platform(), "python": platform.python_version(),
            "date": time.strftime("%Y-%m-%d"),
            "note": "minimum process CPU time over repeats (WT3: one run), one core; the "
-                   "machine was shared, so times are upper bounds; factorisations include "
-                   "the one at mu = 1 for the condition number"}
+                   "machine was shared, so times are upper bounds; factorisations: one per "
+                   "mu evaluated, the one at mu = 1 for the condition number included"}
     out.write_text(json.dumps(res, indent=1))
     print("\n| frame | cells | cold ms | warm ms | cold / warm ms per 1,000 cells | "
           "factorisations cold / warm | mu / reference | mu / exact | r vs reference |\n"
