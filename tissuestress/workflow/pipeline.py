@@ -439,11 +439,27 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
         with _movie(source, options, frames) as movie:
             options = with_movie_units(options, movie)
             timings["open_s"] = time.perf_counter() - t0
-            store, records = yield from _graph_stage(movie, options, progress, spill_dir,
-                                                     timings)
+            # the cells are followed in a second process while the graphs are extracted
+            cells = stages.start_cells(lambda: _movie(source, options, frames), options,
+                                       fork_ok=_reopenable(source))
+            try:
+                store, records = yield from _graph_stage(movie, options, progress, spill_dir,
+                                                         timings)
+            except BaseException:
+                if cells is not None:
+                    cells.cancel()
+                raise
             run_input = RunInput(source, movie.info, records, stress, name)
             return finish(store, run_input, options, timings=timings, t0=t0,
-                          extra_warnings=messages(caught), open_movie=lambda: nullcontext(movie))
+                          extra_warnings=messages(caught), open_movie=lambda: nullcontext(movie),
+                          cells=cells)
+
+
+def _reopenable(source) -> bool:
+    """True when a second process may open ``source`` on its own: a path, a list of paths,
+    or a numpy array (shared by the fork); not an opened Movie (its file is shared) nor a
+    dask or zarr array (their thread pools do not survive a fork)."""
+    return isinstance(source, (str, Path, list, tuple, np.ndarray))
 
 
 def _edge_table_input(source) -> MemoryEdges:
@@ -473,7 +489,8 @@ def _graph_stage(movie, options: Options, progress: bool, spill_dir, timings: di
 
 
 def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
-           extra_warnings=(), open_movie: Callable | None = None) -> MovieResult:
+           extra_warnings=(), open_movie: Callable | None = None,
+           cells=None) -> MovieResult:
     """The tail every input shares: tracking (movies), stage 3 (inference, stress map) and
     stage 4 (the bundle), with the warnings of the whole run.
 
@@ -494,16 +511,35 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
     open_movie : callable, optional
         ``open_movie()`` -> context manager of the movie, for tracking; None: not tracked
         (an edge table).
+    cells : tissuestress.util.fork.Forked, optional
+        The cells being followed in a second process (:func:`tissuestress.workflow.stages.
+        start_cells`): the T1s are then found in a second process while this one infers.
+        The result is the same as without (the tests compare both paths).
 
     Returns
     -------
     MovieResult
     """
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        tracked = stages.track_cells(open_movie, store, options, timings)
-        stress_df = None if run.stress is None else io.read_stress(run.stress)
-        res, local = stages.infer_edges(store, run.records, stress_df, options, timings)
+    job = None
+    try:
+        with warnings.catch_warnings(record=True) as caught_track:
+            warnings.simplefilter("always")
+            job = stages.start_tracking(open_movie, store, options, cells=cells)
+            cells = None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            stress_df = None if run.stress is None else io.read_stress(run.stress)
+            res, local = stages.infer_edges(store, run.records, stress_df, options, timings)
+        with warnings.catch_warnings(record=True) as caught_events:
+            warnings.simplefilter("always")
+            tracked = None if job is None else job.result(timings)
+            job = None
+    finally:  # failed: no process left running
+        for j in (cells, job):
+            if j is not None:
+                j.cancel()
+    # the warnings in the order of the serial run: tracking, then the inference
+    caught = [*caught_track, *caught_events, *caught]
     return bundle(store, run, res, options, timings=timings, t0=t0, stress_df=stress_df,
                   local=local, tracked=tracked,
                   extra_warnings=[*extra_warnings, *messages(caught)])

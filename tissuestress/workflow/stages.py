@@ -28,10 +28,11 @@ import pandas as pd
 from tissuestress.junctions import edges, tracking
 from tissuestress.stress import forces as _forces
 from tissuestress.stress import inference, stressmap
+from tissuestress.util import fork as _fork
 from tissuestress.workflow.options import Options
 
 __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress_map",
-           "track_cells", "forces_summary"]
+           "track_cells", "start_cells", "start_tracking", "TrackingJob", "forces_summary"]
 
 #: Columns the inference reads of an edge table (duplicates need the geometry).
 INFER_COLUMNS = ("frame", "length", "angle", "interior", "cell_i", "cell_j", "x0", "y0", "x1",
@@ -224,16 +225,114 @@ def track_cells(open_movie, store, options: Options, timings: dict):
     (t1, divisions, per_frame, summary) or None
         Frames numbered as in ``frames.csv`` and the edge table; None when not tracked.
     """
-    if not options.track or open_movie is None:
+    job = start_tracking(open_movie, store, options, fork=False)
+    return None if job is None else job.result(timings)
+
+
+class TrackingJob:
+    """The tracking stage under way (:func:`start_tracking`): the cells followed in one
+    forked child (:func:`start_cells`, from before the graphs) and the T1s and divisions
+    found in another (after them, while this process infers).
+
+    Call :meth:`result` (or :meth:`cancel`) once.
+    """
+
+    def __init__(self, job: _fork.Forked, t_start: float | None):
+        self.job, self.t_start = job, t_start
+
+    def result(self, timings: dict):
+        """``(t1, divisions, per_frame, summary)`` as :func:`track_cells` gives them (its
+        warnings issued here); ``track_s`` (seconds the tracking itself took, in the
+        children: cells, then events) and, when forked, ``track_wait_s`` (seconds this
+        process waited for it) are added to ``timings``."""
+        t = time.perf_counter()
+        out, seconds = self.job.result()
+        timings["track_s"] = seconds
+        if self.t_start is not None:
+            timings["track_wait_s"] = time.perf_counter() - t
+        return out
+
+    def cancel(self) -> None:
+        """Stop the children (a failed or abandoned run)."""
+        self.job.cancel()
+
+
+def start_cells(open_movie, options: Options, *, fork_ok: bool = True):
+    """Follow the cells of a movie (the first half of tracking, which needs no edges) in a
+    forked child, started before the junction graphs so that both run at once.
+
+    Parameters
+    ----------
+    open_movie : callable or None
+        ``open_movie()`` -> a context manager giving a :class:`tissuestress.io.Movie` opened
+        afresh (the child reads its own frames: an open file is not shared across a fork).
+    options : Options
+    fork_ok : bool
+        False: nothing to start (the movie cannot be opened again, e.g. a Movie object).
+
+    Returns
+    -------
+    tissuestress.util.fork.Forked or None
+        None when tracking is off, forking is off (:func:`tissuestress.util.fork.enabled`)
+        or not allowed; pass it to :func:`start_tracking`.
+    """
+    if not (options.track and open_movie is not None and fork_ok and _fork.enabled()):
         return None
-    if store.on_disk:
-        warnings.warn(_track_skipped(store, options), UserWarning, stacklevel=2)
+    return _fork.start(_follow_opened, open_movie)
+
+
+def start_tracking(open_movie, store, options: Options, *, cells=None, fork: bool | None = None):
+    """Start the tracking stage (:func:`track_cells`) after the graphs: the T1s and divisions
+    are found in a forked child while the caller goes on; fetch with
+    :meth:`TrackingJob.result`.
+
+    Parameters
+    ----------
+    open_movie, store, options
+        As in :func:`track_cells`.
+    cells : tissuestress.util.fork.Forked, optional
+        The cells already being followed (:func:`start_cells`); else they are followed here
+        (or in the child).
+    fork : bool, optional
+        False: run the whole stage now, in this process (the serial path); True: in a forked
+        child. Default: in a child when ``cells`` is given (the child then needs no movie),
+        else here.
+
+    Returns
+    -------
+    TrackingJob or None
+        None when not tracked (tracking off, no movie, or the table on disk: warned).
+    """
+    if not options.track or open_movie is None or store.on_disk:
+        if cells is not None:
+            cells.cancel()
+        if options.track and open_movie is not None:
+            warnings.warn(_track_skipped(store, options), UserWarning, stacklevel=2)
         return None
-    t3 = time.perf_counter()
+    t0 = time.perf_counter()
+    followed = cells.result() if cells is not None else None  # its warnings issued here
+    use_fork = (followed is not None and _fork.enabled()) if fork is None else bool(fork)
+    job = _fork.start(_track_job, open_movie, store, followed, fork=use_fork)
+    return TrackingJob(job, t0 if use_fork else None)
+
+
+def _track_job(open_movie, store, followed):
+    """(tracking stage's output, seconds it took): the cells (unless ``followed``), then the
+    T1s and divisions."""
+    t = time.perf_counter()
+    if followed is None:
+        followed = _follow_opened(open_movie)
+    cells, seconds = followed
+    t = time.perf_counter() - t
+    return _events(*cells, store.read()), seconds + t
+
+
+def _follow_opened(open_movie):
+    """(:func:`_follow` of the opened movie, seconds it took)."""
+    t = time.perf_counter()
     with open_movie() as movie:
-        out = _track(movie, store.read())
-    timings["track_s"] = time.perf_counter() - t3
-    return out
+        out = _follow(movie)
+    return out, time.perf_counter() - t
 
 
 def _track_skipped(ef, options: Options) -> str:
@@ -247,9 +346,10 @@ def _track_skipped(ef, options: Options) -> str:
             "tissuestress.junctions.tracking.track and t1_events")
 
 
-def _track(movie, table: pd.DataFrame):
-    """Tracking stage: (t1, divisions, per-frame counts, summary), frames numbered as in
-    ``frames.csv`` and the edge table.
+def _follow(movie):
+    """First half of the tracking stage (no edges needed): ``(tracked, numbers, fnum)``, the
+    :class:`tissuestress.junctions.tracking.Tracked` cells, the tracker's frame numbers (None:
+    consecutive) and the movie's frame numbers.
 
     Frame numbers are taken from the file names of a folder of frames when they show a gap
     (``t_3`` missing between ``t_2`` and ``t_4``), so the tracker expects the longer motion.
@@ -267,6 +367,12 @@ def _track(movie, table: pd.DataFrame):
         except ValueError:
             numbers = None
     tracked = tracking.track(movie, frames=numbers, kind=movie.info.kind, keep_labels=False)
+    return tracked, numbers, fnum
+
+
+def _events(tracked, numbers, fnum, table: pd.DataFrame):
+    """Second half of the tracking stage: (t1, divisions, per-frame counts, summary), frames
+    numbered as in ``frames.csv`` and the edge table."""
     edges = table.assign(frame=np.searchsorted(fnum, table["frame"].to_numpy(np.int64)))
     t1 = tracking.t1_events(tracked, edges=edges)
     div = tracking.divisions(tracked)

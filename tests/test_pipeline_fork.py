@@ -1,0 +1,69 @@
+"""The pipeline with its second process (cells followed while the graphs are extracted, T1s
+found while the stress is inferred, figures drawn beside the tables) gives exactly the serial
+result."""
+
+from __future__ import annotations
+
+import os
+
+import pandas as pd
+import pytest
+import tifffile
+
+from tests._helpers import voronoi_movie
+from tissuestress.junctions import tracking
+from tissuestress.util import fork
+from tissuestress.workflow import pipeline
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
+
+
+@pytest.fixture(scope="module")
+def movie():
+    return voronoi_movie(n_frames=8, shape=(160, 160), n_cells=70, shear=0.08, seed=4)
+
+
+def _run(source, monkeypatch, on: bool):
+    monkeypatch.setenv(fork.ENV, "1" if on else "0")
+    return pipeline.run(source, pipeline.Options(n_boot=20, n_surrogates=49, seed=1))
+
+
+def _same(a, b):
+    for name in ("frames", "table", "t1", "divisions"):
+        pd.testing.assert_frame_equal(getattr(a, name), getattr(b, name), check_exact=True)
+    pd.testing.assert_frame_equal(a.local.table, b.local.table, check_exact=True)
+    drop = ("timings", "versions")
+    assert ({k: v for k, v in a.summary.items() if k not in drop}
+            == {k: v for k, v in b.summary.items() if k not in drop})
+
+
+@pytest.mark.parametrize("kind", ["file", "array"])
+def test_forked_tracking_equals_serial(movie, tmp_path, monkeypatch, kind):
+    """Same tables, T1s, divisions, summary and warnings (in order) from a file and from an
+    array in memory; the forked run records the time it waited for the second process."""
+    source = movie
+    if kind == "file":
+        source = tmp_path / "m.tif"
+        tifffile.imwrite(source, movie)
+    serial = _run(source, monkeypatch, on=False)
+    forked = _run(source, monkeypatch, on=True)
+    assert serial.t1 is not None and len(serial.t1)  # the movie has T1s to compare
+    _same(serial, forked)
+    assert "track_wait_s" in forked.summary["timings"]
+    assert "track_wait_s" not in serial.summary["timings"]
+
+
+def test_tracking_error_in_the_child_reaches_the_caller(movie, monkeypatch):
+    """A failure while following the cells in the second process is raised by the run, as
+    on the serial path."""
+    parent, track = os.getpid(), tracking.track
+
+    def broken(*args, **kwargs):
+        if os.getpid() != parent:
+            raise ValueError("cannot follow the cells of frame 2")
+        return track(*args, **kwargs)
+
+    monkeypatch.setattr(tracking, "track", broken)
+    monkeypatch.setenv(fork.ENV, "1")
+    with pytest.raises(ValueError, match="cannot follow the cells of frame 2"):
+        pipeline.run(movie, pipeline.Options(n_boot=0))
