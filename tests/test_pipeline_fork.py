@@ -67,3 +67,18 @@ def test_tracking_error_in_the_child_reaches_the_caller(movie, monkeypatch):
     monkeypatch.setenv(fork.ENV, "1")
     with pytest.raises(ValueError, match="cannot follow the cells of frame 2"):
         pipeline.run(movie, pipeline.Options(n_boot=0))
+
+
+def test_figures_drawn_in_two_processes_are_the_serial_ones(movie, tmp_path, monkeypatch):
+    """Half of the figures are drawn by a forked child while the tables are written: the
+    same files, byte for byte, and the same list of outputs in summary.json."""
+    res = _run(movie, monkeypatch, on=False)
+    outs = {}
+    for on in (False, True):
+        monkeypatch.setenv(fork.ENV, "1" if on else "0")
+        d = tmp_path / f"fork{int(on)}"
+        written = res.save(d)
+        outs[on] = ([p.name for p in written],
+                    {p.name: p.read_bytes() for p in sorted(d.glob("*.png"))})
+    assert outs[True][0] == outs[False][0]
+    assert len(outs[True][1]) >= 5 and outs[True][1] == outs[False][1]

@@ -14,7 +14,7 @@ do: the stages are Python code that holds the interpreter lock.
 Where ``os.fork`` is missing (Windows), or when the environment variable
 ``TISSUESTRESS_FORK=0`` is set, :func:`start` runs the function at once in this process and
 :meth:`Forked.result` gives the same answer (the serial path, also what the tests compare
-with). The child writes nothing but its result: files are the caller's job.
+with). Files a function writes in the child (figures) are written as they would be here.
 """
 
 from __future__ import annotations
@@ -172,6 +172,6 @@ def start(fn, *args, fork: bool | None = None, **kwargs) -> Forked:
     -----
     The child must not use what cannot be shared across a fork: an open file it would read
     with the parent (a file offset is shared: open it again in the child), a connection, a
-    GUI. It writes no files.
+    GUI.
     """
     return Forked(fn, args, kwargs, enabled() if fork is None else bool(fork))

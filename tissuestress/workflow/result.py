@@ -25,11 +25,13 @@ from tissuestress.report import figures as plots
 from tissuestress.stress import inference, significance
 from tissuestress.stress.defaults import N_SURROGATES
 from tissuestress.stress.stressmap import LocalCStar
+from tissuestress.util import fork
 from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store
 from tissuestress.workflow.options import Options
 from tissuestress.workflow.stages import forces_summary
 
-__all__ = ["MovieResult", "RunInput", "bundle", "write_figures", "time_axis", "FIGURES",
+__all__ = ["MovieResult", "RunInput", "bundle", "write_figures", "figure_jobs", "time_axis",
+           "FIGURES",
            "TABLE_FILES"]
 
 #: Files of a saved result, besides the figures; ``summary.json`` is written last.
@@ -160,6 +162,18 @@ class MovieResult:
             for name in stale:
                 if isinstance(name, str) and Path(name).name == name and name != "summary.json":
                     (out / name).unlink(missing_ok=True)
+        written = self._write_tables(out)
+        if figures:
+            written += [out / n for n in write_figures(self, out)]
+        summary = dict(self.summary)
+        summary["outputs"] = [p.name for p in written] + ["summary.json"]
+        summary["output_bytes"] = {p.name: p.stat().st_size for p in written}
+        self.summary = summary
+        written.append(io.write_json(summary, out / "summary.json"))
+        return written
+
+    def _write_tables(self, out: Path) -> list[Path]:
+        """The table files of the bundle (all but the figures and ``summary.json``)."""
         written = [self.edges.place(out / "edges.parquet"),
                    io.write_table(self.frames, out / "frames.csv"),
                    _write_maps(self.inference, out / "maps.npz")]
@@ -169,15 +183,6 @@ class MovieResult:
             written.append(io.write_table(self.t1, out / "t1.parquet"))
         if self.divisions is not None:
             written.append(io.write_table(self.divisions, out / "divisions.parquet"))
-        names = []
-        if figures:
-            names = write_figures(self, out)
-            written += [out / n for n in names]
-        summary = dict(self.summary)
-        summary["outputs"] = [p.name for p in written] + ["summary.json"]
-        summary["output_bytes"] = {p.name: p.stat().st_size for p in written}
-        self.summary = summary
-        written.append(io.write_json(summary, out / "summary.json"))
         return written
 
     @classmethod
@@ -245,50 +250,72 @@ def write_figures(result: MovieResult, out) -> list[str]:
 
     Every figure of C*, σ or a map carries the movie's verdict (or the trend-robust test of
     its correlation) and greys what is not significant; maps are in the movie's length unit,
-    in image orientation."""
+    in image orientation. Every other figure (:func:`figure_jobs`) is drawn in a forked
+    child (:mod:`tissuestress.util.fork`) while this process draws the rest: the same files
+    (serial when forking is off, or when the edge table is on disk and would be read by
+    both)."""
     out = Path(out)
+    jobs = figure_jobs(result)
+    child = None
+    if len(jobs) > 1 and fork.enabled() and not result.edges.on_disk:
+        child = fork.start(_draw, jobs[0::2], out)
+    try:
+        _draw(jobs[1::2] if child is not None else jobs, out)
+    except BaseException:
+        if child is not None:
+            child.cancel()
+        raise
+    if child is not None:
+        child.result()
+    return [name for name, _ in jobs]
+
+
+def _draw(jobs, out: Path) -> None:
+    for name, make in jobs:
+        plots.save(make(), out / name)
+
+
+def figure_jobs(result: MovieResult) -> list:
+    """The standard figures of a result: ``(file name, draw())`` pairs, ``draw() -> Figure``,
+    in the order they are listed in ``summary.json``."""
     res = result.inference
     axis = time_axis(result)  # x axis of the time plots
-    written: list[str] = []
     unit = result.summary.get("length_unit")
     stress_tests = {k: v.get("r_sigma_c_star_test")
                     for k, v in (result.summary.get("stress") or {}).items()}
     fi_test = (result.summary.get("forces") or {}).get("r_sigma_fi_xy_c_star")
-
-    def emit(fig, name):
-        plots.save(fig, out / name)
-        written.append(name)
-
-    emit(plots.r_map(res), "r_map.png")
-    emit(plots.c_star(res, stress=result.stress, time=axis, stress_tests=stress_tests),
-         "c_star.png")
-    emit(plots.c_of_l(res), "c_of_l.png")
+    jobs = [("r_map.png", lambda: plots.r_map(res)),
+            ("c_star.png", lambda: plots.c_star(res, stress=result.stress, time=axis,
+                                                stress_tests=stress_tests)),
+            ("c_of_l.png", lambda: plots.c_of_l(res))]
     used = res.used_frames
     if used.size:  # only the rows of the frames drawn are read (from disk, if there)
-        tab = result.table_of([int(used[0]), int(used[-1])])
-        emit(plots.polar(tab, int(used[0])), "polar_first.png")
-        emit(plots.polar(tab, int(used[-1])), "polar_last.png")
+        first, last = int(used[0]), int(used[-1])
+        tab = result.table_of([first, last])
+        jobs += [("polar_first.png", lambda: plots.polar(tab, first)),
+                 ("polar_last.png", lambda: plots.polar(tab, last))]
     for name, sc in res.stress.items():
         if np.isfinite(sc.r_sigma_c).any():
-            emit(plots.stress_correlation(sc, test=stress_tests.get(name)),
-                 f"r_sigma_{name}.png")
+            jobs.append((f"r_sigma_{name}.png", lambda sc=sc, name=name:
+                         plots.stress_correlation(sc, test=stress_tests.get(name))))
     if getattr(res, "significance", None) is not None and res.significance.null.size:
-        emit(plots.significance(res), "significance.png")
+        jobs.append(("significance.png", lambda: plots.significance(res)))
     fr = result.frames
     if "sigma_fi_xy" in fr.columns and np.isfinite(fr["sigma_fi_xy"]).any():
-        emit(plots.sigma_fi(fr, stress=result.stress, time=axis, test=fi_test,
-                            p_value=res.p_value), "sigma_fi.png")
-        last = _last_tension_frame(result)
-        if last is not None:
-            emit(plots.tension_map(result.table_of([last]), last, length_unit=unit,
-                                   verdict=plots.test_text("R(σ_FI,xy, C*)", fi_test),
-                                   p_value=(fi_test or {}).get("p_value")), "tension_map.png")
+        jobs.append(("sigma_fi.png", lambda: plots.sigma_fi(
+            fr, stress=result.stress, time=axis, test=fi_test, p_value=res.p_value)))
+        lt = _last_tension_frame(result)
+        if lt is not None:
+            jobs.append(("tension_map.png", lambda: plots.tension_map(
+                result.table_of([lt]), lt, length_unit=unit,
+                verdict=plots.test_text("R(σ_FI,xy, C*)", fi_test),
+                p_value=(fi_test or {}).get("p_value"))))
     if result.local is not None:
-        emit(plots.stress_map(result.local, verdict=res.verdict, p_value=res.p_value,
-                              length_unit=unit), "stress_map.png")
+        jobs.append(("stress_map.png", lambda: plots.stress_map(
+            result.local, verdict=res.verdict, p_value=res.p_value, length_unit=unit)))
     if result.t1 is not None and "n_t1" in result.frames.columns:
-        emit(plots.c_star_t1(res, result.frames, time=axis), "t1.png")
-    return written
+        jobs.append(("t1.png", lambda: plots.c_star_t1(res, result.frames, time=axis)))
+    return jobs
 
 
 def _last_tension_frame(result: MovieResult):
