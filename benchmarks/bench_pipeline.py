@@ -52,37 +52,57 @@ def _real_data() -> Path:
 WT3 = _real_data() / "ishihara_wt3" / "skeleton_wt3.tif"
 
 
+#: What each measured process runs: the command, then at exit its own rusage and its
+#: children's (the forked workers it waited for) into ``$TS_BENCH_RUSAGE``.
+_ENTRY = """
+import atexit, json, os, resource, sys, time
+def _report():
+    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    with open(os.environ["TS_BENCH_RUSAGE"], "w") as fh:
+        json.dump({"cpu_main": s.ru_utime + s.ru_stime, "cpu_children": c.ru_utime + c.ru_stime,
+                   "rss_main": s.ru_maxrss, "rss_children": c.ru_maxrss}, fh)
+atexit.register(_report)
+if os.environ.get("TS_BENCH_CPU_CLOCK"):
+    time.perf_counter = time.process_time
+from tissuestress.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def run_cli(args, tree: Path, env_extra=None, cwd=None, cpu_clock: bool = False) -> dict:
     """Run ``python -m tissuestress ARGS`` with ``tree`` first on the path.
 
     With ``cpu_clock`` the child's ``time.perf_counter`` is its CPU clock
-    (``time.process_time``), so that the stage timings it records are CPU seconds.
+    (``time.process_time``), so that the stage timings it records are CPU seconds (a
+    forked worker's are its own CPU seconds).
 
-    Returns wall seconds, CPU seconds (user + system of the child), peak RSS (MB) of the
-    child, and the return code.
+    Returns wall seconds, CPU seconds of the command (``cpu_s``: the process and every
+    worker process it waited for, user + system), of the process alone (``cpu_main_s``) and
+    of its workers (``cpu_children_s``), peak RSS (MB) of the process (``peak_rss_mb``) and of
+    its largest worker (``peak_rss_children_mb``; a forked worker shares its parent's pages
+    until it writes them, so the two do not add up), and the 1-minute load average before
+    the run (``load_1min``).
     """
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(tree), str(tree / "plugins")])
     env.update(env_extra or {})
-    t0 = time.perf_counter()
-    # one child per measurement: ru_maxrss of RUSAGE_CHILDREN is the largest child so far,
-    # so each measurement runs in its own grandchild through a tiny wrapper
-    wrapper = ("import resource, subprocess, sys, json; r = subprocess.run(sys.argv[1:]); "
-               "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
-               "print(json.dumps({'rc': r.returncode, 'rss': u.ru_maxrss, "
-               "'cpu': u.ru_utime + u.ru_stime}), file=sys.stderr)")
-    cmd = ["-m", "tissuestress"]
     if cpu_clock:
-        cmd = ["-c", "import sys, time; time.perf_counter = time.process_time; "
-               "from tissuestress.cli import main; sys.exit(main(sys.argv[1:]))"]
-    p = subprocess.run([sys.executable, "-c", wrapper, sys.executable, *cmd,
-                        *map(str, args)], env=env, cwd=cwd or tree, capture_output=True,
-                       text=True)
-    wall = time.perf_counter() - t0
-    info = json.loads(p.stderr.strip().splitlines()[-1])
-    if info["rc"] != 0:
-        raise RuntimeError(f"tissuestress {' '.join(map(str, args))} failed:\n{p.stderr[-2000:]}")
-    return {"wall_s": wall, "cpu_s": info["cpu"], "peak_rss_mb": info["rss"] / 1024.0}
+        env["TS_BENCH_CPU_CLOCK"] = "1"
+    with tempfile.TemporaryDirectory(prefix="ts_ru_") as tmp:
+        env["TS_BENCH_RUSAGE"] = str(Path(tmp) / "rusage.json")
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, "-c", _ENTRY, *map(str, args)], env=env,
+                           cwd=cwd or tree, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode != 0:
+            raise RuntimeError(f"tissuestress {' '.join(map(str, args))} failed:\n"
+                               f"{p.stderr[-2000:]}")
+        info = json.loads(Path(env["TS_BENCH_RUSAGE"]).read_text())
+    return {"wall_s": wall, "cpu_s": info["cpu_main"] + info["cpu_children"],
+            "cpu_main_s": info["cpu_main"], "cpu_children_s": info["cpu_children"],
+            "peak_rss_mb": info["rss_main"] / 1024.0,
+            "peak_rss_children_mb": info["rss_children"] / 1024.0, "load_1min": load}
 
 
 def summary_timings(outdir: Path) -> dict:
@@ -166,36 +186,134 @@ def kernel_compile_costs(tree: Path) -> dict:
     return out
 
 
-def movie_runs(tree: Path, movie: Path, repeats: int) -> dict:
-    """graph / infer / infer --forces on one movie: warm-up, then the best of ``repeats``."""
+def movie_runs(tree: Path, movie: Path, repeats: int, forces: bool = True) -> dict:
+    """graph / infer / infer --forces on one movie: warm-up, then the best of ``repeats``
+    (least wall time); ``infer_serial`` is ``infer`` with its second process off
+    (``TISSUESTRESS_FORK=0``): the serial path at the same load."""
     out = {}
     with tempfile.TemporaryDirectory(prefix="ts_bench_") as tmp:
         tmp = Path(tmp)
         cases = {
-            "graph": ["graph", movie, "-o", tmp / "g.parquet", "--force", "--quiet"],
-            "infer": ["infer", movie, "-o", tmp / "i", "--force", "--quiet"],
-            "infer_forces": ["infer", movie, "-o", tmp / "f", "--forces", "--force", "--quiet"],
+            "graph": (["graph", movie, "-o", tmp / "g.parquet", "--force", "--quiet"], {}),
+            "infer": (["infer", movie, "-o", tmp / "i", "--force", "--quiet"], {}),
+            "infer_serial": (["infer", movie, "-o", tmp / "s", "--force", "--quiet"],
+                             {"TISSUESTRESS_FORK": "0"}),
         }
-        for name, args in cases.items():
-            run_cli(args, tree)  # warm: numba cache, file cache
+        if forces:
+            cases["infer_forces"] = (["infer", movie, "-o", tmp / "f", "--forces", "--force",
+                                      "--quiet"], {})
+        for name, (args, env) in cases.items():
+            run_cli(args, tree, env)  # warm: numba cache, file cache
             best = None
             for _ in range(repeats):
-                r = run_cli(args, tree)
+                r = run_cli(args, tree, env)
                 if name != "graph":
-                    r["stages"] = summary_timings(tmp / ("i" if name == "infer" else "f"))
+                    r["stages"] = summary_timings(args[3])
                 if best is None or r["wall_s"] < best["wall_s"]:
                     best = r
             out[name] = best
-            print(f"  {name:13s} wall {best['wall_s']:6.2f} s  cpu {best['cpu_s']:6.2f} s  "
-                  f"peak {best['peak_rss_mb']:5.0f} MB  {best.get('stages', '')}", flush=True)
+            print(f"  {name:13s} wall {best['wall_s']:6.2f} s  cpu {best['cpu_s']:6.2f} s "
+                  f"(main {best['cpu_main_s']:.2f})  peak {best['peak_rss_mb']:5.0f} MB "
+                  f"(worker {best['peak_rss_children_mb']:.0f})  load "
+                  f"{best['load_1min']:.1f}", flush=True)
         for name, flag in (("stages_cpu", []), ("stages_cpu_forces", ["--forces"])):
-            run_cli(cases["infer"][:4] + flag + cases["infer"][4:], tree, cpu_clock=True)
+            if flag and not forces:
+                continue
+            args = cases["infer"][0]
+            run_cli(args[:4] + flag + args[4:], tree, cpu_clock=True)
             t = summary_timings(tmp / "i")
             out[name] = {k: v for k, v in t.items() if k.endswith("_s")}
-            print(f"  {name}: {out[name]}", flush=True)
-    g = out["graph"]["cpu_s"]
-    out["ratio_infer_graph_cpu"] = out["infer"]["cpu_s"] / g
-    out["ratio_forces_graph_cpu"] = out["infer_forces"]["cpu_s"] / g
+            print(f"  {name}: " + ", ".join(f"{k} {v:.2f}" for k, v in out[name].items()),
+                  flush=True)
+    g = out["graph"]
+    for key in ("infer", "infer_serial", "infer_forces"):
+        if key in out:
+            tag = key.replace("infer_", "")
+            out[f"ratio_{tag}_graph_cpu"] = out[key]["cpu_s"] / g["cpu_s"]
+            out[f"ratio_{tag}_graph_wall"] = out[key]["wall_s"] / g["wall_s"]
+    return out
+
+
+#: The simulated movie: 100 frames of 1024 x 1024 px, about 2,000 cells (6,000 edges) per
+#: frame, sheared 5 % (``benchmarks/bench_io.py generate``), kept between runs.
+SIM_MOVIE = Path(tempfile.gettempdir()) / "ts_bench" / "pipeline_sim_100x1024.ome.tif"
+
+
+def sim_movie(path: Path = SIM_MOVIE) -> Path:
+    """The simulated 100-frame 1024² label movie (made once by ``bench_io.py generate``)."""
+    if not path.exists():
+        subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_io.py"), "generate",
+                        "--out", str(path), "--frames", "100", "--size", "1024", "--cells",
+                        "2000"], check=True)
+    return path
+
+
+#: What the child of :func:`memory_profile` runs: the imports, then ``pipeline.run`` (serial)
+#: with each stage wrapped to record the traced Python/numpy memory it holds and its peak
+#: (``tracemalloc``), the resident size, and the largest allocation sites it leaves held.
+_MEMORY_SCRIPT = """
+import json, os, resource, sys, tempfile, tracemalloc
+def rss_now():
+    return int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+def peak():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+base = {"rss_mb": rss_now()}
+import numpy, scipy, pandas, pyarrow, numba, cv2, matplotlib, skimage, tifffile  # noqa
+base["third_party_rss_mb"] = rss_now()
+import tissuestress.cli
+from tissuestress.workflow import pipeline, stages, result
+out = {"python_rss_mb": base["rss_mb"], "third_party_rss_mb": base["third_party_rss_mb"],
+       "imports_rss_mb": rss_now(), "stages": []}
+tracemalloc.start(8)
+def mark(name, held_top=False):
+    cur, pk = tracemalloc.get_traced_memory()
+    row = {"stage": name, "traced_mb": cur / 1e6, "traced_peak_mb": pk / 1e6,
+           "rss_mb": rss_now(), "peak_rss_mb": peak()}
+    if held_top:
+        snap = tracemalloc.take_snapshot().filter_traces(
+            [tracemalloc.Filter(False, tracemalloc.__file__)])
+        row["held"] = [{"where": str(st.traceback[0]), "mb": st.size / 1e6}
+                       for st in snap.statistics("lineno")[:8]]
+    out["stages"].append(row)
+    tracemalloc.reset_peak()
+def wrap(mod, name, label):
+    f = getattr(mod, name)
+    def g(*a, **k):
+        mark(label, held_top=True)
+        return f(*a, **k)
+    setattr(mod, name, g)
+wrap(stages, "start_tracking", "graphs (edge table built)")
+wrap(stages, "infer_edges", "tracking started")
+wrap(pipeline, "bundle", "inference + stress map + tracking")
+res = pipeline.run(sys.argv[1], pipeline.Options())
+mark("bundle", held_top=True)
+with tempfile.TemporaryDirectory() as d:
+    res.save(d)
+mark("saved (tables + figures)")
+out["peak_rss_mb"] = peak()
+print(json.dumps(out))
+"""
+
+
+def memory_profile(tree: Path, movie: Path) -> dict:
+    """Where the memory of an ``infer`` run goes, stage by stage, in one process (the serial
+    path, ``TISSUESTRESS_FORK=0``): the resident size of Python, of the third-party
+    libraries and of the package's imports, then per stage the memory the package's own
+    data holds (``tracemalloc``: numpy arrays and Python objects), its peak, the resident
+    size and the allocation sites holding the most."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]),
+               TISSUESTRESS_FORK="0")
+    p = subprocess.run([sys.executable, "-c", _MEMORY_SCRIPT, str(movie)], env=env, cwd=tree,
+                       capture_output=True, text=True)
+    if p.returncode:
+        return {"error": p.stderr[-1500:]}
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    print(f"  memory: python {out['python_rss_mb']:.0f} MB, + libraries "
+          f"{out['third_party_rss_mb']:.0f} MB, + package {out['imports_rss_mb']:.0f} MB; "
+          f"peak {out['peak_rss_mb']:.0f} MB", flush=True)
+    for r in out["stages"]:
+        print(f"    {r['stage']:38s} held {r['traced_mb']:6.1f} MB  peak {r['traced_peak_mb']:6.1f}"
+              f" MB  rss {r['rss_mb']:5.0f} MB", flush=True)
     return out
 
 
@@ -211,6 +329,64 @@ def cold_start(tree: Path) -> dict:
     print(f"  cold start    wall {cold['wall_s']:6.2f} s  cpu {cold['cpu_s']:6.2f} s; warm "
           f"{warm['wall_s']:.2f} s", flush=True)
     return {"cold": cold, "warm": warm}
+
+
+#: The libraries an ``infer`` run imports, in the order they are charged (a library's own
+#: dependencies not yet loaded count in it: numba brings llvmlite, pandas brings dateutil).
+LIBRARIES = ("numpy", "scipy.sparse", "scipy.ndimage", "scipy.optimize", "scipy.stats",
+             "pandas", "pyarrow.parquet", "numba", "cv2", "skimage.segmentation", "tifffile",
+             "matplotlib.figure", "matplotlib.backends.backend_agg", "tqdm", "tissuestress.cli")
+
+_LIBRARY_SCRIPT = """
+import importlib, json, os, sys, time
+def rss():
+    return int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+out = {"python": {"rss_mb": rss(), "cpu_s": time.process_time()}}
+for name in sys.argv[1:]:
+    r, c = rss(), time.process_time()
+    importlib.import_module(name)
+    out[name] = {"rss_mb": rss() - r, "cpu_s": time.process_time() - c}
+print(json.dumps(out))
+"""
+
+
+def library_costs(tree: Path) -> dict:
+    """Resident MB and CPU seconds each library adds when imported in a new process, in the
+    order of :data:`LIBRARIES` (``tissuestress.cli`` last: the package's own share)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "plugins")]))
+    p = subprocess.run([sys.executable, "-c", _LIBRARY_SCRIPT, *LIBRARIES], env=env, cwd=tree,
+                       capture_output=True, text=True)
+    if p.returncode:
+        return {"error": p.stderr[-1000:]}
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    print("  import MB: " + ", ".join(f"{k} {v['rss_mb']:.0f}" for k, v in out.items()),
+          flush=True)
+    return out
+
+
+def _row(name, r, graph=None):
+    ratio = "" if graph is None else (f"{r['wall_s'] / graph['wall_s']:5.2f} "
+                                      f"{r['cpu_s'] / graph['cpu_s']:5.2f}")
+    return (f"{name:22s} {r['wall_s']:7.2f} {r['cpu_s']:7.2f} {r['cpu_main_s']:7.2f} "
+            f"{r['cpu_children_s']:7.2f} {r['peak_rss_mb']:6.0f} {r['peak_rss_children_mb']:6.0f}"
+            f" {r['load_1min']:5.1f}  {ratio}")
+
+
+def print_table(res: dict) -> None:
+    """The whole-movie runs and the cold start as one table (wall and CPU seconds)."""
+    print("\n" + f"{'run':22s} {'wall s':>7s} {'CPU s':>7s} {'main':>7s} {'workers':>7s} "
+          f"{'RSS MB':>6s} {'worker':>6s} {'load':>5s}  {'/ graph (wall CPU)'}")
+    for key, label in (("wt3", "WT3"), ("sim1024", "sim 100x1024²")):
+        m = res.get(key)
+        if not m:
+            continue
+        for case in ("graph", "infer", "infer_serial", "infer_forces"):
+            if case in m:
+                print(_row(f"{label} {case}", m[case], None if case == "graph" else m["graph"]))
+    c = res.get("cold_start")
+    if c:
+        print(_row("cold start sample_data", c["cold"]))
+        print(_row("warm sample_data", c["warm"]))
 
 
 def machine() -> dict:
@@ -233,23 +409,35 @@ def main(argv=None):
     ap.add_argument("--tree", type=Path, default=ROOT, help="checkout to measure")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="the cold start only")
+    ap.add_argument("--movies", nargs="*", default=["wt3", "sim1024"],
+                    choices=["wt3", "sim1024"], help="whole movies to run (default both)")
+    ap.add_argument("--no-forces", action="store_true", help="skip infer --forces")
     ap.add_argument("--tag", default="", help="suffix of the result file")
     args = ap.parse_args(argv)
     tree = args.tree.resolve()
     res = {"machine": machine(), "tree": str(tree)}
     print(f"tree {tree}", flush=True)
     res["import"] = import_cost(tree)
+    res["import_libraries"] = library_costs(tree)
     res["cold_start"] = cold_start(tree)
     if (tree / "tissuestress" / "junctions").is_dir():  # the layered package
         res["kernel_compile_cpu_s"] = kernel_compile_costs(tree)
-    if not args.quick and WT3.exists():
+    movies = [] if args.quick else args.movies
+    if "wt3" in movies and WT3.exists():
         print(f"WT3 ({WT3.name})", flush=True)
-        res["wt3"] = movie_runs(tree, WT3, args.repeats)
-    elif not args.quick:
+        res["wt3"] = movie_runs(tree, WT3, args.repeats, forces=not args.no_forces)
+        res["memory_wt3"] = memory_profile(tree, WT3)
+    elif "wt3" in movies:
         print(f"skipped WT3: {WT3} not found", flush=True)
+    if "sim1024" in movies:
+        sim = sim_movie()
+        print(f"simulated movie ({sim.name})", flush=True)
+        res["sim1024"] = movie_runs(tree, sim, args.repeats, forces=not args.no_forces)
+    res["machine"]["load_avg_1min_end"] = os.getloadavg()[0]
     dest = ROOT / "benchmarks" / "results" / f"pipeline{'_' + args.tag if args.tag else ''}.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(res, indent=1))
+    print_table(res)
     print(f"wrote {dest}")
     return res
 

@@ -8,6 +8,9 @@ import textwrap
 
 import numpy as np
 
+from tests._helpers import voronoi_movie
+from tissuestress.cli import infer
+from tissuestress.junctions import graph
 from tissuestress.util import jit
 
 KERNEL = textwrap.dedent('''
@@ -63,3 +66,42 @@ def test_compile_kernels_reports_bad_specs(tmp_path):
         sys.modules.pop("ts_jit_probe2", None)
     assert len(failed) == 2
     assert "no_such_kernel" in failed[0] and "AttributeError" in failed[0]
+
+
+SLOW_KERNEL = KERNEL.replace("weighted_sum", "slow_sum")
+
+
+def test_compile_split_waits_for_the_background_then_loads(tmp_path, monkeypatch):
+    """One kernel compiled here, the other in the background: compile_split returns once the
+    background one is cached, and both calls then load (no compile in this process)."""
+    path = tmp_path / "ts_jit_split.py"
+    path.write_text(KERNEL + SLOW_KERNEL.split("from numba import njit", 1)[1])
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = _load(path, "ts_jit_split")
+    try:
+        here = [(mod.weighted_sum, "(float64[::1], float64)")]
+        there = [(mod.slow_sum, "(float64[::1], float64)")]
+        assert jit.will_compile(mod.weighted_sum, mod.slow_sum)
+        proc = jit.compile_split(here, there, wait_for=there)
+        assert proc is not None
+        assert not jit.will_compile(mod.slow_sum)  # cached by the other process
+        assert mod.slow_sum(np.arange(4.0), 2.0) == 12.0
+        assert not mod.slow_sum.stats.cache_misses
+        assert sum(mod.slow_sum.stats.cache_hits.values()) == 1
+        assert mod.weighted_sum(np.arange(4.0), 0.5) == 3.0
+        assert proc.wait(timeout=300) == 0
+        # nothing left to do: no process, and waiting on None returns at once
+        assert jit.compile_split(here, there, wait_for=there) is None
+        assert jit.wait_cached(there, None)
+    finally:
+        sys.modules.pop("ts_jit_split", None)
+
+
+def test_infer_precompiles_the_signatures_the_graphs_call():
+    """The junction-graph kernels compiled ahead by ``tissuestress infer`` have the types the
+    extraction then calls them with: one specialisation each, no second compile."""
+    kernels = [*infer.GRAPH_KERNELS_HERE, *infer.GRAPH_KERNELS_THERE]
+    assert not jit.compile_here(kernels)
+    graph.extract(voronoi_movie(n_frames=1, shape=(120, 120), n_cells=40, seed=2)[0])
+    for d, _ in kernels:
+        assert len(d.signatures) == 1, d.py_func.__name__

@@ -37,10 +37,10 @@ from tissuestress.cli.inputs import (
     words_of,
 )
 from tissuestress.io import write_json
-from tissuestress.junctions import tracking_kernels
+from tissuestress.junctions import graph_kernels, tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
-from tissuestress.util import jit
+from tissuestress.util import fork, jit
 from tissuestress.util.scheduler import CONNECT_TIMEOUT, check_address, check_timeout
 from tissuestress.workflow import batch
 from tissuestress.workflow.options import Options
@@ -226,12 +226,34 @@ TRACKING_KERNELS = (
 )
 
 
-def later_kernels(opts: Options) -> list:
-    """(kernel, signature) pairs that a run with these options calls after the graphs."""
-    out = list(TRACKING_KERNELS) if opts.track else []
+#: The junction-graph kernels of a label movie, split between the two cores on a first run:
+#: this process compiles the larger one while the background process compiles the other.
+GRAPH_KERNELS_HERE = ((graph_kernels.trace_paths,
+                       "(int32[:, ::1], int64[::1], int64[::1], boolean, int64)"),)
+GRAPH_KERNELS_THERE = ((graph_kernels.find_corners, "(int32[:, ::1],)"),)
+
+
+def later_kernels(opts: Options, *, tracking_forked: bool = False) -> list:
+    """(kernel, signature) pairs that a run with these options calls after the graphs (not
+    the tracking kernels when ``tracking_forked``: the process that follows the cells
+    compiles them itself, on the second core, while the graphs are extracted)."""
+    out = list(TRACKING_KERNELS) if opts.track and not tracking_forked else []
     if int(opts.n_boot):
         out.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
     return out
+
+
+def precompile(opts: Options, specs):
+    """A first run's kernels on two cores (:func:`tissuestress.util.jit.compile_split`): the
+    junction-graph kernels split between this process and a background one (when some input
+    is a movie), then, in the background, the kernels called later; returns the background
+    process (or None)."""
+    movies = any(getattr(s, "kind", None) != "table" for s in specs)
+    later = later_kernels(opts, tracking_forked=opts.track and fork.enabled())
+    if movies:
+        return jit.compile_split(GRAPH_KERNELS_HERE, [*GRAPH_KERNELS_THERE, *later],
+                                 wait_for=GRAPH_KERNELS_THERE)
+    return jit.precompile_in_background(later)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -257,8 +279,7 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     quiet = args.quiet
     serial = args.jobs == 1 and args.scheduler is None
-    if serial:  # first run: the later kernels compile on the second core meanwhile
-        jit.precompile_in_background(later_kernels(opts))
+    compiling = precompile(opts, specs) if serial else None  # a first run: on both cores
 
     def on_done(spec, summary, err):
         if not quiet and not serial:
@@ -280,6 +301,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"report: {page} (open it in a browser)")
     except OSError as exc:  # the results are written; a report that cannot be is not fatal
         print(f"warning: could not write {Path(outdir) / INDEX}: {exc}", file=sys.stderr)
+    if compiling is not None:
+        compiling.poll()  # reaped if done (its CPU time then counts in this process's children)
     if report.interrupted:
         return 130
     return 1 if report.failed else 0

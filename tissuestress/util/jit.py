@@ -17,10 +17,12 @@ import importlib.util
 import os
 import subprocess
 import sys
+import time
 
 from numba.core import sigutils
 
-__all__ = ["will_compile", "precompile_in_background", "compile_kernels"]
+__all__ = ["will_compile", "precompile_in_background", "compile_kernels", "compile_here",
+           "wait_cached", "compile_split"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -117,3 +119,69 @@ def compile_kernels(specs) -> list[str]:
         except Exception as exc:  # noqa: BLE001 - a background helper: report, go on
             failed.append(f"{spec}: {type(exc).__name__}: {exc}")
     return failed
+
+
+def compile_here(kernels) -> list[str]:
+    """Compile (or load from the cache) ``kernels`` in this process now, with the signatures
+    given: the first call then finds them ready.
+
+    Parameters
+    ----------
+    kernels : sequence of (dispatcher, signature)
+        As for :func:`precompile_in_background`.
+
+    Returns
+    -------
+    list of str
+        The ones that failed (see :func:`compile_kernels`); they compile on first call.
+    """
+    return compile_kernels([_spec(d, sig) for d, sig in kernels])
+
+
+def wait_cached(kernels, proc, timeout: float = 120.0) -> bool:
+    """Wait until the background process ``proc`` has cached ``kernels`` (or has ended).
+
+    Parameters
+    ----------
+    kernels : sequence of (dispatcher, signature)
+    proc : subprocess.Popen or None
+        From :func:`precompile_in_background`; None: nothing to wait for.
+    timeout : float
+        Seconds at most.
+
+    Returns
+    -------
+    bool
+        True when every kernel is cached (or compiled here) now; False when the process
+        ended or the time ran out first (the kernels then compile on first call).
+    """
+    disp = [d for d, _ in kernels]
+    end = time.monotonic() + float(timeout)
+    while will_compile(*disp):
+        if proc is None or proc.poll() is not None or time.monotonic() > end:
+            return not will_compile(*disp)
+        time.sleep(0.02)
+    return True
+
+
+def compile_split(here, there, wait_for=None):
+    """Compile the kernels of a first run on two cores: ``there`` in a background process
+    (:func:`precompile_in_background`, in order), ``here`` in this process meanwhile, then
+    wait until the background has cached ``wait_for`` (the first of ``there`` that this
+    process needs next). Nothing is done for kernels already cached.
+
+    Parameters
+    ----------
+    here, there, wait_for : sequences of (dispatcher, signature)
+
+    Returns
+    -------
+    subprocess.Popen or None
+        The background process (None when everything of ``there`` is cached).
+    """
+    proc = precompile_in_background(there)
+    if any(will_compile(d) for d, _ in here):
+        compile_here(here)
+    if proc is not None and wait_for:
+        wait_cached(wait_for, proc)
+    return proc
