@@ -368,47 +368,108 @@ def _md(df: pd.DataFrame, cols: dict) -> list[str]:
     return out
 
 
-def _pipeline_lines() -> list[str]:
-    """The whole-movie table of bench_pipeline.py (before / after when both were run)."""
+#: The whole-movie results: (label, file) in the order they are shown.
+PIPELINE_RUNS = (("before", "pipeline_before.json"), ("now", "pipeline.json"))
+#: The movies of bench_pipeline.py, as the tables name them.
+PIPELINE_MOVIES = (("wt3", "WT3"), ("sim1024", "sim 100×1024²"))
+
+
+def _pipeline_runs() -> dict:
     base = ROOT / "benchmarks" / "results"
-    runs = {k: base / f for k, f in (("before", "pipeline_before.json"),
-                                     ("now", "pipeline.json"))}
-    runs = {k: json.loads(p.read_text()) for k, p in runs.items() if p.exists()}
+    runs = {k: base / f for k, f in PIPELINE_RUNS}
+    return {k: json.loads(p.read_text()) for k, p in runs.items() if p.exists()}
+
+
+def _wc(r: dict | None) -> str:
+    """``wall (CPU)`` seconds of one command, ``–`` when not run."""
+    return "–" if not r else f"{r['wall_s']:.2f} ({r['cpu_s']:.2f})"
+
+
+def _ratio(r: dict | None, g: dict) -> str:
+    return "–" if not r else f"{r['wall_s'] / g['wall_s']:.2f} ({r['cpu_s'] / g['cpu_s']:.2f})"
+
+
+def _movie_row(label: str, w: dict) -> str:
+    """One row of the whole-movie table: a movie of one run."""
+    g, i, f = w["graph"], w["infer"], w.get("infer_forces")
+    serial = w.get("infer_serial")
+    rss = f"{i['peak_rss_mb']:.0f}"
+    if i.get("peak_rss_children_mb"):
+        rss += f" ({i['peak_rss_children_mb']:.0f})"
+    load = i.get("load_1min")
+    return (f"| {label} | {_wc(g)} | {_wc(i)} | {_ratio(i, g)} | {_ratio(serial, g)} | "
+            f"{_wc(f)} | {_ratio(f, g)} | {rss} | {'–' if load is None else f'{load:.1f}'} |")
+
+
+def _pipeline_lines() -> list[str]:
+    """The whole-movie tables of bench_pipeline.py (before / now when both were run)."""
+    runs = _pipeline_runs()
     if not runs:
         return ["Not measured in this run: `python benchmarks/bench_pipeline.py` makes it."]
-    lines = ["| run | graph CPU s | infer CPU s | infer / graph | infer --forces CPU s | "
-             "forces / graph | peak RSS infer (MB) | cold start CPU s (wall) | warm CPU s |",
+    lines = ["Seconds wall (CPU: the process and the worker processes it forked); ratios to "
+             "`graph` on the same movie in the same run; *serial* is `infer` with its second "
+             "process off (`TISSUESTRESS_FORK=0`). Peak RSS of the process (of its largest "
+             "worker: a forked worker shares its parent's pages until it writes them).", "",
+             "| run, movie | graph | infer | infer / graph | serial / graph | infer --forces "
+             "| forces / graph | peak RSS infer MB (worker) | load |",
              "|---|---|---|---|---|---|---|---|---|"]
     for k, r in runs.items():
-        w, c = r.get("wt3"), r["cold_start"]
-        if w:
-            g, i, f = (w[x]["cpu_s"] for x in ("graph", "infer", "infer_forces"))
-            wt3 = (f"{g:.2f} | {i:.2f} | {i / g:.2f} | {f:.2f} | {f / g:.2f} | "
-                   f"{w['infer']['peak_rss_mb']:.0f}")
-        else:
-            wt3 = "– | – | – | – | – | –"
-        lines.append(f"| {k} ({r['machine']['date']}, load {r['machine']['load_avg_1min']:.1f})"
-                     f" | {wt3} | {c['cold']['cpu_s']:.2f} ({c['cold']['wall_s']:.1f}) | "
-                     f"{c['warm']['cpu_s']:.2f} |")
+        for key, name in PIPELINE_MOVIES:
+            if r.get(key):
+                lines.append(_movie_row(f"{k} ({r['machine']['date']}), {name}", r[key]))
+    lines += ["", "| run | cold start wall (CPU) | of which workers CPU | warm wall (CPU) |",
+              "|---|---|---|---|"]
+    for k, r in runs.items():
+        c = r["cold_start"]
+        lines.append(f"| {k} | {_wc(c['cold'])} | {c['cold'].get('cpu_children_s', 0):.2f} | "
+                     f"{_wc(c['warm'])} |")
     lines += ["", "The cold start is `tissuestress infer sample_data/ -o OUT` from a fresh copy "
-              "of the package with empty Python and numba caches; its CPU column is the main "
-              "process only (the background compile of the later kernels, about 1.5 CPU s on "
-              "the second core, is not in it). Wall times on this shared machine are several "
-              "times the CPU times: read the CPU columns.",
+              "of the package with empty Python and numba caches; the CPU of the background "
+              "compiling process (about 1 CPU s) is in it only when the command had reaped it "
+              "at exit. Wall times on this shared machine depend on the load (last column).",
               "", "Stage CPU seconds inside one `infer` on WT3 (the pipeline's own timings "
-              "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; the rest of a "
-              "command is imports, figures, the HTML report and writing):", "",
-              "| run | graph | track | infer (R map, bootstraps, significance) | stress map |"
-              " total | with --forces: graph + forces |", "|---|---|---|---|---|---|---|"]
+              "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; tracking's in "
+              "its worker processes when forked, beside the main process's wait for them; "
+              "the rest of a command is imports, figures, the HTML report and writing):", "",
+              "| run | graph | track | wait for tracking | infer (R map, bootstraps, "
+              "significance) | stress map | total | with --forces: graph + forces |",
+              "|---|---|---|---|---|---|---|---|"]
     for k, r in runs.items():
         st, sf = ((r.get("wt3") or {}).get(n) for n in ("stages_cpu", "stages_cpu_forces"))
         if st:
             lines.append(f"| {k} | {st['graph_s']:.2f} | {st.get('track_s', 0):.2f} | "
+                         f"{st.get('track_wait_s', 0):.2f} | "
                          f"{st['infer_s']:.2f} | {st.get('map_s', 0):.2f} | "
                          f"{st['total_s']:.2f} | {sf['graph_s'] if sf else float('nan'):.2f} |")
     lines += _floor_lines(runs.get("now"))
     lines += _cold_lines(runs)
+    lines += _memory_lines(runs.get("now"))
     return lines
+
+
+def _memory_lines(r: dict | None) -> list[str]:
+    """Where the peak memory goes: the imports by library, then the data per stage."""
+    libs, mem = (r or {}).get("import_libraries"), (r or {}).get("memory_wt3")
+    out = []
+    if libs and "error" not in libs:
+        out += ["", "### Memory", "", "Resident MB each library adds to a new process, "
+                "imported in this order (`bench_pipeline.py` `import_libraries`; a library's "
+                "dependencies count in the first that loads them):", "",
+                "| import | MB | CPU s |", "|---|---|---|"]
+        out += [f"| {k} | {v['rss_mb']:.0f} | {v['cpu_s']:.2f} |" for k, v in libs.items()]
+        out.append(f"| total | {sum(v['rss_mb'] for v in libs.values()):.0f} | "
+                   f"{sum(v['cpu_s'] for v in libs.values()):.2f} |")
+    if mem and "error" not in mem:
+        out += ["", "One `infer` of WT3 in one process (the serial path), stage by stage "
+                "(`memory_wt3`): the memory the package's data holds at the end of each "
+                "stage and its peak during it (`tracemalloc`: numpy arrays and Python "
+                "objects), and the resident size (which also holds numba's loaded kernels, "
+                "memory freed but kept by the allocator, and tracemalloc's own records).", "",
+                "| stage | held MB | peak MB | resident MB |", "|---|---|---|---|",
+                f"| imports | – | – | {mem['imports_rss_mb']:.0f} |"]
+        out += [f"| {s['stage']} | {s['traced_mb']:.0f} | {s['traced_peak_mb']:.0f} | "
+                f"{s['rss_mb']:.0f} |" for s in mem["stages"]]
+    return out
 
 
 def _floor_lines(r: dict | None) -> list[str]:
@@ -416,16 +477,29 @@ def _floor_lines(r: dict | None) -> list[str]:
     w = (r or {}).get("wt3")
     if not w:
         return []
-    st, g = w["stages_cpu"], w["graph"]["cpu_s"]
+    st = w["stages_cpu"]
     cold = r["cold_start"]["cold"]
-    rows = [("infer ≤ 1.5 × graph (CPU, WT3)", w["infer"]["cpu_s"] / g, 1.5, "{:.2f} ×"),
-            ("infer --forces ≤ 2 × graph (CPU, WT3)", w["infer_forces"]["cpu_s"] / g, 2.0,
-             "{:.2f} ×"),
+    rows = []
+    for key, name in PIPELINE_MOVIES:
+        m = r.get(key)
+        if not m:
+            continue
+        for clock in ("wall", "cpu"):
+            gm = m["graph"][f"{clock}_s"]
+            rows.append((f"infer ≤ 1.5 × graph ({clock}, {name})",
+                         m["infer"][f"{clock}_s"] / gm, 1.5, "{:.2f} ×"))
+            if "infer_forces" in m:
+                rows.append((f"infer --forces ≤ 2 × graph ({clock}, {name})",
+                             m["infer_forces"][f"{clock}_s"] / gm, 2.0, "{:.2f} ×"))
+    rows += [
             ("R map + bootstraps + significance < 1 s (WT3)", st["infer_s"], 1.0, "{:.2f} s"),
             ("stress map < 0.5 s (WT3)", st.get("map_s", float("nan")), 0.5, "{:.2f} s"),
-            ("peak memory < 300 MB (infer, WT3)", w["infer"]["peak_rss_mb"], 300, "{:.0f} MB"),
+            ("peak memory < 300 MB (infer, WT3, main process)", w["infer"]["peak_rss_mb"], 300,
+             "{:.0f} MB"),
             ("cold start ≤ 5 s (wall, sample_data)", cold["wall_s"], 5.0, "{:.1f} s"),
-            ("cold start ≤ 5 s (CPU of the main process)", cold["cpu_s"], 5.0, "{:.1f} s")]
+            ("cold start ≤ 5 s (CPU of the main process)", cold.get("cpu_main_s",
+                                                                   cold["cpu_s"]), 5.0,
+             "{:.1f} s")]
     out = ["", "### Floors", "", "| floor | now | met |", "|---|---|---|"]
     for name, v, lim, f in rows:
         out.append(f"| {name} | {f.format(v)} | {'yes' if v <= lim else 'no'} |")
@@ -446,24 +520,30 @@ def _cold_lines(runs: dict) -> list[str]:
                "CPU seconds to compile each numba kernel of an `infer` run from an empty "
                "cache, in order, in one process (`bench_pipeline.py` "
                "`kernel_compile_cpu_s`; a kernel's helpers count in the first kernel that "
-               "calls them). The tracking and bootstrap kernels compile in a second process "
-               "while the first one extracts the graphs (`util.jit.precompile_in_background`)."
+               "calls them). On a first run they compile on both cores: `trace_paths` in the "
+               "main process while a background process compiles `find_corners`, then the "
+               "bootstrap kernel (`util.jit.compile_split`); the tracking kernels in the "
+               "forked process that follows the cells, while the main one extracts the "
+               "graphs."
                , "", "| step | CPU s |", "|---|---|"] + [
             f"| {n} | {v:.2f} |" for n, v in now.items()] + [""] + out
         imp = runs.get("now", {}).get("import", {})
         main_path = sum(v for n, v in now.items() if n.startswith(("import numba", "numba set",
                                                                      "graph_kernels"))
                         and n != "graph_kernels.fill_lines")
+        total = sum(v for n, v in now.items() if n != "graph_kernels.fill_lines")
         out += ["", "What stands between a first run and 5 s, measured above: the package's "
                 f"import ({imp.get('cpu_s', float('nan')):.1f} CPU s, every subpackage "
-                "imported at the top), numba's set-up and the junction-graph kernels on the "
-                f"main path ({main_path:.1f} CPU s, and {now.get('graph_kernels.fill_lines', 0):.1f} s "
-                "more for `fill_lines` on skeleton and line inputs), then the run itself (the "
-                "warm column). Reaching it would take "
-                "importing each layer only when a command uses it (matplotlib and "
-                "scipy.stats are not needed before the figures), and compiling the graph "
-                "kernels ahead of time at installation (numba's AOT compiler is deprecated; "
-                "a build step would be needed) or shipping them as compiled code."]
+                "imported at the top, all of it used by `infer`: the libraries are most of "
+                f"it), the kernels ({total:.1f} CPU s in all, {main_path:.1f} s of them for "
+                "numba's set-up and the junction-graph kernels, and "
+                f"{now.get('graph_kernels.fill_lines', 0):.1f} s more for `fill_lines` on "
+                "skeleton and line inputs), then the run itself (the warm column). Two cores "
+                "share the compiling, so the wall time of a first run is at least the "
+                "import plus half the compile time plus the warm run's critical path; "
+                "reaching 5 s with margin would take compiling the kernels ahead of time at "
+                "installation (numba's AOT compiler is deprecated; a build step would be "
+                "needed) or shipping them as compiled code."]
     return out
 
 
@@ -478,7 +558,8 @@ def write_doc(res: dict, path: Path) -> None:
          "process (`time.process_time`), the best of the repeats (the whole-movie runs of `bench_pipeline.py`: the repeat with the least wall time): upper bounds on a busy "
          "machine. Every stage is measured on data with a known answer; the error columns "
          "are that answer's.", "", "![cost against error](performance.png)", "",
-         "## The whole movie (WT3, 102 frames, ~3,600 edges per frame)", ""]
+         "## The whole movie (WT3: 102 frames, ~3,600 edges per frame; simulated: 100 "
+         "frames of 1024², ~6,000 edges per frame)", ""]
     L += _pipeline_lines()
     sections = {
         "graph": ("Junction graphs (rendered Voronoi tissues)", {

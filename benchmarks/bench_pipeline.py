@@ -2,24 +2,33 @@
 
 Run from the repository root::
 
-    python benchmarks/bench_pipeline.py                 # WT3 (shared data) + sample_data cold start
+    python benchmarks/bench_pipeline.py                 # WT3, simulated movie, cold start: a table
     python benchmarks/bench_pipeline.py --tree OTHER    # the same on another checkout (before/after)
     python benchmarks/bench_pipeline.py --quick         # sample_data only
+
+    python benchmarks/bench_pipeline.py --movies wt3 && \\
+        python benchmarks/bench_pipeline.py --movies sim1024 --merge   # the same in two parts
 
 Every run is a separate ``python -m tissuestress`` process, as a user would start it:
 
 * ``graph`` and ``infer`` (defaults, and ``--forces``) on the real 102-frame WT3 skeleton movie
   (``shared/data/real/ishihara_wt3``, skipped when absent), each after one warm-up run so that
   the numba kernels are loaded from the on-disk cache: wall time, CPU time of the process and
-  its children, peak resident memory (``ru_maxrss``), and the pipeline's own stage timings
+  its worker processes, peak resident memory (``ru_maxrss``), and the pipeline's own stage timings
   (``summary.json`` ``timings``: open, graph, track, infer (significance and bootstraps
   included), map);
+* the same on a simulated 100-frame 1024² label movie (``bench_io.py generate``, ~2,000
+  cells), and ``infer`` with its worker processes off (``TISSUESTRESS_FORK=0``: the serial
+  path, at the same load); every run records the 1-minute load average before it;
+* where the memory goes: the resident size each library adds when imported, and the
+  package's data stage by stage (``tracemalloc``) in one serial ``infer`` of WT3;
 * the cold start of the README's first command, ``tissuestress infer sample_data/ -o OUT``,
   from a fresh copy of the package (no ``__pycache__``: Python byte code and numba's cache
   both empty; ``NUMBA_CACHE_DIR`` set to a new folder), then the same command warm.
 
 The machine is shared (2 cores, other jobs): times are upper bounds; the ratios measured in
-one run (infer / graph) are what to compare. Writes ``benchmarks/results/pipeline[_TAG].json``.
+one run (infer / graph) are what to compare. Writes ``benchmarks/results/pipeline[_TAG].json``
+and prints one table.
 """
 
 from __future__ import annotations
@@ -413,6 +422,9 @@ def main(argv=None):
                     choices=["wt3", "sim1024"], help="whole movies to run (default both)")
     ap.add_argument("--no-forces", action="store_true", help="skip infer --forces")
     ap.add_argument("--tag", default="", help="suffix of the result file")
+    ap.add_argument("--merge", action="store_true", help="keep the movies of the result file "
+                    "that this run does not measure (e.g. WT3 and the simulated movie run "
+                    "as two commands)")
     args = ap.parse_args(argv)
     tree = args.tree.resolve()
     res = {"machine": machine(), "tree": str(tree)}
@@ -436,6 +448,10 @@ def main(argv=None):
     res["machine"]["load_avg_1min_end"] = os.getloadavg()[0]
     dest = ROOT / "benchmarks" / "results" / f"pipeline{'_' + args.tag if args.tag else ''}.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
+    if args.merge and dest.exists():
+        old = json.loads(dest.read_text())
+        res = {**{k: v for k, v in old.items() if k in ("wt3", "memory_wt3", "sim1024")},
+               **res}
     dest.write_text(json.dumps(res, indent=1))
     print_table(res)
     print(f"wrote {dest}")
