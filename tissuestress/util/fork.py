@@ -19,6 +19,7 @@ with). Files a function writes in the child (figures) are written as they would 
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import signal
@@ -70,6 +71,9 @@ class Forked:
             code = 0
             try:
                 signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child at once
+                # the collector skips what the child inherits: scanning it would write to
+                # (and so copy) every page the child shares with the parent
+                gc.freeze()
                 out = _call(fn, args, kwargs)
                 try:
                     data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
