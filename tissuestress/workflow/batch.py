@@ -59,6 +59,7 @@ from tissuestress.io import frame_files, is_edge_table, natural_key
 from tissuestress.io.cellpose import is_seg_npy, read_seg_npy
 from tissuestress.io.formats import is_zarr, tifffile_messages
 from tissuestress.io.movies import skipped_files
+from tissuestress.util import fork
 from tissuestress.util import scheduler as dask_scheduler
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import farm, runner
@@ -788,9 +789,11 @@ def _check_scheduler(scheduler, timeout) -> None:
 
 
 def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker processes
-    """Worker set-up: Ctrl-C is the parent's business; exit when the parent is gone."""
+    """Worker set-up: Ctrl-C is the parent's business; exit when the parent is gone; no
+    second process per movie (the workers already fill the cores)."""
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ[fork.ENV] = "0"
 
     def watch():
         while True:
