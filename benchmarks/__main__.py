@@ -464,7 +464,9 @@ def _memory_lines(r: dict | None) -> list[str]:
                 "(`memory_wt3`): the memory the package's data holds at the end of each "
                 "stage and its peak during it (`tracemalloc`: numpy arrays and Python "
                 "objects), and the resident size (which also holds numba's loaded kernels, "
-                "memory freed but kept by the allocator, and tracemalloc's own records).", "",
+                "memory freed but kept by the allocator, and tracemalloc's own records). "
+                "In a forked run the tracking stage and its peak are in the worker "
+                "processes, not in the main one.", "",
                 "| stage | held MB | peak MB | resident MB |", "|---|---|---|---|",
                 f"| imports | – | – | {mem['imports_rss_mb']:.0f} |"]
         out += [f"| {s['stage']} | {s['traced_mb']:.0f} | {s['traced_peak_mb']:.0f} | "

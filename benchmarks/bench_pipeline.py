@@ -291,14 +291,15 @@ def wrap(mod, name, label):
         mark(label, held_top=True)
         return f(*a, **k)
     setattr(mod, name, g)
-wrap(stages, "start_tracking", "graphs (edge table built)")
-wrap(stages, "infer_edges", "tracking started")
-wrap(pipeline, "bundle", "inference + stress map + tracking")
+# each mark ends the stage before it: taken when the next stage is called
+wrap(stages, "start_tracking", "graph stage (edge table built)")
+wrap(stages, "infer_edges", "tracking (cells, T1s, divisions)")
+wrap(pipeline, "bundle", "inference + stress map")
 res = pipeline.run(sys.argv[1], pipeline.Options())
-mark("bundle", held_top=True)
+mark("bundle (frames table, summary)", held_top=True)
 with tempfile.TemporaryDirectory() as d:
     res.save(d)
-mark("saved (tables + figures)")
+mark("save (tables + figures)")
 out["peak_rss_mb"] = peak()
 print(json.dumps(out))
 """
