@@ -369,7 +369,9 @@ def _md(df: pd.DataFrame, cols: dict) -> list[str]:
 
 
 #: The whole-movie results: (label, file) in the order they are shown.
-PIPELINE_RUNS = (("before", "pipeline_before.json"), ("now", "pipeline.json"))
+PIPELINE_RUNS = (("before", "pipeline_before.json"),
+                 ("before the second process", "pipeline_before_speed.json"),
+                 ("now", "pipeline.json"))
 #: The movies of bench_pipeline.py, as the tables name them.
 PIPELINE_MOVIES = (("wt3", "WT3"), ("sim1024", "sim 100×1024²"))
 
@@ -381,8 +383,12 @@ def _pipeline_runs() -> dict:
 
 
 def _wc(r: dict | None) -> str:
-    """``wall (CPU)`` seconds of one command, ``–`` when not run."""
-    return "–" if not r else f"{r['wall_s']:.2f} ({r['cpu_s']:.2f})"
+    """``wall (CPU; main process's CPU)`` seconds of one command, ``–`` when not run."""
+    if not r:
+        return "–"
+    main = r.get("cpu_main_s")
+    own = f"; main {main:.2f}" if main is not None and r.get("cpu_children_s") else ""
+    return f"{r['wall_s']:.2f} ({r['cpu_s']:.2f}{own})"
 
 
 def _ratio(r: dict | None, g: dict) -> str:
@@ -406,7 +412,8 @@ def _pipeline_lines() -> list[str]:
     runs = _pipeline_runs()
     if not runs:
         return ["Not measured in this run: `python benchmarks/bench_pipeline.py` makes it."]
-    lines = ["Seconds wall (CPU: the process and the worker processes it forked); ratios to "
+    lines = ["Seconds wall (CPU: the process and the worker processes it forked; main: the "
+             "process alone, the critical path when the second core is free); ratios to "
              "`graph` on the same movie in the same run; *serial* is `infer` with its second "
              "process off (`TISSUESTRESS_FORK=0`). Peak RSS of the process (of its largest "
              "worker: a forked worker shares its parent's pages until it writes them).", "",
@@ -431,14 +438,16 @@ def _pipeline_lines() -> list[str]:
               "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; tracking's in "
               "its worker processes when forked, beside the main process's wait for them; "
               "the rest of a command is imports, figures, the HTML report and writing):", "",
-              "| run | graph | track | wait for tracking | infer (R map, bootstraps, "
+              "| run | graph | track | wait for tracking (wall) | infer (R map, bootstraps, "
               "significance) | stress map | total | with --forces: graph + forces |",
               "|---|---|---|---|---|---|---|---|"]
     for k, r in runs.items():
         st, sf = ((r.get("wt3") or {}).get(n) for n in ("stages_cpu", "stages_cpu_forces"))
+        wait = (((r.get("wt3") or {}).get("infer") or {}).get("stages") or {}).get(
+            "track_wait_s")
         if st:
             lines.append(f"| {k} | {st['graph_s']:.2f} | {st.get('track_s', 0):.2f} | "
-                         f"{st.get('track_wait_s', 0):.2f} | "
+                         f"{'–' if wait is None else f'{wait:.2f}'} | "
                          f"{st['infer_s']:.2f} | {st.get('map_s', 0):.2f} | "
                          f"{st['total_s']:.2f} | {sf['graph_s'] if sf else float('nan'):.2f} |")
     lines += _floor_lines(runs.get("now"))
@@ -486,23 +495,31 @@ def _floor_lines(r: dict | None) -> list[str]:
         m = r.get(key)
         if not m:
             continue
+        load = m["infer"].get("load_1min")
         for clock in ("wall", "cpu"):
             gm = m["graph"][f"{clock}_s"]
-            rows.append((f"infer ≤ 1.5 × graph ({clock}, {name})",
+            where = (f"wall at load {load:.1f}" if clock == "wall" and load is not None
+                     else clock)
+            rows.append((f"infer ≤ 1.5 × graph ({where}, {name})",
                          m["infer"][f"{clock}_s"] / gm, 1.5, "{:.2f} ×"))
             if "infer_forces" in m:
-                rows.append((f"infer --forces ≤ 2 × graph ({clock}, {name})",
+                rows.append((f"infer --forces ≤ 2 × graph ({where}, {name})",
                              m["infer_forces"][f"{clock}_s"] / gm, 2.0, "{:.2f} ×"))
     rows += [
             ("R map + bootstraps + significance < 1 s (WT3)", st["infer_s"], 1.0, "{:.2f} s"),
             ("stress map < 0.5 s (WT3)", st.get("map_s", float("nan")), 0.5, "{:.2f} s"),
             ("peak memory < 300 MB (infer, WT3, main process)", w["infer"]["peak_rss_mb"], 300,
              "{:.0f} MB"),
-            ("cold start ≤ 5 s (wall, sample_data)", cold["wall_s"], 5.0, "{:.1f} s"),
+            (f"cold start ≤ 5 s (wall at load {cold.get('load_1min', float('nan')):.1f}, "
+             "sample_data)", cold["wall_s"], 5.0, "{:.1f} s"),
             ("cold start ≤ 5 s (CPU of the main process)", cold.get("cpu_main_s",
                                                                    cold["cpu_s"]), 5.0,
              "{:.1f} s")]
-    out = ["", "### Floors", "", "| floor | now | met |", "|---|---|---|"]
+    out = ["", "### Floors", "", "A wall-time floor measured under load (other jobs on the "
+           "2 cores) says little: `graph`'s wall time grows with the load as much as "
+           "`infer`'s; a quiet machine decides. The CPU floors count the worker processes "
+           "too: running on two cores does not lower them.", "",
+           "| floor | now | met |", "|---|---|---|"]
     for name, v, lim, f in rows:
         out.append(f"| {name} | {f.format(v)} | {'yes' if v <= lim else 'no'} |")
     return out
@@ -613,7 +630,8 @@ def write_doc(res: dict, path: Path) -> None:
           "infer / graph of the two runs are not measured against the same base.",
           "* Floors stay here, never in timed tests. Raw numbers: "
           "`benchmarks/results/performance.json`; the whole-movie tables from "
-          "`benchmarks/results/pipeline.json` and `pipeline_before.json`."]
+          "`benchmarks/results/pipeline.json`, `pipeline_before.json` and "
+          "`pipeline_before_speed.json`."]
     path.write_text("\n".join(L) + "\n")
 
 

@@ -11,6 +11,7 @@ import pytest
 import tifffile
 
 from tests._helpers import voronoi_movie
+from tissuestress import io
 from tissuestress.junctions import tracking
 from tissuestress.util import fork
 from tissuestress.workflow import pipeline
@@ -51,6 +52,20 @@ def test_forked_tracking_equals_serial(movie, tmp_path, monkeypatch, kind):
     _same(serial, forked)
     assert "track_wait_s" in forked.summary["timings"]
     assert "track_wait_s" not in serial.summary["timings"]
+
+
+def test_an_opened_movie_is_tracked_here(movie, tmp_path, monkeypatch):
+    """An opened Movie shares its file with any fork: its cells are followed in this process
+    (no wait recorded), with the result of a file path run."""
+    path = tmp_path / "m.tif"
+    tifffile.imwrite(path, movie)
+    monkeypatch.setenv(fork.ENV, "1")
+    by_path = pipeline.run(path, pipeline.Options(n_boot=0, n_surrogates=49))
+    with io.open_movie(path) as opened:
+        by_movie = pipeline.run(opened, pipeline.Options(n_boot=0, n_surrogates=49))
+    assert "track_wait_s" not in by_movie.summary["timings"]
+    pd.testing.assert_frame_equal(by_path.t1, by_movie.t1, check_exact=True)
+    pd.testing.assert_frame_equal(by_path.frames, by_movie.frames, check_exact=True)
 
 
 def test_tracking_error_in_the_child_reaches_the_caller(movie, monkeypatch):
