@@ -319,12 +319,12 @@ def start_tracking(open_movie, store, options: Options, *, cells=None, fork: boo
 def _track_job(open_movie, store, followed):
     """(tracking stage's output, seconds it took): the cells (unless ``followed``), then the
     T1s and divisions."""
-    t = time.perf_counter()
     if followed is None:
         followed = _follow_opened(open_movie)
-    cells, seconds = followed
-    t = time.perf_counter() - t
-    return _events(*cells, store.read()), seconds + t
+    cells, seconds = followed  # seconds the cells took, wherever they were followed
+    t = time.perf_counter()
+    out = _events(*cells, store.read())
+    return out, seconds + time.perf_counter() - t
 
 
 def _follow_opened(open_movie):
