@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from tests._helpers import voronoi_movie
 from tissuestress.cli import infer
 from tissuestress.junctions import graph
-from tissuestress.util import jit
+from tissuestress.util import fork, jit
+from tissuestress.workflow import pipeline, stages
 
 KERNEL = textwrap.dedent('''
     import numpy as np
@@ -105,3 +108,40 @@ def test_infer_precompiles_the_signatures_the_graphs_call():
     graph.extract(voronoi_movie(n_frames=1, shape=(120, 120), n_cells=40, seed=2)[0])
     for d, _ in kernels:
         assert len(d.signatures) == 1, d.py_func.__name__
+
+
+def test_t1_kernel_signatures_are_those_the_t1_search_calls(monkeypatch):
+    """The T1 kernels compiled ahead have the types t1_events calls them with (one
+    specialisation each after a tracked run)."""
+    monkeypatch.setenv(fork.ENV, "0")
+    assert not jit.compile_here(stages.T1_KERNELS)
+    movie = voronoi_movie(n_frames=8, shape=(160, 160), n_cells=70, shear=0.08, seed=4)
+    res = pipeline.run(movie, pipeline.Options(n_boot=0, n_surrogates=49))
+    assert res.t1 is not None
+    for d, _ in stages.T1_KERNELS:
+        assert len(d.signatures) == 1, d.py_func.__name__
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
+def test_a_forked_worker_waits_for_the_background_compile(tmp_path, monkeypatch):
+    """A process forked after the background compile started (it cannot wait for that
+    process itself: not its child) waits until the kernel is cached, then loads it."""
+    path = tmp_path / "ts_jit_wait.py"
+    path.write_text(KERNEL)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = _load(path, "ts_jit_wait")
+    try:
+        k = mod.weighted_sum
+        proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
+        assert proc is not None
+
+        def worker():
+            ready = jit.wait_background([k])
+            value = k(np.arange(4.0), 0.5)
+            return ready, value, dict(k.stats.cache_hits), dict(k.stats.cache_misses)
+
+        ready, value, hits, misses = fork.start(worker, fork=True).result()
+        assert ready and value == 3.0 and sum(hits.values()) == 1 and not misses
+        assert proc.wait(timeout=300) == 0
+    finally:
+        sys.modules.pop("ts_jit_wait", None)

@@ -42,7 +42,7 @@ from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
 from tissuestress.util import fork, jit
 from tissuestress.util.scheduler import CONNECT_TIMEOUT, check_address, check_timeout
-from tissuestress.workflow import batch
+from tissuestress.workflow import batch, stages
 from tissuestress.workflow.options import Options
 
 HELP = "infer l*, ω*, R_max and the stress proxy C*(t) from segmented movies (batch)"
@@ -234,12 +234,16 @@ GRAPH_KERNELS_THERE = ((graph_kernels.find_corners, "(int32[:, ::1],)"),)
 
 
 def later_kernels(opts: Options, *, tracking_forked: bool = False) -> list:
-    """(kernel, signature) pairs that a run with these options calls after the graphs (not
-    the tracking kernels when ``tracking_forked``: the process that follows the cells
-    compiles them itself, on the second core, while the graphs are extracted)."""
+    """(kernel, signature) pairs that a run with these options calls after the graphs, in
+    the order it needs them: the tracking kernels (not when ``tracking_forked``: the process
+    that follows the cells compiles them itself, on the second core, while the graphs are
+    extracted), the bootstrap kernel, the T1 kernels (the forked process that finds the T1s
+    waits for them: :func:`tissuestress.util.jit.wait_background`)."""
     out = list(TRACKING_KERNELS) if opts.track and not tracking_forked else []
     if int(opts.n_boot):
         out.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
+    if opts.track:  # the T1 search runs last
+        out += list(stages.T1_KERNELS)
     return out
 
 

@@ -22,7 +22,7 @@ import time
 from numba.core import sigutils
 
 __all__ = ["will_compile", "precompile_in_background", "compile_kernels", "compile_here",
-           "wait_cached", "compile_split"]
+           "wait_cached", "compile_split", "wait_background"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -77,9 +77,49 @@ def precompile_in_background(kernels):
     # this file's own code, run as a script: compile_kernels without importing the package
     code = ("import sys; exec(compile(open(sys.argv[1]).read(), sys.argv[1], 'exec')); "
             "sys.exit(1 if compile_kernels(sys.argv[2:]) else 0)")
-    return subprocess.Popen([sys.executable, "-c", code, __file__, *todo],
+    proc = subprocess.Popen([sys.executable, "-c", code, __file__, *todo],
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
+    _BACKGROUND[:] = [proc.pid, [d for d, _ in kernels if will_compile(d)]]
+    return proc
+
+
+#: ``[pid, dispatchers]`` of the last background compile (:func:`wait_background`).
+_BACKGROUND: list = []
+
+
+def _alive(pid: int) -> bool:
+    """True while process ``pid`` runs (not ended, not a zombie), whoever its parent is."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:  # no /proc (macOS) or gone
+        try:
+            os.kill(pid, 0)
+        except OSError:
+            return False
+        return True
+
+
+def wait_background(dispatchers, timeout: float = 300.0) -> bool:
+    """Wait while the last background compile (:func:`precompile_in_background`, started by
+    this process or, before a fork, by its parent) is running and has some of these
+    dispatchers still to cache: a forked worker then loads them instead of compiling them a
+    second time.
+
+    Returns
+    -------
+    bool
+        True when none of ``dispatchers`` will compile now.
+    """
+    if not _BACKGROUND:
+        return not will_compile(*dispatchers)
+    pid, mine = _BACKGROUND
+    todo = [d for d in dispatchers if any(d is m for m in mine)]
+    end = time.monotonic() + float(timeout)
+    while will_compile(*todo) and _alive(pid) and time.monotonic() < end:
+        time.sleep(0.02)
+    return not will_compile(*dispatchers)
 
 
 def _spec(dispatcher, signature: str) -> str:

@@ -25,14 +25,37 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-from tissuestress.junctions import edges, tracking
+from tissuestress.junctions import edges, tracking, tracking_kernels
 from tissuestress.stress import forces as _forces
 from tissuestress.stress import inference, stressmap
 from tissuestress.util import fork as _fork
+from tissuestress.util import jit
 from tissuestress.workflow.options import Options
 
 __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress_map",
-           "track_cells", "start_cells", "start_tracking", "TrackingJob", "forces_summary"]
+           "track_cells", "start_cells", "start_tracking", "TrackingJob", "forces_summary",
+           "T1_KERNELS"]
+
+#: The T1 kernels of the tracking stage (:func:`tissuestress.junctions.tracking.t1_events`)
+#: with the signatures it calls them with: on a first run they compile in the background
+#: process (``tissuestress infer``) and the process finding the T1s waits for them there.
+T1_KERNELS = (
+    (tracking_kernels.scan_losses,
+     "(int64[:, ::1], int64[:, ::1], boolean[:, ::1], int64, int64, int64, int64, int64, "
+     "int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], "
+     "int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64)"),
+    (tracking_kernels.loss_candidates,
+     "(int64[::1], int64, int64[::1], int64[::1], int64, int64)"),
+    (tracking_kernels.was_settled,
+     "(int64[::1], int64, int64, int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], "
+     "int64[::1], int64)"),
+    (tracking_kernels.gain_runs,
+     "(int64[::1], int64[::1], float64[::1], int64, int64, int64[::1], int64[::1], "
+     "float64[::1], int64[::1], int64[::1], int64[::1], int64)"),
+    (tracking_kernels.exchange_rows,
+     "(int64[:, ::1], int64[::1], int64[::1], float64[::1], int64[::1], int64[::1], "
+     "int64[::1], int64)"),
+)
 
 #: Columns the inference reads of an edge table (duplicates need the geometry).
 INFER_COLUMNS = ("frame", "length", "angle", "interior", "cell_i", "cell_j", "x0", "y0", "x1",
@@ -322,6 +345,7 @@ def _track_job(open_movie, store, followed):
     if followed is None:
         followed = _follow_opened(open_movie)
     cells, seconds = followed  # seconds the cells took, wherever they were followed
+    jit.wait_background([d for d, _ in T1_KERNELS])  # a first run: compiled elsewhere
     t = time.perf_counter()
     out = _events(*cells, store.read())
     return out, seconds + time.perf_counter() - t
