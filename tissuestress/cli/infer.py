@@ -237,13 +237,14 @@ def later_kernels(opts: Options, *, tracking_forked: bool = False) -> list:
     """(kernel, signature) pairs that a run with these options calls after the graphs, in
     the order it needs them: the tracking kernels (not when ``tracking_forked``: the process
     that follows the cells compiles them itself, on the second core, while the graphs are
-    extracted), the bootstrap kernel, the T1 kernels (the forked process that finds the T1s
-    waits for them: :func:`tissuestress.util.jit.wait_background`)."""
+    extracted), the bootstrap kernel, the slowest T1 kernel (the forked process that finds
+    the T1s waits for it: :func:`tissuestress.util.jit.wait_background`; the other T1 kernels
+    compile in the main process after the graphs)."""
     out = list(TRACKING_KERNELS) if opts.track and not tracking_forked else []
     if int(opts.n_boot):
         out.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
-    if opts.track:  # the T1 search runs last
-        out += list(stages.T1_KERNELS)
+    if opts.track:  # the T1 search runs last; the others compile in the main process then
+        out += list(stages.T1_KERNELS[:1])
     return out
 
 

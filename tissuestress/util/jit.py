@@ -22,7 +22,7 @@ import time
 from numba.core import sigutils
 
 __all__ = ["will_compile", "precompile_in_background", "compile_kernels", "compile_here",
-           "wait_cached", "compile_split", "wait_background"]
+           "wait_cached", "compile_split", "wait_background", "in_background"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -99,6 +99,13 @@ def _alive(pid: int) -> bool:
         except OSError:
             return False
         return True
+
+
+def in_background(dispatcher) -> bool:
+    """True when the last background compile (:func:`precompile_in_background`) is running
+    and has this dispatcher to cache."""
+    return bool(_BACKGROUND) and any(dispatcher is d for d in _BACKGROUND[1]) and _alive(
+        _BACKGROUND[0]) and will_compile(dispatcher)
 
 
 def wait_background(dispatchers, timeout: float = 300.0) -> bool:

@@ -37,15 +37,17 @@ __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress
            "T1_KERNELS"]
 
 #: The T1 kernels of the tracking stage (:func:`tissuestress.junctions.tracking.t1_events`)
-#: with the signatures it calls them with: on a first run they compile in the background
-#: process (``tissuestress infer``) and the process finding the T1s waits for them there.
+#: with the signatures it calls them with. On a first run of ``tissuestress infer`` the
+#: slowest to compile, first here, compiles in the background process from the start; the
+#: others compile in this process after the graphs (:func:`start_tracking`); the forked
+#: process finding the T1s then loads them all.
 T1_KERNELS = (
+    (tracking_kernels.loss_candidates,
+     "(int64[::1], int64, int64[::1], int64[::1], int64, int64)"),
     (tracking_kernels.scan_losses,
      "(int64[:, ::1], int64[:, ::1], boolean[:, ::1], int64, int64, int64, int64, int64, "
      "int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], "
      "int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64)"),
-    (tracking_kernels.loss_candidates,
-     "(int64[::1], int64, int64[::1], int64[::1], int64, int64)"),
     (tracking_kernels.was_settled,
      "(int64[::1], int64, int64, int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], "
      "int64[::1], int64)"),
@@ -335,6 +337,9 @@ def start_tracking(open_movie, store, options: Options, *, cells=None, fork: boo
     t0 = time.perf_counter()
     followed = cells.result() if cells is not None else None  # its warnings issued here
     use_fork = (followed is not None and _fork.enabled()) if fork is None else bool(fork)
+    if use_fork:  # a first run: the T1 kernels no background process compiles, here, once
+        jit.compile_here([(d, sig) for d, sig in T1_KERNELS
+                          if jit.will_compile(d) and not jit.in_background(d)])
     job = _fork.start(_track_job, open_movie, store, followed, fork=use_fork)
     return TrackingJob(job, t0 if use_fork else None)
 
