@@ -147,8 +147,9 @@ from tissuestress.cli import infer
 from tissuestress.stress import kernels as S
 todo = [(G.find_corners, "(int32[:, ::1],)"),
         (G.trace_paths, "(int32[:, ::1], int64[::1], int64[::1], boolean, int64)")]
-todo += list(infer.TRACKING_KERNELS) + [(S.boot_cstar_kernel, S.BOOT_CSTAR_SIGNATURE),
-                                        (G.fill_lines, "(int32[:, ::1], int64)")]
+from tissuestress.workflow import stages
+todo += list(infer.TRACKING_KERNELS) + [(S.boot_cstar_kernel, S.BOOT_CSTAR_SIGNATURE)]
+todo += list(getattr(stages, "T1_KERNELS", ())) + [(G.fill_lines, "(int32[:, ::1], int64)")]
 for d, sig in todo:
     c = time.process_time()
     d.compile(tuple(sigutils.normalize_signature(sig)[0]))
