@@ -432,8 +432,9 @@ def _pipeline_lines() -> list[str]:
                      f"{_wc(c['warm'])} |")
     lines += ["", "The cold start is `tissuestress infer sample_data/ -o OUT` from a fresh copy "
               "of the package with empty Python and numba caches; the CPU of the background "
-              "compiling process (about 1 CPU s) is in it only when the command had reaped it "
-              "at exit. Wall times on this shared machine depend on the load (last column).",
+              "compiling process is in it when the command had reaped it at exit (it has, "
+              "when it finished first). Wall times on this shared machine depend on the load "
+              "(last column).",
               "", "Stage CPU seconds inside one `infer` on WT3 (the pipeline's own timings "
               "on the process's CPU clock, `bench_pipeline.py` `stages_cpu`; tracking's in "
               "its worker processes when forked, beside the main process's wait for them; "
@@ -541,9 +542,11 @@ def _cold_lines(runs: dict) -> list[str]:
                "`kernel_compile_cpu_s`; a kernel's helpers count in the first kernel that "
                "calls them). On a first run they compile on both cores: `trace_paths` in the "
                "main process while a background process compiles `find_corners`, then the "
-               "bootstrap kernel (`util.jit.compile_split`); the tracking kernels in the "
-               "forked process that follows the cells, while the main one extracts the "
-               "graphs."
+               "bootstrap kernel and the slowest T1 kernel, `loss_candidates` "
+               "(`util.jit.compile_split`); the tracking kernels in the forked process that "
+               "follows the cells, while the main one extracts the graphs; the other T1 "
+               "kernels in the main process after its graphs, before the forked T1 search "
+               "loads them all."
                , "", "| step | CPU s |", "|---|---|"] + [
             f"| {n} | {v:.2f} |" for n, v in now.items()] + [""] + out
         imp = runs.get("now", {}).get("import", {})
