@@ -251,13 +251,14 @@ def later_kernels(opts: Options, *, tracking_forked: bool = False) -> list:
 def precompile(opts: Options, specs):
     """A first run's kernels on two cores (:func:`tissuestress.util.jit.compile_split`): the
     junction-graph kernels split between this process and a background one (when some input
-    is a movie), then, in the background, the kernels called later; returns the background
-    process (or None)."""
+    is a movie; with ``--forces`` the background also compiles the LDL^T kernels of the force
+    inference, which runs with the graphs), then, in the background, the kernels called
+    later; returns the background process (or None)."""
     movies = any(getattr(s, "kind", None) != "table" for s in specs)
     later = later_kernels(opts, tracking_forked=opts.track and fork.enabled())
-    if movies:
-        return jit.compile_split(GRAPH_KERNELS_HERE, [*GRAPH_KERNELS_THERE, *later],
-                                 wait_for=GRAPH_KERNELS_THERE)
+    if movies:  # force inference runs frame by frame with the graphs: its kernels first
+        first = [*GRAPH_KERNELS_THERE, *(stress_kernels.LDL_KERNELS if opts.forces else ())]
+        return jit.compile_split(GRAPH_KERNELS_HERE, [*first, *later], wait_for=first)
     return jit.precompile_in_background(later)
 
 

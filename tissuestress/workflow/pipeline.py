@@ -111,8 +111,9 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     previous : FrameResult, optional
         The previous frame's result. With force inference on, its tensions, carried to this
         frame's junctions by cell pair (:func:`tissuestress.stress.forces.carry_tensions`),
-        are the prior mean, and its mu the warm start, when at least half of this frame's
-        junctions have a cell pair of the previous frame (a tracked movie).
+        are the prior mean when at least half of this frame's junctions have a cell pair of
+        the previous frame (a tracked movie); its mu is the warm start of the ABIC search in
+        any case (the search checks the bracket and falls back to the grid).
 
     Returns
     -------
@@ -150,10 +151,11 @@ def _time_prior(graph, previous):
     pf = None if previous is None else previous.forces
     if pf is None or not graph.n_edges or not np.isfinite(pf.tension).any():
         return None, None
+    start = float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None
     prior = _forces.carry_tensions(previous.graph.edge_cells, pf.tension, graph.edge_cells)
-    if np.isfinite(prior).sum() < 0.5 * graph.n_edges:  # not a tracked movie
-        return None, None
-    return prior, (float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None)
+    if np.isfinite(prior).sum() < 0.5 * graph.n_edges:  # not a tracked movie: mu only
+        return None, start
+    return prior, start
 
 
 #: Columns of the per-frame graph records (:attr:`FrameResult.record`).
