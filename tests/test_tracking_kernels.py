@@ -174,3 +174,13 @@ def test_lineage_contacts_match_the_numpy_contact_frames():
         else:
             assert row == -1 and not got
     assert n_lineage > 20  # contacts made only through a daughter were among the queries
+
+
+def test_merge_sorted_is_union1d():
+    """The T1 kernels' sorted union equals numpy's, including empty and disjoint inputs."""
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        a = np.unique(rng.integers(0, 30, rng.integers(0, 12)))
+        b = np.unique(rng.integers(0, 30, rng.integers(0, 12)))
+        assert np.array_equal(K.merge_sorted(a.astype(np.int64), b.astype(np.int64)),
+                              np.union1d(a, b))

@@ -1158,7 +1158,8 @@ def _t1_table(cf, ev, fr, flagged) -> pd.DataFrame:
     """The T1 table (:data:`T1_COLUMNS`) of the exchanges ``ev`` (movie indices, ids)."""
     cum = np.r_[0, np.cumsum(flagged)]
     e = ev[list(t1_rules.EXCHANGE_COLUMNS)].to_numpy(np.int64).reshape(-1, 7)
-    io_, in_ = K.exchange_rows(np.ascontiguousarray(e[:, :6]), cf.codes_flat, cf.ptr,
+    # a writable copy: pandas may hand out a read-only array, a second numba specialisation
+    io_, in_ = K.exchange_rows(np.array(e[:, :6], order="C"), cf.codes_flat, cf.ptr,
                                cf.lens_flat, cf.first, cf.cptr, cf.cidx, cf.K)
     old, new = cf.geo_flat[io_].reshape(-1, 5), cf.geo_flat[in_].reshape(-1, 5)
     u, v = e[:, 0], e[:, 1]

@@ -404,6 +404,27 @@ def was_settled(lost, ref, persist, codes, ptr, ids, iptr, first, parent, K):
 
 
 @njit(cache=True)
+def merge_sorted(a, b):
+    """The union of two ascending int64 arrays ``a`` and ``b`` (each without repeats),
+    ascending; what ``np.union1d`` gives, at a fraction of its compile time."""
+    out = np.empty(a.size + b.size, np.int64)
+    p = q = n = 0
+    while p < a.size or q < b.size:
+        if q == b.size or (p < a.size and a[p] < b[q]):
+            out[n] = a[p]
+            p += 1
+        elif p == a.size or b[q] < a[p]:
+            out[n] = b[q]
+            q += 1
+        else:
+            out[n] = a[p]
+            p += 1
+            q += 1
+        n += 1
+    return out[:n]
+
+
+@njit(cache=True)
 def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
     """Rows ``(i, j, k, m)`` for the lost contacts ``lost`` (codes present at ``ref``): ``k``
     a common neighbour of ``i`` and ``j`` at ``ref``, ``m`` any other neighbour of either,
@@ -425,7 +446,7 @@ def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
         i, j = lost[r] // K, lost[r] % K
         ni = adj[np.searchsorted(adj, i * K):np.searchsorted(adj, (i + 1) * K)] % K
         nj = adj[np.searchsorted(adj, j * K):np.searchsorted(adj, (j + 1) * K)] % K
-        other = np.union1d(ni, nj)
+        other = merge_sorted(ni, nj)
         for k in ni:
             if k == i or k == j or not in_sorted(nj, 0, nj.size, k):
                 continue
@@ -437,9 +458,11 @@ def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
                     continue
                 if in_sorted(codes, lo, hi, min(k, m) * K + max(k, m)):
                     continue
-                if n == cap:
+                if n == cap:  # grown by a loop: a 2-D slice assignment costs 2 s to compile
                     R2 = np.empty((2 * cap, 4), np.int64)
-                    R2[:n] = R[:n]
+                    for a in range(n):
+                        for b in range(4):
+                            R2[a, b] = R[a, b]
                     R, cap = R2, 2 * cap
                 R[n, 0], R[n, 1], R[n, 2], R[n, 3] = i, j, k, m
                 n += 1
