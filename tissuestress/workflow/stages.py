@@ -335,11 +335,12 @@ def start_tracking(open_movie, store, options: Options, *, cells=None, fork: boo
             warnings.warn(_track_skipped(store, options), UserWarning, stacklevel=2)
         return None
     t0 = time.perf_counter()
-    followed = cells.result() if cells is not None else None  # its warnings issued here
-    use_fork = (followed is not None and _fork.enabled()) if fork is None else bool(fork)
-    if use_fork:  # a first run: the T1 kernels no background process compiles, here, once
+    use_fork = (cells is not None and _fork.enabled()) if fork is None else bool(fork)
+    if use_fork:  # a first run: the T1 kernels no background process compiles, here, once,
+        # while the cells are still being followed in the other process
         jit.compile_here([(d, sig) for d, sig in T1_KERNELS
                           if jit.will_compile(d) and not jit.in_background(d)])
+    followed = cells.result() if cells is not None else None  # its warnings issued here
     job = _fork.start(_track_job, open_movie, store, followed, fork=use_fork)
     return TrackingJob(job, t0 if use_fork else None)
 
