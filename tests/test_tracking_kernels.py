@@ -184,3 +184,28 @@ def test_merge_sorted_is_union1d():
         b = np.unique(rng.integers(0, 30, rng.integers(0, 12)))
         assert np.array_equal(K.merge_sorted(a.astype(np.int64), b.astype(np.int64)),
                               np.union1d(a, b))
+
+
+@pytest.mark.parametrize("case", ["random", "clustered", "lattice", "few"])
+def test_knn_grid_equals_brute_force(case):
+    """Exact k nearest points (itself first, equal distances by index) against a brute-force
+    numpy sort, including a square lattice (many equal distances), clusters far apart (empty
+    bins, long ring searches) and fewer points than bins."""
+    rng = np.random.default_rng(3)
+    if case == "random":
+        r, c = rng.uniform(0, 440, 900), rng.uniform(0, 1084, 900)
+    elif case == "clustered":
+        r = np.r_[rng.normal(10, 2, 200), rng.normal(900, 3, 50)]
+        c = np.r_[rng.normal(10, 2, 200), rng.normal(-500, 1, 50)]
+    elif case == "lattice":
+        g = np.mgrid[0:15, 0:25].reshape(2, -1).astype(float)
+        r, c = g[0] * 16, g[1] * 16
+    else:
+        r, c = rng.uniform(0, 5, 3), rng.uniform(0, 5, 3)
+    k = min(7, r.size)
+    got = K.knn_grid(r, c, k)
+    d = (r[:, None] - r[None]) ** 2 + (c[:, None] - c[None]) ** 2
+    idx = np.broadcast_to(np.arange(r.size), d.shape)
+    want = np.lexsort((idx, d), axis=1)[:, :k]  # by distance, then index
+    assert np.array_equal(got, want)
+    assert np.array_equal(got[:, 0], np.arange(r.size))

@@ -358,10 +358,7 @@ def _local_drift(st: _Frame) -> np.ndarray:
 def _knn(st: _Frame, k: int) -> np.ndarray:
     """(n, k) dense labels of the k nearest cells of every cell 1..n (itself first), cached."""
     if st.knn is None or st.knn.shape[1] < min(k, st.n):
-        pts = np.column_stack([st.r[1:], st.c[1:]])
-        kk = min(k, st.n)
-        _, idx = cKDTree(pts).query(pts, k=kk)
-        st.knn = np.asarray(idx, dtype=np.int64).reshape(st.n, kk) + 1
+        st.knn = K.knn_grid(st.r[1:], st.c[1:], min(k, st.n)) + 1
     return st.knn[:, :k]
 
 

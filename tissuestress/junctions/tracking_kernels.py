@@ -76,6 +76,74 @@ def masked_median(nbr, values, valid):
 
 
 @njit(cache=True)
+def knn_grid(r, c, k):
+    """The ``k`` nearest points of every point (itself first) among the points ``(r, c)``
+    ((n,) float arrays each), by exact search over a uniform grid of about one point per
+    bin; equal distances are ordered by index. Returns an (n, k) int64 array of point
+    indices (``k <= n``), each row by increasing distance."""
+    n = r.size
+    out = np.empty((n, k), dtype=np.int64)
+    if n == 0:
+        return out
+    r0, r1, c0, c1 = r.min(), r.max(), c.min(), c.max()
+    s = np.sqrt(max((r1 - r0) * (c1 - c0), 1.0) / n)
+    s = max(s, 1e-9)
+    nr = int((r1 - r0) / s) + 1
+    nc = int((c1 - c0) / s) + 1
+    bins = np.empty(n, dtype=np.int64)
+    start = np.zeros(nr * nc + 1, dtype=np.int64)
+    for i in range(n):
+        b = min(int((r[i] - r0) / s), nr - 1) * nc + min(int((c[i] - c0) / s), nc - 1)
+        bins[i] = b
+        start[b + 1] += 1
+    for b in range(nr * nc):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):  # counting sort: points of a bin in index order
+        order[fill[bins[i]]] = i
+        fill[bins[i]] += 1
+    bd = np.empty(k)
+    bj = np.empty(k, dtype=np.int64)
+    for i in range(n):
+        br = bins[i] // nc
+        bc = bins[i] % nc
+        m = 0
+        ring = 0
+        while True:
+            for rr in range(max(br - ring, 0), min(br + ring, nr - 1) + 1):
+                edge = rr == br - ring or rr == br + ring
+                step = 1 if edge else 2 * ring
+                cc = bc - ring
+                while cc <= bc + ring:
+                    if 0 <= cc < nc and step > 0:
+                        b = rr * nc + cc
+                        for q in range(start[b], start[b + 1]):
+                            j = order[q]
+                            d = (r[i] - r[j]) ** 2 + (c[i] - c[j]) ** 2
+                            if m == k and (d > bd[k - 1] or (d == bd[k - 1] and j > bj[k - 1])):
+                                continue
+                            p = m if m < k else k - 1
+                            while p > 0 and (bd[p - 1] > d or (bd[p - 1] == d and bj[p - 1] > j)):
+                                bd[p] = bd[p - 1]
+                                bj[p] = bj[p - 1]
+                                p -= 1
+                            bd[p] = d
+                            bj[p] = j
+                            if m < k:
+                                m += 1
+                    cc += step if step > 0 else 1
+            # points in rings beyond this one are at least (ring - 1e-6) * s away
+            lim = max(ring - 1e-6, 0.0) * s
+            if (m == k and bd[k - 1] < lim * lim) or (ring >= nr and ring >= nc):
+                break
+            ring += 1
+        for q in range(k):
+            out[i, q] = bj[q]
+    return out
+
+
+@njit(cache=True)
 def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
     """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
     visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
