@@ -449,3 +449,24 @@ def test_overlap_links_stay_one_to_one_when_two_pairs_exceed_one_half():
     assert sorted(zip(la, lb, strict=True)) == [(3, 9), (28, 55), (87, 60)]
     la, lb, _ = tracking.overlap_links(a[[0, 2, 3]], b[[0, 2, 3]], iou[[0, 2, 3]], 0.1)
     assert sorted(zip(la, lb, strict=True)) == [(3, 9), (28, 55), (87, 60)]
+
+
+
+def test_track_same_with_ids_up_to_2_31_and_already_dense_ids():
+    """The same moving pattern with ids already 1..n in every frame (the frame is its own
+    dense frame), with sparse small ids (one LUT pass) and with ids up to 2**31 - 1 (the
+    np.unique path) gives the same tracks, and each track row keeps its input id."""
+    seeds = lattice(jitter=1.5, seed=3)
+    base = np.stack([render(seeds + np.array([0.7, 0.4]) * t) for t in range(4)])
+    dense = np.stack([np.unique(f, return_inverse=True)[1].reshape(f.shape) + 1 for f in base])
+    assert all(f.max() == np.unique(f).size for f in dense)  # ids 1..n, all present
+    movies = [dense.astype(np.int32), (3 * dense).astype(np.int32),
+              (dense + (2**31 - 1 - int(dense.max()))).astype(np.int64)]
+    tables = [tracking.track(movie).tracks for movie in movies]
+    labels = [t["label"].to_numpy(np.int64) for t in tables]
+    assert np.array_equal(labels[1], 3 * labels[0])
+    assert np.array_equal(labels[2], labels[0] + (2**31 - 1 - int(dense.max())))
+    assert labels[2].max() == 2**31 - 1
+    assert (tables[0]["link"] == "overlap").mean() > 0.5  # the pattern is followed
+    for t in tables[1:]:
+        pd.testing.assert_frame_equal(t.drop(columns="label"), tables[0].drop(columns="label"))

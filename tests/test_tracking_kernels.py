@@ -209,3 +209,30 @@ def test_knn_grid_equals_brute_force(case):
     want = np.lexsort((idx, d), axis=1)[:, :k]  # by distance, then index
     assert np.array_equal(got, want)
     assert np.array_equal(got[:, 0], np.arange(r.size))
+
+
+def hard_frame():
+    """Labels touching all four image borders, a cell in two separate pieces, absent ids
+    (values not contiguous) and background pixels."""
+    f = render(lattice(jitter=2.0, seed=4)).astype(np.int32)
+    ids = np.unique(f)
+    f[f == ids[len(ids) // 2]] = 9  # cell 9 now in two pieces (its own and another's)
+    f[f == ids[len(ids) // 3]] = 0  # an absent id
+    assert (f == 9).any()
+    f[:, :3] = f[:, 3:4]  # cells reaching the left border with runs of one value
+    f[10:20, 10:30] = 0
+    return f
+
+
+def test_raw_moments_equals_label_lut_then_dense_moments():
+    f = hard_frame()
+    hi = int(f.max())
+    lut, raw = K.label_lut(f, hi)
+    dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size - 1)
+    got = K.raw_moments(f, hi)
+    for x, y in zip(got, (lut, raw, area, sr, sc, border, box), strict=True):
+        assert x.dtype == y.dtype and np.array_equal(x, y)  # bit for bit
+    assert np.array_equal(K.apply_lut(f, got[0]), dense)
+    assert border[lut[9]] == (9 in np.r_[f[0], f[-1], f[:, 0], f[:, -1]])
+    rows, cols = np.nonzero(f == 9)
+    assert box[:, lut[9]].tolist() == [rows.min(), rows.max(), cols.min(), cols.max()]

@@ -332,12 +332,26 @@ class _Frame:
         return self.area.size - 1
 
 
-def _frame_state(densified, index, frame) -> _Frame:
-    values, lut, raw = densified
+def _frame_state(frame, index, number) -> _Frame:
+    """The per-frame quantities of one label frame (computed once, kept in the history)."""
+    frame = np.ascontiguousarray(frame)
+    hi = int(frame.max()) if frame.size else 0
+    if hi <= frame.size // 4 + 1024 and (frame.min() if frame.size else 0) >= 0:
+        # one pass for the moments; the dense frame is the input itself when its ids are
+        # already 1..n (every value present), else one LUT pass
+        lut, raw, area, sr, sc, border, box = K.raw_moments(frame, hi)
+        n = raw.size - 1
+        if n == hi and frame.dtype == np.int32:
+            dense = frame
+        else:
+            dense = K.apply_lut(frame, lut)
+        a = np.maximum(area, 1)
+        return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box)
+    values, lut, raw = _densify(frame)
     n = raw.size - 1
     dense, area, sr, sc, border, box = K.dense_moments(values, lut, n)
     a = np.maximum(area, 1)
-    return _Frame(index, frame, dense, raw, area, sr / a, sc / a, border, box=box)
+    return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box)
 
 
 def _local_drift(st: _Frame) -> np.ndarray:
@@ -592,7 +606,7 @@ def track(
                predict=predict, detect_divisions=detect_divisions)
     out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
     for t in tqdm(range(T), desc="tracking", unit="frame", disable=not progress):
-        cur = _frame_state(_densify(labels_in[t]), t, int(fr[t]))
+        cur = _frame_state(labels_in[t], t, int(fr[t]))
         _step(run, cur)
         if out is not None:
             out[t] = K.apply_lut(cur.dense, cur.tid.astype(np.int32)) if cur.n else 0

@@ -301,6 +301,76 @@ def dense_moments(frame, lut, n):
 
 
 @njit(cache=True)
+def raw_moments(frame, hi):
+    """:func:`label_lut` and :func:`dense_moments` in one pass over a label frame with values
+    in ``0 .. hi``, without writing the dense frame: returns ``(lut, raw, area, sr, sc,
+    border, box)`` as those two give them, per dense label ``1..n``. The moments are summed
+    per run of equal pixels along a row, in raster order, as :func:`dense_moments` sums
+    them, so they are equal to its results bit for bit."""
+    h, w = frame.shape
+    area = np.zeros(hi + 1, dtype=np.int64)
+    sr = np.zeros(hi + 1, dtype=np.float64)
+    sc = np.zeros(hi + 1, dtype=np.float64)
+    border = np.zeros(hi + 1, dtype=np.bool_)
+    box = np.empty((4, hi + 1), dtype=np.int64)
+    box[0, :] = h
+    box[1, :] = -1
+    box[2, :] = w
+    box[3, :] = -1
+    for r in range(h):
+        edge_row = r == 0 or r == h - 1
+        start = 0
+        k = frame[r, 0] if w else 0
+        for c in range(1, w + 1):
+            kc = frame[r, c] if c < w else -1
+            if kc == k:
+                continue
+            if k > 0:
+                m = c - start
+                area[k] += m
+                sr[k] += r * m
+                sc[k] += 0.5 * (start + c - 1) * m
+                if edge_row or start == 0 or c == w:
+                    border[k] = True
+                if r < box[0, k]:
+                    box[0, k] = r
+                box[1, k] = r
+                if start < box[2, k]:
+                    box[2, k] = start
+                if c - 1 > box[3, k]:
+                    box[3, k] = c - 1
+            k = kc
+            start = c
+    lut = np.zeros(hi + 1, dtype=np.int32)
+    n = 0
+    for v in range(1, hi + 1):
+        if area[v] > 0:
+            n += 1
+            lut[v] = n
+    raw = np.zeros(n + 1, dtype=np.int64)
+    a2 = np.zeros(n + 1, dtype=np.int64)
+    r2 = np.zeros(n + 1, dtype=np.float64)
+    c2 = np.zeros(n + 1, dtype=np.float64)
+    b2 = np.zeros(n + 1, dtype=np.bool_)
+    x2 = np.empty((4, n + 1), dtype=np.int64)
+    x2[0, 0] = h
+    x2[1, 0] = -1
+    x2[2, 0] = w
+    x2[3, 0] = -1
+    for v in range(1, hi + 1):
+        d = lut[v]
+        if d > 0:
+            raw[d] = v
+            a2[d] = area[v]
+            r2[d] = sr[v]
+            c2[d] = sc[v]
+            b2[d] = border[v]
+            for q in range(4):
+                x2[q, d] = box[q, v]
+    return lut, raw, a2, r2, c2, b2, x2
+
+
+@njit(cache=True)
 def label_lut(frame, hi):
     """Dense numbering of the labels present in ``frame`` (values in ``0 .. hi``): returns
     ``(lut, raw)``, ``lut[v]`` the dense label (1..n) of value v (0 for 0 and absent values),
