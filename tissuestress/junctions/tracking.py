@@ -434,16 +434,16 @@ def overlap_links(a, b, iou, min_iou):
     cand = iou >= min_iou
     a, b, iou = a[cand], b[cand], iou[cand]
     sure = iou > 0.5
-    one_to_one = (np.unique(a[sure]).size == np.unique(b[sure]).size == int(sure.sum()))
-    if not sure.any() or not one_to_one:
+    if not sure.any():
         chosen = max_weight_links(a, b, iou)
         return a[chosen], b[chosen], iou[chosen]
     hi = int(max(a.max(), b.max())) + 1
-    taken_a = np.zeros(hi, bool)
-    taken_b = np.zeros(hi, bool)
-    taken_a[a[sure]] = True
-    taken_b[b[sure]] = True
-    rest = np.flatnonzero(~taken_a[a] & ~taken_b[b])
+    na = np.bincount(a[sure], minlength=hi)
+    nb = np.bincount(b[sure], minlength=hi)
+    if na.max() > 1 or nb.max() > 1:  # not one-to-one
+        chosen = max_weight_links(a, b, iou)
+        return a[chosen], b[chosen], iou[chosen]
+    rest = np.flatnonzero((na[a] == 0) & (nb[b] == 0))
     chosen = rest[max_weight_links(a[rest], b[rest], iou[rest])]
     keep = np.concatenate([np.flatnonzero(sure), chosen])
     return a[keep], b[keep], iou[keep]
@@ -508,9 +508,8 @@ def max_weight_links(a, b, w):
 
     if a.size == 0:
         return np.zeros(0, np.int64)
-    ua, ia, ca = np.unique(a, return_inverse=True, return_counts=True)
-    ub, ib, cb = np.unique(b, return_inverse=True, return_counts=True)
-    alone = (ca[ia] == 1) & (cb[ib] == 1)  # a pair with no other candidate is always linked
+    alone = (np.bincount(a)[a] == 1) & (np.bincount(b)[b] == 1)  # always linked: no other
+    # candidate
     if alone.all():
         return np.arange(a.size)
     rest = np.flatnonzero(~alone)
@@ -529,7 +528,12 @@ def _solve_links(a, b, w):
     rows = np.concatenate([ia, np.arange(na), na + ib, na + np.arange(nb)])
     cols = np.concatenate([ib, nb + np.arange(na), nb + ia, np.arange(nb)])
     cost = np.concatenate([2.0 - w, np.full(na, 1.5), np.ones(m), np.full(nb, 1.5)])
-    g = csr_matrix((cost, (rows, cols)), shape=(na + nb, na + nb))
+    # CSR built directly (rows, then columns, in order: the matrix scipy's COO conversion
+    # gives; the candidate pairs are distinct)
+    o = np.lexsort((cols, rows))
+    ptr = np.zeros(na + nb + 1, np.int32)
+    np.cumsum(np.bincount(rows, minlength=na + nb), out=ptr[1:])
+    g = csr_matrix((cost[o], cols[o].astype(np.int32), ptr), shape=(na + nb, na + nb))
     r, c = min_weight_full_bipartite_matching(g)
     sel = (r < na) & (c < nb)
     code = ia.astype(np.int64) * nb + ib
