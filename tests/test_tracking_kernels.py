@@ -99,6 +99,8 @@ def test_overlap_table_and_cells_equal_pixel_by_pixel(frames, max_shift):
     assert np.array_equal(out[active], out_want[active])
     margin = max_shift + 1
     assert np.array_equal(K.outside_counts(prev, sr, sc, n, margin)[active], out_want[active])
+    box = boxes_direct(prev, n)
+    assert np.array_equal(K.outside_in_boxes(prev, sr, sc, box, n)[active], out_want[active])
     cells = np.flatnonzero(active)
     code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), int(cur.max()))
     got: dict = {}
@@ -236,3 +238,32 @@ def test_raw_moments_equals_label_lut_then_dense_moments():
     assert border[lut[9]] == (9 in np.r_[f[0], f[-1], f[:, 0], f[:, -1]])
     rows, cols = np.nonzero(f == 9)
     assert box[:, lut[9]].tolist() == [rows.min(), rows.max(), cols.min(), cols.max()]
+
+
+@pytest.mark.parametrize("max_shift", [2, 9])
+def test_view_iou_equals_numpy(max_shift):
+    """The field-of-view IoU kernel against the numpy computation it replaced (largest
+    overlap by a stable lexsort, out-of-view pixels by the margin scan), on the hard frame
+    (cells on every border, a cell in two pieces, absent ids)."""
+    prev = hard_frame()
+    n = int(prev.max())
+    cur = np.roll(prev, (2, -3), axis=(0, 1))
+    rng = np.random.default_rng(max_shift)
+    sr = rng.integers(-max_shift, max_shift + 1, n + 1)
+    sc = rng.integers(-max_shift, max_shift + 1, n + 1)
+    active = np.ones(n + 1, bool)
+    a, b, ov, outside = K.overlap_table(prev, cur, sr, sc, active, n, 32)
+    area = np.bincount(prev.ravel(), minlength=n + 1)
+    carea = np.bincount(cur.ravel(), minlength=n + 1)
+    area[0] = carea[0] = 0
+    margin = max_shift + 1
+    o = np.lexsort((ov, b))
+    best = np.zeros(n + 1, np.int64)
+    best[b[o]] = a[o]
+    inb = carea - K.outside_counts(cur, -sr[best], -sc[best], n, margin)
+    inb[best == 0] = carea[best == 0]
+    ina = area - outside
+    want = ov / np.maximum(ina[a] + inb[b] - ov, 1)
+    got = K.view_iou(a, b, ov, ina, cur, carea, boxes_direct(cur, n), sr, sc)
+    assert np.array_equal(got, want)
+    assert (ina < area).any() and (inb < carea).any()  # cells do leave the view

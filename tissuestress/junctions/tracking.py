@@ -477,20 +477,12 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
         z = np.zeros(0, np.int64)
         return z, z, z, np.zeros(0)
     if sr.any() or sc.any():
-        margin = int(max(np.abs(sr).max(), np.abs(sc).max())) + 1
         if outside is None:
-            outside = K.outside_counts(prev.dense, sr, sc, prev.n, margin)
-        ina = prev.area - outside
+            outside = K.outside_in_boxes(prev.dense, sr, sc, prev.box, prev.n)
         # each current cell moved back by the shift of its largest overlap
-        o = np.lexsort((ov, b))
-        best = np.zeros(cur.n + 1, dtype=np.int64)
-        best[b[o]] = a[o]  # the last (largest) overlap of each b wins
-        inb = cur.area - K.outside_counts(cur.dense, -sr[best], -sc[best], cur.n, margin)
-        inb[best == 0] = cur.area[best == 0]
-        ea, eb = ina[a], inb[b]
+        iou = K.view_iou(a, b, ov, prev.area - outside, cur.dense, cur.area, cur.box, sr, sc)
     else:
-        ea, eb = prev.area[a], cur.area[b]
-    iou = ov / np.maximum(ea + eb - ov, 1)
+        iou = ov / np.maximum(prev.area[a] + cur.area[b] - ov, 1)
     return a, b, ov, iou
 
 

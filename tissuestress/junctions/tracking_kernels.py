@@ -47,6 +47,63 @@ def outside_counts(frame, shift_r, shift_c, n, margin):
 
 
 @njit(cache=True)
+def outside_in_boxes(frame, shift_r, shift_c, box, n):
+    """:func:`outside_counts` by visiting only the cells whose bounding box (``box``, from
+    :func:`dense_moments`) leaves the image under their shift, and only their box: the
+    pixels of each cell ``1..n`` moved outside the image. Returns an (n + 1,) int64 array."""
+    h, w = frame.shape
+    out = np.zeros(n + 1, dtype=np.int64)
+    for k in range(1, n + 1):
+        if box[1, k] < box[0, k]:
+            continue
+        dr = shift_r[k]
+        dc = shift_c[k]
+        if box[0, k] + dr >= 0 and box[1, k] + dr < h and box[2, k] + dc >= 0 \
+                and box[3, k] + dc < w:
+            continue
+        m = 0
+        for r in range(box[0, k], box[1, k] + 1):
+            rr = r + dr
+            row_out = rr < 0 or rr >= h
+            for c in range(box[2, k], box[3, k] + 1):
+                if frame[r, c] == k:
+                    cc = c + dc
+                    if row_out or cc < 0 or cc >= w:
+                        m += 1
+        out[k] = m
+    return out
+
+
+@njit(cache=True)
+def view_iou(a, b, ov, ina, cur, cur_area, cur_box, shift_r, shift_c):
+    """IoU within the common field of view of candidate pairs ``(a[k], b[k])`` with ``ov[k]``
+    overlapping pixels: ``ina`` (per previous cell) are its pixels staying in the image under
+    its shift; a current cell counts its pixels that stay in the image when moved back by the
+    shift of the previous cell it overlaps most (the later candidate on equal overlaps), all
+    of them when it overlaps none. Returns (K,) float64."""
+    nb = cur_area.size - 1
+    best = np.zeros(nb + 1, dtype=np.int64)
+    best_ov = np.full(nb + 1, -1, dtype=np.int64)
+    for k in range(a.size):
+        if ov[k] >= best_ov[b[k]]:
+            best_ov[b[k]] = ov[k]
+            best[b[k]] = a[k]
+    back_r = np.zeros(nb + 1, dtype=np.int64)
+    back_c = np.zeros(nb + 1, dtype=np.int64)
+    for j in range(1, nb + 1):
+        back_r[j] = -shift_r[best[j]]
+        back_c[j] = -shift_c[best[j]]
+    inb = cur_area - outside_in_boxes(cur, back_r, back_c, cur_box, nb)
+    for j in range(nb + 1):
+        if best[j] == 0:
+            inb[j] = cur_area[j]
+    iou = np.empty(a.size)
+    for k in range(a.size):
+        iou[k] = ov[k] / max(ina[a[k]] + inb[b[k]] - ov[k], 1)
+    return iou
+
+
+@njit(cache=True)
 def masked_median(nbr, values, valid):
     """Per row i of ``nbr`` ((m, k) indices into ``values``): the component-wise median of
     ``values[j]`` ((n, 2)) over the ``j = nbr[i, :]`` with ``valid[j]``. Returns ((m, 2)
