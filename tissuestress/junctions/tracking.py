@@ -1052,7 +1052,13 @@ def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:
     midpoint and angle (the first of equally long ones), the summed length, all interior."""
     kk = int(max(ci.max(), cj.max())) + 1 if ci.size else 1
     code = ci * kk + cj
-    o = np.lexsort((-ln, code, idx))  # longest first within a pair (NaN lengths last)
+    if ci.size and int(idx.max()) < (1 << 62) // (kk * kk) and idx.min() >= 0:
+        # (index, pair) as one key: the same order as lexsort((-ln, code, idx)) with one
+        # sort fewer (lexsort sorts stably by each key in turn)
+        o = np.argsort(-ln, kind="stable")
+        o = o[np.argsort((idx * (kk * kk) + code)[o], kind="stable")]
+    else:
+        o = np.lexsort((-ln, code, idx))  # longest first within a pair (NaN lengths last)
     idx, code = idx[o], code[o]
     start = np.flatnonzero(np.r_[True, (idx[1:] != idx[:-1]) | (code[1:] != code[:-1])]) \
         if idx.size else np.zeros(0, np.int64)
