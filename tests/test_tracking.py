@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scipy.spatial import cKDTree
+from skimage.registration import phase_cross_correlation
 
 from tests._tracking_movies import D, lattice, render, scramble, t1_movie
 from tissuestress import sim
@@ -470,3 +471,21 @@ def test_track_same_with_ids_up_to_2_31_and_already_dense_ids():
     assert (tables[0]["link"] == "overlap").mean() > 0.5  # the pattern is followed
     for t in tables[1:]:
         pd.testing.assert_frame_equal(t.drop(columns="label"), tables[0].drop(columns="label"))
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (7, -5), (-30, 41), (3, 150)])
+def test_phase_shift_equals_scikit_image(shift):
+    """The real-FFT cross-correlation peak equals scikit-image's unnormalised
+    phase_cross_correlation, and recovers a circular shift exactly (odd width: the
+    wrap-around of shifts past the midpoint)."""
+    f = render(lattice(jitter=1.5, seed=6), shape=(90, 131))
+    e = np.zeros(f.shape, np.float32)
+    e[:, 1:] += f[:, 1:] != f[:, :-1]
+    e[1:, :] += f[1:, :] != f[:-1, :]
+    moved = np.roll(e, shift, axis=(0, 1))
+    got = tracking.phase_shift(e, moved)
+    want = phase_cross_correlation(e, moved, normalization=None)[0]
+    assert np.array_equal(got, np.asarray(want, float))
+    wrapped = (np.array(shift) + np.array(e.shape) // 2) % np.array(e.shape) \
+        - np.array(e.shape) // 2
+    assert np.array_equal(-got, wrapped)

@@ -18,8 +18,9 @@ Tracking (frame ``t - 1`` -> frame ``t``)
    a cell entering or leaving through the border keeps a high IoU); pairs with
    ``IoU >= min_iou`` are candidates. When this leaves more than half of the interior cells
    without a confident link (``IoU < 1/2``), the whole field may have jumped: the frame pair
-   is registered by phase correlation of the two cell-boundary maps
-   (:func:`skimage.registration.phase_cross_correlation`), and if that one shift for all cells
+   is registered by the peak of the cross-correlation of the two cell-boundary maps
+   (:func:`phase_shift`, as :func:`skimage.registration.phase_cross_correlation` without
+   normalisation), and if that one shift for all cells
    is under 0.45 median cell diameters and gives more confident links, it replaces the local
    drift. (A tissue is nearly periodic: a shift of about a cell diameter registers it onto
    itself shifted by one cell, hence the limit; a jump by a whole lattice vector cannot be
@@ -87,10 +88,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import fft as sfft
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components, min_weight_full_bipartite_matching
 from scipy.spatial import cKDTree
-from skimage.registration import phase_cross_correlation
 from tqdm.auto import tqdm
 
 from tissuestress import io
@@ -107,6 +108,7 @@ __all__ = [
     "bursts",
     "neighbour_pairs",
     "frame_numbers",
+    "phase_shift",
     "t1_per_frame",
     "match_t1",
     "T1_COLUMNS",
@@ -771,8 +773,22 @@ def _global_shift(prev: _Frame, cur: _Frame) -> np.ndarray:
     """(2,) displacement (rows, columns) of the whole pattern from ``prev`` to ``cur``: phase
     correlation of their cell-boundary maps (scikit-image), whole pixels."""
     ea, eb = _edges(prev.dense), _edges(cur.dense)
-    shift, _, _ = phase_cross_correlation(ea, eb, normalization=None)
-    return -np.asarray(shift, float)
+    return -phase_shift(ea, eb)
+
+
+def phase_shift(ref: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """(2,) shift (rows, columns; whole pixels, float) registering ``moving`` onto ``ref``
+    ((H, W) float32 each): the peak of their cross-correlation, unnormalised, through real
+    FFTs (:mod:`scipy.fft`); the result of scikit-image's
+    ``phase_cross_correlation(ref, moving, normalization=None)[0]`` at half the cost (it
+    also computes an error estimate)."""
+    shape = ref.shape
+    cc = sfft.irfft2(sfft.rfft2(ref) * sfft.rfft2(moving).conj(), s=shape)
+    peak = np.unravel_index(int(np.argmax(np.abs(cc))), shape)
+    shift = np.array(peak, dtype=float)
+    mid = np.fix(np.array(shape) / 2)
+    shift[shift > mid] -= np.array(shape, dtype=float)[shift > mid]
+    return shift
 
 
 def _edges(dense):
