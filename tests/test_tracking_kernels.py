@@ -267,3 +267,25 @@ def test_view_iou_equals_numpy(max_shift):
     got = K.view_iou(a, b, ov, ina, cur, carea, boxes_direct(cur, n), sr, sc)
     assert np.array_equal(got, want)
     assert (ina < area).any() and (inb < carea).any()  # cells do leave the view
+
+
+def test_median_at_equals_masked_median_rows():
+    """median_at (values scattered from the measured cells, rows of the listed cells only)
+    equals masked_median on the gathered rows, with cells that have no measured neighbour."""
+    rng = np.random.default_rng(2)
+    n = 80
+    r, c = rng.uniform(0, 100, n), rng.uniform(0, 100, n)
+    knn = K.knn_grid(r, c, 7) + 1
+    where = np.sort(rng.choice(np.arange(1, n + 1), 25, replace=False))
+    d = rng.normal(size=(25, 2))
+    cells = np.sort(rng.choice(np.arange(1, n + 1), 50, replace=False))
+    values = np.zeros((n + 1, 2))
+    values[where] = d
+    valid = np.zeros(n + 1, bool)
+    valid[where] = True
+    want, want_cnt = K.masked_median(knn[cells - 1], values, valid)
+    got, cnt = K.median_at(knn, cells, where, d, n)
+    assert np.array_equal(cnt, want_cnt) and (cnt == 0).any()
+    assert np.array_equal(got[cells], want)
+    rest = np.setdiff1d(np.arange(n + 1), cells)
+    assert np.all(got[rest] == 0)

@@ -384,15 +384,10 @@ def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
     others), the median of the displacements ``d`` measured at cells ``where`` among its k
     nearest cells (itself included); a cell with none of them measured takes the median over
     the k nearest measured cells."""
-    out = np.zeros((st.n + 1, 2))
     if st.n == 0 or where.size == 0:
-        return out
+        return np.zeros((st.n + 1, 2))
     cells = np.arange(1, st.n + 1) if cells is None else cells
-    values = np.zeros((st.n + 1, 2))
-    values[where] = d
-    valid = np.zeros(st.n + 1, dtype=bool)
-    valid[where] = True
-    out[cells], cnt = K.masked_median(_knn(st, k)[cells - 1], values, valid)
+    out, cnt = K.median_at(_knn(st, k), cells, where, np.ascontiguousarray(d, float), st.n)
     far = cells[cnt == 0]
     if far.size:
         kk = min(k, where.size)

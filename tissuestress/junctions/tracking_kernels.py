@@ -201,6 +201,44 @@ def knn_grid(r, c, k):
 
 
 @njit(cache=True)
+def median_at(knn, cells, where, d, n):
+    """:func:`masked_median` over the neighbour rows ``knn[cells - 1]`` ((n, k) dense labels,
+    from :func:`knn_grid` + 1) of the dense labels ``cells``, the values ``d`` ((m, 2))
+    being measured at the dense labels ``where`` only. Returns ((n + 1, 2) medians, zero
+    outside ``cells``; (cells.size,) counts of measured neighbours)."""
+    values = np.zeros((n + 1, 2))
+    valid = np.zeros(n + 1, dtype=np.bool_)
+    for q in range(where.size):
+        values[where[q], 0] = d[q, 0]
+        values[where[q], 1] = d[q, 1]
+        valid[where[q]] = True
+    k = knn.shape[1]
+    out = np.zeros((n + 1, 2))
+    cnt = np.zeros(cells.size, dtype=np.int64)
+    buf = np.empty(k)
+    for i in range(cells.size):
+        row = cells[i] - 1
+        for dd in range(2):
+            q = 0
+            for s in range(k):
+                j = knn[row, s]
+                if valid[j]:
+                    x = values[j, dd]
+                    p = q
+                    while p > 0 and buf[p - 1] > x:  # insertion sort
+                        buf[p] = buf[p - 1]
+                        p -= 1
+                    buf[p] = x
+                    q += 1
+            cnt[i] = q
+            if q == 0:
+                continue
+            out[cells[i], dd] = buf[q // 2] if q % 2 == 1 else \
+                0.5 * (buf[q // 2 - 1] + buf[q // 2])
+    return out, cnt
+
+
+@njit(cache=True)
 def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
     """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
     visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
