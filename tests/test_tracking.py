@@ -18,7 +18,7 @@ from skimage.registration import phase_cross_correlation
 
 from tests._tracking_movies import D, lattice, render, scramble, t1_movie
 from tissuestress import sim
-from tissuestress.junctions import tracking
+from tissuestress.junctions import graph, tracking
 from tissuestress.junctions.tracking import max_weight_links
 
 
@@ -489,3 +489,19 @@ def test_phase_shift_equals_scikit_image(shift):
     wrapped = (np.array(shift) + np.array(e.shape) // 2) % np.array(e.shape) \
         - np.array(e.shape) // 2
     assert np.array_equal(-got, wrapped)
+
+
+def test_neighbour_pairs_from_edges_same_with_large_ids():
+    """Input ids mapped to track ids through per-frame lookup tables (small ids) and through
+    the binary search of (index, label) keys (ids near 2**31) give the same pairs."""
+    seeds = lattice(jitter=1.5, seed=5)
+    small = np.stack([render(seeds + np.array([0.5, 0.3]) * t) for t in range(3)])
+    big = np.where(small > 0, small + (2**31 - 1 - int(small.max())), 0).astype(np.int64)
+    got = []
+    for movie in (small, big):
+        tr = tracking.track(movie, keep_labels=False)
+        got.append(tracking.neighbour_pairs(tr, edges=graph.edge_table(movie)))
+    pd.testing.assert_frame_equal(got[0], got[1])
+    assert len(got[0]) > 0 and (got[0]["cell_i"] < got[0]["cell_j"]).all()
+    tr = tracking.track(small)  # and the pairs of the relabelled movie itself
+    pd.testing.assert_frame_equal(tracking.neighbour_pairs(tr)[got[0].columns], got[0])

@@ -1032,22 +1032,9 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
             raise ValueError(f"edges must be an edge table with columns {sorted(need)}")
         if not isinstance(tracked, Tracked):
             raise ValueError("edges= needs the Tracked result of track() to map the input ids")
-        tr = tracked.tracks
         idx = edges["frame"].to_numpy(np.int64)
-        key_t = tr["index"].to_numpy(np.int64) * (1 << 32) + tr["label"].to_numpy(np.int64)
-        order = np.argsort(key_t)
-        ks = key_t[order]
-        ids_sorted = tr["id"].to_numpy(np.int64)[order]
-
-        def lookup(lbl):
-            key = idx * (1 << 32) + lbl
-            p = np.minimum(np.searchsorted(ks, key), max(ks.size - 1, 0))
-            ok = ks.size > 0
-            hit = (ks[p] == key) if ok else np.zeros(key.size, bool)
-            return np.where(hit, ids_sorted[p] if ok else 0, 0)
-
-        a = lookup(edges["cell_i"].to_numpy(np.int64))
-        b = lookup(edges["cell_j"].to_numpy(np.int64))
+        a, b = _track_ids(tracked.tracks, idx, edges["cell_i"].to_numpy(np.int64),
+                          edges["cell_j"].to_numpy(np.int64))
         ci, cj = np.minimum(a, b), np.maximum(a, b)
     inter = edges["interior"].to_numpy(bool) if "interior" in edges else np.ones(len(edges), bool)
     mx = 0.5 * (edges["x0"].to_numpy(float) + edges["x1"].to_numpy(float))
@@ -1056,6 +1043,30 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
     ang = edges["angle"].to_numpy(float)
     ok = (ci > 0) & (cj > 0) & (ci != cj)
     return _pairs_table(idx[ok], ci[ok], cj[ok], mx[ok], my[ok], ang[ok], ln[ok], inter[ok])
+
+
+def _track_ids(tr: pd.DataFrame, idx, *labels) -> list:
+    """Track ids of the input ``labels`` at movie indices ``idx`` (one array per argument;
+    0 where ``tr`` has no such row): per-index lookup tables when the labels are small,
+    else a binary search of (index, label) keys."""
+    t_idx, t_lbl = tr["index"].to_numpy(np.int64), tr["label"].to_numpy(np.int64)
+    t_id = tr["id"].to_numpy(np.int64)
+    both = np.concatenate([t_lbl, *labels, idx, t_idx])
+    if both.size and 0 <= both.min() and both.max() < 1 << 24:
+        hi = int(max(t_lbl.max(initial=0), *(x.max(initial=0) for x in labels)))
+        return [K.ids_of_labels(idx, x, t_idx, t_lbl, t_id, hi) for x in labels]
+    key_t = t_idx * (1 << 32) + t_lbl
+    order = np.argsort(key_t)
+    ks = key_t[order]
+    ids_sorted = t_id[order]
+    out = []
+    for lbl in labels:
+        key = idx * (1 << 32) + lbl
+        p = np.minimum(np.searchsorted(ks, key), max(ks.size - 1, 0))
+        ok = ks.size > 0
+        hit = (ks[p] == key) if ok else np.zeros(key.size, bool)
+        out.append(np.where(hit, ids_sorted[p] if ok else 0, 0))
+    return out
 
 
 def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:

@@ -466,6 +466,53 @@ def raw_moments(frame, hi):
 
 
 @njit(cache=True)
+def ids_of_labels(idx, lbl, t_idx, t_lbl, t_id, hi):
+    """Track id of each (movie index ``idx[q]``, input label ``lbl[q]``) row, from the rows
+    ``(t_idx, t_lbl, t_id)`` of a tracks table (0 when absent), through one lookup table
+    over labels ``0 .. hi`` per movie index, filled and cleared per index. Returns (Q,)
+    int64."""
+    n_idx = 0
+    for v in t_idx:
+        n_idx = max(n_idx, v + 1)
+    for v in idx:
+        n_idx = max(n_idx, v + 1)
+    # rows of each movie index, for both tables (counting sort)
+    tp = np.zeros(n_idx + 1, dtype=np.int64)
+    for v in t_idx:
+        tp[v + 1] += 1
+    qp = np.zeros(n_idx + 1, dtype=np.int64)
+    for v in idx:
+        qp[v + 1] += 1
+    for f in range(n_idx):
+        tp[f + 1] += tp[f]
+        qp[f + 1] += qp[f]
+    trow = np.empty(t_idx.size, dtype=np.int64)
+    fill = tp[:-1].copy()
+    for q in range(t_idx.size):
+        trow[fill[t_idx[q]]] = q
+        fill[t_idx[q]] += 1
+    qrow = np.empty(idx.size, dtype=np.int64)
+    fill = qp[:-1].copy()
+    for q in range(idx.size):
+        qrow[fill[idx[q]]] = q
+        fill[idx[q]] += 1
+    lut = np.zeros(hi + 1, dtype=np.int64)
+    out = np.zeros(idx.size, dtype=np.int64)
+    for f in range(n_idx):
+        for s in range(tp[f], tp[f + 1]):
+            q = trow[s]
+            lut[t_lbl[q]] = t_id[q]
+        for s in range(qp[f], qp[f + 1]):
+            q = qrow[s]
+            v = lbl[q]
+            if 0 <= v <= hi:
+                out[q] = lut[v]
+        for s in range(tp[f], tp[f + 1]):
+            lut[t_lbl[trow[s]]] = 0
+    return out
+
+
+@njit(cache=True)
 def label_lut(frame, hi):
     """Dense numbering of the labels present in ``frame`` (values in ``0 .. hi``): returns
     ``(lut, raw)``, ``lut[v]`` the dense label (1..n) of value v (0 for 0 and absent values),
