@@ -289,3 +289,35 @@ def test_median_at_equals_masked_median_rows():
     assert np.array_equal(got[cells], want)
     rest = np.setdiff1d(np.arange(n + 1), cells)
     assert np.all(got[rest] == 0)
+
+
+@pytest.mark.parametrize("max_shift", [0, 4, 15])
+def test_overlap_boxes_equals_table_and_cells(max_shift):
+    """overlap_boxes with slots is overlap_table with the same cells active (same pairs in the
+    same order, same out-of-view counts), also when a cell meets more cells than the slots;
+    without slots it is overlap_cells summed per pair and sorted by code. On the hard frame:
+    cells on every border, a cell in two pieces, absent ids."""
+    prev = hard_frame()
+    n = int(prev.max())
+    cur = np.roll(render(lattice(jitter=2.0, seed=7)), (1, 2), axis=(0, 1)).astype(np.int32)
+    nb = int(cur.max())
+    rng = np.random.default_rng(max_shift + 1)
+    sr = rng.integers(-max_shift, max_shift + 1, n + 1)
+    sc = rng.integers(-max_shift, max_shift + 1, n + 1)
+    box = boxes_direct(prev, n)
+    present = np.flatnonzero(box[1] >= box[0])
+    cells = np.sort(rng.choice(present[present > 0], present.size // 2, replace=False))
+    active = np.zeros(n + 1, bool)
+    active[cells] = True
+    for slots in (32, 2):
+        want = K.overlap_table(prev, cur, sr, sc, active, nb, slots)
+        got = K.overlap_boxes(prev, cur, sr, sc, cells, box, nb, slots)
+        for x, y in zip(got[:3], want[:3], strict=True):
+            assert np.array_equal(x, y)
+        assert np.array_equal(got[3][active], want[3][active])
+    code, count = K.overlap_cells(prev, cur, sr, sc, cells, box, nb)
+    u, inv = np.unique(code, return_inverse=True)
+    ov = np.bincount(inv, weights=count).astype(np.int64)
+    a, b, c, _ = K.overlap_boxes(prev, cur, sr, sc, cells, box, nb, 0)
+    assert np.array_equal(a, u // (nb + 1)) and np.array_equal(b, u % (nb + 1))
+    assert np.array_equal(c, ov)

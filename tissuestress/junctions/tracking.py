@@ -462,11 +462,14 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
         active = np.ones(prev.n + 1, dtype=bool)
     cells = np.flatnonzero(active[1:]) + 1
     outside = None
+    boxes = prev.box[:, cells]
     if cells.size < prev.n // 3:  # a few cells: visit their bounding boxes only
-        code, count = K.overlap_cells(prev.dense, cur.dense, sr, sc, cells, prev.box, cur.n)
-        u, inv = np.unique(code, return_inverse=True)
-        ov = np.bincount(inv, weights=count).astype(np.int64)
-        a, b = u // (cur.n + 1), u % (cur.n + 1)
+        a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells, prev.box,
+                                            cur.n, 0)
+    elif (np.maximum(boxes[1] - boxes[0] + 1, 0) * np.maximum(boxes[3] - boxes[2] + 1, 0)).sum() \
+            < prev.dense.size // 2:  # most of the frame is outside the boxes
+        a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells, prev.box,
+                                            cur.n, _SLOTS)
     else:
         a, b, ov, outside = K.overlap_table(prev.dense, cur.dense, sr, sc, active, cur.n,
                                             _SLOTS)

@@ -282,6 +282,88 @@ def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
 
 
 @njit(cache=True)
+def overlap_boxes(prev, cur, shift_r, shift_c, cells, box, nb, slots):
+    """Pixel overlaps of the listed previous ``cells`` (ascending) moved by their shifts with
+    ``cur``, visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
+
+    ``slots > 0``: the result of :func:`overlap_table` with these cells active (a cell's
+    pairs in the order its pixels first meet them in raster order, at most ``slots``).
+    ``slots == 0``: every pair, each cell's sorted by ``b`` (the pairs of
+    :func:`overlap_cells` summed and sorted by their code). Returns ``(a, b, count,
+    outside)``, ``outside`` the pixels of each previous cell moved outside the image
+    ((n + 1,) int64, counted for the listed cells only)."""
+    h, w = prev.shape
+    n = box.shape[1] - 1
+    outside = np.zeros(n + 1, dtype=np.int64)
+    total = 0
+    cap = 1
+    for a in cells:
+        m = max((box[1, a] - box[0, a] + 1) * (box[3, a] - box[2, a] + 1), 0)
+        m = m if slots == 0 else min(m, slots)
+        total += m
+        cap = max(cap, m)
+    oa = np.empty(total, dtype=np.int64)
+    ob = np.empty(total, dtype=np.int64)
+    oc = np.empty(total, dtype=np.int64)
+    lb = np.empty(cap, dtype=np.int64)
+    lc = np.empty(cap, dtype=np.int64)
+    k = 0
+    for a in cells:
+        if box[1, a] < box[0, a]:
+            continue
+        f = 0
+        lim = cap if slots == 0 else slots
+        out_a = 0
+        for r in range(box[0, a], box[1, a] + 1):
+            rr = r + shift_r[a]
+            row_in = rr >= 0 and rr < h
+            last = -1
+            run = 0
+            for c in range(box[2, a], box[3, a] + 2):
+                key = -1
+                if c <= box[3, a] and prev[r, c] == a:
+                    cc = c + shift_c[a]
+                    if row_in and cc >= 0 and cc < w:
+                        key = cur[rr, cc]
+                        if key == 0:
+                            key = -1
+                    else:
+                        out_a += 1
+                if key == last:
+                    run += 1
+                    continue
+                if last > 0:
+                    s = 0
+                    while s < f and lb[s] != last:
+                        s += 1
+                    if s < f:
+                        lc[s] += run
+                    elif f < lim:
+                        lb[f] = last
+                        lc[f] = run
+                        f += 1
+                last = key
+                run = 1
+        outside[a] = out_a
+        if slots == 0:
+            for i in range(1, f):  # insertion sort by b
+                x, y = lb[i], lc[i]
+                j = i
+                while j > 0 and lb[j - 1] > x:
+                    lb[j] = lb[j - 1]
+                    lc[j] = lc[j - 1]
+                    j -= 1
+                lb[j] = x
+                lc[j] = y
+        for i in range(f):
+            oa[k] = a
+            ob[k] = lb[i]
+            oc[k] = lc[i]
+            k += 1
+    return oa[:k].copy(), ob[:k].copy(), oc[:k].copy(), outside
+
+
+@njit(cache=True)
 def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
     """Pixel overlaps of the ``active`` previous cells moved by their shifts with the cells of
     ``cur`` (pixel ``(r, c)`` of ``a`` against ``(r + shift_r[a], c + shift_c[a])``),
