@@ -232,7 +232,7 @@ def test_raw_moments_equals_label_lut_then_dense_moments():
     lut, raw = K.label_lut(f, hi)
     dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size - 1)
     got = K.raw_moments(f, hi)
-    for x, y in zip(got, (lut, raw, area, sr, sc, border, box), strict=True):
+    for x, y in zip(got[:7], (lut, raw, area, sr, sc, border, box), strict=True):
         assert x.dtype == y.dtype and np.array_equal(x, y)  # bit for bit
     assert np.array_equal(K.apply_lut(f, got[0]), dense)
     assert border[lut[9]] == (9 in np.r_[f[0], f[-1], f[:, 0], f[:, -1]])
@@ -321,3 +321,40 @@ def test_overlap_boxes_equals_table_and_cells(max_shift):
     a, b, c, _ = K.overlap_boxes(prev, cur, sr, sc, cells, box, nb, 0)
     assert np.array_equal(a, u // (nb + 1)) and np.array_equal(b, u % (nb + 1))
     assert np.array_equal(c, ov)
+
+
+def test_row_runs_decode_to_the_frame():
+    """The run-length code (row_runs, and the one raw_moments records in its pass) decodes
+    to the dense frame."""
+    f = hard_frame()
+    lut, *_, runs = K.raw_moments(f, int(f.max()))
+    dense = K.apply_lut(f, lut)
+    for ptr, start, value in (runs, K.row_runs(dense)):
+        out = np.full(f.shape, -1)
+        for r in range(f.shape[0]):
+            q = np.arange(ptr[r], ptr[r + 1])
+            ends = np.r_[start[q][1:], f.shape[1]]
+            for s0, s1, v in zip(start[q], ends, value[q], strict=True):
+                out[r, s0:s1] = v
+        assert np.array_equal(out, dense)
+    assert np.array_equal(runs[0], K.row_runs(dense)[0])
+
+
+@pytest.mark.parametrize("max_shift", [0, 3, 40])
+def test_overlap_runs_table_equals_overlap_table(max_shift):
+    """Run-by-run overlaps give overlap_table's pairs in its order and its out-of-view counts,
+    with slots that truncate, shifts past the image border, and runs landing on many runs."""
+    prev = hard_frame()
+    cur = np.roll(render(lattice(jitter=2.0, seed=8)), (1, 2), axis=(0, 1)).astype(np.int32)
+    n, nb = int(prev.max()), int(cur.max())
+    rng = np.random.default_rng(max_shift + 2)
+    sr = rng.integers(-max_shift, max_shift + 1, n + 1)
+    sc = rng.integers(-max_shift, max_shift + 1, n + 1)
+    active = rng.random(n + 1) < 0.8
+    h, w = prev.shape
+    for slots in (32, 3):
+        want = K.overlap_table(prev, cur, sr, sc, active, nb, slots)
+        got = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
+                                   nb, slots)
+        for x, y in zip(got, want, strict=True):
+            assert np.array_equal(x, y)

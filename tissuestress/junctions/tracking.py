@@ -328,6 +328,7 @@ class _Frame:
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
     drift: np.ndarray | None = None  # (n+1, 2) _local_drift of this frame, cached
     rate: float = 1.0  # frames between this and the previous observed frame
+    runs: tuple | None = None  # run-length code of ``dense`` (row_runs)
 
     @property
     def n(self) -> int:
@@ -341,19 +342,21 @@ def _frame_state(frame, index, number) -> _Frame:
     if hi <= frame.size // 4 + 1024 and (frame.min() if frame.size else 0) >= 0:
         # one pass for the moments; the dense frame is the input itself when its ids are
         # already 1..n (every value present), else one LUT pass
-        lut, raw, area, sr, sc, border, box = K.raw_moments(frame, hi)
+        lut, raw, area, sr, sc, border, box, runs = K.raw_moments(frame, hi)
         n = raw.size - 1
         if n == hi and frame.dtype == np.int32:
             dense = frame
         else:
             dense = K.apply_lut(frame, lut)
         a = np.maximum(area, 1)
-        return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box)
+        return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box,
+                      runs=runs)
     values, lut, raw = _densify(frame)
     n = raw.size - 1
     dense, area, sr, sc, border, box = K.dense_moments(values, lut, n)
     a = np.maximum(area, 1)
-    return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box)
+    return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box,
+                  runs=K.row_runs(dense))
 
 
 def _local_drift(st: _Frame) -> np.ndarray:
@@ -471,8 +474,9 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
         a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells, prev.box,
                                             cur.n, _SLOTS)
     else:
-        a, b, ov, outside = K.overlap_table(prev.dense, cur.dense, sr, sc, active, cur.n,
-                                            _SLOTS)
+        h, w = prev.dense.shape
+        a, b, ov, outside = K.overlap_runs_table(prev.runs, cur.runs, h, w, sr, sc, active,
+                                                 cur.n, _SLOTS)
     if a.size == 0:
         z = np.zeros(0, np.int64)
         return z, z, z, np.zeros(0)

@@ -364,6 +364,112 @@ def overlap_boxes(prev, cur, shift_r, shift_c, cells, box, nb, slots):
 
 
 @njit(cache=True)
+def row_runs(dense):
+    """Run-length code of a dense frame: ``(row_ptr, start, value)``; the runs of row ``r``
+    are ``row_ptr[r] .. row_ptr[r + 1] - 1``, run ``q`` covers columns ``start[q]`` up to the
+    next run's start (or the row's end) with value ``value[q]`` (0 included)."""
+    h, w = dense.shape
+    row_ptr = np.zeros(h + 1, dtype=np.int64)
+    start = np.empty(h * w, dtype=np.int32)
+    value = np.empty(h * w, dtype=np.int32)
+    nr = 0
+    for r in range(h):
+        for c in range(w):
+            if c == 0 or dense[r, c] != dense[r, c - 1]:
+                start[nr] = c
+                value[nr] = dense[r, c]
+                nr += 1
+        row_ptr[r + 1] = nr
+    return row_ptr, start[:nr].copy(), value[:nr].copy()
+
+
+@njit(cache=True)
+def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, slots):
+    """:func:`overlap_table` from the run-length codes (:func:`row_runs`) of the two frames:
+    each run of an active previous cell, moved by its shift, is intersected with the runs
+    of the current frame's row it lands on, so the work is per run, not per pixel. Same
+    result: ``(a, b, count, outside)``, each cell's pairs in the order its pixels first
+    meet them in raster order, at most ``slots`` of them."""
+    pp, ps, pv = prev_runs
+    cp, cs, cv = cur_runs
+    n = active.size - 1
+    tb = np.zeros((n + 1, slots), dtype=np.int64)
+    tc = np.zeros((n + 1, slots), dtype=np.int64)
+    fill = np.zeros(n + 1, dtype=np.int64)
+    outside = np.zeros(n + 1, dtype=np.int64)
+    last_rr = -1
+    last_j = 0
+    for r in range(h):
+        for q in range(pp[r], pp[r + 1]):
+            a = pv[q]
+            if a <= 0 or not active[a]:
+                continue
+            c0 = ps[q]
+            c1 = ps[q + 1] if q + 1 < pp[r + 1] else w
+            rr = r + shift_r[a]
+            if rr < 0 or rr >= h:
+                outside[a] += c1 - c0
+                continue
+            lo = max(c0 + shift_c[a], 0)
+            hi = min(c1 + shift_c[a], w)
+            if hi <= lo:
+                outside[a] += c1 - c0
+                continue
+            outside[a] += (c1 - c0) - (hi - lo)
+            # the run of row rr holding column lo: forward from the last one found in the
+            # same row (runs of one row mostly land on one row, left to right), else by
+            # binary search on the starts
+            end_row = cp[rr + 1]
+            if rr == last_rr and cs[last_j] <= lo:
+                i0 = last_j
+                while i0 + 1 < end_row and cs[i0 + 1] <= lo:
+                    i0 += 1
+            else:
+                i0 = cp[rr]
+                i1 = end_row
+                while i1 - i0 > 1:
+                    mid = (i0 + i1) >> 1
+                    if cs[mid] <= lo:
+                        i0 = mid
+                    else:
+                        i1 = mid
+            last_rr = rr
+            last_j = i0
+            j = i0
+            while j < end_row and cs[j] < hi:
+                b = cv[j]
+                s0 = max(cs[j], lo)
+                s1 = min(cs[j + 1] if j + 1 < end_row else w, hi)
+                if b > 0 and s1 > s0:
+                    run = s1 - s0
+                    f = fill[a]
+                    s = 0
+                    while s < f and tb[a, s] != b:
+                        s += 1
+                    if s < f:
+                        tc[a, s] += run
+                    elif f < slots:
+                        tb[a, f] = b
+                        tc[a, f] = run
+                        fill[a] = f + 1
+                j += 1
+    m = 0
+    for a in range(n + 1):
+        m += fill[a]
+    oa = np.empty(m, dtype=np.int64)
+    ob = np.empty(m, dtype=np.int64)
+    oc = np.empty(m, dtype=np.int64)
+    k = 0
+    for a in range(n + 1):
+        for s in range(fill[a]):
+            oa[k] = a
+            ob[k] = tb[a, s]
+            oc[k] = tc[a, s]
+            k += 1
+    return oa, ob, oc, outside
+
+
+@njit(cache=True)
 def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
     """Pixel overlaps of the ``active`` previous cells moved by their shifts with the cells of
     ``cur`` (pixel ``(r, c)`` of ``a`` against ``(r + shift_r[a], c + shift_c[a])``),
@@ -481,7 +587,8 @@ def dense_moments(frame, lut, n):
 def raw_moments(frame, hi):
     """:func:`label_lut` and :func:`dense_moments` in one pass over a label frame with values
     in ``0 .. hi``, without writing the dense frame: returns ``(lut, raw, area, sr, sc,
-    border, box)`` as those two give them, per dense label ``1..n``. The moments are summed
+    border, box, runs)`` as those two give them, per dense label ``1..n``, and the runs of
+    the dense frame (:func:`row_runs`). The moments are summed
     per run of equal pixels along a row, in raster order, as :func:`dense_moments` sums
     them, so they are equal to its results bit for bit."""
     h, w = frame.shape
@@ -494,6 +601,10 @@ def raw_moments(frame, hi):
     box[1, :] = -1
     box[2, :] = w
     box[3, :] = -1
+    row_ptr = np.zeros(h + 1, dtype=np.int64)
+    run_start = np.empty(h * w, dtype=np.int32)
+    run_value = np.empty(h * w, dtype=np.int32)
+    nr = 0
     for r in range(h):
         edge_row = r == 0 or r == h - 1
         start = 0
@@ -502,6 +613,9 @@ def raw_moments(frame, hi):
             kc = frame[r, c] if c < w else -1
             if kc == k:
                 continue
+            run_start[nr] = start
+            run_value[nr] = k
+            nr += 1
             if k > 0:
                 m = c - start
                 area[k] += m
@@ -518,6 +632,7 @@ def raw_moments(frame, hi):
                     box[3, k] = c - 1
             k = kc
             start = c
+        row_ptr[r + 1] = nr
     lut = np.zeros(hi + 1, dtype=np.int32)
     n = 0
     for v in range(1, hi + 1):
@@ -544,7 +659,10 @@ def raw_moments(frame, hi):
             b2[d] = border[v]
             for q in range(4):
                 x2[q, d] = box[q, v]
-    return lut, raw, a2, r2, c2, b2, x2
+    runs_value = np.empty(nr, dtype=np.int32)
+    for q in range(nr):
+        runs_value[q] = lut[run_value[q]]
+    return lut, raw, a2, r2, c2, b2, x2, (row_ptr, run_start[:nr].copy(), runs_value)
 
 
 @njit(cache=True)
