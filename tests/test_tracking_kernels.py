@@ -358,3 +358,10 @@ def test_overlap_runs_table_equals_overlap_table(max_shift):
                                    nb, slots)
         for x, y in zip(got, want, strict=True):
             assert np.array_equal(x, y)
+    cells = np.flatnonzero(active[1:]) + 1
+    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), nb)
+    u, inv = np.unique(code, return_inverse=True)
+    a, b, c, _ = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
+                                      nb, 64, True)  # all pairs, sorted by code
+    assert np.array_equal(a * (nb + 1) + b, u)
+    assert np.array_equal(c, np.bincount(inv, weights=cnt).astype(np.int64))

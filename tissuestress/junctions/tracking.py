@@ -141,6 +141,9 @@ BURST_COLUMNS = (
 #: cells of the current frame a previous cell may overlap (more: the ones met later in raster
 #: order are dropped, whatever their size)
 _SLOTS = 32
+#: pairs per cell first collected for a few cells (all of them are kept: a cell that fills
+#: these is counted again, in its bounding box)
+_MANY_SLOTS = 64
 #: most overlap passes per frame (each with the drift measured by the previous one)
 _MAX_PASSES = 3
 #: a frame whose first pass leaves more than this fraction of the interior cells without a
@@ -465,16 +468,14 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
         active = np.ones(prev.n + 1, dtype=bool)
     cells = np.flatnonzero(active[1:]) + 1
     outside = None
-    boxes = prev.box[:, cells]
-    if cells.size < prev.n // 3:  # a few cells: visit their bounding boxes only
-        a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells, prev.box,
-                                            cur.n, 0)
-    elif (np.maximum(boxes[1] - boxes[0] + 1, 0) * np.maximum(boxes[3] - boxes[2] + 1, 0)).sum() \
-            < prev.dense.size // 2:  # most of the frame is outside the boxes
-        a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells, prev.box,
-                                            cur.n, _SLOTS)
+    h, w = prev.dense.shape
+    if cells.size < prev.n // 3:  # a few cells: all their pairs, sorted by (a, b)
+        a, b, ov, outside = K.overlap_runs_table(prev.runs, cur.runs, h, w, sr, sc, active,
+                                                 cur.n, _MANY_SLOTS, True)
+        if a.size and np.bincount(a).max() >= _MANY_SLOTS:  # maybe truncated: by the boxes
+            a, b, ov, outside = K.overlap_boxes(prev.dense, cur.dense, sr, sc, cells,
+                                                prev.box, cur.n, 0)
     else:
-        h, w = prev.dense.shape
         a, b, ov, outside = K.overlap_runs_table(prev.runs, cur.runs, h, w, sr, sc, active,
                                                  cur.n, _SLOTS)
     if a.size == 0:

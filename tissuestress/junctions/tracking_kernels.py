@@ -384,12 +384,14 @@ def row_runs(dense):
 
 
 @njit(cache=True)
-def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, slots):
+def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, slots,
+                       sort_b=False):
     """:func:`overlap_table` from the run-length codes (:func:`row_runs`) of the two frames:
     each run of an active previous cell, moved by its shift, is intersected with the runs
     of the current frame's row it lands on, so the work is per run, not per pixel. Same
     result: ``(a, b, count, outside)``, each cell's pairs in the order its pixels first
-    meet them in raster order, at most ``slots`` of them."""
+    meet them in raster order, at most ``slots`` of them; with ``sort_b`` each cell's pairs
+    sorted by ``b`` instead."""
     pp, ps, pv = prev_runs
     cp, cs, cv = cur_runs
     n = active.size - 1
@@ -461,10 +463,18 @@ def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, 
     oc = np.empty(m, dtype=np.int64)
     k = 0
     for a in range(n + 1):
+        k0 = k
         for s in range(fill[a]):
+            x = tb[a, s]
+            y = tc[a, s]
+            p = k
+            while sort_b and p > k0 and ob[p - 1] > x:  # insertion sort by b
+                ob[p] = ob[p - 1]
+                oc[p] = oc[p - 1]
+                p -= 1
             oa[k] = a
-            ob[k] = tb[a, s]
-            oc[k] = tc[a, s]
+            ob[p] = x
+            oc[p] = y
             k += 1
     return oa, ob, oc, outside
 
