@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.sparse import csr_matrix
 
 from tests._tracking_movies import lattice, render
 from tissuestress.junctions import t1_rules
@@ -365,3 +366,24 @@ def test_overlap_runs_table_equals_overlap_table(max_shift):
                                       nb, 64, True)  # all pairs, sorted by code
     assert np.array_equal(a * (nb + 1) + b, u)
     assert np.array_equal(c, np.bincount(inv, weights=cnt).astype(np.int64))
+
+
+def test_assignment_csr_equals_the_coo_built_matrix():
+    """The augmented assignment matrix built in the kernel equals the one scipy builds from
+    COO triplets (values, column order, row pointers), with sparse, repeated cell numbers."""
+    rng = np.random.default_rng(4)
+    code = np.unique(rng.integers(0, 40 * 1000, 120))
+    a, b = 7 * (code // 1000) + 3, code % 1000  # distinct pairs, gaps in both numberings
+    w = rng.random(a.size)
+    data, indices, indptr, ia, ib, na, nb = K.assignment_csr(a, b, w)
+    ua, ia2 = np.unique(a, return_inverse=True)
+    ub, ib2 = np.unique(b, return_inverse=True)
+    assert np.array_equal(ia, ia2) and np.array_equal(ib, ib2)
+    assert (na, nb) == (ua.size, ub.size)
+    m = a.size
+    rows = np.concatenate([ia2, np.arange(na), na + ib2, na + np.arange(nb)])
+    cols = np.concatenate([ib2, nb + np.arange(na), nb + ia2, np.arange(nb)])
+    cost = np.concatenate([2.0 - w, np.full(na, 1.5), np.ones(m), np.full(nb, 1.5)])
+    g = csr_matrix((cost, (rows, cols)), shape=(na + nb, na + nb))
+    assert np.array_equal(indptr, g.indptr) and np.array_equal(indices, g.indices)
+    assert np.array_equal(data, g.data)

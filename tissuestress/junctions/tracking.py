@@ -516,21 +516,11 @@ def max_weight_links(a, b, w):
 
 def _solve_links(a, b, w):
     """:func:`max_weight_links` by the sparse solver."""
-    m = a.size
-    ua, ia = np.unique(a, return_inverse=True)
-    ub, ib = np.unique(b, return_inverse=True)
-    na, nb = ua.size, ub.size
     # all costs are offset by 1 (every full matching has na + nb edges, so the optimum is
-    # unchanged) because the sparse solver takes stored zeros for missing edges
-    rows = np.concatenate([ia, np.arange(na), na + ib, na + np.arange(nb)])
-    cols = np.concatenate([ib, nb + np.arange(na), nb + ia, np.arange(nb)])
-    cost = np.concatenate([2.0 - w, np.full(na, 1.5), np.ones(m), np.full(nb, 1.5)])
-    # CSR built directly (rows, then columns, in order: the matrix scipy's COO conversion
-    # gives; the candidate pairs are distinct)
-    o = np.lexsort((cols, rows))
-    ptr = np.zeros(na + nb + 1, np.int32)
-    np.cumsum(np.bincount(rows, minlength=na + nb), out=ptr[1:])
-    g = csr_matrix((cost[o], cols[o].astype(np.int32), ptr), shape=(na + nb, na + nb))
+    # unchanged) because the sparse solver takes stored zeros for missing edges; the CSR
+    # arrays are those scipy's COO conversion gave (columns sorted in each row)
+    data, indices, indptr, ia, ib, na, nb = K.assignment_csr(a, b, np.asarray(w, float))
+    g = csr_matrix((data, indices, indptr), shape=(na + nb, na + nb))
     r, c = min_weight_full_bipartite_matching(g)
     sel = (r < na) & (c < nb)
     code = ia.astype(np.int64) * nb + ib

@@ -11,6 +11,73 @@ from numba import njit
 
 
 @njit(cache=True)
+def _ranks(x):
+    """(rank of each value of x among its distinct values (0..u-1), u): np.unique's inverse."""
+    hi = 0
+    for v in x:
+        hi = max(hi, v)
+    rank = np.full(hi + 1, -1, dtype=np.int64)
+    for v in x:
+        rank[v] = 0
+    u = 0
+    for v in range(hi + 1):
+        if rank[v] == 0:
+            rank[v] = u
+            u += 1
+    out = np.empty(x.size, dtype=np.int64)
+    for k in range(x.size):
+        out[k] = rank[x[k]]
+    return out, u
+
+
+@njit(cache=True)
+def assignment_csr(a, b, w):
+    """CSR arrays ``(data, indices, indptr)`` of the augmented no-link assignment problem of
+    the distinct candidate pairs ``(a[k], b[k])`` of weight ``w[k]`` (rows: the distinct
+    ``a`` then one per distinct ``b``; columns: the distinct ``b`` then one per distinct
+    ``a``; a link costs ``2 - w``, its mirror 1, staying unlinked 1.5; columns sorted in each
+    row), and ``(ia, ib, na, nb)``, the ranks of ``a`` and ``b``."""
+    m = a.size
+    ia, na = _ranks(a)
+    ib, nb = _ranks(b)
+    code = ia * nb + ib
+    order = np.argsort(code)  # the pairs are distinct: by row, then column
+    mirror = np.argsort(ib * na + ia)
+    nrow = na + nb
+    indptr = np.zeros(nrow + 1, dtype=np.int32)
+    for k in range(m):
+        indptr[ia[k] + 1] += 1
+        indptr[na + ib[k] + 1] += 1
+    for i in range(nrow):
+        indptr[i + 1] += indptr[i] + 1  # + the unmatched entry of each row
+    data = np.empty(indptr[nrow], dtype=np.float64)
+    indices = np.empty(indptr[nrow], dtype=np.int32)
+    q = 0
+    for i in range(na):  # link columns (ascending), then the unmatched column nb + i
+        t = indptr[i]
+        while q < m and ia[order[q]] == i:
+            k = order[q]
+            indices[t] = ib[k]
+            data[t] = 2.0 - w[k]
+            t += 1
+            q += 1
+        indices[indptr[i + 1] - 1] = nb + i
+        data[indptr[i + 1] - 1] = 1.5
+    q = 0
+    for j in range(nb):  # the unmatched column j first, then the mirrors nb + ia
+        row = na + j
+        indices[indptr[row]] = j
+        data[indptr[row]] = 1.5
+        t = indptr[row] + 1
+        while q < m and ib[mirror[q]] == j:
+            indices[t] = nb + ia[mirror[q]]
+            data[t] = 1.0
+            t += 1
+            q += 1
+    return data, indices, indptr, ia, ib, na, nb
+
+
+@njit(cache=True)
 def apply_lut(frame, lut):
     """``out[r, c] = lut[frame[r, c]]`` for a dense frame (int32 -> int64)."""
     h, w = frame.shape
