@@ -387,3 +387,17 @@ def test_assignment_csr_equals_the_coo_built_matrix():
     g = csr_matrix((cost, (rows, cols)), shape=(na + nb, na + nb))
     assert np.array_equal(indptr, g.indptr) and np.array_equal(indices, g.indices)
     assert np.array_equal(data, g.data)
+
+
+def test_best_per_pair_equals_lexsort():
+    """Largest IoU per pair code (the first of equal IoUs) as lexsort((-iou, code)) and each
+    code's first row, with many repeated codes and tied IoUs."""
+    rng = np.random.default_rng(6)
+    code = rng.integers(0, 60, 400)
+    iou = rng.integers(0, 5, 400) / 4.0  # many ties
+    ov = np.arange(400)
+    o = np.lexsort((-iou, code))
+    first = np.r_[True, code[o][1:] != code[o][:-1]]
+    got = K.best_per_pair(code, ov, iou)
+    for x, y in zip(got, (code[o][first], ov[o][first], iou[o][first]), strict=True):
+        assert np.array_equal(x, y)

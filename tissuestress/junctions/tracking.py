@@ -406,11 +406,7 @@ def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
 def _union_max(p, q, nb):
     """Union of two candidate lists (a, b, overlap, iou), keeping a pair's larger IoU."""
     a, b, ov, iou = (np.concatenate([x, y]) for x, y in zip(p, q, strict=True))
-    code = a * (nb + 1) + b
-    o = np.lexsort((-iou, code))
-    code, ov, iou = code[o], ov[o], iou[o]
-    first = np.r_[True, code[1:] != code[:-1]] if code.size else np.zeros(0, bool)
-    code, ov, iou = code[first], ov[first], iou[first]
+    code, ov, iou = K.best_per_pair(a * (nb + 1) + b, ov, iou.astype(float))
     return code // (nb + 1), code % (nb + 1), ov, iou
 
 

@@ -78,6 +78,29 @@ def assignment_csr(a, b, w):
 
 
 @njit(cache=True)
+def best_per_pair(code, ov, iou):
+    """Per distinct ``code`` (ascending): the entry of largest ``iou`` (the first of equal
+    ones), as ``lexsort((-iou, code))`` and taking each code's first. Returns (code, ov,
+    iou) of those entries."""
+    order = np.argsort(code, kind="mergesort")
+    oc = np.empty(code.size, dtype=np.int64)
+    oo = np.empty(code.size, dtype=ov.dtype)
+    oi = np.empty(code.size, dtype=np.float64)
+    k = -1
+    for q in range(code.size):
+        e = order[q]
+        if k < 0 or code[e] != oc[k]:
+            k += 1
+            oc[k] = code[e]
+            oo[k] = ov[e]
+            oi[k] = iou[e]
+        elif iou[e] > oi[k]:
+            oo[k] = ov[e]
+            oi[k] = iou[e]
+    return oc[:k + 1].copy(), oo[:k + 1].copy(), oi[:k + 1].copy()
+
+
+@njit(cache=True)
 def apply_lut(frame, lut):
     """``out[r, c] = lut[frame[r, c]]`` for a dense frame (int32 -> int64)."""
     h, w = frame.shape
