@@ -401,3 +401,14 @@ def test_best_per_pair_equals_lexsort():
     got = K.best_per_pair(code, ov, iou)
     for x, y in zip(got, (code[o][first], ov[o][first], iou[o][first]), strict=True):
         assert np.array_equal(x, y)
+
+
+def test_key_then_longest_equals_lexsort():
+    """By key, then longest first with NaN lengths last and equal lengths in input order, as
+    np.lexsort((-length, key)); keys repeated up to many times, tied and NaN lengths."""
+    rng = np.random.default_rng(9)
+    key = rng.integers(0, 300, 2000) * 1_000_003
+    length = rng.integers(0, 6, 2000).astype(float)
+    length[rng.random(2000) < 0.1] = np.nan
+    length[rng.random(2000) < 0.05] = -0.0
+    assert np.array_equal(K.key_then_longest(key, length), np.lexsort((-length, key)))

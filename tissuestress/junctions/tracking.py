@@ -1069,10 +1069,9 @@ def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:
     kk = int(max(ci.max(), cj.max())) + 1 if ci.size else 1
     code = ci * kk + cj
     if ci.size and int(idx.max()) < (1 << 62) // (kk * kk) and idx.min() >= 0:
-        # (index, pair) as one key: the same order as lexsort((-ln, code, idx)) with one
-        # sort fewer (lexsort sorts stably by each key in turn)
-        o = np.argsort(-ln, kind="stable")
-        o = o[np.argsort((idx * (kk * kk) + code)[o], kind="stable")]
+        # (index, pair) as one key: the order of lexsort((-ln, code, idx)) by one stable
+        # sort and an insertion sort of each pair's few junctions
+        o = K.key_then_longest(idx * (kk * kk) + code, np.asarray(ln, float))
     else:
         o = np.lexsort((-ln, code, idx))  # longest first within a pair (NaN lengths last)
     idx, code = idx[o], code[o]

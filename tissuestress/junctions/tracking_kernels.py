@@ -101,6 +101,35 @@ def best_per_pair(code, ov, iou):
 
 
 @njit(cache=True)
+def key_then_longest(key, length):
+    """The order of ``np.lexsort((-length, key))``: by ``key``, then longest first (NaN
+    lengths last), equal ones in their input order. One stable sort by key, then each run
+    of equal keys (a few rows) by insertion."""
+    order = np.argsort(key, kind="mergesort")
+    n = key.size
+    s = 0
+    while s < n:
+        e = s + 1
+        while e < n and key[order[e]] == key[order[s]]:
+            e += 1
+        for i in range(s + 1, e):
+            x = order[i]
+            lx = length[x]
+            j = i
+            while j > s:
+                ly = length[order[j - 1]]
+                # x goes first when longer, or when y's length is NaN and x's is not
+                if not np.isnan(lx) and (np.isnan(ly) or lx > ly):
+                    order[j] = order[j - 1]
+                    j -= 1
+                else:
+                    break
+            order[j] = x
+        s = e
+    return order
+
+
+@njit(cache=True)
 def apply_lut(frame, lut):
     """``out[r, c] = lut[frame[r, c]]`` for a dense frame (int32 -> int64)."""
     h, w = frame.shape
