@@ -38,12 +38,17 @@ of 0.3 px; ids scrambled per frame; 30 frames; ``track(keep_labels=False)`` as `
 it, and with the relabelled movie kept; minimum of 3 interleaved runs). The machine is shared (2 cores, many users):
 timings are upper bounds, and only their ratio within one run is meaningful.
 
-Prints a table and writes ``benchmarks/results/tracking.json``.
+Prints a table and writes ``benchmarks/results/tracking.json``. ``--speed``: only the cost of
+the tracking stage (``track`` + ``t1_events`` from the edge table) against the junction graphs
+on the real WT3 movie (when ``../shared/data/real`` holds it), the 1024² movie and simulator
+seeds 1-5, minimum of 3 interleaved runs: ``benchmarks/results/tracking_speed.json``
+(``--before FILE`` keeps the same measurement of older code, run in the same session).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -241,6 +246,58 @@ def cost_large(repeats=3):
             "graphs_ms_per_frame": 1e3 * best["graphs"] / n, "n_tracks": tr.n_tracks}
 
 
+def stage_cost(movie, repeats=3):
+    """CPU ms per frame (minimum over ``repeats`` interleaved runs) of ``track`` (as ``infer``
+    runs it, ``keep_labels=False``), of the junction graphs (``graph.edge_table``) and of
+    ``t1_events`` from that edge table, and the tracking stage (track + T1s) over the
+    graphs."""
+    tracking.track(movie[:3])  # compile
+    graph.edge_table(movie[:2])
+    best = [np.inf] * 3
+    for _ in range(repeats):
+        t_track, tr = cpu(lambda: tracking.track(movie, keep_labels=False))
+        t_graph, table = cpu(lambda: graph.edge_table(movie))
+        t_t1, t1 = cpu(lambda tr=tr, table=table: tracking.t1_events(tr, edges=table))
+        best = [min(b, v) for b, v in zip(best, (t_track, t_graph, t_t1), strict=True)]
+    n = len(movie)
+    return {"frames": n, "shape": list(movie.shape[1:]),
+            "cells_first_last": [int(tr.tracks["index"].eq(0).sum()),
+                                 int(tr.tracks["index"].eq(n - 1).sum())],
+            "track_ms_per_frame": 1e3 * best[0] / n, "graphs_ms_per_frame": 1e3 * best[1] / n,
+            "t1_ms_per_frame": 1e3 * best[2] / n,
+            "stage_over_graphs": (best[0] + best[2]) / best[1], "n_tracks": tr.n_tracks,
+            "n_t1": int(len(t1))}
+
+
+def speed(cache, seeds, repeats=3):
+    """The tracking stage against the graphs (``stage_cost``) on the real WT3 movie (when
+    present), the 1024² synthetic movie and the simulator movies of ``seeds`` (each run
+    over their frames concatenated movie by movie: the sums of the per-movie times)."""
+    rows = {}
+    wt3 = ROOT.parent / "shared" / "data" / "real" / "ishihara_wt3" / "skeleton_wt3.tif"
+    if wt3.exists():
+        rows["ishihara_wt3"] = stage_cost(np.asarray(io.read_frames(wt3)), repeats)
+    rows["synthetic_1024"] = stage_cost(synthetic_movie(), repeats)
+    sims = [stage_cost(movie_of(s, cache, False)[0], repeats) for s in seeds]
+    frames = sum(r["frames"] for r in sims)
+    tot = {k: sum(r[k] * r["frames"] for r in sims) / frames
+           for k in ("track_ms_per_frame", "graphs_ms_per_frame", "t1_ms_per_frame")}
+    rows["simulator_160"] = {"seeds": list(seeds), "frames": frames, **tot,
+                             "stage_over_graphs": (tot["track_ms_per_frame"]
+                                                   + tot["t1_ms_per_frame"])
+                             / tot["graphs_ms_per_frame"]}
+    return rows
+
+
+def print_speed(rows):
+    print(f"\n{'movie':16s} {'frames':>6s} {'track':>6s} {'T1s':>6s} {'graphs':>6s} "
+          f"{'stage/graphs':>12s}   (CPU ms per frame)")
+    for name, r in rows.items():
+        print(f"{name:16s} {r['frames']:6d} {r['track_ms_per_frame']:6.2f} "
+              f"{r['t1_ms_per_frame']:6.2f} {r['graphs_ms_per_frame']:6.2f} "
+              f"{r['stage_over_graphs']:12.2f}")
+
+
 def print_table(name, r):
     print(f"\n{name}: {len(r['seeds'])} seeds, {r['frames']} frames, "
           f"{r['avalanche_frames']} avalanche frames")
@@ -272,9 +329,16 @@ def main(argv=None):
     p.add_argument("--no-large", action="store_true", help="skip the 1024² cost run")
     p.add_argument("-o", "--out", type=Path, default=ROOT / "benchmarks" / "results" /
                    "tracking.json")
+    p.add_argument("--speed", action="store_true",
+                   help="only the cost of the tracking stage against the graphs (WT3, 1024², "
+                        "simulator seeds 1-5): writes benchmarks/results/tracking_speed.json")
+    p.add_argument("--before", type=Path, help="with --speed: a tracking_speed.json of the "
+                   "code before, measured in the same session, kept under 'before'")
     a = p.parse_args(argv)
     if a.seeds < 1:
         p.error("--seeds must be >= 1")
+    if a.speed:
+        return run_speed(a)
     n = 3 if a.quick else a.seeds
     out = {"clean": accuracy(range(a.first_seed, a.first_seed + n), a.cache, False)}
     print_table("clean renders", out["clean"])
@@ -293,6 +357,22 @@ def main(argv=None):
                 "load_average": os.getloadavg(), "python": platform.python_version()})
     io.write_json(out, a.out)
     print(f"wrote {a.out}")
+    return 0
+
+
+def run_speed(a):
+    rows = speed(a.cache, range(a.first_seed, a.first_seed + min(a.seeds, 5)))
+    print_speed(rows)
+    out = {"rows": rows, "repeats": 3, "machine": platform.processor() or platform.machine(),
+           "load_average": os.getloadavg(), "python": platform.python_version()}
+    if a.before is not None:
+        before = json.loads(a.before.read_text())
+        out["before"] = before["rows"]
+        print("before:")
+        print_speed(before["rows"])
+    dest = a.out if a.out.name != "tracking.json" else a.out.with_name("tracking_speed.json")
+    io.write_json(out, dest)
+    print(f"wrote {dest}")
     return 0
 
 
