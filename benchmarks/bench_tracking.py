@@ -40,7 +40,7 @@ timings are upper bounds, and only their ratio within one run is meaningful.
 
 Prints a table and writes ``benchmarks/results/tracking.json``. ``--speed``: only the cost of
 the tracking stage (``track`` + ``t1_events`` from the edge table) against the junction graphs
-on the real WT3 movie (when ``../shared/data/real`` holds it), the 1024² movie and simulator
+on the real WT3 movie (when ``$TISSUESTRESS_REAL_DATA`` or ``../shared/data/real`` holds it), the 1024² movie and simulator
 seeds 1-5, minimum of 3 interleaved runs: ``benchmarks/results/tracking_speed.json``
 (``--before FILE`` keeps the same measurement of older code, run in the same session).
 """
@@ -274,7 +274,8 @@ def speed(cache, seeds, repeats=3):
     present), the 1024² synthetic movie and the simulator movies of ``seeds`` (each run
     over their frames concatenated movie by movie: the sums of the per-movie times)."""
     rows = {}
-    wt3 = ROOT.parent / "shared" / "data" / "real" / "ishihara_wt3" / "skeleton_wt3.tif"
+    real = Path(os.environ.get("TISSUESTRESS_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
+    wt3 = real / "ishihara_wt3" / "skeleton_wt3.tif"
     if wt3.exists():
         rows["ishihara_wt3"] = stage_cost(np.asarray(io.read_frames(wt3)), repeats)
     rows["synthetic_1024"] = stage_cost(synthetic_movie(), repeats)
