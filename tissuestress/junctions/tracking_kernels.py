@@ -1042,19 +1042,31 @@ def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
     ascending (a common ``m`` only above ``k``). Returns (rows (n, 4), flank codes (n, 4),
     flanks holding at ``ref`` (n, 4) bool)."""
     lo, hi = ptr[ref], ptr[ref + 1]
-    adj = np.empty(2 * (hi - lo), np.int64)  # adjacency of frame ref: cell * K + nbr, sorted
+    # adjacency of frame ref, each cell's neighbours ascending: the codes (i * K + j, i < j)
+    # are sorted, so a cell's lower neighbours arrive ascending, and so do its higher ones
+    start = np.zeros(K + 1, np.int64)
     for p in range(lo, hi):
-        c = codes[p]
-        adj[2 * (p - lo)] = c
-        adj[2 * (p - lo) + 1] = (c % K) * K + c // K
-    adj.sort()
+        start[codes[p] // K + 1] += 1
+        start[codes[p] % K + 1] += 1
+    for c in range(K):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    nbr = np.empty(2 * (hi - lo), np.int64)
+    for p in range(lo, hi):  # the lower neighbours of each cell first, then the higher
+        a, b = codes[p] // K, codes[p] % K
+        nbr[fill[b]] = a
+        fill[b] += 1
+    for p in range(lo, hi):
+        a, b = codes[p] // K, codes[p] % K
+        nbr[fill[a]] = b
+        fill[a] += 1
     cap = 8 * lost.size + 16
     R = np.empty((cap, 4), np.int64)
     n = 0
     for r in range(lost.size):
         i, j = lost[r] // K, lost[r] % K
-        ni = adj[np.searchsorted(adj, i * K):np.searchsorted(adj, (i + 1) * K)] % K
-        nj = adj[np.searchsorted(adj, j * K):np.searchsorted(adj, (j + 1) * K)] % K
+        ni = nbr[start[i]:start[i + 1]]
+        nj = nbr[start[j]:start[j + 1]]
         other = merge_sorted(ni, nj)
         for k in ni:
             if k == i or k == j or not in_sorted(nj, 0, nj.size, k):
