@@ -473,7 +473,7 @@ def _overlaps(prev: _Frame, cur: _Frame, shift: np.ndarray, active=None):
                                                 prev.box, cur.n, 0)
     else:
         a, b, ov, outside = K.overlap_runs_table(prev.runs, cur.runs, h, w, sr, sc, active,
-                                                 cur.n, _SLOTS)
+                                                 cur.n, _SLOTS, False)  # one signature
     if a.size == 0:
         z = np.zeros(0, np.int64)
         return z, z, z, np.zeros(0)
