@@ -398,7 +398,7 @@ def test_best_per_pair_equals_lexsort():
     ov = np.arange(400)
     o = np.lexsort((-iou, code))
     first = np.r_[True, code[o][1:] != code[o][:-1]]
-    got = K.best_per_pair(code, ov, iou)
+    got = K.best_per_pair(code // 7, code % 7, 6, ov, iou)  # code = a * 7 + b, b <= 6
     for x, y in zip(got, (code[o][first], ov[o][first], iou[o][first]), strict=True):
         assert np.array_equal(x, y)
 

@@ -406,7 +406,7 @@ def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
 def _union_max(p, q, nb):
     """Union of two candidate lists (a, b, overlap, iou), keeping a pair's larger IoU."""
     a, b, ov, iou = (np.concatenate([x, y]) for x, y in zip(p, q, strict=True))
-    code, ov, iou = K.best_per_pair(a * (nb + 1) + b, ov, iou.astype(float))
+    code, ov, iou = K.best_per_pair(a, b, nb, ov, iou.astype(float))
     return code // (nb + 1), code % (nb + 1), ov, iou
 
 

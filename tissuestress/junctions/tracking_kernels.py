@@ -31,6 +31,34 @@ def _ranks(x):
 
 
 @njit(cache=True)
+def _by_two_keys(major, n_major, minor, n_minor):
+    """Indices ordering the rows by ``major`` then ``minor`` (ranks below ``n_major``,
+    ``n_minor``), equal rows in input order: two stable counting sorts (loops only, no
+    library sort to compile)."""
+    m = major.size
+    tmp = np.empty(m, dtype=np.int64)
+    out = np.empty(m, dtype=np.int64)
+    cnt = np.zeros(n_minor + 1, dtype=np.int64)
+    for k in range(m):
+        cnt[minor[k] + 1] += 1
+    for v in range(n_minor):
+        cnt[v + 1] += cnt[v]
+    for k in range(m):
+        tmp[cnt[minor[k]]] = k
+        cnt[minor[k]] += 1
+    cnt = np.zeros(n_major + 1, dtype=np.int64)
+    for k in range(m):
+        cnt[major[k] + 1] += 1
+    for v in range(n_major):
+        cnt[v + 1] += cnt[v]
+    for q in range(m):
+        k = tmp[q]
+        out[cnt[major[k]]] = k
+        cnt[major[k]] += 1
+    return out
+
+
+@njit(cache=True)
 def assignment_csr(a, b, w):
     """CSR arrays ``(data, indices, indptr)`` of the augmented no-link assignment problem of
     the distinct candidate pairs ``(a[k], b[k])`` of weight ``w[k]`` (rows: the distinct
@@ -40,9 +68,8 @@ def assignment_csr(a, b, w):
     m = a.size
     ia, na = _ranks(a)
     ib, nb = _ranks(b)
-    code = ia * nb + ib
-    order = np.argsort(code)  # the pairs are distinct: by row, then column
-    mirror = np.argsort(ib * na + ia)
+    order = _by_two_keys(ia, na, ib, nb)  # the pairs are distinct: by row, then column
+    mirror = _by_two_keys(ib, nb, ia, na)
     nrow = na + nb
     indptr = np.zeros(nrow + 1, dtype=np.int32)
     for k in range(m):
@@ -78,11 +105,15 @@ def assignment_csr(a, b, w):
 
 
 @njit(cache=True)
-def best_per_pair(code, ov, iou):
-    """Per distinct ``code`` (ascending): the entry of largest ``iou`` (the first of equal
-    ones), as ``lexsort((-iou, code))`` and taking each code's first. Returns (code, ov,
-    iou) of those entries."""
-    order = np.argsort(code, kind="mergesort")
+def best_per_pair(a, b, nb, ov, iou):
+    """Per distinct pair (``code = a * (nb + 1) + b`` ascending, ``0 <= b <= nb``): the entry
+    of largest ``iou`` (the first of equal ones), as ``lexsort((-iou, code))`` and taking each
+    code's first. Returns (code, ov, iou) of those entries."""
+    code = a * (nb + 1) + b
+    na = 0
+    for v in a:
+        na = max(na, v + 1)
+    order = _by_two_keys(a, na, b, nb + 1)  # stable by code
     oc = np.empty(code.size, dtype=np.int64)
     oo = np.empty(code.size, dtype=ov.dtype)
     oi = np.empty(code.size, dtype=np.float64)
