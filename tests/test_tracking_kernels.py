@@ -404,11 +404,13 @@ def test_best_per_pair_equals_lexsort():
 
 
 def test_key_then_longest_equals_lexsort():
-    """By key, then longest first with NaN lengths last and equal lengths in input order, as
-    np.lexsort((-length, key)); keys repeated up to many times, tied and NaN lengths."""
+    """By (index, i, j), then longest first with NaN lengths last and equal lengths in input
+    order, as np.lexsort((-length, j, i, index)); keys repeated many times, tied and NaN
+    lengths."""
     rng = np.random.default_rng(9)
-    key = rng.integers(0, 300, 2000) * 1_000_003
+    idx, ci, cj = rng.integers(0, 4, 2000), rng.integers(0, 9, 2000), rng.integers(0, 9, 2000)
     length = rng.integers(0, 6, 2000).astype(float)
     length[rng.random(2000) < 0.1] = np.nan
     length[rng.random(2000) < 0.05] = -0.0
-    assert np.array_equal(K.key_then_longest(key, length), np.lexsort((-length, key)))
+    assert np.array_equal(K.key_then_longest(idx, ci, cj, length),
+                          np.lexsort((-length, cj, ci, idx)))

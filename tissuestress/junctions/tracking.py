@@ -1068,10 +1068,10 @@ def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:
     midpoint and angle (the first of equally long ones), the summed length, all interior."""
     kk = int(max(ci.max(), cj.max())) + 1 if ci.size else 1
     code = ci * kk + cj
-    if ci.size and int(idx.max()) < (1 << 62) // (kk * kk) and idx.min() >= 0:
-        # (index, pair) as one key: the order of lexsort((-ln, code, idx)) by one stable
-        # sort and an insertion sort of each pair's few junctions
-        o = K.key_then_longest(idx * (kk * kk) + code, np.asarray(ln, float))
+    if ci.size and idx.min() >= 0 and ci.min() >= 0 and max(int(idx.max()), kk) < 1 << 22:
+        # the order of lexsort((-ln, code, idx)) by counting sorts of (index, i, j) and an
+        # insertion sort of each pair's few junctions
+        o = K.key_then_longest(idx, ci, cj, np.asarray(ln, float))
     else:
         o = np.lexsort((-ln, code, idx))  # longest first within a pair (NaN lengths last)
     idx, code = idx[o], code[o]

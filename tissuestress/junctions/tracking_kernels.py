@@ -132,11 +132,41 @@ def best_per_pair(a, b, nb, ov, iou):
 
 
 @njit(cache=True)
-def key_then_longest(key, length):
-    """The order of ``np.lexsort((-length, key))``: by ``key``, then longest first (NaN
-    lengths last), equal ones in their input order. One stable sort by key, then each run
-    of equal keys (a few rows) by insertion."""
-    order = np.argsort(key, kind="mergesort")
+def _stable_pass(order, key, n_key):
+    """``order`` re-ordered stably by ``key[order]`` (values in ``0 .. n_key - 1``): one
+    counting sort."""
+    cnt = np.zeros(n_key + 1, dtype=np.int64)
+    for k in order:
+        cnt[key[k] + 1] += 1
+    for v in range(n_key):
+        cnt[v + 1] += cnt[v]
+    out = np.empty(order.size, dtype=np.int64)
+    for k in order:
+        out[cnt[key[k]]] = k
+        cnt[key[k]] += 1
+    return out
+
+
+@njit(cache=True)
+def key_then_longest(idx, ci, cj, length):
+    """The order of ``np.lexsort((-length, cj, ci, idx))`` (non-negative int keys): by
+    ``(idx, ci, cj)``, then longest first (NaN lengths last), equal ones in their input
+    order. Three stable counting sorts, then each run of equal keys (a few rows) by
+    insertion."""
+    hi = 0
+    for x in (idx, ci, cj):
+        for v in x:
+            hi = max(hi, v + 1)
+    order = np.arange(idx.size)
+    order = _stable_pass(order, cj, hi)
+    order = _stable_pass(order, ci, hi)
+    order = _stable_pass(order, idx, hi)
+    key = np.empty(idx.size, dtype=np.int64)  # equal keys <=> equal rank triples
+    for q in range(idx.size):
+        k = order[q]
+        same = q > 0 and idx[k] == idx[order[q - 1]] and ci[k] == ci[order[q - 1]] \
+            and cj[k] == cj[order[q - 1]]
+        key[k] = key[order[q - 1]] if same else q
     n = key.size
     s = 0
     while s < n:
