@@ -122,6 +122,18 @@ def test_t1_kernel_signatures_are_those_the_t1_search_calls(monkeypatch):
         assert len(d.signatures) == 1, d.py_func.__name__
 
 
+def test_tracking_kernel_signatures_are_those_tracking_calls(monkeypatch):
+    """The tracking kernels compiled ahead have the types the tracking calls them with (one
+    specialisation each after a tracked run in one process)."""
+    monkeypatch.setenv(fork.ENV, "0")
+    assert not jit.compile_here(infer.TRACKING_KERNELS)
+    movie = voronoi_movie(n_frames=6, shape=(160, 160), n_cells=70, shear=0.08, seed=5)
+    res = pipeline.run(movie, pipeline.Options(n_boot=0, n_surrogates=49))
+    assert res.t1 is not None
+    for d, _ in infer.TRACKING_KERNELS:
+        assert len(d.signatures) == 1, d.py_func.__name__
+
+
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
 def test_a_forked_worker_waits_for_the_background_compile(tmp_path, monkeypatch):
     """A process forked after the background compile started (it cannot wait for that

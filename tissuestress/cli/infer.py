@@ -211,18 +211,24 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
 # ----------------------------------------------------------------------------- entry point
 
 
-#: Kernels a run needs after its junction graphs, with the signatures it calls them with:
-#: on a first run they compile in a second process meanwhile
-#: (:func:`tissuestress.util.jit.precompile_in_background`).
+_RUNS = "Tuple((int64[::1], int32[::1], int32[::1]))"  # a frame's runs (tracking.FrameState)
+#: The tracking kernels a run calls after its junction graphs, with the signatures it calls
+#: them with: on a first run whose cells are not followed in a forked process, they compile
+#: in the background process meanwhile (:func:`tissuestress.util.jit.precompile_in_background`).
 TRACKING_KERNELS = (
-    (tracking_kernels.label_lut, "(int32[:, ::1], int64)"),
-    (tracking_kernels.dense_moments, "(int32[:, ::1], int32[::1], int64)"),
-    (tracking_kernels.overlap_table,
-     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], boolean[::1], int64, int64)"),
-    (tracking_kernels.overlap_cells,
-     "(int32[:, ::1], int32[:, ::1], int64[::1], int64[::1], int64[::1], int64[:, ::1], int64)"),
-    (tracking_kernels.outside_counts, "(int32[:, ::1], int64[::1], int64[::1], int64, int64)"),
-    (tracking_kernels.masked_median, "(int64[:, ::1], float64[:, ::1], boolean[::1])"),
+    (tracking_kernels.raw_moments, "(int32[:, ::1], int64)"),
+    (tracking_kernels.knn_grid, "(float64[::1], float64[::1], int64)"),
+    (tracking_kernels.median_at,
+     "(int64[:, ::1], int64[::1], int64[::1], float64[:, ::1], int64)"),
+    (tracking_kernels.overlap_runs_table,
+     f"({_RUNS}, {_RUNS}, int64, int64, int64[::1], int64[::1], boolean[::1], int64, int64, "
+     "boolean)"),
+    (tracking_kernels.view_iou,
+     "(int64[::1], int64[::1], int64[::1], int64[::1], int32[:, ::1], int64[::1], "
+     "int64[:, ::1], int64[::1], int64[::1])"),
+    (tracking_kernels.best_per_pair,
+     "(int64[::1], int64[::1], int64, int64[::1], float64[::1])"),
+    (tracking_kernels.assignment_csr, "(int64[::1], int64[::1], float64[::1])"),
 )
 
 
