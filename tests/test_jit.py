@@ -7,6 +7,7 @@ import os
 import sys
 import textwrap
 
+import numba
 import numpy as np
 import pytest
 
@@ -105,9 +106,12 @@ def test_infer_precompiles_the_signatures_the_graphs_call():
     extraction then calls them with: one specialisation each, no second compile."""
     kernels = [*infer.GRAPH_KERNELS_HERE, *infer.GRAPH_KERNELS_THERE]
     assert not jit.compile_here(kernels)
-    graph.extract(voronoi_movie(n_frames=1, shape=(120, 120), n_cells=40, seed=2)[0])
-    for d, _ in kernels:
-        assert len(d.signatures) == 1, d.py_func.__name__
+    frame = voronoi_movie(n_frames=1, shape=(120, 120), n_cells=40, seed=2)[0]
+    frame.flags.writeable = False  # as a memory-mapped movie gives it
+    graph.extract(frame)
+    for d, _ in kernels:  # (ids beyond 2**31 take int64 frames: other tests may add those)
+        int32 = [s for s in d.signatures if s[0].dtype == numba.int32]
+        assert len(int32) == 1, d.py_func.__name__
 
 
 def test_t1_kernel_signatures_are_those_the_t1_search_calls(monkeypatch):

@@ -200,8 +200,8 @@ def _empty_graph(n_cells: int, message: str, n_line: int = 0, n_bg: int = 0) -> 
 
 
 def _as_label_frame(frame) -> tuple[np.ndarray, int, int]:
-    """Validate one label frame; return it C-contiguous as int32 (int64 if ids need it) with
-    its smallest and largest label."""
+    """Validate one label frame; return it C-contiguous and writable as int32 (int64 if ids
+    need it) with its smallest and largest label."""
     arr = np.asarray(frame)
     if arr.dtype == object:
         raise ValueError("extract: an object array is not a label image")
@@ -233,7 +233,9 @@ def _as_label_frame(frame) -> tuple[np.ndarray, int, int]:
     if hi > np.iinfo(np.int64).max:
         raise ValueError("extract: label ids above 2**63 - 1 are not supported")
     dtype = np.int32 if hi <= np.iinfo(np.int32).max else np.int64
-    return np.ascontiguousarray(arr, dtype=dtype), int(lo), int(hi)
+    # writable too: a read-only frame (a memory map, a pandas or dask array) would compile a
+    # second specialisation of every kernel
+    return np.require(arr, dtype=dtype, requirements=["C", "W"]), int(lo), int(hi)
 
 
 def count_cells(lab: np.ndarray, lo: int, hi: int) -> int:
