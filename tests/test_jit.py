@@ -7,7 +7,6 @@ import os
 import sys
 import textwrap
 
-import numba
 import numpy as np
 import pytest
 
@@ -101,41 +100,41 @@ def test_compile_split_waits_for_the_background_then_loads(tmp_path, monkeypatch
         sys.modules.pop("ts_jit_split", None)
 
 
+def _specialised_by(kernels, run) -> list[str]:
+    """Names of the kernels (compiled ahead with their listed signatures) to which ``run()``
+    adds a specialisation: each would compile again on a first run. Other tests in the same
+    process may have added specialisations of their own before; only new ones count."""
+    assert not jit.compile_here(kernels)
+    before = {d.py_func.__name__: set(d.signatures) for d, _ in kernels}
+    run()
+    return [d.py_func.__name__ for d, _ in kernels if set(d.signatures) != before[d.py_func.__name__]]
+
+
 def test_infer_precompiles_the_signatures_the_graphs_call():
     """The junction-graph kernels compiled ahead by ``tissuestress infer`` have the types the
-    extraction then calls them with: one specialisation each, no second compile."""
-    kernels = [*infer.GRAPH_KERNELS_HERE, *infer.GRAPH_KERNELS_THERE]
-    assert not jit.compile_here(kernels)
+    extraction then calls them with, a read-only frame included (as a memory map gives it)."""
     frame = voronoi_movie(n_frames=1, shape=(120, 120), n_cells=40, seed=2)[0]
-    frame.flags.writeable = False  # as a memory-mapped movie gives it
-    graph.extract(frame)
-    for d, _ in kernels:  # (ids beyond 2**31 take int64 frames: other tests may add those)
-        int32 = [s for s in d.signatures if s[0].dtype == numba.int32]
-        assert len(int32) == 1, d.py_func.__name__
+    frame.flags.writeable = False
+    kernels = [*infer.GRAPH_KERNELS_HERE, *infer.GRAPH_KERNELS_THERE]
+    assert _specialised_by(kernels, lambda: graph.extract(frame)) == []
+
+
+def _tracked_run(seed):
+    movie = voronoi_movie(n_frames=8, shape=(160, 160), n_cells=70, shear=0.08, seed=seed)
+    res = pipeline.run(movie, pipeline.Options(n_boot=0, n_surrogates=49))
+    assert res.t1 is not None
 
 
 def test_t1_kernel_signatures_are_those_the_t1_search_calls(monkeypatch):
-    """The T1 kernels compiled ahead have the types t1_events calls them with (one
-    specialisation each after a tracked run)."""
+    """The T1 kernels compiled ahead have the types t1_events calls them with."""
     monkeypatch.setenv(fork.ENV, "0")
-    assert not jit.compile_here(stages.T1_KERNELS)
-    movie = voronoi_movie(n_frames=8, shape=(160, 160), n_cells=70, shear=0.08, seed=4)
-    res = pipeline.run(movie, pipeline.Options(n_boot=0, n_surrogates=49))
-    assert res.t1 is not None
-    for d, _ in stages.T1_KERNELS:
-        assert len(d.signatures) == 1, d.py_func.__name__
+    assert _specialised_by(stages.T1_KERNELS, lambda: _tracked_run(4)) == []
 
 
 def test_tracking_kernel_signatures_are_those_tracking_calls(monkeypatch):
-    """The tracking kernels compiled ahead have the types the tracking calls them with (one
-    specialisation each after a tracked run in one process)."""
+    """The tracking kernels compiled ahead have the types the tracking calls them with."""
     monkeypatch.setenv(fork.ENV, "0")
-    assert not jit.compile_here(infer.TRACKING_KERNELS)
-    movie = voronoi_movie(n_frames=6, shape=(160, 160), n_cells=70, shear=0.08, seed=5)
-    res = pipeline.run(movie, pipeline.Options(n_boot=0, n_surrogates=49))
-    assert res.t1 is not None
-    for d, _ in infer.TRACKING_KERNELS:
-        assert len(d.signatures) == 1, d.py_func.__name__
+    assert _specialised_by(infer.TRACKING_KERNELS, lambda: _tracked_run(5)) == []
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")

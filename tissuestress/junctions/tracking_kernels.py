@@ -728,6 +728,25 @@ def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
 
 
 @njit(cache=True)
+def add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box):
+    """Add the run of pixels ``start .. c - 1`` of row ``r`` (of a frame ``w`` wide) to cell
+    ``k``'s area, row and column sums, border contact and bounding box (in place)."""
+    m = c - start
+    area[k] += m
+    sr[k] += r * m
+    sc[k] += 0.5 * (start + c - 1) * m
+    if edge_row or start == 0 or c == w:
+        border[k] = True
+    if r < box[0, k]:
+        box[0, k] = r
+    box[1, k] = r
+    if start < box[2, k]:
+        box[2, k] = start
+    if c - 1 > box[3, k]:
+        box[3, k] = c - 1
+
+
+@njit(cache=True)
 def dense_moments(frame, lut, n):
     """One pass over a label frame: the dense frame ``lut[frame]`` (int32, cells ``1..n``)
     and, per dense cell, area, sum of rows, sum of columns, border contact and bounding box
@@ -755,19 +774,7 @@ def dense_moments(frame, lut, n):
             if kc == k:
                 continue
             if k > 0:  # flush the run start .. c - 1 of cell k
-                m = c - start
-                area[k] += m
-                sr[k] += r * m
-                sc[k] += 0.5 * (start + c - 1) * m
-                if edge_row or start == 0 or c == w:
-                    border[k] = True
-                if r < box[0, k]:
-                    box[0, k] = r
-                box[1, k] = r
-                if start < box[2, k]:
-                    box[2, k] = start
-                if c - 1 > box[3, k]:
-                    box[3, k] = c - 1
+                add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box)
             k = kc
             start = c
     return dense, area, sr, sc, border, box
@@ -806,20 +813,8 @@ def raw_moments(frame, hi):
             run_start[nr] = start
             run_value[nr] = k
             nr += 1
-            if k > 0:
-                m = c - start
-                area[k] += m
-                sr[k] += r * m
-                sc[k] += 0.5 * (start + c - 1) * m
-                if edge_row or start == 0 or c == w:
-                    border[k] = True
-                if r < box[0, k]:
-                    box[0, k] = r
-                box[1, k] = r
-                if start < box[2, k]:
-                    box[2, k] = start
-                if c - 1 > box[3, k]:
-                    box[3, k] = c - 1
+            if k > 0:  # flush the run start .. c - 1 of cell k
+                add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box)
             k = kc
             start = c
         row_ptr[r + 1] = nr
