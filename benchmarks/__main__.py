@@ -21,7 +21,9 @@ Each stage is measured on data whose answer is known, its cost and its error sid
   surrogates) against the error of l* (distance to the stress-based l* of the whole movie) and
   the p-value;
 * **forces**: force-balanced vertex-model networks with known tensions at 20 px per cell and
-  0-1 px of vertex noise (``tests/_force_networks.py``), and rendered Voronoi frames
+  0-1 px of vertex noise (``tests/_force_networks.py``), label images of balanced 150-cell
+  colonies with a free edge, straight and curved, at 10-100 px per cell
+  (``sim.known_tension``; graph extraction included), and rendered Voronoi frames
   (``scripts/forces_sim_report.py``): CPU ms of ``forces.infer`` against the Pearson r of the
   tensions. The published Bayesian force inference is not a package here: not measured;
 * **tracking**: rendered shear movies with scrambled label ids (``scripts/tracking_accuracy.py``):
@@ -177,6 +179,7 @@ def stage_forces(quick: bool) -> list[dict]:
         rows.append({"tool": "tissuestress", "case": f"balanced, noise {s:g} px",
                      "noise_px": s, "cells": 36, "networks": len(nets),
                      "ms_per_frame": float(np.mean(ms)), "tension_r": float(np.mean(rs))})
+    rows += _known_tension_rows(quick)
     if not quick:
         import forces_sim_report as fsr
 
@@ -188,6 +191,36 @@ def stage_forces(quick: bool) -> list[dict]:
                      "noise_px": np.nan, "cells": out["n_cells"], "networks": out["n_frames"],
                      "ms_per_frame": out["cpu_per_frame_ms"]["forces_image"],
                      "tension_r": out["tension_image_pearson"]})
+    return rows
+
+
+def _known_tension_rows(quick: bool) -> list[dict]:
+    """Label images of balanced colonies with prescribed tensions (``sim.known_tension``,
+    150 cells, straight and curved junctions, a free edge against the medium): graph
+    extraction with free edges plus force inference, ms per image against tension r (the
+    defaults; ``scripts/forces_known_tension.py`` has the other front ends)."""
+    import forces_known_tension as fkt
+
+    from tissuestress.junctions import graph
+    from tissuestress.sim import known_tension as kt
+    from tissuestress.stress import forces
+
+    rows = []
+    straight = kt.known_colony(150, 0)
+    for name, t in (("straight", straight),
+                    ("curved", kt.known_colony(150, straight.seed, curved=True, max_attempts=1))):
+        for px in (10, 25) if quick else (10, 25, 50, 100):
+            lab = kt.render_labels(t, px)
+
+            def run(lab=lab):
+                g = graph.extract(lab, free_edges=True)
+                return g, forces.infer(g, warn=False)
+
+            sec, (g, fr) = best_cpu(run, 2)
+            rows.append({"tool": "tissuestress", "case": f"colony {name}, labels {px} px/cell",
+                         "noise_px": np.nan, "px_per_cell": px, "cells": int(t.pressure.size) - int(t.medium >= 0),
+                         "networks": 1, "ms_per_frame": 1e3 * sec,
+                         "tension_r": fkt.scored(t, g, fr)["r"]})
     return rows
 
 
@@ -312,8 +345,16 @@ def figure(res: dict, path: Path) -> None:
                              layout="constrained", squeeze=False)
     for ax, (stage, xc, yc, xl, yl, lab, fmt) in zip(axes[0], panels, strict=True):
         df = pd.DataFrame(res[stage])
-        if stage == "forces" and "noise_px" in df:  # the Voronoi renders: a point of their own
-            vor = df[~np.isfinite(df["noise_px"].to_numpy(float))]
+        if stage == "forces" and "noise_px" in df:  # colony images and Voronoi renders apart
+            case = df["case"].astype(str)
+            vor = df[case.str.startswith("Voronoi")]
+            for k, kind in enumerate(("straight", "curved")):
+                col = df[case.str.startswith(f"colony {kind}")]
+                ax.plot(col[xc], col[yc], "s-" if k == 0 else "D-", color=f"C{k + 1}",
+                        label=f"colony labels, {kind}")
+                for x, yy, v in zip(col[xc], col[yc], col["px_per_cell"], strict=True):
+                    ax.annotate(f"{v:g} px/cell", (x, yy), fontsize=6, xytext=(3, -8),
+                                textcoords="offset points")
             df = df[np.isfinite(df["noise_px"].to_numpy(float))]
             ax.plot(vor[xc], vor[yc], "kx", label="Voronoi renders (unbalanced)")
         if stage == "tracking" and "t1_recall" in df:  # T1 recall: ours only, labelled
@@ -597,7 +638,7 @@ def write_doc(res: dict, path: Path) -> None:
             "p_value": ("p", "{:.3f}")}),
         "forces": ("Force inference (tensions known)", {
             "case": ("case", "{}"), "cells": ("cells", "{:.0f}"),
-            "networks": ("networks / frames", "{:.0f}"),
+            "networks": ("networks / images / frames", "{:.0f}"),
             "ms_per_frame": ("ms per network", "{:.1f}"), "tension_r": ("tension r", "{:.3f}")}),
         "tracking": ("Tracking (rendered shear movies, scrambled ids)", {
             "tool": ("tool", "{}"), "px_per_cell": ("px per cell", "{:g}"),

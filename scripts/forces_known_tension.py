@@ -75,7 +75,7 @@ def tissues(n, n_colony, seed):
     return out
 
 
-def _scored(t, g, fr, edge_cells=None):
+def scored(t, g, fr, edge_cells=None):
     """Score on the junctions with both ends balanced (all of them in a colony)."""
     net = forces.network(g)
     inner = net.balanced[np.asarray(g.edges)].all(axis=1)
@@ -118,9 +118,9 @@ def run_tissue(name, t, seed):
         for arcs in (False, True):
             g = graph.extract(lab, free_edges=colony, arcs=arcs)
             add(f"labels {px} px{', arcs' if arcs else ''}",
-                _scored(t, g, forces.infer(g, warn=False)))
+                scored(t, g, forces.infer(g, warn=False)))
         if colony and px > 10:
-            add(f"labels {px} px, arcs{GROUPED}", _scored(t, g, forces.infer_grouped(
+            add(f"labels {px} px, arcs{GROUPED}", scored(t, g, forces.infer_grouped(
                 g, warn=False)))
         if px == 25:
             for amp in NOISE:
@@ -128,14 +128,14 @@ def run_tissue(name, t, seed):
                 for arcs in (False, True):
                     g = graph.extract(noisy, free_edges=colony, arcs=arcs)
                     add(f"labels 25 px, jitter {amp} px{', arcs' if arcs else ''}",
-                        _scored(t, g, forces.infer(g, warn=False)))
+                        scored(t, g, forces.infer(g, warn=False)))
     for px in SKELETON_PX:
         sk = kt.render_skeleton(t, px)
         cells = skeleton_cells(t, sk, px)
         for arcs in (False, True):
             g = graph.skeleton_graph(sk, arcs=arcs, free_edges=colony)
             add(f"skeleton {px} px{', arcs' if arcs else ''}",
-                _scored(t, g, forces.infer(g, warn=False), cells[np.asarray(g.edge_cells)]))
+                scored(t, g, forces.infer(g, warn=False), cells[np.asarray(g.edge_cells)]))
     return rows
 
 
