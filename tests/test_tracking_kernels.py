@@ -10,6 +10,7 @@ import pytest
 from scipy.sparse import csr_matrix
 
 from tests._tracking_movies import lattice, render
+from tests._tracking_reference import masked_median, outside_counts, overlap_cells, overlap_table
 from tissuestress.junctions import t1_rules
 from tissuestress.junctions import tracking_kernels as K
 
@@ -95,15 +96,15 @@ def test_overlap_table_and_cells_equal_pixel_by_pixel(frames, max_shift):
     active = rng.random(n + 1) < 0.7
     active[0] = False
     want, out_want = pairs_direct(prev, cur, sr, sc, active)
-    a, b, c, out = K.overlap_table(prev, cur, sr, sc, active, int(cur.max()), 32)
+    a, b, c, out = overlap_table(prev, cur, sr, sc, active, int(cur.max()), 32)
     assert dict(zip(zip(a.tolist(), b.tolist(), strict=True), c.tolist(), strict=True)) == want
     assert np.array_equal(out[active], out_want[active])
     margin = max_shift + 1
-    assert np.array_equal(K.outside_counts(prev, sr, sc, n, margin)[active], out_want[active])
+    assert np.array_equal(outside_counts(prev, sr, sc, n, margin)[active], out_want[active])
     box = boxes_direct(prev, n)
     assert np.array_equal(K.outside_in_boxes(prev, sr, sc, box, n)[active], out_want[active])
     cells = np.flatnonzero(active)
-    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), int(cur.max()))
+    code, cnt = overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), int(cur.max()))
     got: dict = {}
     for k, m in zip(code.tolist(), cnt.tolist(), strict=True):
         key = (k // (int(cur.max()) + 1), k % (int(cur.max()) + 1))
@@ -116,7 +117,7 @@ def test_masked_median_equals_numpy():
     values = rng.normal(size=(50, 2))
     valid = rng.random(50) < 0.6
     nbr = rng.integers(0, 50, (200, 7))
-    med, cnt = K.masked_median(nbr, values, valid)
+    med, cnt = masked_median(nbr, values, valid)
     for i in range(200):
         v = values[nbr[i][valid[nbr[i]]]]
         assert cnt[i] == len(v)
@@ -253,7 +254,7 @@ def test_view_iou_equals_numpy(max_shift):
     sr = rng.integers(-max_shift, max_shift + 1, n + 1)
     sc = rng.integers(-max_shift, max_shift + 1, n + 1)
     active = np.ones(n + 1, bool)
-    a, b, ov, outside = K.overlap_table(prev, cur, sr, sc, active, n, 32)
+    a, b, ov, outside = overlap_table(prev, cur, sr, sc, active, n, 32)
     area = np.bincount(prev.ravel(), minlength=n + 1)
     carea = np.bincount(cur.ravel(), minlength=n + 1)
     area[0] = carea[0] = 0
@@ -261,7 +262,7 @@ def test_view_iou_equals_numpy(max_shift):
     o = np.lexsort((ov, b))
     best = np.zeros(n + 1, np.int64)
     best[b[o]] = a[o]
-    inb = carea - K.outside_counts(cur, -sr[best], -sc[best], n, margin)
+    inb = carea - outside_counts(cur, -sr[best], -sc[best], n, margin)
     inb[best == 0] = carea[best == 0]
     ina = area - outside
     want = ov / np.maximum(ina[a] + inb[b] - ov, 1)
@@ -284,7 +285,7 @@ def test_median_at_equals_masked_median_rows():
     values[where] = d
     valid = np.zeros(n + 1, bool)
     valid[where] = True
-    want, want_cnt = K.masked_median(knn[cells - 1], values, valid)
+    want, want_cnt = masked_median(knn[cells - 1], values, valid)
     got, cnt = K.median_at(knn, cells, where, d, n)
     assert np.array_equal(cnt, want_cnt) and (cnt == 0).any()
     assert np.array_equal(got[cells], want)
@@ -311,12 +312,12 @@ def test_overlap_boxes_equals_table_and_cells(max_shift):
     active = np.zeros(n + 1, bool)
     active[cells] = True
     for slots in (32, 2):
-        want = K.overlap_table(prev, cur, sr, sc, active, nb, slots)
+        want = overlap_table(prev, cur, sr, sc, active, nb, slots)
         got = K.overlap_boxes(prev, cur, sr, sc, cells, box, nb, slots)
         for x, y in zip(got[:3], want[:3], strict=True):
             assert np.array_equal(x, y)
         assert np.array_equal(got[3][active], want[3][active])
-    code, count = K.overlap_cells(prev, cur, sr, sc, cells, box, nb)
+    code, count = overlap_cells(prev, cur, sr, sc, cells, box, nb)
     u, inv = np.unique(code, return_inverse=True)
     ov = np.bincount(inv, weights=count).astype(np.int64)
     a, b, c, _ = K.overlap_boxes(prev, cur, sr, sc, cells, box, nb, 0)
@@ -354,13 +355,13 @@ def test_overlap_runs_table_equals_overlap_table(max_shift):
     active = rng.random(n + 1) < 0.8
     h, w = prev.shape
     for slots in (32, 3):
-        want = K.overlap_table(prev, cur, sr, sc, active, nb, slots)
+        want = overlap_table(prev, cur, sr, sc, active, nb, slots)
         got = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
                                    nb, slots)
         for x, y in zip(got, want, strict=True):
             assert np.array_equal(x, y)
     cells = np.flatnonzero(active[1:]) + 1
-    code, cnt = K.overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), nb)
+    code, cnt = overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), nb)
     u, inv = np.unique(code, return_inverse=True)
     a, b, c, _ = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
                                       nb, 64, True)  # all pairs, sorted by code

@@ -1,0 +1,173 @@
+"""Reference kernels of the tracking tests: the per-pixel passes the tracker used before it
+worked on runs of equal pixels (:mod:`tissuestress.junctions.tracking_kernels`), kept here
+as independent computations to compare the faster kernels with."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def outside_counts(frame, shift_r, shift_c, n, margin):
+    """Pixels of each cell ``1..n`` that leave the image when the cell is moved by its shift
+    ``(shift_r[k], shift_c[k])``; only pixels within ``margin`` (>= the largest |shift|) of
+    the image border can leave, so only those are visited. Returns an (n + 1,) int64 array."""
+    h, w = frame.shape
+    out = np.zeros(n + 1, dtype=np.int64)
+    m = min(margin, max(h, w))
+    for r in range(h):
+        edge = r < m or r >= h - m
+        c = 0
+        while c < w:
+            if not edge and c == m and w - m > m:
+                c = w - m  # skip the interior of the row
+                continue
+            k = frame[r, c]
+            if k > 0:
+                rr = r + shift_r[k]
+                cc = c + shift_c[k]
+                if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                    out[k] += 1
+            c += 1
+    return out
+
+
+@njit(cache=True)
+def masked_median(nbr, values, valid):
+    """Per row i of ``nbr`` ((m, k) indices into ``values``): the component-wise median of
+    ``values[j]`` ((n, 2)) over the ``j = nbr[i, :]`` with ``valid[j]``. Returns ((m, 2)
+    medians, (m,) counts); rows without a valid neighbour get 0 and count 0."""
+    m, k = nbr.shape
+    med = np.zeros((m, 2))
+    cnt = np.zeros(m, dtype=np.int64)
+    buf = np.empty(k)
+    for i in range(m):
+        for d in range(2):
+            q = 0
+            for s in range(k):
+                j = nbr[i, s]
+                if j >= 0 and valid[j]:
+                    x = values[j, d]
+                    p = q
+                    while p > 0 and buf[p - 1] > x:  # insertion sort
+                        buf[p] = buf[p - 1]
+                        p -= 1
+                    buf[p] = x
+                    q += 1
+            cnt[i] = q
+            if q == 0:
+                continue
+            med[i, d] = buf[q // 2] if q % 2 == 1 else 0.5 * (buf[q // 2 - 1] + buf[q // 2])
+    return med, cnt
+
+
+@njit(cache=True)
+def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
+    """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
+    visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
+
+    Returns ``(code, count)``: ``a * (nb + 1) + b`` of each run of equal pairs along a row
+    (both ``> 0``; a pair may appear in several runs) and the pixels in the run."""
+    h, w = prev.shape
+    total = 0
+    for a in cells:
+        total += (box[1, a] - box[0, a] + 1) * (box[3, a] - box[2, a] + 1)
+    code = np.empty(max(total, 1), dtype=np.int64)
+    count = np.empty(max(total, 1), dtype=np.int64)
+    k = 0
+    stride = nb + 1
+    for a in cells:
+        for r in range(box[0, a], box[1, a] + 1):
+            last = -1
+            run = 0
+            rr = r + shift_r[a]
+            for c in range(box[2, a], box[3, a] + 1):
+                key = -1
+                if prev[r, c] == a:
+                    cc = c + shift_c[a]
+                    if rr >= 0 and rr < h and cc >= 0 and cc < w:
+                        b = cur[rr, cc]
+                        if b > 0:
+                            key = a * stride + b
+                if key != last:
+                    if last >= 0:
+                        code[k] = last
+                        count[k] = run
+                        k += 1
+                    last = key
+                    run = 0
+                run += 1
+            if last >= 0:
+                code[k] = last
+                count[k] = run
+                k += 1
+    return code[:k].copy(), count[:k].copy()
+
+
+@njit(cache=True)
+def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
+    """Pixel overlaps of the ``active`` previous cells moved by their shifts with the cells of
+    ``cur`` (pixel ``(r, c)`` of ``a`` against ``(r + shift_r[a], c + shift_c[a])``),
+    summed per pair in a per-cell table of ``slots``
+    entries (a cell overlapping more cells than that loses the ones met later in raster order,
+    whatever their overlap).
+
+    Returns ``(a, b, count, outside)``: the pairs and their pixel counts, and per previous
+    cell the pixels moved outside the image ((n + 1,) int64).
+    """
+    h, w = prev.shape
+    n = active.size - 1
+    tb = np.zeros((n + 1, slots), dtype=np.int64)
+    tc = np.zeros((n + 1, slots), dtype=np.int64)
+    fill = np.zeros(n + 1, dtype=np.int64)
+    outside = np.zeros(n + 1, dtype=np.int64)
+    for r in range(h):
+        last_a = -1
+        last_b = -1
+        run = 0
+        for c in range(w + 1):
+            a = -1
+            b = -1
+            if c < w:
+                a = prev[r, c]
+                if a > 0 and active[a]:
+                    rr = r + shift_r[a]
+                    cc = c + shift_c[a]
+                    if rr >= 0 and rr < h and cc >= 0 and cc < w:
+                        b = cur[rr, cc]
+                    else:
+                        outside[a] += 1
+                else:
+                    a = -1
+            if a == last_a and b == last_b:
+                run += 1
+                continue
+            if last_a > 0 and last_b > 0:
+                f = fill[last_a]
+                s = 0
+                while s < f and tb[last_a, s] != last_b:
+                    s += 1
+                if s < f:
+                    tc[last_a, s] += run
+                elif f < slots:
+                    tb[last_a, f] = last_b
+                    tc[last_a, f] = run
+                    fill[last_a] = f + 1
+            last_a = a
+            last_b = b
+            run = 1
+    m = 0
+    for a in range(n + 1):
+        m += fill[a]
+    oa = np.empty(m, dtype=np.int64)
+    ob = np.empty(m, dtype=np.int64)
+    oc = np.empty(m, dtype=np.int64)
+    k = 0
+    for a in range(n + 1):
+        for s in range(fill[a]):
+            oa[k] = a
+            ob[k] = tb[a, s]
+            oc[k] = tc[a, s]
+            k += 1
+    return oa, ob, oc, outside
