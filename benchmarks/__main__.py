@@ -613,9 +613,14 @@ def _cold_lines(runs: dict) -> list[str]:
 def write_doc(res: dict, path: Path) -> None:
     """docs/performance.md from the results of this run (and bench_pipeline's, if any)."""
     m = res["machine"]
+    dates = res.get("stage_dates") or {}
+    older = sorted({d for d in dates.values() if d != m["date"]})
+    when = m["date"] if not older else (
+        f"{m['date']} (stages measured on: "
+        + ", ".join(f"{st} {d}" for st, d in dates.items()) + ")")
     L = ["# Performance: speed against error", "",
          f"Made by `python -m benchmarks` ({'quick' if res['quick'] else 'full'} run) on "
-         f"{m['date']}: tissuestress {res['version']}, Python {m['python']}, "
+         f"{when}: tissuestress {res['version']}, Python {m['python']}, "
          f"{m.get('cpu', 'unknown CPU')} ({m['cpus']} cores shared with other jobs; 1-min "
          f"load {m['load_avg_1min']:.1f} at the start). Times are CPU time of the measuring "
          "process (`time.process_time`), the best of the repeats (the whole-movie runs of `bench_pipeline.py`: the repeat with the least wall time): upper bounds on a busy "
@@ -693,13 +698,23 @@ def main(argv=None) -> int:
         write_doc(res, DOC)
         print(f"wrote {DOC}, {FIG} from {RESULTS}")
         return 0
-    res = {"machine": bench_pipeline.machine(), "version": __version__, "quick": args.quick}
+    res = {"machine": bench_pipeline.machine(), "version": __version__, "quick": args.quick,
+           "stage_dates": {}}
+    if set(args.stages) != set(STAGES) and RESULTS.exists():  # keep the stages not re-run
+        old = json.loads(RESULTS.read_text())
+        if bool(old.get("quick")) == bool(args.quick):
+            dates = old.get("stage_dates") or {}
+            for st in STAGES:
+                if st not in args.stages and old.get(st):
+                    res[st] = old[st]
+                    res["stage_dates"][st] = dates.get(st, old["machine"]["date"])
     funcs = {"graph": stage_graph, "inference": stage_inference, "forces": stage_forces,
              "tracking": stage_tracking, "simulator": stage_simulator}
     for st in args.stages:
         c = time.process_time()
         print(f"{st} ...", flush=True)
         res[st] = funcs[st](args.quick)
+        res["stage_dates"][st] = res["machine"]["date"]
         print(pd.DataFrame(res[st]).to_string(index=False), flush=True)
         print(f"  ({time.process_time() - c:.0f} CPU s)", flush=True)
     io.write_json(res, RESULTS)
