@@ -539,3 +539,18 @@ def test_tiff_frames_read_from_two_threads_are_exact(tmp_path):
             got = list(ex.map(lambda t, m=movie: m[t], range(len(movie))))
         for a, b in zip(got, frames, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_movie_select_takes_the_files_frames(tmp_path):
+    """``Movie.select`` picks frames by the file's indices (also from a selected view), keeps
+    the timing of those frames, and refuses frames outside the file."""
+    movie = _movie()
+    p = tmp_path / "sel.tif"
+    tifffile.imwrite(p, movie, imagej=True, metadata={"axes": "TYX", "finterval": 2.0})
+    with io.open_movie(p) as m:
+        sub = m.select(range(1, 3))
+        np.testing.assert_array_equal(sub.read(), movie[1:3])
+        np.testing.assert_array_equal(sub.frame_numbers, [1, 2])
+        np.testing.assert_array_equal(sub.select(slice(0, 2)).read(), movie[0:2])
+        with pytest.raises(ValueError, match="out of the movie"):
+            m.select(range(0, len(movie) + 1))

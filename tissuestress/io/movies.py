@@ -580,7 +580,15 @@ class Movie(Sequence):
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _select(self, frames) -> Movie:
+    def select(self, frames) -> Movie:
+        """The same file with only the frames ``frames`` (a ``range`` or ``slice`` of the
+        file's frame indices, not of this view's), read lazily like this one.
+
+        Raises
+        ------
+        ValueError
+            ``frames`` is not a range or slice, or reaches outside the file's frames.
+        """
         return Movie(self._source, self.info, _select_range(self.info.shape[0], frames),
                      self._spec)
 
@@ -590,7 +598,7 @@ class Movie(Sequence):
 
 def _reopen(spec: dict, kind: str, frames: range) -> Movie:
     movie = open_movie(**{**spec, "kind": kind})
-    return movie._select(frames)
+    return movie.select(frames)
 
 
 def _check_positive(value, name: str):
@@ -738,7 +746,7 @@ def open_movie(
     log.info("%s: %s frames %s, %s (%s); %s", name, n, source.frame_shape, kind, reason,
              info.units)
     if frames is not None:
-        movie = movie._select(frames)
+        movie = movie.select(frames)
     return movie
 
 

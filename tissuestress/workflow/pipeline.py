@@ -618,7 +618,7 @@ def _movie(source, options: Options, frames=None):
     """The source as a lazy :class:`tissuestress.io.Movie`, closed at the end if opened here
     (an opened Movie given as the source is left open)."""
     if isinstance(source, io.Movie):
-        yield source if frames is None else source._select(frames)
+        yield source if frames is None else source.select(frames)
         return
     movie = open_movie(source, options, frames)
     try:
