@@ -34,35 +34,6 @@ def outside_counts(frame, shift_r, shift_c, n, margin):
 
 
 @njit(cache=True)
-def masked_median(nbr, values, valid):
-    """Per row i of ``nbr`` ((m, k) indices into ``values``): the component-wise median of
-    ``values[j]`` ((n, 2)) over the ``j = nbr[i, :]`` with ``valid[j]``. Returns ((m, 2)
-    medians, (m,) counts); rows without a valid neighbour get 0 and count 0."""
-    m, k = nbr.shape
-    med = np.zeros((m, 2))
-    cnt = np.zeros(m, dtype=np.int64)
-    buf = np.empty(k)
-    for i in range(m):
-        for d in range(2):
-            q = 0
-            for s in range(k):
-                j = nbr[i, s]
-                if j >= 0 and valid[j]:
-                    x = values[j, d]
-                    p = q
-                    while p > 0 and buf[p - 1] > x:  # insertion sort
-                        buf[p] = buf[p - 1]
-                        p -= 1
-                    buf[p] = x
-                    q += 1
-            cnt[i] = q
-            if q == 0:
-                continue
-            med[i, d] = buf[q // 2] if q % 2 == 1 else 0.5 * (buf[q // 2 - 1] + buf[q // 2])
-    return med, cnt
-
-
-@njit(cache=True)
 def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
     """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
     visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.

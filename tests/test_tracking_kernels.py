@@ -10,7 +10,7 @@ import pytest
 from scipy.sparse import csr_matrix
 
 from tests._tracking_movies import lattice, render
-from tests._tracking_reference import masked_median, outside_counts, overlap_cells, overlap_table
+from tests._tracking_reference import outside_counts, overlap_cells, overlap_table
 from tissuestress.junctions import t1_rules
 from tissuestress.junctions import tracking_kernels as K
 
@@ -112,19 +112,17 @@ def test_overlap_table_and_cells_equal_pixel_by_pixel(frames, max_shift):
     assert got == want
 
 
-def test_masked_median_equals_numpy():
-    rng = np.random.default_rng(0)
-    values = rng.normal(size=(50, 2))
-    valid = rng.random(50) < 0.6
-    nbr = rng.integers(0, 50, (200, 7))
-    med, cnt = masked_median(nbr, values, valid)
-    for i in range(200):
-        v = values[nbr[i][valid[nbr[i]]]]
-        assert cnt[i] == len(v)
+def median_rows(nbr, values, valid):
+    """numpy reference of the neighbour medians: per row of ``nbr`` the median (2 columns) of
+    the valid neighbours' values, and their count; 0 where none is valid."""
+    med = np.zeros((nbr.shape[0], 2))
+    cnt = np.zeros(nbr.shape[0], np.int64)
+    for i, row in enumerate(nbr):
+        v = values[row[valid[row]]]
+        cnt[i] = len(v)
         if len(v):
-            assert np.allclose(med[i], np.median(v, axis=0))
-        else:
-            assert np.all(med[i] == 0)
+            med[i] = np.median(v, axis=0)
+    return med, cnt
 
 
 def random_history(seed=0, n_frames=12):
@@ -271,9 +269,10 @@ def test_view_iou_equals_numpy(max_shift):
     assert (ina < area).any() and (inb < carea).any()  # cells do leave the view
 
 
-def test_median_at_equals_masked_median_rows():
+def test_median_at_equals_numpy_medians():
     """median_at (values scattered from the measured cells, rows of the listed cells only)
-    equals masked_median on the gathered rows, with cells that have no measured neighbour."""
+    equals numpy's median of the valid neighbours, with cells that have no measured
+    neighbour."""
     rng = np.random.default_rng(2)
     n = 80
     r, c = rng.uniform(0, 100, n), rng.uniform(0, 100, n)
@@ -285,7 +284,7 @@ def test_median_at_equals_masked_median_rows():
     values[where] = d
     valid = np.zeros(n + 1, bool)
     valid[where] = True
-    want, want_cnt = masked_median(knn[cells - 1], values, valid)
+    want, want_cnt = median_rows(knn[cells - 1], values, valid)
     got, cnt = K.median_at(knn, cells, where, d, n)
     assert np.array_equal(cnt, want_cnt) and (cnt == 0).any()
     assert np.array_equal(got[cells], want)

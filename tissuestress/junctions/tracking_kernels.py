@@ -4,7 +4,7 @@ Label frames reaching these kernels are *dense*: C-contiguous ``(H, W)`` int32 a
 cells are numbered ``1..n`` (``0`` is background or a boundary line).
 
 The per-pixel passes that the run-length kernels replaced (``overlap_table``,
-``overlap_cells``, ``outside_counts``, ``masked_median``) live on in
+``overlap_cells``, ``outside_counts``) live on in
 ``tests/_tracking_reference.py``, as the tests' independent reference.
 """
 
@@ -332,9 +332,10 @@ def knn_grid(r, c, k):
 
 @njit(cache=True)
 def median_at(knn, cells, where, d, n):
-    """``masked_median`` over the neighbour rows ``knn[cells - 1]`` ((n, k) dense labels,
-    from :func:`knn_grid` + 1) of the dense labels ``cells``, the values ``d`` ((m, 2))
-    being measured at the dense labels ``where`` only. Returns ((n + 1, 2) medians, zero
+    """Per dense label of ``cells``: the median of its measured neighbours' values, the
+    neighbours being the rows ``knn[cells - 1]`` ((n, k) dense labels, from
+    :func:`knn_grid` + 1) and the values ``d`` ((m, 2)) measured at the dense labels
+    ``where`` only. Returns ((n + 1, 2) medians, zero
     outside ``cells``; (cells.size,) counts of measured neighbours)."""
     values = np.zeros((n + 1, 2))
     valid = np.zeros(n + 1, dtype=np.bool_)
