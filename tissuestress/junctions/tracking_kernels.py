@@ -568,6 +568,23 @@ def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, 
 
 
 @njit(cache=True)
+def empty_moments(m, h, w):
+    """Zeroed per-cell moments for labels ``0 .. m - 1`` of an ``(h, w)`` frame: area, row
+    and column sums, border contact, and bounding boxes (4, m) set empty (r0 = h, r1 = -1,
+    c0 = w, c1 = -1), as :func:`add_run` fills them."""
+    area = np.zeros(m, dtype=np.int64)
+    sr = np.zeros(m, dtype=np.float64)
+    sc = np.zeros(m, dtype=np.float64)
+    border = np.zeros(m, dtype=np.bool_)
+    box = np.empty((4, m), dtype=np.int64)
+    box[0, :] = h
+    box[1, :] = -1
+    box[2, :] = w
+    box[3, :] = -1
+    return area, sr, sc, border, box
+
+
+@njit(cache=True)
 def add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box):
     """Add the run of pixels ``start .. c - 1`` of row ``r`` (of a frame ``w`` wide) to cell
     ``k``'s area, row and column sums, border contact and bounding box (in place)."""
@@ -590,19 +607,11 @@ def add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box):
 def dense_moments(frame, lut, n):
     """One pass over a label frame: the dense frame ``lut[frame]`` (int32, cells ``1..n``)
     and, per dense cell, area, sum of rows, sum of columns, border contact and bounding box
-    (area, row and column sums, border contact, bounding boxes). Runs of equal pixels along a row are
-    summed first, so the per-cell arrays are touched once per run."""
+    (area, row and column sums, border contact, bounding boxes). Runs of equal pixels along
+    a row are summed first, so the per-cell arrays are touched once per run."""
     h, w = frame.shape
     dense = np.empty((h, w), dtype=np.int32)
-    area = np.zeros(n + 1, dtype=np.int64)
-    sr = np.zeros(n + 1, dtype=np.float64)
-    sc = np.zeros(n + 1, dtype=np.float64)
-    border = np.zeros(n + 1, dtype=np.bool_)
-    box = np.empty((4, n + 1), dtype=np.int64)
-    box[0, :] = h
-    box[1, :] = -1
-    box[2, :] = w
-    box[3, :] = -1
+    area, sr, sc, border, box = empty_moments(n + 1, h, w)
     for r in range(h):
         edge_row = r == 0 or r == h - 1
         start = 0
@@ -629,15 +638,7 @@ def raw_moments(frame, hi):
     per run of equal pixels along a row, in raster order, as :func:`dense_moments` sums
     them, so they are equal to its results bit for bit."""
     h, w = frame.shape
-    area = np.zeros(hi + 1, dtype=np.int64)
-    sr = np.zeros(hi + 1, dtype=np.float64)
-    sc = np.zeros(hi + 1, dtype=np.float64)
-    border = np.zeros(hi + 1, dtype=np.bool_)
-    box = np.empty((4, hi + 1), dtype=np.int64)
-    box[0, :] = h
-    box[1, :] = -1
-    box[2, :] = w
-    box[3, :] = -1
+    area, sr, sc, border, box = empty_moments(hi + 1, h, w)
     row_ptr = np.zeros(h + 1, dtype=np.int64)
     run_start = np.empty(h * w, dtype=np.int32)
     run_value = np.empty(h * w, dtype=np.int32)
