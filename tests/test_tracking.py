@@ -93,7 +93,7 @@ def test_already_tracked_movie_keeps_its_partition_and_scrambling_is_undone():
     scr, truth = scramble(movie, seed=1)
     tr = tracking.track(scr)
     assert tr.labels.shape == movie.shape
-    assert assert_links_correct(tr, truth) > 0.99
+    assert assert_links_correct(tr, truth) == 1.0
     # one track per visible cell: ids are a bijection with the true cells
     ids = pd.Series(true_ids(tr, truth)).groupby(tr.tracks["id"]).nunique()
     assert (ids == 1).all()
@@ -106,7 +106,7 @@ def test_cell_leaving_the_image():
     movie = np.stack([render(base + t * v) for t in range(10)])
     scr, truth = scramble(movie, seed=2)
     tr = tracking.track(scr)
-    assert assert_links_correct(tr, truth) > 0.99
+    assert assert_links_correct(tr, truth) == 1.0
     lin = tr.lineage
     assert (lin["fate"] == "left").sum() >= 5  # cells leave through the right border
     assert (lin["origin"] == "entered").sum() >= 5
@@ -125,7 +125,7 @@ def test_labels_reused_for_different_cells_in_consecutive_frames():
         reused[t] = (movie[t] - 1 + t) % n + 1
     tr = tracking.track(reused)
     truth = [np.r_[0, (np.arange(1, n + 1) - 1 - t) % n + 1] for t in range(len(movie))]
-    assert assert_links_correct(tr, truth) > 0.99
+    assert assert_links_correct(tr, truth) == 1.0
 
 
 def test_cell_vanishes_extrusion():
@@ -143,7 +143,7 @@ def test_cell_vanishes_extrusion():
     movie = np.stack(movie)
     scr, truth = scramble(movie, seed=5)
     tr = tracking.track(scr)
-    assert assert_links_correct(tr, truth) > 0.99
+    assert assert_links_correct(tr, truth) == 1.0
     tid = true_ids(tr, truth)
     vid = tr.tracks.loc[tid == gone + 1, "id"].unique()
     assert vid.size == 1
