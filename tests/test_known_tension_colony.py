@@ -179,3 +179,18 @@ def test_one_prior_mean_per_group_recovers_a_stiffer_free_edge():
         forces.infer_grouped(net, prior_tension=np.ones(net.n_edges))
     with pytest.raises(ValueError, match="one entry per junction"):
         forces.infer_grouped(net, np.zeros(3, int))
+
+
+def test_free_edges_survive_the_largest_int32_label():
+    """The medium takes the label after the largest one: with 2**31 - 1 in use it must not
+    wrap to a negative id (the free junctions were then lost without a word)."""
+    t = kt.known_colony(40, 0)
+    lab = kt.render_labels(t, 20).astype(np.int64)
+    ref = graph.extract(lab, free_edges=True)
+    top = lab.max()
+    lab[lab == top] = 2**31 - 1
+    big = graph.extract(lab, free_edges=True)
+    n_free = int((np.asarray(ref.edge_cells) == 0).any(axis=1).sum())
+    assert n_free > 10
+    assert int((np.asarray(big.edge_cells) == 0).any(axis=1).sum()) == n_free
+    assert big.n_edges == ref.n_edges

@@ -362,6 +362,8 @@ def extract(
     medium = 0
     if free_edges and n_bg:  # the background as one more cell while tracing
         medium = int(hi) + 1
+        if medium > np.iinfo(lab.dtype).max:  # 2**31 - 1 in use: int32 would wrap it
+            lab = lab.astype(np.int64)
         lab = np.where(lab == 0, medium, lab)
     gi, gj, _nlab, flags = K.find_corners(lab)
     if gi.size == 0:
