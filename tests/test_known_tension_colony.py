@@ -68,8 +68,8 @@ def test_colony_exact_geometry_recovers_the_tensions(colony):
 def test_label_front_end_keeps_the_free_edge(colony):
     """Rendered with background 0, extract(free_edges=True) traces one junction per free
     junction of the truth (cell pair (0, c)), balances their vertices, and the tensions
-    inferred from 50 px per cell labels track the truth on them (r > 0.5) and overall
-    (r > 0.6; the benchmark has the numbers);
+    inferred from 50 px per cell labels track the truth on them and overall (measured:
+    0.975 and 0.917 straight, 0.811 and 0.705 curved; the bars sit a little below);
     the default extract drops them and leaves those vertices unbalanced."""
     lab = kt.render_labels(colony, 50)
     assert (lab == 0).any()
@@ -82,8 +82,10 @@ def test_label_front_end_keeps_the_free_edge(colony):
     assert gnet.balanced[g.edges[free].ravel()].all()
     fr = forces.infer(g, warn=False)
     assert np.isfinite(fr.tension[free]).all()
-    assert kt.score(colony, np.where(free, fr.tension, np.nan), g.edge_cells)["r"] > 0.5
-    assert kt.score(colony, fr.tension, g.edge_cells)["r"] > 0.6
+    curved = bool(np.any(colony.curvature != 0))
+    bar_free, bar_all = (0.75, 0.65) if curved else (0.95, 0.88)
+    assert kt.score(colony, np.where(free, fr.tension, np.nan), g.edge_cells)["r"] > bar_free
+    assert kt.score(colony, fr.tension, g.edge_cells)["r"] > bar_all
     g0 = graph.extract(lab)
     assert not (g0.edge_cells == 0).any()
     assert not forces.network(g0).balanced[np.asarray(g0.vertex_background)].any()
