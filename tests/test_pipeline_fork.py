@@ -1,6 +1,5 @@
 """The pipeline with its second process (cells followed while the graphs are extracted, T1s
-found while the stress is inferred, figures drawn beside the tables) gives exactly the serial
-result."""
+found while the stress is inferred, half the figures drawn beside the other half) gives exactly the serial result."""
 
 from __future__ import annotations
 
@@ -85,7 +84,7 @@ def test_tracking_error_in_the_child_reaches_the_caller(movie, monkeypatch):
 
 
 def test_figures_drawn_in_two_processes_are_the_serial_ones(movie, tmp_path, monkeypatch):
-    """Half of the figures are drawn by a forked child while the tables are written: the
+    """Half of the figures are drawn by a forked child while this process draws the others: the
     same files, byte for byte, and the same list of outputs in summary.json."""
     res = _run(movie, monkeypatch, on=False)
     outs = {}

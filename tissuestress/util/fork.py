@@ -3,8 +3,8 @@ fetched later.
 
 A run of ``tissuestress infer`` has stages that do not need each other's results for a while:
 the cells can be followed through the movie while its junction graphs are extracted, the T1s
-found while the movie's stress is inferred, half of the figures drawn while the other half and
-the tables are written. :func:`start` runs such a stage in a child made by ``os.fork``: the
+found while the movie's stress is inferred, half of the figures drawn while the other half is
+(after the tables are written). :func:`start` runs such a stage in a child made by ``os.fork``: the
 child starts at once (no new interpreter, no imports: it is a copy of this process, the
 arrays it reads shared copy-on-write), computes, sends its result back through a pipe
 (pickled) and exits; :meth:`Forked.result` returns it, re-raising the child's exception and
@@ -57,7 +57,7 @@ class Forked:
         self.pid = None
         self.cpu_s = None
         self._fd = None
-        self._done = None  # (ok, value, warnings) once known
+        self._done = None  # (ok, value, warnings, cpu_s) once known
         if not fork:
             self._done = _call(fn, args, kwargs)
             self.cpu_s = self._done[3]

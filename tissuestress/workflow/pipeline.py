@@ -153,9 +153,8 @@ def _time_prior(graph, previous):
         return None, None
     start = float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None
     prior = _forces.carry_tensions(previous.graph.edge_cells, pf.tension, graph.edge_cells)
-    if np.isfinite(prior).sum() < 0.5 * graph.n_edges:  # not a tracked movie: mu only
-        return None, start
-    return prior, start
+    tracked = np.isfinite(prior).sum() >= 0.5 * graph.n_edges  # else: the mu only
+    return (prior if tracked else None), start
 
 
 #: Columns of the per-frame graph records (:attr:`FrameResult.record`).
