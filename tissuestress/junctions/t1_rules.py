@@ -123,8 +123,7 @@ class ContactFrames:
         self.lens_flat = np.ascontiguousarray(self.geo_flat[:, 3])
         self.code = [self.codes_flat[self.ptr[u]:self.ptr[u + 1]] for u in range(n_index)]
         self.geo = [self.geo_flat[self.ptr[u]:self.ptr[u + 1]] for u in range(n_index)]
-        kids = np.flatnonzero(self.parent > 0)
-        kids = kids[np.argsort(self.parent[kids], kind="stable")]
+        kids = d[np.argsort(self.parent[d], kind="stable")]
         self.cptr = np.searchsorted(self.parent[kids], np.arange(self.K + 1))
         self.cidx = kids
         self._cache: dict = {}

@@ -760,7 +760,7 @@ def _unsure_fraction(prev: _Frame, la, liou) -> float:
 
 def _global_shift(prev: _Frame, cur: _Frame) -> np.ndarray:
     """(2,) displacement (rows, columns) of the whole pattern from ``prev`` to ``cur``: phase
-    correlation of their cell-boundary maps (scikit-image), whole pixels."""
+    correlation of their cell-boundary maps (:func:`phase_shift`), whole pixels."""
     ea, eb = _edges(prev.dense), _edges(cur.dense)
     return -phase_shift(ea, eb)
 
@@ -1189,7 +1189,9 @@ def _t1_table(cf, ev, fr, flagged) -> pd.DataFrame:
     # a writable copy: pandas may hand out a read-only array, a second numba specialisation
     io_, in_ = K.exchange_rows(np.array(e[:, :6], order="C"), cf.codes_flat, cf.ptr,
                                cf.lens_flat, cf.first, cf.cptr, cf.cidx, cf.K)
-    old, new = cf.geo_flat[io_].reshape(-1, 5), cf.geo_flat[in_].reshape(-1, 5)
+    if (io_ < 0).any() or (in_ < 0).any():  # -1 would read the last row silently
+        raise RuntimeError("a T1's old or new junction is missing from the contact table")
+    old, new = cf.geo_flat[io_], cf.geo_flat[in_]
     u, v = e[:, 0], e[:, 1]
     out = pd.DataFrame({
         "frame": fr[v], "lost_i": e[:, 2], "lost_j": e[:, 3], "gained_i": e[:, 4],

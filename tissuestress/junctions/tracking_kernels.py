@@ -207,9 +207,10 @@ def apply_lut(frame, lut):
 
 @njit(cache=True)
 def outside_in_boxes(frame, shift_r, shift_c, box, n):
-    """``outside_counts`` by visiting only the cells whose bounding box (``box``, from
-    :func:`dense_moments`) leaves the image under their shift, and only their box: the
-    pixels of each cell ``1..n`` moved outside the image. Returns an (n + 1,) int64 array."""
+    """``outside_counts`` (of tests/_tracking_reference.py) by visiting only the cells whose
+    bounding box (``box``, from :func:`dense_moments`) leaves the image under their shift,
+    and only their box: the pixels of each cell ``1..n`` moved outside the image. Returns an
+    (n + 1,) int64 array."""
     h, w = frame.shape
     out = np.zeros(n + 1, dtype=np.int64)
     for k in range(1, n + 1):
@@ -374,8 +375,9 @@ def overlap_boxes(prev, cur, shift_r, shift_c, cells, box, nb, slots):
     """Pixel overlaps of the listed previous ``cells`` (ascending) moved by their shifts with
     ``cur``, visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
 
-    ``slots > 0``: the result of ``overlap_table`` with these cells active (a cell's
-    pairs in the order its pixels first meet them in raster order, at most ``slots``).
+    ``slots > 0``: the result of ``overlap_table`` (tests/_tracking_reference.py) with these
+    cells active (a cell's pairs in the order its pixels first meet them in raster order, at
+    most ``slots``).
     ``slots == 0``: every pair, each cell's sorted by ``b`` (the pairs of
     ``overlap_cells`` summed and sorted by their code). Returns ``(a, b, count,
     outside)``, ``outside`` the pixels of each previous cell moved outside the image
@@ -474,8 +476,9 @@ def row_runs(dense):
 @njit(cache=True)
 def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, slots,
                        sort_b=False):
-    """``overlap_table`` from the run-length codes (:func:`row_runs`) of the two frames:
-    each run of an active previous cell, moved by its shift, is intersected with the runs
+    """``overlap_table`` (tests/_tracking_reference.py) from the run-length codes
+    (:func:`row_runs`) of the two frames: each run of an active previous cell, moved by its
+    shift, is intersected with the runs
     of the current frame's row it lands on, so the work is per run, not per pixel. Same
     result: ``(a, b, count, outside)``, each cell's pairs in the order its pixels first
     meet them in raster order, at most ``slots`` of them; with ``sort_b`` each cell's pairs
@@ -780,16 +783,23 @@ LINEAGE_CAP = 64
 
 
 @njit(cache=True)
-def in_sorted(arr, lo, hi, x):
-    """Whether ``x`` is in the sorted slice ``arr[lo:hi]`` (binary search)."""
-    end = hi
+def lower_bound(arr, lo, hi, x):
+    """First index ``p`` in ``lo .. hi`` with ``arr[p] >= x`` in the sorted slice
+    ``arr[lo:hi]`` (``hi`` when none; binary search)."""
     while lo < hi:
         mid = (lo + hi) >> 1
         if arr[mid] < x:
             lo = mid + 1
         else:
             hi = mid
-    return lo < end and arr[lo] == x
+    return lo
+
+
+@njit(cache=True)
+def in_sorted(arr, lo, hi, x):
+    """Whether ``x`` is in the sorted slice ``arr[lo:hi]`` (binary search)."""
+    p = lower_bound(arr, lo, hi, x)
+    return p < hi and arr[p] == x
 
 
 @njit(cache=True)
@@ -816,14 +826,8 @@ def pair_index(codes, lo, hi, lens, a, b, ref, first, cptr, cidx, K, bufa, bufb)
     pair codes ``codes[lo:hi]``: the pair itself when there, else the longest (``lens``;
     ties: the smaller code) of the pairs between their lineages at ``ref``; -1 when none."""
     x, y = min(a, b), max(a, b)
-    if in_sorted(codes, lo, hi, x * K + y):
-        p, q = lo, hi
-        while p < q:
-            mid = (p + q) >> 1
-            if codes[mid] < x * K + y:
-                p = mid + 1
-            else:
-                q = mid
+    p = lower_bound(codes, lo, hi, x * K + y)
+    if p < hi and codes[p] == x * K + y:
         return p
     if cptr[a + 1] == cptr[a] and cptr[b + 1] == cptr[b]:
         return -1
@@ -836,13 +840,7 @@ def pair_index(codes, lo, hi, lens, a, b, ref, first, cptr, cidx, K, bufa, bufb)
                 continue
             da, db = bufa[s], bufb[t]
             c = min(da, db) * K + max(da, db)
-            p, q = lo, hi
-            while p < q:
-                mid = (p + q) >> 1
-                if codes[mid] < c:
-                    p = mid + 1
-                else:
-                    q = mid
+            p = lower_bound(codes, lo, hi, c)
             if p < hi and codes[p] == c:
                 if best < 0 or lens[p] > lens[best] or (lens[p] == lens[best]
                                                         and codes[p] < codes[best]):
@@ -1080,13 +1078,7 @@ def gain_runs(g, gv, longest, horizon, n_index, codes, ptr, lens, first, cptr, c
             if not touch(codes, lo, hi, a, b, ref, first, cptr, cidx, K, bufa, bufb):
                 break
             n_run[r] += 1
-            p, q = lo, hi
-            while p < q:
-                mid = (p + q) >> 1
-                if codes[mid] < g[r]:
-                    p = mid + 1
-                else:
-                    q = mid
+            p = lower_bound(codes, lo, hi, g[r])
             if p < hi and codes[p] == g[r] and lens[p] > best[r]:
                 best[r] = lens[p]
     return n_run, best
