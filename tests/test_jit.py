@@ -93,9 +93,9 @@ def test_compile_split_waits_for_the_background_then_loads(tmp_path, monkeypatch
         assert sum(mod.slow_sum.stats.cache_hits.values()) == 1
         assert mod.weighted_sum(np.arange(4.0), 0.5) == 3.0
         assert proc.wait(timeout=300) == 0
-        # nothing left to do: no process, and waiting on None returns at once
+        # nothing left to do: no process, and waiting returns at once
         assert jit.compile_split(here, there, wait_for=there) is None
-        assert jit.wait_cached(there, None)
+        assert jit.wait_background([mod.slow_sum])
     finally:
         sys.modules.pop("ts_jit_split", None)
 

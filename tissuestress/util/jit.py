@@ -22,7 +22,7 @@ import time
 from numba.core import sigutils
 
 __all__ = ["will_compile", "precompile_in_background", "compile_kernels", "compile_here",
-           "wait_cached", "compile_split", "wait_background", "in_background"]
+           "compile_split", "wait_background", "in_background"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -71,16 +71,17 @@ def precompile_in_background(kernels):
         kernel is cached already. A kernel the run reaches before the process has cached it
         compiles in the run as it would have anyway: numba writes its cache atomically.
     """
-    todo = [_spec(d, sig) for d, sig in kernels if will_compile(d)]
-    if not todo:
+    kernels = [(d, sig) for d, sig in kernels if will_compile(d)]
+    if not kernels:
         return None
+    todo = [_spec(d, sig) for d, sig in kernels]
     # this file's own code, run as a script: compile_kernels without importing the package
     code = ("import sys; exec(compile(open(sys.argv[1]).read(), sys.argv[1], 'exec')); "
             "sys.exit(1 if compile_kernels(sys.argv[2:]) else 0)")
     proc = subprocess.Popen([sys.executable, "-c", code, __file__, *todo],
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    _BACKGROUND[:] = [proc.pid, [d for d, _ in kernels if will_compile(d)]]
+    _BACKGROUND[:] = [proc.pid, [d for d, _ in kernels]]
     return proc
 
 
@@ -185,32 +186,6 @@ def compile_here(kernels) -> list[str]:
     return compile_kernels([_spec(d, sig) for d, sig in kernels])
 
 
-def wait_cached(kernels, proc, timeout: float = 120.0) -> bool:
-    """Wait until the background process ``proc`` has cached ``kernels`` (or has ended).
-
-    Parameters
-    ----------
-    kernels : sequence of (dispatcher, signature)
-    proc : subprocess.Popen or None
-        From :func:`precompile_in_background`; None: nothing to wait for.
-    timeout : float
-        Seconds at most.
-
-    Returns
-    -------
-    bool
-        True when every kernel is cached (or compiled here) now; False when the process
-        ended or the time ran out first (the kernels then compile on first call).
-    """
-    disp = [d for d, _ in kernels]
-    end = time.monotonic() + float(timeout)
-    while will_compile(*disp):
-        if proc is None or proc.poll() is not None or time.monotonic() > end:
-            return not will_compile(*disp)
-        time.sleep(0.02)
-    return True
-
-
 def compile_split(here, there, wait_for=None):
     """Compile the kernels of a first run on two cores: ``there`` in a background process
     (:func:`precompile_in_background`, in order), ``here`` in this process meanwhile, then
@@ -230,5 +205,5 @@ def compile_split(here, there, wait_for=None):
     if any(will_compile(d) for d, _ in here):
         compile_here(here)
     if proc is not None and wait_for:
-        wait_cached(wait_for, proc)
+        wait_background([d for d, _ in wait_for], timeout=120.0)
     return proc
