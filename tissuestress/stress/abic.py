@@ -155,10 +155,8 @@ def _permuted_pattern(base, tension_cols, perm):
     missing = tension_cols[base.diagonal()[tension_cols] == 0]
     if missing.size:  # an explicit zero where the pattern lacks a tension diagonal
         bc = base.tocoo()
-        base = sp.csc_matrix((np.r_[bc.data, np.full(missing.size, 1.0)],
+        base = sp.csc_matrix((np.r_[bc.data, np.zeros(missing.size)],  # scipy keeps them
                               (np.r_[bc.row, missing], np.r_[bc.col, missing])), shape=(n, n))
-        base.data[np.isin(base.indices, missing)
-                  & (base.indices == np.repeat(np.arange(n), np.diff(base.indptr)))] = 0.0
     Hp = base[perm][:, perm].tocsc()
     Hp.sort_indices()
     cols = np.repeat(np.arange(n), np.diff(Hp.indptr))
