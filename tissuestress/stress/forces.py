@@ -817,10 +817,11 @@ def infer_grouped(source, groups=None, *, rounds: int = 8, tol: float = 1e-3,
     for _ in range(int(rounds)):
         prior = np.full(g.size, np.nan)
         for k in np.unique(g[g >= 0]):
-            m = np.nanmean(fr.tension[g == k]) if np.isfinite(fr.tension[g == k]).any() else 0
+            tk = fr.tension[g == k]
+            m = np.nanmean(tk) if np.isfinite(tk).any() else 0
             if m > 0:
                 prior[g == k] = m
-        if np.isfinite(prior).sum() == 0 or np.unique(prior[np.isfinite(prior)]).size < 2:
+        if np.unique(prior[np.isfinite(prior)]).size < 2:
             break  # one group: the uniform prior already is its mean
         prior /= np.nanmean(prior)
         if last is not None and np.nanmax(np.abs(prior / last - 1.0)) < tol:
