@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from tissuestress.junctions.tracking_kernels import add_run, empty_moments
+
 
 @njit(cache=True)
 def outside_counts(frame, shift_r, shift_c, n, margin):
@@ -36,7 +38,7 @@ def outside_counts(frame, shift_r, shift_c, n, margin):
 @njit(cache=True)
 def overlap_cells(prev, cur, shift_r, shift_c, cells, box, nb):
     """Pixel overlaps of the listed previous ``cells`` moved by their shifts with ``cur``,
-    visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
+    visiting their bounding boxes ``box`` (from ``dense_moments``) only.
 
     Returns ``(code, count)``: ``a * (nb + 1) + b`` of each run of equal pairs along a row
     (both ``> 0``; a pair may appear in several runs) and the pixels in the run."""
@@ -142,3 +144,49 @@ def overlap_table(prev, cur, shift_r, shift_c, active, nb, slots):
             oc[k] = tc[a, s]
             k += 1
     return oa, ob, oc, outside
+
+
+@njit(cache=True)
+def dense_moments(frame, lut, n):
+    """One pass over a label frame: the dense frame ``lut[frame]`` (int32, cells ``1..n``)
+    and, per dense cell, area, sum of rows, sum of columns, border contact and bounding box
+    (area, row and column sums, border contact, bounding boxes). Runs of equal pixels along
+    a row are summed first, so the per-cell arrays are touched once per run."""
+    h, w = frame.shape
+    dense = np.empty((h, w), dtype=np.int32)
+    area, sr, sc, border, box = empty_moments(n + 1, h, w)
+    for r in range(h):
+        edge_row = r == 0 or r == h - 1
+        start = 0
+        k = lut[frame[r, 0]] if w else 0
+        for c in range(w + 1):
+            kc = lut[frame[r, c]] if c < w else -1
+            if c < w:
+                dense[r, c] = kc
+            if kc == k:
+                continue
+            if k > 0:  # flush the run start .. c - 1 of cell k
+                add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box)
+            k = kc
+            start = c
+    return dense, area, sr, sc, border, box
+
+
+@njit(cache=True)
+def row_runs(dense):
+    """Run-length code of a dense frame: ``(row_ptr, start, value)``; the runs of row ``r``
+    are ``row_ptr[r] .. row_ptr[r + 1] - 1``, run ``q`` covers columns ``start[q]`` up to the
+    next run's start (or the row's end) with value ``value[q]`` (0 included)."""
+    h, w = dense.shape
+    row_ptr = np.zeros(h + 1, dtype=np.int64)
+    start = np.empty(h * w, dtype=np.int32)
+    value = np.empty(h * w, dtype=np.int32)
+    nr = 0
+    for r in range(h):
+        for c in range(w):
+            if c == 0 or dense[r, c] != dense[r, c - 1]:
+                start[nr] = c
+                value[nr] = dense[r, c]
+                nr += 1
+        row_ptr[r + 1] = nr
+    return row_ptr, start[:nr].copy(), value[:nr].copy()

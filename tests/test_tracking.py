@@ -455,15 +455,20 @@ def test_overlap_links_stay_one_to_one_when_two_pairs_exceed_one_half():
 
 def test_track_same_with_ids_up_to_2_31_and_already_dense_ids():
     """The same moving pattern with ids already 1..n in every frame (the frame is its own
-    dense frame), with sparse small ids (one LUT pass) and with ids up to 2**31 - 1 (the
-    np.unique path) gives the same tracks, and each track row keeps its input id."""
+    dense frame), with sparse small ids (one LUT pass), with ids up to 2**31 - 1 (the
+    np.unique path) and with ids near twice the pixel count (a lookup table, then the
+    moments of the dense frame) gives the same tracks, and each track row keeps its input id."""
     seeds = lattice(jitter=1.5, seed=3)
     base = np.stack([render(seeds + np.array([0.7, 0.4]) * t) for t in range(4)])
     dense = np.stack([np.unique(f, return_inverse=True)[1].reshape(f.shape) + 1 for f in base])
     assert all(f.max() == np.unique(f).size for f in dense)  # ids 1..n, all present
+    mid = 2 * dense[0].size // int(dense.max())  # ids near twice the pixels: label_lut path
     movies = [dense.astype(np.int32), (3 * dense).astype(np.int32),
-              (dense + (2**31 - 1 - int(dense.max()))).astype(np.int64)]
+              (dense + (2**31 - 1 - int(dense.max()))).astype(np.int64),
+              (mid * dense).astype(np.int64)]
+    assert dense[0].size // 4 + 1024 < int(movies[3].max()) <= 4 * dense[0].size + 1024
     tables = [tracking.track(movie).tracks for movie in movies]
+    assert np.array_equal(tables[3]["label"].to_numpy(np.int64), mid * tables[0]["label"])
     labels = [t["label"].to_numpy(np.int64) for t in tables]
     assert np.array_equal(labels[1], 3 * labels[0])
     assert np.array_equal(labels[2], labels[0] + (2**31 - 1 - int(dense.max())))

@@ -10,7 +10,13 @@ import pytest
 from scipy.sparse import csr_matrix
 
 from tests._tracking_movies import lattice, render
-from tests._tracking_reference import outside_counts, overlap_cells, overlap_table
+from tests._tracking_reference import (
+    dense_moments,
+    outside_counts,
+    overlap_cells,
+    overlap_table,
+    row_runs,
+)
 from tissuestress.junctions import t1_rules
 from tissuestress.junctions import tracking_kernels as K
 
@@ -75,7 +81,7 @@ def test_dense_moments_equals_separate_passes(frames):
     lut[raw] = np.arange(1, raw.size + 1)
     lut2, raw2 = K.label_lut(f, int(f.max()))
     assert np.array_equal(lut2, lut) and np.array_equal(raw2[1:], raw)
-    dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size)
+    dense, area, sr, sc, border, box = dense_moments(f, lut, raw.size)
     assert np.array_equal(dense, lut[f])
     a2, r2, c2, b2 = moments_direct(dense, raw.size)
     assert np.array_equal(area, a2) and np.allclose(sr, r2) and np.allclose(sc, c2)
@@ -230,7 +236,7 @@ def test_raw_moments_equals_label_lut_then_dense_moments():
     f = hard_frame()
     hi = int(f.max())
     lut, raw = K.label_lut(f, hi)
-    dense, area, sr, sc, border, box = K.dense_moments(f, lut, raw.size - 1)
+    dense, area, sr, sc, border, box = dense_moments(f, lut, raw.size - 1)
     got = K.raw_moments(f, hi)
     for x, y in zip(got[:7], (lut, raw, area, sr, sc, border, box), strict=True):
         assert x.dtype == y.dtype and np.array_equal(x, y)  # bit for bit
@@ -330,7 +336,7 @@ def test_row_runs_decode_to_the_frame():
     f = hard_frame()
     lut, *_, runs = K.raw_moments(f, int(f.max()))
     dense = K.apply_lut(f, lut)
-    for ptr, start, value in (runs, K.row_runs(dense)):
+    for ptr, start, value in (runs, row_runs(dense)):
         out = np.full(f.shape, -1)
         for r in range(f.shape[0]):
             q = np.arange(ptr[r], ptr[r + 1])
@@ -338,7 +344,7 @@ def test_row_runs_decode_to_the_frame():
             for s0, s1, v in zip(start[q], ends, value[q], strict=True):
                 out[r, s0:s1] = v
         assert np.array_equal(out, dense)
-    assert np.array_equal(runs[0], K.row_runs(dense)[0])
+    assert np.array_equal(runs[0], row_runs(dense)[0])
 
 
 @pytest.mark.parametrize("max_shift", [0, 3, 40])
@@ -355,14 +361,14 @@ def test_overlap_runs_table_equals_overlap_table(max_shift):
     h, w = prev.shape
     for slots in (32, 3):
         want = overlap_table(prev, cur, sr, sc, active, nb, slots)
-        got = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
+        got = K.overlap_runs_table(row_runs(prev), row_runs(cur), h, w, sr, sc, active,
                                    nb, slots)
         for x, y in zip(got, want, strict=True):
             assert np.array_equal(x, y)
     cells = np.flatnonzero(active[1:]) + 1
     code, cnt = overlap_cells(prev, cur, sr, sc, cells, boxes_direct(prev, n), nb)
     u, inv = np.unique(code, return_inverse=True)
-    a, b, c, _ = K.overlap_runs_table(K.row_runs(prev), K.row_runs(cur), h, w, sr, sc, active,
+    a, b, c, _ = K.overlap_runs_table(row_runs(prev), row_runs(cur), h, w, sr, sc, active,
                                       nb, 64, True)  # all pairs, sorted by code
     assert np.array_equal(a * (nb + 1) + b, u)
     assert np.array_equal(c, np.bincount(inv, weights=cnt).astype(np.int64))

@@ -327,7 +327,7 @@ class _Frame:
     border: np.ndarray
     tid: np.ndarray | None = None  # (n+1,) track id of each dense label
     knn: np.ndarray | None = None  # (n, k) nearest cells of each cell (itself first)
-    box: np.ndarray | None = None  # (4, n+1) bounding boxes r0, r1, c0, c1 (dense_moments)
+    box: np.ndarray | None = None  # (4, n+1) bounding boxes r0, r1, c0, c1 (raw_moments)
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
     drift: np.ndarray | None = None  # (n+1, 2) _local_drift of this frame, cached
     rate: float = 1.0  # frames between this and the previous observed frame
@@ -354,12 +354,13 @@ def _frame_state(frame, index, number) -> _Frame:
         a = np.maximum(area, 1)
         return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box,
                       runs=runs)
-    values, lut, raw = _densify(frame)
+    values, lut, raw = _densify(frame)  # ids far above the pixel count
     n = raw.size - 1
-    dense, area, sr, sc, border, box = K.dense_moments(values, lut, n)
+    dense = values if values.dtype == np.int32 and np.array_equal(lut, np.arange(n + 1)) \
+        else K.apply_lut(values, lut)
+    _, _, area, sr, sc, border, box, runs = K.raw_moments(dense, n)  # dense: lut the identity
     a = np.maximum(area, 1)
-    return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box,
-                  runs=K.row_runs(dense))
+    return _Frame(index, number, dense, raw, area, sr / a, sc / a, border, box=box, runs=runs)
 
 
 def _local_drift(st: _Frame) -> np.ndarray:

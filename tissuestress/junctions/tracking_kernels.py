@@ -4,7 +4,7 @@ Label frames reaching these kernels are *dense*: C-contiguous ``(H, W)`` int32 a
 cells are numbered ``1..n`` (``0`` is background or a boundary line).
 
 The per-pixel passes that the run-length kernels replaced (``overlap_table``,
-``overlap_cells``, ``outside_counts``) live on in
+``overlap_cells``, ``outside_counts``, ``dense_moments``, ``row_runs``) live on in
 ``tests/_tracking_reference.py``, as the tests' independent reference.
 """
 
@@ -208,7 +208,7 @@ def apply_lut(frame, lut):
 @njit(cache=True)
 def outside_in_boxes(frame, shift_r, shift_c, box, n):
     """``outside_counts`` (of tests/_tracking_reference.py) by visiting only the cells whose
-    bounding box (``box``, from :func:`dense_moments`) leaves the image under their shift,
+    bounding box (``box``, from :func:`raw_moments`) leaves the image under their shift,
     and only their box: the pixels of each cell ``1..n`` moved outside the image. Returns an
     (n + 1,) int64 array."""
     h, w = frame.shape
@@ -373,7 +373,7 @@ def median_at(knn, cells, where, d, n):
 @njit(cache=True)
 def overlap_boxes(prev, cur, shift_r, shift_c, cells, box, nb, slots):
     """Pixel overlaps of the listed previous ``cells`` (ascending) moved by their shifts with
-    ``cur``, visiting their bounding boxes ``box`` (from :func:`dense_moments`) only.
+    ``cur``, visiting their bounding boxes ``box`` (from :func:`raw_moments`) only.
 
     ``slots > 0``: the result of ``overlap_table`` (tests/_tracking_reference.py) with these
     cells active (a cell's pairs in the order its pixels first meet them in raster order, at
@@ -454,30 +454,10 @@ def overlap_boxes(prev, cur, shift_r, shift_c, cells, box, nb, slots):
 
 
 @njit(cache=True)
-def row_runs(dense):
-    """Run-length code of a dense frame: ``(row_ptr, start, value)``; the runs of row ``r``
-    are ``row_ptr[r] .. row_ptr[r + 1] - 1``, run ``q`` covers columns ``start[q]`` up to the
-    next run's start (or the row's end) with value ``value[q]`` (0 included)."""
-    h, w = dense.shape
-    row_ptr = np.zeros(h + 1, dtype=np.int64)
-    start = np.empty(h * w, dtype=np.int32)
-    value = np.empty(h * w, dtype=np.int32)
-    nr = 0
-    for r in range(h):
-        for c in range(w):
-            if c == 0 or dense[r, c] != dense[r, c - 1]:
-                start[nr] = c
-                value[nr] = dense[r, c]
-                nr += 1
-        row_ptr[r + 1] = nr
-    return row_ptr, start[:nr].copy(), value[:nr].copy()
-
-
-@njit(cache=True)
 def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, slots,
                        sort_b=False):
     """``overlap_table`` (tests/_tracking_reference.py) from the run-length codes
-    (:func:`row_runs`) of the two frames: each run of an active previous cell, moved by its
+    (:func:`raw_moments`) of the two frames: each run of an active previous cell, moved by its
     shift, is intersected with the runs
     of the current frame's row it lands on, so the work is per run, not per pixel. Same
     result: ``(a, b, count, outside)``, each cell's pairs in the order its pixels first
@@ -607,39 +587,14 @@ def add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box):
 
 
 @njit(cache=True)
-def dense_moments(frame, lut, n):
-    """One pass over a label frame: the dense frame ``lut[frame]`` (int32, cells ``1..n``)
-    and, per dense cell, area, sum of rows, sum of columns, border contact and bounding box
-    (area, row and column sums, border contact, bounding boxes). Runs of equal pixels along
-    a row are summed first, so the per-cell arrays are touched once per run."""
-    h, w = frame.shape
-    dense = np.empty((h, w), dtype=np.int32)
-    area, sr, sc, border, box = empty_moments(n + 1, h, w)
-    for r in range(h):
-        edge_row = r == 0 or r == h - 1
-        start = 0
-        k = lut[frame[r, 0]] if w else 0
-        for c in range(w + 1):
-            kc = lut[frame[r, c]] if c < w else -1
-            if c < w:
-                dense[r, c] = kc
-            if kc == k:
-                continue
-            if k > 0:  # flush the run start .. c - 1 of cell k
-                add_run(k, r, start, c, w, edge_row, area, sr, sc, border, box)
-            k = kc
-            start = c
-    return dense, area, sr, sc, border, box
-
-
-@njit(cache=True)
 def raw_moments(frame, hi):
-    """:func:`label_lut` and :func:`dense_moments` in one pass over a label frame with values
+    """:func:`label_lut` and the per-cell moments in one pass over a label frame with values
     in ``0 .. hi``, without writing the dense frame: returns ``(lut, raw, area, sr, sc,
-    border, box, runs)`` as those two give them, per dense label ``1..n``, and the runs of
-    the dense frame (:func:`row_runs`). The moments are summed
-    per run of equal pixels along a row, in raster order, as :func:`dense_moments` sums
-    them, so they are equal to its results bit for bit."""
+    border, box, runs)``: :func:`label_lut`'s two, then per dense label ``1..n`` the area,
+    row and column sums, border contact and bounding box (4, n+1) (:func:`add_run`), and the
+    run-length code of the dense frame ``(row_ptr (h+1,), run_start, run_value)``: the runs
+    of equal pixels of row ``r`` are ``row_ptr[r]:row_ptr[r + 1]``. The moments are summed
+    per run, in raster order."""
     h, w = frame.shape
     area, sr, sc, border, box = empty_moments(hi + 1, h, w)
     row_ptr = np.zeros(h + 1, dtype=np.int64)
