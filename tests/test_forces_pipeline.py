@@ -27,8 +27,12 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
     t = res.table
     assert "tension" in t.columns
     prev = None
+    starts = [r.start for r in pipeline.force_chains(len(movie))]
+    assert starts == [0, 2]  # two halves: frames 0-1 and 2-3
     for f in range(len(movie)):
         g = graph.extract(movie[f])
+        if f in starts:  # each half starts afresh
+            prev = None
         # a tracked movie: the previous frame's tensions are the prior, its mu the start
         pt = None if prev is None else forces.carry_tensions(prev[0].edge_cells,
                                                              prev[1].tension, g.edge_cells)
@@ -183,8 +187,11 @@ def test_pipeline_carries_tensions_over_a_tracked_movie():
               for t, fr in zip(series, frs, strict=True)]
     r_single = [known_tension.score(t, f.tension, fr.graph.edge_cells)["r"]
                 for t, f, fr in zip(series, single, frs, strict=True)]
-    np.testing.assert_allclose(frs[0].forces.tension, single[0].tension)
-    assert min(r_pipe[1:]) > min(r_single[1:])
+    starts = [r.start for r in pipeline.force_chains(len(movie))]  # each half afresh
+    for s in starts:
+        np.testing.assert_allclose(frs[s].forces.tension, single[s].tension)
+    later = [k for k in range(len(movie)) if k not in starts]
+    assert min(r_pipe[k] for k in later) > min(r_single[k] for k in later)
     threaded = list(pipeline.iter_frames(movie, replace(opts, threads=2)))
     for a, b in zip(frs, threaded, strict=True):
         np.testing.assert_allclose(a.forces.tension, b.forces.tension, rtol=1e-9)

@@ -78,3 +78,97 @@ def test_environment_turns_it_off(monkeypatch):
     assert not fork.enabled()
     _, pid = fork.start(_work, np.ones(3)).result()
     assert pid == os.getpid()
+
+
+class _RunningSum:
+    """A stateful step: each answer depends on every item before it."""
+
+    def __init__(self):
+        self.total = 0.0
+
+    def __call__(self, item):
+        if isinstance(item, str) and item == "warn":
+            warnings.warn("item warns", RuntimeWarning, stacklevel=2)
+            return self.total, os.getpid()
+        if isinstance(item, str) and item == "bad":
+            raise ValueError("bad item")
+        if isinstance(item, str) and item == "die":
+            os._exit(4)
+        if isinstance(item, str) and item == "unpicklable":
+            return lambda: None, os.getpid()
+        self.total += float(np.sum(item))
+        return self.total, os.getpid()
+
+
+@needs_fork
+@pytest.mark.parametrize("use_fork", [True, False])
+def test_stream_answers_in_order_with_state(use_fork):
+    """A stream gives the running sums in order (the child keeps the step's state), the
+    same forked and serial, with warnings re-issued at their item; poll never waits and
+    close returns what is left."""
+    rng = np.random.default_rng(3)
+    items = [rng.standard_normal(50) for _ in range(40)]
+    expect = np.cumsum([np.sum(a) for a in items])
+    st = fork.Stream(_RunningSum(), fork=use_fork)
+    got, pids = [], set()
+    for a in items[:20]:
+        st.put(a)
+        for total, pid in st.poll():
+            got.append(total)
+            pids.add(pid)
+    st.put("warn")
+    for a in items[20:]:
+        st.put(a)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rest = st.close()
+    got += [total for total, _ in rest]
+    pids |= {pid for _, pid in rest}
+    assert st.in_flight == 0
+    expect = np.r_[expect[:20], expect[19], expect[20:]]  # "warn" answers the sum so far
+    np.testing.assert_allclose(got, expect, rtol=1e-12)
+    assert [str(w.message) for w in caught] == ["item warns"]
+    assert (os.getpid() not in pids) is use_fork and len(pids) == 1
+
+
+@needs_fork
+@pytest.mark.parametrize("use_fork", [True, False])
+def test_stream_failure_is_raised_at_its_item(use_fork):
+    """Answers before a failing item come back; the failure is raised where its answer
+    would have been, with the child's traceback in its notes when forked."""
+    st = fork.Stream(_RunningSum(), fork=use_fork)
+    for item in (np.ones(3), np.ones(2), "bad", np.ones(4)):
+        st.put(item)
+    assert st.get()[0] == 3.0 and st.get()[0] == 5.0
+    with pytest.raises(ValueError, match="bad item") as info:
+        st.get()
+    if use_fork:
+        assert any("worker process" in n for n in getattr(info.value, "__notes__", []))
+    with pytest.raises(RuntimeError, match="no answer is due"):
+        st.get()
+
+
+@needs_fork
+def test_stream_child_dying_or_unpicklable_answer_is_said():
+    st = fork.Stream(_RunningSum(), fork=True)
+    st.put(np.ones(2))
+    st.put("die")
+    assert st.get()[0] == 2.0
+    with pytest.raises(RuntimeError, match="without an answer"):
+        st.get()
+    st = fork.Stream(_RunningSum(), fork=True)
+    st.put("unpicklable")
+    with pytest.raises(RuntimeError, match="cannot be sent"):
+        st.get()
+
+
+@needs_fork
+def test_stream_cancel_stops_the_child():
+    st = fork.Stream(_RunningSum(), fork=True)
+    for _ in range(5):
+        st.put(np.ones(1000))
+    pid = st.pid
+    st.cancel()
+    assert st.in_flight == 0 and st.pid is None
+    with pytest.raises(ChildProcessError):  # ended and waited for: no such child left
+        os.waitpid(pid, os.WNOHANG)

@@ -11,6 +11,11 @@ arrays it reads shared copy-on-write), computes, sends its result back through a
 re-issuing its warnings, in their order, as if the function had run here. Threads would not
 do: the stages are Python code that holds the interpreter lock.
 
+:class:`Stream` is the same for a stage that follows another one frame by frame (force inference
+of each junction graph as the graphs come): a forked child applies one function to the items
+sent to it, in order, and keeps its state between them; the results come back in the same
+order, fetched whenever the caller has a moment (:meth:`Stream.poll`).
+
 Where ``os.fork`` is missing (Windows), or when the environment variable
 ``TISSUESTRESS_FORK=0`` is set, :func:`start` runs the function at once in this process and
 :meth:`Forked.result` gives the same answer (the serial path, also what the tests compare
@@ -19,7 +24,9 @@ with). Files a function writes in the child (figures) are written as they would 
 
 from __future__ import annotations
 
+import collections
 import gc
+import multiprocessing
 import os
 import pickle
 import signal
@@ -28,7 +35,7 @@ import time
 import traceback
 import warnings
 
-__all__ = ["Forked", "start", "enabled", "ENV"]
+__all__ = ["Forked", "Stream", "start", "enabled", "ENV"]
 
 #: Environment variable: ``0`` (or ``no``, ``false``, ``off``) runs every stage in this process.
 ENV = "TISSUESTRESS_FORK"
@@ -179,3 +186,173 @@ def start(fn, *args, fork: bool | None = None, **kwargs) -> Forked:
     GUI.
     """
     return Forked(fn, args, kwargs, enabled() if fork is None else bool(fork))
+
+
+class Stream:
+    """``fn`` applied to a stream of items, in order, in one forked child (or here, serially).
+
+    The child keeps whatever state ``fn`` keeps between calls (it is called on every item in
+    the order of :meth:`put`, in one process), so a stateful ``fn`` (e.g. one that starts each
+    item from the previous item's answer) gives the same answers as the serial path. The
+    caller sends items without waiting (:meth:`put`: a queue's feeder thread writes them) and
+    takes the answers, in the same order, when it has a moment (:meth:`poll`), one by one
+    (:meth:`get`) or all at the end (:meth:`close`). A call that raises ends the stream: its
+    exception (with the child's traceback in its notes) is raised where its answer would have
+    been returned. Warnings are re-issued here with each answer, as if ``fn`` had run here.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(item) -> answer``; items and answers must be picklable (the child is a copy of
+        this process, so ``fn`` itself need not be).
+    fork : bool, optional
+        False: every :meth:`put` calls ``fn`` at once, here. Default :func:`enabled`.
+
+    Attributes
+    ----------
+    cpu_s : float
+        CPU seconds of the calls whose answers have been taken.
+    in_flight : int
+        Items sent whose answers have not been taken yet.
+    """
+
+    def __init__(self, fn, fork: bool | None = None):
+        self.cpu_s = 0.0
+        self.in_flight = 0
+        self._fn = fn
+        self._ready: collections.deque = collections.deque()  # serial path: answers
+        self._proc = None
+        if not (enabled() if fork is None else bool(fork)):
+            return
+        ctx = multiprocessing.get_context("fork")
+        # items go through a queue (its feeder thread writes them: put never waits), answers
+        # through a pipe the child writes at once (an answer sent is never lost)
+        self._in = ctx.Queue()
+        self._out, writer = ctx.Pipe(duplex=False)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        self._proc = ctx.Process(target=_stream_loop, args=(fn, self._in, writer),
+                                 daemon=True, name="tissuestress-stream")
+        self._proc.start()
+        writer.close()
+
+    def put(self, item) -> None:
+        """Send one item (returns at once; serially: ``fn(item)`` runs now)."""
+        self.in_flight += 1
+        if self._proc is None:
+            self._ready.append(_call(self._fn, (item,), {}))
+        else:
+            self._in.put(item)
+
+    def poll(self) -> list:
+        """The answers that are ready now (possibly none), in order; never waits."""
+        out = []
+        while self.in_flight:
+            if self._proc is None:
+                done = self._ready.popleft()
+            elif self._out.poll():
+                done = pickle.loads(self._out.recv_bytes())
+            else:
+                break
+            out.append(self._take(done))
+        return out
+
+    def get(self):
+        """The next answer (waits for it).
+
+        Raises
+        ------
+        Exception
+            What ``fn`` raised on that item, or ``RuntimeError`` when the child died
+            without an answer (killed, out of memory) or none is due.
+        """
+        if not self.in_flight:
+            raise RuntimeError("no answer is due: every item's answer has been taken")
+        if self._proc is None:
+            return self._take(self._ready.popleft())
+        while not self._out.poll(0.1):
+            if not self._proc.is_alive() and not self._out.poll():
+                code = self._proc.exitcode
+                self.cancel()
+                raise RuntimeError(f"a worker process ended without an answer (exit status "
+                                   f"{code})")
+        try:
+            data = self._out.recv_bytes()
+        except EOFError:  # the child closed its end without an answer
+            code = self._proc.exitcode
+            self.cancel()
+            raise RuntimeError(f"a worker process ended without an answer (exit status "
+                               f"{code})") from None
+        return self._take(pickle.loads(data))
+
+    def close(self) -> list:
+        """Every answer still due, in order; then the child exits."""
+        out = [self.get() for _ in range(self.in_flight)]
+        if self._proc is not None:
+            self._in.put(_END)
+            self._proc.join()
+            self._drop()
+        return out
+
+    def cancel(self) -> None:
+        """Stop the child (if running) and forget the answers due."""
+        self.in_flight = 0
+        self._ready.clear()
+        if self._proc is not None:
+            if self._proc.is_alive():
+                self._proc.kill()
+            self._proc.join()
+            self._drop()
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None on the serial path or once it has ended)."""
+        return None if self._proc is None else self._proc.pid
+
+    def _drop(self) -> None:
+        self._in.cancel_join_thread()  # nothing unsent may hold up this process's exit
+        self._in.close()
+        self._out.close()
+        self._proc = None
+
+    def _take(self, done):
+        self.in_flight -= 1
+        ok, value, caught, cpu = done
+        self.cpu_s += cpu or 0.0
+        for message, category in caught:
+            warnings.warn(message, category, stacklevel=3)
+        if not ok:
+            self.cancel()
+            raise value
+        return value
+
+    def __del__(self):  # never fetched: no process left behind
+        try:
+            self.cancel()
+        except Exception:  # noqa: BLE001 - interpreter shutting down
+            pass
+
+
+#: What :meth:`Stream.close` sends to end the child's loop.
+_END = "tissuestress.util.fork.Stream: end"
+
+
+def _stream_loop(fn, inq, conn) -> None:
+    """The child of a :class:`Stream`: ``fn`` on each item until the end mark or a failure,
+    each answer pickled here (an answer that cannot be pickled is a failure, said so)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child at once
+    gc.freeze()  # as in Forked: the collector would copy every page shared with the parent
+    while True:
+        item = inq.get()
+        if isinstance(item, str) and item == _END:
+            return
+        out = _call(fn, (item,), {})
+        try:
+            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # noqa: BLE001 - an unpicklable answer: say so
+            out = (False, RuntimeError(f"result cannot be sent: {exc}"), [], out[3])
+            data = pickle.dumps(out)
+        out_ok = out[0]
+        conn.send_bytes(data)
+        if not out_ok:
+            return

@@ -47,6 +47,7 @@ from tissuestress import io
 from tissuestress.io.edgefile import EdgeWriter, table_nbytes
 from tissuestress.junctions import graph as _graph
 from tissuestress.stress import forces as _forces
+from tissuestress.util import fork
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import stages
 from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store
@@ -61,7 +62,8 @@ from tissuestress.workflow.result import (
 )
 
 __all__ = [
-    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "iter_frames",
+    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "frame_forces",
+    "ForcesInOrder", "FORCES_AHEAD", "force_chains", "iter_frames",
     "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
 ]
@@ -119,17 +121,60 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     -------
     FrameResult
     """
+    fres = None
+    if options.forces:
+        prior, start = _time_prior(graph, previous)
+        fres = frame_forces(graph, prior, start)
+    return _frame_result(t, graph, options, fres)
+
+
+def frame_forces(graph, prior=None, start_mu=None):
+    """Force inference of one frame's junction graph, or None when it has no junction.
+
+    Parameters
+    ----------
+    graph : tissuestress.junctions.graph.JunctionGraph
+    prior : (E,) array or None
+        Prior mean tension of each junction (a tracked movie's previous frame, see
+        :func:`process_frame`), None: uniform.
+    start_mu : float or None
+        Warm start of the ABIC search (the previous frame's mu).
+
+    Returns
+    -------
+    tissuestress.stress.forces.ForceResult or None
+    """
+    if not graph.n_edges:
+        return None
+    return _forces.infer(graph, warn=False, prior_tension=prior, start_mu=start_mu)
+
+
+class ForcesInOrder:
+    """Force inference frame after frame, each frame's prior and warm start from the one
+    before (what :func:`process_frame` does with ``previous``), as a stateful callable:
+    ``step(graph) -> ForceResult or None``, called on the frames in order. It is what
+    :func:`iter_frames` runs in a second process (:class:`tissuestress.util.fork.Stream`)."""
+
+    def __init__(self):
+        self.previous = None
+
+    def __call__(self, graph):
+        prior, start = _time_prior(graph, self.previous)
+        fres = frame_forces(graph, prior, start)
+        self.previous = FrameResult(frame=-1, graph=graph, record={}, forces=fres)
+        return fres
+
+
+def _frame_result(t: int, graph, options: Options, fres) -> FrameResult:
+    """The :class:`FrameResult` of frame ``t`` with its force inference ``fres`` (None: off or
+    no junction)."""
     record = {
         "frame": int(t), "n_cells": int(graph.n_cells), "n_vertices": int(graph.n_vertices),
         "n_graph_edges": int(graph.n_edges), "n_merged": int(graph.n_merged),
         "n_line_pixels": int(graph.n_line_pixels),
         "n_background_pixels": int(graph.n_background_pixels), "message": graph.message,
     }
-    fres = None
     if options.forces:
-        prior, start = _time_prior(graph, previous)
-        fres = (_forces.infer(graph, warn=False, prior_tension=prior, start_mu=start)
-                if graph.n_edges else None)
         ps = float(options.length_scale)  # stress: mean tension per length unit
         st = fres.stress / ps if fres is not None else np.full((2, 2), np.nan)
         sd = fres.stress_std / ps if fres is not None else np.full((2, 2), np.nan)
@@ -181,24 +226,94 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     ------
     FrameResult
         In frame order; ``table`` rows via :func:`frame_table`.
+
+    Notes
+    -----
+    With ``options.forces`` the force inference runs in two more processes while the graphs
+    are extracted here (:func:`force_chains`: the first half of the frames in one, the rest
+    in the other, each frame's prior and warm start from the frame before it in its half);
+    a frame is yielded once its forces are in. Without ``os.fork`` (or with
+    ``TISSUESTRESS_FORK=0``) the same halves run here, with the same answers.
     """
     options = options or Options()
     numbers = getattr(movie, "frame_numbers", None)  # a Movie chunk keeps the file's numbers
-    if int(options.threads) > 1:
-        yield from _iter_frames_threaded(movie, options, progress, which, numbers)
-        return
-    prev = None
-    for t, g in _graph.iter_graphs(movie, progress=progress, which=which,
-                                   **options.extract_kwargs()):
-        prev = process_frame(t if numbers is None else int(numbers[t]), g, options, prev)
-        yield prev
-
-
-def _iter_frames_threaded(movie, options: Options, progress: bool, which, numbers):
-    """:func:`iter_frames` with ``options.threads`` worker threads: frames are read and their
-    graphs extracted concurrently, at most ``2 * threads`` ahead, and yielded in order (with
-    force inference on, it runs in frame order, each frame's prior from the previous one)."""
     seq = _graph.frame_sequence(movie)
+    if int(options.threads) > 1:
+        graphs = _threaded_graphs(seq, options, progress, which)
+    else:
+        graphs = _graph.iter_graphs(seq, progress=progress, which=which,
+                                    **options.extract_kwargs())
+    graphs = ((t if numbers is None else int(numbers[t]), g) for t, g in graphs)
+    if not options.forces:
+        for t, g in graphs:
+            yield _frame_result(t, g, options, None)
+        return
+    yield from _with_forces(graphs, options, len(seq) if which is None else len(which))
+
+
+#: Frames whose graphs may wait for their force inference in :func:`iter_frames` (then the
+#: graphs wait for the forces; about 0.4 MB per graph of 1,400 cells).
+FORCES_AHEAD = 64
+
+
+def force_chains(n_frames: int) -> list[range]:
+    """The runs of frames whose force inference is chained (each frame's prior and warm start
+    from the frame before, :class:`ForcesInOrder`): the first ``ceil(n / 2)`` frames and the
+    rest, so that two processes can infer them at once. The split depends on the number of
+    frames only, never on the machine: every path (forked, serial, threaded) gives the same
+    answers. The second run's first frame starts afresh (uniform prior, full ABIC search), as
+    the first frame of a movie, or of a chunk of one (``run(frames=...)``), does."""
+    n = int(n_frames)
+    half = (n + 1) // 2
+    return [r for r in (range(0, half), range(half, n)) if len(r)]
+
+
+def _with_forces(graphs, options: Options, n_frames: int):
+    """The :class:`FrameResult` of each ``(t, graph)``, in order, with force inference run
+    in second processes while the graphs are extracted here: each run of
+    :func:`force_chains` in its own :class:`tissuestress.util.fork.Stream` of
+    :class:`ForcesInOrder` (serially when forking is off: the same answers)."""
+    chains = force_chains(n_frames)
+    streams: list = []
+    pending: deque = deque()  # (t, graph, stream) waiting for their forces, in frame order
+    answers: dict = {}  # stream index -> answers taken, in order
+    try:
+        for i, (t, g) in enumerate(graphs):
+            k = next((j for j, r in enumerate(chains) if i in r), len(chains) - 1)
+            while len(streams) <= k:
+                streams.append(fork.Stream(ForcesInOrder()))
+                answers[len(streams) - 1] = deque()
+            streams[k].put(g)
+            pending.append((t, g, k))
+            yield from _answered(pending, streams, answers, options, wait=False)
+        yield from _answered(pending, streams, answers, options, wait=True)
+        for st in streams:
+            st.close()
+    except BaseException:  # failed or abandoned: no process left running
+        for st in streams:
+            st.cancel()
+        raise
+
+
+def _answered(pending, streams, answers, options: Options, *, wait: bool):
+    """Yield the :class:`FrameResult` of the pending frames, in order, whose forces are in
+    (all of them with ``wait``; else at least one once more than ``FORCES_AHEAD`` wait)."""
+    for k, st in enumerate(streams):
+        answers[k].extend(st.poll())
+    while pending:
+        t, g, k = pending[0]
+        if not answers[k]:
+            if not (wait or len(pending) > FORCES_AHEAD):
+                return
+            answers[k].append(streams[k].get())
+        pending.popleft()
+        yield _frame_result(t, g, options, answers[k].popleft())
+
+
+def _threaded_graphs(seq, options: Options, progress: bool, which):
+    """``(t, graph)`` of each frame of ``seq`` (:func:`tissuestress.junctions.graph.
+    frame_sequence`), in order, with ``options.threads`` worker threads: frames are read and
+    their graphs extracted concurrently, at most ``2 * threads`` ahead."""
     order = range(len(seq)) if which is None else [int(t) for t in which]
     bad = [t for t in order if not 0 <= t < len(seq)]
     if bad:
@@ -208,20 +323,7 @@ def _iter_frames_threaded(movie, options: Options, progress: bool, which, number
     kw = options.extract_kwargs()
 
     def work(t):
-        g = _graph.extract(seq[t], **kw)
-        if options.forces:  # in frame order below: each frame's prior is the last frame
-            return t, g
-        return process_frame(t if numbers is None else int(numbers[t]), g, options)
-
-    prev = None
-
-    def done(res):
-        nonlocal prev
-        if options.forces:
-            t, g = res
-            res = prev = process_frame(t if numbers is None else int(numbers[t]), g, options,
-                                       prev)
-        return res
+        return t, _graph.extract(seq[t], **kw)
 
     n = int(options.threads)
     with ThreadPoolExecutor(n, thread_name_prefix="tissuestress-frame") as ex:
@@ -229,9 +331,9 @@ def _iter_frames_threaded(movie, options: Options, progress: bool, which, number
         for t in order:
             pending.append(ex.submit(work, t))
             if len(pending) >= 2 * n:
-                yield done(pending.popleft().result())
+                yield pending.popleft().result()
         while pending:
-            yield done(pending.popleft().result())
+            yield pending.popleft().result()
 
 
 def frame_table(fr: FrameResult, options: Options) -> pd.DataFrame:
