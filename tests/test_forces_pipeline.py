@@ -195,3 +195,24 @@ def test_pipeline_carries_tensions_over_a_tracked_movie():
     threaded = list(pipeline.iter_frames(movie, replace(opts, threads=2)))
     for a, b in zip(frs, threaded, strict=True):
         np.testing.assert_allclose(a.forces.tension, b.forces.tension, rtol=1e-9)
+
+
+def test_forces_are_the_same_in_memory_on_disk_and_serial(movie, monkeypatch):
+    """The run infers the forces in second processes while it goes on and fills the tension
+    column in afterwards: in memory, with the edge rows kept on disk (the file written anew
+    with the column), and serially (no fork) the tensions and force columns are the same, and
+    equal those of ``iter_frames`` (which yields each frame with its forces)."""
+    opts = pipeline.Options(forces=True, n_boot=0, figures=False, track=False)
+    mem = pipeline.run(movie, opts, name="m")
+    disk = pipeline.run(movie, replace(opts, max_table_mb=0), name="m")
+    assert disk.edge_file is not None and mem.edge_file is None
+    monkeypatch.setenv("TISSUESTRESS_FORK", "0")
+    serial = pipeline.run(movie, opts, name="m")
+    frs = list(pipeline.iter_frames(movie, opts))
+    want = np.concatenate([fr.forces.tension for fr in frs])
+    cols = list(pipeline.FORCE_COLUMNS)
+    for res in (mem, disk, serial):
+        np.testing.assert_array_equal(res.table["tension"].to_numpy(), want)
+        pd.testing.assert_frame_equal(res.frames[cols], mem.frames[cols])
+        assert np.isfinite(res.frames["sigma_fi_xy"]).all()
+    np.testing.assert_array_equal(mem.frames["fi_mu"], [fr.forces.mu for fr in frs])

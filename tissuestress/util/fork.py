@@ -29,8 +29,10 @@ import gc
 import multiprocessing
 import os
 import pickle
+import queue
 import signal
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -194,8 +196,9 @@ class Stream:
     The child keeps whatever state ``fn`` keeps between calls (it is called on every item in
     the order of :meth:`put`, in one process), so a stateful ``fn`` (e.g. one that starts each
     item from the previous item's answer) gives the same answers as the serial path. The
-    caller sends items without waiting (:meth:`put`: a queue's feeder thread writes them) and
-    takes the answers, in the same order, when it has a moment (:meth:`poll`), one by one
+    caller sends items without waiting (:meth:`put`: a queue's feeder thread writes them); a
+    thread here takes the answers off the pipe as they come, so the child never waits for the
+    caller; the caller takes them, in order, when it has a moment (:meth:`poll`), one by one
     (:meth:`get`) or all at the end (:meth:`close`). A call that raises ends the stream: its
     exception (with the child's traceback in its notes) is raised where its answer would have
     been returned. Warnings are re-issued here with each answer, as if ``fn`` had run here.
@@ -235,6 +238,13 @@ class Stream:
                                  daemon=True, name="tissuestress-stream")
         self._proc.start()
         writer.close()
+        # a thread here takes each answer off the pipe as it comes (the child never waits
+        # for this process to read, whatever this process is busy with); None: the child
+        # closed the pipe (ended)
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._reader = threading.Thread(target=_receive, args=(self._out, self._inbox),
+                                        daemon=True, name="tissuestress-stream-reader")
+        self._reader.start()
 
     def put(self, item) -> None:
         """Send one item (returns at once; serially: ``fn(item)`` runs now)."""
@@ -250,10 +260,12 @@ class Stream:
         while self.in_flight:
             if self._proc is None:
                 done = self._ready.popleft()
-            elif self._out.poll():
-                done = pickle.loads(self._out.recv_bytes())
             else:
-                break
+                try:
+                    data = self._inbox.get_nowait()
+                except queue.Empty:
+                    break
+                done = self._unpack(data)
             out.append(self._take(done))
         return out
 
@@ -270,20 +282,16 @@ class Stream:
             raise RuntimeError("no answer is due: every item's answer has been taken")
         if self._proc is None:
             return self._take(self._ready.popleft())
-        while not self._out.poll(0.1):
-            if not self._proc.is_alive() and not self._out.poll():
-                code = self._proc.exitcode
-                self.cancel()
-                raise RuntimeError(f"a worker process ended without an answer (exit status "
-                                   f"{code})")
-        try:
-            data = self._out.recv_bytes()
-        except EOFError:  # the child closed its end without an answer
+        return self._take(self._unpack(self._inbox.get()))
+
+    def _unpack(self, data):
+        if data is None:  # the pipe closed: the child ended without this answer
+            self._proc.join()
             code = self._proc.exitcode
             self.cancel()
             raise RuntimeError(f"a worker process ended without an answer (exit status "
-                               f"{code})") from None
-        return self._take(pickle.loads(data))
+                               f"{code})")
+        return pickle.loads(data)
 
     def close(self) -> list:
         """Every answer still due, in order; then the child exits."""
@@ -312,6 +320,7 @@ class Stream:
     def _drop(self) -> None:
         self._in.cancel_join_thread()  # nothing unsent may hold up this process's exit
         self._in.close()
+        self._reader.join()  # the child has ended: the pipe is at its end
         self._out.close()
         self._proc = None
 
@@ -335,6 +344,16 @@ class Stream:
 
 #: What :meth:`Stream.close` sends to end the child's loop.
 _END = "tissuestress.util.fork.Stream: end"
+
+
+def _receive(conn, inbox) -> None:
+    """The reader thread of a :class:`Stream`: each answer's bytes into ``inbox``, then None
+    once the child has closed its end."""
+    try:
+        while True:
+            inbox.put(conn.recv_bytes())
+    except (EOFError, OSError):
+        inbox.put(None)
 
 
 def _stream_loop(fn, inq, conn) -> None:

@@ -19,9 +19,9 @@ import pandas as pd
 
 from tissuestress import io
 from tissuestress.io import edgefile
-from tissuestress.io.edgefile import EdgeFile, table_nbytes
+from tissuestress.io.edgefile import EdgeFile, EdgeWriter, table_nbytes
 
-__all__ = ["MemoryEdges", "as_edge_store", "frame_groups"]
+__all__ = ["MemoryEdges", "as_edge_store", "frame_groups", "with_column"]
 
 
 def frame_groups(table: pd.DataFrame, rows: int | None = None):
@@ -133,3 +133,42 @@ def as_edge_store(table) -> MemoryEdges | EdgeFile:
     if isinstance(table, pd.DataFrame):
         return MemoryEdges(table)
     raise TypeError(f"an edge table is a DataFrame or an EdgeFile, got {type(table).__name__}")
+
+
+def with_column(store, name: str, values, spill_dir=None):
+    """``store`` with column ``name`` set to ``values`` (one per row, in the store's order).
+
+    Parameters
+    ----------
+    store : MemoryEdges or tissuestress.io.edgefile.EdgeFile
+        In memory: the column is set in place. On disk: the file is written anew, a chunk of
+        whole frames at a time, beside the old one (or in ``spill_dir``), and the new
+        :class:`~tissuestress.io.edgefile.EdgeFile` returned (the old one's folder goes with
+        it).
+    name : str
+    values : (n_rows,) array_like
+
+    Returns
+    -------
+    MemoryEdges or tissuestress.io.edgefile.EdgeFile
+
+    Raises
+    ------
+    ValueError
+        ``values`` does not have one value per row.
+    """
+    values = np.asarray(values)
+    if values.shape != (store.n_rows,):
+        raise ValueError(f"column {name!r} needs {store.n_rows} values, one per edge row, "
+                         f"got shape {values.shape}")
+    if isinstance(store, MemoryEdges):
+        store.table[name] = values
+        return store
+    writer = EdgeWriter(spill_dir if spill_dir is not None else Path(store.path).parent.parent)
+    pos = 0
+    for chunk in store.iter_chunks():
+        chunk = chunk.reset_index(drop=True)
+        chunk[name] = values[pos:pos + len(chunk)]
+        pos += len(chunk)
+        writer.write(chunk)
+    return writer.close()

@@ -46,11 +46,17 @@ import pandas as pd
 from tissuestress import io
 from tissuestress.io.edgefile import EdgeWriter, table_nbytes
 from tissuestress.junctions import graph as _graph
-from tissuestress.stress import forces as _forces
-from tissuestress.util import fork
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import stages
-from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store
+from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store, with_column
+from tissuestress.workflow.frameforces import (
+    FORCE_COLUMNS,
+    ForceJob,
+    force_chains,
+    force_record,
+    frame_forces,
+    time_prior,
+)
 from tissuestress.workflow.options import Options
 from tissuestress.workflow.result import (
     FIGURES,
@@ -62,8 +68,8 @@ from tissuestress.workflow.result import (
 )
 
 __all__ = [
-    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "frame_forces",
-    "ForcesInOrder", "FORCES_AHEAD", "force_chains", "iter_frames",
+    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "force_chains",
+    "FORCES_AHEAD", "iter_frames",
     "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
 ]
@@ -95,11 +101,6 @@ class FrameResult:
     forces: object = None
 
 
-#: Per-frame columns added by force inference (``Options.forces``), see :func:`process_frame`.
-FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
-                 "fi_residual", "fi_n_tensions", "fi_message")
-
-
 def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult:
     """The per-frame stage: numbers of one frame's junction graph (one row of ``frames.csv``).
 
@@ -123,46 +124,10 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     """
     fres = None
     if options.forces:
-        prior, start = _time_prior(graph, previous)
-        fres = frame_forces(graph, prior, start)
+        prev = (None, None) if previous is None else (previous.graph.edge_cells,
+                                                     previous.forces)
+        fres = frame_forces(graph, *time_prior(graph, *prev))
     return _frame_result(t, graph, options, fres)
-
-
-def frame_forces(graph, prior=None, start_mu=None):
-    """Force inference of one frame's junction graph, or None when it has no junction.
-
-    Parameters
-    ----------
-    graph : tissuestress.junctions.graph.JunctionGraph
-    prior : (E,) array or None
-        Prior mean tension of each junction (a tracked movie's previous frame, see
-        :func:`process_frame`), None: uniform.
-    start_mu : float or None
-        Warm start of the ABIC search (the previous frame's mu).
-
-    Returns
-    -------
-    tissuestress.stress.forces.ForceResult or None
-    """
-    if not graph.n_edges:
-        return None
-    return _forces.infer(graph, warn=False, prior_tension=prior, start_mu=start_mu)
-
-
-class ForcesInOrder:
-    """Force inference frame after frame, each frame's prior and warm start from the one
-    before (what :func:`process_frame` does with ``previous``), as a stateful callable:
-    ``step(graph) -> ForceResult or None``, called on the frames in order. It is what
-    :func:`iter_frames` runs in a second process (:class:`tissuestress.util.fork.Stream`)."""
-
-    def __init__(self):
-        self.previous = None
-
-    def __call__(self, graph):
-        prior, start = _time_prior(graph, self.previous)
-        fres = frame_forces(graph, prior, start)
-        self.previous = FrameResult(frame=-1, graph=graph, record={}, forces=fres)
-        return fres
 
 
 def _frame_result(t: int, graph, options: Options, fres) -> FrameResult:
@@ -175,31 +140,8 @@ def _frame_result(t: int, graph, options: Options, fres) -> FrameResult:
         "n_background_pixels": int(graph.n_background_pixels), "message": graph.message,
     }
     if options.forces:
-        ps = float(options.length_scale)  # stress: mean tension per length unit
-        st = fres.stress / ps if fres is not None else np.full((2, 2), np.nan)
-        sd = fres.stress_std / ps if fres is not None else np.full((2, 2), np.nan)
-        record.update({
-            "sigma_fi_xx": float(st[0, 0]), "sigma_fi_yy": float(st[1, 1]),
-            "sigma_fi_xy": float(st[0, 1]), "sigma_fi_xy_std": float(sd[0, 1]),
-            "fi_mu": float(fres.mu) if fres is not None else float("nan"),
-            "fi_residual": float(fres.residual) if fres is not None else float("nan"),
-            "fi_n_tensions": int(fres.n_tensions) if fres is not None else 0,
-            "fi_message": "; ".join(([fres.message] if fres is not None and fres.message
-                                     else []) + (list(fres.warnings) if fres is not None
-                                                 else ["no junctions"])),
-        })
+        record.update(force_record(fres, options.length_scale))
     return FrameResult(frame=int(t), graph=graph, record=record, forces=fres)
-
-
-def _time_prior(graph, previous):
-    """(prior tensions or None, start mu or None) from the previous frame's forces."""
-    pf = None if previous is None else previous.forces
-    if pf is None or not graph.n_edges or not np.isfinite(pf.tension).any():
-        return None, None
-    start = float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None
-    prior = _forces.carry_tensions(previous.graph.edge_cells, pf.tension, graph.edge_cells)
-    tracked = np.isfinite(prior).sum() >= 0.5 * graph.n_edges  # else: the mu only
-    return (prior if tracked else None), start
 
 
 #: Columns of the per-frame graph records (:attr:`FrameResult.record`).
@@ -236,19 +178,27 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     ``TISSUESTRESS_FORK=0``) the same halves run here, with the same answers.
     """
     options = options or Options()
-    numbers = getattr(movie, "frame_numbers", None)  # a Movie chunk keeps the file's numbers
+    graphs, n = _frame_graphs(movie, options, progress, which)
+    if not options.forces:
+        for t, g in graphs:
+            yield _frame_result(t, g, options, None)
+        return
+    yield from _with_forces(graphs, options, n)
+
+
+def _frame_graphs(movie, options: Options, progress: bool, which):
+    """(generator of ``(frame number, graph)`` in order, how many it yields): the graphs of
+    :func:`iter_frames`, with ``options.threads`` threads if more than one; a Movie chunk
+    keeps the file's frame numbers."""
+    numbers = getattr(movie, "frame_numbers", None)
     seq = _graph.frame_sequence(movie)
     if int(options.threads) > 1:
         graphs = _threaded_graphs(seq, options, progress, which)
     else:
         graphs = _graph.iter_graphs(seq, progress=progress, which=which,
                                     **options.extract_kwargs())
-    graphs = ((t if numbers is None else int(numbers[t]), g) for t, g in graphs)
-    if not options.forces:
-        for t, g in graphs:
-            yield _frame_result(t, g, options, None)
-        return
-    yield from _with_forces(graphs, options, len(seq) if which is None else len(which))
+    out = ((t if numbers is None else int(numbers[t]), g) for t, g in graphs)
+    return out, (len(seq) if which is None else len(which))
 
 
 #: Frames whose graphs may wait for their force inference in :func:`iter_frames` (then the
@@ -256,58 +206,25 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
 FORCES_AHEAD = 64
 
 
-def force_chains(n_frames: int) -> list[range]:
-    """The runs of frames whose force inference is chained (each frame's prior and warm start
-    from the frame before, :class:`ForcesInOrder`): the first ``ceil(n / 2)`` frames and the
-    rest, so that two processes can infer them at once. The split depends on the number of
-    frames only, never on the machine: every path (forked, serial, threaded) gives the same
-    answers. The second run's first frame starts afresh (uniform prior, full ABIC search), as
-    the first frame of a movie, or of a chunk of one (``run(frames=...)``), does."""
-    n = int(n_frames)
-    half = (n + 1) // 2
-    return [r for r in (range(0, half), range(half, n)) if len(r)]
-
-
 def _with_forces(graphs, options: Options, n_frames: int):
     """The :class:`FrameResult` of each ``(t, graph)``, in order, with force inference run
-    in second processes while the graphs are extracted here: each run of
-    :func:`force_chains` in its own :class:`tissuestress.util.fork.Stream` of
-    :class:`ForcesInOrder` (serially when forking is off: the same answers)."""
-    chains = force_chains(n_frames)
-    streams: list = []
-    pending: deque = deque()  # (t, graph, stream) waiting for their forces, in frame order
-    answers: dict = {}  # stream index -> answers taken, in order
+    in second processes while the graphs are extracted here (:class:`ForceJob`)."""
+    job = ForceJob(n_frames)
+    pending: deque = deque()  # (t, graph) waiting for their forces, in frame order
     try:
-        for i, (t, g) in enumerate(graphs):
-            k = next((j for j, r in enumerate(chains) if i in r), len(chains) - 1)
-            while len(streams) <= k:
-                streams.append(fork.Stream(ForcesInOrder()))
-                answers[len(streams) - 1] = deque()
-            streams[k].put(g)
-            pending.append((t, g, k))
-            yield from _answered(pending, streams, answers, options, wait=False)
-        yield from _answered(pending, streams, answers, options, wait=True)
-        for st in streams:
-            st.close()
+        for t, g in graphs:
+            job.put(g)
+            pending.append((t, g))
+            while pending:
+                ok, fres = job.next(wait=len(pending) > FORCES_AHEAD)
+                if not ok:
+                    break
+                yield _frame_result(*pending.popleft(), options, fres)
+        for fres in job.results():
+            yield _frame_result(*pending.popleft(), options, fres)
     except BaseException:  # failed or abandoned: no process left running
-        for st in streams:
-            st.cancel()
+        job.cancel()
         raise
-
-
-def _answered(pending, streams, answers, options: Options, *, wait: bool):
-    """Yield the :class:`FrameResult` of the pending frames, in order, whose forces are in
-    (all of them with ``wait``; else at least one once more than ``FORCES_AHEAD`` wait)."""
-    for k, st in enumerate(streams):
-        answers[k].extend(st.poll())
-    while pending:
-        t, g, k = pending[0]
-        if not answers[k]:
-            if not (wait or len(pending) > FORCES_AHEAD):
-                return
-            answers[k].append(streams[k].get())
-        pending.popleft()
-        yield _frame_result(t, g, options, answers[k].popleft())
 
 
 def _threaded_graphs(seq, options: Options, progress: bool, which):
@@ -483,6 +400,9 @@ def run(source, options: Options | None = None, *, stress=None, name: str | None
         Name of the result (default: from the source).
     on_frame : callable, optional
         ``on_frame(FrameResult)`` after each frame's junction graph (progress in a GUI).
+        With ``Options.forces`` its ``forces`` is None: the forces are inferred in second
+        processes meanwhile and reach the result's tables at the end (:func:`iter_frames`
+        yields each frame with its forces).
     progress : bool
         Show a progress bar over frames.
     frames : range or slice, optional
@@ -546,8 +466,8 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
             cells = stages.start_cells(lambda: _movie(source, options, frames), options,
                                        fork_ok=_reopenable(source))
             try:
-                store, records = yield from _graph_stage(movie, options, progress, spill_dir,
-                                                         timings)
+                store, records, forces = yield from _graph_stage(movie, options, progress,
+                                                                 spill_dir, timings)
             except BaseException:
                 if cells is not None:
                     cells.cancel()
@@ -555,7 +475,7 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
             run_input = RunInput(source, movie.info, records, stress, name)
             return finish(store, run_input, options, timings=timings, t0=t0,
                           extra_warnings=messages(caught), open_movie=lambda: nullcontext(movie),
-                          cells=cells)
+                          cells=cells, forces=forces)
 
 
 def _reopenable(source) -> bool:
@@ -575,25 +495,54 @@ def _edge_table_input(source) -> MemoryEdges:
 
 def _graph_stage(movie, options: Options, progress: bool, spill_dir, timings: dict):
     """Stage 2 as a generator (yields each :class:`FrameResult`): returns the edge store (in
-    memory, or on disk when it outgrows ``options.max_table_mb``) and the per-frame
-    records; ``graph_s`` is added to ``timings``."""
+    memory, or on disk when it outgrows ``options.max_table_mb``), the per-frame records and,
+    with ``options.forces``, the :class:`tissuestress.workflow.frameforces.ForceJob` that
+    infers the frames' forces in second processes meanwhile (the store's ``tension`` column
+    and the records' force columns are NaN until :func:`finish` takes its answers; the frames
+    yielded have no ``forces``); ``graph_s`` is added to ``timings``."""
     t1 = time.perf_counter()
     col = _Collector(options, spill=True, spill_dir=spill_dir, n_frames=len(movie))
+    graphs, n = _frame_graphs(movie, options, progress, None)
+    job = ForceJob(n) if options.forces else None
     try:
-        for fr in iter_frames(movie, options, progress=progress):
+        for t, g in graphs:
+            if job is not None:
+                job.put(g)
+            fr = _frame_result(t, g, options, None)
             col.add(fr)
             yield fr
-        out = as_edge_store(col.table()), col.record_table()
-    except BaseException:  # failed or abandoned: no spill file left behind
+        out = as_edge_store(col.table()), col.record_table(), job
+    except BaseException:  # failed or abandoned: no spill file, no process left behind
         col.discard()
+        if job is not None:
+            job.cancel()
         raise
     timings["graph_s"] = time.perf_counter() - t1
     return out
 
 
+def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings: dict):
+    """The store and records with the answers of a :class:`ForceJob` (waits for them): the
+    ``tension`` column (one per junction, frames in order; NaN for a frame whose inference
+    has none) and the records' :data:`FORCE_COLUMNS`. ``forces_wait_s`` is added to
+    ``timings``: the seconds waited here."""
+    t = time.perf_counter()
+    answers = job.results()
+    timings["forces_wait_s"] = time.perf_counter() - t
+    records = records.copy()
+    rows = [force_record(f, options.length_scale) for f in answers]
+    for c in FORCE_COLUMNS:
+        records[c] = [r[c] for r in rows]
+    n_edges = records["n_graph_edges"].to_numpy()
+    parts = [f.tension if f is not None else np.full(int(e), np.nan)
+             for f, e in zip(answers, n_edges, strict=True) if e]
+    tension = np.concatenate(parts) if parts else np.zeros(0)
+    return with_column(store, "tension", tension), records
+
+
 def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
            extra_warnings=(), open_movie: Callable | None = None,
-           cells=None) -> MovieResult:
+           cells=None, forces=None) -> MovieResult:
     """The tail every input shares: tracking (movies), stage 3 (inference, stress map) and
     stage 4 (the bundle), with the warnings of the whole run.
 
@@ -618,12 +567,17 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
         The cells being followed in a second process (:func:`tissuestress.workflow.stages.
         start_cells`): the T1s are then found in a second process while this one infers.
         The result is the same as without (the tests compare both paths).
+    forces : tissuestress.workflow.frameforces.ForceJob, optional
+        The frames' force inference, running in second processes: its answers are waited
+        for after the inference (the store's ``tension`` column and the records' force
+        columns are filled in then).
 
     Returns
     -------
     MovieResult
     """
     job = None
+    caught_forces: list = []
     try:
         with warnings.catch_warnings(record=True) as caught_track:
             warnings.simplefilter("always")
@@ -633,16 +587,22 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
             warnings.simplefilter("always")
             stress_df = None if run.stress is None else io.read_stress(run.stress)
             res, local = stages.infer_edges(store, run.records, stress_df, options, timings)
+        if forces is not None:
+            with warnings.catch_warnings(record=True) as caught_forces:
+                warnings.simplefilter("always")
+                store, records = _attach_forces(store, run.records, forces, options, timings)
+                forces = None
+            run = replace(run, records=records)
         with warnings.catch_warnings(record=True) as caught_events:
             warnings.simplefilter("always")
             tracked = None if job is None else job.result(timings)
             job = None
     finally:  # failed: no process left running
-        for j in (cells, job):
+        for j in (cells, job, forces):
             if j is not None:
                 j.cancel()
-    # the warnings in the order of the serial run: tracking, then the inference
-    caught = [*caught_track, *caught_events, *caught]
+    # the warnings in the order of the serial run: forces, tracking, then the inference
+    caught = [*caught_forces, *caught_track, *caught_events, *caught]
     return bundle(store, run, res, options, timings=timings, t0=t0, stress_df=stress_df,
                   local=local, tracked=tracked,
                   extra_warnings=[*extra_warnings, *messages(caught)])

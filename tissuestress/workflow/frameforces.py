@@ -1,0 +1,196 @@
+"""Force inference of a movie's frames, chained in time and run beside the junction graphs.
+
+Each frame's Bayesian force inference (:func:`tissuestress.stress.forces.infer`) takes the
+frame before it as its start: the previous tensions, carried by cell pair, are its prior mean
+on a tracked movie, and the previous mu is the warm start of its ABIC search
+(:class:`ForcesInOrder`). The chain has two links that start afresh, the first half of the
+frames and the rest (:func:`force_chains`), so that two processes can infer them while this
+one extracts the graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). The
+split depends on the number of frames only: forked, serial and threaded runs give the same
+tensions.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from tissuestress.stress import forces as _forces
+from tissuestress.util import fork
+
+__all__ = ["FORCE_COLUMNS", "frame_forces", "time_prior", "ForcesInOrder", "force_chains",
+           "force_record", "ForceJob"]
+
+#: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
+FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
+                 "fi_residual", "fi_n_tensions", "fi_message")
+
+
+def frame_forces(graph, prior=None, start_mu=None):
+    """Force inference of one frame's junction graph, or None when it has no junction.
+
+    Parameters
+    ----------
+    graph : tissuestress.junctions.graph.JunctionGraph
+    prior : (E,) array or None
+        Prior mean tension of each junction (see :func:`time_prior`), None: uniform.
+    start_mu : float or None
+        Warm start of the ABIC search (the previous frame's mu).
+
+    Returns
+    -------
+    tissuestress.stress.forces.ForceResult or None
+    """
+    if not graph.n_edges:
+        return None
+    return _forces.infer(graph, warn=False, prior_tension=prior, start_mu=start_mu)
+
+
+def time_prior(graph, previous_cells, previous_forces):
+    """(prior tensions or None, start mu or None) of a frame from the frame before.
+
+    Parameters
+    ----------
+    graph : tissuestress.junctions.graph.JunctionGraph
+        This frame's graph.
+    previous_cells : (E', 2) int array or None
+        The previous frame's ``edge_cells``.
+    previous_forces : tissuestress.stress.forces.ForceResult or None
+        The previous frame's force inference.
+
+    Returns
+    -------
+    prior : (E,) array or None
+        The previous tensions carried by cell pair
+        (:func:`tissuestress.stress.forces.carry_tensions`) when at least half of this
+        frame's junctions have a cell pair of the previous frame (a tracked movie), else None.
+    start_mu : float or None
+        The previous mu (the warm start of the ABIC search, which checks its bracket and
+        falls back to the grid).
+    """
+    pf = previous_forces
+    if pf is None or not graph.n_edges or not np.isfinite(pf.tension).any():
+        return None, None
+    start = float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None
+    prior = _forces.carry_tensions(previous_cells, pf.tension, graph.edge_cells)
+    tracked = np.isfinite(prior).sum() >= 0.5 * graph.n_edges  # else: the mu only
+    return (prior if tracked else None), start
+
+
+class ForcesInOrder:
+    """Force inference frame after frame, each frame's prior and warm start from the one
+    before (:func:`time_prior`), as a stateful callable ``step(graph) -> ForceResult or
+    None`` called on the frames in order (in a :class:`tissuestress.util.fork.Stream`)."""
+
+    def __init__(self):
+        self.previous = (None, None)  # (edge_cells, ForceResult) of the last frame
+
+    def __call__(self, graph):
+        fres = frame_forces(graph, *time_prior(graph, *self.previous))
+        self.previous = (graph.edge_cells, fres)
+        return fres
+
+
+def force_chains(n_frames: int) -> list[range]:
+    """The runs of frames (positions in the order processed) whose force inference is chained
+    (:class:`ForcesInOrder`): the first ``ceil(n / 2)`` and the rest, so that two processes
+    can infer them at once. The split depends on the number of frames only, never on the
+    machine. The second run's first frame starts afresh (uniform prior, full ABIC search), as
+    the first frame of a movie, or of a chunk of one (``run(frames=...)``), does."""
+    n = int(n_frames)
+    half = (n + 1) // 2
+    return [r for r in (range(0, half), range(half, n)) if len(r)]
+
+
+def force_record(fres, length_scale: float) -> dict:
+    """The :data:`FORCE_COLUMNS` of one frame (``frames.csv``) from its force inference.
+
+    Parameters
+    ----------
+    fres : tissuestress.stress.forces.ForceResult or None
+        None: the frame has no junction (NaN numbers, message "no junctions").
+    length_scale : float
+        Length unit per pixel (µm, or 1 for pixels): the stress is the mean tension per
+        length unit, the per-pixel value divided by it.
+
+    Returns
+    -------
+    dict
+    """
+    ps = float(length_scale)
+    st = fres.stress / ps if fres is not None else np.full((2, 2), np.nan)
+    sd = fres.stress_std / ps if fres is not None else np.full((2, 2), np.nan)
+    return {
+        "sigma_fi_xx": float(st[0, 0]), "sigma_fi_yy": float(st[1, 1]),
+        "sigma_fi_xy": float(st[0, 1]), "sigma_fi_xy_std": float(sd[0, 1]),
+        "fi_mu": float(fres.mu) if fres is not None else float("nan"),
+        "fi_residual": float(fres.residual) if fres is not None else float("nan"),
+        "fi_n_tensions": int(fres.n_tensions) if fres is not None else 0,
+        "fi_message": "; ".join(([fres.message] if fres is not None and fres.message
+                                 else []) + (list(fres.warnings) if fres is not None
+                                             else ["no junctions"])),
+    }
+
+
+class ForceJob:
+    """The force inference of a movie's frames, each run of :func:`force_chains` in its own
+    second process (:class:`tissuestress.util.fork.Stream` of :class:`ForcesInOrder`;
+    serially, with the same answers, when forking is off).
+
+    Parameters
+    ----------
+    n_frames : int
+        How many graphs :meth:`put` will send (it fixes the chains).
+    """
+
+    def __init__(self, n_frames: int):
+        self.chains = force_chains(n_frames)
+        self.streams: list = []
+        self.answers: list[deque] = []
+        self.order: deque = deque()  # the stream of each graph whose answer is not taken
+        self.n_put = 0
+
+    def put(self, graph) -> None:
+        """Send the next frame's graph (returns at once)."""
+        i = self.n_put
+        k = next((j for j, r in enumerate(self.chains) if i in r), len(self.chains) - 1)
+        while len(self.streams) <= k:
+            self.streams.append(fork.Stream(ForcesInOrder()))
+            self.answers.append(deque())
+        self.streams[k].put(graph)
+        self.order.append(k)
+        self.n_put += 1
+
+    def next(self, wait: bool = True):
+        """``(True, answer)`` of the earliest frame not taken yet, or ``(False, None)`` when
+        it is not in and ``wait`` is False."""
+        for k, st in enumerate(self.streams):
+            self.answers[k].extend(st.poll())
+        if not self.order:
+            raise RuntimeError("no force answer is due")
+        k = self.order[0]
+        if not self.answers[k]:
+            if not wait:
+                return False, None
+            self.answers[k].append(self.streams[k].get())
+        self.order.popleft()
+        return True, self.answers[k].popleft()
+
+    @property
+    def pending(self) -> int:
+        """Frames sent whose answers have not been taken."""
+        return len(self.order)
+
+    def results(self) -> list:
+        """Every answer not taken yet, in frame order (waits); the processes then end."""
+        out = [self.next()[1] for _ in range(len(self.order))]
+        for st in self.streams:
+            st.close()
+        return out
+
+    def cancel(self) -> None:
+        """Stop the processes and forget the answers."""
+        for st in self.streams:
+            st.cancel()
+        self.order.clear()
