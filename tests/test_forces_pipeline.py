@@ -28,10 +28,10 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
     assert "tension" in t.columns
     prev = None
     starts = [r.start for r in pipeline.force_chains(len(movie))]
-    assert starts == [0, 2]  # two halves: frames 0-1 and 2-3
+    assert starts == [0, 3]  # two chains: frames 0-2 (60 %) and 3
     for f in range(len(movie)):
         g = graph.extract(movie[f])
-        if f in starts:  # each half starts afresh
+        if f in starts:  # each chain starts afresh
             prev = None
         # a tracked movie: the previous frame's tensions are the prior, its mu the start
         pt = None if prev is None else forces.carry_tensions(prev[0].edge_cells,
@@ -187,7 +187,7 @@ def test_pipeline_carries_tensions_over_a_tracked_movie():
               for t, fr in zip(series, frs, strict=True)]
     r_single = [known_tension.score(t, f.tension, fr.graph.edge_cells)["r"]
                 for t, f, fr in zip(series, single, frs, strict=True)]
-    starts = [r.start for r in pipeline.force_chains(len(movie))]  # each half afresh
+    starts = [r.start for r in pipeline.force_chains(len(movie))]  # each chain afresh
     for s in starts:
         np.testing.assert_allclose(frs[s].forces.tension, single[s].tension)
     later = [k for k in range(len(movie)) if k not in starts]

@@ -3,7 +3,7 @@
 Each frame's Bayesian force inference (:func:`tissuestress.stress.forces.infer`) takes the
 frame before it as its start: the previous tensions, carried by cell pair, are its prior mean
 on a tracked movie, and the previous mu is the warm start of its ABIC search
-(:class:`ForcesInOrder`). The chain has two links that start afresh, the first half of the
+(:class:`ForcesInOrder`). The chain has two links that start afresh, the first 60 % of the
 frames and the rest (:func:`force_chains`), so that two processes can infer them while this
 one extracts the graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). The
 split depends on the number of frames only: forked, serial and threaded runs give the same
@@ -12,6 +12,7 @@ tensions.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from tissuestress.stress import forces as _forces
 from tissuestress.util import fork
 
-__all__ = ["FORCE_COLUMNS", "frame_forces", "time_prior", "ForcesInOrder", "force_chains",
+__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "frame_forces", "time_prior", "ForcesInOrder", "force_chains",
            "force_record", "ForceJob"]
 
 #: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
@@ -92,15 +93,23 @@ class ForcesInOrder:
         return fres
 
 
+#: Fraction of the frames in the first chain of :func:`force_chains`. The second chain can
+#: start only once the graphs have reached its first frame, and a growing tissue's later
+#: frames cost more (WT3: 1,500 cells at the end against 870 at the start), so the first
+#: chain takes more than half for the two to end together.
+FIRST_CHAIN = 0.6
+
+
 def force_chains(n_frames: int) -> list[range]:
     """The runs of frames (positions in the order processed) whose force inference is chained
-    (:class:`ForcesInOrder`): the first ``ceil(n / 2)`` and the rest, so that two processes
-    can infer them at once. The split depends on the number of frames only, never on the
-    machine. The second run's first frame starts afresh (uniform prior, full ABIC search), as
-    the first frame of a movie, or of a chunk of one (``run(frames=...)``), does."""
+    (:class:`ForcesInOrder`): the first ``ceil(FIRST_CHAIN * n)`` and the rest, so that two
+    processes can infer them at once. The split depends on the number of frames only, never
+    on the machine. The second run's first frame starts afresh (uniform prior, full ABIC
+    search), as the first frame of a movie, or of a chunk of one (``run(frames=...)``),
+    does."""
     n = int(n_frames)
-    half = (n + 1) // 2
-    return [r for r in (range(0, half), range(half, n)) if len(r)]
+    first = min(math.ceil(FIRST_CHAIN * n), n)
+    return [r for r in (range(0, first), range(first, n)) if len(r)]
 
 
 def force_record(fres, length_scale: float) -> dict:

@@ -172,10 +172,10 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     Notes
     -----
     With ``options.forces`` the force inference runs in two more processes while the graphs
-    are extracted here (:func:`force_chains`: the first half of the frames in one, the rest
-    in the other, each frame's prior and warm start from the frame before it in its half);
+    are extracted here (:func:`force_chains`: the first 60 % of the frames in one, the rest
+    in the other, each frame's prior and warm start from the frame before it in its chain);
     a frame is yielded once its forces are in. Without ``os.fork`` (or with
-    ``TISSUESTRESS_FORK=0``) the same halves run here, with the same answers.
+    ``TISSUESTRESS_FORK=0``) the same chains run here, with the same answers.
     """
     options = options or Options()
     graphs, n = _frame_graphs(movie, options, progress, which)
