@@ -359,3 +359,20 @@ def test_a_minimum_between_the_last_grid_points_is_not_taken_for_the_end():
     z, edge = abic.search(_Curve(f), -10.0, 4.0)
     assert edge == "" and abs(z - zt) < 2 * 5e-4
     assert abic.search(_Curve(lambda z: -math.tanh(z)), -10.0, 4.0) == (4.0, "upper")
+
+
+def test_refinement_does_not_creep_on_a_flat_bottomed_minimum():
+    """On a minimum flatter than a parabola (quartic at the bottom, as ABIC is where the
+    prior and the data trade evenly) successive parabolas through one far end point and two
+    close ones creep toward the minimum in ever shorter steps; Brent's safeguard (a parabolic
+    step must be shorter than half the step before the last, else golden section) reaches it
+    to 2 xatol in fewer evaluations than the 27 the unguarded refinement took."""
+    z0 = 0.8
+
+    def f(z):
+        return (z - z0) ** 4 + 0.01 * (z - z0) ** 2
+
+    c = _Curve(f)
+    z, edge = abic.search(c, -10.0, 4.0)
+    assert edge == "" and abs(z - z0) < 2 * 5e-4
+    assert c.calls <= 20

@@ -427,8 +427,10 @@ def _refine(post, z3, f3, xatol, max_iter=40):
     """Successive parabolic interpolation from a bracket ``z3[0] < z3[1] < z3[2]`` with
     ``f3[1]`` below both ends (from a bracket whose both sides are wider than 10
     ``LOCAL_WIDTH``, the grid's, the first point is a probe ``LOCAL_WIDTH`` from the middle
-    point into the larger side). A step that the parabola cannot give, or that lands within 2 %
-    of the bracket of its ends, is a golden-section step into the larger side; a step below
+    point into the larger side). A step that the parabola cannot give, that lands within 2 %
+    of the bracket of its ends, or that is not shorter than half the step before the last
+    (Brent's safeguard against parabolas creeping in ever shorter steps), is a
+    golden-section step into the larger side; a step below
     ``xatol`` in a bracket wider than 8 ``xatol`` becomes a step of 2 ``xatol`` into the
     larger side, unless the best point is itself the vertex of an earlier parabola (the
     vertices have converged) and the bracket narrower than ``LOCAL_WIDTH``; so a parabola
@@ -439,13 +441,18 @@ def _refine(post, z3, f3, xatol, max_iter=40):
     a, b, c = (float(v) for v in z3)
     fa, fb, fc = (float(v) for v in f3)
     b_vertex = False  # b is a vertex of an earlier parabola
+    steps = [math.inf, math.inf]  # the last two steps' lengths
     for it in range(max_iter):
         num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
         den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
         u = b - 0.5 * num / den if den != 0 else math.nan
         width = c - a
         wide_right = c - b > b - a
-        vertex = a + 0.02 * width < u < c - 0.02 * width
+        # Brent's safeguard: a parabolic step must be shorter than half the step before the
+        # last, else the parabolas are creeping (a far end point and two close ones, on a
+        # curve that is not a parabola at that scale) and a golden-section step is taken
+        vertex = (a + 0.02 * width < u < c - 0.02 * width
+                  and abs(u - b) < 0.5 * steps[-2])
         if it == 0 and min(b - a, c - b) > 10 * LOCAL_WIDTH:
             # a parabola through grid points a step apart is ruled by the ends' asymmetry (a
             # steep wall on one side, a plateau on the other): a short probe next to b first,
@@ -459,6 +466,7 @@ def _refine(post, z3, f3, xatol, max_iter=40):
                 break
             u = b + (2 * xatol if wide_right else -2 * xatol)
             vertex = False
+        steps.append(abs(u - b))
         fu = post.abic(u)
         if fu < fb:
             if u < b:
