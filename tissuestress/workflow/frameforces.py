@@ -19,6 +19,7 @@ import numpy as np
 
 from tissuestress.stress import forces as _forces
 from tissuestress.util import fork
+from tissuestress.util.progress import progress_bar
 
 __all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "frame_forces", "time_prior", "ForcesInOrder", "force_chains",
            "force_record", "ForceJob"]
@@ -191,9 +192,20 @@ class ForceJob:
         """Frames sent whose answers have not been taken."""
         return len(self.order)
 
-    def results(self) -> list:
-        """Every answer not taken yet, in frame order (waits); the processes then end."""
-        out = [self.next()[1] for _ in range(len(self.order))]
+    def results(self, progress: bool = False) -> list:
+        """Every answer not taken yet, in frame order (waits; with ``progress``, a bar over
+        the frames still due); the processes then end."""
+        out = []
+        while self.order:  # the answers in already
+            ok, fres = self.next(wait=False)
+            if not ok:
+                break
+            out.append(fres)
+        due = range(len(self.order))
+        if progress and len(due):  # a bar only when something is still being inferred
+            due = progress_bar(due, desc="force inference", unit="frame", initial=len(out),
+                               total=len(out) + len(due))
+        out += [self.next()[1] for _ in due]
         for st in self.streams:
             st.close()
         return out

@@ -475,7 +475,7 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
             run_input = RunInput(source, movie.info, records, stress, name)
             return finish(store, run_input, options, timings=timings, t0=t0,
                           extra_warnings=messages(caught), open_movie=lambda: nullcontext(movie),
-                          cells=cells, forces=forces)
+                          cells=cells, forces=forces, progress=progress)
 
 
 def _reopenable(source) -> bool:
@@ -521,13 +521,14 @@ def _graph_stage(movie, options: Options, progress: bool, spill_dir, timings: di
     return out
 
 
-def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings: dict):
+def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings: dict,
+                   progress: bool = False):
     """The store and records with the answers of a :class:`ForceJob` (waits for them): the
     ``tension`` column (one per junction, frames in order; NaN for a frame whose inference
     has none) and the records' :data:`FORCE_COLUMNS`. ``forces_wait_s`` is added to
     ``timings``: the seconds waited here."""
     t = time.perf_counter()
-    answers = job.results()
+    answers = job.results(progress=progress)
     timings["forces_wait_s"] = time.perf_counter() - t
     records = records.copy()
     rows = [force_record(f, options.length_scale) for f in answers]
@@ -542,7 +543,7 @@ def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings:
 
 def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
            extra_warnings=(), open_movie: Callable | None = None,
-           cells=None, forces=None) -> MovieResult:
+           cells=None, forces=None, progress: bool = False) -> MovieResult:
     """The tail every input shares: tracking (movies), stage 3 (inference, stress map) and
     stage 4 (the bundle), with the warnings of the whole run.
 
@@ -571,6 +572,8 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
         The frames' force inference, running in second processes: its answers are waited
         for after the inference (the store's ``tension`` column and the records' force
         columns are filled in then).
+    progress : bool
+        A progress bar over the frames whose forces are still due when they are waited for.
 
     Returns
     -------
@@ -590,7 +593,8 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
         if forces is not None:
             with warnings.catch_warnings(record=True) as caught_forces:
                 warnings.simplefilter("always")
-                store, records = _attach_forces(store, run.records, forces, options, timings)
+                store, records = _attach_forces(store, run.records, forces, options, timings,
+                                                progress)
                 forces = None
             run = replace(run, records=records)
         with warnings.catch_warnings(record=True) as caught_events:
