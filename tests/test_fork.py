@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import time
 import warnings
@@ -172,3 +173,23 @@ def test_stream_cancel_stops_the_child():
     assert st.in_flight == 0 and st.pid is None
     with pytest.raises(ChildProcessError):  # ended and waited for: no such child left
         os.waitpid(pid, os.WNOHANG)
+
+
+def _stream_in_child(q):
+    st = fork.Stream(_RunningSum())
+    for k in range(4):
+        st.put(np.full(3, float(k)))
+    q.put([total for total, _ in st.close()])
+
+
+@needs_fork
+def test_stream_runs_inside_a_daemonic_process():
+    """dask's worker processes are daemonic, and multiprocessing refuses children there; a
+    Stream forks on its own and works inside one."""
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_stream_in_child, args=(q,), daemon=True)
+    p.start()
+    got = q.get(timeout=60)
+    p.join()
+    assert got == [0.0, 3.0, 9.0, 18.0] and p.exitcode == 0

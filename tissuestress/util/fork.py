@@ -196,12 +196,15 @@ class Stream:
     The child keeps whatever state ``fn`` keeps between calls (it is called on every item in
     the order of :meth:`put`, in one process), so a stateful ``fn`` (e.g. one that starts each
     item from the previous item's answer) gives the same answers as the serial path. The
-    caller sends items without waiting (:meth:`put`: a queue's feeder thread writes them); a
-    thread here takes the answers off the pipe as they come, so the child never waits for the
-    caller; the caller takes them, in order, when it has a moment (:meth:`poll`), one by one
-    (:meth:`get`) or all at the end (:meth:`close`). A call that raises ends the stream: its
-    exception (with the child's traceback in its notes) is raised where its answer would have
-    been returned. Warnings are re-issued here with each answer, as if ``fn`` had run here.
+    caller sends items without waiting (:meth:`put`: a thread here writes them to the child's
+    pipe); another thread takes the answers off the child's pipe as they come, so the child
+    never waits for the caller; the caller takes them, in order, when it has a moment
+    (:meth:`poll`), one by one (:meth:`get`) or all at the end (:meth:`close`). A call that
+    raises ends the stream: its exception (with the child's traceback in its notes) is raised
+    where its answer would have been returned. Warnings are re-issued here with each answer,
+    as if ``fn`` had run here. The child is made by ``os.fork`` as in :func:`start` (so it
+    also works in a daemonic process, e.g. a dask worker, where ``multiprocessing`` may not
+    start children).
 
     Parameters
     ----------
@@ -224,48 +227,56 @@ class Stream:
         self.in_flight = 0
         self._fn = fn
         self._ready: collections.deque = collections.deque()  # serial path: answers
-        self._proc = None
+        self.pid = None
         if not (enabled() if fork is None else bool(fork)):
             return
-        ctx = multiprocessing.get_context("fork")
-        # items go through a queue (its feeder thread writes them: put never waits), answers
-        # through a pipe the child writes at once (an answer sent is never lost)
-        self._in = ctx.Queue()
-        self._out, writer = ctx.Pipe(duplex=False)
+        items_r, items_w = multiprocessing.Pipe(duplex=False)
+        answers_r, answers_w = multiprocessing.Pipe(duplex=False)
         sys.stdout.flush()
         sys.stderr.flush()
-        self._proc = ctx.Process(target=_stream_loop, args=(fn, self._in, writer),
-                                 daemon=True, name="tissuestress-stream")
-        self._proc.start()
-        writer.close()
-        # a thread here takes each answer off the pipe as it comes (the child never waits
-        # for this process to read, whatever this process is busy with); None: the child
-        # closed the pipe (ended)
-        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
-        self._reader = threading.Thread(target=_receive, args=(self._out, self._inbox),
-                                        daemon=True, name="tissuestress-stream-reader")
-        self._reader.start()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns into the caller's code
+            code = 0
+            try:
+                items_w.close()
+                answers_r.close()
+                _stream_loop(fn, items_r, answers_w)
+            except BaseException:  # noqa: BLE001 - a broken pipe, Ctrl-C: just end
+                code = 1
+            finally:
+                os._exit(code)
+        items_r.close()
+        answers_w.close()
+        self.pid = pid
+        self._outbox: queue.SimpleQueue = queue.SimpleQueue()  # items to write; None: done
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()  # answers read; None: ended
+        self._threads = [
+            threading.Thread(target=_send, args=(items_w, self._outbox), daemon=True,
+                             name="tissuestress-stream-writer"),
+            threading.Thread(target=_receive, args=(answers_r, self._inbox), daemon=True,
+                             name="tissuestress-stream-reader")]
+        for th in self._threads:
+            th.start()
 
     def put(self, item) -> None:
         """Send one item (returns at once; serially: ``fn(item)`` runs now)."""
         self.in_flight += 1
-        if self._proc is None:
+        if self.pid is None:
             self._ready.append(_call(self._fn, (item,), {}))
         else:
-            self._in.put(item)
+            self._outbox.put(pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
 
     def poll(self) -> list:
         """The answers that are ready now (possibly none), in order; never waits."""
         out = []
         while self.in_flight:
-            if self._proc is None:
+            if self.pid is None:
                 done = self._ready.popleft()
             else:
                 try:
-                    data = self._inbox.get_nowait()
+                    done = self._unpack(self._inbox.get_nowait())
                 except queue.Empty:
                     break
-                done = self._unpack(data)
             out.append(self._take(done))
         return out
 
@@ -280,49 +291,46 @@ class Stream:
         """
         if not self.in_flight:
             raise RuntimeError("no answer is due: every item's answer has been taken")
-        if self._proc is None:
+        if self.pid is None:
             return self._take(self._ready.popleft())
         return self._take(self._unpack(self._inbox.get()))
-
-    def _unpack(self, data):
-        if data is None:  # the pipe closed: the child ended without this answer
-            self._proc.join()
-            code = self._proc.exitcode
-            self.cancel()
-            raise RuntimeError(f"a worker process ended without an answer (exit status "
-                               f"{code})")
-        return pickle.loads(data)
 
     def close(self) -> list:
         """Every answer still due, in order; then the child exits."""
         out = [self.get() for _ in range(self.in_flight)]
-        if self._proc is not None:
-            self._in.put(_END)
-            self._proc.join()
-            self._drop()
+        if self.pid is not None:
+            self._outbox.put(pickle.dumps(_END))
+            self._end(kill=False)
         return out
 
     def cancel(self) -> None:
         """Stop the child (if running) and forget the answers due."""
         self.in_flight = 0
         self._ready.clear()
-        if self._proc is not None:
-            if self._proc.is_alive():
-                self._proc.kill()
-            self._proc.join()
-            self._drop()
+        if self.pid is not None:
+            self._end(kill=True)
 
-    @property
-    def pid(self) -> int | None:
-        """The child's process id (None on the serial path or once it has ended)."""
-        return None if self._proc is None else self._proc.pid
+    def _end(self, kill: bool):
+        """Wait for the child (killed first with ``kill``) and the two threads."""
+        pid, self.pid = self.pid, None
+        if kill:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        _, status = os.waitpid(pid, 0)
+        self._outbox.put(None)  # the writer ends (its pipe closed: the child is gone)
+        for th in self._threads:
+            th.join()
+        return status
 
-    def _drop(self) -> None:
-        self._in.cancel_join_thread()  # nothing unsent may hold up this process's exit
-        self._in.close()
-        self._reader.join()  # the child has ended: the pipe is at its end
-        self._out.close()
-        self._proc = None
+    def _unpack(self, data):
+        if data is None:  # the pipe closed: the child ended without this answer
+            status = self._end(kill=False)
+            self.in_flight = 0
+            raise RuntimeError(f"a worker process ended without an answer (exit status "
+                               f"{os.waitstatus_to_exitcode(status)})")
+        return pickle.loads(data)
 
     def _take(self, done):
         self.in_flight -= 1
@@ -346,6 +354,18 @@ class Stream:
 _END = "tissuestress.util.fork.Stream: end"
 
 
+def _send(conn, outbox) -> None:
+    """The writer thread of a :class:`Stream`: each pickled item from ``outbox`` to the
+    child's pipe, until None (then the pipe is closed) or the child is gone."""
+    try:
+        while (data := outbox.get()) is not None:
+            conn.send_bytes(data)
+    except OSError:  # the child has ended (killed, failed): nothing more to send
+        pass
+    finally:
+        conn.close()
+
+
 def _receive(conn, inbox) -> None:
     """The reader thread of a :class:`Stream`: each answer's bytes into ``inbox``, then None
     once the child has closed its end."""
@@ -354,15 +374,21 @@ def _receive(conn, inbox) -> None:
             inbox.put(conn.recv_bytes())
     except (EOFError, OSError):
         inbox.put(None)
+    finally:
+        conn.close()
 
 
-def _stream_loop(fn, inq, conn) -> None:
-    """The child of a :class:`Stream`: ``fn`` on each item until the end mark or a failure,
-    each answer pickled here (an answer that cannot be pickled is a failure, said so)."""
+def _stream_loop(fn, items, answers) -> None:
+    """The child of a :class:`Stream`: ``fn`` on each item until the end mark, the end of
+    the pipe or a failure, each answer pickled here (an answer that cannot be pickled is a
+    failure, said so)."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child at once
     gc.freeze()  # as in Forked: the collector would copy every page shared with the parent
     while True:
-        item = inq.get()
+        try:
+            item = pickle.loads(items.recv_bytes())
+        except EOFError:
+            return
         if isinstance(item, str) and item == _END:
             return
         out = _call(fn, (item,), {})
@@ -372,6 +398,6 @@ def _stream_loop(fn, inq, conn) -> None:
             out = (False, RuntimeError(f"result cannot be sent: {exc}"), [], out[3])
             data = pickle.dumps(out)
         out_ok = out[0]
-        conn.send_bytes(data)
+        answers.send_bytes(data)
         if not out_ok:
             return
