@@ -79,6 +79,28 @@ def test_prior_tension_is_the_prior_mean():
         forces.infer(net, prior_tension=np.ones(3))
 
 
+@pytest.mark.parametrize("scale", [1, -(2 ** 20), 2 ** 56])
+def test_carry_tensions_matches_a_dictionary_of_cell_pairs(scale):
+    """carry_tensions against a dictionary by cell pair: pairs in either order, repeated
+    pairs (their mean), NaN tensions skipped, new pairs NaN; with ids small, negative, or
+    so large that the pairs cannot be packed into one int64 key (the structured-key path)."""
+    rng = np.random.default_rng(7)
+    prev = rng.integers(0, 40, size=(300, 2)) * scale
+    prev = prev[prev[:, 0] != prev[:, 1]]
+    t = rng.uniform(0.5, 1.5, len(prev))
+    t[::17] = np.nan
+    cur = np.vstack([prev[::3, ::-1], rng.integers(40, 60, size=(20, 2)) * scale])
+    book: dict = {}
+    for (i, j), v in zip(prev.tolist(), t, strict=True):
+        if np.isfinite(v):
+            book.setdefault((min(i, j), max(i, j)), []).append(v)
+    want = [np.mean(book[(min(i, j), max(i, j))]) if (min(i, j), max(i, j)) in book
+            else np.nan for i, j in cur.tolist()]
+    got = forces.carry_tensions(prev, t, cur)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert np.isnan(got[-20:]).all() and np.isfinite(got[:-20]).sum() > 50
+
+
 def test_time_prior_beats_single_frames_in_the_worst_case():
     """A tracked 6-frame movie of a balanced 36-cell tissue with drifting tensions (known_series),
     rendered at 25 px per cell: the previous frame's tensions as the prior raise the worst

@@ -744,13 +744,14 @@ def carry_tensions(prev_cells, prev_tension, cells) -> np.ndarray:
         raise ValueError(f"prev_tension must be ({a.shape[0]},) like prev_cells, got {t.shape}")
     b = np.sort(np.asarray(cells, np.int64).reshape(-1, 2), axis=1)
     ok = np.isfinite(t)
-    pairs, inv = np.unique(a[ok], axis=0, return_inverse=True)
-    mean = (np.bincount(inv.ravel(), t[ok], len(pairs))
-            / np.maximum(np.bincount(inv.ravel(), minlength=len(pairs)), 1))
+    ka, kb = _pair_keys(a[ok], b)
+    keys, inv = np.unique(ka, return_inverse=True)
+    mean = (np.bincount(inv.ravel(), t[ok], len(keys))
+            / np.maximum(np.bincount(inv.ravel(), minlength=len(keys)), 1))
     out = np.full(b.shape[0], np.nan)
-    if len(pairs) and len(b):  # look each pair up among the sorted unique previous pairs
-        pos = np.minimum(np.searchsorted(_pair_keys(pairs), _pair_keys(b)), len(pairs) - 1)
-        hit = np.all(pairs[pos] == b, axis=1)
+    if len(keys) and len(b):  # look each pair up among the sorted unique previous pairs
+        pos = np.minimum(np.searchsorted(keys, kb), len(keys) - 1)
+        hit = keys[pos] == kb
         out[hit] = mean[pos[hit]]
     return out
 
@@ -830,11 +831,19 @@ def infer_grouped(source, groups=None, *, rounds: int = 8, tol: float = 1e-3,
     return fr
 
 
-def _pair_keys(pairs: np.ndarray) -> np.ndarray:
-    """Sortable keys of (n, 2) int pairs in the row order of np.unique(axis=0): a structured
-    view, so that no pair of ids can collide."""
-    p = np.ascontiguousarray(pairs, np.int64)
-    return p.view([("i", np.int64), ("j", np.int64)]).ravel()
+def _pair_keys(*pair_sets: np.ndarray) -> list[np.ndarray]:
+    """Sortable keys of (n, 2) int pairs, one array per set, equal exactly for equal pairs
+    across the sets: ``(i - lo) * span + (j - lo)`` in int64 when the ids' range allows it
+    (labels always do), else a structured view of the two ids (slower, never colliding)."""
+    ps = [np.ascontiguousarray(p, np.int64).reshape(-1, 2) for p in pair_sets]
+    allp = [p for p in ps if p.size]
+    if not allp:
+        return [np.zeros(0, np.int64) for _ in ps]
+    lo = min(int(p.min()) for p in allp)
+    span = max(int(p.max()) for p in allp) - lo + 1
+    if span <= 3_000_000_000:  # span**2 below 2**63
+        return [(p[:, 0] - lo) * span + (p[:, 1] - lo) for p in ps]
+    return [p.view([("i", np.int64), ("j", np.int64)]).ravel() for p in ps]
 
 
 def tension_null_space(source, *, merge_length=None, max_dim: int = 200):
