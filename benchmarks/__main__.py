@@ -67,6 +67,7 @@ from tests._helpers import angle_error, match_edges, render_voronoi  # noqa: E40
 from tissuestress import __version__, io, sim  # noqa: E402
 from tissuestress.junctions import graph, tracking  # noqa: E402
 from tissuestress.stress import inference  # noqa: E402
+from tissuestress.stress.significance import wilson_interval  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "performance.json"
 DOC = ROOT / "docs" / "performance.md"
@@ -252,9 +253,20 @@ def stage_tracking(quick: bool) -> list[dict]:
         rows.append({"tool": "tissuestress", "px_per_cell": px, "frames": len(states),
                      "cells": a.n_cells, "ms_per_frame": 1e3 * t / len(states),
                      "t1_recall": sc["recall"], "t1_precision": sc["precision"],
-                     "n_true_t1": sc["n_true"], "link_recall": links})
+                     "n_true_t1": sc["n_true"], "n_detected_t1": sc["n_detected"],
+                     "t1_recall_ci": _with_interval(sc["recall"], sc["n_true"]),
+                     "t1_precision_ci": _with_interval(sc["precision"], sc["n_detected"]),
+                     "link_recall": links})
         rows.extend(_laptrack_row(scr, truth, px, a.n_cells))
     return rows
+
+
+def _with_interval(p: float, n: int) -> str:
+    """``p`` with its 95 % Wilson interval over ``n`` trials, as the table shows it."""
+    if not n or not np.isfinite(p):
+        return "–"
+    lo, hi = wilson_interval(p * n, n)
+    return f"{p:.2f} [{float(lo):.2f}, {float(hi):.2f}]"
 
 
 def _track(movie):
@@ -649,8 +661,9 @@ def write_doc(res: dict, path: Path) -> None:
             "tool": ("tool", "{}"), "px_per_cell": ("px per cell", "{:g}"),
             "cells": ("cells", "{:.0f}"), "frames": ("frames", "{:.0f}"),
             "ms_per_frame": ("ms per frame", "{:.1f}"), "link_recall": ("links kept", "{:.3f}"),
-            "t1_recall": ("T1 recall", "{:.2f}"), "t1_precision": ("T1 precision", "{:.2f}"),
-            "n_true_t1": ("true T1s", "{:.0f}")}),
+            "t1_recall_ci": ("T1 recall [95 % CI]", "{}"),
+            "t1_precision_ci": ("T1 precision [95 % CI]", "{}"),
+            "n_true_t1": ("true T1s", "{:.0f}"), "n_detected_t1": ("T1s found", "{:.0f}")}),
         "simulator": ("Simulator (quasi-static shear, FIRE)", {
             "cells": ("cells", "{:.0f}"), "f_tol": ("force tolerance", "{:.0e}"),
             "us_per_iteration": ("µs per iteration", "{:.1f}"),
