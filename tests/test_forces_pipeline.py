@@ -12,7 +12,7 @@ from tissuestress import sim
 from tissuestress.junctions import graph
 from tissuestress.sim import known_tension
 from tissuestress.stress import forces
-from tissuestress.workflow import pipeline
+from tissuestress.workflow import frameforces, pipeline
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
     t = res.table
     assert "tension" in t.columns
     prev = None
-    starts = [r.start for r in pipeline.force_chains(len(movie))]
+    starts = [r.start for r in frameforces.force_chains(len(movie))]
     assert starts == [0, 3]  # two chains: frames 0-2 (60 %) and 3
     for f in range(len(movie)):
         g = graph.extract(movie[f])
@@ -187,7 +187,7 @@ def test_pipeline_carries_tensions_over_a_tracked_movie():
               for t, fr in zip(series, frs, strict=True)]
     r_single = [known_tension.score(t, f.tension, fr.graph.edge_cells)["r"]
                 for t, f, fr in zip(series, single, frs, strict=True)]
-    starts = [r.start for r in pipeline.force_chains(len(movie))]  # each chain afresh
+    starts = [r.start for r in frameforces.force_chains(len(movie))]  # each chain afresh
     for s in starts:
         np.testing.assert_allclose(frs[s].forces.tension, single[s].tension)
     later = [k for k in range(len(movie)) if k not in starts]

@@ -52,7 +52,6 @@ from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store, with_col
 from tissuestress.workflow.frameforces import (
     FORCE_COLUMNS,
     ForceJob,
-    force_chains,
     force_record,
     frame_forces,
     time_prior,
@@ -68,7 +67,7 @@ from tissuestress.workflow.result import (
 )
 
 __all__ = [
-    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame", "force_chains",
+    "Options", "open_movie", "FrameResult", "MovieResult", "process_frame",
     "FORCES_AHEAD", "iter_frames",
     "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
@@ -172,8 +171,9 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     Notes
     -----
     With ``options.forces`` the force inference runs in two more processes while the graphs
-    are extracted here (:func:`force_chains`: the first 60 % of the frames in one, the rest
-    in the other, each frame's prior and warm start from the frame before it in its chain);
+    are extracted here (:func:`tissuestress.workflow.frameforces.force_chains`: the first
+    60 % of the frames in one, the rest in the other, each frame's prior and warm start
+    from the frame before it in its chain);
     a frame is yielded once its forces are in. Without ``os.fork`` (or with
     ``TISSUESTRESS_FORK=0``) the same chains run here, with the same answers.
     """
