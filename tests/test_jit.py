@@ -12,7 +12,7 @@ import pytest
 
 from tests._helpers import voronoi_movie
 from tissuestress.cli import infer
-from tissuestress.junctions import graph
+from tissuestress.junctions import graph, tracking_kernels
 from tissuestress.util import fork, jit
 from tissuestress.workflow import pipeline, stages
 
@@ -135,6 +135,13 @@ def test_tracking_kernel_signatures_are_those_tracking_calls(monkeypatch):
     """The tracking kernels compiled ahead have the types the tracking calls them with."""
     monkeypatch.setenv(fork.ENV, "0")
     assert _specialised_by(infer.TRACKING_KERNELS, lambda: _tracked_run(5)) == []
+
+
+def test_event_kernel_signatures_are_those_neighbour_pairs_calls(monkeypatch):
+    """The kernels between the cells and the T1 search, compiled ahead by ``tissuestress
+    infer``, have the types the tracking stage calls them with (read-only table columns)."""
+    monkeypatch.setenv(fork.ENV, "0")
+    assert _specialised_by(tracking_kernels.EVENT_KERNELS, lambda: _tracked_run(6)) == []
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")

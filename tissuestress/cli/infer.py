@@ -211,25 +211,10 @@ def print_summary(results, failed, skipped, outdir, elapsed, stream=None, *,
 # ----------------------------------------------------------------------------- entry point
 
 
-_RUNS = "Tuple((int64[::1], int32[::1], int32[::1]))"  # a frame's runs (tracking.FrameState)
 #: The tracking kernels a run calls after its junction graphs, with the signatures it calls
-#: them with: on a first run whose cells are not followed in a forked process, they compile
-#: in the background process meanwhile (:func:`tissuestress.util.jit.precompile_in_background`).
-TRACKING_KERNELS = (
-    (tracking_kernels.raw_moments, "(int32[:, ::1], int64)"),
-    (tracking_kernels.knn_grid, "(float64[::1], float64[::1], int64)"),
-    (tracking_kernels.median_at,
-     "(int64[:, ::1], int64[::1], int64[::1], float64[:, ::1], int64)"),
-    (tracking_kernels.overlap_runs_table,
-     f"({_RUNS}, {_RUNS}, int64, int64, int64[::1], int64[::1], boolean[::1], int64, int64, "
-     "boolean)"),
-    (tracking_kernels.view_iou,
-     "(int64[::1], int64[::1], int64[::1], int64[::1], int32[:, ::1], int64[::1], "
-     "int64[:, ::1], int64[::1], int64[::1])"),
-    (tracking_kernels.best_per_pair,
-     "(int64[::1], int64[::1], int64, int64[::1], float64[::1])"),
-    (tracking_kernels.assignment_csr, "(int64[::1], int64[::1], float64[::1])"),
-)
+#: them with (:data:`tissuestress.junctions.tracking_kernels.FOLLOW_KERNELS`): on a first run
+#: they compile in the background process while this one compiles the rest.
+TRACKING_KERNELS = tracking_kernels.FOLLOW_KERNELS
 
 
 #: The junction-graph kernels of a label movie, split between the two cores on a first run:
@@ -239,33 +224,42 @@ GRAPH_KERNELS_HERE = ((graph_kernels.trace_paths,
 GRAPH_KERNELS_THERE = ((graph_kernels.find_corners, "(int32[:, ::1],)"),)
 
 
-def later_kernels(opts: Options, *, tracking_forked: bool = False) -> list:
-    """(kernel, signature) pairs that a run with these options calls after the graphs, in
-    the order it needs them: the tracking kernels (not when ``tracking_forked``: the process
-    that follows the cells compiles them itself, on the second core, while the graphs are
-    extracted), the bootstrap kernel, the slowest T1 kernel (the forked process that finds
-    the T1s waits for it: :func:`tissuestress.util.jit.wait_background`; the other T1 kernels
-    compile in the main process after the graphs)."""
-    out = list(TRACKING_KERNELS) if opts.track and not tracking_forked else []
+def later_kernels(opts: Options, *, tracking_forked: bool = False) -> tuple[list, list]:
+    """The kernels that a run with these options calls after the graphs, split between the
+    two cores of a first run: ``(there, here)``, (kernel, signature) pairs.
+
+    ``there``, for the background process in the order they are needed: the kernels that
+    follow the cells (:data:`TRACKING_KERNELS`; :func:`tissuestress.junctions.tracking.track`
+    waits for them), then the bootstrap kernel. ``here``, for this process before the graphs:
+    the kernels between the cells and the T1 search
+    (:data:`tissuestress.junctions.tracking_kernels.EVENT_KERNELS`). The T1 kernels compile
+    in this process after the graphs (:func:`tissuestress.workflow.stages.start_tracking`)
+    while the cells are followed in a forked one; when they are not (``tracking_forked``
+    False), the slowest T1 kernel goes to the background too."""
+    there = list(TRACKING_KERNELS) if opts.track else []
     if int(opts.n_boot):
-        out.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
-    if opts.track:  # the T1 search runs last; the others compile in the main process then
-        out += list(stages.T1_KERNELS[:1])
-    return out
+        there.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
+    if opts.track and not tracking_forked:
+        there += list(stages.T1_KERNELS[:1])
+    here = list(tracking_kernels.EVENT_KERNELS) if opts.track else []
+    return there, here
 
 
 def precompile(opts: Options, specs):
     """A first run's kernels on two cores (:func:`tissuestress.util.jit.compile_split`): the
     junction-graph kernels split between this process and a background one (when some input
     is a movie; with ``--forces`` the background also compiles the LDL^T kernels of the force
-    inference, which runs with the graphs), then, in the background, the kernels called
-    later; returns the background process (or None)."""
+    inference, which runs with the graphs), then the kernels called later
+    (:func:`later_kernels`); returns the background process (or None)."""
     movies = any(getattr(s, "kind", None) != "table" for s in specs)
-    later = later_kernels(opts, tracking_forked=opts.track and fork.enabled())
+    there, here = later_kernels(opts, tracking_forked=opts.track and fork.enabled())
     if movies:  # force inference runs frame by frame with the graphs: its kernels first
         first = [*GRAPH_KERNELS_THERE, *(stress_kernels.LDL_KERNELS if opts.forces else ())]
-        return jit.compile_split(GRAPH_KERNELS_HERE, [*first, *later], wait_for=first)
-    return jit.precompile_in_background(later)
+        return jit.compile_split([*GRAPH_KERNELS_HERE, *here], [*first, *there],
+                                 wait_for=first)
+    proc = jit.precompile_in_background(there)
+    jit.compile_here([(d, sig) for d, sig in here if jit.will_compile(d)])
+    return proc
 
 
 def run(args: argparse.Namespace) -> int:

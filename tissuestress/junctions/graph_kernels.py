@@ -387,17 +387,31 @@ def trace_paths(lab, gi, gj, want_mids, window):
     nv = gi.shape[0]
     keys = gi * (W + 1) + gj
     cap = 2 * nv + 16
-    ints = np.zeros((cap, 6), dtype=np.int64)      # ev (2), ecell (2), nsteps, nturns
-    flt = np.zeros((cap, 15), dtype=np.float64)    # sums (5), head (5), tail (5)
+    # zeroed by element loops: each np.zeros specialisation is compiled separately
+    ints = np.empty((cap, 6), dtype=np.int64)      # ev (2), ecell (2), nsteps, nturns
+    flt = np.empty((cap, 15), dtype=np.float64)    # sums (5), head (5), tail (5)
+    coff = np.empty((cap + 1, 1), dtype=np.int64)
+    for r in range(cap):
+        for k in range(6):
+            ints[r, k] = 0
+        for k in range(15):
+            flt[r, k] = 0.0
+    for r in range(cap + 1):
+        coff[r, 0] = 0
     if window < 1:
         window = 1
-    rb = np.zeros((window, 2), dtype=np.float64)
-    coff = np.zeros((cap + 1, 1), dtype=np.int64)
+    rb = np.empty((window, 2), dtype=np.float64)
     mcap = 32 * nv + 64 if want_mids else 1
-    mids = np.zeros((mcap, 2), dtype=np.float64)
+    mids = np.empty((mcap, 2), dtype=np.float64)
+    for r in range(window):
+        rb[r, 0] = rb[r, 1] = 0.0
+    for r in range(mcap):
+        mids[r, 0] = mids[r, 1] = 0.0
     nmid = 0
     max_steps = 2 * (H + 1) * (W + 1) + 8
-    done = np.zeros((4 * nv, 1), dtype=np.int64)
+    done = np.empty((4 * nv, 1), dtype=np.int64)
+    for r in range(4 * nv):
+        done[r, 0] = 0
     ne = 0
     for v in range(nv):
         i0 = gi[v]
@@ -428,10 +442,10 @@ def trace_paths(lab, gi, gj, want_mids, window):
                 if want_mids:
                     if nmid == mcap:
                         mcap *= 2
-                        grown = np.zeros((mcap, 2), dtype=np.float64)
-                        for k in range(nmid):  # element copy (see find_corners)
-                            grown[k, 0] = mids[k, 0]
-                            grown[k, 1] = mids[k, 1]
+                        grown = np.empty((mcap, 2), dtype=np.float64)
+                        for k in range(mcap):  # element copy (see find_corners)
+                            grown[k, 0] = mids[k, 0] if k < nmid else 0.0
+                            grown[k, 1] = mids[k, 1] if k < nmid else 0.0
                         mids = grown
                     mids[nmid, 0] = mx + (j0 - 0.5)
                     mids[nmid, 1] = my + (0.5 - i0)

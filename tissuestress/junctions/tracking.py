@@ -98,6 +98,7 @@ from tissuestress import io
 from tissuestress.io.defaults import KIND
 from tissuestress.junctions import graph, t1_rules
 from tissuestress.junctions import tracking_kernels as K
+from tissuestress.util import jit
 
 __all__ = [
     "Tracked",
@@ -593,6 +594,9 @@ def track(
     run = _Run(min_iou=min_iou, max_distance=max_distance, max_gap=int(max_gap),
                predict=predict, detect_divisions=detect_divisions)
     out = np.zeros(labels_in.shape, dtype=np.int32) if keep_labels else None
+    # a first run of tissuestress infer compiles these in its background process: load them
+    # from its cache rather than compile them a second time here (no wait otherwise)
+    jit.wait_background([d for d, _ in K.FOLLOW_KERNELS])
     for t in tqdm(range(T), desc="tracking", unit="frame", disable=not progress):
         cur = _frame_state(labels_in[t], t, int(fr[t]))
         _step(run, cur)
@@ -1049,7 +1053,8 @@ def _track_ids(tr: pd.DataFrame, idx, *labels) -> list:
     both = np.concatenate([t_lbl, *labels, idx, t_idx])
     if both.size and 0 <= both.min() and both.max() < 1 << 24:
         hi = int(max(t_lbl.max(initial=0), *(x.max(initial=0) for x in labels)))
-        return [K.ids_of_labels(idx, x, t_idx, t_lbl, t_id, hi) for x in labels]
+        ro = [_read_only(x) for x in (idx, t_idx, t_lbl, t_id)]  # one signature to compile
+        return [K.ids_of_labels(ro[0], _read_only(x), *ro[1:], hi) for x in labels]
     key_t = t_idx * (1 << 32) + t_lbl
     order = np.argsort(key_t)
     ks = key_t[order]
@@ -1062,6 +1067,14 @@ def _track_ids(tr: pd.DataFrame, idx, *labels) -> list:
         hit = (ks[p] == key) if ok else np.zeros(key.size, bool)
         out.append(np.where(hit, ids_sorted[p] if ok else 0, 0))
     return out
+
+
+def _read_only(x: np.ndarray) -> np.ndarray:
+    """A read-only C-contiguous view of ``x`` (a copy only when not contiguous), as the
+    columns of a table often are: the kernels they go to then have one signature."""
+    v = np.ascontiguousarray(x).view()
+    v.flags.writeable = False
+    return v
 
 
 def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:

@@ -20,7 +20,9 @@ def _ranks(x):
     hi = 0
     for v in x:
         hi = max(hi, v)
-    rank = np.full(hi + 1, -1, dtype=np.int64)
+    rank = np.empty(hi + 1, dtype=np.int64)
+    for v in range(hi + 1):
+        rank[v] = -1
     for v in x:
         rank[v] = 0
     u = 0
@@ -42,7 +44,9 @@ def _by_two_keys(major, n_major, minor, n_minor):
     m = major.size
     tmp = np.empty(m, dtype=np.int64)
     out = np.empty(m, dtype=np.int64)
-    cnt = np.zeros(n_minor + 1, dtype=np.int64)
+    cnt = np.empty(max(n_minor, n_major) + 1, dtype=np.int64)
+    for v in range(n_minor + 1):
+        cnt[v] = 0
     for k in range(m):
         cnt[minor[k] + 1] += 1
     for v in range(n_minor):
@@ -50,7 +54,8 @@ def _by_two_keys(major, n_major, minor, n_minor):
     for k in range(m):
         tmp[cnt[minor[k]]] = k
         cnt[minor[k]] += 1
-    cnt = np.zeros(n_major + 1, dtype=np.int64)
+    for v in range(n_major + 1):
+        cnt[v] = 0
     for k in range(m):
         cnt[major[k] + 1] += 1
     for v in range(n_major):
@@ -75,7 +80,9 @@ def assignment_csr(a, b, w):
     order = _by_two_keys(ia, na, ib, nb)  # the pairs are distinct: by row, then column
     mirror = _by_two_keys(ib, nb, ia, na)
     nrow = na + nb
-    indptr = np.zeros(nrow + 1, dtype=np.int32)
+    indptr = np.empty(nrow + 1, dtype=np.int32)
+    for i in range(nrow + 1):
+        indptr[i] = 0
     for k in range(m):
         indptr[ia[k] + 1] += 1
         indptr[na + ib[k] + 1] += 1
@@ -114,7 +121,7 @@ def best_per_pair(a, b, nb, ov, iou):
     of largest ``iou`` (the first of equal ones), as ``lexsort((-iou, code))`` and taking each
     code's first. Returns (code, ov, iou) of those entries."""
     code = a * (nb + 1) + b
-    na = 0
+    na = np.int64(0)  # not the literal 0: _by_two_keys would be compiled for it too
     for v in a:
         na = max(na, v + 1)
     order = _by_two_keys(a, na, b, nb + 1)  # stable by code
@@ -139,7 +146,9 @@ def best_per_pair(a, b, nb, ov, iou):
 def _stable_pass(order, key, n_key):
     """``order`` re-ordered stably by ``key[order]`` (values in ``0 .. n_key - 1``): one
     counting sort."""
-    cnt = np.zeros(n_key + 1, dtype=np.int64)
+    cnt = np.empty(n_key + 1, dtype=np.int64)
+    for v in range(n_key + 1):
+        cnt[v] = 0
     for k in order:
         cnt[key[k] + 1] += 1
     for v in range(n_key):
@@ -157,11 +166,13 @@ def key_then_longest(idx, ci, cj, length):
     ``(idx, ci, cj)``, then longest first (NaN lengths last), equal ones in their input
     order. Three stable counting sorts, then each run of equal keys (a few rows) by
     insertion."""
-    hi = 0
+    hi = np.int64(0)  # not the literal 0: _stable_pass would be compiled for it too
     for x in (idx, ci, cj):
         for v in x:
             hi = max(hi, v + 1)
-    order = np.arange(idx.size)
+    order = np.empty(idx.size, dtype=np.int64)
+    for q in range(idx.size):
+        order[q] = q
     order = _stable_pass(order, cj, hi)
     order = _stable_pass(order, ci, hi)
     order = _stable_pass(order, idx, hi)
@@ -212,7 +223,9 @@ def outside_in_boxes(frame, shift_r, shift_c, box, n):
     and only their box: the pixels of each cell ``1..n`` moved outside the image. Returns an
     (n + 1,) int64 array."""
     h, w = frame.shape
-    out = np.zeros(n + 1, dtype=np.int64)
+    out = np.empty(n + 1, dtype=np.int64)
+    for k in range(n + 1):
+        out[k] = 0
     for k in range(1, n + 1):
         if box[1, k] < box[0, k]:
             continue
@@ -242,14 +255,19 @@ def view_iou(a, b, ov, ina, cur, cur_area, cur_box, shift_r, shift_c):
     shift of the previous cell it overlaps most (the later candidate on equal overlaps), all
     of them when it overlaps none. Returns (K,) float64."""
     nb = cur_area.size - 1
-    best = np.zeros(nb + 1, dtype=np.int64)
-    best_ov = np.full(nb + 1, -1, dtype=np.int64)
+    best = np.empty(nb + 1, dtype=np.int64)
+    best_ov = np.empty(nb + 1, dtype=np.int64)
+    for j in range(nb + 1):
+        best[j] = 0
+        best_ov[j] = -1
     for k in range(a.size):
         if ov[k] >= best_ov[b[k]]:
             best_ov[b[k]] = ov[k]
             best[b[k]] = a[k]
-    back_r = np.zeros(nb + 1, dtype=np.int64)
-    back_c = np.zeros(nb + 1, dtype=np.int64)
+    back_r = np.empty(nb + 1, dtype=np.int64)
+    back_c = np.empty(nb + 1, dtype=np.int64)
+    back_r[0] = 0
+    back_c[0] = 0
     for j in range(1, nb + 1):
         back_r[j] = -shift_r[best[j]]
         back_c[j] = -shift_c[best[j]]
@@ -257,7 +275,7 @@ def view_iou(a, b, ov, ina, cur, cur_area, cur_box, shift_r, shift_c):
     for j in range(nb + 1):
         if best[j] == 0:
             inb[j] = cur_area[j]
-    iou = np.empty(a.size)
+    iou = np.empty(a.size, dtype=np.float64)
     for k in range(a.size):
         iou[k] = ov[k] / max(ina[a[k]] + inb[b[k]] - ov[k], 1)
     return iou
@@ -273,13 +291,31 @@ def knn_grid(r, c, k):
     out = np.empty((n, k), dtype=np.int64)
     if n == 0:
         return out
-    r0, r1, c0, c1 = r.min(), r.max(), c.min(), c.max()
+    # the extremes by loops, as ndarray.min/max (NaN when any is NaN): their numba
+    # implementations cost 0.4 s to compile
+    r0 = r1 = r[0]
+    c0 = c1 = c[0]
+    for i in range(n):
+        if np.isnan(r[i]) or np.isnan(r0):
+            r0 = r1 = np.nan
+        elif r[i] < r0:
+            r0 = r[i]
+        elif r[i] > r1:
+            r1 = r[i]
+        if np.isnan(c[i]) or np.isnan(c0):
+            c0 = c1 = np.nan
+        elif c[i] < c0:
+            c0 = c[i]
+        elif c[i] > c1:
+            c1 = c[i]
     s = np.sqrt(max((r1 - r0) * (c1 - c0), 1.0) / n)
     s = max(s, 1e-9)
     nr = int((r1 - r0) / s) + 1
     nc = int((c1 - c0) / s) + 1
     bins = np.empty(n, dtype=np.int64)
-    start = np.zeros(nr * nc + 1, dtype=np.int64)
+    start = np.empty(nr * nc + 1, dtype=np.int64)
+    for b in range(nr * nc + 1):
+        start[b] = 0
     for i in range(n):
         b = min(int((r[i] - r0) / s), nr - 1) * nc + min(int((c[i] - c0) / s), nc - 1)
         bins[i] = b
@@ -291,7 +327,7 @@ def knn_grid(r, c, k):
     for i in range(n):  # counting sort: points of a bin in index order
         order[fill[bins[i]]] = i
         fill[bins[i]] += 1
-    bd = np.empty(k)
+    bd = np.empty(k, dtype=np.float64)
     bj = np.empty(k, dtype=np.int64)
     for i in range(n):
         br = bins[i] // nc
@@ -338,16 +374,19 @@ def median_at(knn, cells, where, d, n):
     :func:`knn_grid` + 1) and the values ``d`` ((m, 2)) measured at the dense labels
     ``where`` only. Returns ((n + 1, 2) medians, zero
     outside ``cells``; (cells.size,) counts of measured neighbours)."""
-    values = np.zeros((n + 1, 2))
-    valid = np.zeros(n + 1, dtype=np.bool_)
+    values = np.empty((n + 1, 2), dtype=np.float64)
+    valid = np.empty(n + 1, dtype=np.bool_)
+    out = np.empty((n + 1, 2), dtype=np.float64)
+    for j in range(n + 1):
+        values[j, 0] = values[j, 1] = out[j, 0] = out[j, 1] = 0.0
+        valid[j] = False
     for q in range(where.size):
         values[where[q], 0] = d[q, 0]
         values[where[q], 1] = d[q, 1]
         valid[where[q]] = True
     k = knn.shape[1]
-    out = np.zeros((n + 1, 2))
-    cnt = np.zeros(cells.size, dtype=np.int64)
-    buf = np.empty(k)
+    cnt = np.empty(cells.size, dtype=np.int64)
+    buf = np.empty(k, dtype=np.float64)
     for i in range(cells.size):
         row = cells[i] - 1
         for dd in range(2):
@@ -466,10 +505,13 @@ def overlap_runs_table(prev_runs, cur_runs, h, w, shift_r, shift_c, active, nb, 
     pp, ps, pv = prev_runs
     cp, cs, cv = cur_runs
     n = active.size - 1
-    tb = np.zeros((n + 1, slots), dtype=np.int64)
-    tc = np.zeros((n + 1, slots), dtype=np.int64)
-    fill = np.zeros(n + 1, dtype=np.int64)
-    outside = np.zeros(n + 1, dtype=np.int64)
+    tb = np.empty((n + 1, slots), dtype=np.int64)  # read only below fill[a]
+    tc = np.empty((n + 1, slots), dtype=np.int64)
+    fill = np.empty(n + 1, dtype=np.int64)
+    outside = np.empty(n + 1, dtype=np.int64)
+    for a in range(n + 1):
+        fill[a] = 0
+        outside[a] = 0
     last_rr = -1
     last_j = 0
     for r in range(h):
@@ -555,15 +597,19 @@ def empty_moments(m, h, w):
     """Zeroed per-cell moments for labels ``0 .. m - 1`` of an ``(h, w)`` frame: area, row
     and column sums, border contact, and bounding boxes (4, m) set empty (r0 = h, r1 = -1,
     c0 = w, c1 = -1), as :func:`add_run` fills them."""
-    area = np.zeros(m, dtype=np.int64)
-    sr = np.zeros(m, dtype=np.float64)
-    sc = np.zeros(m, dtype=np.float64)
-    border = np.zeros(m, dtype=np.bool_)
+    area = np.empty(m, dtype=np.int64)
+    sr = np.empty(m, dtype=np.float64)
+    sc = np.empty(m, dtype=np.float64)
+    border = np.empty(m, dtype=np.bool_)
     box = np.empty((4, m), dtype=np.int64)
-    box[0, :] = h
-    box[1, :] = -1
-    box[2, :] = w
-    box[3, :] = -1
+    for k in range(m):  # element loops: np.zeros and slice fills each compile separately
+        area[k] = 0
+        sr[k] = sc[k] = 0.0
+        border[k] = False
+        box[0, k] = h
+        box[1, k] = -1
+        box[2, k] = w
+        box[3, k] = -1
     return area, sr, sc, border, box
 
 
@@ -597,13 +643,14 @@ def raw_moments(frame, hi):
     per run, in raster order."""
     h, w = frame.shape
     area, sr, sc, border, box = empty_moments(hi + 1, h, w)
-    row_ptr = np.zeros(h + 1, dtype=np.int64)
+    row_ptr = np.empty(h + 1, dtype=np.int64)
+    row_ptr[0] = 0
     run_start = np.empty(h * w, dtype=np.int32)
     run_value = np.empty(h * w, dtype=np.int32)
     nr = 0
     for r in range(h):
         edge_row = r == 0 or r == h - 1
-        start = 0
+        start = np.int64(0)  # not the literal 0: add_run would be compiled for it too
         k = frame[r, 0] if w else 0
         for c in range(1, w + 1):
             kc = frame[r, c] if c < w else -1
@@ -617,18 +664,23 @@ def raw_moments(frame, hi):
             k = kc
             start = c
         row_ptr[r + 1] = nr
-    lut = np.zeros(hi + 1, dtype=np.int32)
+    lut = np.empty(hi + 1, dtype=np.int32)
+    lut[0] = 0
     n = 0
     for v in range(1, hi + 1):
+        lut[v] = 0
         if area[v] > 0:
             n += 1
             lut[v] = n
-    raw = np.zeros(n + 1, dtype=np.int64)
-    a2 = np.zeros(n + 1, dtype=np.int64)
-    r2 = np.zeros(n + 1, dtype=np.float64)
-    c2 = np.zeros(n + 1, dtype=np.float64)
-    b2 = np.zeros(n + 1, dtype=np.bool_)
+    raw = np.empty(n + 1, dtype=np.int64)
+    a2 = np.empty(n + 1, dtype=np.int64)
+    r2 = np.empty(n + 1, dtype=np.float64)
+    c2 = np.empty(n + 1, dtype=np.float64)
+    b2 = np.empty(n + 1, dtype=np.bool_)
     x2 = np.empty((4, n + 1), dtype=np.int64)
+    raw[0] = a2[0] = 0
+    r2[0] = c2[0] = 0.0
+    b2[0] = False
     x2[0, 0] = h
     x2[1, 0] = -1
     x2[2, 0] = w
@@ -661,10 +713,12 @@ def ids_of_labels(idx, lbl, t_idx, t_lbl, t_id, hi):
     for v in idx:
         n_idx = max(n_idx, v + 1)
     # rows of each movie index, for both tables (counting sort)
-    tp = np.zeros(n_idx + 1, dtype=np.int64)
+    tp = np.empty(n_idx + 1, dtype=np.int64)
+    qp = np.empty(n_idx + 1, dtype=np.int64)
+    for f in range(n_idx + 1):
+        tp[f] = qp[f] = 0
     for v in t_idx:
         tp[v + 1] += 1
-    qp = np.zeros(n_idx + 1, dtype=np.int64)
     for v in idx:
         qp[v + 1] += 1
     for f in range(n_idx):
@@ -680,8 +734,12 @@ def ids_of_labels(idx, lbl, t_idx, t_lbl, t_id, hi):
     for q in range(idx.size):
         qrow[fill[idx[q]]] = q
         fill[idx[q]] += 1
-    lut = np.zeros(hi + 1, dtype=np.int64)
-    out = np.zeros(idx.size, dtype=np.int64)
+    lut = np.empty(hi + 1, dtype=np.int64)
+    for v in range(hi + 1):
+        lut[v] = 0
+    out = np.empty(idx.size, dtype=np.int64)
+    for q in range(idx.size):
+        out[q] = 0
     for f in range(n_idx):
         for s in range(tp[f], tp[f + 1]):
             q = trow[s]
@@ -722,6 +780,33 @@ def label_lut(frame, hi):
         if present[v]:
             raw[lut[v]] = v
     return lut, raw
+
+
+_I1 = "int64[::1]"
+_RUNS = "Tuple((int64[::1], int32[::1], int32[::1]))"  # a frame's runs (raw_moments)
+#: The kernels :func:`tissuestress.junctions.tracking.track` calls (frame 0 needs the first;
+#: frame 1 on, all), each with the one signature it calls it with: on a first run of
+#: ``tissuestress infer`` they compile in the background process
+#: (:func:`tissuestress.util.jit.precompile_in_background`) and ``track`` waits for them.
+FOLLOW_KERNELS = (
+    (raw_moments, "(int32[:, ::1], int64)"),
+    (overlap_runs_table,
+     f"({_RUNS}, {_RUNS}, int64, int64, {_I1}, {_I1}, boolean[::1], int64, int64, boolean)"),
+    (knn_grid, "(float64[::1], float64[::1], int64)"),
+    (median_at, f"(int64[:, ::1], {_I1}, {_I1}, float64[:, ::1], int64)"),
+    (view_iou,
+     f"({_I1}, {_I1}, {_I1}, {_I1}, int32[:, ::1], {_I1}, int64[:, ::1], {_I1}, {_I1})"),
+    (best_per_pair, f"({_I1}, {_I1}, int64, {_I1}, float64[::1])"),
+    (assignment_csr, f"({_I1}, {_I1}, float64[::1])"),
+)
+_R1 = "Array(int64, 1, 'C', readonly=True)"  # a column of a tracks or edge table
+#: The kernels that turn a tracks table and the edge tables into contact histories
+#: (:func:`tissuestress.junctions.tracking.neighbour_pairs`, before the T1 rules), with the
+#: one signature each is called with (``neighbour_pairs`` passes read-only columns).
+EVENT_KERNELS = (
+    (ids_of_labels, f"({_R1}, {_R1}, {_R1}, {_R1}, {_R1}, int64)"),
+    (key_then_longest, f"({_I1}, {_I1}, {_I1}, float64[::1])"),
+)
 
 
 # ----------------------------------------------------------------------------- T1 rules
@@ -847,8 +932,9 @@ def was_settled(lost, ref, persist, codes, ptr, ids, iptr, first, parent, K):
     """Which contact codes ``lost`` (ids of ``ref``, present at ``ref``) had held for the
     ``persist`` frames up to ``ref``, or since their history starts (movie start, a cell's
     first frame: its ancestor at ``w`` missing, the same or absent)."""
-    out = np.ones(lost.size, np.bool_)
+    out = np.empty(lost.size, np.bool_)
     for r in range(lost.size):
+        out[r] = True
         a, b = lost[r] // K, lost[r] % K
         for w in range(ref - 1, max(-1, ref - persist), -1):
             i = ancestor_at(a, w, first, parent)
@@ -894,7 +980,9 @@ def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
     lo, hi = ptr[ref], ptr[ref + 1]
     # adjacency of frame ref, each cell's neighbours ascending: the codes (i * K + j, i < j)
     # are sorted, so a cell's lower neighbours arrive ascending, and so do its higher ones
-    start = np.zeros(K + 1, np.int64)
+    start = np.empty(K + 1, np.int64)
+    for c in range(K + 1):
+        start[c] = 0
     for p in range(lo, hi):
         start[codes[p] // K + 1] += 1
         start[codes[p] % K + 1] += 1
@@ -913,18 +1001,19 @@ def loss_candidates(lost, ref, codes, ptr, K, min_flanks):
     cap = 8 * lost.size + 16
     R = np.empty((cap, 4), np.int64)
     n = 0
+    z = np.int64(0)  # not the literal 0: in_sorted would be compiled for it too
     for r in range(lost.size):
         i, j = lost[r] // K, lost[r] % K
         ni = nbr[start[i]:start[i + 1]]
         nj = nbr[start[j]:start[j + 1]]
         other = merge_sorted(ni, nj)
         for k in ni:
-            if k == i or k == j or not in_sorted(nj, 0, nj.size, k):
+            if k == i or k == j or not in_sorted(nj, z, nj.size, k):
                 continue
             for m in other:
                 if m == i or m == j or m == k:
                     continue
-                mi, mj = in_sorted(ni, 0, ni.size, m), in_sorted(nj, 0, nj.size, m)
+                mi, mj = in_sorted(ni, z, ni.size, m), in_sorted(nj, z, nj.size, m)
                 if (m < k and mi and mj) or 2 + mi + mj < min_flanks:
                     continue
                 if in_sorted(codes, lo, hi, min(k, m) * K + max(k, m)):
@@ -963,11 +1052,13 @@ def scan_losses(R, F, H, u, n_index, max_delay, persist, min_flanks, codes, ptr,
     held then) per row."""
     ref = u - 1
     n = R.shape[0]
-    hit = np.full(n, -1, np.int64)
-    nf = np.zeros(n, np.int64)
+    hit = np.empty(n, np.int64)
+    nf = np.empty(n, np.int64)
     bufa = np.empty(LINEAGE_CAP, np.int64)
     bufb = np.empty(LINEAGE_CAP, np.int64)
     for r in range(n):
+        hit[r] = -1
+        nf[r] = 0
         i, j, k, m = R[r, 0], R[r, 1], R[r, 2], R[r, 3]
         v_end = last_gain(k, m, ref, u, u + max_delay, gsort, gsort_v, first, cptr, cidx, K,
                           bufa, bufb)
@@ -1006,7 +1097,15 @@ def last_gain(k, m, ref, v0, v1, gsort, gsort_v, first, cptr, cidx, K, bufa, buf
         for t in range(nm):
             a, b = bufa[s], bufb[t]
             c = min(a, b) * K + max(a, b)
-            p = np.searchsorted(gsort, c, side="right") - 1  # the last gain of c
+            # the last gain of c: np.searchsorted(gsort, c, side="right") - 1
+            lo, hi = 0, gsort.size
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                if gsort[mid] <= c:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            p = lo - 1
             while p >= 0 and gsort[p] == c and gsort_v[p] > v1:
                 p -= 1
             if p >= 0 and gsort[p] == c and gsort_v[p] >= v0 and gsort_v[p] > best:
@@ -1021,7 +1120,9 @@ def gain_runs(g, gv, longest, horizon, n_index, codes, ptr, lens, first, cptr, c
     ``horizon - 1`` frames ahead at most) and their longest junction over that run (lengths
     read where the pair itself, unchanged ids, is in contact). Returns (n_run, longest)."""
     n = g.size
-    n_run = np.ones(n, np.int64)
+    n_run = np.empty(n, np.int64)
+    for r in range(n):
+        n_run[r] = 1
     best = longest.copy()
     bufa = np.empty(LINEAGE_CAP, np.int64)
     bufb = np.empty(LINEAGE_CAP, np.int64)
