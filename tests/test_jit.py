@@ -12,7 +12,7 @@ import pytest
 
 from tests._helpers import voronoi_movie
 from tissuestress.cli import infer
-from tissuestress.junctions import graph, tracking_kernels
+from tissuestress.junctions import graph, tracking, tracking_kernels
 from tissuestress.util import fork, jit
 from tissuestress.workflow import pipeline, stages
 
@@ -141,6 +141,7 @@ def test_event_kernel_signatures_are_those_neighbour_pairs_calls(monkeypatch):
     """The kernels between the cells and the T1 search, compiled ahead by ``tissuestress
     infer``, have the types the tracking stage calls them with (read-only table columns)."""
     monkeypatch.setenv(fork.ENV, "0")
+    monkeypatch.setattr(tracking, "KERNEL_MIN_ROWS", 0)  # small movie: the kernels anyway
     assert _specialised_by(tracking_kernels.EVENT_KERNELS, lambda: _tracked_run(6)) == []
 
 

@@ -496,6 +496,28 @@ def test_phase_shift_equals_scikit_image(shift):
     assert np.array_equal(-got, wrapped)
 
 
+def test_neighbour_pairs_same_through_the_kernels_and_numpy(monkeypatch):
+    """Many junction rows go through the numba kernels (per-frame lookup tables of the track
+    ids, counting sorts), few through numpy's binary search and lexsort: the same pairs, from
+    the edges and from the tracked movie, with equally long junctions in a pair (ties broken
+    by row order) and a NaN length."""
+    seeds = lattice(jitter=1.5, seed=7)
+    movie = np.stack([render(seeds + np.array([0.4, -0.3]) * t) for t in range(4)])
+    tr = tracking.track(movie)
+    edges = graph.edge_table(movie)
+    dup = edges.iloc[::5].copy()  # a second junction as long as the first for some pairs
+    edges = pd.concat([edges, dup], ignore_index=True)
+    edges.loc[3, "length"] = np.nan
+    assert len(edges) < tracking.KERNEL_MIN_ROWS  # numpy's path by default
+    got = {}
+    for rows in (tracking.KERNEL_MIN_ROWS, 0):
+        monkeypatch.setattr(tracking, "KERNEL_MIN_ROWS", rows)
+        got[rows] = (tracking.neighbour_pairs(tr, edges=edges), tracking.neighbour_pairs(tr))
+    for a, b in zip(*got.values(), strict=True):
+        assert len(a) > 0
+        pd.testing.assert_frame_equal(a, b)
+
+
 def test_neighbour_pairs_from_edges_same_with_large_ids():
     """Input ids mapped to track ids through per-frame lookup tables (small ids) and through
     the binary search of (index, label) keys (ids near 2**31) give the same pairs."""

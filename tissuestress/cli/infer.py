@@ -230,18 +230,22 @@ def later_kernels(opts: Options, *, tracking_forked: bool = False) -> tuple[list
 
     ``there``, for the background process in the order they are needed: the kernels that
     follow the cells (:data:`TRACKING_KERNELS`; :func:`tissuestress.junctions.tracking.track`
-    waits for them), then the bootstrap kernel. ``here``, for this process before the graphs:
-    the kernels between the cells and the T1 search
-    (:data:`tissuestress.junctions.tracking_kernels.EVENT_KERNELS`). The T1 kernels compile
-    in this process after the graphs (:func:`tissuestress.workflow.stages.start_tracking`)
-    while the cells are followed in a forked one; when they are not (``tracking_forked``
-    False), the slowest T1 kernel goes to the background too."""
+    waits for them). ``here``, for this process before the graphs: the bootstrap kernel (the
+    background is busy until about when the inference needs it; the kernels between the
+    cells and the T1 search,
+    :data:`tissuestress.junctions.tracking_kernels.EVENT_KERNELS`, run on movies of more than
+    :data:`tissuestress.junctions.tracking.KERNEL_MIN_ROWS` junctions only, and compile
+    then). The T1 kernels compile in this process after the graphs
+    (:func:`tissuestress.workflow.stages.start_tracking`) while the cells are followed in a
+    forked one; when they are not (``tracking_forked`` False), the slowest T1 kernel goes to
+    the background too."""
     there = list(TRACKING_KERNELS) if opts.track else []
-    if int(opts.n_boot):
-        there.append((stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
+    here = []
+    if int(opts.n_boot):  # in the background when it follows no cells
+        (here if opts.track else there).append(
+            (stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
     if opts.track and not tracking_forked:
         there += list(stages.T1_KERNELS[:1])
-    here = list(tracking_kernels.EVENT_KERNELS) if opts.track else []
     return there, here
 
 

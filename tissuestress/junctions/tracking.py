@@ -139,6 +139,12 @@ BURST_COLUMNS = (
     "frame_last", "x", "y", "extent", "n_cells",
 )  # fmt: skip
 
+#: Fewest junction rows for which :func:`neighbour_pairs` maps and orders them with its numba
+#: kernels (``ids_of_labels``, ``key_then_longest``: about 7x faster than numpy's binary
+#: search and ``lexsort``, the same result); below, numpy's are a few ms and a first run
+#: does not compile the kernels (about 1 s of CPU).
+KERNEL_MIN_ROWS = 100_000
+
 #: cells of the current frame a previous cell may overlap (more: the ones met later in raster
 #: order are dropped, whatever their size)
 _SLOTS = 32
@@ -1046,12 +1052,13 @@ def neighbour_pairs(tracked, *, edges: pd.DataFrame | None = None, **extract_kwa
 
 def _track_ids(tr: pd.DataFrame, idx, *labels) -> list:
     """Track ids of the input ``labels`` at movie indices ``idx`` (one array per argument;
-    0 where ``tr`` has no such row): per-index lookup tables when the labels are small,
-    else a binary search of (index, label) keys."""
+    0 where ``tr`` has no such row): per-index lookup tables for many rows
+    (:data:`KERNEL_MIN_ROWS`) of small labels, else a binary search of (index, label) keys
+    (the same ids: a tracks table has one row per index and label)."""
     t_idx, t_lbl = tr["index"].to_numpy(np.int64), tr["label"].to_numpy(np.int64)
     t_id = tr["id"].to_numpy(np.int64)
     both = np.concatenate([t_lbl, *labels, idx, t_idx])
-    if both.size and 0 <= both.min() and both.max() < 1 << 24:
+    if both.size and idx.size >= KERNEL_MIN_ROWS and 0 <= both.min() and both.max() < 1 << 24:
         hi = int(max(t_lbl.max(initial=0), *(x.max(initial=0) for x in labels)))
         ro = [_read_only(x) for x in (idx, t_idx, t_lbl, t_id)]  # one signature to compile
         return [K.ids_of_labels(ro[0], _read_only(x), *ro[1:], hi) for x in labels]
@@ -1082,7 +1089,8 @@ def _pairs_table(idx, ci, cj, mx, my, ang, ln, inter) -> pd.DataFrame:
     midpoint and angle (the first of equally long ones), the summed length, all interior."""
     kk = int(max(ci.max(), cj.max())) + 1 if ci.size else 1
     code = ci * kk + cj
-    if ci.size and idx.min() >= 0 and ci.min() >= 0 and max(int(idx.max()), kk) < 1 << 22:
+    if ci.size >= max(KERNEL_MIN_ROWS, 1) and idx.min() >= 0 and ci.min() >= 0 \
+            and max(int(idx.max()), kk) < 1 << 22:
         # the order of lexsort((-ln, code, idx)) by counting sorts of (index, i, j) and an
         # insertion sort of each pair's few junctions
         o = K.key_then_longest(idx, ci, cj, np.asarray(ln, float))
