@@ -5,6 +5,7 @@ Run from the repository root::
     python benchmarks/bench_pipeline.py                 # WT3, simulated movie, cold start: a table
     python benchmarks/bench_pipeline.py --tree OTHER    # the same on another checkout (before/after)
     python benchmarks/bench_pipeline.py --quick         # sample_data only
+    python benchmarks/bench_pipeline.py --compile-costs # each kernel's compile CPU, into the file
 
     python benchmarks/bench_pipeline.py --movies wt3 && \\
         python benchmarks/bench_pipeline.py --movies sim1024 --merge   # the same in two parts
@@ -131,31 +132,56 @@ def fresh_copy(tree: Path, dest: Path) -> Path:
 
 
 #: What the child of :func:`kernel_compile_costs` runs: numba's one-time set-up (a trivial
-#: kernel), then each kernel of an ``infer`` run with the signature the run calls it with.
+#: kernel), then each kernel of an ``infer`` run with the signature the run calls it with,
+#: in the order a first run compiles them; a listener on numba's compile events splits each
+#: kernel's CPU time into its own code and what it compiles for its calls (the package's
+#: helper functions, numba's implementations of numpy functions and builtins).
 _COMPILE_SCRIPT = """
 import json, sys, time
 c = time.process_time()
 import numpy as np
 from numba import njit
-from numba.core import sigutils
+from numba.core import event, sigutils
 out = {"import numba": time.process_time() - c}
 c = time.process_time()
 njit(lambda x: x + 1)(1)
 out["numba set-up (first compile)"] = time.process_time() - c
-from tissuestress.junctions import graph_kernels as G
+parts = {}
+class Split(event.Listener):
+    stack = []
+    def on_start(self, e):
+        self.stack.append([time.process_time(), 0.0])
+    def on_end(self, e):
+        t0, inner = self.stack.pop()
+        dt = time.process_time() - t0
+        if self.stack:
+            self.stack[-1][1] += dt
+            if len(self.stack) == 1:
+                mod = e.data["dispatcher"].py_func.__module__
+                key = "helpers" if mod.startswith("tissuestress") else "numba overloads"
+                top[key] = top.get(key, 0.0) + dt
+event.register("numba:compile", Split())
+from tissuestress.junctions import graph_kernels as G, tracking_kernels as T
 from tissuestress.cli import infer
 from tissuestress.stress import kernels as S
+from tissuestress.workflow import stages
+E = "Array(int64, 1, 'C', readonly=True)"
+event_kernels = getattr(T, "EVENT_KERNELS", (
+    (T.ids_of_labels, f"({E}, {E}, {E}, {E}, {E}, int64)"),
+    (T.key_then_longest, "(int64[::1], int64[::1], int64[::1], float64[::1])")))
 todo = [(G.find_corners, "(int32[:, ::1],)"),
         (G.trace_paths, "(int32[:, ::1], int64[::1], int64[::1], boolean, int64)")]
-from tissuestress.workflow import stages
 todo += list(infer.TRACKING_KERNELS) + [(S.boot_cstar_kernel, S.BOOT_CSTAR_SIGNATURE)]
 todo += list(getattr(stages, "T1_KERNELS", ())) + [(G.fill_lines, "(int32[:, ::1], int64)")]
+todo += list(event_kernels)
 for d, sig in todo:
+    name = d.py_func.__module__.split(".")[-1] + "." + d.py_func.__name__
+    top = parts[name] = {}
     c = time.process_time()
     d.compile(tuple(sigutils.normalize_signature(sig)[0]))
-    out[d.py_func.__module__.split(".")[-1] + "." + d.py_func.__name__] = \
-        time.process_time() - c
-print(json.dumps(out))
+    out[name] = time.process_time() - c
+    top["own code"] = out[name] - sum(top.values())
+print(json.dumps({"total": out, "parts": parts}))
 """
 
 
@@ -181,8 +207,16 @@ def kernel_compile_costs(tree: Path) -> dict:
     """CPU seconds to compile each numba kernel of an ``infer`` run, from an empty cache.
 
     In order, in one fresh process: importing numba, numba's one-time set-up, then every
-    kernel (``fill_lines``, last, is for skeleton and line inputs only; helpers called by a
-    kernel are counted in the first kernel that calls them).
+    kernel (helpers called by a kernel, and numba's implementations of the numpy functions it
+    calls, are counted in the first kernel that calls them; ``fill_lines`` runs on skeleton
+    and line inputs only, the last two, ``ids_of_labels`` and ``key_then_longest``, on movies
+    of more than ``tracking.KERNEL_MIN_ROWS`` junctions only).
+
+    Returns
+    -------
+    (costs, large, parts) : dict, dict, dict
+        ``{step: CPU s}`` up to ``fill_lines``; the same for the last two; per kernel, its
+        time split into ``own code``, ``helpers`` (the package's) and ``numba overloads``.
     """
     with tempfile.TemporaryDirectory(prefix="ts_kc_") as tmp:
         copy = fresh_copy(tree, Path(tmp) / "tree")
@@ -190,10 +224,22 @@ def kernel_compile_costs(tree: Path) -> dict:
         p = subprocess.run([sys.executable, "-c", _COMPILE_SCRIPT], env=env, cwd=copy,
                            capture_output=True, text=True)
     if p.returncode:
-        return {"error": p.stderr[-1000:]}
-    out = json.loads(p.stdout.strip().splitlines()[-1])
+        return {"error": p.stderr[-1000:]}, {}, {}
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    out = res["total"]
+    large = {k: out.pop(k) for k in list(out)[-2:]}
     print("  compile CPU s: " + ", ".join(f"{k} {v:.2f}" for k, v in out.items()), flush=True)
-    return out
+    print("  large movies only: " + ", ".join(f"{k} {v:.2f}" for k, v in large.items()))
+    sample = sum(v for k, v in list(out.items())[2:] if k != "graph_kernels.fill_lines")
+    print(f"  compile CPU s of a sample_data run's kernels: {sample:.2f}", flush=True)
+    return out, large, res["parts"]
+
+
+def compile_entries(tree: Path) -> dict:
+    """The result file's entries of :func:`kernel_compile_costs`."""
+    costs, large, parts = kernel_compile_costs(tree)
+    return {"kernel_compile_cpu_s": costs, "kernel_compile_large_movies_cpu_s": large,
+            "kernel_compile_parts_cpu_s": parts}
 
 
 def movie_runs(tree: Path, movie: Path, repeats: int, forces: bool = True) -> dict:
@@ -424,18 +470,30 @@ def main(argv=None):
                     choices=["wt3", "sim1024"], help="whole movies to run (default both)")
     ap.add_argument("--no-forces", action="store_true", help="skip infer --forces")
     ap.add_argument("--tag", default="", help="suffix of the result file")
+    ap.add_argument("--compile-costs", action="store_true", help="only the kernels' compile "
+                    "costs (kernel_compile_cpu_s), written into the result file beside its "
+                    "other entries")
     ap.add_argument("--merge", action="store_true", help="keep the movies of the result file "
                     "that this run does not measure (e.g. WT3 and the simulated movie run "
                     "as two commands)")
     args = ap.parse_args(argv)
     tree = args.tree.resolve()
+    dest = ROOT / "benchmarks" / "results" / f"pipeline{'_' + args.tag if args.tag else ''}.json"
+    if args.compile_costs:
+        res = json.loads(dest.read_text()) if dest.exists() else {}
+        res.update(compile_entries(tree))
+        res["kernel_compile_machine"] = {**machine(), "tree": str(tree)}
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(json.dumps(res, indent=1))
+        print(f"wrote {dest}")
+        return res
     res = {"machine": machine(), "tree": str(tree)}
     print(f"tree {tree}", flush=True)
     res["import"] = import_cost(tree)
     res["import_libraries"] = library_costs(tree)
     res["cold_start"] = cold_start(tree)
     if (tree / "tissuestress" / "junctions").is_dir():  # the layered package
-        res["kernel_compile_cpu_s"] = kernel_compile_costs(tree)
+        res.update(compile_entries(tree))
     movies = [] if args.quick else args.movies
     if "wt3" in movies and WT3.exists():
         print(f"WT3 ({WT3.name})", flush=True)
@@ -448,7 +506,6 @@ def main(argv=None):
         print(f"simulated movie ({sim.name})", flush=True)
         res["sim1024"] = movie_runs(tree, sim, args.repeats, forces=not args.no_forces)
     res["machine"]["load_avg_1min_end"] = os.getloadavg()[0]
-    dest = ROOT / "benchmarks" / "results" / f"pipeline{'_' + args.tag if args.tag else ''}.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
     if args.merge and dest.exists():
         old = json.loads(dest.read_text())
