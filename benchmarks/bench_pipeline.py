@@ -173,7 +173,9 @@ todo = [(G.find_corners, "(int32[:, ::1],)"),
         (G.trace_paths, "(int32[:, ::1], int64[::1], int64[::1], boolean, int64)")]
 todo += list(infer.TRACKING_KERNELS) + [(S.boot_cstar_kernel, S.BOOT_CSTAR_SIGNATURE)]
 todo += list(getattr(stages, "T1_KERNELS", ())) + [(G.fill_lines, "(int32[:, ::1], int64)")]
-todo += list(event_kernels)
+large = [(d, sig) for d, sig in [*getattr(T, "LARGE_FRAME_KERNELS", ()), *event_kernels]
+         if all(d is not e for e, _ in todo)]
+todo += large
 for d, sig in todo:
     name = d.py_func.__module__.split(".")[-1] + "." + d.py_func.__name__
     top = parts[name] = {}
@@ -181,7 +183,8 @@ for d, sig in todo:
     d.compile(tuple(sigutils.normalize_signature(sig)[0]))
     out[name] = time.process_time() - c
     top["own code"] = out[name] - sum(top.values())
-print(json.dumps({"total": out, "parts": parts}))
+names = [d.py_func.__module__.split(".")[-1] + "." + d.py_func.__name__ for d, _ in large]
+print(json.dumps({"total": out, "parts": parts, "large": names}))
 """
 
 
@@ -209,13 +212,14 @@ def kernel_compile_costs(tree: Path) -> dict:
     In order, in one fresh process: importing numba, numba's one-time set-up, then every
     kernel (helpers called by a kernel, and numba's implementations of the numpy functions it
     calls, are counted in the first kernel that calls them; ``fill_lines`` runs on skeleton
-    and line inputs only, the last two, ``ids_of_labels`` and ``key_then_longest``, on movies
-    of more than ``tracking.KERNEL_MIN_ROWS`` junctions only).
+    and line inputs only; the last ones, ``knn_grid`` and ``median_at``, on frames of more
+    than ``tracking.KERNEL_MIN_CELLS`` cells only, ``ids_of_labels`` and ``key_then_longest``
+    on movies of more than ``tracking.KERNEL_MIN_ROWS`` junctions only).
 
     Returns
     -------
     (costs, large, parts) : dict, dict, dict
-        ``{step: CPU s}`` up to ``fill_lines``; the same for the last two; per kernel, its
+        ``{step: CPU s}`` up to ``fill_lines``; the same for the last ones; per kernel, its
         time split into ``own code``, ``helpers`` (the package's) and ``numba overloads``.
     """
     with tempfile.TemporaryDirectory(prefix="ts_kc_") as tmp:
@@ -227,7 +231,7 @@ def kernel_compile_costs(tree: Path) -> dict:
         return {"error": p.stderr[-1000:]}, {}, {}
     res = json.loads(p.stdout.strip().splitlines()[-1])
     out = res["total"]
-    large = {k: out.pop(k) for k in list(out)[-2:]}
+    large = {k: out.pop(k) for k in res["large"]}
     print("  compile CPU s: " + ", ".join(f"{k} {v:.2f}" for k, v in out.items()), flush=True)
     print("  large movies only: " + ", ".join(f"{k} {v:.2f}" for k, v in large.items()))
     sample = sum(v for k, v in list(out.items())[2:] if k != "graph_kernels.fill_lines")

@@ -17,7 +17,7 @@ from tests._tracking_reference import (
     overlap_table,
     row_runs,
 )
-from tissuestress.junctions import t1_rules
+from tissuestress.junctions import t1_rules, tracking
 from tissuestress.junctions import tracking_kernels as K
 
 
@@ -217,6 +217,64 @@ def test_knn_grid_equals_brute_force(case):
     want = np.lexsort((idx, d), axis=1)[:, :k]  # by distance, then index
     assert np.array_equal(got, want)
     assert np.array_equal(got[:, 0], np.arange(r.size))
+
+
+@pytest.mark.parametrize("case", ["random", "clustered", "lattice", "hexagonal", "same", "few"])
+def test_knn_exact_equals_knn_grid(case):
+    """The k-d tree path of small frames gives the kernel's neighbours exactly: equal
+    distances by index on square and hexagonal lattices (ties past the tree's candidates),
+    clusters, points all in one place, fewer points than candidates."""
+    rng = np.random.default_rng(5)
+    if case == "random":
+        r, c = rng.uniform(0, 440, 300), rng.uniform(0, 1084, 300)
+    elif case == "clustered":
+        r = np.r_[rng.normal(10, 2, 200), rng.normal(900, 3, 50)]
+        c = np.r_[rng.normal(10, 2, 200), rng.normal(-500, 1, 50)]
+    elif case == "lattice":
+        g = np.mgrid[0:15, 0:25].reshape(2, -1).astype(float)
+        r, c = g[0] * 16, g[1] * 16
+    elif case == "hexagonal":
+        g = np.mgrid[0:12, 0:12].reshape(2, -1).astype(float)
+        r, c = g[0] * np.sqrt(3) / 2, g[1] + 0.5 * (g[0] % 2)
+    elif case == "same":
+        r, c = np.full(30, 2.5), np.full(30, -1.0)
+    else:
+        r, c = rng.uniform(0, 5, 6), rng.uniform(0, 5, 6)
+    for k in (1, 7, 13):
+        k = min(k, r.size)
+        assert np.array_equal(tracking.knn_exact(r, c, k), K.knn_grid(r, c, k))
+
+
+def test_median_exact_equals_median_at():
+    """numpy's neighbour medians of small frames equal the kernel's, bit for bit (signed
+    zeros, repeated values, rows with no, one or an even number of measured neighbours)."""
+    rng = np.random.default_rng(8)
+    for n in (5, 80, 300):
+        r, c = rng.uniform(0, 100, n), rng.uniform(0, 100, n)
+        knn = K.knn_grid(r, c, min(7, n)) + 1
+        for m in (0, 1, 2, n // 3, n):
+            where = np.sort(rng.choice(np.arange(1, n + 1), m, replace=False))
+            d = rng.normal(size=(m, 2))
+            d[::3] = np.round(d[::3])
+            d[1:2] = -0.0
+            cells = np.sort(rng.choice(np.arange(1, n + 1), max(n // 2, 1), replace=False))
+            want, want_cnt = K.median_at(knn, cells, where, d, n)
+            got, cnt = tracking.median_exact(knn, cells, where, d, n)
+            assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
+            assert cnt.dtype == want_cnt.dtype and np.array_equal(cnt, want_cnt)
+
+
+def test_tracks_same_with_the_kernels_of_large_frames(monkeypatch):
+    """A movie tracked through the numba neighbour kernels (as frames of many cells are) and
+    through numpy's (small frames) gives the same tracks."""
+    seeds = lattice(jitter=1.0, seed=9)
+    movie = np.stack([render(seeds + np.array([0.6, 0.2]) * t) for t in range(5)])
+    assert movie[0].max() < tracking.KERNEL_MIN_CELLS  # numpy's path by default
+    small = tracking.track(movie)
+    monkeypatch.setattr(tracking, "KERNEL_MIN_CELLS", 0)
+    large = tracking.track(movie)
+    pd.testing.assert_frame_equal(small.tracks, large.tracks)
+    assert np.array_equal(small.labels, large.labels)
 
 
 def hard_frame():

@@ -144,6 +144,10 @@ BURST_COLUMNS = (
 #: search and ``lexsort``, the same result); below, numpy's are a few ms and a first run
 #: does not compile the kernels (about 1 s of CPU).
 KERNEL_MIN_ROWS = 100_000
+#: Fewest cells in a frame for which :func:`track` finds each cell's nearest cells and their
+#: median drift with numba kernels (``knn_grid``, ``median_at``); below, numpy and a k-d
+#: tree give the same result in about a millisecond, and a first run does not compile them.
+KERNEL_MIN_CELLS = 500
 
 #: cells of the current frame a previous cell may overlap (more: the ones met later in raster
 #: order are dropped, whatever their size)
@@ -388,8 +392,57 @@ def _local_drift(st: _Frame) -> np.ndarray:
 def _knn(st: _Frame, k: int) -> np.ndarray:
     """(n, k) dense labels of the k nearest cells of every cell 1..n (itself first), cached."""
     if st.knn is None or st.knn.shape[1] < min(k, st.n):
-        st.knn = K.knn_grid(st.r[1:], st.c[1:], min(k, st.n)) + 1
+        knn = K.knn_grid if st.n >= KERNEL_MIN_CELLS else knn_exact
+        st.knn = knn(st.r[1:], st.c[1:], min(k, st.n)) + 1
     return st.knn[:, :k]
+
+
+def knn_exact(r: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
+    """The ``k`` nearest points of every point among the points ``(r, c)`` ((n,) float
+    arrays, finite), equal squared distances ``dr ** 2 + dc ** 2`` ordered by index: the
+    result of :func:`tissuestress.junctions.tracking_kernels.knn_grid`, from a k-d tree's
+    ``k + 8`` nearest candidates sorted exactly (a row whose ties may reach past its
+    candidates is sorted against every point). Returns an (n, k) int64 array, ``k <= n``."""
+    n = r.size
+    if n == 0:
+        return np.empty((0, k), np.int64)
+    kk = min(n, k + 8)
+    pts = np.column_stack([r, c])
+    cand = np.asarray(cKDTree(pts).query(pts, k=kk)[1], np.int64).reshape(n, kk)
+    d = (r[:, None] - r[cand]) ** 2 + (c[:, None] - c[cand]) ** 2
+    o = np.lexsort((cand, d), axis=1)
+    cand, d = np.take_along_axis(cand, o, 1), np.take_along_axis(d, o, 1)
+    out = np.ascontiguousarray(cand[:, :k])
+    if kk < n:  # the tree's distances may differ from d by rounding: a margin of 1e-9
+        for i in np.flatnonzero(~(d[:, k - 1] < d[:, -1] * (1.0 - 1e-9))):
+            di = (r[i] - r) ** 2 + (c[i] - c) ** 2
+            out[i] = np.lexsort((np.arange(n), di))[:k]
+    return out
+
+
+def median_exact(knn, cells, where, d, n):
+    """:func:`tissuestress.junctions.tracking_kernels.median_at` in numpy (the same result):
+    per dense label of ``cells``, the median of the values ``d`` ((m, 2), finite) measured
+    at the dense labels ``where`` among its neighbours ``knn[cells - 1]`` ((n, k)). Returns
+    ((n + 1, 2) medians, zero outside ``cells``; (cells.size,) counts of measured
+    neighbours)."""
+    values = np.zeros((n + 1, 2))
+    valid = np.zeros(n + 1, bool)
+    values[where] = d
+    valid[where] = True
+    nb = knn[cells - 1]
+    ok = valid[nb]
+    cnt = ok.sum(axis=1)
+    out = np.zeros((n + 1, 2))
+    rows = np.flatnonzero(cnt)
+    q = cnt[rows]
+    for dd in range(2):
+        v = values[nb[rows], dd]
+        v = np.take_along_axis(v, np.lexsort((v, ~ok[rows]), axis=1), 1)  # valid, ascending
+        hi = np.take_along_axis(v, (q // 2)[:, None], 1)[:, 0]
+        lo = np.take_along_axis(v, np.maximum(q // 2 - 1, 0)[:, None], 1)[:, 0]
+        out[cells[rows], dd] = np.where(q % 2 == 1, hi, 0.5 * (lo + hi))
+    return out, cnt.astype(np.int64)
 
 
 def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
@@ -401,7 +454,8 @@ def _median_field(st: _Frame, where: np.ndarray, d: np.ndarray, k: int = 7,
     if st.n == 0 or where.size == 0:
         return np.zeros((st.n + 1, 2))
     cells = np.arange(1, st.n + 1) if cells is None else cells
-    out, cnt = K.median_at(_knn(st, k), cells, where, np.ascontiguousarray(d, float), st.n)
+    median = K.median_at if st.n >= KERNEL_MIN_CELLS else median_exact
+    out, cnt = median(_knn(st, k), cells, where, np.ascontiguousarray(d, float), st.n)
     far = cells[cnt == 0]
     if far.size:
         kk = min(k, where.size)

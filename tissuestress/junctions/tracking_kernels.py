@@ -789,19 +789,24 @@ def label_lut(frame, hi):
 _I1 = "int64[::1]"
 _RUNS = "Tuple((int64[::1], int32[::1], int32[::1]))"  # a frame's runs (raw_moments)
 #: The kernels :func:`tissuestress.junctions.tracking.track` calls (frame 0 needs the first;
-#: frame 1 on, all), each with the one signature it calls it with: on a first run of
+#: frame 1 on, all; :data:`LARGE_FRAME_KERNELS` too on large frames), each with the one
+#: signature it calls it with: on a first run of
 #: ``tissuestress infer`` they compile in the background process
 #: (:func:`tissuestress.util.jit.precompile_in_background`) and ``track`` waits for them.
 FOLLOW_KERNELS = (
     (raw_moments, "(int32[:, ::1], int64)"),
     (overlap_runs_table,
      f"({_RUNS}, {_RUNS}, int64, int64, {_I1}, {_I1}, boolean[::1], int64, int64, boolean)"),
-    (knn_grid, "(float64[::1], float64[::1], int64)"),
-    (median_at, f"(int64[:, ::1], {_I1}, {_I1}, float64[:, ::1], int64)"),
     (view_iou,
      f"({_I1}, {_I1}, {_I1}, {_I1}, int32[:, ::1], {_I1}, int64[:, ::1], {_I1}, {_I1})"),
     (best_per_pair, f"({_I1}, {_I1}, int64, {_I1}, float64[::1])"),
     (assignment_csr, f"({_I1}, {_I1}, float64[::1])"),
+)
+#: The kernels :func:`tissuestress.junctions.tracking.track` calls on frames of at least
+#: ``tracking.KERNEL_MIN_CELLS`` cells only (numpy's path below), with their signatures.
+LARGE_FRAME_KERNELS = (
+    (knn_grid, "(float64[::1], float64[::1], int64)"),
+    (median_at, f"(int64[:, ::1], {_I1}, {_I1}, float64[:, ::1], int64)"),
 )
 _R1 = "Array(int64, 1, 'C', readonly=True)"  # a column of a tracks or edge table
 #: The kernels that turn a tracks table and the edge tables into contact histories
