@@ -230,23 +230,27 @@ def later_kernels(opts: Options, *, tracking_forked: bool = False) -> tuple[list
 
     ``there``, for the background process in the order they are needed: the kernels that
     follow the cells (:data:`TRACKING_KERNELS`; :func:`tissuestress.junctions.tracking.track`
-    waits for them). ``here``, for this process before the graphs: the bootstrap kernel (the
-    background is busy until about when the inference needs it; the kernels between the
-    cells and the T1 search,
-    :data:`tissuestress.junctions.tracking_kernels.EVENT_KERNELS`, run on movies of more than
-    :data:`tissuestress.junctions.tracking.KERNEL_MIN_ROWS` junctions only, and compile
-    then). The T1 kernels compile in this process after the graphs
-    (:func:`tissuestress.workflow.stages.start_tracking`) while the cells are followed in a
-    forked one; when they are not (``tracking_forked`` False), the slowest T1 kernel goes to
-    the background too."""
+    waits for them), then two small T1 kernels (the T1 search waits for them). ``here``, for
+    this process before the graphs: the bootstrap kernel (the background one is busy until
+    about when the inference needs it). The other T1 kernels compile in this process after
+    the graphs (:func:`tissuestress.workflow.stages.start_tracking`) while the cells are
+    followed in a forked one (``tracking_forked``; otherwise when called). The kernels of
+    large frames and movies only (``tracking_kernels.LARGE_FRAME_KERNELS`` and
+    ``EVENT_KERNELS``, above ``tracking.KERNEL_MIN_CELLS`` cells and
+    ``tracking.KERNEL_MIN_ROWS`` junctions) compile when called."""
     there = list(TRACKING_KERNELS) if opts.track else []
     here = []
     if int(opts.n_boot):  # in the background when it follows no cells
         (here if opts.track else there).append(
             (stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
-    if opts.track and not tracking_forked:
-        there += list(stages.T1_KERNELS[:1])
+    if opts.track:  # two small T1 kernels, to end with this process; the T1 search waits
+        there += [(d, sig) for d, sig in stages.T1_KERNELS if d in _T1_THERE]
     return there, here
+
+
+#: The T1 kernels of :data:`tissuestress.workflow.stages.T1_KERNELS` that the background
+#: process compiles after the cells' kernels (so that both processes end about together).
+_T1_THERE = (tracking_kernels.was_settled, tracking_kernels.gain_runs)
 
 
 def precompile(opts: Options, specs):
