@@ -46,6 +46,7 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
         assert row["sigma_fi_xx"] == pytest.approx(fr.sigma_xx / 0.5, rel=1e-12)
         assert row["fi_mu"] == pytest.approx(fr.mu)
     assert res.summary["forces"]["frames_inferred"] == len(movie)
+    assert res.summary["forces"]["fresh_start_frames"] == starts
     c = res.summary["forces"]["r_sigma_fi_xy_c_star"]
     # 4 frames: r and its interval, but too short for the trend-robust test (no p)
     assert c["n_frames"] == len(movie) and c["r"] is not None and c["p_value"] is None
