@@ -371,7 +371,11 @@ def figure(res: dict, path: Path) -> None:
             ax.plot(vor[xc], vor[yc], "kx", label="Voronoi renders (unbalanced)")
         if stage == "tracking" and "t1_recall" in df:  # T1 recall: ours only, labelled
             own = df[df["tool"] == "tissuestress"]
-            ax.plot(own[xc], own["t1_recall"], "^-", color="C2", label="T1 recall")
+            rec = own["t1_recall"].to_numpy(float)
+            n = own["n_true_t1"].to_numpy(float)
+            lo, hi = wilson_interval(rec * n, n)
+            ax.errorbar(own[xc], rec, yerr=[rec - lo, hi - rec], fmt="^-", color="C2",
+                        capsize=2, label="T1 recall (95 % CI)")
             for x, yy, v in zip(own[xc], own["t1_recall"], own[lab], strict=True):
                 ax.annotate(fmt.format(v), (x, yy), fontsize=7, xytext=(3, -9),
                             textcoords="offset points")
@@ -493,7 +497,8 @@ def _pipeline_lines() -> list[str]:
               "its worker processes when forked, beside the main process's wait for them; "
               "the rest of a command is imports, figures, the HTML report and writing):", "",
               "| run | graph | track | wait for tracking (wall) | infer (R map, bootstraps, "
-              "significance) | stress map | total | with --forces: graph + forces |",
+              "significance) | stress map | total | with --forces: graph stage (+ wait for "
+              "the forces, wall) |",
               "|---|---|---|---|---|---|---|---|"]
     for k, r in runs.items():
         st, sf = ((r.get("wt3") or {}).get(n) for n in ("stages_cpu", "stages_cpu_forces"))
@@ -503,11 +508,25 @@ def _pipeline_lines() -> list[str]:
             lines.append(f"| {k} | {st['graph_s']:.2f} | {st.get('track_s', 0):.2f} | "
                          f"{'–' if wait is None else f'{wait:.2f}'} | "
                          f"{st['infer_s']:.2f} | {st.get('map_s', 0):.2f} | "
-                         f"{st['total_s']:.2f} | {sf['graph_s'] if sf else float('nan'):.2f} |")
+                         f"{st['total_s']:.2f} | {_forces_stage(sf, r.get('wt3'))} |")
+    lines += ["", "Until 2026-12-24 04:30 UTC the force inference ran frame by frame inside "
+              "the graph stage (its column is graph + forces); since then it runs in two "
+              "forked processes while the graphs are extracted and the movie inferred "
+              "(`workflow.frameforces`), and the main process waits only for what is left "
+              "(the figure in brackets)."]
     lines += _floor_lines(runs.get("now"))
     lines += _cold_lines(runs)
     lines += _memory_lines(runs.get("now"))
     return lines
+
+
+def _forces_stage(sf: dict | None, movie: dict | None) -> str:
+    """The graph stage of ``infer --forces`` (CPU s), with the main process's wait for the
+    forces (wall s, from the run's own timings)."""
+    if not sf:
+        return "–"
+    wait = (((movie or {}).get("infer_forces") or {}).get("stages") or {}).get("forces_wait_s")
+    return f"{sf['graph_s']:.2f}" + ("" if wait is None else f" (+{wait:.2f})")
 
 
 def _memory_lines(r: dict | None) -> list[str]:
@@ -593,15 +612,21 @@ def _cold_lines(runs: dict) -> list[str]:
                "CPU seconds to compile each numba kernel of an `infer` run from an empty "
                "cache, in order, in one process (`bench_pipeline.py` "
                "`kernel_compile_cpu_s`; a kernel's helpers count in the first kernel that "
-               "calls them). On a first run they compile on both cores: `trace_paths` in the "
-               "main process while a background process compiles `find_corners`, then the "
-               "bootstrap kernel and the slowest T1 kernel, `loss_candidates` "
-               "(`util.jit.compile_split`); the tracking kernels in the forked process that "
-               "follows the cells, while the main one extracts the graphs; the other T1 "
-               "kernels in the main process after its graphs, before the forked T1 search "
-               "loads them all."
+               "calls them). On a first run they compile on both cores: `trace_paths` and "
+               "the bootstrap kernel in the main process while a background process compiles "
+               "`find_corners`, then the kernels that follow the cells (`tracking.track` "
+               "waits for them), then `was_settled` and `gain_runs`; the other T1 kernels "
+               "in the main process after its graphs. The kernels of large movies only "
+               "(`knn_grid` and `median_at`: frames of 500 cells or more; `ids_of_labels` "
+               "and `key_then_longest`: 100,000 junction rows or more) are listed apart: "
+               "smaller movies take numpy paths with the same results and do not compile "
+               "them."
                , "", "| step | CPU s |", "|---|---|"] + [
             f"| {n} | {v:.2f} |" for n, v in now.items()] + [""] + out
+        large = runs.get("now", {}).get("kernel_compile_large_movies_cpu_s") or {}
+        if large:
+            out += ["", "Large movies only, CPU s: " + ", ".join(
+                f"{n} {v:.2f}" for n, v in large.items()) + "."]
         imp = runs.get("now", {}).get("import", {})
         main_path = sum(v for n, v in now.items() if n.startswith(("import numba", "numba set",
                                                                      "graph_kernels"))
@@ -615,11 +640,24 @@ def _cold_lines(runs: dict) -> list[str]:
                 f"{now.get('graph_kernels.fill_lines', 0):.1f} s more for `fill_lines` on "
                 "skeleton and line inputs), then the run itself (the warm column). Two cores "
                 "share the compiling, so the wall time of a first run is at least the "
-                "import plus half the compile time plus the warm run's critical path; "
-                "reaching 5 s with margin would take compiling the kernels ahead of time at "
+                "import plus half of the compile time and the warm run's CPU after its "
+                f"import: {_cold_bound(runs.get('now', {}), total):.1f} s here. What is left "
+                "of each kernel's compile time is mostly its own loop code (numba's front "
+                "end, not LLVM: `NUMBA_OPT` 0-3 changed a cold run by under 1 s). "
+                "Reaching 5 s would take compiling the kernels ahead of time at "
                 "installation (numba's AOT compiler is deprecated; a build step would be "
-                "needed) or shipping them as compiled code."]
+                "needed), shipping them as compiled code, or numpy paths for small movies "
+                "beside the cell-overlap, assignment and T1 kernels (about 6 CPU s of "
+                "compiling; two implementations of each to keep identical)."]
     return out
+
+
+def _cold_bound(r: dict, compile_cpu: float) -> float:
+    """Least wall time of a first run on two cores: the import, then half of the compiling
+    and of the warm run's CPU after its own import."""
+    imp = (r.get("import") or {}).get("cpu_s", float("nan"))
+    warm = ((r.get("cold_start") or {}).get("warm") or {}).get("cpu_s", float("nan"))
+    return imp + (compile_cpu + warm - imp) / 2
 
 
 def write_doc(res: dict, path: Path) -> None:
