@@ -194,22 +194,32 @@ def test_merge_sorted_is_union1d():
                               np.union1d(a, b))
 
 
+def _points(case, rng, n_random, n_few):
+    """Point sets (r, c) of the nearest-neighbour tests: random, two clusters far apart
+    (empty bins, long ring searches), square and hexagonal lattices (many equal
+    distances), all points in one place, and fewer points than bins."""
+    if case == "random":
+        return rng.uniform(0, 440, n_random), rng.uniform(0, 1084, n_random)
+    if case == "clustered":
+        return (np.r_[rng.normal(10, 2, 200), rng.normal(900, 3, 50)],
+                np.r_[rng.normal(10, 2, 200), rng.normal(-500, 1, 50)])
+    if case == "lattice":
+        g = np.mgrid[0:15, 0:25].reshape(2, -1).astype(float)
+        return g[0] * 16, g[1] * 16
+    if case == "hexagonal":
+        g = np.mgrid[0:12, 0:12].reshape(2, -1).astype(float)
+        return g[0] * np.sqrt(3) / 2, g[1] + 0.5 * (g[0] % 2)
+    if case == "same":
+        return np.full(30, 2.5), np.full(30, -1.0)
+    return rng.uniform(0, 5, n_few), rng.uniform(0, 5, n_few)
+
+
 @pytest.mark.parametrize("case", ["random", "clustered", "lattice", "few"])
 def test_knn_grid_equals_brute_force(case):
     """Exact k nearest points (itself first, equal distances by index) against a brute-force
     numpy sort, including a square lattice (many equal distances), clusters far apart (empty
     bins, long ring searches) and fewer points than bins."""
-    rng = np.random.default_rng(3)
-    if case == "random":
-        r, c = rng.uniform(0, 440, 900), rng.uniform(0, 1084, 900)
-    elif case == "clustered":
-        r = np.r_[rng.normal(10, 2, 200), rng.normal(900, 3, 50)]
-        c = np.r_[rng.normal(10, 2, 200), rng.normal(-500, 1, 50)]
-    elif case == "lattice":
-        g = np.mgrid[0:15, 0:25].reshape(2, -1).astype(float)
-        r, c = g[0] * 16, g[1] * 16
-    else:
-        r, c = rng.uniform(0, 5, 3), rng.uniform(0, 5, 3)
+    r, c = _points(case, np.random.default_rng(3), n_random=900, n_few=3)
     k = min(7, r.size)
     got = K.knn_grid(r, c, k)
     d = (r[:, None] - r[None]) ** 2 + (c[:, None] - c[None]) ** 2
@@ -224,22 +234,7 @@ def test_knn_exact_equals_knn_grid(case):
     """The k-d tree path of small frames gives the kernel's neighbours exactly: equal
     distances by index on square and hexagonal lattices (ties past the tree's candidates),
     clusters, points all in one place, fewer points than candidates."""
-    rng = np.random.default_rng(5)
-    if case == "random":
-        r, c = rng.uniform(0, 440, 300), rng.uniform(0, 1084, 300)
-    elif case == "clustered":
-        r = np.r_[rng.normal(10, 2, 200), rng.normal(900, 3, 50)]
-        c = np.r_[rng.normal(10, 2, 200), rng.normal(-500, 1, 50)]
-    elif case == "lattice":
-        g = np.mgrid[0:15, 0:25].reshape(2, -1).astype(float)
-        r, c = g[0] * 16, g[1] * 16
-    elif case == "hexagonal":
-        g = np.mgrid[0:12, 0:12].reshape(2, -1).astype(float)
-        r, c = g[0] * np.sqrt(3) / 2, g[1] + 0.5 * (g[0] % 2)
-    elif case == "same":
-        r, c = np.full(30, 2.5), np.full(30, -1.0)
-    else:
-        r, c = rng.uniform(0, 5, 6), rng.uniform(0, 5, 6)
+    r, c = _points(case, np.random.default_rng(5), n_random=300, n_few=6)
     for k in (1, 7, 13):
         k = min(k, r.size)
         assert np.array_equal(tracking.knn_exact(r, c, k), K.knn_grid(r, c, k))
