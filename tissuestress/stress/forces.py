@@ -98,7 +98,7 @@ import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.sparse import coo_matrix, diags
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import LinearOperator, onenormest
 
@@ -1211,7 +1211,6 @@ def _condition(H, lu, post):
     if not np.all(dg > 0):
         return float("inf")
     s = 1.0 / np.sqrt(dg)
-    Hs = diags(s) @ H @ diags(s)
     n = H.shape[0]
 
     def mm(v):
@@ -1222,9 +1221,12 @@ def _condition(H, lu, post):
     inv = LinearOperator((n, n), matvec=mm, rmatvec=mm, matmat=mm, rmatmat=mm,
                          dtype=np.float64)
     if n <= 4:  # onenormest needs n > t = 2 columns; small systems exactly
-        dense = Hs.toarray()
+        dense = s[:, None] * H.toarray() * s[None, :]
         return float(np.linalg.cond(dense, 1))
-    c = float(abs(Hs).sum(axis=0).max() * onenormest(inv))
+    Hc = H.tocsc()  # the scaled matrix's largest absolute column sum, from H's entries
+    cols = np.repeat(np.arange(n), np.diff(Hc.indptr))
+    norm1 = np.bincount(cols, np.abs(Hc.data) * s[Hc.indices] * s[cols], minlength=n).max()
+    c = float(norm1 * onenormest(inv))
     return c if np.isfinite(c) else float("inf")
 
 
