@@ -27,12 +27,10 @@ def test_pipeline_forces_columns_match_forces_infer(movie, tmp_path):
     t = res.table
     assert "tension" in t.columns
     prev = None
-    starts = [r.start for r in frameforces.force_chains(len(movie))]
-    assert starts == [0, 3]  # two chains: frames 0-2 (60 %) and 3
+    starts = [0]  # a tracked movie: one chain, never cut
+    assert res.frames["fi_chain_start"].tolist() == [True, False, False, False]
     for f in range(len(movie)):
         g = graph.extract(movie[f])
-        if f in starts:  # each chain starts afresh
-            prev = None
         # a tracked movie: the previous frame's tensions are the prior, its mu the start
         pt = None if prev is None else forces.carry_tensions(prev[0].edge_cells,
                                                              prev[1].tension, g.edge_cells)
@@ -188,11 +186,9 @@ def test_pipeline_carries_tensions_over_a_tracked_movie():
               for t, fr in zip(series, frs, strict=True)]
     r_single = [known_tension.score(t, f.tension, fr.graph.edge_cells)["r"]
                 for t, f, fr in zip(series, single, frs, strict=True)]
-    starts = [r.start for r in frameforces.force_chains(len(movie))]  # each chain afresh
-    for s in starts:
-        np.testing.assert_allclose(frs[s].forces.tension, single[s].tension)
-    later = [k for k in range(len(movie)) if k not in starts]
-    assert min(r_pipe[k] for k in later) > min(r_single[k] for k in later)
+    np.testing.assert_allclose(frs[0].forces.tension, single[0].tension)
+    assert [fr.record["fi_chain_start"] for fr in frs] == [True] + [False] * 5  # never cut
+    assert min(r_pipe[1:]) > min(r_single[1:])
     threaded = list(pipeline.iter_frames(movie, replace(opts, threads=2)))
     for a, b in zip(frs, threaded, strict=True):
         np.testing.assert_allclose(a.forces.tension, b.forces.tension, rtol=1e-9)
@@ -217,3 +213,37 @@ def test_forces_are_the_same_in_memory_on_disk_and_serial(movie, monkeypatch):
         pd.testing.assert_frame_equal(res.frames[cols], mem.frames[cols])
         assert np.isfinite(res.frames["sigma_fi_xy"]).all()
     np.testing.assert_array_equal(mem.frames["fi_mu"], [fr.forces.mu for fr in frs])
+
+
+def test_an_untracked_movie_is_cut_in_two_chains():
+    """With the ids scrambled in every frame no tension can be carried: the chain is cut at
+    frame ceil(0.6 T), which starts afresh (its single-frame result), and every other frame
+    is warm-started from the mu of the frame before it (recomputed here by hand); forked and
+    serial runs agree, and summary.json and frames.csv say where the chains start."""
+    st = sim.random_state(36, seed=4, p0=3.75)
+    rng = np.random.default_rng(2)
+    frames = []
+    for k in range(5):
+        f = sim.render(st.sheared(0.02 * k), px_per_cell=16)
+        lut = np.r_[0, rng.permutation(np.arange(1, f.max() + 1)) + 100]
+        frames.append(lut[f])
+    movie = np.stack(frames)
+    cut = frameforces.split_frame(len(movie))
+    assert cut == 3
+    opts = pipeline.Options(forces=True, n_boot=0, figures=False, track=False)
+    res = pipeline.run(movie, opts, name="m")
+    prev = None
+    for f in range(len(movie)):
+        g = graph.extract(movie[f])
+        if f == cut:
+            prev = None
+        fr = forces.infer(g, warn=False, start_mu=None if prev is None else prev.mu)
+        assert (prev is None) == bool(res.frames["fi_chain_start"].iloc[f])
+        prev = fr
+        np.testing.assert_allclose(res.table.loc[res.table["frame"] == f, "tension"], fr.tension)
+    assert res.summary["forces"]["fresh_start_frames"] == [0, cut]
+    job = frameforces.ForceJob(len(movie))
+    for f in movie:
+        job.put(graph.extract(f))
+    job.results()
+    assert job.starts == [0, cut]

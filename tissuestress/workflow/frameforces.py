@@ -3,11 +3,14 @@
 Each frame's Bayesian force inference (:func:`tissuestress.stress.forces.infer`) takes the
 frame before it as its start: the previous tensions, carried by cell pair, are its prior mean
 on a tracked movie, and the previous mu is the warm start of its ABIC search
-(:class:`ForcesInOrder`). The chain has two links that start afresh, the first 60 % of the
-frames and the rest (:func:`force_chains`), so that two processes can infer them while this
-one extracts the graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). The
-split depends on the number of frames only: forked, serial and threaded runs give the same
-tensions.
+(:class:`ForcesInOrder`). The chain runs in a second process while this one extracts the
+graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). On a movie whose cells
+are not tracked (fewer than half of the junctions at 60 % of the frames have the cell pair of
+a junction the frame before: no tension can be carried there), the chain is cut in two at
+that frame (:func:`split_frame`), and each part runs in its own process: the cut costs only
+the warm start of one frame's mu search. A tracked movie's chain is never cut, because its
+tensions are carried from frame to frame. The cut depends on the frames only, never on the
+machine: forked, serial and threaded runs give the same tensions.
 """
 
 from __future__ import annotations
@@ -21,12 +24,12 @@ from tissuestress.stress import forces as _forces
 from tissuestress.util import fork
 from tissuestress.util.progress import progress_bar
 
-__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "frame_forces", "time_prior", "ForcesInOrder", "force_chains",
-           "force_record", "ForceJob"]
+__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "frame_forces", "time_prior", "ForcesInOrder",
+           "split_frame", "shares_cell_pairs", "force_record", "ForceJob"]
 
 #: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
 FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
-                 "fi_residual", "fi_n_tensions", "fi_message")
+                 "fi_residual", "fi_n_tensions", "fi_message", "fi_chain_start")
 
 
 def frame_forces(graph, prior=None, start_mu=None):
@@ -94,26 +97,32 @@ class ForcesInOrder:
         return fres
 
 
-#: Fraction of the frames in the first chain of :func:`force_chains`. The second chain can
-#: start only once the graphs have reached its first frame, and a growing tissue's later
-#: frames cost more (WT3: 1,500 cells at the end against 870 at the start), so the first
-#: chain takes more than half for the two to end together.
+#: Where the chain may be cut (:func:`split_frame`), as a fraction of the frames. The second
+#: part can start only once the graphs have reached its first frame, and a growing tissue's
+#: later frames cost more (WT3: 1,500 cells at the end against 870 at the start), so the
+#: first part takes more than half for the two to end together.
 FIRST_CHAIN = 0.6
 
 
-def force_chains(n_frames: int) -> list[range]:
-    """The runs of frames (positions in the order processed) whose force inference is chained
-    (:class:`ForcesInOrder`): the first ``ceil(FIRST_CHAIN * n)`` and the rest, so that two
-    processes can infer them at once. The split depends on the number of frames only, never
-    on the machine. The second run's first frame starts afresh (uniform prior, full ABIC
-    search), as the first frame of a movie, or of a chunk of one (``run(frames=...)``),
-    does."""
+def split_frame(n_frames: int) -> int | None:
+    """Position (0-based, in the order processed) at which :class:`ForceJob` may start a
+    second chain, ``ceil(FIRST_CHAIN * n)``, or None for fewer than 2 frames."""
     n = int(n_frames)
-    first = min(math.ceil(FIRST_CHAIN * n), n)
-    return [r for r in (range(0, first), range(first, n)) if len(r)]
+    return min(math.ceil(FIRST_CHAIN * n), n - 1) if n > 1 else None
 
 
-def force_record(fres, length_scale: float) -> dict:
+def shares_cell_pairs(previous_cells, cells) -> bool:
+    """True when at least half of the junctions ``cells`` ((E, 2) cell ids) have the cell pair
+    of a junction in ``previous_cells`` ((E', 2)): a tracked movie, on which
+    :func:`time_prior` may carry tensions (it needs at least half with a carried tension)."""
+    cells = np.asarray(cells).reshape(-1, 2)
+    if not len(cells) or previous_cells is None or not len(previous_cells):
+        return False
+    hit = _forces.carry_tensions(previous_cells, np.ones(len(previous_cells)), cells)
+    return bool(np.isfinite(hit).sum() >= 0.5 * len(cells))
+
+
+def force_record(fres, length_scale: float, chain_start: bool = False) -> dict:
     """The :data:`FORCE_COLUMNS` of one frame (``frames.csv``) from its force inference.
 
     Parameters
@@ -123,6 +132,9 @@ def force_record(fres, length_scale: float) -> dict:
     length_scale : float
         Length unit per pixel (µm, or 1 for pixels): the stress is the mean tension per
         length unit, the per-pixel value divided by it.
+    chain_start : bool
+        The frame starts a chain (``fi_chain_start``): uniform prior and a full ABIC search,
+        nothing taken from the frame before.
 
     Returns
     -------
@@ -140,36 +152,49 @@ def force_record(fres, length_scale: float) -> dict:
         "fi_message": "; ".join(([fres.message] if fres is not None and fres.message
                                  else []) + (list(fres.warnings) if fres is not None
                                              else ["no junctions"])),
+        "fi_chain_start": bool(chain_start),
     }
 
 
 class ForceJob:
-    """The force inference of a movie's frames, each run of :func:`force_chains` in its own
-    second process (:class:`tissuestress.util.fork.Stream` of :class:`ForcesInOrder`;
-    serially, with the same answers, when forking is off).
+    """The force inference of a movie's frames in second processes: one chain of
+    :class:`ForcesInOrder` in a :class:`tissuestress.util.fork.Stream`, cut in two at
+    :func:`split_frame` when the movie is not tracked there (:func:`shares_cell_pairs` of
+    that frame and the one before is False), the second part in its own process (serially,
+    with the same answers, when forking is off).
 
     Parameters
     ----------
     n_frames : int
-        How many graphs :meth:`put` will send (it fixes the chains).
+        How many graphs :meth:`put` will send (it fixes where the chain may be cut).
+
+    Attributes
+    ----------
+    starts : list of int
+        Positions (in the order of :meth:`put`) of the frames that start a chain.
     """
 
     def __init__(self, n_frames: int):
-        self.chains = force_chains(n_frames)
+        self.split = split_frame(n_frames)
         self.streams: list = []
         self.answers: list[deque] = []
         self.order: deque = deque()  # the stream of each graph whose answer is not taken
+        self.starts: list[int] = []
         self.n_put = 0
+        self._last_cells = None
 
     def put(self, graph) -> None:
         """Send the next frame's graph (returns at once)."""
         i = self.n_put
-        k = next((j for j, r in enumerate(self.chains) if i in r), len(self.chains) - 1)
-        while len(self.streams) <= k:
+        if not self.streams or (i == self.split
+                                and not shares_cell_pairs(self._last_cells, graph.edge_cells)):
             self.streams.append(fork.Stream(ForcesInOrder()))
             self.answers.append(deque())
+            self.starts.append(i)
+        k = len(self.streams) - 1
         self.streams[k].put(graph)
         self.order.append(k)
+        self._last_cells = graph.edge_cells
         self.n_put += 1
 
     def next(self, wait: bool = True):

@@ -126,12 +126,13 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
         prev = (None, None) if previous is None else (previous.graph.edge_cells,
                                                      previous.forces)
         fres = frame_forces(graph, *time_prior(graph, *prev))
-    return _frame_result(t, graph, options, fres)
+    return _frame_result(t, graph, options, fres, chain_start=previous is None)
 
 
-def _frame_result(t: int, graph, options: Options, fres) -> FrameResult:
+def _frame_result(t: int, graph, options: Options, fres, chain_start: bool = False
+                  ) -> FrameResult:
     """The :class:`FrameResult` of frame ``t`` with its force inference ``fres`` (None: off or
-    no junction)."""
+    no junction; ``chain_start``: it starts a chain of :class:`ForceJob`)."""
     record = {
         "frame": int(t), "n_cells": int(graph.n_cells), "n_vertices": int(graph.n_vertices),
         "n_graph_edges": int(graph.n_edges), "n_merged": int(graph.n_merged),
@@ -139,7 +140,7 @@ def _frame_result(t: int, graph, options: Options, fres) -> FrameResult:
         "n_background_pixels": int(graph.n_background_pixels), "message": graph.message,
     }
     if options.forces:
-        record.update(force_record(fres, options.length_scale))
+        record.update(force_record(fres, options.length_scale, chain_start))
     return FrameResult(frame=int(t), graph=graph, record=record, forces=fres)
 
 
@@ -171,11 +172,11 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     Notes
     -----
     With ``options.forces`` the force inference runs in two more processes while the graphs
-    are extracted here (:func:`tissuestress.workflow.frameforces.force_chains`: the first
-    60 % of the frames in one, the rest in the other, each frame's prior and warm start
-    from the frame before it in its chain);
-    a frame is yielded once its forces are in. Without ``os.fork`` (or with
-    ``TISSUESTRESS_FORK=0``) the same chains run here, with the same answers.
+    are extracted here (:class:`tissuestress.workflow.frameforces.ForceJob`: each frame's
+    prior and warm start from the frame before it; on a movie whose cells are not tracked,
+    the chain cut in two at 60 % of the frames, each part in its own process); a frame is
+    yielded once its forces are in. Without ``os.fork`` (or with ``TISSUESTRESS_FORK=0``)
+    the same chains run here, with the same answers.
     """
     options = options or Options()
     graphs, n = _frame_graphs(movie, options, progress, which)
@@ -210,18 +211,20 @@ def _with_forces(graphs, options: Options, n_frames: int):
     """The :class:`FrameResult` of each ``(t, graph)``, in order, with force inference run
     in second processes while the graphs are extracted here (:class:`ForceJob`)."""
     job = ForceJob(n_frames)
-    pending: deque = deque()  # (t, graph) waiting for their forces, in frame order
+    pending: deque = deque()  # (t, graph, chain start) waiting for their forces, in order
     try:
         for t, g in graphs:
             job.put(g)
-            pending.append((t, g))
+            pending.append((t, g, job.starts[-1] == job.n_put - 1))
             while pending:
                 ok, fres = job.next(wait=len(pending) > FORCES_AHEAD)
                 if not ok:
                     break
-                yield _frame_result(*pending.popleft(), options, fres)
+                t0, g0, start = pending.popleft()
+                yield _frame_result(t0, g0, options, fres, start)
         for fres in job.results():
-            yield _frame_result(*pending.popleft(), options, fres)
+            t0, g0, start = pending.popleft()
+            yield _frame_result(t0, g0, options, fres, start)
     except BaseException:  # failed or abandoned: no process left running
         job.cancel()
         raise
@@ -531,7 +534,8 @@ def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings:
     answers = job.results(progress=progress)
     timings["forces_wait_s"] = time.perf_counter() - t
     records = records.copy()
-    rows = [force_record(f, options.length_scale) for f in answers]
+    starts = set(job.starts)
+    rows = [force_record(f, options.length_scale, i in starts) for i, f in enumerate(answers)]
     for c in FORCE_COLUMNS:
         records[c] = [r[c] for r in rows]
     n_edges = records["n_graph_edges"].to_numpy()

@@ -30,7 +30,6 @@ from tissuestress.stress import forces as _forces
 from tissuestress.stress import inference, stressmap
 from tissuestress.util import fork as _fork
 from tissuestress.util import jit
-from tissuestress.workflow.frameforces import force_chains
 from tissuestress.workflow.options import Options
 
 __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress_map",
@@ -437,8 +436,9 @@ def _events(tracked, numbers, fnum, table: pd.DataFrame):
 
 def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
     """Force-inference numbers of a movie: frames inferred, median mu and residual, the
-    frames whose prior and mu search start afresh (``fresh_start_frames``:
-    :func:`tissuestress.workflow.frameforces.force_chains`), R(σ_FI,xy, C*) and, with a known
+    frames whose prior and mu search start afresh (``fresh_start_frames``: the
+    ``fi_chain_start`` frames, :class:`tissuestress.workflow.frameforces.ForceJob`),
+    R(σ_FI,xy, C*) and, with a known
     stress, R(σ_FI,xy, σ), each with a 95 % bootstrap interval over frames and the p-value of
     the trend-robust test (first differences against AAFT surrogates, seeded)."""
     ok = np.isfinite(frames["sigma_fi_xy"].to_numpy(float))
@@ -447,8 +447,10 @@ def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
            "median_mu": _num(np.nanmedian(frames["fi_mu"])) if ok.any() else None,
            "median_residual": _num(np.nanmedian(frames["fi_residual"])) if ok.any() else None,
            # the frames whose prior and mu search start afresh (each other frame's come from
-           # the frame before it, frameforces.force_chains)
-           "fresh_start_frames": [int(numbers[r.start]) for r in force_chains(len(numbers))]}
+           # the frame before it)
+           "fresh_start_frames": ([int(f) for f in numbers[frames["fi_chain_start"]
+                                                           .to_numpy(bool)]]
+                                  if "fi_chain_start" in frames else None)}
     if "c_star" in frames.columns:
         out["r_sigma_fi_xy_c_star"] = _forces.series_correlation(
             frames["sigma_fi_xy"], frames["c_star"], seed=options.seed)
