@@ -137,6 +137,14 @@ def test_tracking_kernel_signatures_are_those_tracking_calls(monkeypatch):
     assert _specialised_by(infer.TRACKING_KERNELS, lambda: _tracked_run(5)) == []
 
 
+def test_large_frame_kernel_signatures_are_those_tracking_calls(monkeypatch):
+    """The nearest-cell kernels of frames of many cells (listed for the compile-cost
+    benchmark) have the types the tracking calls them with (forced on a small movie)."""
+    monkeypatch.setenv(fork.ENV, "0")
+    monkeypatch.setattr(tracking, "KERNEL_MIN_CELLS", 0)  # small frames: the kernels anyway
+    assert _specialised_by(tracking_kernels.LARGE_FRAME_KERNELS, lambda: _tracked_run(7)) == []
+
+
 def test_event_kernel_signatures_are_those_neighbour_pairs_calls(monkeypatch):
     """The kernels between the cells and the T1 search, compiled ahead by ``tissuestress
     infer``, have the types the tracking stage calls them with (read-only table columns)."""
@@ -168,3 +176,14 @@ def test_a_forked_worker_waits_for_the_background_compile(tmp_path, monkeypatch)
         assert proc.wait(timeout=300) == 0
     finally:
         sys.modules.pop("ts_jit_wait", None)
+
+
+def test_an_edge_table_run_precompiles_no_tracking_kernel():
+    """Edge tables are never tracked: a first run on tables only compiles the bootstrap
+    kernel in the background, not the kernels that follow cells or find T1s."""
+    opts = pipeline.Options()
+    there, here = infer.later_kernels(opts, movies=False)
+    names = {d.py_func.__name__ for d, _ in [*there, *here]}
+    assert names == {"boot_cstar_kernel"}
+    there, _ = infer.later_kernels(opts, movies=True)
+    assert {d for d, _ in infer.TRACKING_KERNELS} <= {d for d, _ in there}

@@ -518,17 +518,20 @@ def test_neighbour_pairs_same_through_the_kernels_and_numpy(monkeypatch):
         pd.testing.assert_frame_equal(a, b)
 
 
-def test_neighbour_pairs_from_edges_same_with_large_ids():
-    """Input ids mapped to track ids through per-frame lookup tables (small ids) and through
-    the binary search of (index, label) keys (ids near 2**31) give the same pairs."""
+def test_neighbour_pairs_from_edges_same_with_large_ids(monkeypatch):
+    """Input ids mapped to track ids through per-frame lookup tables (small ids, the kernel
+    path: forced here, as a movie of 100,000 junction rows takes it) and through the binary
+    search of (index, label) keys (ids near 2**31, and small movies) give the same pairs."""
     seeds = lattice(jitter=1.5, seed=5)
     small = np.stack([render(seeds + np.array([0.5, 0.3]) * t) for t in range(3)])
     big = np.where(small > 0, small + (2**31 - 1 - int(small.max())), 0).astype(np.int64)
     got = []
-    for movie in (small, big):
+    for movie, rows in ((small, 0), (big, 0), (small, tracking.KERNEL_MIN_ROWS)):
+        monkeypatch.setattr(tracking, "KERNEL_MIN_ROWS", rows)
         tr = tracking.track(movie, keep_labels=False)
         got.append(tracking.neighbour_pairs(tr, edges=graph.edge_table(movie)))
     pd.testing.assert_frame_equal(got[0], got[1])
+    pd.testing.assert_frame_equal(got[0], got[2])
     assert len(got[0]) > 0 and (got[0]["cell_i"] < got[0]["cell_j"]).all()
     tr = tracking.track(small)  # and the pairs of the relabelled movie itself
     pd.testing.assert_frame_equal(tracking.neighbour_pairs(tr)[got[0].columns], got[0])

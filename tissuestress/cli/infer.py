@@ -40,7 +40,7 @@ from tissuestress.io import write_json
 from tissuestress.junctions import graph_kernels, tracking_kernels
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
-from tissuestress.util import fork, jit
+from tissuestress.util import jit
 from tissuestress.util.scheduler import CONNECT_TIMEOUT, check_address, check_timeout
 from tissuestress.workflow import batch, stages
 from tissuestress.workflow.options import Options
@@ -224,9 +224,10 @@ GRAPH_KERNELS_HERE = ((graph_kernels.trace_paths,
 GRAPH_KERNELS_THERE = ((graph_kernels.find_corners, "(int32[:, ::1],)"),)
 
 
-def later_kernels(opts: Options, *, tracking_forked: bool = False) -> tuple[list, list]:
+def later_kernels(opts: Options, *, movies: bool = True) -> tuple[list, list]:
     """The kernels that a run with these options calls after the graphs, split between the
-    two cores of a first run: ``(there, here)``, (kernel, signature) pairs.
+    two cores of a first run: ``(there, here)``, (kernel, signature) pairs. Without
+    ``movies`` (edge tables only: nothing to track) no tracking kernel.
 
     ``there``, for the background process in the order they are needed: the kernels that
     follow the cells (:data:`TRACKING_KERNELS`; :func:`tissuestress.junctions.tracking.track`
@@ -234,16 +235,17 @@ def later_kernels(opts: Options, *, tracking_forked: bool = False) -> tuple[list
     this process before the graphs: the bootstrap kernel (the background one is busy until
     about when the inference needs it). The other T1 kernels compile in this process after
     the graphs (:func:`tissuestress.workflow.stages.start_tracking`) while the cells are
-    followed in a forked one (``tracking_forked``; otherwise when called). The kernels of
+    followed in a forked one (otherwise when called). The kernels of
     large frames and movies only (``tracking_kernels.LARGE_FRAME_KERNELS`` and
     ``EVENT_KERNELS``, above ``tracking.KERNEL_MIN_CELLS`` cells and
     ``tracking.KERNEL_MIN_ROWS`` junctions) compile when called."""
-    there = list(TRACKING_KERNELS) if opts.track else []
+    tracked = bool(opts.track and movies)
+    there = list(TRACKING_KERNELS) if tracked else []
     here = []
     if int(opts.n_boot):  # in the background when it follows no cells
-        (here if opts.track else there).append(
+        (here if tracked else there).append(
             (stress_kernels.boot_cstar_kernel, stress_kernels.BOOT_CSTAR_SIGNATURE))
-    if opts.track:  # two small T1 kernels, to end with this process; the T1 search waits
+    if tracked:  # two small T1 kernels, to end with this process; the T1 search waits
         there += [(d, sig) for d, sig in stages.T1_KERNELS if d in _T1_THERE]
     return there, here
 
@@ -260,7 +262,7 @@ def precompile(opts: Options, specs):
     inference, which runs with the graphs), then the kernels called later
     (:func:`later_kernels`); returns the background process (or None)."""
     movies = any(getattr(s, "kind", None) != "table" for s in specs)
-    there, here = later_kernels(opts, tracking_forked=opts.track and fork.enabled())
+    there, here = later_kernels(opts, movies=movies)
     if movies:  # force inference runs frame by frame with the graphs: its kernels first
         first = [*GRAPH_KERNELS_THERE, *(stress_kernels.LDL_KERNELS if opts.forces else ())]
         return jit.compile_split([*GRAPH_KERNELS_HERE, *here], [*first, *there],
