@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
+import threading
 import time
 import warnings
 
+import numba
 import numpy as np
 import pytest
+from numba.core.compiler_lock import global_compiler_lock
 
 from tissuestress.util import fork
 
@@ -193,3 +197,47 @@ def test_stream_runs_inside_a_daemonic_process():
     got = q.get(timeout=60)
     p.join()
     assert got == [0.0, 3.0, 9.0, 18.0] and p.exitcode == 0
+
+
+def _compile_and_run(x):
+    """Compiles a new numba function (needs numba's compiler lock) and runs it."""
+    return numba.njit(lambda a: a * 2 + 1)(x)
+
+
+@needs_fork
+def test_stream_forks_while_another_thread_holds_numba_compiler_lock():
+    """A thread holding numba's compiler lock (compiling, or loading a kernel) while a
+    stream forks: the fork waits for the lock, so the child does not inherit it held and
+    can compile (before, the child waited for it forever)."""
+    held = threading.Event()
+
+    def hold():
+        with global_compiler_lock:
+            held.set()
+            time.sleep(0.5)
+
+    th = threading.Thread(target=hold)
+    th.start()
+    held.wait()
+    st = fork.Stream(_compile_and_run, fork=True)
+    th.join()
+    st.put(20)
+    answer = []
+    getter = threading.Thread(target=lambda: answer.append(st.get()), daemon=True)
+    getter.start()
+    getter.join(timeout=60)
+    if not answer:
+        st.cancel()
+    assert answer == [41]
+    st.close()
+
+
+@needs_fork
+@pytest.mark.parametrize("use_fork", [True, False])
+def test_stream_refuses_an_unpicklable_item_and_keeps_its_count(use_fork):
+    st = fork.Stream(_RunningSum(), fork=use_fork)
+    with pytest.raises((pickle.PicklingError, AttributeError, TypeError)):
+        st.put(lambda: None)
+    assert st.in_flight == 0
+    st.put(np.ones(2))
+    assert [a for a, _ in st.close()] == [2.0]

@@ -37,6 +37,8 @@ import time
 import traceback
 import warnings
 
+from numba.core.compiler_lock import global_compiler_lock
+
 __all__ = ["Forked", "Stream", "start", "enabled", "ENV"]
 
 #: Environment variable: ``0`` (or ``no``, ``false``, ``off``) runs every stage in this process.
@@ -48,6 +50,25 @@ def enabled() -> bool:
     does not turn it off)."""
     off = os.environ.get(ENV, "1").strip().lower() in ("0", "no", "false", "off")
     return hasattr(os, "fork") and not off
+
+
+#: Held while a child is forked and its pipe ends are sorted out, so that no other thread of
+#: this process forks meanwhile (its child would keep this child's pipe ends open).
+_FORK_LOCK = threading.RLock()
+
+
+def _fork() -> int:
+    """``os.fork()`` with numba's compiler lock held, so that no other thread holds it at
+    the fork: a child that inherited it held (another thread compiling, or loading a kernel
+    from the cache) would wait for it forever. Released in both processes (in the child, the
+    one thread is the copy of the one that took it). Call with ``_FORK_LOCK`` held."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    global_compiler_lock.acquire()
+    try:
+        return os.fork()
+    finally:
+        global_compiler_lock.release()
 
 
 class Forked:
@@ -71,10 +92,11 @@ class Forked:
             self._done = _call(fn, args, kwargs)
             self.cpu_s = self._done[3]
             return
-        r, w = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        with _FORK_LOCK:
+            r, w = os.pipe()
+            pid = _fork()
+            if pid != 0:
+                os.close(w)
         if pid == 0:  # the child: compute, send, leave without running the parent's exit code
             os.close(r)
             code = 0
@@ -95,7 +117,6 @@ class Forked:
                 code = 1
             finally:
                 os._exit(code)
-        os.close(w)
         self.pid, self._fd = pid, r
 
     def result(self):
@@ -204,7 +225,8 @@ class Stream:
     where its answer would have been returned. Warnings are re-issued here with each answer,
     as if ``fn`` had run here. The child is made by ``os.fork`` as in :func:`start` (so it
     also works in a daemonic process, e.g. a dask worker, where ``multiprocessing`` may not
-    start children).
+    start children). Every fork here waits until no other thread holds numba's compiler
+    lock, and no other thread of this process forks while a child's pipes are made.
 
     Parameters
     ----------
@@ -230,11 +252,13 @@ class Stream:
         self.pid = None
         if not (enabled() if fork is None else bool(fork)):
             return
-        items_r, items_w = multiprocessing.Pipe(duplex=False)
-        answers_r, answers_w = multiprocessing.Pipe(duplex=False)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        with _FORK_LOCK:
+            items_r, items_w = multiprocessing.Pipe(duplex=False)
+            answers_r, answers_w = multiprocessing.Pipe(duplex=False)
+            pid = _fork()
+            if pid != 0:
+                items_r.close()
+                answers_w.close()
         if pid == 0:  # the child: never returns into the caller's code
             code = 0
             try:
@@ -245,8 +269,6 @@ class Stream:
                 code = 1
             finally:
                 os._exit(code)
-        items_r.close()
-        answers_w.close()
         self.pid = pid
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()  # items to write; None: done
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()  # answers read; None: ended
@@ -259,12 +281,14 @@ class Stream:
             th.start()
 
     def put(self, item) -> None:
-        """Send one item (returns at once; serially: ``fn(item)`` runs now)."""
-        self.in_flight += 1
+        """Send one item (returns at once; serially: ``fn(item)`` runs now). An item that
+        cannot be pickled raises here and is not sent (serially too)."""
         if self.pid is None:
+            pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)  # as the forked path would
             self._ready.append(_call(self._fn, (item,), {}))
         else:
             self._outbox.put(pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
+        self.in_flight += 1
 
     def poll(self) -> list:
         """The answers that are ready now (possibly none), in order; never waits."""
