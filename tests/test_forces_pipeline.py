@@ -247,3 +247,20 @@ def test_an_untracked_movie_is_cut_in_two_chains():
         job.put(graph.extract(f))
     job.results()
     assert job.starts == [0, cut]
+
+
+def test_a_frame_after_an_empty_one_is_marked_as_starting_afresh(movie):
+    """A frame whose previous frame has no junctions takes nothing from it (uniform prior,
+    full search): fi_chain_start marks it, as it marks frame 0, and not the empty frame;
+    the run's tables equal those of iter_frames, frame by frame."""
+    m = movie.copy()
+    m[1] = 0
+    opts = pipeline.Options(forces=True, n_boot=0, figures=False, track=False)
+    res = pipeline.run(m, opts, name="m")
+    assert res.frames["fi_chain_start"].tolist() == [True, False, True, False]
+    assert res.summary["forces"]["fresh_start_frames"] == [0, 2]
+    assert res.frames["fi_message"].iloc[1] == "no junctions"
+    frs = list(pipeline.iter_frames(m, opts))
+    want = pd.DataFrame([fr.record for fr in frs])[list(pipeline.FORCE_COLUMNS)]
+    pd.testing.assert_frame_equal(res.frames[list(pipeline.FORCE_COLUMNS)].reset_index(
+        drop=True), want)

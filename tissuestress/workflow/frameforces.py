@@ -4,11 +4,11 @@ Each frame's Bayesian force inference (:func:`tissuestress.stress.forces.infer`)
 frame before it as its start: the previous tensions, carried by cell pair, are its prior mean
 on a tracked movie, and the previous mu is the warm start of its ABIC search
 (:class:`ForcesInOrder`). The chain runs in a second process while this one extracts the
-graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). On a movie whose cells
-are not tracked (fewer than half of the junctions at 60 % of the frames have the cell pair of
-a junction the frame before: no tension can be carried there), the chain is cut in two at
-that frame (:func:`split_frame`), and each part runs in its own process: the cut costs only
-the warm start of one frame's mu search. A tracked movie's chain is never cut, because its
+graphs (:class:`ForceJob`, on :class:`tissuestress.util.fork.Stream`). Where no tension can
+be carried at 60 % of the frames (fewer than half of that frame's junctions have the cell pair
+of a junction of the frame before: the cells are not tracked, or the frame before is empty),
+the chain is cut in two there (:func:`split_frame`), and each part runs in its own process:
+the cut costs only the warm start of one frame's mu search. A tracked movie's chain is never cut, because its
 tensions are carried from frame to frame. The cut depends on the frames only, never on the
 machine: forked, serial and threaded runs give the same tensions.
 """
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,8 +25,9 @@ from tissuestress.stress import forces as _forces
 from tissuestress.util import fork
 from tissuestress.util.progress import progress_bar
 
-__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "frame_forces", "time_prior", "ForcesInOrder",
-           "split_frame", "shares_cell_pairs", "force_record", "ForceJob"]
+__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "FORCES_AHEAD", "frame_forces", "time_prior",
+           "ForcesInOrder", "FrameForces", "ChainStep", "split_frame", "shares_cell_pairs",
+           "force_record", "ForceJob"]
 
 #: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
 FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
@@ -86,15 +88,60 @@ def time_prior(graph, previous_cells, previous_forces):
 class ForcesInOrder:
     """Force inference frame after frame, each frame's prior and warm start from the one
     before (:func:`time_prior`), as a stateful callable ``step(graph) -> ForceResult or
-    None`` called on the frames in order (in a :class:`tissuestress.util.fork.Stream`)."""
+    None`` called on the frames in order.
+
+    Attributes
+    ----------
+    fresh : bool
+        The last frame took nothing from the frame before (no carried tensions, no mu warm
+        start: the first frame, or one after a frame without a result) and has junctions.
+    """
 
     def __init__(self):
         self.previous = (None, None)  # (edge_cells, ForceResult) of the last frame
+        self.fresh = False
 
     def __call__(self, graph):
-        fres = frame_forces(graph, *time_prior(graph, *self.previous))
+        prior, start = time_prior(graph, *self.previous)
+        self.fresh = bool(graph.n_edges) and prior is None and start is None
+        fres = frame_forces(graph, prior, start)
         self.previous = (graph.edge_cells, fres)
         return fres
+
+
+@dataclass(frozen=True)
+class FrameForces:
+    """One frame's force inference as :class:`ForceJob` returns it.
+
+    Attributes
+    ----------
+    record : dict
+        Its :data:`FORCE_COLUMNS` (:func:`force_record`).
+    tension : (E,) float64 array or None
+        One tension per junction of the frame's graph (mean 1), None without junctions.
+    result : tissuestress.stress.forces.ForceResult or None
+        The whole result, only when the job keeps them (``keep_results``).
+    """
+
+    record: dict
+    tension: np.ndarray | None
+    result: object = None
+
+
+class ChainStep:
+    """:class:`ForcesInOrder` answering :class:`FrameForces` (what a chain's process sends
+    back: the whole result only with ``keep_results``, else the record and the tensions)."""
+
+    def __init__(self, length_scale: float, keep_results: bool):
+        self.step = ForcesInOrder()
+        self.length_scale = float(length_scale)
+        self.keep = bool(keep_results)
+
+    def __call__(self, graph) -> FrameForces:
+        fres = self.step(graph)
+        record = force_record(fres, self.length_scale, chain_start=self.step.fresh)
+        return FrameForces(record, None if fres is None else fres.tension,
+                           fres if self.keep else None)
 
 
 #: Where the chain may be cut (:func:`split_frame`), as a fraction of the frames. The second
@@ -133,8 +180,8 @@ def force_record(fres, length_scale: float, chain_start: bool = False) -> dict:
         Length unit per pixel (µm, or 1 for pixels): the stress is the mean tension per
         length unit, the per-pixel value divided by it.
     chain_start : bool
-        The frame starts a chain (``fi_chain_start``): uniform prior and a full ABIC search,
-        nothing taken from the frame before.
+        The frame took nothing from the frame before (``fi_chain_start``: uniform prior and
+        a full ABIC search; :attr:`ForcesInOrder.fresh`).
 
     Returns
     -------
@@ -156,26 +203,38 @@ def force_record(fres, length_scale: float, chain_start: bool = False) -> dict:
     }
 
 
+#: Frames sent to a :class:`ForceJob` whose answers may be outstanding before :meth:`ForceJob.put`
+#: waits for one (the graphs wait, pickled, in the pipes: about 0.4 MB per 1,400 cells).
+FORCES_AHEAD = 64
+
+
 class ForceJob:
     """The force inference of a movie's frames in second processes: one chain of
-    :class:`ForcesInOrder` in a :class:`tissuestress.util.fork.Stream`, cut in two at
-    :func:`split_frame` when the movie is not tracked there (:func:`shares_cell_pairs` of
-    that frame and the one before is False), the second part in its own process (serially,
-    with the same answers, when forking is off).
+    :class:`ChainStep` in a :class:`tissuestress.util.fork.Stream`, cut in two at
+    :func:`split_frame` when no tension can be carried there (:func:`shares_cell_pairs` of
+    that frame and the one before is False: an untracked movie, or an empty frame before),
+    the second part in its own process (serially, with the same answers, when forking is
+    off).
 
     Parameters
     ----------
     n_frames : int
         How many graphs :meth:`put` will send (it fixes where the chain may be cut).
+    length_scale : float
+        Length unit per pixel, for the records' stress (:func:`force_record`).
+    keep_results : bool
+        Answer the whole :class:`tissuestress.stress.forces.ForceResult` of each frame
+        (memory grows with the frames), not only its record and tensions.
 
     Attributes
     ----------
     starts : list of int
-        Positions (in the order of :meth:`put`) of the frames that start a chain.
+        Positions (in the order of :meth:`put`) at which a process's chain starts.
     """
 
-    def __init__(self, n_frames: int):
+    def __init__(self, n_frames: int, length_scale: float = 1.0, keep_results: bool = False):
         self.split = split_frame(n_frames)
+        self.length_scale, self.keep = float(length_scale), bool(keep_results)
         self.streams: list = []
         self.answers: list[deque] = []
         self.order: deque = deque()  # the stream of each graph whose answer is not taken
@@ -184,11 +243,12 @@ class ForceJob:
         self._last_cells = None
 
     def put(self, graph) -> None:
-        """Send the next frame's graph (returns at once)."""
+        """Send the next frame's graph; waits only while more than :data:`FORCES_AHEAD`
+        answers are outstanding (their answers are kept for :meth:`next`)."""
         i = self.n_put
         if not self.streams or (i == self.split
                                 and not shares_cell_pairs(self._last_cells, graph.edge_cells)):
-            self.streams.append(fork.Stream(ForcesInOrder()))
+            self.streams.append(fork.Stream(ChainStep(self.length_scale, self.keep)))
             self.answers.append(deque())
             self.starts.append(i)
         k = len(self.streams) - 1
@@ -196,6 +256,23 @@ class ForceJob:
         self.order.append(k)
         self._last_cells = graph.edge_cells
         self.n_put += 1
+        while self._outstanding() > FORCES_AHEAD:
+            self._wait_one()
+
+    def _outstanding(self) -> int:
+        for k, st in enumerate(self.streams):
+            self.answers[k].extend(st.poll())
+        return len(self.order) - sum(len(a) for a in self.answers)
+
+    def _wait_one(self) -> None:
+        """Wait for the answer of the earliest frame whose answer is not in yet."""
+        arrived = [len(a) for a in self.answers]
+        for k in self.order:
+            if arrived[k]:
+                arrived[k] -= 1
+                continue
+            self.answers[k].append(self.streams[k].get())
+            return
 
     def next(self, wait: bool = True):
         """``(True, answer)`` of the earliest frame not taken yet, or ``(False, None)`` when

@@ -52,6 +52,7 @@ from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store, with_col
 from tissuestress.workflow.frameforces import (
     FORCE_COLUMNS,
     ForceJob,
+    FrameForces,
     force_record,
     frame_forces,
     time_prior,
@@ -68,7 +69,7 @@ from tissuestress.workflow.result import (
 
 __all__ = [
     "Options", "open_movie", "FrameResult", "MovieResult", "process_frame",
-    "FORCES_AHEAD", "iter_frames",
+    "iter_frames",
     "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
 ]
@@ -121,27 +122,32 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     -------
     FrameResult
     """
-    fres = None
+    ff = None
     if options.forces:
         prev = (None, None) if previous is None else (previous.graph.edge_cells,
                                                      previous.forces)
-        fres = frame_forces(graph, *time_prior(graph, *prev))
-    return _frame_result(t, graph, options, fres, chain_start=previous is None)
+        prior, start = time_prior(graph, *prev)
+        fres = frame_forces(graph, prior, start)
+        fresh = bool(graph.n_edges) and prior is None and start is None
+        ff = FrameForces(force_record(fres, options.length_scale, fresh),
+                         None if fres is None else fres.tension, fres)
+    return _frame_result(t, graph, options, ff)
 
 
-def _frame_result(t: int, graph, options: Options, fres, chain_start: bool = False
-                  ) -> FrameResult:
-    """The :class:`FrameResult` of frame ``t`` with its force inference ``fres`` (None: off or
-    no junction; ``chain_start``: it starts a chain of :class:`ForceJob`)."""
+def _frame_result(t: int, graph, options: Options, ff=None) -> FrameResult:
+    """The :class:`FrameResult` of frame ``t``, with its force inference ``ff``
+    (:class:`tissuestress.workflow.frameforces.FrameForces`: its record's columns and its
+    result) when given."""
     record = {
         "frame": int(t), "n_cells": int(graph.n_cells), "n_vertices": int(graph.n_vertices),
         "n_graph_edges": int(graph.n_edges), "n_merged": int(graph.n_merged),
         "n_line_pixels": int(graph.n_line_pixels),
         "n_background_pixels": int(graph.n_background_pixels), "message": graph.message,
     }
-    if options.forces:
-        record.update(force_record(fres, options.length_scale, chain_start))
-    return FrameResult(frame=int(t), graph=graph, record=record, forces=fres)
+    if ff is not None:
+        record.update(ff.record)
+    return FrameResult(frame=int(t), graph=graph, record=record,
+                       forces=None if ff is None else ff.result)
 
 
 #: Columns of the per-frame graph records (:attr:`FrameResult.record`).
@@ -171,10 +177,10 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
 
     Notes
     -----
-    With ``options.forces`` the force inference runs in two more processes while the graphs
+    With ``options.forces`` the force inference runs in a second process while the graphs
     are extracted here (:class:`tissuestress.workflow.frameforces.ForceJob`: each frame's
-    prior and warm start from the frame before it; on a movie whose cells are not tracked,
-    the chain cut in two at 60 % of the frames, each part in its own process); a frame is
+    prior and warm start from the frame before it; where no tension can be carried at 60 %
+    of the frames, the chain cut in two there, each part in its own process); a frame is
     yielded once its forces are in. Without ``os.fork`` (or with ``TISSUESTRESS_FORK=0``)
     the same chains run here, with the same answers.
     """
@@ -182,7 +188,7 @@ def iter_frames(movie, options: Options | None = None, *, progress: bool = False
     graphs, n = _frame_graphs(movie, options, progress, which)
     if not options.forces:
         for t, g in graphs:
-            yield _frame_result(t, g, options, None)
+            yield _frame_result(t, g, options)
         return
     yield from _with_forces(graphs, options, n)
 
@@ -202,29 +208,22 @@ def _frame_graphs(movie, options: Options, progress: bool, which):
     return out, (len(seq) if which is None else len(which))
 
 
-#: Frames whose graphs may wait for their force inference in :func:`iter_frames` (then the
-#: graphs wait for the forces; about 0.4 MB per graph of 1,400 cells).
-FORCES_AHEAD = 64
-
-
 def _with_forces(graphs, options: Options, n_frames: int):
     """The :class:`FrameResult` of each ``(t, graph)``, in order, with force inference run
     in second processes while the graphs are extracted here (:class:`ForceJob`)."""
-    job = ForceJob(n_frames)
-    pending: deque = deque()  # (t, graph, chain start) waiting for their forces, in order
+    job = ForceJob(n_frames, options.length_scale, keep_results=True)
+    pending: deque = deque()  # (t, graph) waiting for their forces, in frame order
     try:
         for t, g in graphs:
-            job.put(g)
-            pending.append((t, g, job.starts[-1] == job.n_put - 1))
+            job.put(g)  # waits while too many are outstanding
+            pending.append((t, g))
             while pending:
-                ok, fres = job.next(wait=len(pending) > FORCES_AHEAD)
+                ok, ff = job.next(wait=False)
                 if not ok:
                     break
-                t0, g0, start = pending.popleft()
-                yield _frame_result(t0, g0, options, fres, start)
-        for fres in job.results():
-            t0, g0, start = pending.popleft()
-            yield _frame_result(t0, g0, options, fres, start)
+                yield _frame_result(*pending.popleft(), options, ff)
+        for ff in job.results():
+            yield _frame_result(*pending.popleft(), options, ff)
     except BaseException:  # failed or abandoned: no process left running
         job.cancel()
         raise
@@ -502,16 +501,17 @@ def _graph_stage(movie, options: Options, progress: bool, spill_dir, timings: di
     with ``options.forces``, the :class:`tissuestress.workflow.frameforces.ForceJob` that
     infers the frames' forces in second processes meanwhile (the store's ``tension`` column
     and the records' force columns are NaN until :func:`finish` takes its answers; the frames
-    yielded have no ``forces``); ``graph_s`` is added to ``timings``."""
+    yielded have neither ``forces`` nor force columns in their records); ``graph_s`` is added
+    to ``timings``."""
     t1 = time.perf_counter()
     col = _Collector(options, spill=True, spill_dir=spill_dir, n_frames=len(movie))
     graphs, n = _frame_graphs(movie, options, progress, None)
-    job = ForceJob(n) if options.forces else None
+    job = ForceJob(n, options.length_scale) if options.forces else None
     try:
         for t, g in graphs:
             if job is not None:
                 job.put(g)
-            fr = _frame_result(t, g, options, None)
+            fr = _frame_result(t, g, options)
             col.add(fr)
             yield fr
         out = as_edge_store(col.table()), col.record_table(), job
@@ -534,13 +534,11 @@ def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings:
     answers = job.results(progress=progress)
     timings["forces_wait_s"] = time.perf_counter() - t
     records = records.copy()
-    starts = set(job.starts)
-    rows = [force_record(f, options.length_scale, i in starts) for i, f in enumerate(answers)]
     for c in FORCE_COLUMNS:
-        records[c] = [r[c] for r in rows]
+        records[c] = [ff.record[c] for ff in answers]
     n_edges = records["n_graph_edges"].to_numpy()
-    parts = [f.tension if f is not None else np.full(int(e), np.nan)
-             for f, e in zip(answers, n_edges, strict=True) if e]
+    parts = [ff.tension if ff.tension is not None else np.full(int(e), np.nan)
+             for ff, e in zip(answers, n_edges, strict=True) if e]
     tension = np.concatenate(parts) if parts else np.zeros(0)
     return with_column(store, "tension", tension), records
 
