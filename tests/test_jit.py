@@ -187,3 +187,14 @@ def test_an_edge_table_run_precompiles_no_tracking_kernel():
     assert names == {"boot_cstar_kernel"}
     there, _ = infer.later_kernels(opts, movies=True)
     assert {d for d, _ in infer.TRACKING_KERNELS} <= {d for d, _ in there}
+
+
+@pytest.mark.skipif(not os.path.exists(f"/proc/{os.getpid()}/stat"), reason="needs /proc")
+def test_a_reused_pid_is_not_the_background_process():
+    """The background compile is known by its pid and its start time: a process that now has
+    the pid but started at another time is not it (a wait for it would hang 300 s)."""
+    me = os.getpid()
+    start = jit.process_start_time(me)
+    assert start is not None and jit.process_running(me, start)
+    assert not jit.process_running(me, str(int(start) - 1))
+    assert jit.process_running(me)  # without a start time: any process with the pid

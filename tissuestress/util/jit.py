@@ -22,7 +22,8 @@ import time
 from numba.core import sigutils
 
 __all__ = ["will_compile", "precompile_in_background", "compile_kernels", "compile_here",
-           "compile_split", "wait_background", "in_background"]
+           "compile_split", "wait_background", "in_background", "process_running",
+           "process_start_time"]
 
 
 def will_compile(*dispatchers) -> bool:
@@ -81,32 +82,48 @@ def precompile_in_background(kernels):
     proc = subprocess.Popen([sys.executable, "-c", code, __file__, *todo],
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    _BACKGROUND[:] = [proc.pid, [d for d, _ in kernels]]
+    _BACKGROUND[:] = [proc.pid, [d for d, _ in kernels], process_start_time(proc.pid)]
     return proc
 
 
-#: ``[pid, dispatchers]`` of the last background compile (:func:`wait_background`).
+#: ``[pid, dispatchers, start time]`` of the last background compile (:func:`wait_background`).
 _BACKGROUND: list = []
 
 
-def _alive(pid: int) -> bool:
-    """True while process ``pid`` runs (not ended, not a zombie), whoever its parent is."""
+def _stat_fields(pid: int) -> list[str] | None:
+    """The fields of ``/proc/PID/stat`` after the command name (state first), or None."""
     try:
         with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except OSError:  # no /proc (macOS) or gone
-        try:
-            os.kill(pid, 0)
-        except OSError:
-            return False
-        return True
+            return fh.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def process_start_time(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks since boot, from ``/proc``, as a string), or
+    None (no such process, or no ``/proc``)."""
+    f = _stat_fields(pid)
+    return f[19] if f is not None and len(f) > 19 else None
+
+
+def process_running(pid: int, start: str | None = None) -> bool:
+    """True while process ``pid`` runs (not ended, not a zombie), whoever its parent is, and,
+    given its ``start`` time, is still that process (not a new one with its reused pid)."""
+    f = _stat_fields(pid)
+    if f is not None:
+        return f[0] not in ("Z", "X") and (start is None or process_start_time(pid) == start)
+    try:  # no /proc (macOS) or gone
+        os.kill(pid, 0)
+    except OSError:
+        return False
+    return True
 
 
 def in_background(dispatcher) -> bool:
     """True when the last background compile (:func:`precompile_in_background`) is running
     and has this dispatcher to cache."""
-    return bool(_BACKGROUND) and any(dispatcher is d for d in _BACKGROUND[1]) and _alive(
-        _BACKGROUND[0]) and will_compile(dispatcher)
+    return bool(_BACKGROUND) and any(dispatcher is d for d in _BACKGROUND[1]) and process_running(
+        _BACKGROUND[0], _BACKGROUND[2]) and will_compile(dispatcher)
 
 
 def wait_background(dispatchers, timeout: float = 300.0) -> bool:
@@ -122,10 +139,10 @@ def wait_background(dispatchers, timeout: float = 300.0) -> bool:
     """
     if not _BACKGROUND:
         return not will_compile(*dispatchers)
-    pid, mine = _BACKGROUND
+    pid, mine, start = _BACKGROUND
     todo = [d for d in dispatchers if any(d is m for m in mine)]
     end = time.monotonic() + float(timeout)
-    while will_compile(*todo) and _alive(pid) and time.monotonic() < end:
+    while will_compile(*todo) and process_running(pid, start) and time.monotonic() < end:
         time.sleep(0.02)
     return not will_compile(*dispatchers)
 
