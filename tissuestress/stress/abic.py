@@ -441,7 +441,7 @@ def _refine(post, z3, f3, xatol, max_iter=40):
     a, b, c = (float(v) for v in z3)
     fa, fb, fc = (float(v) for v in f3)
     b_vertex = False  # b is a vertex of an earlier parabola
-    steps = [math.inf, math.inf]  # the last two steps' lengths
+    steps = [math.inf, math.inf]  # the last two steps, as Brent keeps them (see below)
     for it in range(max_iter):
         num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
         den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
@@ -450,23 +450,27 @@ def _refine(post, z3, f3, xatol, max_iter=40):
         wide_right = c - b > b - a
         # Brent's safeguard: a parabolic step must be shorter than half the step before the
         # last, else the parabolas are creeping (a far end point and two close ones, on a
-        # curve that is not a parabola at that scale) and a golden-section step is taken
+        # curve that is not a parabola at that scale) and a golden-section step is taken.
+        # As in Brent's method, a golden step counts as the side it cuts into, and a forced
+        # short step (the probe, the 2 xatol nudge) does not hold the next parabola back.
         vertex = (a + 0.02 * width < u < c - 0.02 * width
                   and abs(u - b) < 0.5 * steps[-2])
+        step = abs(u - b)
         if it == 0 and min(b - a, c - b) > 10 * LOCAL_WIDTH:
             # a parabola through grid points a step apart is ruled by the ends' asymmetry (a
             # steep wall on one side, a plateau on the other): a short probe next to b first,
             # so that the next parabola holds the local slope at b
             u = b + (LOCAL_WIDTH if wide_right else -LOCAL_WIDTH)
-            vertex = False
+            vertex, step = False, math.inf
         elif not vertex:
-            u = b + 0.381966 * ((c - b) if wide_right else (a - b))
+            side = (c - b) if wide_right else (a - b)
+            u, step = b + 0.381966 * side, abs(side)
         if abs(u - b) < xatol:
             if width < 8 * xatol or (vertex and b_vertex and width < LOCAL_WIDTH):
                 break
             u = b + (2 * xatol if wide_right else -2 * xatol)
-            vertex = False
-        steps.append(abs(u - b))
+            vertex, step = False, math.inf
+        steps.append(step)
         fu = post.abic(u)
         if fu < fb:
             if u < b:
