@@ -97,8 +97,8 @@ class ForcesInOrder:
         start: the first frame, or one after a frame without a result) and has junctions.
     """
 
-    def __init__(self):
-        self.previous = (None, None)  # (edge_cells, ForceResult) of the last frame
+    def __init__(self, previous=(None, None)):
+        self.previous = previous  # (edge_cells, ForceResult) of the last frame
         self.fresh = False
 
     def __call__(self, graph):
@@ -130,10 +130,11 @@ class FrameForces:
 
 class ChainStep:
     """:class:`ForcesInOrder` answering :class:`FrameForces` (what a chain's process sends
-    back: the whole result only with ``keep_results``, else the record and the tensions)."""
+    back: the whole result only with ``keep_results``, else the record and the tensions);
+    ``previous``: ``(edge_cells, ForceResult)`` of the frame before the first one, if any."""
 
-    def __init__(self, length_scale: float, keep_results: bool):
-        self.step = ForcesInOrder()
+    def __init__(self, length_scale: float, keep_results: bool, previous=(None, None)):
+        self.step = ForcesInOrder(previous)
         self.length_scale = float(length_scale)
         self.keep = bool(keep_results)
 
@@ -288,11 +289,6 @@ class ForceJob:
             self.answers[k].append(self.streams[k].get())
         self.order.popleft()
         return True, self.answers[k].popleft()
-
-    @property
-    def pending(self) -> int:
-        """Frames sent whose answers have not been taken."""
-        return len(self.order)
 
     def results(self, progress: bool = False) -> list:
         """Every answer not taken yet, in frame order (waits; with ``progress``, a bar over

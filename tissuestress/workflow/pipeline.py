@@ -49,14 +49,7 @@ from tissuestress.junctions import graph as _graph
 from tissuestress.util.progress import progress_bar
 from tissuestress.workflow import stages
 from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store, with_column
-from tissuestress.workflow.frameforces import (
-    FORCE_COLUMNS,
-    ForceJob,
-    FrameForces,
-    force_record,
-    frame_forces,
-    time_prior,
-)
+from tissuestress.workflow.frameforces import FORCE_COLUMNS, ChainStep, ForceJob
 from tissuestress.workflow.options import Options
 from tissuestress.workflow.result import (
     FIGURES,
@@ -126,11 +119,7 @@ def process_frame(t: int, graph, options: Options, previous=None) -> FrameResult
     if options.forces:
         prev = (None, None) if previous is None else (previous.graph.edge_cells,
                                                      previous.forces)
-        prior, start = time_prior(graph, *prev)
-        fres = frame_forces(graph, prior, start)
-        fresh = bool(graph.n_edges) and prior is None and start is None
-        ff = FrameForces(force_record(fres, options.length_scale, fresh),
-                         None if fres is None else fres.tension, fres)
+        ff = ChainStep(options.length_scale, keep_results=True, previous=prev)(graph)
     return _frame_result(t, graph, options, ff)
 
 
