@@ -43,32 +43,12 @@ def _ranks(x):
 @_helper
 def _by_two_keys(major, n_major, minor, n_minor):
     """Indices ordering the rows by ``major`` then ``minor`` (ranks below ``n_major``,
-    ``n_minor``), equal rows in input order: two stable counting sorts (loops only, no
-    library sort to compile)."""
-    m = major.size
-    tmp = np.empty(m, dtype=np.int64)
-    out = np.empty(m, dtype=np.int64)
-    cnt = np.empty(max(n_minor, n_major) + 1, dtype=np.int64)
-    for v in range(n_minor + 1):
-        cnt[v] = 0
-    for k in range(m):
-        cnt[minor[k] + 1] += 1
-    for v in range(n_minor):
-        cnt[v + 1] += cnt[v]
-    for k in range(m):
-        tmp[cnt[minor[k]]] = k
-        cnt[minor[k]] += 1
-    for v in range(n_major + 1):
-        cnt[v] = 0
-    for k in range(m):
-        cnt[major[k] + 1] += 1
-    for v in range(n_major):
-        cnt[v + 1] += cnt[v]
-    for q in range(m):
-        k = tmp[q]
-        out[cnt[major[k]]] = k
-        cnt[major[k]] += 1
-    return out
+    ``n_minor``), equal rows in input order: two stable counting sorts
+    (:func:`_stable_pass`, loops only, no library sort to compile)."""
+    order = np.empty(major.size, dtype=np.int64)
+    for k in range(major.size):
+        order[k] = k
+    return _stable_pass(_stable_pass(order, minor, n_minor), major, n_major)
 
 
 @njit(cache=True)
