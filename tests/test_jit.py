@@ -38,24 +38,44 @@ def _load(path, name):
     return mod
 
 
-def test_background_compile_fills_the_cache_that_the_call_then_loads(tmp_path, monkeypatch):
-    path = tmp_path / "ts_jit_probe.py"
-    path.write_text(KERNEL)
+@pytest.fixture
+def kernel_module(tmp_path, monkeypatch):
+    """``make(source)``: the source written and loaded as a module of its own (an empty numba
+    cache beside it), removed from ``sys.modules`` after the test."""
     monkeypatch.syspath_prepend(str(tmp_path))
-    mod = _load(path, "ts_jit_probe")
+    names = []
+
+    def make(source):
+        name = f"ts_jit_probe{len(names)}"
+        path = tmp_path / f"{name}.py"
+        path.write_text(source)
+        names.append(name)
+        return _load(path, name)
+
     try:
-        k = mod.weighted_sum
-        assert jit.will_compile(k)
-        proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
-        assert proc is not None and proc.wait(timeout=300) == 0
-        assert not jit.will_compile(k)
-        assert k(np.arange(4.0), 0.5) == 3.0
-        st = k.stats
-        assert sum(st.cache_hits.values()) == 1 and not st.cache_misses  # loaded, not compiled
-        # everything cached: no process
-        assert jit.precompile_in_background([(k, "(float64[::1], float64)")]) is None
+        yield make
     finally:
-        sys.modules.pop("ts_jit_probe", None)
+        for name in names:
+            sys.modules.pop(name, None)
+
+
+@pytest.fixture
+def probe_kernel(kernel_module):
+    """``weighted_sum`` of :data:`KERNEL`, in a module of its own with an empty cache."""
+    return kernel_module(KERNEL).weighted_sum
+
+
+def test_background_compile_fills_the_cache_that_the_call_then_loads(probe_kernel):
+    k = probe_kernel
+    assert jit.will_compile(k)
+    proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
+    assert proc is not None and proc.wait(timeout=300) == 0
+    assert not jit.will_compile(k)
+    assert k(np.arange(4.0), 0.5) == 3.0
+    st = k.stats
+    assert sum(st.cache_hits.values()) == 1 and not st.cache_misses  # loaded, not compiled
+    # everything cached: no process
+    assert jit.precompile_in_background([(k, "(float64[::1], float64)")]) is None
 
 
 def test_compile_kernels_reports_bad_specs(tmp_path):
@@ -74,30 +94,24 @@ def test_compile_kernels_reports_bad_specs(tmp_path):
 SLOW_KERNEL = KERNEL.replace("weighted_sum", "slow_sum")
 
 
-def test_compile_split_waits_for_the_background_then_loads(tmp_path, monkeypatch):
+def test_compile_split_waits_for_the_background_then_loads(kernel_module):
     """One kernel compiled here, the other in the background: compile_split returns once the
     background one is cached, and both calls then load (no compile in this process)."""
-    path = tmp_path / "ts_jit_split.py"
-    path.write_text(KERNEL + SLOW_KERNEL.split("from numba import njit", 1)[1])
-    monkeypatch.syspath_prepend(str(tmp_path))
-    mod = _load(path, "ts_jit_split")
-    try:
-        here = [(mod.weighted_sum, "(float64[::1], float64)")]
-        there = [(mod.slow_sum, "(float64[::1], float64)")]
-        assert jit.will_compile(mod.weighted_sum, mod.slow_sum)
-        proc = jit.compile_split(here, there, wait_for=there)
-        assert proc is not None
-        assert not jit.will_compile(mod.slow_sum)  # cached by the other process
-        assert mod.slow_sum(np.arange(4.0), 2.0) == 12.0
-        assert not mod.slow_sum.stats.cache_misses
-        assert sum(mod.slow_sum.stats.cache_hits.values()) == 1
-        assert mod.weighted_sum(np.arange(4.0), 0.5) == 3.0
-        assert proc.wait(timeout=300) == 0
-        # nothing left to do: no process, and waiting returns at once
-        assert jit.compile_split(here, there, wait_for=there) is None
-        assert jit.wait_background([mod.slow_sum])
-    finally:
-        sys.modules.pop("ts_jit_split", None)
+    mod = kernel_module(KERNEL + SLOW_KERNEL.split("from numba import njit", 1)[1])
+    here = [(mod.weighted_sum, "(float64[::1], float64)")]
+    there = [(mod.slow_sum, "(float64[::1], float64)")]
+    assert jit.will_compile(mod.weighted_sum, mod.slow_sum)
+    proc = jit.compile_split(here, there, wait_for=there)
+    assert proc is not None
+    assert not jit.will_compile(mod.slow_sum)  # cached by the other process
+    assert mod.slow_sum(np.arange(4.0), 2.0) == 12.0
+    assert not mod.slow_sum.stats.cache_misses
+    assert sum(mod.slow_sum.stats.cache_hits.values()) == 1
+    assert mod.weighted_sum(np.arange(4.0), 0.5) == 3.0
+    assert proc.wait(timeout=300) == 0
+    # nothing left to do: no process, and waiting returns at once
+    assert jit.compile_split(here, there, wait_for=there) is None
+    assert jit.wait_background([mod.slow_sum])
 
 
 def _specialised_by(kernels, run) -> list[str]:
@@ -154,28 +168,21 @@ def test_event_kernel_signatures_are_those_neighbour_pairs_calls(monkeypatch):
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this system")
-def test_a_forked_worker_waits_for_the_background_compile(tmp_path, monkeypatch):
+def test_a_forked_worker_waits_for_the_background_compile(probe_kernel):
     """A process forked after the background compile started (it cannot wait for that
     process itself: not its child) waits until the kernel is cached, then loads it."""
-    path = tmp_path / "ts_jit_wait.py"
-    path.write_text(KERNEL)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    mod = _load(path, "ts_jit_wait")
-    try:
-        k = mod.weighted_sum
-        proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
-        assert proc is not None
+    k = probe_kernel
+    proc = jit.precompile_in_background([(k, "(float64[::1], float64)")])
+    assert proc is not None
 
-        def worker():
-            ready = jit.wait_background([k])
-            value = k(np.arange(4.0), 0.5)
-            return ready, value, dict(k.stats.cache_hits), dict(k.stats.cache_misses)
+    def worker():
+        ready = jit.wait_background([k])
+        value = k(np.arange(4.0), 0.5)
+        return ready, value, dict(k.stats.cache_hits), dict(k.stats.cache_misses)
 
-        ready, value, hits, misses = fork.start(worker, fork=True).result()
-        assert ready and value == 3.0 and sum(hits.values()) == 1 and not misses
-        assert proc.wait(timeout=300) == 0
-    finally:
-        sys.modules.pop("ts_jit_wait", None)
+    ready, value, hits, misses = fork.start(worker, fork=True).result()
+    assert ready and value == 3.0 and sum(hits.values()) == 1 and not misses
+    assert proc.wait(timeout=300) == 0
 
 
 def test_an_edge_table_run_precompiles_no_tracking_kernel():
