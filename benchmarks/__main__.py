@@ -509,9 +509,10 @@ def _pipeline_lines() -> list[str]:
                          f"{'–' if wait is None else f'{wait:.2f}'} | "
                          f"{st['infer_s']:.2f} | {st.get('map_s', 0):.2f} | "
                          f"{st['total_s']:.2f} | {_forces_stage(sf, r.get('wt3'))} |")
-    lines += ["", "Until 2026-12-24 04:30 UTC the force inference ran frame by frame inside "
-              "the graph stage (its column is graph + forces); since then it runs in two "
-              "forked processes while the graphs are extracted and the movie inferred "
+    lines += ["", "Until commit 2c5789b (2026-12-24 04:47 UTC) the force inference ran frame "
+              "by frame inside the graph stage (its column is graph + forces); since then it "
+              "runs in forked processes (two on an untracked movie such as WT3, one on a "
+              "tracked movie) while the graphs are extracted and the movie inferred "
               "(`workflow.frameforces`), and the main process waits only for what is left "
               "(the figure in brackets)."]
     lines += _floor_lines(runs.get("now"))
