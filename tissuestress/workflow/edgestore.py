@@ -135,14 +135,14 @@ def as_edge_store(table) -> MemoryEdges | EdgeFile:
     raise TypeError(f"an edge table is a DataFrame or an EdgeFile, got {type(table).__name__}")
 
 
-def with_column(store, name: str, values, spill_dir=None):
+def with_column(store, name: str, values):
     """``store`` with column ``name`` set to ``values`` (one per row, in the store's order).
 
     Parameters
     ----------
     store : MemoryEdges or tissuestress.io.edgefile.EdgeFile
         In memory: the column is set in place. On disk: the file is written anew, a chunk of
-        whole frames at a time, beside the old one (or in ``spill_dir``), and the new
+        whole frames at a time, beside the old one, and the new
         :class:`~tissuestress.io.edgefile.EdgeFile` returned (the old one's folder goes with
         it).
     name : str
@@ -164,7 +164,7 @@ def with_column(store, name: str, values, spill_dir=None):
     if isinstance(store, MemoryEdges):
         store.table[name] = values
         return store
-    writer = EdgeWriter(spill_dir if spill_dir is not None else Path(store.path).parent.parent)
+    writer = EdgeWriter(Path(store.path).parent.parent)
     pos = 0
     for chunk in store.iter_chunks():
         chunk = chunk.reset_index(drop=True)
