@@ -6,6 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from scipy import ndimage
+from skimage.segmentation import relabel_sequential
 
 from tissuestress import io
 
@@ -93,6 +95,40 @@ def test_skeleton_8_connected_lines_separate_cells():
     sk[idx, idx] = True  # an 8-connected diagonal line
     lab = io.skeleton_to_labels(sk, drop_outside=False)
     assert lab.max() == 2
+
+
+def test_skeleton_outside_dropped_and_cells_renumbered_in_order():
+    """Dropping the outside renumbers the remaining cells 1..n in their order, as skimage's
+    relabel_sequential does (the reference), on random skeletons with several large border
+    regions, a frame of lines and none."""
+    rng = np.random.default_rng(3)
+    for trial in range(40):
+        h, w = rng.integers(40, 160, 2)
+        sk = np.zeros((h, w), bool)
+        step = int(rng.integers(5, 12))
+        sk[:, ::step] = sk[::step, :] = True
+        sk[rng.random((h, w)) < 0.03] = True
+        if trial % 3 == 0:  # open regions along the border, larger than 5 median cells
+            sk[: h // 3, : w // 3] = False
+            sk[-h // 4:, w // 2:] = False
+        if trial % 3 == 1:  # a frame of lines
+            sk[0] = sk[-1] = sk[:, 0] = sk[:, -1] = True
+            sk[1: h // 2, 1: w // 2] = False
+        got = io.skeleton_to_labels(sk)
+        ref, n = ndimage.label(~sk)
+        areas = np.bincount(ref.ravel(), minlength=n + 1)
+        inner = ref[1:-1, 1:-1] if sk[0].all() and sk[-1].all() and sk[:, 0].all() and \
+            sk[:, -1].all() else ref
+        ring = np.unique(np.r_[ref[0], ref[-1], ref[:, 0], ref[:, -1], inner[0], inner[-1],
+                               inner[:, 0], inner[:, -1]])
+        ring = ring[ring > 0]
+        big = ring[areas[ring] > 5.0 * np.median(areas[1:])]
+        ref[np.isin(ref, big)] = 0
+        ref = relabel_sequential(ref)[0]
+        assert got.dtype == np.int32
+        np.testing.assert_array_equal(got, ref)
+        if trial % 3 == 0:
+            assert big.size >= 1
 
 
 def test_binary_single_cell_is_labels():

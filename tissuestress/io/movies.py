@@ -37,7 +37,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
-from skimage.segmentation import relabel_sequential
 
 from tissuestress.io.cellpose import is_cellpose_side_file
 from tissuestress.io.defaults import FRAME_INTERVAL, KIND, PIXEL_SIZE
@@ -319,7 +318,7 @@ def skeleton_to_labels(
     if lines.ndim != 2:
         raise ValueError(f"skeleton_to_labels expects one 2-D frame, got shape {lines.shape}")
     labels, n = ndimage.label(~lines)  # 4-connectivity: 8-connected lines separate cells
-    labels = labels.astype(np.int32)
+    labels = labels.astype(np.int32, copy=False)
     if drop_outside and n > 0:
         areas = np.bincount(labels.ravel(), minlength=n + 1)
         # the border ring, or the ring just inside a 1-px frame of line pixels
@@ -329,9 +328,12 @@ def skeleton_to_labels(
         ring = ring[ring > 0]
         median = float(np.median(areas[1:])) if n > 0 else 0.0
         big = ring[areas[ring] > outside_factor * median]
-        if big.size:
-            labels[np.isin(labels, big)] = 0
-            labels, _, _ = relabel_sequential(labels)
+        if big.size:  # drop them and renumber the rest 1..n' in the same order
+            keep = np.ones(n + 1, dtype=bool)
+            keep[0] = False
+            keep[big] = False
+            new_id = np.where(keep, np.cumsum(keep), 0).astype(np.int32)
+            labels = new_id[labels]
     return labels
 
 
