@@ -148,3 +148,34 @@ def test_r_map_sigma_fi_and_stress_correlation_name_their_test(result):
 def test_length_label():
     assert figures.length_label("x", None) == "x (px)"
     assert figures.length_label("y", "µm") == "y (µm, down)"
+
+
+def test_one_frame_figures_say_what_is_undefined_and_show_the_frame(result):
+    """A single image (a wing for force inference) has no C*(t) and no T1s: the figures say
+    so in words instead of drawing empty axes; its sigma_FI is one visible point with its
+    posterior error bar."""
+    movie = label_movie(1, size=48, width=150, n=60, seed=5)
+    opts = pipeline.Options(n_boot=20, n_surrogates=99, forces=True, figures=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        one = pipeline.run(movie, opts, name="one")
+    res = one.inference
+    assert not np.isfinite(res.c_star).any()
+    ax = figures.c_star(res).axes[0]
+    assert any("C*(t) undefined" in t.get_text() for t in ax.texts)
+    assert ax.get_legend() is None  # no legend of lines that are not drawn
+    fig = figures.c_star_t1(res, one.frames)
+    assert any("two or more frames" in t.get_text() for t in fig.axes[1].texts)
+    fr = one.frames
+    assert np.isfinite(fr["sigma_fi_xy"]).sum() == 1
+    ax = figures.sigma_fi(fr).axes[0]
+    drawn = [ln for ln in ax.get_lines() if ln.get_marker() not in (None, "None", "")]
+    xy = [ln for ln in drawn if np.allclose(ln.get_ydata(), fr["sigma_fi_xy"], equal_nan=True)]
+    assert xy, "sigma_FI,xy of the one frame is drawn with a marker"
+    bars = [c for c in ax.containers if hasattr(c, "has_yerr") and c.has_yerr]
+    assert bars, "with its error bar"
+    # a movie keeps its C*(t) legend, its sigma_FI band and no notes
+    ax = figures.c_star(result.inference).axes[0]
+    assert ax.get_legend() is not None and not ax.texts
+    ax = figures.sigma_fi(result.frames).axes[0]
+    assert ax.collections and not ax.containers

@@ -191,6 +191,10 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
     label = rf"$C^*(t)$, $l^*={ls:.2f}$" if np.isfinite(ls) else r"$C^*(t)$"
     ax.plot(t, result.c_star, color=colour, marker=".", ms=4,
             label=label + ("" if sig else " (not significant)"))
+    defined = np.isfinite(np.asarray(result.c_star, float)).any()
+    if not defined:
+        ax.text(0.5, 0.5, "C*(t) undefined\n(no l*: too few usable frames or constant series)",
+                transform=ax.transAxes, ha="center", va="center")
     ax.set_title(_wrap(result.verdict, 80), fontsize=8.5,
                  color="k" if sig else "0.3")
     ax.set_xlabel(xlabel)
@@ -214,7 +218,8 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
         unit = f" ({stress_unit})" if stress_unit else ""
         ax2.set_ylabel(("known stress" if len(series) > 1 else labels[-1].split(" ($R")[0])
                        + unit)
-    ax.legend(handles, labels, loc="upper left", fontsize=7, framealpha=0.8)
+    if defined or series:  # no legend of lines that are not drawn
+        ax.legend(handles, labels, loc="upper left", fontsize=7, framealpha=0.8)
     return fig
 
 
@@ -398,6 +403,9 @@ def c_star_t1(result, frames, *, time=None):
             t, xlabel = x, (time[1] if isinstance(time, tuple) else "time")
     width = float(np.median(np.diff(t))) * 0.8 if t.size > 1 else 0.8
     ax2.bar(t, frames["n_t1"], width=width, color="C2", label="T1 transitions")
+    if t.size < 2:
+        ax2.text(0.5, 0.5, "no T1 counts: a T1 needs two or more frames",
+                 transform=ax2.transAxes, ha="center", va="center")
     if "n_divisions" in frames.columns and frames["n_divisions"].sum():
         ax2.plot(t, frames["n_divisions"], color="C4", marker=".", lw=1, label="divisions")
     ax2.set_ylabel("events per frame")
@@ -540,13 +548,21 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
     f = frames["frame"].to_numpy()
     x, xlabel = (f, "frame") if time is None else (time[0].reindex(f).to_numpy(), time[1])
     xy = frames["sigma_fi_xy"].to_numpy(float)
-    ax.plot(x, xy, color="C0", lw=1.5, label=r"$\sigma_{FI,xy}$")
-    if "sigma_fi_xy_std" in frames.columns:
-        sd = frames["sigma_fi_xy_std"].to_numpy(float)
-        ax.fill_between(x, xy - 2 * sd, xy + 2 * sd, color="C0", alpha=0.2, lw=0,
-                        label=r"$\pm 2$ posterior s.d.")
+    few = np.isfinite(xy).sum() < 3  # a line through one or two frames would not show
+    mk = "o" if few else None
+    sd = (frames["sigma_fi_xy_std"].to_numpy(float) if "sigma_fi_xy_std" in frames.columns
+          else None)
+    if few and sd is not None:
+        ax.errorbar(x, xy, yerr=2 * sd, color="C0", marker=mk, lw=1.5, capsize=3,
+                    label=r"$\sigma_{FI,xy}$, $\pm 2$ posterior s.d.")
+    else:
+        ax.plot(x, xy, color="C0", lw=1.5, marker=mk, label=r"$\sigma_{FI,xy}$")
+        if sd is not None:
+            ax.fill_between(x, xy - 2 * sd, xy + 2 * sd, color="C0", alpha=0.2, lw=0,
+                            label=r"$\pm 2$ posterior s.d.")
     dev = 0.5 * (frames["sigma_fi_xx"].to_numpy(float) - frames["sigma_fi_yy"].to_numpy(float))
-    ax.plot(x, dev, color="C3", lw=1, label=r"$(\sigma_{FI,xx}-\sigma_{FI,yy})/2$")
+    ax.plot(x, dev, color="C3", lw=1, marker="s" if few else None,
+            label=r"$(\sigma_{FI,xx}-\sigma_{FI,yy})/2$")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"$\sigma_{FI}$ (mean tension / length)")
     handles, labels = ax.get_legend_handles_labels()
