@@ -264,3 +264,26 @@ def test_a_frame_after_an_empty_one_is_marked_as_starting_afresh(movie):
     want = pd.DataFrame([fr.record for fr in frs])[list(pipeline.FORCE_COLUMNS)]
     pd.testing.assert_frame_equal(res.frames[list(pipeline.FORCE_COLUMNS)].reset_index(
         drop=True), want)
+
+
+def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
+    """A tracked movie sheared in small steps: the previous frame's tensions explain the next
+    frame so well that ABIC is lowest at the upper end of the mu range in some frames. There
+    the posterior s.d. would be as narrow as the range's end makes it (tens of times below
+    the neighbouring frames'), so none is given (NaN), and the message says why and names
+    the prior mean (the previous frame's tensions, not uniform ones)."""
+    st = sim.random_state(36, seed=21, p0=3.75)
+    step = frameforces.ForcesInOrder()
+    edges = []
+    for k in range(5):
+        fr = step(graph.extract(sim.render(st.sheared(0.002 * k), px_per_cell=16)))
+        edges.append(fr.abic_edge)
+        msg = " ".join(fr.warnings)
+        if fr.abic_edge == "upper":
+            assert np.isnan(fr.stress_std).all() and fr.mu == pytest.approx(1e4)
+            assert "no posterior s.d." in msg and "previous frame" in msg
+            assert np.isfinite(fr.stress[0, 1]) and np.isfinite(fr.tension).sum() > 50
+        else:
+            assert np.isfinite(fr.stress_std[0, 1]) and fr.stress_std[0, 1] > 0
+            assert "upper end" not in msg
+    assert "upper" in edges and "" in edges  # both kinds of frame were met

@@ -558,8 +558,11 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
     else:
         ax.plot(x, xy, color="C0", lw=1.5, marker=mk, label=r"$\sigma_{FI,xy}$")
         if sd is not None:
+            gaps = int((np.isfinite(xy) & ~np.isfinite(sd)).sum())
             ax.fill_between(x, xy - 2 * sd, xy + 2 * sd, color="C0", alpha=0.2, lw=0,
-                            label=r"$\pm 2$ posterior s.d.")
+                            label=r"$\pm 2$ posterior s.d." + (
+                                f" (none in {gaps} frames: μ at its upper end)" if gaps
+                                else ""))
     dev = 0.5 * (frames["sigma_fi_xx"].to_numpy(float) - frames["sigma_fi_yy"].to_numpy(float))
     ax.plot(x, dev, color="C3", lw=1, marker="s" if few else None,
             label=r"$(\sigma_{FI,xx}-\sigma_{FI,yy})/2$")

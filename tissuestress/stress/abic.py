@@ -196,6 +196,8 @@ class Posterior:
     rank : int
         ``M - nullity`` (at most N): the number of independent rows. With a ridge on the
         pressures, pressure-only null directions are not counted.
+    uniform_prior : bool
+        No ``prior_mean`` was given (every tension's prior mean is 1).
 
     The fill-reducing ordering (SuperLU's minimum degree on H + H^T) and the pattern of the
     factor are computed once, by the first factorisation; every factorisation is a sparse
@@ -216,6 +218,7 @@ class Posterior:
         if pm.shape != (n_t,) or not np.isfinite(pm).all():
             raise ValueError(f"prior_mean must be {n_t} finite tensions, got shape {pm.shape}")
         self.m = np.r_[pm, np.zeros(self.M - n_t)]  # B^T (prior mean)
+        self.uniform_prior = prior_mean is None
         self.perm = None
         self.cache: dict[float, tuple] = {}
         z0, z1 = NULLITY_PROBE

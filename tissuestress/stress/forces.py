@@ -463,7 +463,10 @@ class ForceResult:
     stress_std : (2, 2) float64
         Posterior standard deviation of ``stress`` (Gaussian posterior at the chosen mu, with
         the fitted noise variance; the normalisation to mean tension 1 is propagated to first
-        order). The pressure gauge is not an uncertainty and is not included.
+        order). The pressure gauge is not an uncertainty and is not included. NaN when ABIC
+        is lowest at the upper end of the mu range (``abic_edge == 'upper'``): there the
+        posterior is as narrow as the range's end makes it (about 1/sqrt(mu_max)), whatever
+        the data say.
     cell_stress : (C, 2, 2) float64
         Batchelor stress of each cell (NaN for cells without area, pressure or tensions).
     stress_area : float
@@ -1149,9 +1152,13 @@ def _solution_messages(sol, mu_range, cond_max):
                f"the search range (monotone there: the balance is better than any prior "
                f"width); the mu -> 0 limit is returned, {what}")
     elif sol.edge == "upper":
+        mean = ("uniform" if post.uniform_prior
+                else "the prior tensions given, e.g. the previous frame's")
         yield (f"force inference: ABIC is lowest at the upper end mu = {mu_range[1]:.3g} of "
-               f"the search range: the prior dominates, tensions are close to uniform and "
-               f"the geometry carries little force information")
+               f"the search range: the prior dominates, tensions are close to the prior mean "
+               f"({mean}) and the geometry adds little force information; no posterior s.d. "
+               f"of the stress is given (at the end of the range it measures the range, not "
+               f"the data)")
     if abs(post.nullity_slope - post.nullity) > 0.1:
         yield (f"force inference: the balance rows are nearly rank-deficient (null-space "
                f"count {post.nullity_slope:.2f} is not an integer): some tension patterns are "
@@ -1188,6 +1195,8 @@ def _package(net, sysm, sol, warns, _warn) -> ForceResult:
     else:
         cs, st, area = batchelor_stress(net, tension, pressure)
     st_std = _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs)
+    if sol.edge == "upper":  # the s.d. at the range's end measures the end, not the data
+        st_std = np.full((2, 2), np.nan)
     if sol.ill:
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
         st[0, 0] = st[1, 1] = st_std[0, 0] = st_std[1, 1] = np.nan
