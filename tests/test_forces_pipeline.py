@@ -273,10 +273,11 @@ def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
     the neighbouring frames'), so none is given (NaN), and the message says why and names
     the prior mean (the previous frame's tensions, not uniform ones)."""
     st = sim.random_state(36, seed=21, p0=3.75)
+    movie = np.stack([sim.render(st.sheared(0.002 * k), px_per_cell=16) for k in range(5)])
     step = frameforces.ForcesInOrder()
     edges = []
     for k in range(5):
-        fr = step(graph.extract(sim.render(st.sheared(0.002 * k), px_per_cell=16)))
+        fr = step(graph.extract(movie[k]))
         edges.append(fr.abic_edge)
         msg = " ".join(fr.warnings)
         if fr.abic_edge == "upper":
@@ -287,3 +288,12 @@ def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
             assert np.isfinite(fr.stress_std[0, 1]) and fr.stress_std[0, 1] > 0
             assert "upper end" not in msg
     assert "upper" in edges and "" in edges  # both kinds of frame were met
+    # the pipeline: one column per frame, the frames listed in the summary, one warning
+    res = pipeline.run(movie, pipeline.Options(forces=True, n_boot=0, figures=False))
+    assert res.frames["fi_abic_edge"].tolist() == edges
+    upper = [k for k, e in enumerate(edges) if e == "upper"]
+    assert res.summary["forces"]["upper_end_frames"] == upper
+    assert res.summary["forces"]["lower_end_frames"] == []
+    assert np.isnan(res.frames["sigma_fi_xy_std"].to_numpy()[upper]).all()
+    (w,) = [m for m in res.warnings if "upper end of the mu range" in m]
+    assert f"in {len(upper)} of 5 frames" in w

@@ -31,7 +31,7 @@ __all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "FORCES_AHEAD", "frame_forces", "time
 
 #: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
 FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
-                 "fi_residual", "fi_n_tensions", "fi_message", "fi_chain_start")
+                 "fi_abic_edge", "fi_residual", "fi_n_tensions", "fi_message", "fi_chain_start")
 
 
 def frame_forces(graph, prior=None, start_mu=None):
@@ -195,6 +195,8 @@ def force_record(fres, length_scale: float, chain_start: bool = False) -> dict:
         "sigma_fi_xx": float(st[0, 0]), "sigma_fi_yy": float(st[1, 1]),
         "sigma_fi_xy": float(st[0, 1]), "sigma_fi_xy_std": float(sd[0, 1]),
         "fi_mu": float(fres.mu) if fres is not None else float("nan"),
+        # "upper" / "lower": ABIC lowest at that end of the mu range (its rule applied)
+        "fi_abic_edge": fres.abic_edge if fres is not None else "",
         "fi_residual": float(fres.residual) if fres is not None else float("nan"),
         "fi_n_tensions": int(fres.n_tensions) if fres is not None else 0,
         "fi_message": "; ".join(([fres.message] if fres is not None and fres.message

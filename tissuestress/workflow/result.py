@@ -28,7 +28,7 @@ from tissuestress.stress.stressmap import LocalCStar
 from tissuestress.util import fork
 from tissuestress.workflow.edgestore import MemoryEdges, as_edge_store
 from tissuestress.workflow.options import Options
-from tissuestress.workflow.stages import forces_summary
+from tissuestress.workflow.stages import forces_summary, forces_warnings
 
 __all__ = ["MovieResult", "RunInput", "bundle", "write_figures", "figure_jobs", "time_axis",
            "FIGURES",
@@ -465,6 +465,7 @@ def _summary(store, run: RunInput, res, frames, options: Options, *, stress_df, 
     inf_params = inf.pop("params")
     inf.pop("warnings")
     option_names = set(options.to_dict())
+    forces = forces_summary(frames, stress_df, options) if options.forces else None
     summary = {
         "name": run.name if run.name is not None else _default_name(run.source),
         "source": _source_repr(run.source),
@@ -486,9 +487,10 @@ def _summary(store, run: RunInput, res, frames, options: Options, *, stress_df, 
         **inf,
         "parameters": {**options.to_dict(),
                        **{k: v for k, v in inf_params.items() if k not in option_names}},
-        "warnings": list(res.warnings) + list(warnings),
+        "warnings": list(res.warnings) + list(warnings) + (
+            forces_warnings(forces) if forces else []),
         "power": significance.power_summary(res.significance),
-        **({"forces": forces_summary(frames, stress_df, options)} if options.forces else {}),
+        **({"forces": forces} if forces is not None else {}),
         "tracking": None if tracked is None else tracked[3],
         "versions": io.versions(),
         "timings": timings,

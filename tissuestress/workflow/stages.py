@@ -11,7 +11,8 @@ same however the table is kept:
   two passes over the chunks (the windows, then local C* per window per frame);
 * :func:`track_cells`: cells followed through the movie, T1s and divisions (it needs the
   whole table in memory: skipped, warned, when the table is on disk);
-* :func:`forces_summary`: the movie's numbers of force inference.
+* :func:`forces_summary`: the movie's numbers of force inference; :func:`forces_warnings`:
+  its warnings.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from tissuestress.workflow.options import Options
 
 __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress_map",
            "track_cells", "start_cells", "start_tracking", "TrackingJob", "forces_summary",
+           "forces_warnings",
            "T1_KERNELS"]
 
 #: The T1 kernels of the tracking stage (:func:`tissuestress.junctions.tracking.t1_events`)
@@ -451,6 +453,10 @@ def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
            "fresh_start_frames": ([int(f) for f in numbers[frames["fi_chain_start"]
                                                            .to_numpy(bool)]]
                                   if "fi_chain_start" in frames else None)}
+    if "fi_abic_edge" in frames:  # frames where an end rule of the mu search applied
+        edge = frames["fi_abic_edge"].fillna("").to_numpy(str)
+        for end in ("upper", "lower"):
+            out[f"{end}_end_frames"] = [int(f) for f in numbers[edge == end]]
     if "c_star" in frames.columns:
         out["r_sigma_fi_xy_c_star"] = _forces.series_correlation(
             frames["sigma_fi_xy"], frames["c_star"], seed=options.seed)
@@ -461,6 +467,19 @@ def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
                 out[f"r_sigma_fi_xy_{c}"] = _forces.series_correlation(
                     frames["sigma_fi_xy"], st[c].reindex(frames["frame"]), seed=options.seed)
     return out
+
+
+def forces_warnings(summary: dict) -> list[str]:
+    """Movie-level warnings of :func:`forces_summary`'s numbers: the frames where ABIC was
+    lowest at the upper end of the mu range (the prior dominates, no posterior s.d.)."""
+    upper = summary.get("upper_end_frames") or []
+    if not upper:
+        return []
+    shown = ", ".join(str(f) for f in upper[:8]) + (", ..." if len(upper) > 8 else "")
+    return [f"force inference: ABIC is lowest at the upper end of the mu range in "
+            f"{len(upper)} of {summary['frames_inferred']} frames ({shown}): their tensions "
+            f"stay close to the prior mean (the previous frame's, in a tracked movie) and "
+            f"their sigma_fi_xy_std is NaN (forces.upper_end_frames; docs/forces.md)"]
 
 
 def _num(x):
