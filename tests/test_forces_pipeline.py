@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 import pytest
+import tifffile
 
-from tissuestress import sim
+from tissuestress import cli, sim
 from tissuestress.junctions import graph
 from tissuestress.sim import known_tension
 from tissuestress.stress import forces
@@ -63,10 +65,6 @@ def test_pipeline_without_forces_has_no_force_columns(movie):
 
 
 def test_cli_forces_flag(movie, tmp_path):
-    import tifffile
-
-    from tissuestress import cli
-
     src = tmp_path / "movie.tif"
     tifffile.imwrite(src, movie)
     out = tmp_path / "rep"
@@ -297,3 +295,20 @@ def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
     assert np.isnan(res.frames["sigma_fi_xy_std"].to_numpy()[upper]).all()
     (w,) = [m for m in res.warnings if "upper end of the mu range" in m]
     assert f"in {len(upper)} of 5 frames" in w
+
+
+def test_cli_prints_a_forces_line_from_the_summary(movie, tmp_path, capsys):
+    """`infer --forces` prints, under the movie's row, the frames inferred, the median mu and
+    R(σ_FI,xy, C*) as summary.json has them (a 4-frame movie: too few frames for R)."""
+    src = tmp_path / "movie.tif"
+    tifffile.imwrite(src, movie)
+    code = cli.main(["infer", str(src), "-o", str(tmp_path / "rep"), "--forces", "--n-boot",
+                     "0", "--no-figures"])
+    assert code == 0
+    text = capsys.readouterr().out
+    f = json.loads(next((tmp_path / "rep").rglob("summary.json")).read_text())["forces"]
+    (line,) = [ln.strip() for ln in text.splitlines() if "frame(s) inferred" in ln]
+    assert line.startswith(f"forces: {f['frames_inferred']} frame(s) inferred, median mu = "
+                           f"{f['median_mu']:.3g}")
+    r = f["r_sigma_fi_xy_c_star"]["r"]
+    assert f"R(σ_FI,xy, C*) = {r:.2f}" in line if r is not None else "too few frames" in line

@@ -128,6 +128,28 @@ def _stress_lines(s) -> list[str]:
             for name, st in s.get("stress", {}).items()]
 
 
+def _pair_text(test) -> str:
+    """``0.64 [0.53, 0.74] (p = 0.002, first differences)`` of a pair test in summary.json."""
+    if not test or test.get("r") is None:
+        return "— (too few frames)"
+    return f"{_fmt(test['r'])}{_interval(test.get('interval'))}{_test_p(test)}"
+
+
+def _forces_lines(s) -> list[str]:
+    """With ``--forces``: frames inferred, median mu and residual, R(σ_FI,xy, C*) and
+    R(σ_FI,xy, σ) of each known stress."""
+    f = s.get("forces")
+    if not f:
+        return []
+    line = (f"forces: {f['frames_inferred']} frame(s) inferred, median mu = "
+            f"{_fmt(f.get('median_mu'), '.3g')}, median residual = "
+            f"{_fmt(f.get('median_residual'), '.2g')}; R(σ_FI,xy, C*) = "
+            f"{_pair_text(f.get('r_sigma_fi_xy_c_star'))}")
+    known = [f"R(σ_FI,xy, {k[len('r_sigma_fi_xy_'):]}) = {_pair_text(v)}"
+             for k, v in f.items() if k.startswith("r_sigma_fi_xy_") and k != "r_sigma_fi_xy_c_star"]
+    return [line] + [f"forces: {k}" for k in known]
+
+
 def _warning_lines(s) -> list[str]:
     w = s.get("warnings") or []
     lines = [f"warning: {x[:160]}" for x in w[:MAX_WARNINGS_SHOWN]]
@@ -142,7 +164,7 @@ def _read_note_lines(s) -> list[str]:
 
 
 #: Lines printed under a movie's row, indented: functions summary -> list of str.
-DETAIL_LINES = [_stress_lines, _read_note_lines, _warning_lines]
+DETAIL_LINES = [_stress_lines, _forces_lines, _read_note_lines, _warning_lines]
 
 #: Widest movie-name column; longer names get a line of their own above their numbers.
 NAME_WIDTH_MAX = 32
