@@ -121,6 +121,10 @@ def test_edge_table_input_end_to_end(tmp_path, capsys):
     assert "versions" in summary and summary["versions"]["numpy"] == np.__version__
     text = capsys.readouterr().out
     assert "sigma_xy: R(σ,C*)" in text and "1 done" in text
+    # the p printed is that of the correlation of first differences, printed beside it
+    t = st["sigma_xy"]["r_sigma_c_star_test"]
+    assert (f"sigma_xy: R(σ,C*) = {st['sigma_xy']['r_sigma_c_star']:.2f} (first differences: "
+            f"R = {t['r_diff']:.2f}, p = {t['p_value']:.2g})") in text
     # significance: a p column, the same p as the library, a verdict per movie at the end
     assert summary["p_value"] == pytest.approx(direct.p_value) and summary["p_value"] <= 0.05
     assert summary["verdict"] == direct.verdict

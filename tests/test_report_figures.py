@@ -143,6 +143,8 @@ def test_r_map_sigma_fi_and_stress_correlation_name_their_test(result):
     assert any("not significant" in ln.get_label() for a in fig.axes for ln in a.get_lines())
     assert figures.test_text("R", {"r": 0.5, "p_value": None}) == "R = 0.50 (too short to test)"
     assert figures.test_text("R", None) == "R: not computed"
+    assert (figures.test_text("R", {"r": -0.73, "r_diff": 0.02, "p_value": 0.85})
+            == "R = -0.73; first differences: R = 0.02, p = 0.85: not significant")
 
 
 def test_length_label():

@@ -113,11 +113,15 @@ COLUMNS = [
 
 
 def _test_p(test) -> str:
-    """`` (p = 0.001)`` of a trend-robust pair test in summary.json ("" when absent)."""
+    """`` (first differences: R = 0.45, p = 0.001)`` of a trend-robust pair test in
+    summary.json ("" when absent): the correlation the test is about, and its p."""
     if not test:
         return ""
     p = test.get("p_value")
-    return " (too short to test)" if p is None else f" (p = {p:.2g}, first differences)"
+    if p is None:
+        return " (too short to test)"
+    rd = test.get("r_diff")
+    return f" (first differences: {'' if rd is None else f'R = {rd:.2f}, '}p = {p:.2g})"
 
 
 def _stress_lines(s) -> list[str]:
@@ -129,7 +133,8 @@ def _stress_lines(s) -> list[str]:
 
 
 def _pair_text(test) -> str:
-    """``0.64 [0.53, 0.74] (p = 0.002, first differences)`` of a pair test in summary.json."""
+    """``0.64 [0.53, 0.74] (first differences: R = 0.47, p = 0.002)`` of a pair test in
+    summary.json."""
     if not test or test.get("r") is None:
         return "— (too few frames)"
     return f"{_fmt(test['r'])}{_interval(test.get('interval'))}{_test_p(test)}"

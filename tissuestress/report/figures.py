@@ -510,14 +510,18 @@ def save(fig, path, dpi: int = 110) -> Path:
 def test_text(name: str, test: dict | None) -> str:
     """One line for a correlation and its trend-robust test
     (:meth:`tissuestress.stress.significance.PairTestResult.to_dict`), e.g.
-    ``"R(σ_FI,xy, C*) = -0.73, p = 0.41 (first differences): not significant"``."""
+    ``"R(σ_FI,xy, C*) = -0.73; first differences: R = 0.02, p = 0.86: not significant"``:
+    the level correlation, then the correlation the test is about (two trends alone make a
+    strong level correlation)."""
     if not test or test.get("r") is None:
         return f"{name}: not computed"
     p = test.get("p_value")
     if p is None:
         return f"{name} = {test['r']:.2f} (too short to test)"
     word = "significant" if is_significant(p) else "not significant"
-    return f"{name} = {test['r']:.2f}, p = {p:.2g} (test on first differences): {word}"
+    rd = test.get("r_diff")
+    diff = f"R = {rd:.2f}, " if rd is not None else ""
+    return f"{name} = {test['r']:.2f}; first differences: {diff}p = {p:.2g}: {word}"
 
 
 def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = None,
