@@ -302,6 +302,10 @@ def test_sample_through_stress_widget(make_napari_viewer_proxy, qtbot, errors):
     r = np.corrcoef(sig.to_numpy(), widget.result.c_star)[0, 1]
     assert widget.result.stress["sigma_xy"].r_sigma_c_star == pytest.approx(r, abs=1e-9)
     assert "R(σ, C*)" in widget.status.text()
+    # beside it, the trend-robust test of that correlation (first differences), as the CLI's
+    t = widget.bundle.summary["stress"]["sigma_xy"]["r_sigma_c_star_test"]
+    assert f"first differences: R = {t['r_diff']:.2f}, p = {t['p_value']:.2g}" in \
+        widget.status.text()
     # the significance verdict is a line of its own: the sample movie carries a stress signal
     assert widget.result.p_value < 0.01
     assert f"verdict: {widget.result.verdict}" in widget.status.text().splitlines()
@@ -741,7 +745,7 @@ def test_stress_with_known_truth(make_napari_viewer_proxy, qtbot, errors):
     _run(qtbot, widget)
     assert set(widget.result.stress) == {"sigma_xy"}
     assert widget.result.stress["sigma_xy"].r_sigma_c_star == pytest.approx(1.0, abs=1e-9)
-    assert "R(σ, C*) = 1.000" in widget.status.text()
+    assert "sigma_xy: R(σ, C*) = 1.00 (too short to test)" in widget.status.text()
     assert "verdict: not testable: movie too short (5 usable frames" in widget.status.text()
     twins = [ax for ax in widget.figure.axes if ax.get_ylabel().startswith("ground truth")]
     assert len(twins) == 1

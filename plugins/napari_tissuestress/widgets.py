@@ -41,7 +41,7 @@ from qtpy.QtWidgets import (
 from napari_tissuestress import core as _core
 from napari_tissuestress import plots as _plots
 from tissuestress.junctions import edges
-from tissuestress.report.figures import save
+from tissuestress.report.figures import save, test_text
 from tissuestress.stress.inference import MIN_FRAMES
 from tissuestress.workflow import pipeline
 from tissuestress.workflow.pipeline import Options
@@ -444,8 +444,11 @@ class StressWidget(_LayerWidget):
             f"l* = {r.l_star:.3f}, ω* = {r.omega_star:.0f}°, R = {r.r_max:.3f} over "
             f"{self._n_frames} frames, {len(self.table)} edges"
         )
-        for name, sc in r.stress.items():
-            text += f"; ground truth {name}: R(σ, C*) = {sc.r_sigma_c_star:.3f}"
+        tests = {k: v.get("r_sigma_c_star_test") for k, v in
+                 ((out.summary or {}).get("stress") or {}).items()}
+        for name, sc in r.stress.items():  # with the trend-robust test of that R
+            text += "; ground truth " + test_text(f"{name}: R(σ, C*)", tests.get(name) or {
+                "r": sc.r_sigma_c_star, "p_value": None})
         if out.t1 is not None:
             text += f"; {len(out.t1)} T1s"
         # the verdict of the significance test (is there a stress signal at all?)
