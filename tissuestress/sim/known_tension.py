@@ -71,6 +71,9 @@ class KnownTissue:
     medium : int
         Index of the medium around a colony among the network's cells (pressure 0, label 0
         in :func:`render_labels`); -1 for a confluent periodic tissue.
+    softened : (E,) bool or None
+        Junctions whose (straight) tension the softening of collapsing junctions changed
+        from the draw (lowered, or raised as a neighbour); None where not recorded.
     """
 
     network: Network
@@ -84,6 +87,7 @@ class KnownTissue:
     residual: float
     seed: int = 0
     medium: int = -1
+    softened: np.ndarray | None = None
 
     @property
     def labels(self) -> np.ndarray:
@@ -253,7 +257,8 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     KnownTissue
         Relaxed to a largest vertex force below 1e-10 with every junction longer than 0.1
         (cell spacing 1); ``seed`` holds the seed used. Its tensions are the drawn ones,
-        except those lowered to stop a collapse (all within ``1 +- t_spread``).
+        except those lowered to stop a collapse (all within ``1 +- t_spread``), flagged in
+        ``softened``.
 
     Raises
     ------
@@ -266,6 +271,7 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
         used = seed + 7919 * attempt
         topo = _Topology(n, used, jitter)
         T, A0 = _draw(topo, used, t_spread, a_spread)
+        drawn = T.copy()
         r, P, res = _relax_softening(topo, T, A0, 1.0 - t_spread, soften,
                                      t_range=2 * t_spread)
         if res < 1e-10:
@@ -273,7 +279,7 @@ def known_tissue(n: int = 6, seed: int = 0, *, t_spread: float = 0.3,
     else:
         raise RuntimeError(f"known_tissue: no balanced tissue without a collapsing junction in "
                            f"{max_attempts} attempts from seed {seed}; lower t_spread")
-    return _tissue(topo, r, T, P, res, curved, used)
+    return _tissue(topo, r, T, P, res, curved, used, softened=T != drawn)
 
 
 def _draw(topo, seed, t_spread, a_spread):
@@ -306,9 +312,9 @@ def _relax_softening(topo, T, A0, t_min, rounds, min_length=0.1, K=1.0, t_range=
     return r, P, float("inf")
 
 
-def _tissue(topo, r, T, P, res, curved, used) -> KnownTissue:
+def _tissue(topo, r, T, P, res, curved, used, softened=None) -> KnownTissue:
     """The KnownTissue of relaxed positions (arcs if ``curved``); a colony's medium is the
-    extra cell ``topo.n_cells`` at pressure 0."""
+    extra cell ``topo.n_cells`` at pressure 0; ``softened`` as in :class:`KnownTissue`."""
     medium = getattr(topo, "medium", -1)
     if medium >= 0:
         P = np.append(P, 0.0)
@@ -335,7 +341,7 @@ def _tissue(topo, r, T, P, res, curved, used) -> KnownTissue:
         cell_area=area, cell_closed=closed, periodic=medium < 0)
     return KnownTissue(network=net, tension=T, pressure=P, curvature=kappa, box=topo.box,
                        ring=topo.ring, ring_shift=topo.shift, ring_ptr=topo.ptr, residual=res,
-                       seed=used, medium=medium)
+                       seed=used, medium=medium, softened=softened)
 
 
 class _Colony(_Topology):
@@ -490,10 +496,11 @@ def known_colony(n_cells: int = 150, seed: int = 0, *, boundary_tension: float =
         free = topo.right == topo.medium
         T[free] += boundary_tension - 1.0
         t_min = np.where(free, boundary_tension, 1.0) - t_spread
+        drawn = T.copy()
         r, P, res = _relax_softening(topo, T, A0, t_min, soften, K=area_stiffness,
                                      t_range=2 * t_spread)
         if res < 1e-10:
-            return _tissue(topo, r, T, P, res, curved, used)
+            return _tissue(topo, r, T, P, res, curved, used, softened=T != drawn)
     raise RuntimeError(f"known_colony: no balanced colony in {max_attempts} attempts from "
                        f"seed {seed}; lower t_spread")
 
@@ -532,7 +539,8 @@ def known_series(n: int = 6, seed: int = 0, frames: int = 10, *, drift: float = 
     T = first.tension.copy()
     A0 = _draw(topo, first.seed, t_spread, a_spread)[1]  # the first frame's target areas
     r = first.network.vertices
-    out = [_tissue(topo, r, T, first.pressure, first.residual, curved, first.seed)]
+    out = [_tissue(topo, r, T, first.pressure, first.residual, curved, first.seed,
+                   softened=first.softened)]
     for k in range(1, frames):
         for _ in range(10):  # a draw that collapses a junction is drawn again
             Tk = np.clip(T + drift * rng.standard_normal(T.size), 0.3, 2.0)
@@ -661,8 +669,11 @@ def score(t: KnownTissue, tension, edge_cells=None) -> dict:
     -------
     dict
         ``r`` (Pearson), ``spearman``, ``rel_rms`` (RMS of the difference over the RMS
-        spread of the truth, both scaled to mean 1 on the matched junctions), ``n``
-        matched junctions with a finite tension, ``n_truth``.
+        spread of the truth, both scaled to mean 1 on the matched junctions), ``rms`` (that
+        RMS difference itself), ``sd_truth`` (that spread: the standard deviation of the
+        truth scaled to mean 1; ``rel_rms = rms / sd_truth``) and ``sd_inferred`` (the same
+        of the inferred tensions), ``n`` matched junctions with a finite tension,
+        ``n_truth``.
     """
     x = np.asarray(tension, dtype=np.float64)
     net = t.network
@@ -682,10 +693,12 @@ def score(t: KnownTissue, tension, edge_cells=None) -> dict:
         truth = np.where(idx >= 0, t.tension[np.maximum(idx, 0)], np.nan)
     ok = np.isfinite(x) & np.isfinite(truth)
     out = {"r": float("nan"), "spearman": float("nan"), "rel_rms": float("nan"),
+           "rms": float("nan"), "sd_truth": float("nan"), "sd_inferred": float("nan"),
            "n": int(ok.sum()), "n_truth": int(net.n_edges)}
     if ok.sum() < 3:
         return out
     a, b = x[ok] / x[ok].mean(), truth[ok] / truth[ok].mean()
+    rms, sd = float(np.sqrt(np.mean((a - b) ** 2))), float(np.std(b))
     out.update(r=float(np.corrcoef(a, b)[0, 1]), spearman=float(spearmanr(a, b)[0]),
-               rel_rms=float(np.sqrt(np.mean((a - b) ** 2)) / np.std(b)))
+               rel_rms=rms / sd, rms=rms, sd_truth=sd, sd_inferred=float(np.std(a)))
     return out
