@@ -28,6 +28,22 @@ patterns the balance cannot see). It prints a markdown table (median and [min, m
 seeds) and writes ``benchmarks/results/forces_known.json``.
 
     OPENBLAS_NUM_THREADS=1 python scripts/forces_known_tension.py [--seeds 3] [--n 12]
+
+With ``--spreads`` it runs only the sweep of the tensions' spread instead: for each
+``t_spread`` (tensions uniform in ``1 +- t_spread``) the four kinds (confluent and colony,
+straight and curved) with their best label front end (``extract(arcs=True)``, plus
+``forces.infer_grouped`` on colonies) at the ``--spread-px`` scales and on the exact
+geometry, over the seeds ``--seed0 .. --seed0 + --seeds - 1`` (also scored on the
+junctions of at least 0.25 cell spacings only, and inferred at a fixed mu of 0.01 beside
+ABIC's), recording besides r the
+truth's standard deviation ``s`` and the RMS error ``e`` of the tensions (both scaled to
+mean 1), the prediction ``s / sqrt(s^2 + e^2)`` of r for an error independent of the truth,
+and the fraction of tensions the generator softened. Rows are added to ``--out`` (default
+``benchmarks/results/forces_known_spread.json``; rows of the same spread, seed and scale
+replaced), so that the sweep can be run in parts and merged:
+
+    OPENBLAS_NUM_THREADS=1 python scripts/forces_known_tension.py --spreads 0.1,0.2 \
+        --spread-px 25,50 --seed0 10 --seeds 3
 """
 
 from __future__ import annotations
@@ -56,6 +72,11 @@ SKELETON_PX = (25, 50)
 #: Mean free-edge tension of the second pair of colonies (interior tensions have mean 1).
 FREE_EDGE_TENSION = 1.5
 GROUPED = ", free-edge prior"
+#: The fixed mu of the spread sweep's second inference (ABIC's own choice varies with the
+#: spread: about 0.1 at t_spread 0.1, 0.01 at 0.5).
+SPREAD_MU = 0.01
+#: Shortest junction (cell spacings) of the spread sweep's score on long junctions only.
+SPREAD_LONG = 0.25
 
 
 def tissues(n, n_colony, seed):
@@ -75,10 +96,13 @@ def tissues(n, n_colony, seed):
     return out
 
 
-def scored(t, g, fr, edge_cells=None):
-    """Score on the junctions with both ends balanced (all of them in a colony)."""
+def scored(t, g, fr, edge_cells=None, min_length=0.0):
+    """Score on the junctions with both ends balanced (all of them in a colony) and a chord
+    of at least ``min_length`` px."""
     net = forces.network(g)
     inner = net.balanced[np.asarray(g.edges)].all(axis=1)
+    if min_length > 0:
+        inner &= net.length >= min_length
     ec = g.edge_cells if edge_cells is None else edge_cells
     sc = kt.score(t, np.where(inner, fr.tension, np.nan), ec)
     return {**sc, "mu": fr.mu, "abic_edge": fr.abic_edge, "nullity": fr.nullity,
@@ -164,23 +188,163 @@ def table(rows):
     return "\n".join(out)
 
 
+def spread_tissues(n, n_colony, seed, t_spread):
+    """(kind, KnownTissue, or the generator's message if no draw balanced) for the four
+    kinds of one seed at one spread of the tensions."""
+    out = []
+    for curved in (False, True):
+        try:
+            t = kt.known_tissue(n, seed, t_spread=t_spread, curved=curved)
+        except RuntimeError as err:
+            t = str(err)
+        out.append((f"confluent {'curved' if curved else 'straight'}", t))
+    try:
+        col = kt.known_colony(n_colony, seed, t_spread=t_spread)
+        cur = kt.known_colony(n_colony, col.seed, t_spread=t_spread, curved=True,
+                              max_attempts=1)
+    except RuntimeError as err:
+        col = cur = str(err)
+    out.insert(1, ("colony straight", col))
+    out.append(("colony curved", cur))
+    return out
+
+
+def with_prediction(sc):
+    """Score plus ``r_indep = s / sqrt(s^2 + e^2)``, the r of an error of RMS ``e`` (the
+    score's ``rms``) independent of truths of standard deviation ``s`` (``sd_truth``), and
+    the regression of the inferred tensions on the truth: ``slope`` k and the residual's
+    standard deviation ``sigma`` (so that ``r = k s / sqrt(k^2 s^2 + sigma^2)``)."""
+    s, e, r, si = sc["sd_truth"], sc["rms"], sc["r"], sc["sd_inferred"]
+    return {**sc, "r_indep": float(s / np.hypot(s, e)), "slope": float(r * si / s),
+            "sigma": float(si * np.sqrt(max(1.0 - r * r, 0.0)))}
+
+
+def run_spread(name, t, seed, t_spread, pxs):
+    """Rows of one tissue of the spread sweep: the exact geometry and the best label front
+    end (arcs; one prior mean per group on a colony) at each scale of ``pxs``."""
+    base = {"tissue": name, "seed": int(seed), "t_spread": float(t_spread)}
+    if isinstance(t, str):
+        return [{**base, "input": "generator", "error": t}]
+    colony = t.medium >= 0
+    infer = forces.infer_grouped if colony else forces.infer
+    lng = np.hypot(*t.network.edge_vector.T)
+    base.update(seed_used=int(t.seed), softened=float(np.mean(t.softened)),
+                t_min=float(t.tension.min()), t_max=float(t.tension.max()),
+                min_length=float(lng.min()), short=float(np.mean(lng < 0.25)))
+    fr = infer(t.network, warn=False)
+    rows = [{**base, "input": "exact", **with_prediction(kt.score(t, fr.tension)),
+             "mu": fr.mu}]
+    for px in pxs:
+        g = graph.extract(kt.render_labels(t, px), free_edges=colony, arcs=True)
+        inp = f"labels {px:g} px, arcs" + (GROUPED if colony else "")
+        fr = infer(g, warn=False)
+        rows.append({**base, "input": inp, **with_prediction(scored(t, g, fr))})
+        rows.append({**base, "input": inp + f", junctions >= {SPREAD_LONG:g} cell",
+                     **with_prediction(scored(t, g, fr, min_length=SPREAD_LONG * px))})
+        rows.append({**base, "input": inp + f", mu {SPREAD_MU:g}", **with_prediction(
+            scored(t, g, infer(g, mu=SPREAD_MU, warn=False)))})
+    return rows
+
+
+def _med(sel, key):
+    v = [x.get(key, np.nan) for x in sel]
+    return float(np.nanmedian(v)) if np.isfinite(v).any() else float("nan")
+
+
+def spread_table(rows, ref_spread=0.3):
+    """Markdown table of the spread sweep: per kind, input and spread the truth's SD s,
+    r (median [min, max] over seeds), Spearman, relative RMS, RMS error e, the regression's
+    slope k and residual SD sigma, ABIC's mu, the r predicted from this row's e and from
+    the e at ``ref_spread`` (same kind and input), and the fraction of tensions softened
+    (medians over seeds)."""
+    out = ["| tissue | input | t_spread | s | r, median [min, max] | Spearman | rel. RMS | e | "
+           f"k | σ | μ | s/√(s²+e²) | same, e at {ref_spread:g} | softened |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    ok = [r for r in rows if "error" not in r]
+    for name in dict.fromkeys(r["tissue"] for r in rows):
+        for inp in dict.fromkeys(r["input"] for r in ok):
+            ref = [x for x in ok if x["tissue"] == name and x["input"] == inp
+                   and abs(x["t_spread"] - ref_spread) < 1e-9]
+            e0 = _med(ref, "rms") if ref else float("nan")
+            for ts in sorted({r["t_spread"] for r in rows}):
+                sel = [x for x in rows if x["tissue"] == name and x["t_spread"] == ts]
+                bad = [x for x in sel if "error" in x]
+                sel = [x for x in sel if x.get("input") == inp]
+                if not sel:
+                    if bad and inp == "exact":
+                        out.append(f"| {name} | generator | {ts:g} | no balanced draw "
+                                   f"({len(bad)} seeds) |" + " |" * 10)
+                    continue
+                s = _med(sel, "sd_truth")
+                out.append(f"| {name} | {inp} | {ts:g} | {s:.3f} | "
+                           f"{_fmt([x['r'] for x in sel])} | {_med(sel, 'spearman'):.3f} | "
+                           f"{_med(sel, 'rel_rms'):.2f} | {_med(sel, 'rms'):.3f} | "
+                           f"{_med(sel, 'slope'):.2f} | {_med(sel, 'sigma'):.3f} | "
+                           f"{_med(sel, 'mu'):.2g} | "
+                           f"{_med(sel, 'r_indep'):.3f} | {s / np.hypot(s, e0):.3f} | "
+                           f"{100 * _med(sel, 'softened'):.1f} % |")
+    return "\n".join(out)
+
+
+def sweep(a):
+    """The spread sweep (``--spreads``): run, merge into ``--out``, print the table."""
+    spreads = [float(x) for x in a.spreads.split(",")]
+    pxs = [float(x) for x in a.spread_px.split(",")]
+    if any(not 0 < x < 1 for x in spreads) or any(x <= 0 for x in pxs):
+        raise SystemExit("--spreads must be in (0, 1) and --spread-px positive")
+    out = Path(a.out or ROOT / "benchmarks" / "results" / "forces_known_spread.json")
+    old = json.loads(out.read_text()) if out.exists() else {"rows": [], "cpu_s": {}}
+    t0 = time.process_time()
+    rows = []
+    for ts in spreads:
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            t1 = time.process_time()
+            for name, t in spread_tissues(a.n, a.colony, seed, ts):
+                rows += run_spread(name, t, seed, ts, pxs)
+            print(f"t_spread {ts:g} seed {seed} done ({time.process_time() - t1:.0f} s CPU)",
+                  flush=True)
+    key = {(r["tissue"], r["seed"], r["t_spread"], r["input"]) for r in rows}
+    new = [r for r in old["rows"] if (r["tissue"], r["seed"], r["t_spread"], r["input"])
+           not in key and not (r["input"] == "generator" and r["t_spread"] in spreads
+                               and r["seed"] in range(a.seed0, a.seed0 + a.seeds))] + rows
+    cpu = {**old.get("cpu_s", {}), ",".join(f"{x:g}" for x in spreads):
+           time.process_time() - t0}
+    tab = spread_table(new)
+    print(tab)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"rows": new, "table": tab, "n_side": a.n,
+                               "colony_cells": a.colony, "cpu_s": cpu}, indent=1))
+    tmp.replace(out)
+    print(f"written {out}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--n", type=int, default=12, help="confluent: cells per side (even)")
     p.add_argument("--colony", type=int, default=150, help="colony: cells wanted")
-    p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "forces_known.json"))
+    p.add_argument("--seed0", type=int, default=0, help="first seed")
+    p.add_argument("--spreads", default=None,
+                   help="comma-separated t_spread values: run only the spread sweep")
+    p.add_argument("--spread-px", default="25,50",
+                   help="px per cell of the spread sweep (comma-separated)")
+    p.add_argument("--out", default=None, help="JSON written (default "
+                   "benchmarks/results/forces_known.json, forces_known_spread.json with "
+                   "--spreads)")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
+    if a.spreads:
+        return sweep(a)
     t0 = time.process_time()
     rows = []
-    for seed in range(a.seeds):
+    for seed in range(a.seed0, a.seed0 + a.seeds):
         for name, t in tissues(a.n, a.colony, seed):
             rows += run_tissue(name, t, seed)
             print(f"{name} seed {seed} done ({time.process_time() - t0:.0f} s CPU)", flush=True)
     tab = table(rows)
     print(tab)
-    out = Path(a.out)
+    out = Path(a.out or ROOT / "benchmarks" / "results" / "forces_known.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps({"rows": rows, "table": tab, "n_side": a.n,
