@@ -35,7 +35,8 @@ straight and curved) with their best label front end (``extract(arcs=True)``, pl
 ``forces.infer_grouped`` on colonies) at the ``--spread-px`` scales and on the exact
 geometry, over the seeds ``--seed0 .. --seed0 + --seeds - 1`` (also scored on the
 junctions of at least 0.25 cell spacings only, and inferred at a fixed mu of 0.01 beside
-ABIC's), recording besides r the
+ABIC's; straight kinds also on the exact network with Gaussian vertex noise of 0.1 px per
+coordinate at 25 px per cell), recording besides r the
 truth's standard deviation ``s`` and the RMS error ``e`` of the tensions (both scaled to
 mean 1), the prediction ``s / sqrt(s^2 + e^2)`` of r for an error independent of the truth,
 and the fraction of tensions the generator softened. Rows are added to ``--out`` (default
@@ -53,9 +54,15 @@ import json
 import sys
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+from scipy.stats import kendalltau
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -77,6 +84,9 @@ GROUPED = ", free-edge prior"
 SPREAD_MU = 0.01
 #: Shortest junction (cell spacings) of the spread sweep's score on long junctions only.
 SPREAD_LONG = 0.25
+#: Vertex noise of the spread sweep's straight exact networks: SD per coordinate (px at
+#: 25 px per cell; median displacement 0.12 px, about the label front end's 0.11 px).
+SPREAD_VERTEX_NOISE = 0.1
 
 
 def tissues(n, n_colony, seed):
@@ -219,6 +229,16 @@ def with_prediction(sc):
             "sigma": float(si * np.sqrt(max(1.0 - r * r, 0.0)))}
 
 
+def noisy_network(net, sd, seed):
+    """A straight network with every vertex moved by N(0, sd^2) per coordinate (length
+    units), chords and end tangents recomputed."""
+    dv = np.random.default_rng(seed).normal(0.0, sd, net.vertices.shape)
+    d = net.edge_vector + dv[net.edges[:, 1]] - dv[net.edges[:, 0]]
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    return replace(net, vertices=net.vertices + dv, edge_vector=d,
+                   end_tangents=np.stack([u, -u], axis=1))
+
+
 def run_spread(name, t, seed, t_spread, pxs):
     """Rows of one tissue of the spread sweep: the exact geometry and the best label front
     end (arcs; one prior mean per group on a colony) at each scale of ``pxs``."""
@@ -234,6 +254,10 @@ def run_spread(name, t, seed, t_spread, pxs):
     fr = infer(t.network, warn=False)
     rows = [{**base, "input": "exact", **with_prediction(kt.score(t, fr.tension)),
              "mu": fr.mu}]
+    if not t.network.curved.any():
+        fr = infer(noisy_network(t.network, SPREAD_VERTEX_NOISE / 25, seed), warn=False)
+        rows.append({**base, "input": f"exact, vertex noise {SPREAD_VERTEX_NOISE:g} px at 25 px",
+                     **with_prediction(kt.score(t, fr.tension)), "mu": fr.mu})
     for px in pxs:
         g = graph.extract(kt.render_labels(t, px), free_edges=colony, arcs=True)
         inp = f"labels {px:g} px, arcs" + (GROUPED if colony else "")
@@ -286,6 +310,62 @@ def spread_table(rows, ref_spread=0.3):
     return "\n".join(out)
 
 
+def spread_trends(rows):
+    """Kendall's tau (and its two-sided p-value) of r and of the RMS error e against the
+    spread, over every seed's row of each kind and input: does r, does e rise with it?"""
+    out = ["| tissue | input | τ(r, t_spread) | p | τ(e, t_spread) | p |",
+           "|---|---|---|---|---|---|"]
+    ok = [r for r in rows if "error" not in r and np.isfinite(r.get("r", np.nan))]
+    trends = []
+    for name in dict.fromkeys(r["tissue"] for r in ok):
+        for inp in dict.fromkeys(r["input"] for r in ok):
+            sel = [x for x in ok if x["tissue"] == name and x["input"] == inp]
+            if len({x["t_spread"] for x in sel}) < 3 or inp == "exact" or not all(
+                    np.isfinite(x["rms"]) for x in sel):
+                continue
+            ts = [x["t_spread"] for x in sel]
+            tr, pr = kendalltau(ts, [x["r"] for x in sel])
+            te, pe = kendalltau(ts, [x["rms"] for x in sel])
+            trends.append({"tissue": name, "input": inp, "tau_r": float(tr), "p_r": float(pr),
+                           "tau_e": float(te), "p_e": float(pe), "n": len(sel)})
+            out.append(f"| {name} | {inp} | {tr:+.2f} | {pr:.2g} | {te:+.2f} | {pe:.2g} |")
+    return trends, "\n".join(out)
+
+
+def spread_figure(rows, path, ref_spread=0.3):
+    """r against the truth's SD s for the four kinds (ABIC, best front end; each seed a dot,
+    the median a line) at each scale, with the r of an error fixed at its ``ref_spread``
+    value (``s / sqrt(s^2 + e^2)``, dashed) and the 0.9 floor."""
+    ok = [r for r in rows if "error" not in r]
+    names = list(dict.fromkeys(r["tissue"] for r in ok))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.2), sharey=True)
+    grid = np.linspace(0.03, 0.36, 100)
+    for ax, name in zip(np.atleast_1d(axes), names, strict=True):
+        inputs = [i for i in dict.fromkeys(r["input"] for r in ok if r["tissue"] == name)
+                  if i.startswith("labels") and "mu" not in i and ">=" not in i]
+        for k, inp in enumerate(inputs):
+            sel = [x for x in ok if x["tissue"] == name and x["input"] == inp]
+            spreads = sorted({x["t_spread"] for x in sel})
+            s = [_med([x for x in sel if x["t_spread"] == ts], "sd_truth") for ts in spreads]
+            r = [_med([x for x in sel if x["t_spread"] == ts], "r") for ts in spreads]
+            ax.plot([x["sd_truth"] for x in sel], [x["r"] for x in sel], ".", color=f"C{k}",
+                    alpha=0.4)
+            ax.plot(s, r, "-o", color=f"C{k}", label=inp.split(",")[0].replace("labels ", ""))
+            e0 = _med([x for x in sel if abs(x["t_spread"] - ref_spread) < 1e-9], "rms")
+            ax.plot(grid, grid / np.hypot(grid, e0), "--", color=f"C{k}", lw=1)
+        ax.axhline(0.9, color="0.5", lw=0.8)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("s, SD of the true tensions (mean 1)")
+        ax.set_ylim(0.4, 1.0)
+    np.atleast_1d(axes)[0].set_ylabel("Pearson r")
+    np.atleast_1d(axes)[0].legend(fontsize=8, loc="lower right",
+                                  title=f"dashed: e fixed at t_spread {ref_spread:g}",
+                                  title_fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def sweep(a):
     """The spread sweep (``--spreads``): run, merge into ``--out``, print the table."""
     spreads = [float(x) for x in a.spreads.split(",")]
@@ -310,13 +390,19 @@ def sweep(a):
     cpu = {**old.get("cpu_s", {}), ",".join(f"{x:g}" for x in spreads):
            time.process_time() - t0}
     tab = spread_table(new)
+    trends, trend_tab = spread_trends(new)
     print(tab)
+    print(trend_tab)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"rows": new, "table": tab, "n_side": a.n,
+    tmp.write_text(json.dumps({"rows": new, "table": tab, "trends": trends,
+                               "trend_table": trend_tab, "n_side": a.n,
                                "colony_cells": a.colony, "cpu_s": cpu}, indent=1))
     tmp.replace(out)
     print(f"written {out}")
+    if a.spread_figure:
+        spread_figure(new, a.spread_figure)
+        print(f"written {a.spread_figure}")
 
 
 def main(argv=None):
@@ -329,6 +415,8 @@ def main(argv=None):
                    help="comma-separated t_spread values: run only the spread sweep")
     p.add_argument("--spread-px", default="25,50",
                    help="px per cell of the spread sweep (comma-separated)")
+    p.add_argument("--spread-figure", default=str(ROOT / "docs" / "forces_spread.png"),
+                   help="figure of the spread sweep ('' for none)")
     p.add_argument("--out", default=None, help="JSON written (default "
                    "benchmarks/results/forces_known.json, forces_known_spread.json with "
                    "--spreads)")
