@@ -29,19 +29,24 @@ seeds) and writes ``benchmarks/results/forces_known.json``.
 
     OPENBLAS_NUM_THREADS=1 python scripts/forces_known_tension.py [--seeds 3] [--n 12]
 
-With ``--spreads`` it runs only the sweep of the tensions' spread instead: for each
-``t_spread`` (tensions uniform in ``1 +- t_spread``) the four kinds (confluent and colony,
-straight and curved) with their best label front end (``extract(arcs=True)``, plus
-``forces.infer_grouped`` on colonies) at the ``--spread-px`` scales and on the exact
-geometry, over the seeds ``--seed0 .. --seed0 + --seeds - 1`` (also scored on the
-junctions of at least 0.25 cell spacings only, and inferred at a fixed mu of 0.01 beside
-ABIC's; straight kinds also on the exact network with Gaussian vertex noise of 0.1 px per
-coordinate at 25 px per cell), recording besides r the
-truth's standard deviation ``s`` and the RMS error ``e`` of the tensions (both scaled to
-mean 1), the prediction ``s / sqrt(s^2 + e^2)`` of r for an error independent of the truth,
-and the fraction of tensions the generator softened. Rows are added to ``--out`` (default
-``benchmarks/results/forces_known_spread.json``; rows of the same spread, seed and scale
-replaced), so that the sweep can be run in parts and merged:
+With ``--spreads`` it runs only the sweep of the tensions' spread instead (docs/forces.md,
+"Tension spread and r"). For each ``t_spread`` (tensions uniform in ``1 +- t_spread``) and
+each seed of ``--seed0 .. --seed0 + --seeds - 1`` it scores the four kinds (confluent and
+colony, straight and curved)
+
+* on the exact geometry, and for straight kinds also with Gaussian vertex noise of 0.1 px
+  per coordinate at 25 px per cell (ABIC's mu, and almost no prior, mu 1e-4), and
+* with their best label front end (``extract(arcs=True)``, plus ``forces.infer_grouped``
+  on colonies) at the ``--spread-px`` scales: with ABIC's mu, scored on every junction and
+  on those of at least 0.25 cell spacings only, and with mu fixed at 0.01.
+
+Besides r it records the truth's standard deviation ``s`` and the RMS error ``e`` of the
+tensions (both scaled to mean 1), the r ``s / sqrt(s^2 + e^2)`` of an error independent of
+the truth, the regression slope of inferred on true tensions, and the fraction of tensions
+the generator softened. Rows are merged into ``--out`` (default
+``benchmarks/results/forces_known_spread.json``; rows of the same kind, spread, seed and
+input are replaced), so that the sweep can be run in parts; each run redraws the figure
+``--spread-figure`` (default docs/forces_spread.png) from all rows:
 
     OPENBLAS_NUM_THREADS=1 python scripts/forces_known_tension.py --spreads 0.1,0.2 \
         --spread-px 25,50 --seed0 10 --seeds 3
@@ -87,6 +92,8 @@ SPREAD_LONG = 0.25
 #: Vertex noise of the spread sweep's straight exact networks: SD per coordinate (px at
 #: 25 px per cell; median displacement 0.12 px, about the label front end's 0.11 px).
 SPREAD_VERTEX_NOISE = 0.1
+#: Almost no prior (the least-squares limit) for the vertex-noise rows.
+SPREAD_WEAK_MU = 1e-4
 
 
 def tissues(n, n_colony, seed):
@@ -254,10 +261,13 @@ def run_spread(name, t, seed, t_spread, pxs):
     fr = infer(t.network, warn=False)
     rows = [{**base, "input": "exact", **with_prediction(kt.score(t, fr.tension)),
              "mu": fr.mu}]
-    if not t.network.curved.any():
-        fr = infer(noisy_network(t.network, SPREAD_VERTEX_NOISE / 25, seed), warn=False)
-        rows.append({**base, "input": f"exact, vertex noise {SPREAD_VERTEX_NOISE:g} px at 25 px",
-                     **with_prediction(kt.score(t, fr.tension)), "mu": fr.mu})
+    if not t.network.curved.any():  # a fixed geometric error, with ABIC and almost no prior
+        noisy = noisy_network(t.network, SPREAD_VERTEX_NOISE / 25, seed)
+        for mu in (None, SPREAD_WEAK_MU):
+            fr = infer(noisy, mu=mu, warn=False)
+            rows.append({**base, "input": f"exact, vertex noise {SPREAD_VERTEX_NOISE:g} px at "
+                         f"25 px{'' if mu is None else f', mu {mu:g}'}",
+                         **with_prediction(kt.score(t, fr.tension)), "mu": fr.mu})
     for px in pxs:
         g = graph.extract(kt.render_labels(t, px), free_edges=colony, arcs=True)
         inp = f"labels {px:g} px, arcs" + (GROUPED if colony else "")
