@@ -384,6 +384,10 @@ def sweep(a):
         raise SystemExit("--spreads must be in (0, 1) and --spread-px positive")
     out = Path(a.out or ROOT / "benchmarks" / "results" / "forces_known_spread.json")
     old = json.loads(out.read_text()) if out.exists() else {"rows": [], "cpu_s": {}}
+    if old["rows"] and (old.get("n_side"), old.get("colony_cells")) != (a.n, a.colony):
+        sys.exit(f"{out} holds rows of --n {old.get('n_side')} --colony "
+                 f"{old.get('colony_cells')}; this run's --n {a.n} --colony {a.colony} would "
+                 f"mix tissue sizes: give --out another file")
     t0 = time.process_time()
     rows = []
     for ts in spreads:

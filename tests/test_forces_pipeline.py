@@ -293,22 +293,42 @@ def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
     assert res.summary["forces"]["upper_end_frames"] == upper
     assert res.summary["forces"]["lower_end_frames"] == []
     assert np.isnan(res.frames["sigma_fi_xy_std"].to_numpy()[upper]).all()
-    (w,) = [m for m in res.warnings if "upper end of the mu range" in m]
-    assert f"in {len(upper)} of 5 frames" in w
+    (w,) = [m for m in res.warnings if "mu at the upper end" in m]
+    assert w.startswith(f"force inference: no sigma_fi_xy_std in {len(upper)} of 5 frames")
 
 
 def test_cli_prints_a_forces_line_from_the_summary(movie, tmp_path, capsys):
     """`infer --forces` prints, under the movie's row, the frames inferred, the median mu and
-    R(σ_FI,xy, C*) as summary.json has them (a 4-frame movie: too few frames for R)."""
-    src = tmp_path / "movie.tif"
-    tifffile.imwrite(src, movie)
-    code = cli.main(["infer", str(src), "-o", str(tmp_path / "rep"), "--forces", "--n-boot",
-                     "0", "--no-figures"])
-    assert code == 0
-    text = capsys.readouterr().out
-    f = json.loads(next((tmp_path / "rep").rglob("summary.json")).read_text())["forces"]
-    (line,) = [ln.strip() for ln in text.splitlines() if "frame(s) inferred" in ln]
-    assert line.startswith(f"forces: {f['frames_inferred']} frame(s) inferred, median mu = "
-                           f"{f['median_mu']:.3g}")
-    r = f["r_sigma_fi_xy_c_star"]["r"]
-    assert f"R(σ_FI,xy, C*) = {r:.2f}" in line if r is not None else "too few frames" in line
+    R(σ_FI,xy, C*) as summary.json has them: on 4 frames R, too short for its test; on one
+    frame no R."""
+    for n, name in ((4, "four"), (1, "one")):
+        src = tmp_path / f"{name}.tif"
+        tifffile.imwrite(src, movie[:n])
+        code = cli.main(["infer", str(src), "-o", str(tmp_path / name), "--forces",
+                         "--n-boot", "0", "--no-figures"])
+        assert code == 0
+        text = capsys.readouterr().out
+        f = json.loads(next((tmp_path / name).rglob("summary.json")).read_text())["forces"]
+        (line,) = [ln.strip() for ln in text.splitlines() if "frame(s) inferred" in ln]
+        assert line.startswith(f"forces: {n} frame(s) inferred, median mu = "
+                               f"{f['median_mu']:.3g}")
+        r = f["r_sigma_fi_xy_c_star"]["r"]
+        if n == 4:
+            assert f"R(σ_FI,xy, C*) = {r:.2f}" in line and "(too short to test)" in line
+        else:
+            assert r is None and "R(σ_FI,xy, C*) = — (too few frames" in line
+
+
+def test_forces_on_an_edge_table_are_skipped_with_a_warning(movie, tmp_path):
+    """An edge table has no junction graph to infer forces on: --forces is skipped with a
+    warning that says so, and the rest of the result is the one without --forces."""
+    table = pipeline.run(movie, pipeline.Options(n_boot=0, figures=False)).table
+    res = pipeline.run(table, pipeline.Options(forces=True, n_boot=0, figures=False))
+    assert "forces" not in res.summary and "sigma_fi_xy" not in res.frames.columns
+    assert any("force inference skipped: an edge table" in w for w in res.warnings)
+    plain = pipeline.run(table, pipeline.Options(n_boot=0, figures=False))
+    assert res.summary["l_star"] == plain.summary["l_star"]
+    src = tmp_path / "edges.parquet"
+    table.to_parquet(src)
+    assert cli.main(["infer", str(src), "-o", str(tmp_path / "o"), "--forces", "--n-boot", "0",
+                     "--no-figures", "--quiet"]) == 0

@@ -136,7 +136,7 @@ def _pair_text(test) -> str:
     """``0.64 [0.53, 0.74] (first differences: R = 0.47, p = 0.002)`` of a pair test in
     summary.json."""
     if not test or test.get("r") is None:
-        return "— (too few frames)"
+        return "— (too few frames, or a constant series)"
     return f"{_fmt(test['r'])}{_interval(test.get('interval'))}{_test_p(test)}"
 
 

@@ -199,7 +199,7 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
                  color="k" if sig else "0.3")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"$C^*$ (fraction of edges with $l \leq l^*$)")
-    handles, labels = ax.get_legend_handles_labels()
+    handles, labels = ax.get_legend_handles_labels() if defined else ([], [])
     series = _stress_series(result, stress)
     if series:
         ax2 = ax.twinx()
@@ -210,7 +210,9 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
             if sc is not None and np.isfinite(sc.r_sigma_c_star):
                 label += rf" ($R_{{\sigma,C^*}}={sc.r_sigma_c_star:.2f}$"
                 test = (stress_tests or {}).get(name) or {}
-                label += (f", p = {test['p_value']:.2g})" if test.get("p_value") is not None
+                rd = test.get("r_diff")
+                label += ((f"; first differences: R = {rd:.2f}, " if rd is not None else ", ")
+                          + f"p = {test['p_value']:.2g})" if test.get("p_value") is not None
                           else ", no p)")
             (ln,) = ax2.plot(t, vals, color=("C3", "C1")[k], lw=1.2, label=label)
             handles.append(ln)
@@ -218,8 +220,10 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
         unit = f" ({stress_unit})" if stress_unit else ""
         ax2.set_ylabel(("known stress" if len(series) > 1 else labels[-1].split(" ($R")[0])
                        + unit)
-    if defined or series:  # no legend of lines that are not drawn
-        ax.legend(handles, labels, loc="upper left", fontsize=7, framealpha=0.8)
+    if defined or series:  # no legend of lines that are not drawn; on the twin axis, if any,
+        # which is drawn last, so that its lines do not cross the legend
+        (ax2 if series else ax).legend(handles, labels, loc="upper left", fontsize=7,
+                                       framealpha=0.8)
     return fig
 
 
@@ -410,7 +414,8 @@ def c_star_t1(result, frames, *, time=None):
         ax2.plot(t, frames["n_divisions"], color="C4", marker=".", lw=1, label="divisions")
     ax2.set_ylabel("events per frame")
     ax2.set_xlabel(xlabel)
-    ax2.legend(fontsize="small", loc="upper left")
+    if t.size >= 2:  # no legend of an empty panel
+        ax2.legend(fontsize="small", loc="upper left")
     ax1.set_xlabel("")
     return fig
 
@@ -557,8 +562,10 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
     sd = (frames["sigma_fi_xy_std"].to_numpy(float) if "sigma_fi_xy_std" in frames.columns
           else None)
     if few and sd is not None:
+        gaps = int((np.isfinite(xy) & ~np.isfinite(sd)).sum())
         ax.errorbar(x, xy, yerr=2 * sd, color="C0", marker=mk, lw=1.5, capsize=3,
-                    label=r"$\sigma_{FI,xy}$, $\pm 2$ posterior s.d.")
+                    label=r"$\sigma_{FI,xy}$, $\pm 2$ posterior s.d." + (
+                        f" (none in {gaps} frame(s): μ at its upper end)" if gaps else ""))
     else:
         ax.plot(x, xy, color="C0", lw=1.5, marker=mk, label=r"$\sigma_{FI,xy}$")
         if sd is not None:
@@ -573,8 +580,9 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"$\sigma_{FI}$ (mean tension / length)")
     handles, labels = ax.get_legend_handles_labels()
+    top = ax  # the legend goes on the axes drawn last, so that no line crosses it
     if "c_star" in frames.columns and np.isfinite(frames["c_star"].to_numpy(float)).any():
-        ax2 = ax.twinx()
+        ax2 = top = ax.twinx()
         sig = is_significant(p_value)
         ax2.plot(x, frames["c_star"].to_numpy(float), color="k" if sig else NOT_SIGNIFICANT,
                  lw=1.2, ls="--", label="C*" + ("" if sig else " (not significant)"))
@@ -589,7 +597,7 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
                                label=f"{STRESS_NAMES.get(c, c)} (rescaled)")
                 handles.append(h)
                 labels.append(h.get_label())
-    ax.legend(handles, labels, fontsize=7, loc="best")
+    top.legend(handles, labels, fontsize=7, loc="upper left", framealpha=0.8)
     ax.set_title("force inference (Bayesian, ABIC) beside C*\n"
                  + _wrap(test_text(r"R($\sigma_{FI,xy}$, C*)", test), 80), fontsize=8)
     return fig

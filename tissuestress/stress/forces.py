@@ -465,8 +465,8 @@ class ForceResult:
         the fitted noise variance; the normalisation to mean tension 1 is propagated to first
         order). The pressure gauge is not an uncertainty and is not included. NaN when ABIC
         is lowest at the upper end of the mu range (``abic_edge == 'upper'``): there the
-        posterior is as narrow as the range's end makes it (about 1/sqrt(mu_max)), whatever
-        the data say.
+        posterior is as narrow as the range's end makes it (about s / sqrt(mu_max), s the
+        fitted noise), however well the data fix the tensions.
     cell_stress : (C, 2, 2) float64
         Batchelor stress of each cell (NaN for cells without area, pressure or tensions).
     stress_area : float

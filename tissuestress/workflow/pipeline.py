@@ -446,6 +446,11 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             store = _edge_table_input(source)
+            if options.forces:  # force inference needs the junction graph's geometry
+                warnings.warn("force inference skipped: an edge table holds no junction graph "
+                              "(vertices, cells); run --forces on the images", UserWarning,
+                              stacklevel=2)
+                options = replace(options, forces=False)
         return finish(store, RunInput(source, stress=stress, name=name), options,
                       timings=timings, t0=t0, extra_warnings=messages(caught))
     with warnings.catch_warnings(record=True) as caught:

@@ -454,7 +454,7 @@ def forces_summary(frames: pd.DataFrame, stress_df, options: Options) -> dict:
                                                            .to_numpy(bool)]]
                                   if "fi_chain_start" in frames else None)}
     if "fi_abic_edge" in frames:  # frames where an end rule of the mu search applied
-        edge = frames["fi_abic_edge"].fillna("").to_numpy(str)
+        edge = frames["fi_abic_edge"].to_numpy(object)  # read back from csv: NaN for ""
         for end in ("upper", "lower"):
             out[f"{end}_end_frames"] = [int(f) for f in numbers[edge == end]]
     if "c_star" in frames.columns:
@@ -476,10 +476,10 @@ def forces_warnings(summary: dict) -> list[str]:
     if not upper:
         return []
     shown = ", ".join(str(f) for f in upper[:8]) + (", ..." if len(upper) > 8 else "")
-    return [f"force inference: ABIC is lowest at the upper end of the mu range in "
-            f"{len(upper)} of {summary['frames_inferred']} frames ({shown}): their tensions "
-            f"stay close to the prior mean (the previous frame's, in a tracked movie) and "
-            f"their sigma_fi_xy_std is NaN (forces.upper_end_frames; docs/forces.md)"]
+    return [f"force inference: no sigma_fi_xy_std in {len(upper)} of "
+            f"{summary['frames_inferred']} frames, mu at the upper end ({shown}): their "
+            f"tensions stay close to the prior mean (the previous frame's, in a tracked movie; "
+            f"forces.upper_end_frames, docs/forces.md)"]
 
 
 def _num(x):
