@@ -38,6 +38,7 @@ from tissuestress.cli.inputs import (
 )
 from tissuestress.io import write_json
 from tissuestress.junctions import graph_kernels, tracking_kernels
+from tissuestress.report.figures import difference_test_text
 from tissuestress.report.html import INDEX, write_report
 from tissuestress.stress import kernels as stress_kernels
 from tissuestress.util import jit
@@ -117,11 +118,9 @@ def _test_p(test) -> str:
     summary.json ("" when absent): the correlation the test is about, and its p."""
     if not test:
         return ""
-    p = test.get("p_value")
-    if p is None:
+    if test.get("p_value") is None:
         return " (too short to test)"
-    rd = test.get("r_diff")
-    return f" (first differences: {'' if rd is None else f'R = {rd:.2f}, '}p = {p:.2g})"
+    return f" ({difference_test_text(test)})"
 
 
 def _stress_lines(s) -> list[str]:

@@ -23,7 +23,7 @@ from tissuestress.stress import significance as _significance
 
 __all__ = ["r_map", "c_star", "c_star_t1", "c_of_l", "polar", "stress_correlation", "sigma_fi",
            "tension_map", "stress_map", "significance", "save", "is_significant", "length_label",
-           "test_text", "NOT_SIGNIFICANT", "ALPHA"]
+           "test_text", "difference_test_text", "NOT_SIGNIFICANT", "ALPHA"]
 
 
 #: Colour of a curve or marker whose test is not significant.
@@ -210,10 +210,8 @@ def c_star(result, ax=None, *, stress=None, stress_label: str | None = None, tim
             if sc is not None and np.isfinite(sc.r_sigma_c_star):
                 label += rf" ($R_{{\sigma,C^*}}={sc.r_sigma_c_star:.2f}$"
                 test = (stress_tests or {}).get(name) or {}
-                rd = test.get("r_diff")
-                label += ((f"; first differences: R = {rd:.2f}, " if rd is not None else ", ")
-                          + f"p = {test['p_value']:.2g})" if test.get("p_value") is not None
-                          else ", no p)")
+                label += (f"; {difference_test_text(test)})"
+                          if test.get("p_value") is not None else ", no p)")
             (ln,) = ax2.plot(t, vals, color=("C3", "C1")[k], lw=1.2, label=label)
             handles.append(ln)
             labels.append(label)
@@ -512,6 +510,14 @@ def save(fig, path, dpi: int = 110) -> Path:
     return path
 
 
+def difference_test_text(test: dict) -> str:
+    """``"first differences: R = 0.02, p = 0.86"``: the correlation a trend-robust pair test
+    (:meth:`tissuestress.stress.significance.PairTestResult.to_dict`, with a p) is about, and
+    its p (``R`` left out when the test has no ``r_diff``)."""
+    rd = test.get("r_diff")
+    return f"first differences: {'' if rd is None else f'R = {rd:.2f}, '}p = {test['p_value']:.2g}"
+
+
 def test_text(name: str, test: dict | None) -> str:
     """One line for a correlation and its trend-robust test
     (:meth:`tissuestress.stress.significance.PairTestResult.to_dict`), e.g.
@@ -524,9 +530,7 @@ def test_text(name: str, test: dict | None) -> str:
     if p is None:
         return f"{name} = {test['r']:.2f} (too short to test)"
     word = "significant" if is_significant(p) else "not significant"
-    rd = test.get("r_diff")
-    diff = f"R = {rd:.2f}, " if rd is not None else ""
-    return f"{name} = {test['r']:.2f}; first differences: {diff}p = {p:.2g}: {word}"
+    return f"{name} = {test['r']:.2f}; {difference_test_text(test)}: {word}"
 
 
 def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = None,
