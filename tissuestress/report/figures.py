@@ -565,19 +565,17 @@ def sigma_fi(frames, ax=None, *, stress=None, time=None, test: dict | None = Non
     mk = "o" if few else None
     sd = (frames["sigma_fi_xy_std"].to_numpy(float) if "sigma_fi_xy_std" in frames.columns
           else None)
+    gaps = 0 if sd is None else int((np.isfinite(xy) & ~np.isfinite(sd)).sum())
+    band = r"$\pm 2$ posterior s.d." + (
+        f" (none in {gaps} frame(s): μ at its upper end)" if gaps else "")
     if few and sd is not None:
-        gaps = int((np.isfinite(xy) & ~np.isfinite(sd)).sum())
         ax.errorbar(x, xy, yerr=2 * sd, color="C0", marker=mk, lw=1.5, capsize=3,
-                    label=r"$\sigma_{FI,xy}$, $\pm 2$ posterior s.d." + (
-                        f" (none in {gaps} frame(s): μ at its upper end)" if gaps else ""))
+                    label=r"$\sigma_{FI,xy}$, " + band)
     else:
         ax.plot(x, xy, color="C0", lw=1.5, marker=mk, label=r"$\sigma_{FI,xy}$")
         if sd is not None:
-            gaps = int((np.isfinite(xy) & ~np.isfinite(sd)).sum())
             ax.fill_between(x, xy - 2 * sd, xy + 2 * sd, color="C0", alpha=0.2, lw=0,
-                            label=r"$\pm 2$ posterior s.d." + (
-                                f" (none in {gaps} frames: μ at its upper end)" if gaps
-                                else ""))
+                            label=band)
     dev = 0.5 * (frames["sigma_fi_xx"].to_numpy(float) - frames["sigma_fi_yy"].to_numpy(float))
     ax.plot(x, dev, color="C3", lw=1, marker="s" if few else None,
             label=r"$(\sigma_{FI,xx}-\sigma_{FI,yy})/2$")
