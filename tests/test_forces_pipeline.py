@@ -328,6 +328,10 @@ def test_forces_on_an_edge_table_are_skipped_with_a_warning(movie, tmp_path):
     assert any("force inference skipped: an edge table" in w for w in res.warnings)
     plain = pipeline.run(table, pipeline.Options(n_boot=0, figures=False))
     assert res.summary["l_star"] == plain.summary["l_star"]
+    # from_graphs with no records (an edge table computed elsewhere) takes the same path
+    fg = pipeline.from_graphs(table, None, pipeline.Options(forces=True, n_boot=0,
+                                                            figures=False))
+    assert "forces" not in fg.summary and pipeline.FORCES_ON_TABLE in fg.warnings
     src = tmp_path / "edges.parquet"
     table.to_parquet(src)
     assert cli.main(["infer", str(src), "-o", str(tmp_path / "o"), "--forces", "--n-boot", "0",

@@ -65,6 +65,7 @@ __all__ = [
     "iter_frames",
     "frame_table", "graph_movie", "with_movie_units", "run", "run_iter", "from_graphs", "finish",
     "messages", "write_figures", "FIGURES", "TABLE_FILES", "RECORD_COLUMNS", "FORCE_COLUMNS",
+    "FORCES_ON_TABLE",
 ]
 
 
@@ -446,11 +447,6 @@ def run_iter(source, options: Options | None = None, *, stress=None, name: str |
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             store = _edge_table_input(source)
-            if options.forces:  # force inference needs the junction graph's geometry
-                warnings.warn("force inference skipped: an edge table holds no junction graph "
-                              "(vertices, cells); run --forces on the images", UserWarning,
-                              stacklevel=2)
-                options = replace(options, forces=False)
         return finish(store, RunInput(source, stress=stress, name=name), options,
                       timings=timings, t0=t0, extra_warnings=messages(caught))
     with warnings.catch_warnings(record=True) as caught:
@@ -537,11 +533,17 @@ def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings:
     return with_column(store, "tension", tension), records
 
 
+#: The warning of ``Options.forces`` on an edge-table input (:func:`finish`).
+FORCES_ON_TABLE = ("force inference skipped: an edge table holds no junction graph (vertices, "
+                   "cells); run --forces on the images")
+
+
 def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
            extra_warnings=(), open_movie: Callable | None = None,
            cells=None, forces=None, progress: bool = False) -> MovieResult:
     """The tail every input shares: tracking (movies), stage 3 (inference, stress map) and
-    stage 4 (the bundle), with the warnings of the whole run.
+    stage 4 (the bundle), with the warnings of the whole run. An edge-table input (no
+    ``run.records``) gets no force inference, whatever ``options.forces`` says (warned).
 
     Parameters
     ----------
@@ -575,6 +577,9 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
     -------
     MovieResult
     """
+    if options.forces and run.records is None:  # an edge table: no junction graph
+        extra_warnings = [*extra_warnings, FORCES_ON_TABLE]
+        options = replace(options, forces=False)
     job = None
     caught_forces: list = []
     try:
