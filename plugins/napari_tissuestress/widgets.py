@@ -444,11 +444,9 @@ class StressWidget(_LayerWidget):
             f"l* = {r.l_star:.3f}, ω* = {r.omega_star:.0f}°, R = {r.r_max:.3f} over "
             f"{self._n_frames} frames, {len(self.table)} edges"
         )
-        tests = {k: v.get("r_sigma_c_star_test") for k, v in
-                 ((out.summary or {}).get("stress") or {}).items()}
-        for name, sc in r.stress.items():  # with the trend-robust test of that R
-            text += "; ground truth " + test_text(f"{name}: R(σ, C*)", tests.get(name) or {
-                "r": sc.r_sigma_c_star, "p_value": None})
+        for name in r.stress:  # with the trend-robust test of that R (in every summary)
+            text += "; ground truth " + test_text(
+                f"{name}: R(σ, C*)", out.summary["stress"][name]["r_sigma_c_star_test"])
         if out.t1 is not None:
             text += f"; {len(out.t1)} T1s"
         # the verdict of the significance test (is there a stress signal at all?)

@@ -293,9 +293,7 @@ def precompile(opts: Options, specs):
         first = [*GRAPH_KERNELS_THERE, *(stress_kernels.LDL_KERNELS if opts.forces else ())]
         return jit.compile_split([*GRAPH_KERNELS_HERE, *here], [*first, *there],
                                  wait_for=first)
-    proc = jit.precompile_in_background(there)
-    jit.compile_here([(d, sig) for d, sig in here if jit.will_compile(d)])
-    return proc
+    return jit.precompile_in_background(there)  # edge tables: later_kernels puts all there
 
 
 def run(args: argparse.Namespace) -> int:

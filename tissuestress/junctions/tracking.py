@@ -1111,8 +1111,9 @@ def _track_ids(tr: pd.DataFrame, idx, *labels) -> list:
     (the same ids: a tracks table has one row per index and label)."""
     t_idx, t_lbl = tr["index"].to_numpy(np.int64), tr["label"].to_numpy(np.int64)
     t_id = tr["id"].to_numpy(np.int64)
-    both = np.concatenate([t_lbl, *labels, idx, t_idx])
-    if both.size and idx.size >= KERNEL_MIN_ROWS and 0 <= both.min() and both.max() < 1 << 24:
+    both = (np.concatenate([t_lbl, *labels, idx, t_idx]) if idx.size >= KERNEL_MIN_ROWS
+            else np.zeros(0, np.int64))  # the lookup tables only for many rows
+    if both.size and 0 <= both.min() and both.max() < 1 << 24:
         hi = int(max(t_lbl.max(initial=0), *(x.max(initial=0) for x in labels)))
         ro = [_read_only(x) for x in (idx, t_idx, t_lbl, t_id)]  # one signature to compile
         return [K.ids_of_labels(ro[0], _read_only(x), *ro[1:], hi) for x in labels]

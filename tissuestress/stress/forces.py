@@ -1194,9 +1194,9 @@ def _package(net, sysm, sol, warns, _warn) -> ForceResult:
             np.isin(np.arange(net.cell_ids.size), sysm.p_cells), 0.0, np.nan))
     else:
         cs, st, area = batchelor_stress(net, tension, pressure)
-    st_std = _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs)
-    if sol.edge == "upper":  # the s.d. at the range's end measures the end, not the data
-        st_std = np.full((2, 2), np.nan)
+    # no s.d. at the range's upper end: there it measures the end, not the data
+    st_std = (np.full((2, 2), np.nan) if sol.edge == "upper"
+              else _stress_std(net, sysm, post, sol.lu, x, sol.S, tmean, cs))
     if sol.ill:
         cs[:, 0, 0] = cs[:, 1, 1] = np.nan
         st[0, 0] = st[1, 1] = st_std[0, 0] = st_std[1, 1] = np.nan

@@ -111,7 +111,7 @@ def process_running(pid: int, start: str | None = None) -> bool:
     given its ``start`` time, is still that process (not a new one with its reused pid)."""
     f = _stat_fields(pid)
     if f is not None:
-        return f[0] not in ("Z", "X") and (start is None or process_start_time(pid) == start)
+        return f[0] not in ("Z", "X") and (start is None or (len(f) > 19 and f[19] == start))
     try:  # no /proc (macOS) or gone
         os.kill(pid, 0)
     except OSError:

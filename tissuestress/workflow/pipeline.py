@@ -514,8 +514,7 @@ def _graph_stage(movie, options: Options, progress: bool, spill_dir, timings: di
     return out
 
 
-def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings: dict,
-                   progress: bool = False):
+def _attach_forces(store, records: pd.DataFrame, job, timings: dict, progress: bool = False):
     """The store and records with the answers of a :class:`ForceJob` (waits for them): the
     ``tension`` column (one per junction, frames in order; NaN for a frame whose inference
     has none) and the records' :data:`FORCE_COLUMNS`. ``forces_wait_s`` is added to
@@ -526,9 +525,8 @@ def _attach_forces(store, records: pd.DataFrame, job, options: Options, timings:
     records = records.copy()
     for c in FORCE_COLUMNS:
         records[c] = [ff.record[c] for ff in answers]
-    n_edges = records["n_graph_edges"].to_numpy()
-    parts = [ff.tension if ff.tension is not None else np.full(int(e), np.nan)
-             for ff, e in zip(answers, n_edges, strict=True) if e]
+    # one tension per junction; a frame without junctions has none (and no tension array)
+    parts = [ff.tension for ff in answers if ff.tension is not None]
     tension = np.concatenate(parts) if parts else np.zeros(0)
     return with_column(store, "tension", tension), records
 
@@ -594,8 +592,7 @@ def finish(store, run: RunInput, options: Options, *, timings: dict, t0: float,
         if forces is not None:
             with warnings.catch_warnings(record=True) as caught_forces:
                 warnings.simplefilter("always")
-                store, records = _attach_forces(store, run.records, forces, options, timings,
-                                                progress)
+                store, records = _attach_forces(store, run.records, forces, timings, progress)
                 forces = None
             run = replace(run, records=records)
         with warnings.catch_warnings(record=True) as caught_events:
