@@ -265,6 +265,22 @@ def view_iou(a, b, ov, ina, cur, cur_area, cur_box, shift_r, shift_c):
     return iou
 
 
+@_helper
+def extent(x):
+    """(min, max) of a non-empty float array, both NaN when any entry is NaN, as
+    ``ndarray.min/max`` give them, by a loop: their numba implementations cost 0.4 s to
+    compile."""
+    lo = hi = x[0]
+    for i in range(x.size):
+        if np.isnan(x[i]) or np.isnan(lo):
+            lo = hi = np.nan
+        elif x[i] < lo:
+            lo = x[i]
+        elif x[i] > hi:
+            hi = x[i]
+    return lo, hi
+
+
 @njit(cache=True)
 def knn_grid(r, c, k):
     """The ``k`` nearest points of every point (itself first) among the points ``(r, c)``
@@ -275,23 +291,8 @@ def knn_grid(r, c, k):
     out = np.empty((n, k), dtype=np.int64)
     if n == 0:
         return out
-    # the extremes by loops, as ndarray.min/max (NaN when any is NaN): their numba
-    # implementations cost 0.4 s to compile
-    r0 = r1 = r[0]
-    c0 = c1 = c[0]
-    for i in range(n):
-        if np.isnan(r[i]) or np.isnan(r0):
-            r0 = r1 = np.nan
-        elif r[i] < r0:
-            r0 = r[i]
-        elif r[i] > r1:
-            r1 = r[i]
-        if np.isnan(c[i]) or np.isnan(c0):
-            c0 = c1 = np.nan
-        elif c[i] < c0:
-            c0 = c[i]
-        elif c[i] > c1:
-            c1 = c[i]
+    r0, r1 = extent(r)
+    c0, c1 = extent(c)
     s = np.sqrt(max((r1 - r0) * (c1 - c0), 1.0) / n)
     s = max(s, 1e-9)
     nr = int((r1 - r0) / s) + 1
@@ -1082,19 +1083,13 @@ def last_gain(k, m, ref, v0, v1, gsort, gsort_v, first, cptr, cidx, K, bufa, buf
     nk = lineage(k, ref, first, cptr, cidx, bufa)
     nm = lineage(m, ref, first, cptr, cidx, bufb)
     best = -1
+    z = np.int64(0)  # not the literal 0: lower_bound would be compiled for it too
     for s in range(nk):
         for t in range(nm):
             a, b = bufa[s], bufb[t]
             c = min(a, b) * K + max(a, b)
-            # the last gain of c: np.searchsorted(gsort, c, side="right") - 1
-            lo, hi = 0, gsort.size
-            while lo < hi:
-                mid = (lo + hi) >> 1
-                if gsort[mid] <= c:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            p = lo - 1
+            # the last gain of c, the last code <= c (integer codes: the first >= c + 1, - 1)
+            p = lower_bound(gsort, z, gsort.size, c + 1) - 1
             while p >= 0 and gsort[p] == c and gsort_v[p] > v1:
                 p -= 1
             if p >= 0 and gsort[p] == c and gsort_v[p] >= v0 and gsort_v[p] > best:
