@@ -213,11 +213,13 @@ def test_forces_are_the_same_in_memory_on_disk_and_serial(movie, monkeypatch):
     np.testing.assert_array_equal(mem.frames["fi_mu"], [fr.forces.mu for fr in frs])
 
 
-def test_an_untracked_movie_is_cut_in_two_chains():
+def test_an_untracked_movie_is_cut_in_two_chains(monkeypatch):
     """With the ids scrambled in every frame no tension can be carried: the chain is cut at
     frame ceil(0.6 T), which starts afresh (its single-frame result), and every other frame
-    is warm-started from the mu of the frame before it (recomputed here by hand); forked and
-    serial runs agree, and summary.json and frames.csv say where the chains start."""
+    is warm-started from the mu of the frame before it (the run's tensions equal those
+    recomputed here by hand); summary.json and frames.csv say where the chains start; and
+    with at most one answer outstanding (the graphs wait for the chains) the tables are the
+    same."""
     st = sim.random_state(36, seed=4, p0=3.75)
     rng = np.random.default_rng(2)
     frames = []
@@ -245,6 +247,10 @@ def test_an_untracked_movie_is_cut_in_two_chains():
         job.put(graph.extract(f))
     job.results()
     assert job.starts == [0, cut]
+    monkeypatch.setattr(frameforces, "FORCES_AHEAD", 1)
+    slow = pipeline.run(movie, opts, name="m")
+    pd.testing.assert_frame_equal(slow.table, res.table)
+    pd.testing.assert_frame_equal(slow.frames, res.frames)
 
 
 def test_a_frame_after_an_empty_one_is_marked_as_starting_afresh(movie):
@@ -279,7 +285,7 @@ def test_no_posterior_sd_where_abic_is_lowest_at_the_upper_end():
         edges.append(fr.abic_edge)
         msg = " ".join(fr.warnings)
         if fr.abic_edge == "upper":
-            assert np.isnan(fr.stress_std).all() and fr.mu == pytest.approx(1e4)
+            assert np.isnan(fr.stress_std).all() and fr.mu == pytest.approx(forces.MU_RANGE[1])
             assert "no posterior s.d." in msg and "previous frame" in msg
             assert np.isfinite(fr.stress[0, 1]) and np.isfinite(fr.tension).sum() > 50
         else:
