@@ -25,13 +25,19 @@ from tissuestress.stress import forces as _forces
 from tissuestress.util import fork
 from tissuestress.util.progress import progress_bar
 
-__all__ = ["FORCE_COLUMNS", "FIRST_CHAIN", "FORCES_AHEAD", "frame_forces", "time_prior",
+__all__ = ["FORCE_COLUMNS", "CARRIED_FRACTION", "FIRST_CHAIN", "FORCES_AHEAD", "frame_forces", "time_prior",
            "ForcesInOrder", "FrameForces", "ChainStep", "split_frame", "shares_cell_pairs",
            "force_record", "ForceJob"]
 
 #: Per-frame columns added by force inference (``Options.forces``), see :func:`force_record`.
 FORCE_COLUMNS = ("sigma_fi_xx", "sigma_fi_yy", "sigma_fi_xy", "sigma_fi_xy_std", "fi_mu",
                  "fi_abic_edge", "fi_residual", "fi_n_tensions", "fi_message", "fi_chain_start")
+
+
+#: Least fraction of a frame's junctions with a tension carried from the frame before for
+#: the carried tensions to be its prior (:func:`time_prior`); the chain's cut
+#: (:func:`shares_cell_pairs`) uses the same rule, so a cut frame never loses a prior.
+CARRIED_FRACTION = 0.5
 
 
 def frame_forces(graph, prior=None, start_mu=None):
@@ -81,7 +87,7 @@ def time_prior(graph, previous_cells, previous_forces):
         return None, None
     start = float(pf.mu) if np.isfinite(pf.mu) and pf.mu > 0 else None
     prior = _forces.carry_tensions(previous_cells, pf.tension, graph.edge_cells)
-    tracked = np.isfinite(prior).sum() >= 0.5 * graph.n_edges  # else: the mu only
+    tracked = np.isfinite(prior).sum() >= CARRIED_FRACTION * graph.n_edges  # else: mu only
     return (prior if tracked else None), start
 
 
@@ -167,7 +173,7 @@ def shares_cell_pairs(previous_cells, cells) -> bool:
     if not len(cells) or previous_cells is None or not len(previous_cells):
         return False
     hit = _forces.carry_tensions(previous_cells, np.ones(len(previous_cells)), cells)
-    return bool(np.isfinite(hit).sum() >= 0.5 * len(cells))
+    return bool(np.isfinite(hit).sum() >= CARRIED_FRACTION * len(cells))
 
 
 def force_record(fres, length_scale: float, chain_start: bool = False) -> dict:
