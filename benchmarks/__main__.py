@@ -633,6 +633,7 @@ def _cold_lines(runs: dict) -> list[str]:
                                                                      "graph_kernels"))
                         and n != "graph_kernels.fill_lines")
         total = sum(v for n, v in now.items() if n != "graph_kernels.fill_lines")
+        compiling = total - now.get("import numba", 0.0)  # numba's import is in the import's
         out += ["", "What stands between a first run and 5 s, measured above: the package's "
                 f"import ({imp.get('cpu_s', float('nan')):.1f} CPU s, every subpackage "
                 "imported at the top, all of it used by `infer`: the libraries are most of "
@@ -642,9 +643,7 @@ def _cold_lines(runs: dict) -> list[str]:
                 "skeleton and line inputs), then the run itself (the warm column). Two cores "
                 "share the compiling, so the wall time of a first run is at least the "
                 "import plus half of the compile time and the warm run's CPU after its "
-                f"import: {_cold_bound(runs.get('now', {}), total):.1f} s here. What is left "
-                "of each kernel's compile time is mostly its own loop code (numba's front "
-                "end, not LLVM: `NUMBA_OPT` 0-3 changed a cold run by under 1 s). "
+                f"import: {_cold_bound(runs.get('now', {}), compiling):.1f} s here. "
                 "Reaching 5 s would take compiling the kernels ahead of time at "
                 "installation (numba's AOT compiler is deprecated; a build step would be "
                 "needed), shipping them as compiled code, or numpy paths for small movies "

@@ -342,7 +342,7 @@ class _Frame:
     disp: np.ndarray | None = None  # (n+1, 2) displacement (dr, dc) since the previous frame
     drift: np.ndarray | None = None  # (n+1, 2) _local_drift of this frame, cached
     rate: float = 1.0  # frames between this and the previous observed frame
-    runs: tuple | None = None  # run-length code of ``dense`` (row_runs)
+    runs: tuple | None = None  # run-length code of ``dense`` (raw_moments)
 
     @property
     def n(self) -> int:

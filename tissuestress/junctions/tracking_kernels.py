@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 #: The decorator of the helpers that only kernels call: without the wrapper that converts
-#: Python arguments (never used), each compiles about 10 % faster on a first run.
+#: Python arguments (never used), which a first run would otherwise compile too.
 _helper = njit(cache=True, no_cpython_wrapper=True)
 
 

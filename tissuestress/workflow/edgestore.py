@@ -143,8 +143,9 @@ def with_column(store, name: str, values):
     store : MemoryEdges or tissuestress.io.edgefile.EdgeFile
         In memory: the column is set in place. On disk: the file is written anew, a chunk of
         whole frames at a time, beside the old one, and the new
-        :class:`~tissuestress.io.edgefile.EdgeFile` returned (the old one's folder goes with
-        it).
+        :class:`~tissuestress.io.edgefile.EdgeFile` returned. The old file stays on disk
+        (twice the disk for a while) until the last reference to its store goes: its
+        folder is removed with it.
     name : str
     values : (n_rows,) array_like
 

@@ -9,8 +9,11 @@ what comes back. Stages, in order:
    (``.parquet``/``.csv`` with the columns of ``docs/data_model.md``) skips stages 1 and 2.
 2. **junction graph per frame** (:func:`graph_movie`, through
    :func:`tissuestress.junctions.graph.edge_table` and its ``on_frame`` hook): the edge table and one
-   record per frame (:func:`process_frame`: cells, vertices, edges, merged vertices, why a
-   frame is empty). Per-frame stages that need the graph itself run in :func:`process_frame`.
+   record per frame (cells, vertices, edges, merged vertices, why a frame is empty). With
+   ``Options.forces`` each graph also goes to the force inference, which runs in second
+   processes meanwhile (:class:`tissuestress.workflow.frameforces.ForceJob`); its columns
+   reach the tables at the end. :func:`process_frame` is the same per-frame step for one
+   frame given its predecessor (notebooks, :func:`iter_frames`).
 3. **inference** (:func:`tissuestress.stress.inference.infer`): C(l), F(ω), the R map, l*, ω*, C*(t)
    with intervals, and, when a ground-truth stress is known, R(σ, C*).
 4. **the bundle** (:class:`MovieResult`, :mod:`tissuestress.workflow.result`): the edge table,
@@ -84,9 +87,12 @@ class FrameResult:
         junctions, border and background ones included; the inference's ``n_edges`` counts
         the interior ones it used), ``n_merged``, ``n_line_pixels``, ``n_background_pixels``
         (0-pixels assigned to cells as boundary lines / kept as background) and ``message``
-        (why a graph is empty, else ''); with ``Options.forces`` also :data:`FORCE_COLUMNS`.
+        (why a graph is empty, else ''); with ``Options.forces`` also :data:`FORCE_COLUMNS`,
+        except in the frames that :func:`run_iter` (and ``run``'s ``on_frame``) yield while
+        the graphs are extracted, whose forces are not in yet.
     forces : tissuestress.stress.forces.ForceResult or None
-        The frame's force inference (``Options.forces``; None when off or the graph is empty).
+        The frame's force inference (``Options.forces``; None when off, when the graph is
+        empty, and in the frames :func:`run_iter` yields).
     """
 
     frame: int

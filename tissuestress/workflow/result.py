@@ -55,8 +55,9 @@ class MovieResult:
         whole file read on each access, ~100 B a row); :meth:`iter_table` and
         :meth:`table_of` read parts.
     frames : pandas.DataFrame
-        One row per frame (``frames.csv``): the graph numbers of :func:`process_frame` (for
-        movies read from images) joined with the inference's per-frame columns (``n_edges``,
+        One row per frame (``frames.csv``): the graph numbers of each frame (for movies read
+        from images; :data:`tissuestress.workflow.pipeline.RECORD_COLUMNS`, and the
+        :data:`~tissuestress.workflow.frameforces.FORCE_COLUMNS` with forces) joined with the inference's per-frame columns (``n_edges``,
         ``mean_length``, ``used``, ``c_star``, ``c_star_low``, ``c_star_high`` and the known
         stress columns).
     inference : tissuestress.stress.inference.InferenceResult

@@ -39,10 +39,11 @@ __all__ = ["INFER_COLUMNS", "MAP_COLUMNS", "edge_arrays", "infer_edges", "stress
            "T1_KERNELS"]
 
 #: The T1 kernels of the tracking stage (:func:`tissuestress.junctions.tracking.t1_events`)
-#: with the signatures it calls them with. On a first run of ``tissuestress infer`` the
-#: slowest to compile, first here, compiles in the background process from the start; the
-#: others compile in this process after the graphs (:func:`start_tracking`); the forked
-#: process finding the T1s then loads them all.
+#: with the signatures it calls them with. On a first run of ``tissuestress infer`` two small
+#: ones (``was_settled``, ``gain_runs``) compile in the background process after the cells'
+#: kernels (:func:`tissuestress.cli.infer.later_kernels`); the others compile in this process
+#: after the graphs (:func:`start_tracking`); the forked process finding the T1s then loads
+#: them all.
 T1_KERNELS = (
     (tracking_kernels.loss_candidates,
      "(int64[::1], int64, int64[::1], int64[::1], int64, int64)"),
