@@ -101,16 +101,8 @@ class Forked:
             os.close(r)
             code = 0
             try:
-                signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child at once
-                # the collector skips what the child inherits: scanning it would write to
-                # (and so copy) every page the child shares with the parent
-                gc.freeze()
-                out = _call(fn, args, kwargs)
-                try:
-                    data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
-                except Exception as exc:  # noqa: BLE001 - an unpicklable result: say so
-                    data = pickle.dumps((False, RuntimeError(f"result cannot be sent: {exc}"),
-                                         [], out[3]))
+                _child_start()
+                _, data = _packed(_call(fn, args, kwargs))
                 with os.fdopen(w, "wb") as fh:
                     fh.write(data)
             except BaseException:  # noqa: BLE001 - never return into the parent's code
@@ -145,8 +137,7 @@ class Forked:
         _, status = os.waitpid(self.pid, 0)
         self.pid = None
         if not data:
-            return (False, RuntimeError(f"a worker process ended without an answer (exit "
-                                        f"status {status})"), [], None)
+            return (False, _no_answer(status), [], None)
         return pickle.loads(data)
 
     def cancel(self) -> None:
@@ -352,8 +343,7 @@ class Stream:
         if data is None:  # the pipe closed: the child ended without this answer
             status = self._end(kill=False)
             self.in_flight = 0
-            raise RuntimeError(f"a worker process ended without an answer (exit status "
-                               f"{os.waitstatus_to_exitcode(status)})")
+            raise _no_answer(status)
         return pickle.loads(data)
 
     def _take(self, done):
@@ -402,12 +392,36 @@ def _receive(conn, inbox) -> None:
         conn.close()
 
 
+def _no_answer(status: int) -> RuntimeError:
+    """The error of a child that ended without an answer, with its exit code (negative: the
+    signal that killed it) from ``os.waitpid``'s ``status``."""
+    return RuntimeError(f"a worker process ended without an answer (exit status "
+                        f"{os.waitstatus_to_exitcode(status)})")
+
+
+def _child_start() -> None:
+    """What every forked child does first: Ctrl-C ends it at once, and the collector skips
+    what it inherits (scanning it would write to, and so copy, every page it shares with the
+    parent)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    gc.freeze()
+
+
+def _packed(out) -> tuple[bool, bytes]:
+    """(ok, pickled) of a :func:`_call` outcome, for the parent; a value that cannot be
+    pickled becomes a failure that says so."""
+    try:
+        return out[0], pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:  # noqa: BLE001 - an unpicklable result: say so
+        return False, pickle.dumps((False, RuntimeError(f"result cannot be sent: {exc}"), [],
+                                    out[3]))
+
+
 def _stream_loop(fn, items, answers) -> None:
     """The child of a :class:`Stream`: ``fn`` on each item until the end mark, the end of
     the pipe or a failure, each answer pickled here (an answer that cannot be pickled is a
     failure, said so)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child at once
-    gc.freeze()  # as in Forked: the collector would copy every page shared with the parent
+    _child_start()
     while True:
         try:
             item = pickle.loads(items.recv_bytes())
@@ -415,13 +429,7 @@ def _stream_loop(fn, items, answers) -> None:
             return
         if isinstance(item, str) and item == _END:
             return
-        out = _call(fn, (item,), {})
-        try:
-            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
-        except Exception as exc:  # noqa: BLE001 - an unpicklable answer: say so
-            out = (False, RuntimeError(f"result cannot be sent: {exc}"), [], out[3])
-            data = pickle.dumps(out)
-        out_ok = out[0]
+        ok, data = _packed(_call(fn, (item,), {}))
         answers.send_bytes(data)
-        if not out_ok:
+        if not ok:
             return
