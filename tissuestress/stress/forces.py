@@ -1232,9 +1232,7 @@ def _condition(H, lu, post):
     if n <= 4:  # onenormest needs n > t = 2 columns; small systems exactly
         dense = s[:, None] * H.toarray() * s[None, :]
         return float(np.linalg.cond(dense, 1))
-    Hc = H.tocsc()  # the scaled matrix's largest absolute column sum, from H's entries
-    cols = np.repeat(np.arange(n), np.diff(Hc.indptr))
-    norm1 = np.bincount(cols, np.abs(Hc.data) * s[Hc.indices] * s[cols], minlength=n).max()
+    norm1 = (s * (abs(H).T @ s)).max()  # the scaled matrix's largest absolute column sum
     c = float(norm1 * onenormest(inv))
     return c if np.isfinite(c) else float("inf")
 
